@@ -1,0 +1,1 @@
+"""evacgym.agents"""

@@ -1,0 +1,65 @@
+"""The ``evacgym`` command.
+
+Each subcommand lives in the module that owns its work and provides
+``add_arguments(parser)`` and ``run(args) -> int``; this file only dispatches.
+Bad arguments print a one-line error and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: subcommand -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "simulate": ("evacgym.evaluation.simulate_cli", "run one evacuation and print its measurements"),
+    "sweep": ("evacgym.evaluation.sweep_cli", "run a parameter sweep into a results store"),
+    "reproduce": ("evacgym.evaluation.reproduce", "reproduce the paper's figures and report"),
+    "bench": ("evacgym.evaluation.bench", "engine throughput benchmark"),
+    "accuracy": ("evacgym.evaluation.accuracy", "work-precision study of integrators and steps"),
+    "stress": ("evacgym.evaluation.stress", "numerical stability stress tests"),
+    "compare": ("evacgym.evaluation.compare", "compare design searchers and door controllers"),
+    "train": ("evacgym.training.cli", "train RL agents (design, door-control, pedestrians)"),
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="evacgym", description="Social-force evacuation engine, RL environments and studies.")
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"evacgym {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name, (module, help_) in COMMANDS.items():
+        try:
+            mod = importlib.import_module(module)
+        except ModuleNotFoundError as exc:
+            if exc.name and exc.name.startswith("evacgym"):
+                continue  # command not built yet
+            raise
+        p = sub.add_parser(name, help=help_, description=(mod.__doc__ or help_).strip().splitlines()[0])
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "_run", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args._run(args) or 0)
+    except ValueError as exc:
+        print(f"evacgym {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

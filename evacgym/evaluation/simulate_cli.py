@@ -1,0 +1,59 @@
+"""``evacgym simulate``: run one evacuation and print its measurements (a table, or JSON)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+from ..sfm import LAYOUT_KINDS, ROUTING_RULES, Scenario, SFMParams, simulate
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--layout", choices=LAYOUT_KINDS, default="none", help="scene (default: none)")
+    p.add_argument("--d", type=float, default=None, help="vestibule width, agent diameters (default 4)")
+    p.add_argument("--w", type=float, default=None,
+                   help="vestibule door width, agent diameters (default 6 one-door, 8 two-door; exit width for none, 4)")
+    p.add_argument("--vd", type=float, default=6.0, help="desired speed v_d [m/s] (default 6)")
+    p.add_argument("--n", type=int, default=200, help="number of agents (default 200)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the initial condition (default 0)")
+    p.add_argument("--dt", type=float, default=1e-4, help="time step [s] (default 1e-4, the paper's)")
+    p.add_argument("--time-limit", type=float, default=300.0, help="simulated time limit [s] (default 300)")
+    p.add_argument("--routing", choices=ROUTING_RULES, default="nearest", help="desired-direction rule")
+    p.add_argument("--kappa-w", type=float, default=None, help="wall friction [kg/(m s)] (default kappa_t)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--progress", action="store_true", help="show a progress bar")
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.4g}" if math.isfinite(v) else str(v)
+    if isinstance(v, dict):
+        return ", ".join(f"{k}={_fmt(x)}" for k, x in v.items()) or "-"
+    return str(v)
+
+
+def run(args: argparse.Namespace) -> int:
+    scenario = Scenario(layout=args.layout, d=args.d, w=args.w, v_d=args.vd, n_agents=args.n)
+    params = SFMParams.paper(v_d=args.vd, kappa_w=args.kappa_w)
+    result = simulate(scenario, seed=args.seed, params=params, dt=args.dt, time_limit=args.time_limit,
+                      routing=args.routing, progress=args.progress)
+    out = result.summary()
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    rows = [
+        ("layout", out["layout"]), ("d [diameters]", out["d"]), ("w [diameters]", out["w"]),
+        ("v_d [m/s]", out["v_d"]), ("agents", out["n_agents"]), ("seed", out["seed"]), ("dt [s]", out["dt"]),
+        ("finished", out["finished"]), ("flow J [p/s]", out["flow"]),
+        ("evacuated", f'{out["evacuated"]} (target {out["n_target"]})'), ("t_e [s]", out["t_evac"]),
+        ("inner-vestibule density [p/m^2]", out["mean_inner_density"]), ("mean overlap [m]", out["mean_overlap"]),
+        ("P(blocking cluster)", out["p_block"]), ("steps", out["steps"]), ("agent-steps", out["agent_steps"]),
+        ("wall time [s]", out["wall_time_s"]), ("ns per agent-step", out["ns_per_agent_step"]),
+    ]
+    width = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"{k:<{width}}  {_fmt(v)}")
+    return 0

@@ -1,0 +1,219 @@
+"""The forces of the paper (Eqs. 1–4, SPEC §3), as numba kernels.
+
+For agent ``i``: ``m dv_i/dt = f_d + Σ_j f_s + Σ_j f_p`` over agents and walls ``j``:
+
+* desire  ``f_d = m (v_d ê_d − v_i) / τ``                               (Eq. 2, :func:`desire_force`)
+* social  ``f_s = A exp((R_ij − r_ij)/B) n_ij``                         (Eq. 3)
+* physical, when ``g = R_ij − r_ij > 0``:
+  ``f_p = κ_t g (Δv_ji · t_ij) t_ij + k_n g n_ij``                      (Eq. 4)
+
+``n_ij`` points from ``j`` to ``i``, ``t_ij`` is ``n_ij`` turned +90°, ``Δv_ji = v_j − v_i``.
+Walls are segments at rest: ``r`` is the distance to the closest point of the segment,
+``R_ij = R_i``, the same ``A``, ``B``, ``k_n``, and friction ``−κ_w g (v_i · t) t`` opposing the
+agent's sliding. Each wall segment acts on its own (per-segment walls, as LAMMPS-style segment
+walls do): where two segments meet at a concave corner an agent in the corner feels both; at a
+free end (a door jamb) the closest point is the end point, which then acts as a point obstacle.
+
+The social force is dropped beyond a surface gap of ``social_cutoff`` (``SFMParams``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from .params import SFMParams
+
+__all__ = ["param_vector", "desire_force", "pair_force", "wall_force", "agent_interactions"]
+
+# Indices into the parameter vector handed to kernels.
+P_A, P_B, P_KT, P_KN, P_KW, P_TAU, P_M, P_VD, P_CUT, P_VMAX = range(10)
+
+
+def param_vector(p: SFMParams) -> np.ndarray:
+    """Pack :class:`SFMParams` into the float vector the kernels read."""
+    return np.array(
+        [p.A, p.B, p.kappa_t, p.k_n, p.wall_friction, p.tau, p.mass, p.v_d, p.social_cutoff, p.speed_limit],
+        dtype=np.float64,
+    )
+
+
+@nb.njit(cache=True, inline="always")
+def desire_force(vx: float, vy: float, ex: float, ey: float, v_des: float, m: float, tau: float):
+    """Eq. 2: ``m (v_des ê − v) / τ`` [N]."""
+    return m * (v_des * ex - vx) / tau, m * (v_des * ey - vy) / tau
+
+
+@nb.njit(cache=True, inline="always")
+def pair_force(dx, dy, r, rij, dvx, dvy, A, B, kn, kt):
+    """Force on ``i`` from ``j`` at centre distance ``r`` [m] (Eqs. 3–4).
+
+    ``(dx, dy) = x_i − x_j``; ``(dvx, dvy) = v_j − v_i``. Returns ``(fx, fy)`` [N].
+    """
+    nx = dx / r
+    ny = dy / r
+    fn = A * math.exp((rij - r) / B)
+    fx = 0.0
+    fy = 0.0
+    g = rij - r
+    if g > 0.0:
+        fn += kn * g
+        tx = -ny
+        ty = nx
+        ft = kt * g * (dvx * tx + dvy * ty)
+        fx = ft * tx
+        fy = ft * ty
+    return fx + fn * nx, fy + fn * ny
+
+
+@nb.njit(cache=True, inline="always")
+def closest_on_segment(px, py, x0, y0, x1, y1):
+    """Closest point of segment ``(x0, y0)–(x1, y1)`` to ``(px, py)``."""
+    sx = x1 - x0
+    sy = y1 - y0
+    l2 = sx * sx + sy * sy
+    t = 0.0
+    if l2 > 0.0:
+        t = ((px - x0) * sx + (py - y0) * sy) / l2
+        t = min(1.0, max(0.0, t))
+    return x0 + t * sx, y0 + t * sy
+
+
+@nb.njit(cache=True, inline="always")
+def wall_force(nx, ny, r, ri, vx, vy, A, B, kn, kw):
+    """Force on an agent of radius ``ri`` at distance ``r`` [m] from a wall at rest, ``(nx, ny)``
+    the unit normal from the wall to the agent; ``r`` may be negative (centre pushed past the
+    line, see :func:`agent_interactions`). Returns ``(fx, fy)`` [N]."""
+    g = ri - r
+    fn = A * math.exp(g / B)
+    fx = 0.0
+    fy = 0.0
+    if g > 0.0:
+        fn += kn * g
+        tx = -ny
+        ty = nx
+        ft = -kw * g * (vx * tx + vy * ty)
+        fx = ft * tx
+        fy = ft * ty
+    return fx + fn * nx, fy + fn * ny
+
+
+@nb.njit(cache=True, inline="always")
+def segments_cross(ax, ay, bx, by, x0, y0, x1, y1) -> bool:
+    """Whether the move ``a → b`` strictly crosses segment ``(x0, y0)–(x1, y1)``."""
+    wx = x1 - x0
+    wy = y1 - y0
+    d1 = wx * (ay - y0) - wy * (ax - x0)
+    d2 = wx * (by - y0) - wy * (bx - x0)
+    if d1 * d2 >= 0.0:
+        return False
+    mx = bx - ax
+    my = by - ay
+    e1 = mx * (y0 - ay) - my * (x0 - ax)
+    e2 = mx * (y1 - ay) - my * (x1 - ax)
+    return e1 * e2 <= 0.0
+
+
+@nb.njit(cache=True, inline="always")
+def agent_interactions(
+    i, x, y, vx, vy, rad, cell_start, cell_items, agent_cell, nx, ny, walls, cw_start, cw_idx, par,
+    wall_side, k_eval
+):
+    """Sum of social and physical forces on agent ``i`` from agents and walls [N].
+
+    Walls are impenetrable from the side the agent is on. ``wall_side[i, w]`` remembers that
+    side as ``±(k + 1)`` where ``k`` is the evaluation counter ``k_eval``; it is trusted only if
+    written at the previous evaluation (``|value| >= k_eval``) while the agent's centre projects
+    inside the segment and is within contact distance. If a crowd pushes a centre past a wall
+    line, the distance is continued to negative values, so the wall force keeps growing
+    (``A e^{(R + depth)/B}``) instead of saturating at ``A e^{R/B}`` ≈ 35 kN, which dense crowds
+    at ``v_d = 6`` exceed. Returns ``(fx, fy, wall index pierced by more than R or -1)``.
+    """
+    A = par[P_A]
+    B = par[P_B]
+    kt = par[P_KT]
+    kn = par[P_KN]
+    kw = par[P_KW]
+    cut = par[P_CUT]
+    xi = x[i]
+    yi = y[i]
+    vxi = vx[i]
+    vyi = vy[i]
+    ri = rad[i]
+    fx = 0.0
+    fy = 0.0
+    c = agent_cell[i]
+    cx = c % nx
+    cy = c // nx
+    for oy in range(-1, 2):
+        yy = cy + oy
+        if yy < 0 or yy >= ny:
+            continue
+        for ox in range(-1, 2):
+            xx = cx + ox
+            if xx < 0 or xx >= nx:
+                continue
+            cc = yy * nx + xx
+            for k in range(cell_start[cc], cell_start[cc + 1]):
+                j = cell_items[k]
+                if j == i:
+                    continue
+                dx = xi - x[j]
+                dy = yi - y[j]
+                rij = ri + rad[j]
+                rc = rij + cut
+                r2 = dx * dx + dy * dy
+                if r2 >= rc * rc or r2 == 0.0:
+                    continue
+                r = math.sqrt(r2)
+                gx, gy = pair_force(dx, dy, r, rij, vx[j] - vxi, vy[j] - vyi, A, B, kn, kt)
+                fx += gx
+                fy += gy
+    pierced = -1
+    rcw = ri + cut
+    for k in range(cw_start[c], cw_start[c + 1]):
+        w = cw_idx[k]
+        x0 = walls[w, 0]
+        y0 = walls[w, 1]
+        sx = walls[w, 2] - x0
+        sy = walls[w, 3] - y0
+        l2 = sx * sx + sy * sy
+        px = xi - x0
+        py = yi - y0
+        t = (px * sx + py * sy) / l2 if l2 > 0.0 else -1.0
+        if t <= 0.0 or t >= 1.0:
+            # Closest point is an end (a jamb): a point obstacle; sides do not apply.
+            if t >= 1.0:
+                px -= sx
+                py -= sy
+            r2 = px * px + py * py
+            wall_side[i, w] = 0
+            if r2 >= rcw * rcw or r2 == 0.0:
+                continue
+            r = math.sqrt(r2)
+            gx, gy = wall_force(px / r, py / r, r, ri, vxi, vyi, A, B, kn, kw)
+            fx += gx
+            fy += gy
+            continue
+        inv = 1.0 / math.sqrt(l2)
+        lnx = -sy * inv  # left unit normal
+        lny = sx * inv
+        sd = px * lnx + py * lny  # signed distance, > 0 on the left
+        mem = wall_side[i, w]
+        if mem != 0 and abs(mem) >= k_eval:
+            side = 1.0 if mem > 0 else -1.0
+        else:
+            side = 1.0 if sd >= 0.0 else -1.0
+        r = sd * side  # negative once the centre is past the line
+        if r < -ri:
+            pierced = w
+        wall_side[i, w] = int(side) * (k_eval + 1) if r < ri else 0
+        if r >= rcw:
+            continue
+        gx, gy = wall_force(side * lnx, side * lny, r, ri, vxi, vyi, A, B, kn, kw)
+        fx += gx
+        fy += gy
+    return fx, fy, pierced
+

@@ -1,0 +1,223 @@
+"""The paper's three layouts (SPEC §1), built on :mod:`evacgym.sfm.geometry`.
+
+``d`` (vestibule width) and ``w`` (total vestibule door width) are in **agent diameters**
+(``D = 0.46 m``): ``d = 4`` is 1.84 m. The room is ``[0, 20] × [0, 20]`` m in every layout, so
+one seed gives one initial condition for all of them. The vestibule is a corridor
+``x ∈ [20, 20 + d·D]`` as long as the room; the exit door (``DS = 1.84 m``) is centred on
+``y = 10`` in the wall ``x = 20 + d·D`` (``x = 20`` without vestibule).
+"""
+
+from __future__ import annotations
+
+import math
+
+from .geometry import BlockingSite, Door, Layout, Region, Segment
+from .params import DIAMETER
+
+__all__ = [
+    "ROOM_SIZE",
+    "EXIT_WIDTH",
+    "JAMB_WINDOW",
+    "no_vestibule",
+    "one_door_vestibule",
+    "two_door_vestibule",
+    "make_layout",
+    "LAYOUT_KINDS",
+]
+
+#: Side of the square main room [m].
+ROOM_SIZE: float = 20.0
+#: Exit door width DS [m] (4 agent diameters).
+EXIT_WIDTH: float = 4 * DIAMETER
+#: Length of wall next to a jamb that an agent must touch to anchor a blocking cluster [m] (2R).
+JAMB_WINDOW: float = DIAMETER
+
+LAYOUT_KINDS = ("none", "one-door", "two-door")
+
+_EAST = (1.0, 0.0)
+
+
+def _positive(name: str, value: float, high: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    if not 0 < value < high:
+        raise ValueError(f"{name} must be in (0, {high:.4g}) agent diameters, got {value!r}")
+    return float(value)
+
+
+def _vertical_wall_with_openings(x: float, openings: list[tuple[float, float]]) -> list[Segment]:
+    """Pieces of the wall ``x = const, y ∈ [0, ROOM_SIZE]`` left between sorted openings."""
+    pieces, y = [], 0.0
+    for lo, hi in openings:
+        if lo > y:
+            pieces.append(Segment(x, y, x, lo))
+        y = hi
+    if y < ROOM_SIZE:
+        pieces.append(Segment(x, y, x, ROOM_SIZE))
+    return pieces
+
+
+def _door_site(name: str, kind: str, x: float, lo: float, hi: float, window: float) -> BlockingSite:
+    """Blocking site of a door in a vertical wall at ``x`` spanning ``y ∈ [lo, hi]``."""
+    return BlockingSite(
+        name=name,
+        kind=kind,
+        line=Segment(x, lo, x, hi),
+        normal=_EAST,
+        side_a=(Segment(x, max(0.0, lo - window), x, lo),),
+        side_b=(Segment(x, hi, x, min(ROOM_SIZE, hi + window)),),
+    )
+
+
+def _shell(x_exit: float) -> list[Segment]:
+    """Back, bottom and top walls of room plus vestibule."""
+    return [
+        Segment(0.0, 0.0, 0.0, ROOM_SIZE),
+        Segment(0.0, 0.0, x_exit, 0.0),
+        Segment(0.0, ROOM_SIZE, x_exit, ROOM_SIZE),
+    ]
+
+
+def _exit(x: float, stage: int) -> tuple[Door, BlockingSite, list[Segment]]:
+    lo, hi = ROOM_SIZE / 2 - EXIT_WIDTH / 2, ROOM_SIZE / 2 + EXIT_WIDTH / 2
+    door = Door(Segment(x, lo, x, hi), stage=stage, role="exit", normal=_EAST, name="exit")
+    site = _door_site("exit", "exit", x, lo, hi, JAMB_WINDOW)
+    return door, site, _vertical_wall_with_openings(x, [(lo, hi)])
+
+
+def no_vestibule(door_width: float = 4.0) -> Layout:
+    """The bare room: exit of ``door_width`` agent diameters centred in the wall ``x = 20``."""
+    width = _positive("door_width", door_width, ROOM_SIZE / DIAMETER) * DIAMETER
+    lo, hi = ROOM_SIZE / 2 - width / 2, ROOM_SIZE / 2 + width / 2
+    door = Door(Segment(ROOM_SIZE, lo, ROOM_SIZE, hi), stage=0, role="exit", normal=_EAST, name="exit")
+    site = _door_site("exit", "exit", ROOM_SIZE, lo, hi, JAMB_WINDOW)
+    walls = _shell(ROOM_SIZE) + _vertical_wall_with_openings(ROOM_SIZE, [(lo, hi)])
+    return Layout(
+        name="none",
+        walls=tuple(walls),
+        doors=(door,),
+        spawn=Region(0.0, ROOM_SIZE, 0.0, ROOM_SIZE),
+        regions={"room": Region(0.0, ROOM_SIZE, 0.0, ROOM_SIZE)},
+        blocking_sites=(site,),
+        w=float(door_width),
+        exit_width=width,
+    )
+
+
+def _vestibule_common(d: float) -> tuple[float, dict[str, Region]]:
+    depth = _positive("d", d, 2 * ROOM_SIZE / DIAMETER) * DIAMETER
+    x_exit = ROOM_SIZE + depth
+    c = ROOM_SIZE / 2
+    regions = {
+        "room": Region(0.0, ROOM_SIZE, 0.0, ROOM_SIZE),
+        "vestibule": Region(ROOM_SIZE, x_exit, 0.0, ROOM_SIZE),
+        "inner_vestibule": Region(ROOM_SIZE, x_exit, c - EXIT_WIDTH / 2, c + EXIT_WIDTH / 2),
+    }
+    return x_exit, regions
+
+
+def one_door_vestibule(d: float = 4.0, w: float = 6.0) -> Layout:
+    """Closed vestibule with one door of width ``w`` centred in front of the exit (Fig. 1).
+
+    Args:
+        d: vestibule width (corridor depth) in agent diameters, ``0 < d < 87``.
+        w: vestibule door width in agent diameters, ``0 < w < 43.5`` (it must fit the 20 m wall).
+    """
+    x_exit, regions = _vestibule_common(d)
+    width = _positive("w", w, ROOM_SIZE / DIAMETER) * DIAMETER
+    c = ROOM_SIZE / 2
+    lo, hi = c - width / 2, c + width / 2
+    vdoor = Door(Segment(ROOM_SIZE, lo, ROOM_SIZE, hi), stage=0, role="vestibule", normal=_EAST, name="vestibule")
+    exit_door, exit_site, exit_walls = _exit(x_exit, stage=1)
+    walls = _shell(x_exit) + _vertical_wall_with_openings(ROOM_SIZE, [(lo, hi)]) + exit_walls
+    sites = (exit_site, _door_site("vestibule", "vestibule_door", ROOM_SIZE, lo, hi, JAMB_WINDOW))
+    return Layout(
+        name="one-door",
+        walls=tuple(walls),
+        doors=(vdoor, exit_door),
+        spawn=Region(0.0, ROOM_SIZE, 0.0, ROOM_SIZE),
+        regions=regions,
+        blocking_sites=sites,
+        d=float(d),
+        w=float(w),
+        exit_width=EXIT_WIDTH,
+    )
+
+
+def two_door_vestibule(d: float = 4.0, w: float = 8.0) -> Layout:
+    """Closed vestibule with two doors of ``w/2`` each beside a middle panel of length DS (Fig. 2).
+
+    The panel is fixed in front of the exit; the doors widen outwards as ``w`` grows.
+
+    Args:
+        d: vestibule width in agent diameters, ``0 < d < 87``.
+        w: total door width in agent diameters, ``0 < w < 39.5`` (the doors and the panel must fit
+            the 20 m wall).
+    """
+    x_exit, regions = _vestibule_common(d)
+    c = ROOM_SIZE / 2
+    half_panel = EXIT_WIDTH / 2
+    w_max = (ROOM_SIZE - EXIT_WIDTH) / DIAMETER
+    half = _positive("w", w, w_max) * DIAMETER / 2
+    upper = (c + half_panel, c + half_panel + half)
+    lower = (c - half_panel - half, c - half_panel)
+    doors = (
+        Door(Segment(ROOM_SIZE, *_ys(lower)), stage=0, role="vestibule", normal=_EAST, name="vestibule_lower"),
+        Door(Segment(ROOM_SIZE, *_ys(upper)), stage=0, role="vestibule", normal=_EAST, name="vestibule_upper"),
+    )
+    exit_door, exit_site, exit_walls = _exit(x_exit, stage=1)
+    walls = _shell(x_exit) + _vertical_wall_with_openings(ROOM_SIZE, [lower, upper]) + exit_walls
+    win = JAMB_WINDOW
+    # "Inside vestibule": a cluster across the corridor between a door and the inner vestibule,
+    # anchored on the middle panel's end and on the exit wall beside the exit jamb.
+    inside = (
+        BlockingSite(
+            name="inside_upper",
+            kind="inside_vestibule",
+            line=Segment(ROOM_SIZE, c + half_panel, x_exit, c + half_panel),
+            normal=(0.0, -1.0),
+            side_a=(Segment(ROOM_SIZE, c + half_panel - win, ROOM_SIZE, c + half_panel),),
+            side_b=(Segment(x_exit, c + half_panel, x_exit, c + half_panel + win),),
+        ),
+        BlockingSite(
+            name="inside_lower",
+            kind="inside_vestibule",
+            line=Segment(ROOM_SIZE, c - half_panel, x_exit, c - half_panel),
+            normal=(0.0, 1.0),
+            side_a=(Segment(ROOM_SIZE, c - half_panel, ROOM_SIZE, c - half_panel + win),),
+            side_b=(Segment(x_exit, c - half_panel - win, x_exit, c - half_panel),),
+        ),
+    )
+    sites = (
+        exit_site,
+        _door_site("vestibule_lower", "vestibule_door", ROOM_SIZE, *lower, win),
+        _door_site("vestibule_upper", "vestibule_door", ROOM_SIZE, *upper, win),
+    ) + inside
+    return Layout(
+        name="two-door",
+        walls=tuple(walls),
+        doors=(*doors, exit_door),
+        spawn=Region(0.0, ROOM_SIZE, 0.0, ROOM_SIZE),
+        regions=regions,
+        blocking_sites=sites,
+        d=float(d),
+        w=float(w),
+        exit_width=EXIT_WIDTH,
+    )
+
+
+def _ys(span: tuple[float, float]) -> tuple[float, float, float]:
+    """``(y0, x1, y1)`` for a vertical door at ``x = ROOM_SIZE``: helper for ``Segment(x, *...)``."""
+    return span[0], ROOM_SIZE, span[1]
+
+
+def make_layout(kind: str, d: float | None = None, w: float | None = None) -> Layout:
+    """Build a layout by name: ``"none"`` (``w`` = exit width, default 4), ``"one-door"`` or
+    ``"two-door"`` (``d``, ``w`` in agent diameters)."""
+    if kind == "none":
+        return no_vestibule(4.0 if w is None else w)
+    if kind == "one-door":
+        return one_door_vestibule(4.0 if d is None else d, 6.0 if w is None else w)
+    if kind == "two-door":
+        return two_door_vestibule(4.0 if d is None else d, 8.0 if w is None else w)
+    raise ValueError(f"layout must be one of {LAYOUT_KINDS}, got {kind!r}")

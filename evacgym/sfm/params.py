@@ -1,0 +1,107 @@
+"""Model parameters of the Social Force Model (paper Sec. 2.1, SPEC §3).
+
+All quantities are SI: metres, seconds, kilograms, newtons.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+
+__all__ = ["SFMParams", "DIAMETER", "RADIUS"]
+
+#: Agent diameter (shoulder width) in metres; ``d`` and ``w`` are given in these units.
+DIAMETER: float = 0.46
+#: Agent radius in metres.
+RADIUS: float = DIAMETER / 2
+
+
+def _check(name: str, value: float, low: float, high: float = math.inf, *, low_open: bool = True) -> None:
+    """Raise ``ValueError`` naming ``name`` unless ``value`` is finite and in range."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite real number, got {value!r}")
+    above = value > low if low_open else value >= low
+    if not (above and value <= high):
+        rng = f"{'(' if low_open else '['}{low}, {high}{']' if high != math.inf else ')'}"
+        raise ValueError(f"{name} must be in {rng}, got {value!r}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SFMParams:
+    """Parameters of the Social Force Model, SI units.
+
+    Attributes:
+        A: social-force intensity ``A`` [N].
+        B: social-force fall-off length ``B`` [m].
+        kappa_t: agent–agent sliding friction ``κ_t`` [kg/(m s)].
+        k_n: body (normal contact) stiffness ``k_n`` [N/m].
+        kappa_w: agent–wall sliding friction ``κ_w`` [kg/(m s)]; ``None`` means ``kappa_t``.
+        tau: relaxation (reaction) time ``τ`` [s].
+        mass: agent mass ``m`` [kg].
+        radius: agent radius ``R`` [m].
+        v_d: desired speed ``v_d`` [m/s].
+        social_cutoff: the social force is dropped when the surface gap ``r − R_ij`` exceeds this [m].
+            At 1 m the neglected force is 7.5e-3 N (8e-6 of the desire force at v_d = 6).
+        max_speed: a speed above this raises :class:`~evacgym.sfm.errors.SimulationError` [m/s];
+            ``None`` means ``max(10, 3 v_d)``.
+    """
+
+    A: float = 2000.0
+    B: float = 0.08
+    kappa_t: float = 3.05e5
+    k_n: float = 3600.0
+    kappa_w: float | None = None
+    tau: float = 0.5
+    mass: float = 80.0
+    radius: float = RADIUS
+    v_d: float = 6.0
+    social_cutoff: float = 1.0
+    max_speed: float | None = None
+
+    def __post_init__(self) -> None:
+        _check("A", self.A, 0.0, low_open=False)
+        _check("B", self.B, 0.0)
+        _check("kappa_t", self.kappa_t, 0.0, low_open=False)
+        _check("k_n", self.k_n, 0.0, low_open=False)
+        if self.kappa_w is not None:
+            _check("kappa_w", self.kappa_w, 0.0, low_open=False)
+        _check("tau", self.tau, 0.0)
+        _check("mass", self.mass, 0.0)
+        _check("radius", self.radius, 0.0, 5.0)
+        _check("v_d", self.v_d, 0.0, 50.0)
+        _check("social_cutoff", self.social_cutoff, 0.0, 20.0, low_open=False)
+        if self.max_speed is not None:
+            _check("max_speed", self.max_speed, 0.0)
+
+    @classmethod
+    def paper(cls, v_d: float = 6.0, **overrides: float) -> "SFMParams":
+        """The paper's values (Sticco, Frank & Dorso): A = 2000 N, B = 0.08 m,
+        κ_t = 3.05e5 kg/(m s), k_n = 3600 N/m, τ = 0.5 s, m = 80 kg, R = 0.23 m."""
+        return cls(v_d=v_d, **overrides)
+
+    @property
+    def wall_friction(self) -> float:
+        """Effective ``κ_w`` [kg/(m s)]."""
+        return self.kappa_t if self.kappa_w is None else self.kappa_w
+
+    @property
+    def speed_limit(self) -> float:
+        """Effective speed guard [m/s]."""
+        return max(10.0, 3.0 * self.v_d) if self.max_speed is None else self.max_speed
+
+    @property
+    def agent_cutoff(self) -> float:
+        """Centre-to-centre distance beyond which two agents do not interact [m]."""
+        return 2.0 * self.radius + self.social_cutoff
+
+    @property
+    def wall_cutoff(self) -> float:
+        """Centre-to-wall distance beyond which a wall does not act on an agent [m]."""
+        return self.radius + self.social_cutoff
+
+    def replace(self, **changes: float) -> "SFMParams":
+        """A copy with some fields changed (validated)."""
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return asdict(self)

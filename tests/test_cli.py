@@ -1,0 +1,43 @@
+"""The evacgym command line."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from evacgym.cli import main
+
+KEYS = {"flow", "finished", "evacuated", "t_evac", "mean_inner_density", "mean_overlap", "p_block",
+        "steps", "agent_steps", "wall_time_s"}
+
+
+def test_simulate_json_has_the_keys(capsys):
+    assert main(["simulate", "--layout", "one-door", "--d", "4", "--w", "6", "--n", "20", "--dt", "5e-4",
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert KEYS <= set(out)
+    assert out["finished"] is True and out["flow"] > 0 and out["evacuated"] == 18
+    assert isinstance(out["p_block"], dict) and "vestibule_door" in out["p_block"]
+
+
+def test_simulate_table(capsys):
+    assert main(["simulate", "--n", "20", "--dt", "5e-4"]) == 0
+    out = capsys.readouterr().out
+    assert "flow J [p/s]" in out and "finished" in out
+
+
+@pytest.mark.parametrize("args, word", [
+    (["simulate", "--layout", "one-door", "--d", "-1"], "d must be"),
+    (["simulate", "--layout", "two-door", "--w", "45"], "w must be"),
+    (["simulate", "--dt", "0"], "dt must be"),
+    (["simulate", "--n", "0"], "n_agents"),
+    (["simulate", "--layout", "tunnel"], "invalid choice"),
+    (["simulate", "--vd", "abc"], "invalid float"),
+])
+def test_bad_arguments_exit_2_with_one_line(args, word):
+    p = subprocess.run([sys.executable, "-m", "evacgym.cli", *args], capture_output=True, text=True)
+    assert p.returncode == 2
+    lines = [ln for ln in p.stderr.strip().splitlines() if ln.strip()]
+    assert word in lines[-1]
+    assert "Traceback" not in p.stderr

@@ -1,0 +1,120 @@
+"""Physics of the engine: relaxation, pair forces, momentum, contact signs, walls."""
+
+import math
+
+import numpy as np
+import pytest
+
+from evacgym.sfm import Door, Layout, Region, Segment, SFMParams, Simulation
+from evacgym.sfm.forces import pair_force, wall_force
+
+from conftest import open_field
+
+P = SFMParams.paper()
+
+
+def test_free_agent_relaxes_exponentially(field):
+    """A lone agent from rest: v(t) = v_d (1 − e^{−t/τ})."""
+    sim = Simulation(field, P, positions=[[0.0, 0.0]], velocities=[[0.0, 0.0]], dt=1e-3)
+    for k in range(1, 21):
+        sim.step(100)
+        t = sim.time
+        expected = P.v_d * (1 - math.exp(-t / P.tau))
+        assert math.isclose(sim.vx[0], expected, abs_tol=1e-3 * P.v_d), (t, sim.vx[0], expected)
+        assert abs(sim.vy[0]) < 1e-12
+
+
+def test_pair_force_is_antisymmetric(rng):
+    """Newton's third law for social, body and friction forces (total momentum conserved)."""
+    for _ in range(200):
+        xi, xj = rng.uniform(-0.5, 0.5, 2), rng.uniform(-0.5, 0.5, 2)
+        vi, vj = rng.normal(0, 2, 2), rng.normal(0, 2, 2)
+        d = xi - xj
+        r = float(np.hypot(*d))
+        fij = pair_force(d[0], d[1], r, 0.46, vj[0] - vi[0], vj[1] - vi[1], P.A, P.B, P.k_n, P.kappa_t)
+        fji = pair_force(-d[0], -d[1], r, 0.46, vi[0] - vj[0], vi[1] - vj[1], P.A, P.B, P.k_n, P.kappa_t)
+        np.testing.assert_allclose(np.add(fij, fji), 0.0, atol=1e-9 * max(1.0, np.abs(fij).max()))
+
+
+def test_two_agents_repel_symmetrically(field):
+    """Mirror-placed agents at rest with no desire feel mirror forces that sum to zero."""
+    sim = Simulation(field, P, positions=[[0.0, 0.2], [0.0, -0.2]], velocities=np.zeros((2, 2)), dt=1e-4)
+    sim.set_desire(speed_factor=np.zeros(2))
+    fx, fy = sim.fx[:2], sim.fy[:2]
+    g = 0.46 - 0.4
+    expected = P.A * math.exp(g / P.B) + P.k_n * g
+    assert fy[0] == pytest.approx(expected, rel=1e-12)
+    assert fy[1] == pytest.approx(-expected, rel=1e-12)
+    assert fx[0] == pytest.approx(0.0, abs=1e-9) and fx[1] == pytest.approx(0.0, abs=1e-9)
+    sim.step(2000)
+    # They separate symmetrically; total momentum stays zero.
+    assert sim.y[0] == pytest.approx(-sim.y[1], abs=1e-12)
+    assert sim.vy[0] + sim.vy[1] == pytest.approx(0.0, abs=1e-12)
+    assert sim.y[0] > 0.2
+
+
+def test_contact_force_form_and_signs():
+    """Body force pushes apart (k_n g n); friction is κ_t g (Δv_ji·t) t."""
+    r, rij = 0.40, 0.46
+    g = rij - r
+    # j moves in +y (the tangent t = (0, 1) for n = (1, 0)) relative to i: friction drags i along +y.
+    fx, fy = pair_force(r, 0.0, r, rij, 0.0, 0.5, P.A, P.B, P.k_n, P.kappa_t)
+    assert fx == pytest.approx(P.A * math.exp(g / P.B) + P.k_n * g)
+    assert fy == pytest.approx(P.kappa_t * g * 0.5)
+    # No contact: no friction and no body force.
+    fx, fy = pair_force(0.5, 0.0, 0.5, rij, 0.0, 0.5, P.A, P.B, P.k_n, P.kappa_t)
+    assert fy == 0.0 and fx == pytest.approx(P.A * math.exp((rij - 0.5) / P.B))
+
+
+def test_wall_friction_opposes_sliding():
+    """Agent pressed into a wall while sliding along it: friction opposes the sliding."""
+    for vt in (-3.0, -0.1, 0.2, 4.0):
+        # wall along x below the agent, normal (0, 1), tangent (-1, 0); agent slides with vx = vt
+        fx, fy = wall_force(0.0, 1.0, 0.15, 0.23, vt, 0.0, P.A, P.B, P.k_n, P.kappa_t)
+        assert fx * vt < 0
+        assert fy > 0
+
+
+def _corridor() -> Layout:
+    wall = Segment(-50.0, 0.0, 50.0, 0.0)
+    door = Door(Segment(1000.0, -1000.0, 1000.0, 1000.0), stage=0, role="exit", normal=(1.0, 0.0), name="exit")
+    return Layout(name="wall", walls=(wall,), doors=(door,), spawn=Region(-10, 10, 0, 10))
+
+
+@pytest.mark.parametrize("kappa_w", [P.kappa_t, 0.0])
+def test_agent_pressed_into_wall_is_slowed_never_sped_up(kappa_w):
+    params = P.replace(kappa_w=kappa_w)
+    sim = Simulation(_corridor(), params, positions=[[0.0, 0.2]], velocities=[[3.0, 0.0]], dt=1e-4)
+    # Desire straight into the wall (absolute heading −90°), pressing with 4 m v_d/τ = 3840 N,
+    # beyond what the social force alone (≤ A = 2000 N at contact) holds off: a real contact.
+    sim.set_desire(heading=np.array([-math.pi / 2]), speed_factor=np.array([4.0]), absolute=True)
+    speeds = []
+    for _ in range(50):
+        sim.step(20)
+        speeds.append(sim.vx[0])
+    speeds = np.array(speeds)
+    assert (np.diff(speeds) <= 1e-12).all(), "wall friction must never accelerate sliding"
+    assert sim.y[0] > 0.0
+    if kappa_w > 0:
+        assert speeds[-1] < 0.01  # stopped by friction within 0.1 s
+    else:
+        assert speeds[-1] > 2.0  # only the desire's −v/τ damping acts along the wall
+
+
+def test_crowd_cannot_push_an_agent_through_a_wall():
+    """Walls hold beyond A e^{R/B} ≈ 35 kN, the most a wall at zero distance could push back.
+
+    Ten rows pressing with 5 m v_d/τ each put ≈ 48 kN on the bottom row; the wall force keeps
+    growing once a centre is pushed past the line, so the bottom row settles a few cm deep
+    instead of being squeezed through (which would raise SimulationError).
+    """
+    rows, cols = 10, 8
+    pos = np.array([[-2 + 0.5 * c, 0.25 + 0.45 * r] for r in range(rows) for c in range(cols)])
+    n = len(pos)
+    sim = Simulation(_corridor(), P, positions=pos, velocities=np.zeros((n, 2)), dt=1e-4)
+    sim.set_desire(heading=np.full(n, -math.pi / 2), speed_factor=np.full(n, 5.0), absolute=True)
+    assert rows * 5 * P.mass * P.v_d / P.tau > P.A * math.exp(P.radius / P.B) + P.k_n * P.radius
+    sim.step(30000)
+    y = sim.y[: sim.n_active]
+    assert y.min() > -0.1
+    assert (y > -P.radius).all()
