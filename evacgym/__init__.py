@@ -1,3 +1,38 @@
-"""evacgym: reinforcement learning and optimisation for safer, faster building evacuations."""
+"""evacgym: reinforcement learning and optimisation for safer, faster building evacuations.
+
+Importing the package registers its environments:
+
+* Gymnasium: ``evacgym/VestibuleDesign-v0``, ``evacgym/DoorControl-v0``
+  (``gymnasium.make("evacgym/DoorControl-v0")``, or without an import
+  ``gymnasium.make("evacgym:evacgym/DoorControl-v0")``);
+* PettingZoo: ``evacgym/Pedestrians-v0`` (``pettingzoo.make("parallel", "evacgym/Pedestrians-v0")``).
+
+Entry points are strings, so no environment module (nor the engine's numba kernels) is imported
+until an environment is made.
+"""
+
+from __future__ import annotations
 
 __version__ = "0.1.0"
+
+
+def _register() -> None:
+    import gymnasium
+
+    registered = gymnasium.envs.registration.registry
+    if "evacgym/VestibuleDesign-v0" not in registered:
+        gymnasium.register(id="evacgym/VestibuleDesign-v0", entry_point="evacgym.envs.design:VestibuleDesignEnv")
+    if "evacgym/DoorControl-v0" not in registered:
+        gymnasium.register(id="evacgym/DoorControl-v0", entry_point="evacgym.envs.door_control:DoorControlEnv")
+    try:
+        import pettingzoo
+    except ImportError:  # pragma: no cover - pettingzoo is a core dependency
+        return
+    if hasattr(pettingzoo, "register"):
+        try:
+            pettingzoo.register("parallel", "evacgym/Pedestrians-v0", entry_point="evacgym.envs.pedestrians:parallel_env")
+        except Exception:  # already registered (re-import)
+            pass
+
+
+_register()

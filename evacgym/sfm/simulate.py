@@ -288,6 +288,24 @@ class Simulation:
         self._cw_start, self._cw_idx = wall_cells(walls, self.grid, self.params.wall_cutoff)
         self._forces()
 
+    def set_door(self, index: int, segment: tuple[float, float, float, float]) -> None:
+        """Move door ``index``'s line to ``segment = (x0, y0, x1, y1)`` [m] (e.g. the part of a
+        vestibule door a sliding panel leaves open). Routing aims at it and crossings are counted
+        between its new jambs; the normal and stage stay. Walls are not changed (see
+        :meth:`set_walls`)."""
+        if not 0 <= index < len(self._door_seg):
+            raise ValueError(f"door index must be in [0, {len(self._door_seg)}), got {index!r}")
+        seg = np.asarray(segment, dtype=np.float64)
+        if seg.shape != (4,) or not np.isfinite(seg).all() or np.hypot(seg[2] - seg[0], seg[3] - seg[1]) <= 0:
+            raise ValueError("segment must be four finite numbers with distinct end points")
+        self._door_seg[index] = seg
+        self._forces()
+
+    @property
+    def door_segments(self) -> np.ndarray:
+        """Current door lines ``(K, 4)`` [m] (a copy), in ``layout.doors`` order."""
+        return self._door_seg.copy()
+
     def _forces(self) -> None:
         _int.compute_forces(
             int(self.counters[_int.C_ACTIVE]), self.x, self.y, self.vx, self.vy, self.fx, self.fy, self.rad,
