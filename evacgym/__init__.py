@@ -5,7 +5,8 @@ Importing the package registers its environments:
 * Gymnasium: ``evacgym/VestibuleDesign-v0``, ``evacgym/DoorControl-v0``
   (``gymnasium.make("evacgym/DoorControl-v0")``, or without an import
   ``gymnasium.make("evacgym:evacgym/DoorControl-v0")``);
-* PettingZoo: ``evacgym/Pedestrians-v0`` (``pettingzoo.make("parallel", "evacgym/Pedestrians-v0")``).
+* PettingZoo: ``evacgym/Pedestrians-v0`` (``pettingzoo.make("parallel", "evacgym/Pedestrians-v0")``,
+  or its AEC form ``pettingzoo.make("aec", "evacgym/Pedestrians-v0")``).
 
 Entry points are strings, so no environment module (nor the engine's numba kernels) is imported
 until an environment is made.
@@ -28,11 +29,13 @@ def _register() -> None:
         import pettingzoo
     except ImportError:  # pragma: no cover - pettingzoo is a core dependency
         return
-    if hasattr(pettingzoo, "register"):
-        try:
-            pettingzoo.register("parallel", "evacgym/Pedestrians-v0", entry_point="evacgym.envs.pedestrians:parallel_env")
-        except Exception:  # already registered (re-import)
-            pass
+    if hasattr(pettingzoo, "register"):  # PettingZoo >= 1.27 has a registry
+        if "evacgym/Pedestrians-v0" not in pettingzoo.parallel_registry:  # re-import: no override warning
+            pettingzoo.register("parallel", "evacgym/Pedestrians-v0", entry_point="evacgym.envs.pedestrians:parallel_env",
+                                max_cycles=3000)
+        if "evacgym/Pedestrians-v0" not in pettingzoo.aec_registry:
+            pettingzoo.register("aec", "evacgym/Pedestrians-v0", entry_point="evacgym.envs.pedestrians:env",
+                                max_cycles=3000)
 
 
 _register()
