@@ -1,4 +1,11 @@
-"""``evacgym simulate``: run one evacuation and print its measurements (a table, or JSON)."""
+"""``evacgym simulate``: run one evacuation and print its measurements (a table, or JSON).
+
+``--trajectory out.sqlite`` also writes the run's trajectory (all agents every ``1/--fps`` s, with
+the walkable area) in JuPedSim's SQLite format, which PedPy loads
+(``pedpy.load_trajectory_from_jupedsim_sqlite``, ``pedpy.load_walkable_area_from_jupedsim_sqlite``);
+see :mod:`evacgym.sfm.trajectory_io`. The trajectory is recorded by a second pass with the same seed
+(identical, checked through the agents' exit times), so it costs one more run.
+"""
 
 from __future__ import annotations
 
@@ -23,6 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--kappa-w", type=float, default=None, help="wall friction [kg/(m s)] (default kappa_t)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--progress", action="store_true", help="show a progress bar")
+    p.add_argument("--trajectory", metavar="OUT.sqlite", default=None,
+                   help="also write the trajectory in JuPedSim's SQLite format (readable by PedPy)")
+    p.add_argument("--fps", type=float, default=10.0, help="frames per second of --trajectory (default 10)")
 
 
 def _fmt(v) -> str:
@@ -41,6 +51,8 @@ def run(args: argparse.Namespace) -> int:
     result = simulate(scenario, seed=args.seed, params=params, dt=args.dt, time_limit=args.time_limit,
                       routing=args.routing, progress=args.progress)
     out = result.summary()
+    if args.trajectory:
+        out["trajectory"] = _write_trajectory(args, scenario, params, result)
     if args.json:
         print(json.dumps(out))
         return 0
@@ -53,7 +65,28 @@ def run(args: argparse.Namespace) -> int:
         ("P(blocking cluster)", out["p_block"]), ("steps", out["steps"]), ("agent-steps", out["agent_steps"]),
         ("wall time [s]", out["wall_time_s"]), ("ns per agent-step", out["ns_per_agent_step"]),
     ]
+    if args.trajectory:
+        rows.append(("trajectory", out["trajectory"]))
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         print(f"{k:<{width}}  {_fmt(v)}")
     return 0
+
+
+def _write_trajectory(args: argparse.Namespace, scenario: Scenario, params: SFMParams, result) -> str:
+    import numpy as np
+
+    from .. import __version__
+    from ..sfm.trajectory_io import record_trajectory, write_jupedsim_sqlite
+
+    if not str(args.trajectory).endswith((".sqlite", ".db", ".sqlite3")):
+        raise ValueError(f"trajectory must end in .sqlite (JuPedSim format), got {args.trajectory!r}")
+    traj = record_trajectory(scenario, seed=args.seed, fps=args.fps, dt=args.dt, time_limit=args.time_limit,
+                             params=params, routing=args.routing)
+    left = np.isfinite(result.t_evac)  # the recording runs one frame longer: compare who left in both
+    if not (np.isfinite(traj.t_evac[left]).all() and np.allclose(traj.t_evac[left], result.t_evac[left], rtol=0,
+                                                                 atol=1e-9)):
+        raise RuntimeError("the recorded trajectory differs from the measured run (exit times disagree)")
+    write_jupedsim_sqlite(args.trajectory, traj, metadata={"evacgym_engine_version": __version__,
+                                                           "evacgym_flow": result.flow})
+    return str(args.trajectory)

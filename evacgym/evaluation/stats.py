@@ -1,0 +1,105 @@
+"""Ensemble statistics of sweep rows: means over seeds with standard errors and 95 % t intervals.
+
+Only finished runs enter the flow statistics (an unfinished run has no ``J``; its count is
+reported as ``n_unfinished``); densities, overlaps and blocking probabilities use every ``ok`` run.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Iterable, Mapping, Sequence
+
+__all__ = ["t975", "mean_ci", "aggregate", "POINT_KEYS", "format_table"]
+
+#: Columns that identify a grid point (rows that differ only in seed are averaged).
+POINT_KEYS = ("layout", "d", "w", "v_d", "n_agents", "dt", "time_limit", "options", "engine_version")
+
+# Two-sided 95 % quantiles of Student's t for df = 1..30.
+_T = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
+      2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042]
+
+
+def t975(df: int) -> float:
+    """0.975 quantile of Student's t with ``df`` degrees of freedom (``inf`` for df < 1)."""
+    if df < 1:
+        return math.inf
+    if df <= 30:
+        return _T[df - 1]
+    # Beyond 30: t ≈ z + (z^3 + z) / (4 df) (Cornish–Fisher, error < 1e-3 here).
+    z = 1.959964
+    return z + (z ** 3 + z) / (4 * df)
+
+
+def mean_ci(values: Iterable[float | None]) -> dict[str, float | int | None]:
+    """``n, mean, sd, sem, ci`` (half-width of the 95 % t interval) of the non-None values."""
+    v = [float(x) for x in values if x is not None and math.isfinite(float(x))]
+    n = len(v)
+    if n == 0:
+        return {"n": 0, "mean": None, "sd": None, "sem": None, "ci": None}
+    m = sum(v) / n
+    if n == 1:
+        return {"n": 1, "mean": m, "sd": None, "sem": None, "ci": None}
+    sd = math.sqrt(sum((x - m) ** 2 for x in v) / (n - 1))
+    sem = sd / math.sqrt(n)
+    return {"n": n, "mean": m, "sd": sd, "sem": sem, "ci": t975(n - 1) * sem}
+
+
+_MEASURES = {
+    "J": "flow", "rho": "mean_inner_density", "overlap": "mean_overlap", "p_exit": "p_block_exit",
+    "p_vestibule": "p_block_vestibule_door", "p_inside": "p_block_inside_vestibule", "t_e": "t_e",
+}
+
+
+def aggregate(rows: Iterable[Mapping[str, Any]], by: Sequence[str] = POINT_KEYS) -> list[dict]:
+    """One dict per distinct ``by`` tuple: the keys, ``n_runs``, ``n_unfinished``, ``n_error``,
+    ``seeds``, and for each measure ``X`` in J, rho, overlap, p_exit, p_vestibule, p_inside, t_e the
+    fields ``X`` (mean), ``X_sd``, ``X_sem``, ``X_ci``, ``X_n``; ``J_values`` holds the per-run flows."""
+    groups: dict[tuple, list[Mapping[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(tuple(r.get(k) for k in by), []).append(r)
+    out = []
+    for key, rs in groups.items():
+        ok = [r for r in rs if r.get("status") == "ok"]
+        fin = [r for r in ok if r.get("finished")]
+        rec: dict[str, Any] = dict(zip(by, key))
+        rec.update(n_runs=len(rs), n_unfinished=len(ok) - len(fin), n_error=len(rs) - len(ok),
+                   seeds=sorted(int(r["seed"]) for r in rs))
+        for name, col in _MEASURES.items():
+            src = fin if name in ("J", "t_e") else ok
+            s = mean_ci(r.get(col) for r in src)
+            rec[name] = s["mean"]
+            rec[f"{name}_sd"] = s["sd"]
+            rec[f"{name}_sem"] = s["sem"]
+            rec[f"{name}_ci"] = s["ci"]
+            rec[f"{name}_n"] = s["n"]
+        rec["J_values"] = [float(r["flow"]) for r in fin]
+        rec["rho_values"] = [r.get("mean_inner_density") for r in fin]
+        out.append(rec)
+    out.sort(key=lambda r: tuple((0, "") if r.get(k) is None else (1, r.get(k)) for k in by))
+    return out
+
+
+def _f(v: Any, fmt: str = ".3g") -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return format(v, fmt)
+    return str(v)
+
+
+def format_table(points: Sequence[Mapping[str, Any]], limit: int = 60) -> str:
+    """A plain-text table of aggregated points (flow ± 95 % CI, density, overlap, blocking)."""
+    head = f"{'layout':<9} {'d':>4} {'w':>5} {'v_d':>4} {'N':>5} {'dt':>7} {'runs':>4}  {'J [p/s]':>15} " \
+           f"{'rho':>6} {'overlap':>8} {'P_exit':>6} {'P_vest':>6} {'P_in':>6}"
+    lines = [head, "-" * len(head)]
+    for p in points[:limit]:
+        j = "-" if p["J"] is None else f"{p['J']:.2f} ± {_f(p['J_ci'], '.2f')}"
+        lines.append(
+            f"{p['layout']:<9} {_f(p['d'], 'g'):>4} {_f(p['w'], 'g'):>5} {_f(p['v_d'], 'g'):>4} {p['n_agents']:>5} "
+            f"{_f(p['dt'], 'g'):>7} {p['n_runs']:>4}  {j:>15} {_f(p['rho'], '.2f'):>6} {_f(p['overlap'], '.4f'):>8} "
+            f"{_f(p['p_exit'], '.2f'):>6} {_f(p['p_vestibule'], '.2f'):>6} {_f(p['p_inside'], '.2f'):>6}"
+            + (f"  ({p['n_unfinished']} unfinished)" if p["n_unfinished"] else "")
+            + (f"  ({p['n_error']} errors)" if p["n_error"] else ""))
+    if len(points) > limit:
+        lines.append(f"... {len(points) - limit} more points (export the store for all)")
+    return "\n".join(lines)

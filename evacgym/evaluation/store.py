@@ -1,0 +1,267 @@
+"""The results store: one SQLite row per evacuation run, written as runs finish.
+
+* One row per run, keyed by the task's hash (:attr:`evacgym.evaluation.sweep.Task.key`): the full
+  scenario (layout, d, w, v_d, N), seed, ``dt``, time limit, engine options, engine version and
+  source hash, every measurement of :meth:`evacgym.sfm.EvacuationResult.summary` (also kept whole as
+  JSON in ``summary``), wall time and the worker that ran it.
+* Each row is its own SQLite transaction (WAL journal, ``synchronous=FULL``): a run is either in
+  the store completely or not at all, whenever the process is killed. Re-running a sweep skips the
+  keys already present (:meth:`ResultStore.done_keys`); the primary key makes a duplicate impossible.
+* Comparability: a store is pinned to one engine version and one ``dt`` (those of the first sweep
+  that writes to it). Rows or sweeps with another version or ``dt`` raise
+  :class:`NotComparableError` unless the store is opened with ``allow_mixed=True``, which marks it
+  mixed for good (then readers should group by ``engine_version`` and ``dt``, as
+  :mod:`evacgym.evaluation.stats` does).
+* Tasks that failed (worker deaths beyond the retry limit, crashes) go to a ``failures`` table, not
+  to ``runs``; a later run of the sweep tries them again.
+* :meth:`ResultStore.export` writes CSV (stdlib) or Parquet (pandas + pyarrow), atomically.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import json
+import os
+import sqlite3
+import tempfile
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+__all__ = ["ResultStore", "NotComparableError", "COLUMNS", "DETERMINISTIC_COLUMNS"]
+
+#: Column name -> SQLite type, in table order.
+COLUMNS: dict[str, str] = {
+    "key": "TEXT PRIMARY KEY",
+    "layout": "TEXT NOT NULL", "d": "REAL", "w": "REAL", "v_d": "REAL NOT NULL", "n_agents": "INTEGER NOT NULL",
+    "seed": "INTEGER NOT NULL", "dt": "REAL NOT NULL", "time_limit": "REAL NOT NULL", "options": "TEXT NOT NULL",
+    "engine_version": "TEXT NOT NULL", "engine_source": "TEXT",
+    "status": "TEXT NOT NULL", "finished": "INTEGER", "flow": "REAL", "evacuated": "INTEGER", "n_target": "INTEGER",
+    "t_e": "REAL", "t_end": "REAL", "mean_inner_density": "REAL", "mean_overlap": "REAL", "p_block_exit": "REAL",
+    "p_block_vestibule_door": "REAL", "p_block_inside_vestibule": "REAL", "steps": "INTEGER",
+    "agent_steps": "INTEGER", "error": "TEXT", "summary": "TEXT",
+    "wall_time_s": "REAL", "ns_per_agent_step": "REAL", "worker": "TEXT", "created_at": "TEXT",
+}
+
+#: Columns that depend only on the task (equal on every executor); the rest are timings and provenance.
+DETERMINISTIC_COLUMNS: tuple[str, ...] = tuple(
+    c for c in COLUMNS if c not in ("wall_time_s", "ns_per_agent_step", "worker", "created_at")
+)
+
+_BOOL = ("finished",)
+
+
+class NotComparableError(ValueError):
+    """Rows of another engine version or ``dt`` than the store's are not comparable."""
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+class ResultStore:
+    """A SQLite results store (see the module docstring).
+
+    Args:
+        path: the database file (created with its parent folder if missing).
+        allow_mixed: accept rows of several engine versions / ``dt`` (marks the store mixed).
+        readonly: open an existing store for reading only.
+    """
+
+    def __init__(self, path: str | os.PathLike, *, allow_mixed: bool = False, readonly: bool = False) -> None:
+        self.path = Path(path)
+        self.allow_mixed = bool(allow_mixed)
+        if readonly:
+            if not self.path.is_file():
+                raise ValueError(f"store {str(self.path)!r} does not exist")
+            self._con = sqlite3.connect(f"file:{self.path}?mode=ro", uri=True, timeout=60)
+        else:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._con = sqlite3.connect(self.path, timeout=60)
+            self._con.execute("PRAGMA journal_mode=WAL")
+            self._con.execute("PRAGMA synchronous=FULL")
+            cols = ", ".join(f"{k} {v}" for k, v in COLUMNS.items())
+            with self._con:
+                self._con.execute(f"CREATE TABLE IF NOT EXISTS runs ({cols})")
+                self._con.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+                self._con.execute("CREATE TABLE IF NOT EXISTS failures (key TEXT PRIMARY KEY, task TEXT NOT NULL, "
+                                  "error TEXT, attempts INTEGER, at TEXT)")
+                self._con.execute("CREATE INDEX IF NOT EXISTS runs_point ON runs(layout, d, w, v_d, n_agents)")
+                self._con.execute("INSERT OR IGNORE INTO meta VALUES ('schema', '1')")
+        self._con.row_factory = sqlite3.Row
+
+    # ----------------------------------------------------------------------------- context
+    def close(self) -> None:
+        self._con.close()
+
+    def __enter__(self) -> "ResultStore":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def __len__(self) -> int:
+        return int(self._con.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
+
+    # ------------------------------------------------------------------------ comparability
+    def meta(self) -> dict[str, str]:
+        return {r["key"]: r["value"] for r in self._con.execute("SELECT key, value FROM meta")}
+
+    @property
+    def engine_version(self) -> str | None:
+        """The engine version the store is pinned to (``None`` before the first write)."""
+        return self.meta().get("engine_version")
+
+    @property
+    def dt(self) -> float | None:
+        """The step the store is pinned to (``None`` before the first write)."""
+        v = self.meta().get("dt")
+        return None if v is None else float(v)
+
+    @property
+    def mixed(self) -> bool:
+        return self.meta().get("mixed") == "1"
+
+    def _set_meta(self, **kv: str) -> None:
+        with self._con:
+            for k, v in kv.items():
+                self._con.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (k, str(v)))
+
+    def _check(self, versions: set[str], dts: set[float], what: str) -> None:
+        """Raise unless rows of these engine versions and steps may join the store; pin it if new."""
+        meta = self.meta()
+        if meta.get("mixed") == "1":
+            return
+        pv, pdt = meta.get("engine_version"), meta.get("dt")
+        pinned_v = {pv} if pv is not None else set()
+        pinned_dt = {float(pdt)} if pdt is not None else set()
+        bad_v = (versions | pinned_v) if len(versions | pinned_v) > 1 else set()
+        bad_dt = (dts | pinned_dt) if len(dts | pinned_dt) > 1 else set()
+        if bad_v or bad_dt:
+            if self.allow_mixed:
+                self._set_meta(mixed="1")
+                return
+            if bad_v:
+                have = f"the store's engine_version {pv}" if pv else "each other"
+                raise NotComparableError(
+                    f"engine_version: {what} of engine version(s) {', '.join(sorted(versions))} are not comparable "
+                    f"with {have} ({self.path.name}); use another store or allow mixed rows (--allow-mixed)")
+            have = f"the store's dt {float(pdt):g} s" if pdt is not None else "each other"
+            raise NotComparableError(
+                f"dt: {what} with dt {', '.join(f'{x:g}' for x in sorted(dts))} s are not comparable with {have} "
+                f"({self.path.name}); use another store or allow mixed rows (--allow-mixed)")
+        if pv is None and len(versions) == 1:
+            self._set_meta(engine_version=next(iter(versions)))
+        if pdt is None and len(dts) == 1:
+            self._set_meta(dt=repr(float(next(iter(dts)))))
+
+    def check_tasks(self, tasks: Sequence[Any]) -> None:
+        """Check (and pin, for a new store) the engine version and ``dt`` of a sweep's tasks."""
+        if not tasks:
+            return
+        self._check({t.engine_version for t in tasks}, {float(t.dt) for t in tasks}, "tasks")
+
+    # ------------------------------------------------------------------------------ writing
+    def put(self, row: Mapping[str, Any]) -> bool:
+        """Insert one row atomically; returns False if its key is already present."""
+        for k in ("key", "engine_version", "dt", "layout", "status"):
+            if row.get(k) is None:
+                raise ValueError(f"row is missing {k!r}")
+        self._check({str(row["engine_version"])}, {float(row["dt"])}, "rows")
+        vals = {c: row.get(c) for c in COLUMNS}
+        if isinstance(vals["options"], Mapping):
+            vals["options"] = json.dumps(dict(vals["options"]), sort_keys=True, separators=(",", ":"))
+        if vals["options"] is None:
+            vals["options"] = "{}"
+        if isinstance(vals["summary"], Mapping):
+            vals["summary"] = json.dumps(vals["summary"], sort_keys=True)
+        if vals["finished"] is not None:
+            vals["finished"] = int(bool(vals["finished"]))
+        vals["created_at"] = vals["created_at"] or _now()
+        names = ", ".join(vals)
+        marks = ", ".join("?" for _ in vals)
+        with self._con:
+            cur = self._con.execute(f"INSERT OR IGNORE INTO runs ({names}) VALUES ({marks})", tuple(vals.values()))
+            self._con.execute("DELETE FROM failures WHERE key = ?", (row["key"],))
+        return cur.rowcount == 1
+
+    def put_failure(self, task: Any, error: str, attempts: int) -> None:
+        """Record a task that could not be run (it is retried by the next run of the sweep)."""
+        with self._con:
+            self._con.execute("INSERT OR REPLACE INTO failures VALUES (?, ?, ?, ?, ?)",
+                              (task.key, json.dumps(task.to_dict(), sort_keys=True), str(error)[:4000],
+                               int(attempts), _now()))
+
+    # ------------------------------------------------------------------------------ reading
+    def done_keys(self) -> set[str]:
+        """Keys of the runs in the store (a resumed sweep skips them)."""
+        return {r[0] for r in self._con.execute("SELECT key FROM runs")}
+
+    def failures(self) -> list[dict]:
+        return [dict(r) for r in self._con.execute("SELECT * FROM failures ORDER BY at")]
+
+    def rows(self, where: Mapping[str, Any] | None = None, *, engine_version: str | None = None,
+             dt: float | None = None) -> list[dict]:
+        """All rows (dicts, ``finished`` as bool), optionally filtered by equal column values."""
+        cond, args = [], []
+        for k, v in {**(where or {}), **({"engine_version": engine_version} if engine_version else {}),
+                     **({"dt": dt} if dt is not None else {})}.items():
+            if k not in COLUMNS:
+                raise ValueError(f"unknown column {k!r}")
+            if v is None:
+                cond.append(f"{k} IS NULL")
+            elif isinstance(v, float):
+                cond.append(f"abs({k} - ?) <= 1e-12 * max(1.0, abs(?))")
+                args += [v, v]
+            else:
+                cond.append(f"{k} = ?")
+                args.append(v)
+        sql = "SELECT * FROM runs" + (" WHERE " + " AND ".join(cond) if cond else "")
+        sql += " ORDER BY layout, d, w, v_d, n_agents, dt, seed"
+        out = []
+        for r in self._con.execute(sql, args):
+            d = dict(r)
+            if d["finished"] is not None:
+                d["finished"] = bool(d["finished"])
+            out.append(d)
+        return out
+
+    def frame(self, **kw: Any):
+        """The rows as a pandas ``DataFrame`` (needs pandas, the ``analysis`` extra)."""
+        try:
+            import pandas as pd
+        except ImportError as exc:  # pragma: no cover - depends on the environment
+            raise ValueError("pandas is needed for DataFrames: pip install 'evacgym[analysis]'") from exc
+        return pd.DataFrame(self.rows(**kw), columns=list(COLUMNS))
+
+    def export(self, path: str | os.PathLike, **kw: Any) -> Path:
+        """Write the rows to ``path`` (``.csv`` or ``.parquet``) atomically; returns the path."""
+        out = Path(path)
+        suffix = out.suffix.lower()
+        if suffix not in (".csv", ".parquet"):
+            raise ValueError(f"export path must end in .csv or .parquet, got {out.name!r}")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+        os.close(fd)
+        try:
+            if suffix == ".csv":
+                rows = self.rows(**kw)
+                with open(tmp, "w", newline="") as fh:
+                    w = csv.DictWriter(fh, fieldnames=list(COLUMNS))
+                    w.writeheader()
+                    w.writerows(rows)
+            else:
+                try:
+                    self.frame(**kw).to_parquet(tmp, index=False)
+                except ImportError as exc:
+                    raise ValueError("Parquet export needs pyarrow: pip install 'evacgym[analysis]'") from exc
+            os.replace(tmp, out)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+        return out
+
+
+def deterministic(row: Mapping[str, Any]) -> dict:
+    """The part of a row that must be equal whichever executor ran it."""
+    return {c: row.get(c) for c in DETERMINISTIC_COLUMNS}

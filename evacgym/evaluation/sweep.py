@@ -1,0 +1,610 @@
+"""Parameter sweeps: a grid of evacuations (layout × d × w × v_d × N × seed × dt), one run per task.
+
+A :class:`SweepSpec` is one or more :class:`Grid` blocks; :meth:`SweepSpec.tasks` expands them into
+:class:`Task` objects. Each task carries everything that determines its result — the scenario, the
+seed of its initial condition, the step ``dt``, the time limit, any further engine options and the
+engine version — and its :attr:`Task.key` is a hash of exactly that. The seed belongs to the task,
+not to the worker that runs it, so a task gives the same row on any executor, and the same seed
+gives the same initial condition in every layout (the start room is the same, SPEC §1).
+
+Values on the command line and in sweep files are numbers, lists (``"2,4,6"``) or inclusive
+ranges (``"2:12"`` step 1, ``"2:12:2"``, ``"0.5:1.5:0.25"``), or combinations (``"2:5,8"``).
+Seeds: a single integer ``n`` means ``n`` seeds from ``seed_base`` (default 0), like the paper's
+"30 initial conditions"; a list or a range lists seeds explicitly.
+
+Sweep files (TOML or JSON) hold top-level defaults and optional ``[[grid]]`` blocks::
+
+    seeds = 30
+    dt = 1e-4
+    v_d = 6
+    [options]            # further engine options, forwarded to evacgym.sfm.simulate
+    routing = "nearest"
+    [[grid]]
+    layout = ["one-door", "two-door"]
+    d = "2:5"
+    w = "2:12"
+    [[grid]]
+    layout = "none"
+    w = 4
+
+:func:`run_task` (module level, so workers can import it) runs one task and returns its row;
+:func:`run_sweep` skips the tasks a :class:`~evacgym.evaluation.store.ResultStore` already holds,
+runs the rest on an executor and stores each row as it arrives.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import json
+import math
+import os
+import socket
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+__all__ = [
+    "Task", "Grid", "SweepSpec", "SweepReport", "parse_values", "parse_seeds", "engine_default_dt",
+    "engine_version", "engine_source_hash", "run_task", "run_sweep", "load_spec", "LAYOUT_DEFAULTS",
+    "engine_options", "check_options", "grid_from_mapping", "ROW_MEASUREMENTS",
+]
+
+#: Default ``(d, w)`` per layout when the grid does not give them (the paper's optima; ``w`` = exit width for "none").
+LAYOUT_DEFAULTS: dict[str, tuple[float | None, float]] = {"none": (None, 4.0), "one-door": (4.0, 6.0),
+                                                           "two-door": (4.0, 8.0)}
+
+#: Arguments of :func:`evacgym.sfm.simulate` that a task sets itself (not free engine options).
+_RESERVED = {"scene", "seed", "params", "n_agents", "dt", "time_limit", "measure", "record", "positions",
+             "velocities", "progress"}
+
+#: Measured columns of a row (besides the task's own fields).
+ROW_MEASUREMENTS = ("status", "finished", "flow", "evacuated", "n_target", "t_e", "t_end", "mean_inner_density",
+                    "mean_overlap", "p_block_exit", "p_block_vestibule_door", "p_block_inside_vestibule", "steps",
+                    "agent_steps", "error")
+
+
+def engine_version() -> str:
+    """The engine version recorded in every row (``evacgym.__version__``)."""
+    from .. import __version__
+
+    return __version__
+
+
+_SOURCE_HASH: str | None = None
+
+
+def engine_source_hash() -> str:
+    """Short hash of the engine's source files (``evacgym/sfm/*.py``), recorded with each row for
+    provenance. It does not decide comparability (the engine version does)."""
+    global _SOURCE_HASH
+    if _SOURCE_HASH is None:
+        from .. import sfm as _sfm
+
+        h = hashlib.sha1()
+        sfm = Path(_sfm.__file__).parent
+        for p in sorted(sfm.glob("*.py")):
+            if p.name == "trajectory_io.py":  # I/O, not the engine
+                continue
+            h.update(p.name.encode())
+            h.update(p.read_bytes())
+        _SOURCE_HASH = h.hexdigest()[:12]
+    return _SOURCE_HASH
+
+
+def engine_default_dt() -> float:
+    """The engine's default step: the ``dt`` default of :func:`evacgym.sfm.simulate` (it follows the
+    engine when a cheaper validated default is set there)."""
+    from ..sfm import simulate
+
+    return float(inspect.signature(simulate).parameters["dt"].default)
+
+
+def _engine_option_names() -> tuple[set[str], set[str]]:
+    """(simulate keyword options, SFMParams fields) a task may set through ``options``."""
+    from dataclasses import fields
+
+    from ..sfm import SFMParams, simulate
+
+    sim = {n for n in inspect.signature(simulate).parameters if n not in _RESERVED}
+    par = {f.name for f in fields(SFMParams)} - {"v_d"}
+    return sim, par
+
+
+def engine_options() -> list[str]:
+    """Names accepted in a task's ``options``: keyword arguments of :func:`evacgym.sfm.simulate`
+    (e.g. ``routing``, ``evac_fraction``, a future ``integrator``) and :class:`~evacgym.sfm.SFMParams`
+    fields (e.g. ``kappa_w``)."""
+    sim, par = _engine_option_names()
+    return sorted(sim | par)
+
+
+# ------------------------------------------------------------------------------------ parsing
+def _num(name: str, text: Any) -> float:
+    if isinstance(text, bool):
+        raise ValueError(f"{name}: expected a number, got {text!r}")
+    try:
+        v = float(text)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a number, got {text!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: expected a finite number, got {text!r}")
+    return v
+
+
+def _clean(v: float) -> float | int:
+    v = round(v, 10)
+    return v
+
+
+def parse_values(name: str, spec: Any, *, integer: bool = False) -> list:
+    """Parse a value list: a number, a sequence, or a string of comma-separated numbers and
+    inclusive ranges ``start:stop[:step]``. Raises ``ValueError`` naming ``name``."""
+    if spec is None:
+        raise ValueError(f"{name}: no values given")
+    items: list = []
+    if isinstance(spec, str):
+        parts = [p.strip() for p in spec.split(",") if p.strip()]
+        if not parts:
+            raise ValueError(f"{name}: no values given in {spec!r}")
+        for part in parts:
+            if ":" in part:
+                bits = part.split(":")
+                if len(bits) not in (2, 3):
+                    raise ValueError(f"{name}: a range is start:stop[:step], got {part!r}")
+                lo, hi = _num(name, bits[0]), _num(name, bits[1])
+                step = _num(name, bits[2]) if len(bits) == 3 else 1.0
+                if step <= 0:
+                    raise ValueError(f"{name}: range step must be > 0, got {part!r}")
+                if hi < lo:
+                    raise ValueError(f"{name}: range stop must be >= start, got {part!r}")
+                n = int(math.floor((hi - lo) / step + 1e-9)) + 1
+                if n > 100_000:
+                    raise ValueError(f"{name}: range {part!r} has too many values ({n})")
+                items += [_clean(lo + i * step) for i in range(n)]
+            else:
+                items.append(_num(name, part))
+    elif isinstance(spec, (list, tuple, range)):
+        if len(spec) == 0:
+            raise ValueError(f"{name}: no values given")
+        for x in spec:
+            items += parse_values(name, x, integer=integer) if isinstance(x, str) else [_num(name, x)]
+    else:
+        items = [_num(name, spec)]
+    out: list = []
+    for v in items:
+        if integer:
+            if float(v) != int(v):
+                raise ValueError(f"{name}: expected integers, got {v!r}")
+            v = int(v)
+        else:
+            v = float(v)
+        if v not in out:
+            out.append(v)
+    return out
+
+
+def parse_seeds(spec: Any, seed_base: int = 0) -> list[int]:
+    """Seeds: an integer ``n`` is ``n`` seeds from ``seed_base``; a list or range string lists them."""
+    if isinstance(seed_base, bool) or not isinstance(seed_base, int) or seed_base < 0:
+        raise ValueError(f"seed_base must be a non-negative integer, got {seed_base!r}")
+    single = None  # a count
+    if isinstance(spec, int) and not isinstance(spec, bool):
+        single = spec
+    elif isinstance(spec, str) and spec.strip().isdigit():
+        single = int(spec.strip())
+    if single is not None:
+        if single < 1:
+            raise ValueError(f"seeds: a count must be >= 1, got {spec!r}")
+        return list(range(seed_base, seed_base + single))
+    seeds = parse_values("seeds", spec, integer=True)
+    if any(s < 0 for s in seeds):
+        raise ValueError(f"seeds must be >= 0, got {spec!r}")
+    return seeds
+
+
+def _parse_layouts(spec: Any) -> list[str]:
+    from ..sfm import LAYOUT_KINDS
+
+    if isinstance(spec, str):
+        spec = [p.strip() for p in spec.split(",") if p.strip()]
+    if not spec:
+        raise ValueError("layout: no layouts given")
+    out = []
+    for s in spec:
+        if s not in LAYOUT_KINDS:
+            raise ValueError(f"layout must be among {LAYOUT_KINDS}, got {s!r}")
+        if s not in out:
+            out.append(s)
+    return out
+
+
+def _canon(value: Any) -> Any:
+    """JSON-stable form of an option value."""
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return value
+    if isinstance(value, int):
+        return value
+    if isinstance(value, float):
+        return float(repr(value)) if math.isfinite(value) else repr(value)
+    if isinstance(value, (list, tuple)):
+        return [_canon(v) for v in value]
+    if isinstance(value, Mapping):
+        return {str(k): _canon(v) for k, v in sorted(value.items())}
+    raise ValueError(f"option value {value!r} is not a number, string, boolean or list")
+
+
+def check_options(options: Mapping[str, Any] | None) -> dict:
+    """Validate engine options (names among :func:`engine_options`); returns a sorted plain dict."""
+    if not options:
+        return {}
+    sim, par = _engine_option_names()
+    out = {}
+    for k in sorted(options):
+        if k not in sim and k not in par:
+            raise ValueError(f"option {k!r} is not an engine option; known: {', '.join(sorted(sim | par))}")
+        out[k] = _canon(options[k])
+    return out
+
+
+# -------------------------------------------------------------------------------------- tasks
+@dataclass(frozen=True)
+class Task:
+    """One evacuation: the full scenario, seed, step, time limit, engine options and engine version."""
+
+    layout: str
+    d: float | None
+    w: float
+    v_d: float
+    n_agents: int
+    seed: int
+    dt: float
+    time_limit: float
+    options: tuple[tuple[str, Any], ...] = ()
+    engine_version: str = field(default_factory=engine_version)
+
+    def to_dict(self) -> dict:
+        return {"layout": self.layout, "d": self.d, "w": self.w, "v_d": self.v_d, "n_agents": self.n_agents,
+                "seed": self.seed, "dt": self.dt, "time_limit": self.time_limit,
+                "options": dict(self.options), "engine_version": self.engine_version}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "Task":
+        opts = d.get("options") or {}
+        if isinstance(opts, str):
+            opts = json.loads(opts)
+        return cls(layout=d["layout"], d=None if d.get("d") is None else float(d["d"]), w=float(d["w"]),
+                   v_d=float(d["v_d"]), n_agents=int(d["n_agents"]), seed=int(d["seed"]), dt=float(d["dt"]),
+                   time_limit=float(d["time_limit"]), options=tuple(sorted(check_options(opts).items())),
+                   engine_version=str(d.get("engine_version") or engine_version()))
+
+    @property
+    def options_json(self) -> str:
+        return json.dumps(dict(self.options), sort_keys=True, separators=(",", ":"))
+
+    @property
+    def key(self) -> str:
+        """Hash of everything that determines the result (the row's primary key)."""
+        blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha1(blob.encode()).hexdigest()[:20]
+
+    @property
+    def point(self) -> tuple:
+        """The grid point without the seed (rows with equal ``point`` are averaged together)."""
+        return (self.layout, self.d, self.w, self.v_d, self.n_agents, self.dt, self.time_limit, self.options_json)
+
+    def label(self) -> str:
+        geo = f"w={self.w:g}" if self.d is None else f"d={self.d:g} w={self.w:g}"
+        return f"{self.layout} {geo} v_d={self.v_d:g} N={self.n_agents} seed={self.seed}"
+
+
+@dataclass
+class Grid:
+    """One grid block: the Cartesian product of its value lists.
+
+    For ``layout = "none"`` the ``d`` values are ignored (the task has ``d = None``) and ``w`` is the
+    exit width; give ``none_w`` to use other exit widths for "none" than the vestibule ``w`` values
+    (default: the vestibule ``w`` list if no vestibule layout is in the block, else 4).
+    """
+
+    layouts: list[str]
+    d: list[float] | None = None
+    w: list[float] | None = None
+    v_d: list[float] = field(default_factory=lambda: [6.0])
+    n_agents: list[int] = field(default_factory=lambda: [200])
+    seeds: list[int] = field(default_factory=lambda: [0])
+    dt: list[float] | None = None
+    time_limit: float = 300.0
+    options: dict = field(default_factory=dict)
+    none_w: list[float] | None = None
+
+    def tasks(self) -> list[Task]:
+        from ..sfm import make_layout
+
+        dts = self.dt if self.dt else [engine_default_dt()]
+        for dt in dts:
+            if not 0 < dt <= 0.05:
+                raise ValueError(f"dt must be in (0, 0.05] s, got {dt!r}")
+        for v in self.v_d:
+            if not 0 < v <= 20:
+                raise ValueError(f"v_d must be in (0, 20] m/s, got {v!r}")
+        for n in self.n_agents:
+            if n < 1 or n > 100_000:
+                raise ValueError(f"n_agents must be in [1, 100000], got {n!r}")
+        if not 0 < self.time_limit <= 1e5:
+            raise ValueError(f"time_limit must be in (0, 1e5] s, got {self.time_limit!r}")
+        opts = tuple(sorted(check_options(self.options).items()))
+        version = engine_version()
+        geo: list[tuple[str, float | None, float]] = []
+        vest = [x for x in self.layouts if x != "none"]
+        for lay in self.layouts:
+            d0, w0 = LAYOUT_DEFAULTS[lay]
+            if lay == "none":
+                ws = self.none_w if self.none_w is not None else (self.w if (self.w and not vest) else [w0])
+                pairs = [(None, w) for w in ws]
+            else:
+                pairs = [(d, w) for d in (self.d or [d0]) for w in (self.w or [w0])]
+            for d, w in pairs:
+                make_layout(lay, d, w)  # validates d and w (ValueError naming them)
+                geo.append((lay, d, w))
+        out = []
+        for lay, d, w in geo:
+            for v in self.v_d:
+                for n in self.n_agents:
+                    for dt in dts:
+                        for s in self.seeds:
+                            out.append(Task(layout=lay, d=d, w=w, v_d=v, n_agents=n, seed=s, dt=dt,
+                                            time_limit=self.time_limit, options=opts, engine_version=version))
+        return out
+
+
+_GRID_KEYS = {"layout", "layouts", "d", "w", "none_w", "v_d", "vd", "n", "n_agents", "seeds", "seed_base", "dt",
+              "time_limit", "options"}
+
+
+def grid_from_mapping(m: Mapping[str, Any], defaults: Mapping[str, Any] | None = None) -> Grid:
+    """Build a :class:`Grid` from a mapping (a sweep-file block over its file's defaults)."""
+    merged = dict(defaults or {})
+    opts = dict(merged.pop("options", None) or {})
+    merged.update({k: v for k, v in m.items() if k != "options"})
+    opts.update(m.get("options") or {})
+    unknown = set(merged) - _GRID_KEYS - {"grid", "store"}
+    if unknown:
+        raise ValueError(f"unknown sweep keys: {', '.join(sorted(unknown))}; known: {', '.join(sorted(_GRID_KEYS))}")
+
+    def pick(*names, default=None):
+        for n in names:
+            if n in merged and merged[n] is not None:
+                return merged[n]
+        return default
+
+    layouts = _parse_layouts(pick("layout", "layouts", default="none"))
+    d = pick("d")
+    w = pick("w")
+    none_w = pick("none_w")
+    dt = pick("dt")
+    seed_base = pick("seed_base", default=0)
+    if isinstance(seed_base, str) and seed_base.strip().isdigit():
+        seed_base = int(seed_base)
+    tl = _num("time_limit", pick("time_limit", default=300.0))
+    return Grid(
+        layouts=layouts,
+        d=parse_values("d", d) if d is not None else None,
+        w=parse_values("w", w) if w is not None else None,
+        none_w=parse_values("none_w", none_w) if none_w is not None else None,
+        v_d=parse_values("v_d", pick("v_d", "vd", default=6.0)),
+        n_agents=parse_values("n_agents", pick("n", "n_agents", default=200), integer=True),
+        seeds=parse_seeds(pick("seeds", default=1), seed_base),
+        dt=parse_values("dt", dt) if dt is not None else None,
+        time_limit=tl,
+        options=opts,
+    )
+
+
+@dataclass
+class SweepSpec:
+    """A sweep: one or more grid blocks (their tasks are united, duplicates dropped)."""
+
+    grids: list[Grid]
+
+    def tasks(self) -> list[Task]:
+        seen: dict[str, Task] = {}
+        for g in self.grids:
+            for t in g.tasks():
+                seen.setdefault(t.key, t)
+        return list(seen.values())
+
+    @classmethod
+    def from_mapping(cls, m: Mapping[str, Any]) -> "SweepSpec":
+        if not isinstance(m, Mapping):
+            raise ValueError("a sweep file must hold a table/object at the top level")
+        blocks = m.get("grid")
+        defaults = {k: v for k, v in m.items() if k not in ("grid", "store")}
+        if blocks is None:
+            return cls([grid_from_mapping(defaults)])
+        if isinstance(blocks, Mapping):
+            blocks = [blocks]
+        if not isinstance(blocks, list) or not blocks:
+            raise ValueError("grid: expected a list of tables")
+        return cls([grid_from_mapping(b, defaults) for b in blocks])
+
+
+def load_spec(path: str | os.PathLike) -> tuple[SweepSpec, dict]:
+    """Read a sweep file (``.toml`` or ``.json``); returns the spec and the raw mapping."""
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"sweep file {str(p)!r} does not exist")
+    text = p.read_text()
+    try:
+        if p.suffix.lower() == ".toml":
+            import tomllib
+
+            raw = tomllib.loads(text)
+        elif p.suffix.lower() == ".json":
+            raw = json.loads(text)
+        else:
+            raise ValueError(f"sweep file must end in .toml or .json, got {p.name!r}")
+    except (json.JSONDecodeError, Exception) as exc:
+        if isinstance(exc, ValueError) and "sweep file" in str(exc):
+            raise
+        raise ValueError(f"sweep file {p.name!r} could not be parsed: {exc}") from None
+    return SweepSpec.from_mapping(raw), raw
+
+
+# ------------------------------------------------------------------------------- running tasks
+def _fault_hook(task: Mapping[str, Any]) -> None:
+    """Test hook: with ``EVACGYM_FAULT_DIR`` set, the first task to start in that directory kills its
+    worker process (``os._exit``), once; used to test that a dead worker's task is retried."""
+    d = os.environ.get("EVACGYM_FAULT_DIR")
+    if not d:
+        return
+    try:
+        fd = os.open(os.path.join(d, "crashed"), os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return
+    os.write(fd, f"{os.getpid()} {task.get('seed')}\n".encode())
+    os.close(fd)
+    os._exit(17)
+
+
+def run_task(task: Mapping[str, Any] | Task) -> dict:
+    """Run one task (a :class:`Task` or its dict) and return its row (JSON-ready scalars).
+
+    A :class:`~evacgym.sfm.SimulationError` (the integration left the physical regime) is a result,
+    not a crash: the row gets ``status = "error"`` and the message, and it is not retried.
+    """
+    t = task if isinstance(task, Task) else Task.from_dict(task)
+    _fault_hook(t.to_dict())
+    from ..sfm import Scenario, SFMParams, SimulationError, simulate
+
+    sim_opts, par_opts = _engine_option_names()
+    opts = dict(t.options)
+    kw = {k: v for k, v in opts.items() if k in sim_opts}
+    pkw = {k: v for k, v in opts.items() if k in par_opts}
+    scene = Scenario(layout=t.layout, d=t.d, w=t.w, v_d=t.v_d, n_agents=t.n_agents)
+    row: dict[str, Any] = {"key": t.key, **t.to_dict(), "options": t.options_json,
+                           "engine_source": engine_source_hash()}
+    t0 = time.perf_counter()
+    try:
+        res = simulate(scene, seed=t.seed, params=SFMParams.paper(v_d=t.v_d, **pkw), dt=t.dt,
+                       time_limit=t.time_limit, **kw)
+    except SimulationError as exc:
+        row.update(status="error", finished=False, flow=None, error=str(exc), summary=None)
+        for k in ROW_MEASUREMENTS:
+            row.setdefault(k, None)
+        row["wall_time_s"] = time.perf_counter() - t0
+        row["ns_per_agent_step"] = None
+        row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+        return row
+    s = res.summary()
+    pb = s.get("p_block") or {}
+    row.update(
+        status="ok", finished=bool(s["finished"]), flow=s["flow"], evacuated=int(s["evacuated"]),
+        n_target=int(s["n_target"]), t_e=s["t_evac"], t_end=float(s["t_end"]),
+        mean_inner_density=s["mean_inner_density"], mean_overlap=s["mean_overlap"],
+        p_block_exit=pb.get("exit"), p_block_vestibule_door=pb.get("vestibule_door"),
+        p_block_inside_vestibule=pb.get("inside_vestibule"), steps=int(s["steps"]),
+        agent_steps=int(s["agent_steps"]), error=None,
+        wall_time_s=float(s["wall_time_s"]), ns_per_agent_step=float(s["ns_per_agent_step"]),
+        worker=f"{socket.gethostname()}:{os.getpid()}",
+    )
+    # The full summary, minus the wall-clock fields (kept in their own columns), so it is deterministic.
+    row["summary"] = json.dumps({k: v for k, v in s.items() if k not in ("wall_time_s", "ns_per_agent_step")},
+                                sort_keys=True)
+    return row
+
+
+@dataclass
+class SweepReport:
+    """What :func:`run_sweep` did."""
+
+    total: int
+    skipped: int
+    ran: int = 0
+    failed: int = 0
+    errors: int = 0
+    unfinished: int = 0
+    wall_time_s: float = 0.0
+    failures: list[tuple[str, str]] = field(default_factory=list)
+
+    @property
+    def complete(self) -> bool:
+        return self.failed == 0
+
+    def line(self) -> str:
+        rate = self.ran / self.wall_time_s if self.wall_time_s > 0 else 0.0
+        return (f"{self.total} tasks: {self.skipped} already in the store, {self.ran} run now "
+                f"({rate:.2f}/s over {self.wall_time_s:.1f} s), {self.failed} failed, "
+                f"{self.errors} simulation errors, {self.unfinished} unfinished (time limit)")
+
+
+def run_sweep(
+    tasks: Sequence[Task] | SweepSpec,
+    store: Any,
+    executor: Any = None,
+    *,
+    progress: bool | Callable[[int, int], None] = True,
+    desc: str = "sweep",
+    on_row: Callable[[dict], None] | None = None,
+) -> SweepReport:
+    """Run the tasks the store does not hold yet and write each row as it finishes.
+
+    Args:
+        tasks: the tasks (or a :class:`SweepSpec`).
+        store: a :class:`~evacgym.evaluation.store.ResultStore` (its comparability rule is checked
+            for all tasks before anything runs).
+        executor: from :mod:`evacgym.evaluation.executors` (default: local processes on all cores).
+        progress: show a tqdm bar (runs done, rate, ETA), or a callback ``(done, total)``.
+        on_row: called with each new row.
+    """
+    from .executors import LocalExecutor, TaskFailure
+
+    if isinstance(tasks, SweepSpec):
+        tasks = tasks.tasks()
+    uniq: dict[str, Task] = {}
+    for t in tasks:
+        uniq.setdefault(t.key, t)
+    tasks = list(uniq.values())
+    store.check_tasks(tasks)
+    done = store.done_keys()
+    todo = [t for t in tasks if t.key not in done]
+    # Longest first (more agents, smaller dt) so the tail of the sweep is short.
+    todo.sort(key=lambda t: -(t.n_agents * t.time_limit / t.dt))
+    report = SweepReport(total=len(tasks), skipped=len(tasks) - len(todo))
+    if executor is None:
+        executor = LocalExecutor()
+    bar = None
+    if progress is True and todo:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(todo), desc=desc, unit="run", file=sys.stderr, dynamic_ncols=True)
+    t0 = time.perf_counter()
+    try:
+        for task, outcome in executor.run(todo):
+            if isinstance(outcome, TaskFailure):
+                report.failed += 1
+                report.failures.append((task.label(), outcome.error))
+                store.put_failure(task, outcome.error, outcome.attempts)
+            else:
+                store.put(outcome)
+                report.ran += 1
+                if outcome.get("status") == "error":
+                    report.errors += 1
+                elif not outcome.get("finished"):
+                    report.unfinished += 1
+                if on_row is not None:
+                    on_row(outcome)
+            n = report.ran + report.failed
+            if bar is not None:
+                bar.update(1)
+                if report.failed or report.errors:
+                    bar.set_postfix(failed=report.failed, errors=report.errors)
+            elif callable(progress):
+                progress(n, len(todo))
+    finally:
+        if bar is not None:
+            bar.close()
+        report.wall_time_s = time.perf_counter() - t0
+    return report

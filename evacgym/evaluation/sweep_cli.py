@@ -1,0 +1,130 @@
+"""``evacgym sweep``: run a grid of evacuations into a results store (resumable), locally or on Dask.
+
+Examples::
+
+    evacgym sweep --layout one-door,two-door --d 2:5 --w 2:12 --vd 3,6 --seeds 30 --store runs.sqlite
+    evacgym sweep --file sweep.toml --workers 2
+    evacgym sweep --file sweep.toml --scheduler tcp://10.0.0.5:8786
+    evacgym sweep --store runs.sqlite --export runs.parquet       # export only
+
+Re-running the same command skips the runs already in the store.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+_GRID_FLAGS = ("layout", "d", "w", "none_w", "vd", "n", "seeds", "seed_base", "dt", "time_limit", "option")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("grid (or --file)")
+    g.add_argument("--file", help="sweep file (.toml or .json) with the grid; see evacgym.evaluation.sweep")
+    g.add_argument("--layout", help="layouts: none, one-door, two-door, comma-separated (default none)")
+    g.add_argument("--d", help="vestibule widths [agent diameters]: list '2,4' or range '2:5[:step]' (default 4)")
+    g.add_argument("--w", help="vestibule door widths [agent diameters] (exit width for layout none)")
+    g.add_argument("--none-w", dest="none_w", help="exit widths for layout none when vestibule layouts share the grid "
+                                                   "(default 4)")
+    g.add_argument("--vd", help="desired speeds v_d [m/s] (default 6)")
+    g.add_argument("--n", help="numbers of agents (default 200)")
+    g.add_argument("--seeds", help="an integer n (n seeds from --seed-base) or a list/range of seeds (default 1)")
+    g.add_argument("--seed-base", dest="seed_base", type=int, help="first seed when --seeds is a count (default 0)")
+    g.add_argument("--dt", help="time steps [s] (default: the engine's default step)")
+    g.add_argument("--time-limit", dest="time_limit", type=float, help="simulated time limit [s] (default 300)")
+    g.add_argument("--option", action="append", metavar="KEY=VALUE",
+                   help="engine option passed to simulate or SFMParams (repeatable), e.g. routing=centre, kappa_w=1e5")
+    r = p.add_argument_group("running")
+    r.add_argument("--store", help="results store (SQLite; default: the file's 'store' or sweep.sqlite)")
+    r.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default all cores; 0 runs in this process)")
+    r.add_argument("--scheduler", help="Dask scheduler address (tcp://host:port), or 'local' for a LocalCluster")
+    r.add_argument("--allow-mixed", dest="allow_mixed", action="store_true",
+                   help="accept rows of another engine version or dt in the store")
+    r.add_argument("--dry-run", dest="dry_run", action="store_true", help="list what would run, run nothing")
+    r.add_argument("--no-progress", dest="no_progress", action="store_true", help="no progress bar")
+    r.add_argument("--export", help="after the sweep, write the store to this .csv or .parquet file")
+    r.add_argument("--table", type=int, default=40, help="print at most this many points in the summary (default 40)")
+
+
+def _options(items: list[str] | None) -> dict:
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ValueError(f"option: expected KEY=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        try:
+            out[k.strip()] = json.loads(v)
+        except json.JSONDecodeError:
+            out[k.strip()] = v
+    return out
+
+
+def build_spec(args: argparse.Namespace):
+    """The :class:`~evacgym.evaluation.sweep.SweepSpec` and store path the arguments describe
+    (``(None, store)`` when no grid is given)."""
+    from .sweep import SweepSpec, grid_from_mapping, load_spec
+
+    given = [f for f in _GRID_FLAGS if getattr(args, f, None) is not None]
+    store = args.store
+    if args.file:
+        if given:
+            raise ValueError(f"give the grid either in --file or with flags, not both (got --{given[0].replace('_', '-')})")
+        spec, raw = load_spec(args.file)
+        return spec, store or raw.get("store") or "sweep.sqlite"
+    if not given:
+        return None, store or "sweep.sqlite"
+    m = {"layout": args.layout, "d": args.d, "w": args.w, "none_w": args.none_w, "v_d": args.vd, "n": args.n,
+         "seeds": args.seeds, "seed_base": args.seed_base, "dt": args.dt, "time_limit": args.time_limit,
+         "options": _options(args.option)}
+    return SweepSpec([grid_from_mapping({k: v for k, v in m.items() if v is not None})]), store or "sweep.sqlite"
+
+
+def run(args: argparse.Namespace) -> int:
+    from .executors import make_executor
+    from .stats import aggregate, format_table
+    from .store import ResultStore
+    from .sweep import run_sweep
+
+    spec, store_path = build_spec(args)
+    if spec is None:
+        if not args.export:
+            raise ValueError("nothing to do: give a grid (--layout/--w/... or --file) or --export")
+        with ResultStore(store_path, readonly=True) as store:
+            out = store.export(args.export)
+            print(f"wrote {len(store)} rows of {store_path} to {out}")
+        return 0
+    tasks = spec.tasks()
+    executor = make_executor(args.workers, args.scheduler)
+    with ResultStore(store_path, allow_mixed=args.allow_mixed) as store:
+        if args.dry_run:
+            if len(store):
+                store.check_tasks(tasks)
+            done = store.done_keys()
+            todo = [t for t in tasks if t.key not in done]
+            print(f"{len(tasks)} tasks, {len(tasks) - len(todo)} already in {store_path}, {len(todo)} to run")
+            for t in todo[:20]:
+                print("  " + t.label() + f" dt={t.dt:g}")
+            if len(todo) > 20:
+                print(f"  ... {len(todo) - 20} more")
+            return 0
+        print(f"sweep: {len(tasks)} tasks into {store_path} on {type(executor).__name__}"
+              + (f" ({args.scheduler})" if args.scheduler else ""), file=sys.stderr)
+        try:
+            report = run_sweep(tasks, store, executor, progress=not args.no_progress)
+        except KeyboardInterrupt:
+            print(f"interrupted: {len(store)} rows are safe in {store_path}; re-run the command to resume",
+                  file=sys.stderr)
+            return 130
+        keys = {t.key for t in tasks}
+        rows = [r for r in store.rows() if r["key"] in keys]
+        print(report.line())
+        if rows and args.table > 0:
+            print(format_table(aggregate(rows), limit=args.table))
+        for label, err in report.failures[:5]:
+            print(f"failed: {label}: {err.splitlines()[0] if err else ''}", file=sys.stderr)
+        if args.export:
+            out = store.export(args.export)
+            print(f"wrote {len(store)} rows to {out}")
+    return 0 if report.complete else 1
