@@ -1,0 +1,438 @@
+"""``evacgym/DoorControl-v0``: open and close the doors of a closed vestibule during an evacuation.
+
+The crowd model is the Social Force Model of Sticco, Frank & Dorso, "Faster and safer evacuations
+induced by closed vestibules" (:mod:`evacgym.sfm`); the vestibule geometry is fixed and the
+controller moves sliding door leaves (:mod:`evacgym.envs._doors`).
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ..sfm import DIAMETER, SFMParams, Simulation, make_layout
+from . import _checks
+from ._doors import VestibuleDoors, approach, misplaced_agents
+
+__all__ = ["DoorControlEnv", "DENSITY_SCALE", "FLOW_SCALE"]
+
+#: Densities are observed divided by this [agents/m²] and clipped to 1 (close packing of discs of
+#: diameter 0.46 m is 5.5 agents/m²; pressed crowds overlap beyond it).
+DENSITY_SCALE = 8.0
+#: The flow of the last interval is observed divided by this [agents/s] and clipped to 1.
+FLOW_SCALE = 20.0
+
+_ENGINE_DT = inspect.signature(Simulation.__init__).parameters["dt"].default
+
+
+def _multiple(name: str, value: float, dt: float) -> int:
+    k = round(value / dt)
+    if k < 1 or abs(k * dt - value) > 1e-9 * max(value, 1.0):
+        raise ValueError(f"{name} ({value!r} s) must be a positive multiple of dt ({dt!r} s)")
+    return k
+
+
+class DoorControlEnv(gym.Env):
+    """
+    ## Description
+
+    A crowd of ``n_agents`` pedestrians evacuates a 20 m × 20 m room through a closed vestibule
+    (the paper's "1-door" or "2-doors" layout, fixed ``d`` and ``w``). Each vestibule door has
+    sliding leaves; every ``control_interval`` seconds of simulated time (0.5 s, the paper's sampling
+    interval) the agent sets a target opening for each door, and the leaves slide towards it at
+    ``panel_speed`` m/s. At constant full openings the scene is exactly the static layout, and at
+    constant openings ``f`` it is the static layout of door width ``f·w``: door control generalises
+    the design problem of ``VestibuleDesign-v0`` in time.
+
+    Geometry of the leaves: with one door, two leaves part at the door centre; with two doors, each
+    door has one leaf that slides from its outer jamb towards the middle panel. Leaves are wall
+    segments: the engine's walls cannot be crossed, so a door closing onto agents pushes them back
+    or through (they are never tunnelled or lost). The wall arrays are replaced every ``panel_update``
+    seconds while a leaf moves; a move is deferred (``info["panel_stalls"]``) while any agent is
+    pressed past a wall line, because the engine forgets wall sides when walls are replaced.
+    Pedestrians aim at the open part of the nearest door; a fully closed door is ignored by the
+    routing while another vestibule door is open at all (people see a shut door).
+
+    ## Action Space
+
+    ``action_type="continuous"`` (default): ``Box(-1, 1, (n_doors,), float32)``, the target opening of
+    each door mapped affinely, ``opening = (a + 1) / 2`` (``-1`` closed, ``1`` fully open); values
+    outside the box are clipped, NaN raises ``ValueError``. Helpers: :meth:`openings_from_action`,
+    :meth:`action_from_openings`.
+
+    ``action_type="discrete"``: ``Discrete(2 ** n_doors)``; bit ``k`` of the action opens door ``k``
+    (doors in layout order: ``vestibule`` for one door; ``vestibule_lower``, ``vestibule_upper`` for
+    two), e.g. with two doors ``0`` closes both, ``3`` opens both. Actions outside the space raise
+    ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(0, 1, (4 + 3 * n_doors + n_sites,), float32)`` (8 values for one door, 13 for two):
+
+    | Num | Observation | Min | Max |
+    |-----|-------------|-----|-----|
+    | 0 | elapsed time / ``time_limit`` | 0 | 1 |
+    | 1 | fraction of the agents still inside | 0 | 1 |
+    | 2 | inner-vestibule density / ``DENSITY_SCALE`` (8 agents/m²), clipped | 0 | 1 |
+    | 3 … 2+n_doors | density in the ``front_depth`` m in front of each door / ``DENSITY_SCALE`` | 0 | 1 |
+    | … n_doors values | current opening of each door | 0 | 1 |
+    | next | flow over the last interval / ``FLOW_SCALE`` (20 agents/s), clipped | 0 | 1 |
+    | last n_sites | blocking cluster present at each of the layout's blocking sites (0/1) | 0 | 1 |
+
+    Blocking sites: ``exit``, ``vestibule`` (one door); ``exit``, ``vestibule_lower``,
+    ``vestibule_upper``, ``inside_upper``, ``inside_lower`` (two doors), evaluated at the static
+    door jambs (see :mod:`evacgym.sfm.measure`).
+
+    ## Rewards
+
+    Per interval of length ``Δt`` (``control_interval``, shorter for the last one):
+
+    ``r = evac_weight · ΔN − overlap_weight · Δt · ō / D − time_weight · Δt``
+
+    with ``ΔN`` the agents evacuated in the interval, ``ō`` the mean overlap [m] of the agents
+    inside at its end and ``D = 0.46 m`` (so ``Δt·ō/D`` is the overlap in agent diameters integrated
+    over the interval). The undiscounted sum of ``ΔN`` is the same for every episode that reaches
+    the target, so speed is rewarded through discounting, the overlap accumulated over a longer
+    evacuation, and the optional ``time_weight``.
+
+    ## Starting State
+
+    ``n_agents`` agents at uniformly random non-overlapping positions in the room with random
+    velocities (speed uniform in ``[0, v_d]``), drawn from a simulation seed that comes from
+    ``self.np_random`` (``info["sim_seed"]``; ``reset(options={"sim_seed": s})`` forces it). The
+    doors start at ``initial_opening`` (``reset(options={"openings": [...]})`` overrides it).
+
+    ## Episode End
+
+    1. Termination: ``evac_fraction`` (90 %) of the agents have left (the paper's stopping rule);
+       ``info["flow"]`` is then the flow ``J = n / t_e``.
+    2. Truncation: ``time_limit`` seconds of simulated time have passed (all doors kept closed
+       always end this way). The limit is simulated time, enforced by the environment itself because
+       the number of steps it takes depends on ``control_interval``; pass ``max_episode_steps`` to
+       ``gymnasium.make`` for an extra cap in steps.
+
+    ## Arguments
+
+    ```python
+    >>> import gymnasium as gym
+    >>> import evacgym
+    >>> env = gym.make("evacgym/DoorControl-v0", n_agents=20, dt=5e-4, time_limit=10.0)
+    >>> env
+    <OrderEnforcing<PassiveEnvChecker<DoorControlEnv<evacgym/DoorControl-v0>>>>
+
+    ```
+
+    | Parameter | Type | Default | Description |
+    |-----------|------|---------|-------------|
+    | ``layout`` | str | ``"one-door"`` | ``"one-door"`` or ``"two-door"`` |
+    | ``d`` | float | 4 | vestibule width [agent diameters] |
+    | ``w`` | float | 6 / 8 | total vestibule door width [agent diameters] (paper optimum per layout) |
+    | ``v_d`` | float | 6 | desired speed [m/s] |
+    | ``n_agents`` | int | 200 | agents in the room |
+    | ``dt`` | float | engine default | integration step [s] |
+    | ``control_interval`` | float | 0.5 | simulated seconds per env step |
+    | ``panel_speed`` | float | 0.5 | speed of a leaf edge [m/s] |
+    | ``panel_update`` | float | 0.05 | how often moving leaves are updated [s] (``panel_speed·panel_update ≤ 0.05 m``) |
+    | ``time_limit`` | float | 120 | truncation time [s] |
+    | ``evac_fraction`` | float | 0.9 | fraction of agents whose exit terminates the episode |
+    | ``action_type`` | str | ``"continuous"`` | ``"continuous"`` or ``"discrete"`` |
+    | ``initial_opening`` | float or sequence | 1.0 | openings at reset, in ``[0, 1]`` |
+    | ``evac_weight`` | float | 1.0 | reward per evacuated agent |
+    | ``overlap_weight`` | float | 5.0 | penalty per agent-diameter-second of mean overlap |
+    | ``time_weight`` | float | 0.0 | penalty per second |
+    | ``front_depth`` | float | 1.0 | depth of the region observed in front of each door [m] |
+    | ``reroute_closed`` | bool | True | pedestrians ignore fully closed doors while another is open |
+    | ``sfm_params`` | dict | None | overrides of ``SFMParams.paper()`` (e.g. ``{"kappa_w": 0}``) |
+    | ``parallel`` | bool | False | numba-threaded forces (faster for large crowds) |
+    | ``render_mode`` | str | None | ``"rgb_array"`` or ``"human"`` |
+
+    ## Vectorized environment
+
+    ``gymnasium.make_vec("evacgym:evacgym/DoorControl-v0", num_envs=4, vectorization_mode="async")``
+    runs one simulation per process (numba kernels are cached on disk, so workers do not recompile).
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
+
+    def __init__(
+        self,
+        layout: str = "one-door",
+        d: float = 4.0,
+        w: float | None = None,
+        v_d: float = 6.0,
+        n_agents: int = 200,
+        *,
+        dt: float | None = None,
+        control_interval: float = 0.5,
+        panel_speed: float = 0.5,
+        panel_update: float = 0.05,
+        time_limit: float = 120.0,
+        evac_fraction: float = 0.9,
+        action_type: str = "continuous",
+        initial_opening: float | list[float] = 1.0,
+        evac_weight: float = 1.0,
+        overlap_weight: float = 5.0,
+        time_weight: float = 0.0,
+        front_depth: float = 1.0,
+        reroute_closed: bool = True,
+        sfm_params: dict | None = None,
+        parallel: bool = False,
+        render_mode: str | None = None,
+    ) -> None:
+        self.layout_kind = _checks.choice("layout", layout, ("one-door", "two-door"))
+        if w is None:
+            w = 6.0 if layout == "one-door" else 8.0
+        self.layout = make_layout(layout, d, w)
+        self.d, self.w = float(d), float(w)
+        self.v_d = _checks.number("v_d", v_d, 0.0, 20.0, low_open=True)
+        self.n_agents = _checks.integer("n_agents", n_agents, 1, 1000)
+        self.params = SFMParams.paper(v_d=self.v_d, **(sfm_params or {}))
+        self.dt = _ENGINE_DT if dt is None else _checks.number("dt", dt, 0.0, 0.05, low_open=True)
+        self._dt_arg = dt
+        self.control_interval = _checks.number("control_interval", control_interval, 0.0, 60.0, low_open=True)
+        self.panel_speed = _checks.number("panel_speed", panel_speed, 0.0, 5.0, low_open=True)
+        self.panel_update = _checks.number("panel_update", panel_update, 0.0, self.control_interval, low_open=True)
+        if self.panel_speed * self.panel_update > 0.05 + 1e-12:
+            raise ValueError(
+                f"panel_speed * panel_update must be <= 0.05 m (a leaf moves at most 5 cm per wall update), "
+                f"got {self.panel_speed:g} m/s * {self.panel_update:g} s"
+            )
+        self._interval_steps = _multiple("control_interval", self.control_interval, self.dt)
+        self._panel_steps = _multiple("panel_update", self.panel_update, self.dt)
+        self.time_limit = _checks.number("time_limit", time_limit, 0.0, 1e4, low_open=True)
+        if self.time_limit <= self.control_interval:
+            raise ValueError(f"time_limit must be > control_interval ({self.control_interval:g} s), got {time_limit!r}")
+        self._max_steps = int(math.ceil(self.time_limit / self.dt - 1e-9))
+        self.evac_fraction = _checks.number("evac_fraction", evac_fraction, 0.0, 1.0, low_open=True)
+        self.n_target = max(1, math.ceil(self.evac_fraction * self.n_agents - 1e-9))
+        self.action_type = _checks.choice("action_type", action_type, ("continuous", "discrete"))
+        self.evac_weight = _checks.number("evac_weight", evac_weight, 0.0)
+        self.overlap_weight = _checks.number("overlap_weight", overlap_weight, 0.0)
+        self.time_weight = _checks.number("time_weight", time_weight, 0.0)
+        self.front_depth = _checks.number("front_depth", front_depth, 0.0, 20.0, low_open=True)
+        self.reroute_closed = bool(reroute_closed)
+        self.parallel = bool(parallel)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.render_mode = render_mode
+
+        self.doors = VestibuleDoors(self.layout)
+        n = self.doors.n
+        self.n_doors = n
+        self.initial_opening = self._openings_arg("initial_opening", initial_opening)
+        # Opening fraction per second of each door: both leaves move (centre) or one (inner).
+        leaves = 2.0 if self.doors.mode == "centre" else 1.0
+        self._rate = np.array([leaves * self.panel_speed / wd for wd in self.doors.widths])
+        self._inner = self.layout.regions["inner_vestibule"]
+        self._fronts = self.doors.front_regions(self.front_depth)
+        self._sites = self.layout.blocking_sites
+        self.site_names = tuple(s.name for s in self._sites)
+        n_obs = 4 + 3 * n + len(self._sites)
+        self.observation_space = spaces.Box(0.0, 1.0, (n_obs,), dtype=np.float32)
+        if self.action_type == "continuous":
+            self.action_space = spaces.Box(-1.0, 1.0, (n,), dtype=np.float32)
+        else:
+            self.action_space = spaces.Discrete(2**n)
+
+        self._sim: Simulation | None = None
+        self._done = True
+        self._renderer = None
+        self._window = None
+
+    # ------------------------------------------------------------------ action helpers
+    def _openings_arg(self, name: str, value) -> np.ndarray:
+        if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
+            value = [value] * self.n_doors
+        try:
+            vals = [float(v) for v in value]
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a number or {self.n_doors} numbers in [0, 1], got {value!r}") from None
+        if len(vals) != self.n_doors or not all(0.0 <= v <= 1.0 for v in vals):
+            raise ValueError(f"{name} must be a number or {self.n_doors} numbers in [0, 1], got {value!r}")
+        return np.array(vals)
+
+    def openings_from_action(self, action) -> np.ndarray:
+        """Target openings in ``[0, 1]`` for an action of this env's action space."""
+        if self.action_type == "continuous":
+            return 0.5 * (_checks.vector_action(action, self.n_doors) + 1.0)
+        a = action
+        if isinstance(a, np.ndarray) and a.shape == () and np.issubdtype(a.dtype, np.integer):
+            a = int(a)
+        if isinstance(a, bool) or not isinstance(a, (int, np.integer)) or not 0 <= a < 2**self.n_doors:
+            raise ValueError(f"action must be an integer in [0, {2**self.n_doors - 1}] (bit k opens door k), got {action!r}")
+        return np.array([float((int(a) >> k) & 1) for k in range(self.n_doors)])
+
+    def action_from_openings(self, openings) -> np.ndarray | int:
+        """The action whose targets are ``openings`` (discrete: rounded to open/closed)."""
+        op = self._openings_arg("openings", openings)
+        if self.action_type == "continuous":
+            return (2.0 * op - 1.0).astype(np.float32)
+        return int(sum((1 << k) for k, f in enumerate(op) if f >= 0.5))
+
+    # ------------------------------------------------------------------------ geometry
+    def _apply(self, openings: np.ndarray) -> None:
+        sim = self._sim
+        sim.set_walls(self.doors.walls(openings))
+        current = sim.door_segments
+        for k, seg in self.doors.door_lines(openings, reroute=self.reroute_closed):
+            if not np.array_equal(current[k], np.asarray(seg)):
+                sim.set_door(k, seg)
+        self._openings = np.array(openings, dtype=np.float64)
+
+    def _move_leaves(self) -> None:
+        if np.array_equal(self._openings, self._targets):
+            return
+        new = approach(self._openings, self._targets, self._rate * self.panel_update)
+        if len(misplaced_agents(self._sim, self.layout)):
+            self._stalls += 1
+            return
+        self._apply(new)
+
+    # ------------------------------------------------------------------------- gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"sim_seed", "openings"}
+        if unknown:
+            raise ValueError(f"reset options must be among ('sim_seed', 'openings'), got {sorted(unknown)}")
+        sim_seed = options.get("sim_seed")
+        if sim_seed is None:
+            sim_seed = int(self.np_random.integers(0, 2**31 - 1))
+        sim_seed = _checks.integer("sim_seed", sim_seed, 0)
+        openings = self._openings_arg("openings", options.get("openings", self.initial_opening))
+        kw = {} if self._dt_arg is None else {"dt": self.dt}
+        self._sim = Simulation(self.layout, self.params, seed=sim_seed, n_agents=self.n_agents,
+                               parallel=self.parallel, **kw)
+        self._openings = np.ones(self.n_doors)
+        if not np.all(openings >= 1.0):
+            self._apply(openings)
+        self._targets = openings.copy()
+        self.sim_seed = sim_seed
+        self._stalls = 0
+        self._done = False
+        self._last_flow = 0.0
+        obs, info = self._observe(0, 0.0)
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(self, action):
+        if self._sim is None:
+            raise RuntimeError("call reset() before step()")
+        if self._done:
+            raise RuntimeError("the episode is over (terminated or truncated): call reset()")
+        self._targets = self.openings_from_action(action)
+        sim = self._sim
+        evac0, t0 = sim.n_evacuated, sim.time
+        todo = min(self._interval_steps, self._max_steps - sim.steps)
+        done = 0
+        while done < todo and sim.n_evacuated < self.n_target:
+            self._move_leaves()
+            done += sim.step(min(self._panel_steps, todo - done), stop_at_evacuated=self.n_target)
+        dn = sim.n_evacuated - evac0
+        span = sim.time - t0
+        self._last_flow = dn / span if span > 0 else 0.0
+        obs, info = self._observe(dn, span)
+        terminated = sim.n_evacuated >= self.n_target
+        truncated = (not terminated) and sim.steps >= self._max_steps
+        ov = info["mean_overlap"]
+        reward = self.evac_weight * dn - self.overlap_weight * span * ov / DIAMETER - self.time_weight * span
+        info["reward_terms"] = {"evacuated": self.evac_weight * dn,
+                                "overlap": -self.overlap_weight * span * ov / DIAMETER,
+                                "time": -self.time_weight * span}
+        if terminated:
+            t = np.sort(sim.t_evac[np.isfinite(sim.t_evac)])
+            info["t_e"] = float(t[self.n_target - 1])
+            info["flow"] = self.n_target / info["t_e"]
+        self._done = terminated or truncated
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(reward), bool(terminated), bool(truncated), info
+
+    def _observe(self, dn: int, span: float) -> tuple[np.ndarray, dict]:
+        sim = self._sim
+        a = sim.active()
+        inside = a["stage"] < sim.n_stages
+        ov = sim.overlaps()[inside]
+        mean_ov = float(ov.mean()) if len(ov) else 0.0
+        inner = sim.density(self._inner)
+        fronts = [sim.density(r) for r in self._fronts]
+        blocks = [sim.blocking(s) for s in self._sites]
+        n_inside = self.n_agents - sim.n_evacuated
+        obs = np.concatenate([
+            [min(sim.time / self.time_limit, 1.0), n_inside / self.n_agents, min(inner / DENSITY_SCALE, 1.0)],
+            np.minimum(np.array(fronts) / DENSITY_SCALE, 1.0),
+            self._openings,
+            [min(self._last_flow / FLOW_SCALE, 1.0)],
+            [1.0 if b > 0 else 0.0 for b in blocks],
+        ]).astype(np.float32)
+        info = {
+            "time": sim.time,
+            "evacuated": sim.n_evacuated,
+            "n_target": self.n_target,
+            "inside": n_inside,
+            "evacuated_in_interval": int(dn),
+            "interval": span,
+            "openings": self._openings.tolist(),
+            "targets": self._targets.tolist() if hasattr(self, "_targets") else self._openings.tolist(),
+            "inner_density": inner,
+            "front_density": fronts,
+            "mean_overlap": mean_ov,
+            "blocking": dict(zip(self.site_names, blocks)),
+            "panel_stalls": self._stalls,
+            "sim_seed": self.sim_seed,
+        }
+        return obs, info
+
+    # ---------------------------------------------------------------------- rendering
+    def _frame(self) -> np.ndarray:
+        from .render import SceneRenderer
+
+        if self._renderer is None:
+            xe = self.layout.doors[-1].segment.x0
+            self._renderer = SceneRenderer((-0.5, xe + 1.5, -0.5, 20.5), radius=self.params.radius)
+        sim = self._sim
+        a = sim.active()
+        ov = sim.overlaps()
+        lines = [seg for _, seg in self.doors.door_lines(self._openings, reroute=False)
+                 if seg[3] - seg[1] > 1e-3]
+        lines.append(tuple(self.layout.doors[-1].segment.as_array()))
+        r = self._inner
+        title = (f"t = {sim.time:5.1f} s   evacuated {sim.n_evacuated}/{self.n_agents}   "
+                 f"open {' '.join(f'{f:.2f}' for f in self._openings)}")
+        return self._renderer.frame(sim.walls, a["x"], a["y"], ov, doors=lines,
+                                    leaves=self.doors.leaves(self._openings),
+                                    regions=[(r.xmin, r.xmax, r.ymin, r.ymax)], title=title)
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        if self._sim is None:
+            raise RuntimeError("call reset() before render()")
+        frame = self._frame()
+        if self.render_mode == "rgb_array":
+            return frame
+        from .render import HumanWindow
+
+        if self._window is None:
+            self._window = HumanWindow("evacgym DoorControl-v0", self.metadata["render_fps"])
+        self._window.show(frame)
+        return None
+
+    def close(self) -> None:
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
