@@ -24,9 +24,10 @@ import math
 import numba as nb
 import numpy as np
 
+from .neighbours import cell_of
 from .params import SFMParams
 
-__all__ = ["param_vector", "desire_force", "pair_force", "wall_force", "agent_interactions"]
+__all__ = ["param_vector", "desire_force", "pair_force", "wall_force", "agent_interactions", "wall_pass", "pair_kernel"]
 
 # Indices into the parameter vector handed to kernels.
 P_A, P_B, P_KT, P_KN, P_KW, P_TAU, P_M, P_VD, P_CUT, P_VMAX = range(10)
@@ -217,3 +218,116 @@ def agent_interactions(
         fy += gy
     return fx, fy, pierced
 
+
+
+# --------------------------------------------------------------------------------------------
+# Verlet-list kernels (used by integrate.advance).
+#
+# ``mode`` 0 (velocity Verlet, the paper's): the total force of Eqs. 2-4.
+# ``mode`` 1 (split): only the conservative part (social + body forces of agents and walls); the
+# linear, velocity-dependent part (sliding friction and the desire relaxation) is integrated
+# exactly by integrate.dissipate, from the contact data recorded here.
+
+
+@nb.njit(cache=True, inline="always")
+def wall_pass(i, xi, yi, vxi, vyi, ri, walls, cw_start, cw_idx, c, par, wall_side, k_eval, mode):
+    """Forces of the walls listed for wall-grid cell ``c`` on agent ``i``.
+
+    Returns ``(fx, fy, pierced wall or -1, wxx, wxy, wyy)``; ``W = Σ κ_w g t tᵀ`` is the wall
+    sliding-friction matrix (mode 1; zero in mode 0 where friction is in the force).
+    See :func:`agent_interactions` for the one-sided wall memory ``wall_side``.
+    """
+    A = par[P_A]
+    inv_b = 1.0 / par[P_B]
+    kn = par[P_KN]
+    kw = par[P_KW]
+    cut = par[P_CUT]
+    fx = 0.0
+    fy = 0.0
+    wxx = 0.0
+    wxy = 0.0
+    wyy = 0.0
+    pierced = -1
+    rcw = ri + cut
+    for k in range(cw_start[c], cw_start[c + 1]):
+        w = cw_idx[k]
+        x0 = walls[w, 0]
+        y0 = walls[w, 1]
+        sx = walls[w, 2] - x0
+        sy = walls[w, 3] - y0
+        l2 = sx * sx + sy * sy
+        px = xi - x0
+        py = yi - y0
+        t = (px * sx + py * sy) / l2 if l2 > 0.0 else -1.0
+        if t <= 0.0 or t >= 1.0:
+            # Closest point is an end (a jamb): a point obstacle; sides do not apply.
+            if t >= 1.0:
+                px -= sx
+                py -= sy
+            r2 = px * px + py * py
+            wall_side[i, w] = 0
+            if r2 >= rcw * rcw or r2 == 0.0:
+                continue
+            r = math.sqrt(r2)
+            nxw = px / r
+            nyw = py / r
+        else:
+            inv = 1.0 / math.sqrt(l2)
+            lnx = -sy * inv
+            lny = sx * inv
+            sd = px * lnx + py * lny
+            mem = wall_side[i, w]
+            if mem != 0 and abs(mem) >= k_eval:
+                side = 1.0 if mem > 0 else -1.0
+            else:
+                side = 1.0 if sd >= 0.0 else -1.0
+            r = sd * side
+            if r < -ri:
+                pierced = w
+            wall_side[i, w] = int(side) * (k_eval + 1) if r < ri else 0
+            if r >= rcw:
+                continue
+            nxw = side * lnx
+            nyw = side * lny
+        g = ri - r
+        fn = A * math.exp(g * inv_b)
+        if g > 0.0:
+            fn += kn * g
+            cw = kw * g
+            if mode == 0:
+                ft = -cw * (vxi * -nyw + vyi * nxw)
+                fx -= ft * nyw
+                fy += ft * nxw
+            else:
+                wxx += cw * nyw * nyw
+                wxy -= cw * nxw * nyw
+                wyy += cw * nxw * nxw
+        fx += fn * nxw
+        fy += fn * nyw
+    return fx, fy, pierced, wxx, wxy, wyy
+
+
+@nb.njit(cache=True, inline="always")
+def pair_kernel(dx, dy, r2, rij, dvx, dvy, A, inv_b, kn, kt, mode):
+    """Force on ``i`` from ``j`` (``r2 = |x_i − x_j|²``) and, for mode 1, the contact data.
+
+    Returns ``(fx, fy, c, tx, ty)``: ``c = κ_t g`` (0 without contact) and the tangent ``t``.
+    Mode 0 includes the sliding friction in the force; mode 1 does not.
+    """
+    r = math.sqrt(r2)
+    inv = 1.0 / r
+    nx = dx * inv
+    ny = dy * inv
+    g = rij - r
+    fn = A * math.exp(g * inv_b)
+    fx = 0.0
+    fy = 0.0
+    c = 0.0
+    if g > 0.0:
+        fn += kn * g
+        c = kt * g
+        if mode == 0:
+            ft = c * (dvx * -ny + dvy * nx)
+            fx = -ft * ny
+            fy = ft * nx
+    return fx + fn * nx, fy + fn * ny, c, -ny, nx

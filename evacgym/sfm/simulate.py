@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Iterable
 
 import numpy as np
+from numba.core import config as _numba_config
 
 from . import integrate as _int
 from .errors import SimulationError
@@ -20,7 +21,8 @@ from .geometry import BlockingSite, Layout, Region
 from .initial import random_positions, random_velocities
 from .layouts import LAYOUT_KINDS, make_layout
 from .measure import BLOCK_KINDS, blocking_cluster, overlaps, site_arrays
-from .neighbours import make_grid, wall_cells
+from .neighbours import build_cells, make_grid, wall_cells
+from .verlet_list import list_capacity
 from .params import SFMParams
 from .routing import routing_code
 
@@ -31,6 +33,10 @@ MEASUREMENTS = ("density", "overlap", "blocking")
 
 #: Default reference step of the paper [s].
 PAPER_DT = 1e-4
+#: Default Verlet-list skin [m] (see docs/performance.md).
+DEFAULT_SKIN = 0.2
+#: Side of the wall-lookup cells [m].
+WALL_CELL = 0.5
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -188,6 +194,14 @@ class Simulation:
         removal_distance: an evacuated agent is removed this far past the exit line [m];
             default the agent interaction range ``2R + social_cutoff``.
         parallel: compute forces with numba threads (identical results, faster for large N).
+        integrator: ``"velocity_verlet"`` (the paper's) or ``"split"`` (exact friction and
+            desire relaxation, see :mod:`evacgym.sfm.integrate`); ``fx, fy`` then hold only the
+            conservative force.
+        skin: Verlet-list skin [m], in ``[0, 2]``; the list is rebuilt when an agent moved more
+            than ``skin/2``; 0 rebuilds every step. Results do not depend on it (up to rounding).
+        reorder: sort slots by cell at each list rebuild (memory locality; slots move, ``ids``
+            stay); default on for ``N >= 5000``.
+        threads: numba threads for ``parallel`` (default: numba's setting).
     """
 
     def __init__(
@@ -204,6 +218,10 @@ class Simulation:
         routing: str = "nearest",
         removal_distance: float | None = None,
         parallel: bool = False,
+        integrator: str = "velocity_verlet",
+        skin: float = DEFAULT_SKIN,
+        reorder: bool | None = None,
+        threads: int | None = None,
     ) -> None:
         self.layout = layout
         self.params = params if params is not None else SFMParams.paper()
@@ -236,6 +254,19 @@ class Simulation:
             raise ValueError(f"removal_distance must be in [0, 1000) m, got {removal_distance!r}")
         self.removal_distance = float(removal_distance)
         self.parallel = bool(parallel)
+        if threads is not None:
+            if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not (
+                    1 <= threads <= _numba_config.NUMBA_NUM_THREADS):
+                raise ValueError(f"threads must be in [1, {_numba_config.NUMBA_NUM_THREADS}], got {threads!r}")
+            threads = int(threads)
+        self.threads = threads
+        self.integrator = integrator
+        self._mode = _int.integrator_code(integrator)
+        self.integrator = _int.INTEGRATORS[self._mode]
+        if isinstance(skin, bool) or not isinstance(skin, (int, float)) or not (0.0 <= skin <= 2.0):
+            raise ValueError(f"skin must be in [0, 2] m, got {skin!r}")
+        self.skin = float(skin)
+        self.reorder = bool(n >= 5000) if reorder is None else bool(reorder)
         self.n_agents = n
         self.initial_positions = pos.copy()
         self.initial_velocities = vel.copy()
@@ -257,7 +288,8 @@ class Simulation:
         self.heading_sin = np.zeros(n)
         self.speed_factor = np.ones(n)
         self.absolute = np.zeros(n, dtype=np.bool_)
-        self.counters = np.array([n, 0, 0, 0], dtype=np.int64)
+        self.counters = np.zeros(_int.N_COUNTERS, dtype=np.int64)
+        self.counters[_int.C_ACTIVE] = n
         self._err = np.zeros(4, dtype=np.int64)
         self._flag = np.full(n, -1, dtype=np.int64)
 
@@ -265,16 +297,31 @@ class Simulation:
         seg, nrm, stg, ext = layout.door_arrays()
         self._door_seg, self._door_nrm, self._door_stage, self._door_exit = seg, nrm, stg, ext
         self.n_stages = layout.n_stages
-        # Cells no smaller than the largest interaction range; margin so that agents walking out
-        # stay on the grid until removal.
-        cell = max(p.agent_cutoff, p.wall_cutoff)
+        # Cells no smaller than the neighbour-list reach; margin so that agents walking out
+        # stay on the grid until removal (agents off the grid are clamped into border cells,
+        # which stays correct, only slower).
+        cell = p.agent_cutoff + self.skin
         margin = self.removal_distance + 2 * cell
         self.grid = make_grid(layout.bounds(), cell, margin)
         self._grid_f = np.array([self.grid.x0, self.grid.y0, 1.0 / self.grid.size])
         self._grid_i = np.array([self.grid.nx, self.grid.ny], dtype=np.int64)
+        # A finer grid for the walls: an agent only looks at the walls listed for its cell.
+        self.wall_grid = make_grid(layout.bounds(), WALL_CELL, margin)
+        self._wgrid_f = np.array([self.wall_grid.x0, self.wall_grid.y0, 1.0 / self.wall_grid.size])
+        self._wgrid_i = np.array([self.wall_grid.nx, self.wall_grid.ny], dtype=np.int64)
         self._cell_start = np.zeros(self.grid.n_cells + 1, dtype=np.int64)
         self._cell_items = np.zeros(n, dtype=np.int64)
         self._agent_cell = np.zeros(n, dtype=np.int64)
+        self._fset = np.array([self.dt, self.skin, self.removal_distance])
+        self._xref = np.zeros(n)
+        self._yref = np.zeros(n)
+        self._udx = np.zeros(n)
+        self._udy = np.zeros(n)
+        self._wprop = np.zeros((n, 3))
+        self._fbuf = np.zeros(n)
+        self._ibuf = np.zeros(n, dtype=np.int64)
+        self._alloc_pairs(list_capacity(n, p.social_cutoff + self.skin, p.radius))
+        self._alloc_contacts(4 * n + 64)
         self.set_walls(layout.wall_array())
 
     # ----------------------------------------------------------------- geometry updates
@@ -285,8 +332,47 @@ class Simulation:
             raise ValueError("walls must be finite")
         self.walls = walls
         self._wall_side = np.zeros((self.n_agents, max(len(walls), 1)), dtype=np.int64)
+        self._wbuf = np.zeros_like(self._wall_side) if self.reorder else np.zeros((1, 1), dtype=np.int64)
+        # walls per cell of the agent grid (overlap measurement) and of the wall grid (forces)
         self._cw_start, self._cw_idx = wall_cells(walls, self.grid, self.params.wall_cutoff)
+        self._ww_start, self._ww_idx = wall_cells(walls, self.wall_grid, self.params.wall_cutoff)
         self._forces()
+
+    def _alloc_pairs(self, cap: int) -> None:
+        n = self.n_agents
+        self._nb_start = np.zeros(n + 1, dtype=np.int64)
+        self._nb_j = np.zeros(cap, dtype=np.int64)
+        big = cap if self.parallel else 1
+        self._tr_start = np.zeros(n + 1 if self.parallel else 1, dtype=np.int64)
+        self._tr_k = np.zeros(2 * big, dtype=np.int64)
+        self._pfx = np.zeros(big)
+        self._pfy = np.zeros(big)
+        self._pc = np.zeros(big)
+
+    def _alloc_contacts(self, cap: int) -> None:
+        self._ci = np.zeros(cap, dtype=np.int64)
+        self._cj = np.zeros(cap, dtype=np.int64)
+        self._cfac = np.zeros(cap)
+        self._ctx = np.zeros(cap)
+        self._cty = np.zeros(cap)
+
+    def _grow(self) -> None:
+        need = int(self.counters[_int.C_NEED])
+        if need > 0:
+            self._alloc_pairs(int(need * 1.3) + 64)
+        else:
+            self._alloc_contacts(int(-need * 1.3) + 64)
+
+    def _set_threads(self) -> None:
+        if self.threads is not None and self.parallel:
+            import numba
+
+            numba.set_num_threads(self.threads)
+
+    @property
+    def memory_bytes(self) -> int:
+        """Bytes held by the per-agent and per-pair arrays of the engine."""
+        return int(sum(v.nbytes for v in vars(self).values() if isinstance(v, np.ndarray)))
 
     def set_door(self, index: int, segment: tuple[float, float, float, float]) -> None:
         """Move door ``index``'s line to ``segment = (x0, y0, x1, y1)`` [m] (e.g. the part of a
@@ -307,13 +393,23 @@ class Simulation:
         return self._door_seg.copy()
 
     def _forces(self) -> None:
-        _int.compute_forces(
-            int(self.counters[_int.C_ACTIVE]), self.x, self.y, self.vx, self.vy, self.fx, self.fy, self.rad,
-            self.ids, self.stage, self.last_door, self.heading_cos, self.heading_sin, self.speed_factor,
-            self.absolute, self._cell_start, self._cell_items, self._agent_cell, self._grid_f, self._grid_i,
-            self.walls, self._cw_start, self._cw_idx, self._door_seg, self._door_nrm, self._door_stage,
-            self.n_stages, self._par, self.rule, self._wall_side, self.steps + 1, self._flag, self.parallel,
-        )
+        """Rebuild the neighbour list and evaluate the forces at the current state."""
+        self._set_threads()
+        while True:
+            code = _int.refresh(
+                int(self.counters[_int.C_ACTIVE]), self.x, self.y, self.vx, self.vy, self.fx, self.fy, self.rad,
+                self.ids, self.stage, self.last_door, self.heading_cos, self.heading_sin, self.speed_factor,
+                self.absolute, self.walls, self._ww_start, self._ww_idx, self._wgrid_f, self._wgrid_i,
+                self._door_seg, self._door_nrm, self._door_stage, self.n_stages, self._par, self.rule,
+                self._wall_side, self.steps + 1, self._flag, self._mode, 0.5 * self.dt, self._udx, self._udy,
+                self._wprop, self._nb_start, self._nb_j, self._tr_start, self._tr_k, self._pfx, self._pfy,
+                self._pc, self._ci, self._cj, self._cfac, self._ctx, self._cty, self.parallel,
+                self.params.social_cutoff + self.skin, self._grid_f, self._grid_i, self._cell_start,
+                self._cell_items, self._agent_cell, self._xref, self._yref, self.counters,
+            )
+            if code != _int.ERR_CAPACITY:
+                return
+            self._grow()
 
     def set_desire(self, heading: np.ndarray | None = None, speed_factor: np.ndarray | None = None,
                    *, absolute: bool | np.ndarray = False) -> None:
@@ -366,14 +462,25 @@ class Simulation:
         Returns the steps taken. Raises :class:`SimulationError` if a guard fails.
         """
         target = self.n_agents + 1 if stop_at_evacuated is None else int(stop_at_evacuated)
-        taken = _int.advance(
-            self.x, self.y, self.vx, self.vy, self.fx, self.fy, self.rad, self.ids, self.stage, self.last_door,
-            self.t_evac, self.heading_cos, self.heading_sin, self.speed_factor, self.absolute, self.counters,
-            self._err, self._cell_start, self._cell_items, self._agent_cell, self._grid_f, self._grid_i,
-            self.walls, self._cw_start, self._cw_idx, self._door_seg, self._door_nrm, self._door_stage,
-            self._door_exit, self.n_stages, self._par, self.rule, self.dt, int(n_steps), target,
-            self.removal_distance, self.parallel, self._flag, self._wall_side,
-        )
+        self._set_threads()
+        taken = 0
+        n_steps = int(n_steps)
+        while True:
+            taken += _int.advance(
+                self.x, self.y, self.vx, self.vy, self.fx, self.fy, self.rad, self.ids, self.stage,
+                self.last_door, self.t_evac, self.heading_cos, self.heading_sin, self.speed_factor, self.absolute,
+                self.counters, self._err, self.walls, self._ww_start, self._ww_idx, self._wgrid_f, self._wgrid_i,
+                self._door_seg, self._door_nrm, self._door_stage, self._door_exit, self.n_stages, self._par,
+                self.rule, self._fset, n_steps - taken, target, self.parallel, self._flag, self._wall_side,
+                self._mode, self._udx, self._udy, self._wprop, self._nb_start, self._nb_j, self._tr_start,
+                self._tr_k, self._pfx, self._pfy, self._pc, self._ci, self._cj, self._cfac, self._ctx, self._cty,
+                self._grid_f, self._grid_i, self._cell_start, self._cell_items, self._agent_cell, self._xref,
+                self._yref, self.reorder, self._fbuf, self._ibuf, self._wbuf,
+            )
+            if self._err[0] != _int.ERR_CAPACITY:
+                break
+            self._err[0] = _int.ERR_NONE
+            self._grow()
         if self._err[0] != _int.ERR_NONE:
             self._raise()
         return int(taken)
@@ -409,9 +516,12 @@ class Simulation:
         return self.stage[: self.n_active] < self.n_stages
 
     def overlaps(self) -> np.ndarray:
-        """Overlap ``o_i`` [m] of each active slot (cell lists of the last force evaluation)."""
+        """Overlap ``o_i`` [m] of each active slot."""
         n = self.n_active
         out = np.zeros(n)
+        g = self.grid
+        build_cells(self.x, self.y, n, g.x0, g.y0, 1.0 / g.size, g.nx, g.ny, self._cell_start, self._cell_items,
+                    self._agent_cell)
         overlaps(n, self.x, self.y, self.rad, self._cell_start, self._cell_items, self._agent_cell,
                  self.grid.nx, self.grid.ny, self.walls, self._cw_start, self._cw_idx, out)
         return out
@@ -457,6 +567,10 @@ def simulate(
     parallel: bool = False,
     blocking_band: float = 1.5,
     progress: bool = False,
+    integrator: str = "velocity_verlet",
+    skin: float = DEFAULT_SKIN,
+    reorder: bool | None = None,
+    threads: int | None = None,
 ) -> EvacuationResult:
     """Run one evacuation until ``evac_fraction`` of the agents left or ``time_limit`` [s].
 
@@ -470,6 +584,7 @@ def simulate(
         record: keep positions and velocities at every sample (:class:`Trajectory`).
         blocking_band: how far upstream of a site's line agents are candidates [m].
         progress: show a tqdm bar over simulated time.
+        integrator, skin, reorder, threads: numerics, see :class:`Simulation`.
         Other arguments: see :class:`Simulation`.
 
     Returns:
@@ -490,7 +605,7 @@ def simulate(
         raise ValueError(f"evac_fraction must be in (0, 1], got {evac_fraction!r}")
     sim = Simulation(layout, params, seed=seed, n_agents=n_agents, positions=positions, velocities=velocities,
                      initial_speed=initial_speed, dt=dt, routing=routing, removal_distance=removal_distance,
-                     parallel=parallel)
+                     parallel=parallel, integrator=integrator, skin=skin, reorder=reorder, threads=threads)
     k = _sample_steps(sample_interval, sim.dt, "sample_interval")
     n = sim.n_agents
     n_target = max(1, math.ceil(evac_fraction * n - 1e-9))
@@ -577,5 +692,6 @@ def simulate(
         agent_steps=sim.agent_steps,
         wall_time_s=wall,
         trajectory=trajectory,
-        options={"routing": routing, "integrator": "velocity_verlet"},
+        options={"routing": routing, "integrator": sim.integrator, "skin": sim.skin,
+                 "social_cutoff": params.social_cutoff},
     )
