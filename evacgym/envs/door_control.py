@@ -72,7 +72,7 @@ class DoorControlEnv(gym.Env):
 
     ## Observation Space
 
-    ``Box(0, 1, (4 + 3 * n_doors + n_sites,), float32)`` (8 values for one door, 13 for two):
+    ``Box(0, 1, (4 + 2 * n_doors + n_sites,), float32)`` (8 values for one door, 13 for two):
 
     | Num | Observation | Min | Max |
     |-----|-------------|-----|-----|
@@ -236,7 +236,7 @@ class DoorControlEnv(gym.Env):
         self._fronts = self.doors.front_regions(self.front_depth)
         self._sites = self.layout.blocking_sites
         self.site_names = tuple(s.name for s in self._sites)
-        n_obs = 4 + 3 * n + len(self._sites)
+        n_obs = 4 + 2 * n + len(self._sites)
         self.observation_space = spaces.Box(0.0, 1.0, (n_obs,), dtype=np.float32)
         if self.action_type == "continuous":
             self.action_space = spaces.Box(-1.0, 1.0, (n,), dtype=np.float32)
