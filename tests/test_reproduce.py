@@ -1,0 +1,65 @@
+"""``evacgym reproduce --quick`` on a tiny configuration writes every figure and the report, and
+resumes from its store."""
+
+from __future__ import annotations
+
+import sqlite3
+
+from evacgym.cli import main
+from evacgym.evaluation.reproduce import PRESETS, figure_files, plan_tasks
+
+TINY = ["--n", "20", "--n-large", "30", "--seeds", "2", "--seeds-large", "1", "--dt", "5e-4", "--time-limit", "30",
+        "--time-limit-large", "40", "--d", "2,4", "--w", "4,8", "--none-w", "2,4", "--workers", "2", "--no-progress"]
+
+#: One report row per line of the SPEC §6 table.
+SPEC_ROWS = ("flow, no vestibule", "best 1-door vestibule", "best 2-doors vestibule", "1-door, small w",
+             "2-doors, d = 2", "inner-vestibule density at the optimum", "1-door blocking, d = 4", "overlap",
+             "no vestibule, flow vs door width", "N = 30")
+
+
+def test_quick_reproduce_writes_every_figure_and_the_report(tmp_path, capsys):
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--quick", "--out", str(out), *TINY]) == 0
+    printed = capsys.readouterr()
+    names = figure_files(PRESETS["quick"].__class__(**{**PRESETS["quick"].to_dict(), "n_large": 30}))
+    assert len(names) == 11
+    for name in names:
+        data = (out / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, name
+    report = (out / "REPORT.md").read_text()
+    table = [ln for ln in report.splitlines() if ln.startswith("| ") and not ln.startswith("| quantity")
+             and not ln.startswith("| ---") and not ln.startswith("| layout")]
+    spec_rows = table[:len(SPEC_ROWS)]
+    for want, line in zip(SPEC_ROWS, spec_rows):
+        assert line.startswith(f"| {want}"), line
+        assert line.rstrip().endswith(("| yes |", "| no |", "| n/a |")), line
+    assert "## Grid-search optimum per layout" in report
+    optima = [ln for ln in table[len(SPEC_ROWS):] if ln.startswith(("| one-door", "| two-door"))]
+    assert len(optima) == 6  # 2 layouts × (v_d 3, 6 at N = 20; v_d 6 at N = 30)
+    for name in names:
+        assert f"({name})" in report
+    assert "wrote" in printed.out
+
+    # Re-running resumes: nothing new is run, the store keeps one row per run.
+    con = sqlite3.connect(out / "runs.sqlite")
+    n = con.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+    con.close()
+    assert main(["reproduce", "--quick", "--out", str(out), *TINY]) == 0
+    assert f"{n} already in" in capsys.readouterr().err
+    con = sqlite3.connect(out / "runs.sqlite")
+    assert con.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == n
+    con.close()
+
+
+def test_presets_cover_the_paper_grid():
+    full = PRESETS["full"]
+    assert full.seeds == 30 and full.d == [2.0, 3.0, 4.0, 5.0] and {3.0, 6.0} <= set(full.v_d)
+    assert 6.0 in full.w_one and 8.0 in full.w_two and full.n_large == 600
+    quick = plan_tasks(PRESETS["quick"])
+    assert len({t.key for t in quick}) == len(quick)
+    assert {t.layout for t in quick} == {"none", "one-door", "two-door"}
+
+
+def test_bad_reproduce_arguments_exit_2(tmp_path):
+    assert main(["reproduce", "--quick", "--out", str(tmp_path), "--w", "x"]) == 2
+    assert main(["reproduce", "--quick", "--out", str(tmp_path), "--seeds", "0"]) == 2
