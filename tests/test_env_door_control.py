@@ -179,8 +179,8 @@ def test_closed_door_is_ignored_while_the_other_is_open():
 @pytest.mark.parametrize("layout, speed", [("one-door", 0.5), ("one-door", 5.0), ("two-door", 1.0)])
 def test_door_closing_onto_a_crowd_stays_physical(layout, speed):
     """A dense crowd at v_d = 6 m/s presses through the door; at t = 2.5 s the door closes on it."""
-    env = DoorControlEnv(layout, n_agents=100, dt=2.5e-4, time_limit=9.0, panel_speed=speed,
-                         panel_update=min(0.05, 0.05 / speed))
+    env = DoorControlEnv(layout, n_agents=100, dt=2.5e-4, time_limit=9.0, panel_speed=speed)
+    assert env.panel_update == pytest.approx(min(0.1, 0.05 / speed))
     env.reset(seed=3)
     touched = False
     evacuated_when_closed = None
@@ -245,7 +245,8 @@ def test_reward_terms_and_flow():
         ({"w": 0.0}, "w"),
         ({"control_interval": 0.3333}, "control_interval"),
         ({"panel_speed": 0.0}, "panel_speed"),
-        ({"panel_speed": 2.0}, "panel_update"),
+        ({"panel_speed": 2.0, "panel_update": 0.05}, "panel_update"),
+        ({"panel_update": 1.0}, "panel_update"),
         ({"time_limit": 0.5}, "time_limit"),
         ({"initial_opening": 1.5}, "initial_opening"),
         ({"initial_opening": [1.0, 1.0]}, "initial_opening"),

@@ -137,7 +137,7 @@ class DoorControlEnv(gym.Env):
     | ``dt`` | float | engine default | integration step [s] |
     | ``control_interval`` | float | 0.5 | simulated seconds per env step |
     | ``panel_speed`` | float | 0.5 | speed of a leaf edge [m/s] |
-    | ``panel_update`` | float | 0.05 | how often moving leaves are updated [s] (``panel_speed·panel_update ≤ 0.05 m``) |
+    | ``panel_update`` | float | auto | how often moving leaves are updated [s]; ``panel_speed·panel_update ≤ 0.05 m``; default ``min(0.1, 0.05 m / panel_speed, control_interval)`` in whole steps |
     | ``time_limit`` | float | 120 | truncation time [s] |
     | ``evac_fraction`` | float | 0.9 | fraction of agents whose exit terminates the episode |
     | ``action_type`` | str | ``"continuous"`` | ``"continuous"`` or ``"discrete"`` |
@@ -174,7 +174,7 @@ class DoorControlEnv(gym.Env):
         dt: float | None = None,
         control_interval: float = 0.5,
         panel_speed: float = 0.5,
-        panel_update: float = 0.05,
+        panel_update: float | None = None,
         time_limit: float = 120.0,
         evac_fraction: float = 0.9,
         action_type: str = "continuous",
@@ -200,6 +200,9 @@ class DoorControlEnv(gym.Env):
         self._dt_arg = dt
         self.control_interval = _checks.number("control_interval", control_interval, 0.0, 60.0, low_open=True)
         self.panel_speed = _checks.number("panel_speed", panel_speed, 0.0, 5.0, low_open=True)
+        if panel_update is None:
+            auto = min(0.1, 0.05 / self.panel_speed, self.control_interval)
+            panel_update = max(1, math.floor(auto / self.dt + 1e-9)) * self.dt
         self.panel_update = _checks.number("panel_update", panel_update, 0.0, self.control_interval, low_open=True)
         if self.panel_speed * self.panel_update > 0.05 + 1e-12:
             raise ValueError(
