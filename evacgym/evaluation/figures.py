@@ -80,6 +80,11 @@ def _seeds_note(points: Sequence[Mapping[str, Any]]) -> str:
     return f"{ns[0]}" + (f"–{ns[-1]}" if ns[-1] != ns[0] else "") + " seeds/point, 95 % CI"
 
 
+def _legend(ax: Any, **kw: Any) -> None:
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(**kw)
+
+
 def _save(fig: Any, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
@@ -99,7 +104,7 @@ def flow_vs_w(points: Sequence[Mapping[str, Any]], layout: str, v_d: float, n_ag
     ax.set_xlabel("w [agent diameters]" + (" (total)" if layout == "two-door" else ""))
     ax.set_ylabel("J [p/s]")
     ax.set_title(f"{layout} vestibule, v_d = {v_d:g} m/s, N = {n_agents}\n{_seeds_note(ps)}", fontsize=9)
-    ax.legend(fontsize=8)
+    _legend(ax, fontsize=8)
     ax.grid(alpha=0.3)
     return _save(fig, path)
 
@@ -134,8 +139,7 @@ def fundamental_diagram(points: Sequence[Mapping[str, Any]], rows: Sequence[Mapp
         ax.set_title(f"{layout}, d = {d:g}, v_d = {v_d:g} m/s, N = {n_agents}" if d is not None else "no data",
                      fontsize=9)
         ax.grid(alpha=0.3)
-        if rs:
-            ax.legend(fontsize=7, ncol=2)
+        _legend(ax, fontsize=7, ncol=2)
     for ax in list(axes.flat)[len(ds):]:
         ax.axis("off")
     return _save(fig, path)
@@ -163,8 +167,7 @@ def blocking_vs_w(points: Sequence[Mapping[str, Any]], layout: str, ds: Sequence
         ax.set_title(f"{layout}, d = {d:g}, v_d = {v_d:g} m/s, N = {n_agents}\n{_seeds_note(ps)}"
                      if d is not None else "no data", fontsize=9)
         ax.grid(alpha=0.3)
-        if ps:
-            ax.legend(fontsize=8)
+        _legend(ax, fontsize=8)
     return _save(fig, path)
 
 
@@ -180,7 +183,7 @@ def overlap_vs_w(points: Sequence[Mapping[str, Any]], v_d: float, n_agents: int,
         ax.set_xlabel("w [agent diameters]")
         ax.set_title(f"{layout}, v_d = {v_d:g} m/s, N = {n_agents}\n{_seeds_note(ps)}", fontsize=9)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        _legend(ax, fontsize=8)
     axes[0].set_ylabel("mean overlap [m]")
     return _save(fig, path)
 
@@ -217,7 +220,7 @@ def flow_vs_door_width(points: Sequence[Mapping[str, Any]], n_agents: int, fit_v
     a.set_ylabel("J [p/s]")
     a.set_title(f"no vestibule, N = {n_agents}\n{_seeds_note(ps)}", fontsize=9)
     a.grid(alpha=0.3)
-    a.legend(fontsize=8)
+    _legend(a, fontsize=8)
     q = sorted((p for p in select(ps, v_d=fit_vd) if p["w"] < w_max_fit and p.get("J")), key=lambda p: p["w"])
     fit = loglog_fit([p["w"] for p in q], [p["J"] for p in q])
     if q:
@@ -252,6 +255,6 @@ def flow_vs_w_large(points: Sequence[Mapping[str, Any]], n_agents: int, v_d: flo
         ax.set_xlabel("w [agent diameters]")
         ax.set_title(f"{layout}, v_d = {v_d:g} m/s, N = {n_agents}\n{_seeds_note(ps)}", fontsize=9)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        _legend(ax, fontsize=8)
     axes[0].set_ylabel("J [p/s]")
     return _save(fig, path)

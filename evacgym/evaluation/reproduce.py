@@ -377,6 +377,8 @@ def write_report(plan: Plan, result: dict, points: list[dict], rows: list[dict],
         f"- {len(rows)} runs ({unfinished} hit the time limit, {errors} simulation errors); compute "
         f"{compute / 60:.1f} min summed over runs; this invocation took {wall_time_s / 60:.1f} min wall time",
         f"- Sweep: {sweep_line}",
+        f"- Engine source revisions in these rows: {', '.join(sorted({str(r.get('engine_source')) for r in rows}))} "
+        "(one expected; several mean the engine changed between resumed runs without a version bump)",
         "",
         "Uncertainties are 95 % t confidence intervals of the mean over seeds. A number *agrees* when the paper's "
         f"value lies within our interval widened by {100 * TOL:.0f} % of the paper's value (the paper's numbers are "
@@ -423,15 +425,18 @@ def write_report(plan: Plan, result: dict, points: list[dict], rows: list[dict],
 
 
 def reproduce(plan: Plan, out: str | Path, *, executor: Any = None, allow_mixed: bool = False,
-              progress: bool = True, command: str = "evacgym reproduce") -> dict:
+              progress: bool = True, command: str = "evacgym reproduce", run: bool = True) -> dict:
     """Run (or resume) the plan's sweeps into ``out/runs.sqlite``, then write figures and REPORT.md.
+
+    With ``run=False`` nothing is simulated: the figures and report use the runs already in the store
+    (e.g. of an interrupted sweep; points then have fewer seeds).
 
     Returns ``{"report": path, "figures": [paths], "result": analysis, "sweep": SweepReport}``.
     """
     from .executors import LocalExecutor
     from .stats import aggregate
     from .store import ResultStore
-    from .sweep import run_sweep
+    from .sweep import SweepReport, run_sweep
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -442,16 +447,23 @@ def reproduce(plan: Plan, out: str | Path, *, executor: Any = None, allow_mixed:
         todo = sum(1 for t in tasks if t.key not in done)
         print(f"reproduce ({plan.name}): {len(tasks)} runs, {len(tasks) - todo} already in {out / 'runs.sqlite'}, "
               f"{todo} to run", file=sys.stderr)
-        rep = run_sweep(tasks, store, executor or LocalExecutor(), progress=progress, desc=f"reproduce {plan.name}")
+        if run:
+            rep = run_sweep(tasks, store, executor or LocalExecutor(), progress=progress,
+                            desc=f"reproduce {plan.name}")
+        else:
+            store.check_tasks(tasks)
+            rep = SweepReport(total=len(tasks), skipped=len(tasks) - todo, failed=todo)
         keys = {t.key for t in tasks}
         rows = [r for r in store.rows() if r["key"] in keys]
-    print(rep.line(), file=sys.stderr)
+    line = rep.line() if run else (f"report only: {len(tasks) - todo} of {len(tasks)} planned runs are in the "
+                                   f"store")
+    print(line, file=sys.stderr)
     points = aggregate(rows)
     print("reproduce: figures and report", file=sys.stderr)
     figs = make_figures(plan, points, rows, out)
     result = analyse(plan, points, rows)
     report = write_report(plan, result, points, rows, figs, out, command=command,
-                          wall_time_s=time.perf_counter() - t0, sweep_line=rep.line())
+                          wall_time_s=time.perf_counter() - t0, sweep_line=line)
     return {"report": report, "figures": figs, "result": result, "sweep": rep}
 
 
@@ -466,6 +478,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--allow-mixed", dest="allow_mixed", action="store_true",
                    help="accept a store holding runs of another engine version or dt")
     p.add_argument("--no-progress", dest="no_progress", action="store_true", help="no progress bar")
+    p.add_argument("--report-only", dest="report_only", action="store_true",
+                   help="run nothing: write figures and report from the runs already in the store")
     o = p.add_argument_group("overrides of the preset (e.g. to shrink a test)")
     o.add_argument("--d", help="vestibule widths, e.g. '2,4' or '2:5'")
     o.add_argument("--w", help="vestibule door widths for both layouts")
@@ -525,7 +539,7 @@ def run(args: argparse.Namespace) -> int:
         "evacgym reproduce"
     try:
         res = reproduce(plan, args.out, executor=executor, allow_mixed=args.allow_mixed,
-                        progress=not args.no_progress, command=cmd)
+                        progress=not args.no_progress, command=cmd, run=not args.report_only)
     except KeyboardInterrupt:
         print(f"interrupted: finished runs are safe in {Path(args.out) / 'runs.sqlite'}; re-run to resume",
               file=sys.stderr)
@@ -533,4 +547,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {res['report']} and {len(res['figures'])} figures to {args.out}")
     for r in res["result"]["rows"]:
         print(f"  [{r['agrees']:>3}] {r['quantity']}: {r['ours']}")
+    if args.report_only:
+        missing = res["sweep"].failed
+        if missing:
+            print(f"  ({missing} runs of the plan are not in the store yet)")
+        return 0
     return 0 if res["sweep"].complete else 1

@@ -570,8 +570,9 @@ def run_sweep(
     store.check_tasks(tasks)
     done = store.done_keys()
     todo = [t for t in tasks if t.key not in done]
-    # Longest first (more agents, smaller dt) so the tail of the sweep is short.
-    todo.sort(key=lambda t: -(t.n_agents * t.time_limit / t.dt))
+    # Seed by seed (an interrupted sweep leaves every point with some seeds), longest first within a
+    # seed (more agents, smaller dt) so the tail of the sweep is short.
+    todo.sort(key=lambda t: (t.seed, -(t.n_agents * t.time_limit / t.dt)))
     report = SweepReport(total=len(tasks), skipped=len(tasks) - len(todo))
     if executor is None:
         executor = LocalExecutor()
