@@ -530,13 +530,23 @@ def plan_from_args(args: argparse.Namespace) -> Plan:
     return plan
 
 
+def _command(args: argparse.Namespace) -> str:
+    """The command line that ``args`` came from (for the report)."""
+    parts = ["evacgym", "reproduce", "--full" if args.full else "--quick"]
+    for k, v in sorted(vars(args).items()):
+        if k.startswith("_") or k in ("command", "quick", "full") or v is None or v is False:
+            continue
+        flag = "--" + k.replace("_", "-")
+        parts += [flag] if v is True else [flag, shlex.quote(str(v))]
+    return " ".join(parts)
+
+
 def run(args: argparse.Namespace) -> int:
     from .executors import make_executor
 
     plan = plan_from_args(args)
     executor = make_executor(args.workers, args.scheduler)
-    cmd = "evacgym reproduce " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 2 else \
-        "evacgym reproduce"
+    cmd = _command(args)
     try:
         res = reproduce(plan, args.out, executor=executor, allow_mixed=args.allow_mixed,
                         progress=not args.no_progress, command=cmd, run=not args.report_only)

@@ -93,7 +93,7 @@ def format_table(points: Sequence[Mapping[str, Any]], limit: int = 60) -> str:
            f"{'rho':>6} {'overlap':>8} {'P_exit':>6} {'P_vest':>6} {'P_in':>6}"
     lines = [head, "-" * len(head)]
     for p in points[:limit]:
-        j = "-" if p["J"] is None else f"{p['J']:.2f} ± {_f(p['J_ci'], '.2f')}"
+        j = "-" if p["J"] is None else f"{p['J']:.2f}" + ("" if p["J_ci"] is None else f" ± {p['J_ci']:.2f}")
         lines.append(
             f"{p['layout']:<9} {_f(p['d'], 'g'):>4} {_f(p['w'], 'g'):>5} {_f(p['v_d'], 'g'):>4} {p['n_agents']:>5} "
             f"{_f(p['dt'], 'g'):>7} {p['n_runs']:>4}  {j:>15} {_f(p['rho'], '.2f'):>6} {_f(p['overlap'], '.4f'):>8} "
