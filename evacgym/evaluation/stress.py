@@ -1,0 +1,221 @@
+"""``evacgym stress``: numerical stability stress tests.
+
+Each case either stays physical — finite state, speeds under the guard, every agent still inside
+on its side of the walls (inside the building's bounding box grown by ``R``), per-agent overlap
+``o_i`` below ``MAX_OVERLAP`` — or stops with the engine's :class:`~evacgym.sfm.SimulationError`.
+A case that ends unphysical *without* an error is a ``VIOLATION`` (a silent wrong number), which
+must never happen. Cases: desired speeds 1–10 m/s; near-jamming initial density (≥ 5 agents/m²,
+overlapping); agents driven into a corner and a door jamb; a door panel closing onto agents; time
+steps too large for the integrator.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+
+import numpy as np
+
+#: Largest per-agent total overlap ``o_i`` [m] counted as physical (one agent diameter).
+MAX_OVERLAP = 0.46
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--integrators", default="velocity_verlet,split")
+    p.add_argument("--duration", type=float, default=3.0, help="simulated seconds per case (default 3)")
+    p.add_argument("--quick", action="store_true", help="fewer, shorter cases (for tests)")
+    p.add_argument("--out", default="results/stress.json")
+
+
+def _default_dt(integrator: str) -> float:
+    return 1e-4 if integrator == "velocity_verlet" else 2e-3
+
+
+def check_physical(sim) -> tuple[bool, str]:
+    """Whether the state is physical; a reason if not."""
+    n = sim.n_active
+    x, y, vx, vy = sim.x[:n], sim.y[:n], sim.vx[:n], sim.vy[:n]
+    if not (np.isfinite(x).all() and np.isfinite(y).all() and np.isfinite(vx).all() and np.isfinite(vy).all()):
+        return False, "non-finite state"
+    vmax = float(np.hypot(vx, vy).max()) if n else 0.0
+    if vmax > sim.params.speed_limit:
+        return False, f"speed {vmax:.3g} m/s above {sim.params.speed_limit:g}"
+    inside = sim.inside_mask()
+    xmin, xmax, ymin, ymax = sim.layout.bounds()
+    R = sim.params.radius
+    xi, yi = x[inside], y[inside]
+    if len(xi) and ((xi < xmin - R).any() or (xi > xmax + R).any() or (yi < ymin - R).any() or (yi > ymax + R).any()):
+        return False, "an agent left the building without evacuating"
+    o = sim.overlaps()
+    if len(o) and o.max() > MAX_OVERLAP:
+        return False, f"overlap {o.max():.3g} m above {MAX_OVERLAP} m"
+    return True, f"max speed {vmax:.2f} m/s, max overlap {o.max() if len(o) else 0:.3f} m"
+
+
+def _run_case(name: str, expect: str, build, duration: float) -> dict:
+    """``build()`` returns ``(sim, hook)``; ``hook(sim, t)`` may change the scene while running."""
+    from ..sfm import SimulationError
+
+    t0 = time.perf_counter()
+    row = {"case": name, "expect": expect}
+    try:
+        sim, hook = build()
+    except ValueError as exc:  # refused input is a clear error too
+        row.update(outcome="error", kind="ValueError", detail=str(exc)[:200], wall_s=time.perf_counter() - t0)
+        row["pass"] = expect in ("error", "either")
+        return row
+    row.update(integrator=sim.integrator, dt=sim.dt, n=sim.n_agents)
+    chunk = max(1, int(round(0.1 / sim.dt)))
+    total = int(round(duration / sim.dt))
+    ok, detail = True, ""
+    try:
+        while sim.steps < total:
+            if hook is not None:
+                hook(sim, sim.time)
+            sim.step(min(chunk, total - sim.steps))
+            ok, detail = check_physical(sim)
+            if not ok:
+                break
+        outcome = "physical" if ok else "VIOLATION"
+        row.update(outcome=outcome, detail=detail)
+    except SimulationError as exc:
+        row.update(outcome="error", kind=exc.kind, detail=str(exc)[:200], t_error=exc.time)
+    row["wall_s"] = time.perf_counter() - t0
+    row["t_end"] = sim.time
+    if row["outcome"] == "VIOLATION":
+        row["pass"] = False
+    else:
+        row["pass"] = expect == "either" or row["outcome"] == expect
+    return row
+
+
+def jammed_positions(rng, density: float, box: tuple[float, float, float, float], radius: float = 0.23,
+                     jitter: float = 0.03) -> np.ndarray:
+    """A jittered triangular lattice at ``density`` agents/m² in ``box = (xmin, xmax, ymin, ymax)``;
+    above ≈ 5.46 agents/m² (touching discs) neighbours overlap."""
+    xmin, xmax, ymin, ymax = box
+    a = math.sqrt(2.0 / (math.sqrt(3.0) * density))  # lattice spacing
+    pts = []
+    row = 0
+    y = ymin + radius
+    while y <= ymax - radius:
+        x = xmin + radius + (0.5 * a if row % 2 else 0.0)
+        while x <= xmax - radius:
+            pts.append((x, y))
+            x += a
+        y += a * math.sqrt(3.0) / 2
+        row += 1
+    p = np.array(pts) + rng.uniform(-jitter, jitter, (len(pts), 2))
+    p[:, 0] = np.clip(p[:, 0], xmin + 0.5 * radius, xmax - 0.5 * radius)
+    p[:, 1] = np.clip(p[:, 1], ymin + 0.5 * radius, ymax - 0.5 * radius)
+    return p
+
+
+def cases(integrators: list[str], quick: bool) -> list[tuple]:
+    """``(name, expect, build)`` for every case."""
+    from ..sfm import Simulation, SFMParams, make_layout
+
+    out = []
+    vds = [1.0, 6.0, 10.0] if quick else [1.0, 2.0, 4.0, 6.0, 8.0, 10.0]
+    n_crowd = 80 if quick else 200
+    for integ in integrators:
+        dt = _default_dt(integ)
+        for vd in vds:
+            out.append((f"v_d = {vd:g} m/s, one-door, {integ} dt {dt:g}", "physical",
+                        lambda vd=vd, integ=integ, dt=dt: (Simulation(
+                            make_layout("one-door"), SFMParams.paper(v_d=vd), seed=1, n_agents=n_crowd, dt=dt,
+                            integrator=integ), None)))
+        for dens in ([5.5] if quick else [5.0, 6.0]):
+            def build(dens=dens, integ=integ, dt=dt):
+                rng = np.random.default_rng(3)
+                pos = jammed_positions(rng, dens, (15.0, 20.0, 7.0, 13.0) if not quick else (17.0, 20.0, 8.0, 12.0))
+                return Simulation(make_layout("one-door"), SFMParams.paper(v_d=6.0), positions=pos,
+                                  velocities=np.zeros_like(pos), dt=dt, integrator=integ), None
+            out.append((f"near jamming {dens:g} /m^2 with overlaps, {integ}", "physical", build))
+
+        def corner(integ=integ, dt=dt):
+            rng = np.random.default_rng(4)
+            pos = jammed_positions(rng, 4.0, (0.0, 2.5, 0.0, 2.5))
+            sim = Simulation(make_layout("one-door"), SFMParams.paper(v_d=6.0), positions=pos,
+                             velocities=np.zeros_like(pos), dt=dt, integrator=integ)
+            sim.set_desire(heading=np.full(len(pos), -3 * math.pi / 4), absolute=True)  # into (0, 0)
+            return sim, None
+        out.append((f"pushed into a corner, {integ}", "physical", corner))
+
+        def jamb(integ=integ, dt=dt):
+            rng = np.random.default_rng(5)
+            lay = make_layout("one-door", 4, 6)
+            pos = jammed_positions(rng, 4.0, (17.5, 20.0, 11.0, 14.0))
+            sim = Simulation(lay, SFMParams.paper(v_d=6.0), positions=pos, velocities=np.zeros_like(pos), dt=dt,
+                             integrator=integ)
+            # head for the upper jamb of the vestibule door (20, 10 + 3D/2... w = 6 D)
+            jx, jy = 20.0, 10.0 + 3 * 0.46
+            h = np.arctan2(jy - pos[:, 1], jx - pos[:, 0])
+            sim.set_desire(heading=h, speed_factor=np.full(len(pos), 1.5), absolute=True)
+            return sim, None
+        out.append((f"pushed into a door jamb (v 9 m/s), {integ}", "physical", jamb))
+
+        def closing(integ=integ, dt=dt):
+            lay = make_layout("one-door", 4, 6)
+            sim = Simulation(lay, SFMParams.paper(v_d=6.0), seed=2, n_agents=n_crowd, dt=dt, integrator=integ)
+            base = sim.walls.copy()
+            lo, hi = 10.0 - 3 * 0.46, 10.0 + 3 * 0.46
+            state = {"done": -1}
+
+            def hook(s, t):
+                # from t = 1 s a panel slides down over the vestibule door in 0.5 s, closing it
+                if t < 1.0:
+                    return
+                frac = min(1.0, (t - 1.0) / 0.5)
+                k = int(frac * 10)
+                if k == state["done"]:
+                    return
+                state["done"] = k
+                y_end = hi - frac * (hi - lo)
+                s.set_walls(np.vstack([base, [[20.0, hi, 20.0, y_end]]]) if frac > 0 else base)
+                s.set_door(0, (20.0, lo, 20.0, max(y_end, lo + 1e-3)))
+            return sim, hook
+        out.append((f"door panel closing onto agents, {integ}", "either", closing))
+
+    # steps too large for the integrator: must raise (or stay physical), never silently wrong
+    for integ, dts in (("velocity_verlet", [2e-3, 1e-2]), ("split", [1e-2, 5e-2])):
+        if integ not in integrators:
+            continue
+        for dt in dts:
+            out.append((f"dt = {dt:g} too large, {integ}", "either",
+                        lambda dt=dt, integ=integ: (Simulation(make_layout("one-door"), SFMParams.paper(v_d=6.0),
+                                                               seed=1, n_agents=n_crowd, dt=dt, integrator=integ),
+                                                    None)))
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..sfm.integrate import integrator_code
+
+    integrators = [s.strip() for s in args.integrators.split(",") if s.strip()]
+    for i in integrators:
+        integrator_code(i)
+    if not 0 < args.duration <= 600:
+        raise ValueError(f"--duration must be in (0, 600] s, got {args.duration}")
+    duration = min(args.duration, 1.0) if args.quick else args.duration
+    rows = []
+    print(f"{'case':<52}{'expect':>9}{'outcome':>11}{'pass':>6}  detail")
+    for name, expect, build in cases(integrators, args.quick):
+        r = _run_case(name, expect, build, duration)
+        rows.append(r)
+        kind = f"({r.get('kind')})" if r["outcome"] == "error" else ""
+        print(f"{name:<52}{expect:>9}{r['outcome'] + kind:>11}{'yes' if r['pass'] else 'NO':>6}  {r['detail'][:90]}",
+              flush=True)
+    out = {"duration_s": duration, "max_overlap_bound_m": MAX_OVERLAP, "cases": rows,
+           "violations": sum(r["outcome"] == "VIOLATION" for r in rows), "all_pass": all(r["pass"] for r in rows)}
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)) or ".", exist_ok=True)
+    tmp = f"{args.out}.tmp{os.getpid()}"
+    with open(tmp, "w") as f:
+        json.dump(out, f, indent=1)
+    os.replace(tmp, args.out)
+    print(f"{sum(r['pass'] for r in rows)}/{len(rows)} cases as expected, {out['violations']} silent violations; "
+          f"wrote {args.out}")
+    return 0 if out["all_pass"] else 1
