@@ -32,7 +32,7 @@ import numpy as np
 __all__ = ["SceneRenderer", "HumanWindow", "save_video", "record_episode", "agent_overlaps", "DEFAULT_OVERLAP_MAX"]
 
 #: Top of the colour scale [m]: overlaps at or above it get the darkest colour.
-DEFAULT_OVERLAP_MAX = 0.1
+DEFAULT_OVERLAP_MAX = 0.15
 
 
 def _require(module: str, extra: str = "plot"):
