@@ -302,3 +302,17 @@ def test_import_free_make_in_a_fresh_interpreter():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["DoorControlEnv", "(8,)"]
+
+
+def test_sb3_ppo_trains_a_few_steps():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    venv = make_vec_env("evacgym/DoorControl-v0", n_envs=2, seed=0,
+                        env_kwargs=dict(n_agents=10, dt=5e-4, time_limit=2.0, action_type="discrete"))
+    model = PPO("MlpPolicy", venv, n_steps=8, batch_size=16, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=16)
+    obs = venv.reset()
+    action, _ = model.predict(obs, deterministic=True)
+    assert action.shape == (2,) and all(0 <= a < 2 for a in action)
+    venv.close()
