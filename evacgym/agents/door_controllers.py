@@ -1,0 +1,321 @@
+"""Door controllers for ``evacgym/DoorControl-v0`` and their evaluation on fresh seeds.
+
+A controller maps the env's observation to an action every ``control_interval`` (0.5 s):
+
+* :class:`AlwaysOpen` — every vestibule door fully open (the static layout of width ``w``).
+* :class:`StaticOpening` — every door held at one opening ``f`` from the start; with
+  ``f = w*/w`` this is the *best static design* ``w*`` built in the same scene (at constant
+  openings ``f`` DoorControl-v0 is exactly the static layout of width ``f·w``).
+  :func:`best_static` builds it from a design optimum.
+* :class:`DensityThreshold` — the paper's finding as a feedback rule: the flow is highest when the
+  inner-vestibule density is near ``ρ* ≈ 2.5`` agents/m² (lower: the exit is under-used; higher:
+  clogging at the exit). With the band ``[ρ* − band, ρ* + band]``:
+
+  - ``ρ > ρ* + band``: *narrow*: target opening ``← max(f_min, target − step)``;
+  - ``ρ < ρ* − band``: *open*: target opening ``← min(f_max, target + step)``;
+  - inside the band: keep the target (hysteresis: the band is the dead zone, so the doors do not
+    chatter around ``ρ*``; a change needs the density to cross the whole band).
+
+  ``ρ`` is the env's observation 2 times :data:`~evacgym.envs.door_control.DENSITY_SCALE`
+  (clipped at 8 agents/m², far above the band). ``step = 1`` makes it bang-bang
+  (``f_max`` / ``f_min``). The target starts at ``initial`` (default ``f_max``). For discrete
+  actions a door is opened when its target is ``≥ 0.5``.
+* :class:`PolicyController` — a trained SB3 policy (``evacgym train door-control``), deterministic.
+
+:func:`evaluate_controller` plays a controller on given simulation seeds (optionally on local
+processes or Dask) and returns per-episode flow ``J = n/t_e`` (90 % out), time to 90 % ``t_e``,
+mean overlap (mean over the 0.5 s samples of the mean over the agents still inside) and the
+return; :func:`summarize` gives means with 95 % intervals.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+__all__ = [
+    "DoorController", "AlwaysOpen", "StaticOpening", "DensityThreshold", "PolicyController", "best_static",
+    "make_controller", "run_episode", "evaluate_controller", "summarize", "paired_difference", "CONTROLLERS", "DOOR_EVAL_SEED_BASE",
+]
+
+#: Simulation seeds of door-control evaluations start here (training draws below it).
+DOOR_EVAL_SEED_BASE = 1_000_000
+
+
+def _n_doors(env) -> int:
+    return int(env.unwrapped.n_doors)
+
+
+class DoorController:
+    """Base: ``reset(env, obs, info)`` at the start of an episode, then ``act(obs)`` every step."""
+
+    name = "base"
+
+    def reset(self, env, obs=None, info=None) -> None:
+        self.env = env.unwrapped
+        self.n_doors = _n_doors(env)
+
+    def reset_options(self) -> dict:
+        """Extra ``reset`` options (e.g. the initial openings); called after :meth:`reset`."""
+        return {}
+
+    def act(self, obs):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _action(self, openings: Sequence[float]):
+        return self.env.action_from_openings(list(openings))
+
+    def config(self) -> dict:
+        return {"name": self.name}
+
+
+class AlwaysOpen(DoorController):
+    """Every door fully open."""
+
+    name = "always-open"
+
+    def act(self, obs):
+        return self._action([1.0] * self.n_doors)
+
+
+class StaticOpening(DoorController):
+    """Every door held at ``opening`` (from the start of the episode)."""
+
+    name = "static"
+
+    def __init__(self, opening: float = 1.0, name: str | None = None) -> None:
+        if isinstance(opening, bool) or not isinstance(opening, (int, float)) or not 0.0 <= opening <= 1.0:
+            raise ValueError(f"opening must be a number in [0, 1], got {opening!r}")
+        self.opening = float(opening)
+        if name:
+            self.name = name
+
+    def reset_options(self) -> dict:
+        return {"openings": [self.opening] * self.n_doors}
+
+    def act(self, obs):
+        return self._action([self.opening] * self.n_doors)
+
+    def config(self) -> dict:
+        return {"name": self.name, "opening": self.opening}
+
+
+def best_static(w_star: float, w_env: float, name: str = "best-static") -> StaticOpening:
+    """The static design of door width ``w_star`` in a door-control scene of width ``w_env``."""
+    if not 0 < w_star <= w_env + 1e-9:
+        raise ValueError(f"w_star must be in (0, w_env = {w_env:g}] agent diameters, got {w_star!r}")
+    return StaticOpening(min(1.0, w_star / w_env), name=name)
+
+
+class DensityThreshold(DoorController):
+    """Keep the inner-vestibule density near ``target`` with a dead band (see the module doc).
+
+    Args:
+        target: ``ρ*`` [agents/m²] (2.5, the paper's flow-maximising density).
+        band: half-width of the dead band [agents/m²] (0.5: narrow above 3.0, open below 2.0).
+        step: change of the target opening per decision (0.25; 1 = bang-bang).
+        f_min, f_max: range of the target opening (0.2, 1.0).
+        initial: target opening at the start (default ``f_max``).
+    """
+
+    name = "density-threshold"
+
+    def __init__(self, target: float = 2.5, band: float = 0.5, step: float = 0.25, f_min: float = 0.2,
+                 f_max: float = 1.0, initial: float | None = None) -> None:
+        def num(name, v, lo, hi, lo_open=False):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (lo < v if lo_open else lo <= v) or v > hi:
+                raise ValueError(f"{name} must be a number in {'(' if lo_open else '['}{lo:g}, {hi:g}], got {v!r}")
+            return float(v)
+
+        self.target = num("target", target, 0.0, 8.0, True)
+        self.band = num("band", band, 0.0, 8.0)
+        self.step = num("step", step, 0.0, 1.0, True)
+        self.f_min = num("f_min", f_min, 0.0, 1.0)
+        self.f_max = num("f_max", f_max, 0.0, 1.0)
+        if self.f_min > self.f_max:
+            raise ValueError(f"f_min must be <= f_max, got {f_min!r} > {f_max!r}")
+        self.initial = self.f_max if initial is None else num("initial", initial, self.f_min, self.f_max)
+        self.opening = self.initial
+        self.decisions: list[str] = []
+
+    @property
+    def low(self) -> float:
+        return self.target - self.band
+
+    @property
+    def high(self) -> float:
+        return self.target + self.band
+
+    def reset(self, env, obs=None, info=None) -> None:
+        super().reset(env, obs, info)
+        self.opening = self.initial
+        self.decisions = []
+
+    def reset_options(self) -> dict:
+        return {"openings": [self.initial] * self.n_doors}
+
+    def density(self, obs) -> float:
+        from ..envs.door_control import DENSITY_SCALE
+
+        return float(np.asarray(obs, dtype=np.float64)[2]) * DENSITY_SCALE
+
+    def decide(self, rho: float) -> float:
+        """Update and return the target opening for the inner-vestibule density ``rho``."""
+        if rho > self.high:
+            self.opening = max(self.f_min, self.opening - self.step)
+            self.decisions.append("narrow")
+        elif rho < self.low:
+            self.opening = min(self.f_max, self.opening + self.step)
+            self.decisions.append("open")
+        else:
+            self.decisions.append("hold")
+        return self.opening
+
+    def act(self, obs):
+        return self._action([self.decide(self.density(obs))] * self.n_doors)
+
+    def config(self) -> dict:
+        return {"name": self.name, "target": self.target, "band": self.band, "step": self.step,
+                "f_min": self.f_min, "f_max": self.f_max, "initial": self.initial}
+
+
+class PolicyController(DoorController):
+    """A trained Stable-Baselines3 policy (a ``model.zip`` path or a model), deterministic actions."""
+
+    name = "ppo"
+
+    def __init__(self, model: Any, algo: str = "PPO", name: str | None = None) -> None:
+        if isinstance(model, (str, bytes)) or hasattr(model, "__fspath__"):
+            import stable_baselines3 as sb3
+
+            if algo not in ("PPO", "A2C"):
+                raise ValueError(f"algo must be 'PPO' or 'A2C', got {algo!r}")
+            self.path = str(model)
+            model = getattr(sb3, algo).load(self.path, device="cpu")
+        else:
+            self.path = None
+        self.model = model
+        if name:
+            self.name = name
+
+    def act(self, obs):
+        a, _ = self.model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
+        if self.env.action_type == "discrete":
+            return int(np.asarray(a).reshape(()))
+        return np.asarray(a, dtype=np.float32)
+
+    def config(self) -> dict:
+        return {"name": self.name, "model": self.path}
+
+
+#: controller kind -> class (``make_controller(kind, **kwargs)``)
+CONTROLLERS = {"always-open": AlwaysOpen, "static": StaticOpening, "best-static": StaticOpening,
+               "density-threshold": DensityThreshold, "ppo": PolicyController}
+
+
+def make_controller(kind: str, **kwargs: Any) -> DoorController:
+    if kind not in CONTROLLERS:
+        raise ValueError(f"controller must be one of {tuple(CONTROLLERS)}, got {kind!r}")
+    if kind == "best-static":
+        kwargs.setdefault("name", "best-static")
+    return CONTROLLERS[kind](**kwargs)
+
+
+def run_episode(env_kwargs: Mapping[str, Any], controller: DoorController | tuple[str, dict], sim_seed: int) -> dict:
+    """Play one episode of ``DoorControl-v0(**env_kwargs)`` on ``sim_seed``; returns its measurements."""
+    from ..envs.door_control import DoorControlEnv
+    from ..sfm import SimulationError
+
+    if isinstance(controller, tuple):
+        controller = make_controller(controller[0], **controller[1])
+    env = DoorControlEnv(**dict(env_kwargs))
+    try:
+        controller.reset(env)
+        opts = {"sim_seed": int(sim_seed), **controller.reset_options()}
+        obs, info = env.reset(options=opts)
+        controller.reset(env, obs, info)
+        ret, overlaps, densities, openings = 0.0, [info["mean_overlap"]], [info["inner_density"]], []
+        error = None
+        while True:
+            try:
+                obs, r, te, tr, info = env.step(controller.act(obs))
+            except SimulationError as exc:
+                error, te, tr = str(exc), False, True
+                break
+            ret += r
+            overlaps.append(info["mean_overlap"])
+            densities.append(info["inner_density"])
+            openings.append(float(np.mean(info["openings"])))
+            if te or tr:
+                break
+    finally:
+        env.close()
+    return {"seed": int(sim_seed), "controller": controller.name, "finished": bool(te), "flow": info.get("flow") if te else None,
+            "t_e": info.get("t_e") if te else None, "evacuated": int(info["evacuated"]), "time": float(info["time"]),
+            "mean_overlap": float(np.mean(overlaps)), "mean_inner_density": float(np.mean(densities)),
+            "mean_opening": float(np.mean(openings)) if openings else None, "return": float(ret),
+            "panel_stalls": int(info["panel_stalls"]), "error": error}
+
+
+def _episode_job(job: tuple) -> dict:
+    env_kwargs, spec, seed = job
+    return run_episode(env_kwargs, spec, seed)
+
+
+def evaluate_controller(env_kwargs: Mapping[str, Any], spec: tuple[str, dict], seeds: Sequence[int], *,
+                        workers: int | None = 0, scheduler: str | None = None) -> list[dict]:
+    """Episodes of controller ``spec = (kind, kwargs)`` on ``seeds``: in this process (``workers=0``),
+    on ``workers`` local processes (spawn), or on a Dask scheduler (``"local"`` or an address).
+    Results are in seed order and do not depend on where they ran."""
+    jobs = [(dict(env_kwargs), (spec[0], dict(spec[1])), int(s)) for s in seeds]
+    if scheduler:
+        from dask.distributed import Client, LocalCluster
+
+        if scheduler == "local":
+            cluster = LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True, dashboard_address=None)
+            client = Client(cluster)
+        else:
+            cluster, client = None, Client(scheduler, timeout="30s")
+        try:
+            return client.gather(client.map(_episode_job, jobs, pure=False))
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    if not workers or len(jobs) == 1:
+        return [_episode_job(j) for j in jobs]
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    with cf.ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn")) as ex:
+        return list(ex.map(_episode_job, jobs))
+
+
+def summarize(episodes: Sequence[Mapping[str, Any]]) -> dict:
+    """Means and 95 % t intervals of J, t_e (finished episodes), mean overlap and return."""
+    from ..evaluation.stats import mean_ci
+
+    fin = [e for e in episodes if e["finished"]]
+    out: dict[str, Any] = {"n": len(episodes), "n_unfinished": len(episodes) - len(fin),
+                           "n_errors": sum(1 for e in episodes if e.get("error"))}
+    for key, src in (("J", "flow"), ("t_e", "t_e")):
+        s = mean_ci(e[src] for e in fin)
+        out[key], out[f"{key}_ci"] = s["mean"], s["ci"]
+    for key, src in (("overlap", "mean_overlap"), ("return", "return"), ("rho", "mean_inner_density"),
+                     ("opening", "mean_opening")):
+        s = mean_ci(e[src] for e in episodes)
+        out[key], out[f"{key}_ci"] = s["mean"], s["ci"]
+    return out
+
+
+def paired_difference(a: Sequence[Mapping[str, Any]], b: Sequence[Mapping[str, Any]], key: str = "flow") -> dict:
+    """Mean and 95 % t interval of ``a − b`` over the seeds both finished (paired by seed)."""
+    from ..evaluation.stats import mean_ci
+
+    bs = {e["seed"]: e for e in b}
+    diffs = [e[key] - bs[e["seed"]][key] for e in a
+             if e["seed"] in bs and e[key] is not None and bs[e["seed"]][key] is not None]
+    s = mean_ci(diffs)
+    return {"mean": s["mean"], "ci": s["ci"], "n": s["n"]}
+

@@ -1,0 +1,247 @@
+"""Train PPO (Stable-Baselines3) on ``evacgym/DoorControl-v0`` (``evacgym train door-control``).
+
+Every 0.5 s of an evacuation the policy sets the target opening of each vestibule door. Training
+episodes draw their simulation seed below :data:`EVAL_SEED_BASE` (a wrapper seeded by ``--seed``);
+the periodic evaluation (``EvalCallback``, deterministic) plays held-out seeds
+``EVAL_SEED_BASE, EVAL_SEED_BASE + 1, ...`` (the seeds :func:`evacgym.agents.door_controllers.evaluate_controller`
+and ``evacgym compare`` use too, so a comparison on them is on unseen crowds).
+
+The door width defaults to ``w = 14`` (wider than the static optimum, so the controller can both
+narrow and widen relative to it). Output (``--out``), resuming and logging are as in
+:mod:`evacgym.training.train_design`: ``config.json`` (printed too), ``checkpoints/``, ``best/``,
+``eval/``, ``logs/<segment>/`` (CSV, TensorBoard when installed), ``model.zip`` and ``result.json``
+(held-out flow, time to 90 % and overlap of the final policy next to always-open).
+
+torch and stable-baselines3 are imported inside functions only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from .train_design import _json_default, _versions, latest_checkpoint, write_json
+
+__all__ = ["train", "add_arguments", "run", "EVAL_SEED_BASE", "env_kwargs_from"]
+
+from ..agents.door_controllers import DOOR_EVAL_SEED_BASE as EVAL_SEED_BASE  # noqa: E402
+
+
+def _train_seeds_wrapper(env, base_seed: int):
+    import gymnasium as gym
+    import numpy as np
+
+    class TrainSeeds(gym.Wrapper):
+        """Draws each episode's simulation seed in ``[0, EVAL_SEED_BASE)`` from its own generator."""
+
+        def __init__(self, env):
+            super().__init__(env)
+            self._rng = np.random.default_rng(base_seed)
+
+        def reset(self, *, seed=None, options=None):
+            if seed is not None:
+                self._rng = np.random.default_rng([int(seed), 0x7D])
+            opts = dict(options or {})
+            opts["sim_seed"] = int(self._rng.integers(0, EVAL_SEED_BASE))
+            return self.env.reset(seed=seed, options=opts)
+
+    return TrainSeeds(env)
+
+
+def default_hyper() -> dict:
+    return {"n_steps": 64, "batch_size": 64, "n_epochs": 10, "learning_rate": 3e-4, "gamma": 0.99,
+            "gae_lambda": 0.95, "ent_coef": 0.0, "net_arch": [64, 64], "log_std_init": -0.5}
+
+
+def train(
+    out: str | os.PathLike,
+    env_kwargs: dict,
+    *,
+    timesteps: int = 2048,
+    n_envs: int = 2,
+    seed: int = 0,
+    hyper: dict | None = None,
+    eval_freq: int = 512,
+    eval_episodes: int = 3,
+    checkpoint_every: int = 512,
+    subproc: bool = False,
+    resume: bool = True,
+    progress: bool = True,
+    device: str = "cpu",
+    verbose: int = 0,
+    quiet: bool = False,
+) -> dict:
+    """Train PPO on ``DoorControl-v0(**env_kwargs)`` for ``timesteps`` control steps in total."""
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    import evacgym  # noqa: F401 - registers the envs
+
+    from ..agents.door_controllers import evaluate_controller, summarize
+    from ..training.train_design import HeldOutSeeds
+
+    for name, v, lo in (("timesteps", timesteps, 1), ("n_envs", n_envs, 1), ("eval_freq", eval_freq, 0),
+                        ("eval_episodes", eval_episodes, 1), ("checkpoint_every", checkpoint_every, 1),
+                        ("seed", seed, 0)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+            raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+    h = default_hyper()
+    unknown = set(hyper or {}) - set(h)
+    if unknown:
+        raise ValueError(f"unknown PPO hyper-parameters {sorted(unknown)}; known: {sorted(h)}")
+    h.update(hyper or {})
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(1)
+    gym.make("evacgym/DoorControl-v0", **env_kwargs).close()  # validates the kwargs
+    eval_seeds = list(range(EVAL_SEED_BASE, EVAL_SEED_BASE + eval_episodes))
+
+    config = {"algo": "ppo", "env_id": "evacgym/DoorControl-v0", "env_kwargs": env_kwargs, "timesteps": timesteps,
+              "n_envs": n_envs, "seed": seed, "hyper": h, "eval_freq": eval_freq, "eval_episodes": eval_episodes,
+              "eval_seeds": eval_seeds, "train_seeds": f"[0, {EVAL_SEED_BASE})", "checkpoint_every": checkpoint_every,
+              "subproc": subproc, "device": device, "versions": _versions(),
+              "tensorboard": importlib.util.find_spec("tensorboard") is not None}
+    ckdir = out / "checkpoints"
+    prev = latest_checkpoint(ckdir, "ppo") if resume else None
+    if prev is not None and (out / "config.json").exists():
+        old = json.loads((out / "config.json").read_text())
+        for key in ("env_kwargs", "n_envs", "seed", "hyper"):
+            if json.loads(json.dumps(old.get(key), default=_json_default)) != \
+                    json.loads(json.dumps(config[key], default=_json_default)):
+                raise ValueError(f"cannot resume {out}: {key} differs from the saved config.json "
+                                 f"({old.get(key)!r} vs {config[key]!r}); use --fresh or another --out")
+    config["resumed_from"] = None if prev is None else {"checkpoint": str(prev[0]), "steps": prev[1]}
+    write_json(out / "config.json", config)
+    if not quiet:
+        print("config:", json.dumps(config, indent=2, default=_json_default), flush=True)
+
+    def make(i: int):
+        def f():
+            return Monitor(_train_seeds_wrapper(gym.make("evacgym/DoorControl-v0", **env_kwargs), seed + 7919 * i))
+        return f
+
+    vec_cls = SubprocVecEnv if subproc and n_envs > 1 else DummyVecEnv
+    venv = vec_cls([make(i) for i in range(n_envs)])
+    venv.seed(seed)
+    eval_env = DummyVecEnv([lambda: Monitor(HeldOutSeeds(gym.make("evacgym/DoorControl-v0", **env_kwargs),
+                                                         eval_seeds, k=1, option="sim_seed"))])
+    if prev is not None:
+        model = PPO.load(prev[0], env=venv, device=device)
+    else:
+        model = PPO("MlpPolicy", venv, n_steps=h["n_steps"], batch_size=min(h["batch_size"], h["n_steps"] * n_envs),
+                    n_epochs=h["n_epochs"], learning_rate=h["learning_rate"], gamma=h["gamma"],
+                    gae_lambda=h["gae_lambda"], ent_coef=h["ent_coef"],
+                    policy_kwargs={"net_arch": dict(pi=list(h["net_arch"]), vf=list(h["net_arch"])),
+                                   "log_std_init": h["log_std_init"]}
+                    if env_kwargs.get("action_type", "continuous") == "continuous"
+                    else {"net_arch": dict(pi=list(h["net_arch"]), vf=list(h["net_arch"]))},
+                    seed=seed, device=device, verbose=0)
+    segment = f"steps_{model.num_timesteps:09d}"
+    formats = ["csv"] + (["tensorboard"] if config["tensorboard"] else []) + (["stdout"] if verbose else [])
+    model.set_logger(configure(str(out / "logs" / segment), formats))
+    callbacks = [CheckpointCallback(save_freq=max(1, checkpoint_every // n_envs), save_path=str(ckdir), name_prefix="ppo")]
+    if eval_freq:
+        callbacks.append(EvalCallback(eval_env, eval_freq=max(1, eval_freq // n_envs), n_eval_episodes=eval_episodes,
+                                      best_model_save_path=str(out / "best"), log_path=str(out / "eval"),
+                                      deterministic=True, verbose=0))
+    remaining = timesteps - model.num_timesteps
+    t0 = time.perf_counter()
+    if remaining > 0:
+        model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), progress_bar=progress,
+                    reset_num_timesteps=False)
+    wall = time.perf_counter() - t0
+    model.save(out / "model")
+    venv.close()
+    eval_env.close()
+
+    trained = evaluate_controller(env_kwargs, ("ppo", {"model": str(out / "model.zip")}), eval_seeds)
+    base = evaluate_controller(env_kwargs, ("always-open", {}), eval_seeds)
+    result = {"algo": "ppo", "timesteps": int(model.num_timesteps), "train_wall_s": wall,
+              "heldout": {"seeds": eval_seeds, "ppo": summarize(trained), "always-open": summarize(base),
+                          "episodes": trained},
+              "model": str(out / "model.zip")}
+    write_json(out / "result.json", result)
+    return result
+
+
+# ------------------------------------------------------------------------------------- CLI
+def add_env_arguments(p: argparse.ArgumentParser, prefix: str = "") -> None:
+    g = p.add_argument_group("environment (DoorControl-v0)")
+    g.add_argument(f"--{prefix}layout", default="one-door", choices=["one-door", "two-door"])
+    g.add_argument(f"--{prefix}d", type=float, default=4.0, help="vestibule width [agent diameters] (4)")
+    g.add_argument(f"--{prefix}w", type=float, default=14.0, help="door width when fully open [agent diameters] (14)")
+    g.add_argument(f"--{prefix}n-agents", type=int, default=60, help="agents (default 60; the paper: 200)")
+    g.add_argument(f"--{prefix}vd", type=float, default=6.0, help="desired speed [m/s] (6)")
+    g.add_argument(f"--{prefix}dt", type=float, default=5e-4, help="engine step [s] (5e-4)")
+    g.add_argument(f"--{prefix}time-limit", type=float, default=60.0, help="simulated time limit [s] (60)")
+    g.add_argument(f"--{prefix}action-type", default="continuous", choices=["continuous", "discrete"])
+    g.add_argument(f"--{prefix}overlap-weight", type=float, default=5.0, help="reward weight of the overlap (5)")
+    g.add_argument(f"--{prefix}time-weight", type=float, default=0.0, help="reward penalty per second (0)")
+
+
+def env_kwargs_from(args: argparse.Namespace, prefix: str = "") -> dict:
+    dest = prefix.replace("-", "_")
+    a = {k[len(dest):]: v for k, v in vars(args).items() if k.startswith(dest)}
+    return {"layout": a["layout"], "d": a["d"], "w": a["w"], "n_agents": a["n_agents"], "v_d": a["vd"], "dt": a["dt"],
+            "time_limit": a["time_limit"], "action_type": a["action_type"], "overlap_weight": a["overlap_weight"],
+            "time_weight": a["time_weight"]}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_env_arguments(p)
+    t = p.add_argument_group("training")
+    t.add_argument("--out", default="runs/door-control", help="output folder (default runs/door-control); reruns resume")
+    t.add_argument("--timesteps", type=int, default=2048, help="control steps in total (2048)")
+    t.add_argument("--n-envs", type=int, default=2, help="parallel envs (default 2)")
+    t.add_argument("--subproc", action="store_true", help="SubprocVecEnv (processes) instead of DummyVecEnv")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--hyper", default="{}", help="JSON of PPO hyper-parameters")
+    t.add_argument("--eval-freq", type=int, default=512, help="control steps between held-out evaluations (0 = none)")
+    t.add_argument("--eval-episodes", type=int, default=3, help="held-out episodes per evaluation (3)")
+    t.add_argument("--checkpoint-every", type=int, default=512, help="control steps between checkpoints (512)")
+    t.add_argument("--fresh", action="store_true", help="ignore existing checkpoints in --out")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--device", default="cpu")
+    t.add_argument("--verbose", type=int, default=0)
+
+
+def run(args: argparse.Namespace) -> int:
+    from .train_design import _hyper
+
+    try:
+        import stable_baselines3  # noqa: F401
+    except ImportError as exc:
+        raise ValueError('training needs stable-baselines3: pip install torch==2.13.0 && pip install "evacgym[rl]"') from exc
+    res = train(args.out, env_kwargs_from(args), timesteps=args.timesteps, n_envs=args.n_envs, seed=args.seed,
+                hyper=_hyper(args.hyper), eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
+                checkpoint_every=args.checkpoint_every, subproc=args.subproc, resume=not args.fresh,
+                progress=not args.no_progress, device=args.device, verbose=args.verbose)
+
+    def f(v, spec=".3f"):
+        return "n/a" if v is None else format(v, spec)
+
+    print(f"ppo: {res['timesteps']} control steps ({res['train_wall_s']:.1f} s); held-out seeds "
+          f"{res['heldout']['seeds'][0]}..{res['heldout']['seeds'][-1]}:")
+    for name in ("ppo", "always-open"):
+        s = res["heldout"][name]
+        print(f"  {name:<12} J = {f(s['J'])} p/s  t_90 = {f(s['t_e'], '.2f')} s  overlap = {f(s['overlap'], '.4f')} m  "
+              f"({s['n_unfinished']} unfinished)")
+    print(f"model: {res['model']}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    sys.exit(run(parser.parse_args()))
