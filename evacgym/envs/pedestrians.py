@@ -171,7 +171,7 @@ class PedestrianEvacuationEnv(ParallelEnv):
     | ``d``, ``w`` | float | layout's | vestibule width and door width in agent diameters (``make_layout``) |
     | ``v_d`` | float | 6.0 | desired speed [m/s], in (0, 50] |
     | ``n_agents`` | int | 200 | pedestrians, in [1, 2000] |
-    | ``dt`` | float | engine default | engine step [s] |
+    | ``dt`` | float | engine default | engine step [s]; by default the engine's, shrunk if needed so that ``control_dt`` is a whole number of steps |
     | ``control_dt`` | float | 0.1 | control interval [s], a multiple of ``dt`` |
     | ``max_cycles`` | int | 3000 | control intervals before truncation |
     | ``evac_fraction`` | float | 1.0 | truncate once this fraction left, in (0, 1] |
@@ -256,11 +256,13 @@ class PedestrianEvacuationEnv(ParallelEnv):
         self.render_mode = render_mode
 
         # Engine step and substeps per control interval.
-        probe = self._make_sim(0, n_agents=1)
-        self.engine_dt = probe.dt
-        k = round(self.control_dt / self.engine_dt)
-        if k < 1 or abs(k * self.engine_dt - self.control_dt) > 1e-9 * self.control_dt:
-            raise ValueError(f"control_dt ({control_dt} s) must be a positive multiple of dt ({self.engine_dt} s)")
+        if self.dt is None:  # the engine's default step, shrunk if needed to divide control_dt
+            default_dt = self._make_sim(0, n_agents=1).dt
+            k = max(1, math.ceil(self.control_dt / default_dt - 1e-9))
+            self.dt = self.control_dt / k if abs(k * default_dt - self.control_dt) > 1e-9 * self.control_dt else default_dt
+        k = round(self.control_dt / self.dt)
+        if k < 1 or abs(k * self.dt - self.control_dt) > 1e-9 * self.control_dt:
+            raise ValueError(f"control_dt ({control_dt} s) must be a positive multiple of dt ({self.dt} s)")
         self.substeps = int(k)
 
         self.possible_agents = [f"pedestrian_{i}" for i in range(self.n_agents)]
@@ -454,7 +456,7 @@ class PedestrianEvacuationEnv(ParallelEnv):
 
     # ------------------------------------------------------------------- internals
     def _make_sim(self, seed: int, *, n_agents: int) -> Simulation:
-        kw = {} if self.dt is None else {"dt": self.dt}
+        kw = {} if getattr(self, "dt", None) is None else {"dt": self.dt}
         return Simulation(self.layout, self.params, seed=seed, n_agents=n_agents, routing=self.routing, **kw)
 
     def _stage_by_id(self) -> np.ndarray:

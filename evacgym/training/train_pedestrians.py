@@ -238,15 +238,19 @@ def evaluate(act: Callable[[np.ndarray], np.ndarray], env_kwargs: dict, seeds: l
     }
 
 
-def compare(model: Any, env_kwargs: dict, seeds: list[int]) -> dict:
-    """``evaluate`` the trained ``model`` (deterministic actions) and :func:`sfm_policy` on ``seeds``."""
+def compare(model: Any, env_kwargs: dict, seeds: list[int], initial: Any = None) -> dict:
+    """``evaluate`` the trained ``model`` (deterministic actions), :func:`sfm_policy` and, if
+    given, the ``initial`` (untrained) model on ``seeds``."""
     from ..agents.sfm_policy import sfm_policy
     from ..envs.pedestrians import PedestrianEvacuationEnv
 
     probe = PedestrianEvacuationEnv(**{**env_kwargs, "n_agents": 1})
-    trained = evaluate(lambda b: model.predict(b, deterministic=True)[0], env_kwargs, seeds)
-    baseline = evaluate(lambda b: sfm_policy(b, probe), env_kwargs, seeds)
-    return {"seeds": [int(s) for s in seeds], "trained": trained, "sfm_policy": baseline}
+    out = {"seeds": [int(s) for s in seeds]}
+    out["trained"] = evaluate(lambda b: model.predict(b, deterministic=True)[0], env_kwargs, seeds)
+    out["sfm_policy"] = evaluate(lambda b: sfm_policy(b, probe), env_kwargs, seeds)
+    if initial is not None:
+        out["initial"] = evaluate(lambda b: initial.predict(b, deterministic=True)[0], env_kwargs, seeds)
+    return out
 
 
 # ---------------------------------------------------------------------------------- training
@@ -282,8 +286,9 @@ def train(
     device: str = "cpu",
     verbose: int = 0,
 ) -> dict:
-    """Train parameter-shared PPO; write ``model.zip``, ``checkpoints/``, ``progress.csv``,
-    ``config.json`` and ``eval.json`` (trained vs ``sfm_policy``) under ``out``.
+    """Train parameter-shared PPO; write ``model.zip`` (and ``model_initial.zip``, the untrained
+    policy), ``checkpoints/``, ``progress.csv``, ``config.json`` and ``eval.json`` (trained vs
+    ``sfm_policy`` vs the initial policy, on held-out seeds) under ``out``.
 
     ``timesteps`` counts pedestrian-transitions (slots × steps, dead slots included).
     ``init_sfm`` (continuous actions) starts the policy's mean at the engine's action (heading 0,
@@ -323,6 +328,7 @@ def train(
               "batch_size": batch, "n_epochs": n_epochs, "learning_rate": learning_rate, "gamma": gamma,
               "ent_coef": ent_coef, "init_sfm": init_sfm, "slots": venv.num_envs}
     (out / "config.json").write_text(json.dumps(config, indent=2))
+    model.save(out / "model_initial")
     t0 = time.perf_counter()
     model.learn(total_timesteps=timesteps, callback=ckpt, progress_bar=progress)
     wall = time.perf_counter() - t0
@@ -340,7 +346,8 @@ def train(
     venv.close()
     if eval_seeds:
         seeds = list(range(EVAL_SEED_BASE, EVAL_SEED_BASE + eval_seeds))
-        summary["evaluation"] = compare(model, env_kwargs, seeds)
+        initial = PPO.load(out / "model_initial", device=device)
+        summary["evaluation"] = compare(model, env_kwargs, seeds, initial=initial)
     (out / "eval.json").write_text(json.dumps(summary, indent=2))
     return summary
 
@@ -402,7 +409,9 @@ def run(args: argparse.Namespace) -> int:
 
         print(f"held-out seeds {ev['seeds'][0]}..{ev['seeds'][-1]}:")
         print(f"  {'policy':<12} {'J [p/s]':>10} {'overlap [m]':>12} {'return':>9}")
-        for name in ("trained", "sfm_policy"):
+        for name in ("trained", "sfm_policy", "initial"):
+            if name not in ev:
+                continue
             r = ev[name]
             print(f"  {name:<12} {fmt(r['J']):>10} {fmt(r['overlap']):>12} {fmt(r['mean_return']):>9}")
     return 0
