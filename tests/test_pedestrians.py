@@ -6,10 +6,12 @@ import warnings
 
 import numpy as np
 import pytest
-from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test, seed_test
+from pettingzoo.test import (api_test, max_cycles_test, parallel_api_test, parallel_seed_test, render_test, seed_test,
+                             state_test)
 
 import evacgym  # noqa: F401  (registers the envs)
 from evacgym.agents import sfm_policy
+from evacgym.envs import pedestrians as pedestrians_module
 from evacgym.envs.pedestrians import env as aec_env
 from evacgym.envs.pedestrians import parallel_env
 from evacgym.sfm import Scenario, simulate
@@ -49,6 +51,11 @@ def test_aec_api_seed_and_render():
     api_test(aec_env(**FAST), num_cycles=50)
     seed_test(lambda: aec_env(**FAST), num_cycles=50)
     render_test(lambda render_mode=None: aec_env(render_mode=render_mode, **FAST))
+
+
+def test_max_cycles_and_state():
+    max_cycles_test(pedestrians_module)  # the module's defaults: N = 200
+    state_test(aec_env(**FAST), parallel_env(**FAST), num_cycles=10)
 
 
 def test_registry_and_metadata():
