@@ -331,6 +331,14 @@ def test_rewards_and_truncation():
     assert sum(sum(s[2].values()) for s in steps) == h.sim.n_evacuated
 
 
+def test_custom_layout_object():
+    from evacgym.sfm import one_door_vestibule
+
+    e = parallel_env(**FAST, layout=one_door_vestibule(3.0, 5.0))
+    steps = run_episode(e, lambda o: sfm_policy(o, e), seed=0)
+    assert e.layout.d == 3.0 and e.sim.n_evacuated == 20 and steps
+
+
 def test_bad_arguments_raise_value_errors():
     for kw, match in [(dict(n_agents=0), "n_agents"), (dict(layout="atrium"), "layout"),
                       (dict(control_dt=0.00015), "control_dt"), (dict(heading="north"), "heading"),

@@ -24,7 +24,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
-from ..sfm import LAYOUT_KINDS, ROUTING_RULES, SFMParams, Simulation, make_layout
+from ..sfm import LAYOUT_KINDS, ROUTING_RULES, Layout, SFMParams, Simulation, make_layout
 from ..sfm.routing import routing_code
 from . import _pedestrian_obs as _obs
 
@@ -167,7 +167,7 @@ class PedestrianEvacuationEnv(ParallelEnv):
 
     | Parameter | Type | Default | Description |
     | --- | --- | --- | --- |
-    | ``layout`` | str | ``"none"`` | ``"none"``, ``"one-door"`` or ``"two-door"`` |
+    | ``layout`` | str or Layout | ``"none"`` | ``"none"``, ``"one-door"``, ``"two-door"``, or any :class:`~evacgym.sfm.Layout` |
     | ``d``, ``w`` | float | layout's | vestibule width and door width in agent diameters (``make_layout``) |
     | ``v_d`` | float | 6.0 | desired speed [m/s], in (0, 50] |
     | ``n_agents`` | int | 200 | pedestrians, in [1, 2000] |
@@ -200,7 +200,7 @@ class PedestrianEvacuationEnv(ParallelEnv):
 
     def __init__(
         self,
-        layout: str = "none",
+        layout: str | Layout = "none",
         d: float | None = None,
         w: float | None = None,
         v_d: float = 6.0,
@@ -224,9 +224,11 @@ class PedestrianEvacuationEnv(ParallelEnv):
         params: SFMParams | None = None,
         render_mode: str | None = None,
     ) -> None:
-        _choice("layout", layout, LAYOUT_KINDS)
-        self.layout = make_layout(layout, d, w)
-        self.layout_kind = layout
+        if isinstance(layout, Layout):  # any engine geometry
+            self.layout = layout
+        else:
+            self.layout = make_layout(_choice("layout", layout, LAYOUT_KINDS), d, w)
+        self.layout_kind = self.layout.name
         if params is None:
             params = SFMParams.paper(v_d=_real("v_d", v_d, 0.0, 50.0))
         elif not isinstance(params, SFMParams):
