@@ -36,7 +36,7 @@ import numpy as np
 
 __all__ = [
     "DoorController", "AlwaysOpen", "StaticOpening", "DensityThreshold", "PolicyController", "best_static",
-    "make_controller", "run_episode", "evaluate_controller", "summarize", "paired_difference", "CONTROLLERS", "DOOR_EVAL_SEED_BASE",
+    "make_controller", "run_episode", "evaluate_controller", "evaluate_episodes", "summarize", "paired_difference", "CONTROLLERS", "DOOR_EVAL_SEED_BASE",
 ]
 
 #: Simulation seeds of door-control evaluations start here (training draws below it).
@@ -263,12 +263,15 @@ def _episode_job(job: tuple) -> dict:
     return run_episode(env_kwargs, spec, seed)
 
 
-def evaluate_controller(env_kwargs: Mapping[str, Any], spec: tuple[str, dict], seeds: Sequence[int], *,
-                        workers: int | None = 0, scheduler: str | None = None) -> list[dict]:
-    """Episodes of controller ``spec = (kind, kwargs)`` on ``seeds``: in this process (``workers=0``),
-    on ``workers`` local processes (spawn), or on a Dask scheduler (``"local"`` or an address).
-    Results are in seed order and do not depend on where they ran."""
-    jobs = [(dict(env_kwargs), (spec[0], dict(spec[1])), int(s)) for s in seeds]
+def evaluate_episodes(jobs: Sequence[tuple[Mapping[str, Any], tuple[str, dict], int]], *, workers: int | None = 0,
+                      scheduler: str | None = None, client: Any = None, pool: Any = None) -> list[dict]:
+    """Run ``(env_kwargs, (kind, kwargs), sim_seed)`` episodes: in this process (``workers=0``), on a
+    given ``concurrent.futures`` ``pool``, on ``workers`` fresh local processes (spawn), or on Dask (a
+    ``client``, or ``scheduler``: ``"local"`` or an address). Results are in job order and do not
+    depend on where they ran."""
+    jobs = [(dict(e), (sp[0], dict(sp[1])), int(s)) for e, sp, s in jobs]
+    if client is not None:
+        return client.gather(client.map(_episode_job, jobs, pure=False))
     if scheduler:
         from dask.distributed import Client, LocalCluster
 
@@ -283,6 +286,8 @@ def evaluate_controller(env_kwargs: Mapping[str, Any], spec: tuple[str, dict], s
             client.close()
             if cluster is not None:
                 cluster.close()
+    if pool is not None:
+        return list(pool.map(_episode_job, jobs))
     if not workers or len(jobs) == 1:
         return [_episode_job(j) for j in jobs]
     import concurrent.futures as cf
@@ -290,6 +295,12 @@ def evaluate_controller(env_kwargs: Mapping[str, Any], spec: tuple[str, dict], s
 
     with cf.ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn")) as ex:
         return list(ex.map(_episode_job, jobs))
+
+
+def evaluate_controller(env_kwargs: Mapping[str, Any], spec: tuple[str, dict], seeds: Sequence[int],
+                        **where: Any) -> list[dict]:
+    """Episodes of controller ``spec = (kind, kwargs)`` on ``seeds`` (``where``: see :func:`evaluate_episodes`)."""
+    return evaluate_episodes([(env_kwargs, spec, s) for s in seeds], **where)
 
 
 def summarize(episodes: Sequence[Mapping[str, Any]]) -> dict:

@@ -63,7 +63,7 @@ from ..envs.design import PAPER_D_GRID, PAPER_W_GRID, action_to_design, design_t
 __all__ = [
     "DesignProblem", "DesignEvaluator", "Evaluation", "DesignSearcher", "GridSearcher", "RandomSearcher",
     "CMAESSearcher", "TPESearcher", "SearchRun", "run_search", "run_searches", "make_searcher", "subgrid",
-    "SEARCHERS", "REEVAL_SEED_BASE",
+    "SEARCHERS", "REEVAL_SEED_BASE", "PersistentLocalExecutor", "make_search_executor",
 ]
 
 #: Fresh initial conditions for re-evaluating chosen designs start here (never used in a search).
@@ -326,6 +326,71 @@ class DesignEvaluator:
             overlaps=overlaps, rewards=[float(x) for x in per_seed],
             t_e=[r.get("t_e") for r in rows], densities=[r.get("mean_inner_density") for r in rows],
         )
+
+
+class PersistentLocalExecutor:
+    """Local worker processes (``spawn``) kept alive across :meth:`run` calls.
+
+    Same ``run(tasks) -> iterator of (task, row | TaskFailure)`` contract as the executors of
+    :mod:`evacgym.evaluation.executors` (rows depend only on the task). A search sends many small
+    batches; :class:`~evacgym.evaluation.executors.LocalExecutor` starts fresh workers for each batch
+    (seconds of interpreter and numba start-up), this one starts them once. A task whose worker dies
+    is retried once on a fresh pool, then reported as a failure. Call :meth:`close` (or use ``with``).
+    """
+
+    def __init__(self, workers: int | None = None) -> None:
+        import os
+
+        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        self.workers = workers or os.cpu_count() or 1
+        self._pool = None
+
+    def _get(self):
+        if self._pool is None:
+            import concurrent.futures as cf
+            import multiprocessing as mp
+
+            self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"))
+        return self._pool
+
+    def run(self, tasks):
+        import concurrent.futures as cf
+        from concurrent.futures.process import BrokenProcessPool
+
+        from ..evaluation.executors import TaskFailure
+        from ..evaluation.sweep import run_task
+
+        todo, attempt = list(tasks), 0
+        while todo:
+            attempt += 1
+            pool = self._get()
+            futs = {pool.submit(run_task, t.to_dict()): t for t in todo}
+            todo = []
+            for f in cf.as_completed(futs):
+                t = futs[f]
+                try:
+                    yield t, f.result()
+                except BrokenProcessPool:
+                    if attempt >= 2:
+                        yield t, TaskFailure("worker process died (twice)", attempt)
+                    else:
+                        todo.append(t)
+                except Exception as exc:  # noqa: BLE001 - reported as a failure
+                    yield t, TaskFailure(f"{type(exc).__name__}: {exc}", attempt)
+            if todo:
+                self.close()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 # ----------------------------------------------------------------------------- global RNGs
@@ -731,6 +796,44 @@ class _Driver:
                 if c >= self.run.spent:
                     self.run.recommendations.setdefault(c, rec)
         self.s.close()
+
+
+def make_search_executor(workers: int | None = None, scheduler: str | None = None):
+    """Executor for many small batches: ``workers=0`` this process; ``scheduler`` a Dask executor on one
+    client kept for the whole study (``"local"``: a ``LocalCluster`` of ``workers`` processes); otherwise
+    :class:`PersistentLocalExecutor`. Returns ``(executor, close)``."""
+    from ..evaluation.executors import DaskExecutor, SerialExecutor
+
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
+        raise ValueError(f"workers must be an integer >= 0, got {workers!r}")
+    if scheduler:
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError as exc:  # pragma: no cover - depends on the environment
+            raise ValueError("scheduler: dask.distributed is not installed (pip install 'evacgym[dist]')") from exc
+        import os
+
+        if scheduler == "local":
+            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+            client = Client(cluster)
+        else:
+            cluster = None
+            try:
+                client = Client(scheduler, timeout="30s")
+            except (OSError, TimeoutError) as exc:
+                raise ValueError(f"scheduler: cannot connect to {scheduler!r}: {exc}") from None
+
+        def close():
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+        return DaskExecutor(client=client), close
+    if workers == 0:
+        return SerialExecutor(), lambda: None
+    ex = PersistentLocalExecutor(workers)
+    return ex, ex.close
 
 
 def run_searches(

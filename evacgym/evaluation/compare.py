@@ -1,0 +1,597 @@
+"""Compare design searchers under equal simulation budgets, and door controllers (``evacgym compare``).
+
+**Designs** (``VestibuleDesign-v0``): every searcher of :mod:`evacgym.agents.searchers` (grid,
+random, CMA-ES, TPE, SB3 PPO and SAC) gets the same budgets of simulations, given as fractions
+of the full grid's (``len(d_grid) · len(w_grid) · k``; default 10/25/50/100 %), with
+``--searcher-seeds`` seeds each. All searchers run in lockstep and every batch of simulations goes
+to one executor (``--workers`` local processes, ``--workers 0`` this process, ``--scheduler`` Dask).
+The anytime searchers run once to the largest budget and report their recommendation at each
+budget (a prefix of their run is exactly their run at the smaller budget); the grid is run once per
+budget on an evenly spread sub-grid that fits it.
+
+The design each run recommends is then **re-evaluated on fresh initial conditions**
+``REEVAL_SEED_BASE + i`` that no search has seen (asserted against every seed each run used, and
+against the reference grid's), all designs on the same fresh seeds (paired comparisons). The
+*reference optimum* is the full grid on ``--reference-seeds`` initial conditions (by mean ``J``,
+:func:`evacgym.agents.grid_search`, and by mean reward), re-evaluated the same way.
+
+Intervals: a single design's re-evaluated ``J`` has a 95 % t interval over the fresh seeds; a
+searcher's row averages its searcher seeds (each the mean over the fresh seeds) with a 95 % t
+interval *across searcher seeds* (the spread of what the searcher finds; with one searcher seed the
+fresh-seed interval is given). ``ΔJ`` is paired by fresh seed against the reference optimum.
+
+**Door control** (``DoorControl-v0``, doors of width ``--door-w`` when fully open): always-open, the
+best static opening (selected on ``--door-select-seeds`` selection seeds among ``w_grid / door_w``,
+or given by ``--best-static-w``), the density-threshold controller and a trained PPO policy
+(``--door-ppo model.zip`` from ``evacgym train door-control``), all on the same fresh seeds
+``DOOR_EVAL_SEED_BASE + i``: ``J``, time to 90 %, mean overlap, with 95 % intervals, and ``ΔJ``
+paired against the best static design.
+
+Output (``--out``, each file written atomically): ``compare.json`` (everything), ``compare.md``
+(tables), ``compare.png`` (best-found reward in the search, re-evaluated ``J`` and reward against
+simulations spent), and ``runs.sqlite`` (every simulation; a rerun resumes from it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+__all__ = ["add_arguments", "run", "compare_designs", "compare_doors", "budgets_from_fractions"]
+
+SEARCHER_NAMES = ("grid", "random", "cma", "tpe", "ppo", "sac")
+CONTROLLER_NAMES = ("always-open", "best-static", "density-threshold", "ppo")
+
+
+# ------------------------------------------------------------------------------------ helpers
+def _atomic_write(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _ci(values) -> dict:
+    from .stats import mean_ci
+
+    return mean_ci(values)
+
+
+def _fmt(m, ci=None, spec=".2f") -> str:
+    if m is None:
+        return "–"
+    if ci is None or (isinstance(ci, float) and not math.isfinite(ci)):
+        return format(m, spec)
+    return f"{format(m, spec)} ± {format(ci, spec.replace('+', ''))}"
+
+
+def budgets_from_fractions(fractions: Sequence[float], grid_budget: int, k: int) -> list[int]:
+    """Budgets in simulations: ``fraction · grid_budget`` rounded down to a multiple of ``k`` (at least ``k``)."""
+    out = []
+    for f in fractions:
+        if not 0 < f <= 10:
+            raise ValueError(f"budget fractions must be in (0, 10], got {f!r}")
+        b = max(k, int(math.floor(f * grid_budget + 1e-9)) // k * k)
+        if b not in out:
+            out.append(b)
+    return sorted(out)
+
+
+def _parse_list(name: str, text: str, allowed: Sequence[str]) -> list[str]:
+    items = [x.strip() for x in text.split(",") if x.strip()]
+    bad = [x for x in items if x not in allowed]
+    if not items or bad:
+        raise ValueError(f"{name} must be a comma-separated subset of {', '.join(allowed)}, got {text!r}")
+    return items
+
+
+def _parse_floats(name: str, text: str) -> list[float]:
+    try:
+        vals = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise ValueError(f"{name} must be comma-separated numbers, got {text!r}") from None
+    if not vals:
+        raise ValueError(f"{name} must not be empty")
+    return vals
+
+
+# ------------------------------------------------------------------------------------ designs
+def compare_designs(problem, evaluator, *, searchers: Sequence[str], budgets: Sequence[int], searcher_seeds: int,
+                    reeval_seeds: int, reference_seeds: int, batch: int = 4, seed: int = 0,
+                    progress: bool = True) -> dict:
+    """Run the design comparison (see the module doc); returns a JSON-ready dict."""
+    from ..agents.grid_search import grid_search
+    from ..agents.searchers import REEVAL_SEED_BASE, make_searcher, run_searches
+    from .executors import SerialExecutor
+
+    k = problem.k
+    t0 = time.perf_counter()
+    out: dict[str, Any] = {"problem": problem.to_dict(), "budgets": list(budgets), "grid_budget": problem.grid_budget,
+                           "searchers": list(searchers), "searcher_seeds": searcher_seeds, "batch": batch}
+    # -- reference: the full grid on many seeds
+    ref_seeds = list(range(reference_seeds))
+    reference: dict[str, Any] = {"seeds": ref_seeds}
+    if reference_seeds:
+        if reference_seeds > problem.seed_pool:
+            raise ValueError(f"reference_seeds must be <= seed_pool ({problem.seed_pool}), got {reference_seeds}")
+        if progress:
+            print(f"reference: full grid ({len(problem.grid)} designs) x {reference_seeds} seeds", file=sys.stderr,
+                  flush=True)
+        evs = evaluator.evaluate_many([(d, w, ref_seeds) for d, w in problem.grid])
+        gs = grid_search(problem.layout, problem.d_grid, problem.w_grid, v_d=problem.v_d, n_agents=problem.n_agents,
+                         seeds=ref_seeds, dt=problem.dt, time_limit=problem.time_limit, store=evaluator.store,
+                         executor=SerialExecutor(), progress=False,
+                         options=dict(evaluator._options))
+        if gs.best_J is None:
+            raise ValueError("the reference grid has no design whose runs all finished; raise --time-limit")
+        best_r = max(evs, key=lambda e: e.reward)
+        reference.update(
+            J_optimum={"d": gs.best_d, "w": gs.best_w, "J": gs.best_J, "ci": [gs.ci_low, gs.ci_high],
+                       "contenders": gs.contenders},
+            reward_optimum={"d": best_r.d, "w": best_r.w, "reward": best_r.reward, "J": best_r.flow},
+            table=[{"d": e.d, "w": e.w, "reward": e.reward, "J": e.flow, "overlap": e.mean_overlap,
+                    "reward_ci": _ci(e.rewards)["ci"], "J_ci": _ci(e.flows)["ci"]} for e in evs])
+    out["reference"] = reference
+
+    # -- the searches
+    jobs, labels = [], []
+    for name in searchers:
+        for s in range(seed, seed + searcher_seeds):
+            if name == "grid":
+                for b in budgets:
+                    jobs.append((make_searcher("grid", problem, s, batch=batch, n_designs=max(1, b // k)), b))
+                    labels.append((name, s, b))
+            else:
+                kw = {} if name == "cma" else {"batch": batch}
+                jobs.append((make_searcher(name, problem, s, **kw), max(budgets)))
+                labels.append((name, s, None))
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=sum(b for _, b in jobs), desc="searches", unit="sim", file=sys.stderr, dynamic_ncols=True)
+
+    def tick(done, total):
+        if bar is not None:
+            bar.n = done
+            bar.refresh()
+
+    try:
+        runs = run_searches(jobs, evaluator, checkpoints=budgets, parallel=batch, progress=tick)
+    finally:
+        if bar is not None:
+            bar.close()
+
+    # -- re-evaluation on fresh seeds
+    fresh = list(range(REEVAL_SEED_BASE, REEVAL_SEED_BASE + reeval_seeds))
+    seen = set(ref_seeds)
+    for r in runs:
+        seen |= r.seeds_seen
+    assert not set(fresh) & seen, "re-evaluation seeds overlap seeds seen during the search"
+    for r in runs:
+        assert not set(fresh) & r.seeds_seen, f"{r.searcher} seed {r.seed}: re-evaluation seeds were seen in its search"
+    designs = set()
+    for r in runs:
+        designs |= set(r.recommendations.values())
+    if reference_seeds:
+        designs.add((reference["J_optimum"]["d"], reference["J_optimum"]["w"]))
+        designs.add((reference["reward_optimum"]["d"], reference["reward_optimum"]["w"]))
+    designs = sorted(designs)
+    if progress:
+        print(f"re-evaluating {len(designs)} designs on {len(fresh)} fresh seeds", file=sys.stderr, flush=True)
+    reev = dict(zip(designs, evaluator.evaluate_many([(d, w, fresh) for d, w in designs])))
+    ref_no_vest = next(iter(reev.values())) if reev else None
+
+    def summary_of(e) -> dict:
+        j, o, r = _ci(e.flows), _ci(e.overlaps), _ci(e.rewards)
+        return {"d": e.d, "w": e.w, "J": j["mean"], "J_ci": j["ci"], "overlap": o["mean"], "overlap_ci": o["ci"],
+                "reward": r["mean"], "reward_ci": r["ci"], "n_unfinished": sum(1 for x in e.t_e if x is None),
+                "n_errors": e.n_errors, "flows": e.flows}
+
+    out["reeval"] = {"seeds": fresh, "designs": [summary_of(reev[x]) for x in designs]}
+    if ref_no_vest is not None:
+        out["reeval"]["no_vestibule"] = {"J": ref_no_vest.ref_flow, "overlap": ref_no_vest.ref_overlap}
+    opt = None
+    if reference_seeds:
+        opt = reev[(reference["J_optimum"]["d"], reference["J_optimum"]["w"])]
+        reference["J_optimum"]["reeval"] = summary_of(opt)
+        reference["reward_optimum"]["reeval"] = summary_of(
+            reev[(reference["reward_optimum"]["d"], reference["reward_optimum"]["w"])])
+
+    # -- aggregate per searcher and budget
+    rows = []
+    for name in searchers:
+        mine = [(lab, r) for lab, r in zip(labels, runs) if lab[0] == name]
+        for b in budgets:
+            per = []
+            for (nm, s, bb), r in mine:
+                if bb is not None and bb != b:
+                    continue
+                des = _recommendation_at(r, b)
+                e = reev[des]
+                spent = max((h["spent"] for h in r.history if h["spent"] <= b), default=0)
+                best_in = max((h["reward"] for h in r.history if h["spent"] <= b), default=None)
+                dj = None
+                if opt is not None:
+                    dj = sum(a - c for a, c in zip(e.flows, opt.flows)) / len(fresh)
+                per.append({"seed": s, "d": des[0], "w": des[1], "J": _ci(e.flows)["mean"], "J_ci": _ci(e.flows)["ci"],
+                            "overlap": _ci(e.overlaps)["mean"], "reward": _ci(e.rewards)["mean"],
+                            "simulations": spent, "best_in_search_reward": best_in, "dJ_vs_optimum": dj})
+            if not per:
+                continue
+            J, O, R, D = (_ci([p[k_] for p in per]) for k_ in ("J", "overlap", "reward", "dJ_vs_optimum"))
+            rows.append({"searcher": name, "budget": b, "fraction": b / problem.grid_budget, "runs": per,
+                         "J": J["mean"], "J_ci": J["ci"] if len(per) > 1 else per[0]["J_ci"],
+                         "overlap": O["mean"], "overlap_ci": O["ci"], "reward": R["mean"], "reward_ci": R["ci"],
+                         "dJ": D["mean"], "dJ_ci": D["ci"],
+                         "simulations": max(p["simulations"] for p in per)})
+    out["table"] = rows
+    out["runs"] = [dict(r.to_dict(), label=list(lab)) for lab, r in zip(labels, runs)]
+    out["simulations_executed"] = evaluator.runs_executed
+    out["reference_runs"] = len(evaluator.reference_seeds)
+    out["wall_s"] = time.perf_counter() - t0
+    return out
+
+
+def _recommendation_at(run, budget: int):
+    """The run's recommendation at ``budget`` (the last checkpoint at or below it)."""
+    if budget in run.recommendations:
+        return run.recommendations[budget]
+    below = [c for c in run.recommendations if c <= budget]
+    return run.recommendations[max(below)] if below else run.design
+
+
+def _design_markdown(res: dict) -> str:
+    p = res["problem"]
+    lines = [f"### Design searchers ({p['layout']}, N = {p['n_agents']}, v_d = {p['v_d']:g} m/s, dt = {p['dt']:g} s, "
+             f"k = {p['k']} initial condition(s) per evaluation, reward = {p['flow_weight']:g}·(J/J₀ − 1) − "
+             f"{p['overlap_weight']:g}·(O/O₀ − 1))", ""]
+    ref = res["reference"]
+    fresh = res["reeval"]["seeds"]
+    nv = res["reeval"].get("no_vestibule")
+    lines.append(f"Full grid budget: {res['grid_budget']} simulations ({len(p['d_grid'])} × {len(p['w_grid'])} designs × k). "
+                 f"Re-evaluation on {len(fresh)} fresh initial conditions ({fresh[0]}…{fresh[-1]}), disjoint from "
+                 f"every seed seen in the searches (asserted).")
+    if nv:
+        lines.append(f"No vestibule on the fresh seeds: J₀ = {nv['J']:.2f} p/s, overlap {nv['overlap']:.4f} m.")
+    lines.append("")
+    if "J_optimum" in ref:
+        jo, ro = ref["J_optimum"], ref["reward_optimum"]
+        lines += [
+            "| reference (full grid, %d seeds) | design (d, w) | in-sample | re-evaluated J [p/s] | overlap [m] | reward |"
+            % len(ref["seeds"]),
+            "|---|---|---|---|---|---|",
+            f"| grid optimum by J (grid_search) | ({jo['d']:g}, {jo['w']:g}) | J = {_fmt(jo['J'])}"
+            + (f" [{jo['ci'][0]:.2f}, {jo['ci'][1]:.2f}]" if jo["ci"][0] is not None else "")
+            + f" | {_fmt(jo['reeval']['J'], jo['reeval']['J_ci'])} | "
+            f"{_fmt(jo['reeval']['overlap'], jo['reeval']['overlap_ci'], '.4f')} | "
+            f"{_fmt(jo['reeval']['reward'], jo['reeval']['reward_ci'], '+.3f')} |",
+            f"| grid optimum by reward | ({ro['d']:g}, {ro['w']:g}) | reward = {ro['reward']:+.3f} | "
+            f"{_fmt(ro['reeval']['J'], ro['reeval']['J_ci'])} | "
+            f"{_fmt(ro['reeval']['overlap'], ro['reeval']['overlap_ci'], '.4f')} | "
+            f"{_fmt(ro['reeval']['reward'], ro['reeval']['reward_ci'], '+.3f')} |", ""]
+    n_seeds = res["searcher_seeds"]
+    lines += [f"Searchers ({n_seeds} searcher seed(s) each; ± is the 95 % interval across searcher seeds, "
+              "or over the fresh seeds when there is one):", "",
+              "| searcher | budget (sims) | designs found (d, w) per seed | re-evaluated J [p/s] | ΔJ vs grid optimum "
+              "| overlap [m] | reward | best in-search reward |",
+              "|---|---|---|---|---|---|---|---|"]
+    for r in res["table"]:
+        des = "; ".join(f"({x['d']:.2f}, {x['w']:.2f})" for x in r["runs"])
+        best_in = [x["best_in_search_reward"] for x in r["runs"] if x["best_in_search_reward"] is not None]
+        lines.append(
+            f"| {r['searcher']} | {r['simulations']} ({100 * r['fraction']:.0f} %) | {des} | {_fmt(r['J'], r['J_ci'])} | "
+            f"{_fmt(r['dJ'], r['dJ_ci'], '+.2f')} | {_fmt(r['overlap'], r['overlap_ci'], '.4f')} | "
+            f"{_fmt(r['reward'], r['reward_ci'], '+.3f')} | "
+            f"{_fmt(sum(best_in) / len(best_in), None, '+.3f') if best_in else '–'} |")
+    lines.append("")
+    lines.append(f"Simulations run: {res['simulations_executed']} (cache misses; each searcher is charged for every "
+                 f"simulation it asked for), plus {res['reference_runs']} no-vestibule reference runs; "
+                 f"{res['wall_s']:.0f} s.")
+    return "\n".join(lines) + "\n"
+
+
+def _plot(res: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    colors = dict(zip(SEARCHER_NAMES, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
+    budgets = res["budgets"]
+    for name in res["searchers"]:
+        c = colors.get(name)
+        runs = [r for r in res["runs"] if r["searcher"] == name]
+        if name == "grid":
+            xs, ys = [], []
+            for b in budgets:
+                vals = [max(h["reward"] for h in r["history"]) for r in runs if r["budget"] == b and r["history"]]
+                if vals:
+                    xs.append(b)
+                    ys.append(float(np.mean(vals)))
+            axes[0].plot(xs, ys, "s--", color=c, label=name)
+        else:
+            grid = np.arange(1, max(budgets) + 1)
+            curves = []
+            for r in runs:
+                sp = np.array([h["spent"] for h in r["history"]])
+                best = np.maximum.accumulate(np.array([h["reward"] for h in r["history"]]))
+                idx = np.searchsorted(sp, grid, side="right") - 1
+                curves.append(np.where(idx >= 0, best[np.clip(idx, 0, None)], np.nan))
+            if curves:
+                axes[0].plot(grid, np.nanmean(np.array(curves), axis=0), color=c, label=name)
+        rows = [r for r in res["table"] if r["searcher"] == name]
+        jitter = 1.0 + 0.015 * (SEARCHER_NAMES.index(name) - 2.5) if name in SEARCHER_NAMES else 1.0
+        for ax, key in ((axes[1], "J"), (axes[2], "reward")):
+            x = [r["simulations"] * jitter for r in rows]
+            y = [r[key] for r in rows]
+            e = [r[f"{key}_ci"] or 0.0 for r in rows]
+            ax.errorbar(x, y, yerr=e, marker="o", capsize=3, color=c, label=name)
+    ref = res["reference"]
+    if "J_optimum" in ref:
+        for ax, key, what in ((axes[1], "J", ref["J_optimum"]), (axes[2], "reward", ref["reward_optimum"])):
+            m, ci = what["reeval"][key], what["reeval"][f"{key}_ci"] or 0.0
+            ax.axhline(m, color="k", lw=1, ls="--", label=f"grid optimum ({what['d']:g}, {what['w']:g})")
+            ax.axhspan(m - ci, m + ci, color="k", alpha=0.08)
+        axes[0].axhline(ref["reward_optimum"]["reward"], color="k", lw=1, ls="--", label="full grid, in-sample")
+    nv = res["reeval"].get("no_vestibule")
+    if nv:
+        axes[1].axhline(nv["J"], color="grey", lw=1, ls=":", label="no vestibule")
+    axes[0].set_title("best reward found in the search (in-sample)")
+    axes[1].set_title("re-evaluated J of the chosen design [p/s]")
+    axes[2].set_title("re-evaluated reward of the chosen design")
+    for ax in axes:
+        ax.set_xlabel("simulations spent")
+        ax.set_xscale("log")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("reward")
+    axes[1].legend(fontsize=7, loc="lower right")
+    p = res["problem"]
+    fig.suptitle(f"{p['layout']}, N = {p['n_agents']}, v_d = {p['v_d']:g} m/s, k = {p['k']}, "
+                 f"{res['searcher_seeds']} searcher seed(s), {len(res['reeval']['seeds'])} fresh seeds")
+    fig.tight_layout()
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+# -------------------------------------------------------------------------------------- doors
+def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, select_seeds: int,
+                  w_grid: Sequence[float], best_static_w: float | None = None, threshold: dict | None = None,
+                  ppo_model: str | None = None, progress: bool = True, **where: Any) -> dict:
+    """Door controllers on the same fresh seeds (see the module doc); returns a JSON-ready dict.
+    ``where``: where episodes run (see :func:`evacgym.agents.door_controllers.evaluate_episodes`)."""
+    from ..agents.door_controllers import DOOR_EVAL_SEED_BASE, evaluate_episodes, paired_difference, summarize
+    from ..envs.door_control import DoorControlEnv
+
+    t0 = time.perf_counter()
+    env = DoorControlEnv(**env_kwargs)  # validates
+    W = env.w
+    env.close()
+    fresh = list(range(DOOR_EVAL_SEED_BASE, DOOR_EVAL_SEED_BASE + seeds))
+    out: dict[str, Any] = {"env": env_kwargs, "seeds": fresh}
+    # -- best static opening, chosen on selection seeds (never the evaluation seeds)
+    if "best-static" in controllers and best_static_w is None:
+        sel = list(range(select_seeds))
+        assert not set(sel) & set(fresh), "selection seeds overlap the evaluation seeds"
+        cands = sorted({float(w) for w in w_grid if 0 < w <= W + 1e-9} | {W})
+        if progress:
+            print(f"best static: {len(cands)} door widths on {len(sel)} selection seeds", file=sys.stderr, flush=True)
+        eps = evaluate_episodes([(env_kwargs, ("static", {"opening": min(1.0, w / W)}), s) for w in cands for s in sel],
+                                **where)
+        table = []
+        for i, w in enumerate(cands):
+            s = summarize(eps[i * len(sel):(i + 1) * len(sel)])
+            table.append({"w": w, "J": s["J"], "J_ci": s["J_ci"], "n_unfinished": s["n_unfinished"]})
+        ok = [t for t in table if t["J"] is not None and not t["n_unfinished"]]
+        if not ok:
+            raise ValueError("no static opening finished on every selection seed; raise --door-time-limit")
+        best_static_w = max(ok, key=lambda t: t["J"])["w"]
+        out["best_static_selection"] = {"seeds": sel, "table": table}
+    out["best_static_w"] = best_static_w
+    specs: dict[str, tuple[str, dict]] = {}
+    for c in controllers:
+        if c == "always-open":
+            specs[c] = ("always-open", {})
+        elif c == "best-static":
+            specs[c] = ("best-static", {"opening": min(1.0, best_static_w / W)})
+        elif c == "density-threshold":
+            specs[c] = ("density-threshold", dict(threshold or {}))
+        elif c == "ppo":
+            if not ppo_model:
+                continue
+            cfg = Path(ppo_model).parent / "config.json"
+            if cfg.exists():
+                trained_env = json.loads(cfg.read_text()).get("env_kwargs", {})
+                diff = {k: (trained_env.get(k), v) for k, v in env_kwargs.items() if trained_env.get(k) != v}
+                if diff:
+                    raise ValueError(f"--door-ppo {ppo_model} was trained on another DoorControl-v0 configuration: "
+                                     f"{diff} (trained, here)")
+            specs[c] = ("ppo", {"model": str(ppo_model)})
+    if progress:
+        print(f"door control: {', '.join(specs)} on {len(fresh)} fresh seeds", file=sys.stderr, flush=True)
+    flat = evaluate_episodes([(env_kwargs, spec, s) for spec in specs.values() for s in fresh], **where)
+    episodes = {c: flat[i * len(fresh):(i + 1) * len(fresh)] for i, c in enumerate(specs)}
+    rows = []
+    base = episodes.get("best-static")
+    for c, eps in episodes.items():
+        s = summarize(eps)
+        row = {"controller": c, "spec": specs[c][1], **s}
+        if base is not None and c != "best-static":
+            row["dJ_vs_best_static"] = paired_difference(eps, base, "flow")
+            row["dt_e_vs_best_static"] = paired_difference(eps, base, "t_e")
+            row["doverlap_vs_best_static"] = paired_difference(eps, base, "mean_overlap")
+        rows.append(row)
+    out["table"] = rows
+    out["episodes"] = episodes
+    out["wall_s"] = time.perf_counter() - t0
+    return out
+
+
+def _doors_markdown(res: dict) -> str:
+    e = res["env"]
+    lines = [f"### Door control ({e['layout']}, d = {e['d']:g}, doors up to w = {e['w']:g}, N = {e['n_agents']}, "
+             f"v_d = {e['v_d']:g} m/s, dt = {e['dt']:g} s)", "",
+             f"{len(res['seeds'])} fresh seeds ({res['seeds'][0]}…{res['seeds'][-1]}); best static door width "
+             f"w* = {res['best_static_w']:g}"
+             + (f" (chosen on {len(res['best_static_selection']['seeds'])} selection seeds)"
+                if "best_static_selection" in res else " (given)") + ". ± are 95 % t intervals; Δ are paired by seed "
+             "against the best static design.", "",
+             "| controller | J [p/s] | time to 90 % [s] | mean overlap [m] | mean opening | ΔJ vs best static | "
+             "Δt₉₀ vs best static | unfinished |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in res["table"]:
+        dj = r.get("dJ_vs_best_static")
+        dt = r.get("dt_e_vs_best_static")
+        lines.append(f"| {r['controller']} | {_fmt(r['J'], r['J_ci'])} | {_fmt(r['t_e'], r['t_e_ci'])} | "
+                     f"{_fmt(r['overlap'], r['overlap_ci'], '.4f')} | {_fmt(r['opening'], None)} | "
+                     f"{_fmt(dj['mean'], dj['ci'], '+.2f') if dj else '–'} | "
+                     f"{_fmt(dt['mean'], dt['ci'], '+.2f') if dt else '–'} | {r['n_unfinished']} |")
+    lines.append("")
+    lines.append(f"{res['wall_s']:.0f} s.")
+    return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------------------------------- CLI
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from ..training.train_door_control import add_env_arguments
+
+    p.add_argument("--part", default="all", choices=["all", "design", "doors"], help="what to compare (default all)")
+    p.add_argument("--out", default="runs/compare", help="output folder (default runs/compare)")
+    p.add_argument("--workers", type=int, default=None, help="local worker processes (0 = this process; default all cores)")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address, or 'local' for a LocalCluster")
+    p.add_argument("--store", default=None, help="results store (default OUT/runs.sqlite); reruns resume from it")
+    p.add_argument("--no-progress", action="store_true")
+    g = p.add_argument_group("design problem (VestibuleDesign-v0)")
+    g.add_argument("--layout", default="one-door", choices=["one-door", "two-door"])
+    g.add_argument("--n-agents", type=int, default=60, help="agents (default 60; the paper: 200)")
+    g.add_argument("--vd", type=float, default=6.0, help="desired speed [m/s] (6)")
+    g.add_argument("--dt", type=float, default=2.5e-4, help="engine step [s] (2.5e-4)")
+    g.add_argument("--time-limit", type=float, default=60.0, help="simulated time limit per run [s] (60)")
+    g.add_argument("--k", type=int, default=2, help="initial conditions per design evaluation (2)")
+    g.add_argument("--seed-pool", type=int, default=30, help="search initial conditions: range(seed_pool) (30)")
+    g.add_argument("--overlap-weight", type=float, default=0.5, help="reward weight of the overlap penalty (0.5)")
+    g.add_argument("--flow-weight", type=float, default=1.0, help="reward weight of the flow gain (1)")
+    s = p.add_argument_group("searchers")
+    s.add_argument("--searchers", default=",".join(SEARCHER_NAMES), help=f"subset of {','.join(SEARCHER_NAMES)}")
+    s.add_argument("--budgets", default="0.1,0.25,0.5,1", help="fractions of the full grid's simulations (0.1,0.25,0.5,1)")
+    s.add_argument("--searcher-seeds", type=int, default=3, help="seeds per searcher (3)")
+    s.add_argument("--seed", type=int, default=0, help="first searcher seed (0)")
+    s.add_argument("--batch", type=int, default=4, help="designs per generation (random, TPE, PPO/SAC envs; 4)")
+    s.add_argument("--reeval-seeds", type=int, default=10, help="fresh initial conditions for re-evaluation (10)")
+    s.add_argument("--reference-seeds", type=int, default=10,
+                   help="initial conditions of the reference full grid (10; 0 = no reference)")
+    add_env_arguments(p, prefix="door-")
+    dg = p.add_argument_group("door controllers")
+    dg.add_argument("--controllers", default=",".join(CONTROLLER_NAMES), help=f"subset of {','.join(CONTROLLER_NAMES)}")
+    dg.add_argument("--door-seeds", type=int, default=10, help="fresh evaluation seeds (10)")
+    dg.add_argument("--door-select-seeds", type=int, default=5, help="seeds that choose the best static opening (5)")
+    dg.add_argument("--best-static-w", type=float, default=None, help="skip the selection: best static door width")
+    dg.add_argument("--door-ppo", default=None, help="model.zip from 'evacgym train door-control' (same env options)")
+    dg.add_argument("--rho-target", type=float, default=2.5, help="density-threshold target [agents/m²] (2.5)")
+    dg.add_argument("--rho-band", type=float, default=0.5, help="half-width of its dead band (0.5)")
+    dg.add_argument("--threshold-step", type=float, default=0.25, help="opening change per decision (0.25)")
+    dg.add_argument("--threshold-min", type=float, default=0.2, help="smallest opening (0.2)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..agents.searchers import make_search_executor
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    progress = not args.no_progress
+    searchers = _parse_list("--searchers", args.searchers, SEARCHER_NAMES)
+    controllers = _parse_list("--controllers", args.controllers, CONTROLLER_NAMES)
+    for name in ("searcher_seeds", "reeval_seeds", "door_seeds", "door_select_seeds", "batch"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+    if args.reference_seeds < 0:
+        raise ValueError(f"--reference-seeds must be >= 0, got {args.reference_seeds}")
+    config = {"command": "evacgym compare " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["compare"] else None,
+              "args": {k: v for k, v in vars(args).items() if not k.startswith("_")}}
+    result: dict[str, Any] = {"config": config}
+    md = ["# evacgym compare", ""]
+    if config["command"]:
+        md += [f"`{config['command']}`", ""]
+    executor, close_executor = make_search_executor(args.workers, args.scheduler)
+    try:
+        return _run(args, out, progress, searchers, controllers, config, result, md, executor)
+    finally:
+        close_executor()
+
+
+def _where(executor) -> dict:
+    """Run door episodes where the design simulations run (same pool or Dask client)."""
+    from ..agents.searchers import PersistentLocalExecutor
+    from .executors import DaskExecutor
+
+    if isinstance(executor, PersistentLocalExecutor):
+        return {"pool": executor._get()}
+    if isinstance(executor, DaskExecutor):
+        return {"client": executor.client}
+    return {"workers": 0}
+
+
+def _run(args, out, progress, searchers, controllers, config, result, md, executor) -> int:
+    from ..agents.searchers import DesignEvaluator, DesignProblem
+    from ..envs.design import PAPER_W_GRID
+    from ..training.train_door_control import env_kwargs_from
+    from ..training.train_design import write_json
+
+    if args.part in ("all", "design"):
+        problem = DesignProblem(layout=args.layout, n_agents=args.n_agents, v_d=args.vd, dt=args.dt,
+                                time_limit=args.time_limit, k=args.k, seed_pool=args.seed_pool,
+                                overlap_weight=args.overlap_weight, flow_weight=args.flow_weight)
+        budgets = budgets_from_fractions(_parse_floats("--budgets", args.budgets), problem.grid_budget, problem.k)
+        with DesignEvaluator(problem, executor, store=args.store or (out / "runs.sqlite")) as ev:
+            res = compare_designs(problem, ev, searchers=searchers, budgets=budgets,
+                                  searcher_seeds=args.searcher_seeds, reeval_seeds=args.reeval_seeds,
+                                  reference_seeds=args.reference_seeds, batch=args.batch, seed=args.seed,
+                                  progress=progress)
+        result["design"] = res
+        md.append(_design_markdown(res))
+        _plot(res, out / "compare.png")
+    if args.part in ("all", "doors"):
+        env_kwargs = env_kwargs_from(args, prefix="door-")
+        threshold = {"target": args.rho_target, "band": args.rho_band, "step": args.threshold_step,
+                     "f_min": args.threshold_min}
+        res = compare_doors(env_kwargs, controllers=controllers, seeds=args.door_seeds,
+                            select_seeds=args.door_select_seeds, w_grid=PAPER_W_GRID,
+                            best_static_w=args.best_static_w, threshold=threshold, ppo_model=args.door_ppo,
+                            progress=progress, **_where(executor))
+        result["doors"] = res
+        md.append(_doors_markdown(res))
+    write_json(out / "compare.json", result)
+    text = "\n".join(md)
+    _atomic_write(out / "compare.md", text)
+    print(text)
+    print(f"written: {out / 'compare.md'}, {out / 'compare.json'}"
+          + (f", {out / 'compare.png'}" if "design" in result else ""))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    sys.exit(run(parser.parse_args()))
