@@ -37,7 +37,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--skin", type=float, default=None, help="Verlet skin [m] (default: the engine's)")
     p.add_argument("--vd", type=float, default=6.0)
     p.add_argument("--kappa-t", type=float, default=None, help="agent friction (default: the paper's)")
-    p.add_argument("--steps", type=int, default=None, help="timed steps per repeat (default: ~2e6/N, >= 50)")
+    p.add_argument("--steps", type=int, default=None,
+                   help="timed steps per repeat (default: ~2e6/N, at most 0.5 s of simulated time)")
     p.add_argument("--repeat", type=int, default=3, help="timed repeats, the minimum is reported")
     p.add_argument("--warmup", type=float, default=4.0, help="simulated seconds before timing")
     p.add_argument("--skips", action="store_true", help="time the skip items on N = 200 evacuations")
@@ -119,7 +120,8 @@ def bench_size(args, n: int, threads: int, state=None) -> dict:
     if args.skin is not None:
         kw["skin"] = args.skin
     sim = make_sim(layout, params, state, **kw)
-    steps = args.steps or max(50, int(2e6 / max(len(state[0]), 1)))
+    # ~2e6 agent-steps per window, but at most 0.5 s of simulated time (the crowd must stay)
+    steps = args.steps or max(20, min(int(2e6 / max(len(state[0]), 1)), int(0.5 / args.dt)))
     ns, info = time_steps(sim, steps, args.repeat)
     ph = phase_times(sim, budget_s=0.15)
     na = max(sim.n_active, 1)
@@ -187,7 +189,7 @@ def bench_skips(args) -> list[dict]:
     # neighbour list vs rebuilding every step; walls by cell vs all walls: on a crowded state
     layout = make_layout("one-door", 4, 6)
     state = warm_state(layout, _params(args), 200, args.warmup)
-    steps = args.steps or 2000
+    steps = args.steps or max(20, int(0.5 / args.dt))
     for label, kw_a, kw_b, hook, what in (
         ("neighbour list rebuilt only when moved > skin/2", {}, {"skin": 0.0}, None, "skin 0.2 m vs rebuild every step"),
         ("walls looked up by cell", {}, {}, _all_walls_per_agent, "wall grid vs every wall for every agent"),
