@@ -135,8 +135,8 @@ class VestibuleDesignEnv(gym.Env):
 
     ``r = flow_weight · (J̄ / J̄₀ − 1) − overlap_weight · (Ō / max(Ō₀, 1 mm) − 1)``
 
-    so ``r = 0`` is "as good as no vestibule" and the paper's optimum gives about ``+0.7`` from the
-    flow alone. With ``reference=None`` the reward is raw: ``flow_weight · J̄ − overlap_weight · Ō / D``
+    so ``r = 0`` is "as good as no vestibule"; the paper reports about 70 % more flow at its
+    optimum, a flow term of about ``+0.7``. With ``reference=None`` the reward is raw: ``flow_weight · J̄ − overlap_weight · Ō / D``
     (agents/s and agent diameters).
 
     An evacuation that hits ``time_limit`` before ``evac_fraction`` of the agents left has no flow;
