@@ -55,7 +55,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--integrators", type=_names, default=["velocity_verlet", "split"])
     p.add_argument("--dts", type=_floats, default=[2e-4, 5e-4, 1e-3],
                    help="velocity-Verlet steps of the ensemble study [s] (the reference 1e-4 always runs)")
-    p.add_argument("--split-dts", type=_floats, default=[1e-3, 2e-3, 3e-3, 5e-3],
+    p.add_argument("--split-dts", type=_floats, default=[1e-3, 2e-3, 2.5e-3, 5e-3],
                    help="steps of the other integrators in the ensemble study [s]")
     p.add_argument("--traj-dts", type=_floats, default=[1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3],
                    help="steps of the trajectory study [s]")
@@ -67,6 +67,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--time-limit", type=float, default=200.0)
     p.add_argument("--workers", type=int, default=1, help="processes (default 1: the machine is shared)")
     p.add_argument("--skip-ensemble", action="store_true", help="only the trajectory study")
+    p.add_argument("--resume", action="store_true",
+                   help="reuse the runs (trajectory and ensemble) already in --out; compute only the missing ones")
     p.add_argument("--out", default="results/accuracy.json", help="JSON output path")
     p.add_argument("--plot", default="results/accuracy.png", help="PNG output path ('' for none)")
 
@@ -302,6 +304,14 @@ def run(args: argparse.Namespace) -> int:
     for dt in args.dts + args.split_dts + args.traj_dts + [args.traj_ref_dt]:
         if not 0 < dt <= 0.05:
             raise ValueError(f"time steps must be in (0, 0.05] s, got {dt}")
+    for dt in args.dts + args.split_dts:
+        k = round(0.5 / dt)
+        if k < 1 or abs(k * dt - 0.5) > 1e-9:
+            raise ValueError(f"ensemble time steps must divide the 0.5 s sample interval, got {dt}")
+    previous = {}
+    if args.resume and os.path.exists(args.out):
+        with open(args.out) as f:
+            previous = json.load(f)
     for c in args.cutoffs:
         if not 0 <= c <= 20:
             raise ValueError(f"cutoffs must be in [0, 20] m, got {c}")
@@ -314,13 +324,17 @@ def run(args: argparse.Namespace) -> int:
     tsettings = [tref] + [{"integrator": i, "dt": dt, "cutoff": c} for i in args.integrators
                           for c in args.cutoffs for dt in args.traj_dts
                           if not (i == "velocity_verlet" and dt == args.traj_ref_dt and c == REFERENCE["cutoff"])]
-    tasks = [(cfg, s, seed) for s in tsettings for seed in range(args.traj_seeds)]
     t0 = time.perf_counter()
-    res = _map(_trajectory_run, tasks, args.workers)
-    truns: dict[str, list] = {}
-    for (c_, s, _), r in zip(tasks, res):
-        truns.setdefault(_key(s), []).append(r)
-    traj = summarise_trajectories(tsettings[1:], truns, _key(tref))
+    if previous.get("trajectory"):
+        traj = previous["trajectory"]
+        print("(a) trajectory study reused from", args.out)
+    else:
+        tasks = [(cfg, s, seed) for s in tsettings for seed in range(args.traj_seeds)]
+        res = _map(_trajectory_run, tasks, args.workers)
+        truns: dict[str, list] = {}
+        for (c_, s, _), r in zip(tasks, res):
+            truns.setdefault(_key(s), []).append(r)
+        traj = summarise_trajectories(tsettings[1:], truns, _key(tref))
     out["trajectory"] = traj
     print(f"(a) trajectory error after {args.horizon:g} s from {args.traj_seeds} dense states at t = "
           f"{args.t_start:g} s vs velocity Verlet dt = {args.traj_ref_dt:g} ({time.perf_counter() - t0:.0f} s)")
@@ -337,14 +351,18 @@ def run(args: argparse.Namespace) -> int:
             for dt in (args.dts if i == "velocity_verlet" else args.split_dts)
             if _key({"integrator": i, "dt": dt, "cutoff": c}) != _key(REFERENCE)]
         t0 = time.perf_counter()
-        runs: dict[str, list] = {}
+        runs: dict[str, list] = dict(previous.get("ensemble_runs", {}))
         for k, st in enumerate(settings):  # one setting at a time: partial results are kept
+            if _key(st) in runs and len(runs[_key(st)]) == args.seeds:
+                continue
             runs[_key(st)] = _map(_ensemble_run, [(cfg, st, seed) for seed in range(args.seeds)], args.workers)
             ens = summarise_ensemble(settings[: k + 1], runs, _key(REFERENCE))
             out["ensemble"] = ens
             out["ensemble_runs"] = runs
             _atomic_json(args.out, out)
             print(f"  done {_key(st)} ({time.perf_counter() - t0:.0f} s)", flush=True)
+        ens = summarise_ensemble([st for st in settings if _key(st) in runs], runs, _key(REFERENCE))
+        out["ensemble"] = ens
         ref_wall = ens[0]["wall_s_per_run_ok"]
         print(f"\n(b, c) ensemble over {args.seeds} paired seeds, {args.layout}, v_d = {args.vd:g}, N = {args.n} "
               f"({time.perf_counter() - t0:.0f} s); paired difference to the reference ± 95 % CI")

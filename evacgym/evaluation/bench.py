@@ -259,10 +259,17 @@ def bench_jupedsim(n: int, steps: int, dt: float, vd: float) -> dict:
 
 
 def bench_pysocialforce(n: int, steps: int) -> dict:
+    import logging
+
+    level = logging.getLogger().level
     try:
         import pysocialforce as psf
     except Exception as exc:
         return {"engine": "pysocialforce", "status": f"not installed ({type(exc).__name__})"}
+    finally:  # pysocialforce turns the root logger to DEBUG on import (numba then logs every compile)
+        logging.getLogger().setLevel(level)
+        for h in list(logging.getLogger().handlers):
+            h.setLevel(max(h.level, logging.WARNING))
     lay, pos = _peer_state(n)
     try:
         state = np.zeros((n, 6))

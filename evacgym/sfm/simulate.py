@@ -26,13 +26,17 @@ from .verlet_list import list_capacity
 from .params import SFMParams
 from .routing import routing_code
 
-__all__ = ["Scenario", "Simulation", "EvacuationResult", "simulate", "MEASUREMENTS", "Trajectory"]
+__all__ = ["Scenario", "Simulation", "EvacuationResult", "simulate", "MEASUREMENTS", "Trajectory", "ACCURATE_FAST"]
 
 #: Measurements :func:`simulate` can take; each is computed only when asked for.
 MEASUREMENTS = ("density", "overlap", "blocking")
 
 #: Default reference step of the paper [s].
 PAPER_DT = 1e-4
+#: The fastest setting the work–precision study (docs/performance.md) found inside the 95 % CI of
+#: the paper's setup (velocity Verlet, dt = 1e-4) on J, inner density and overlap, with no failure
+#: over 30 seeds: ``simulate(scene, **ACCURATE_FAST)`` (≈ 10× fewer force evaluations).
+ACCURATE_FAST = {"integrator": "split", "dt": 1e-3}
 #: Default Verlet-list skin [m] (see docs/performance.md).
 DEFAULT_SKIN = 0.2
 #: Side of the wall-lookup cells [m].
