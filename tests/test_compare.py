@@ -61,3 +61,18 @@ def test_budgets_and_errors(tmp_path):
         compare.budgets_from_fractions([0], 52, 1)
     assert main(["compare", "--out", str(tmp_path), "--searchers", "grid,bogus"]) == 2
     assert main(["compare", "--out", str(tmp_path), "--budgets", "x"]) == 2
+
+
+def test_two_level_ci():
+    # one searcher seed: the ordinary t interval over the fresh seeds
+    from evacgym.evaluation.stats import mean_ci
+
+    m, ci = compare.two_level_ci([[1.0, 2.0, 4.0]])
+    ref = mean_ci([1.0, 2.0, 4.0])
+    assert m == pytest.approx(ref["mean"]) and ci == pytest.approx(ref["ci"])
+    # identical designs across searcher seeds: the fresh-seed noise still counts (no zero-width interval)
+    m, ci = compare.two_level_ci([[1.0, 2.0, 4.0]] * 3)
+    assert ci == pytest.approx(ref["ci"])
+    # different designs, no evaluation noise: the searcher-seed spread counts
+    m, ci = compare.two_level_ci([[1.0, 1.0], [3.0, 3.0]])
+    assert m == 2.0 and ci > 0

@@ -16,15 +16,16 @@ against the reference grid's), all designs on the same fresh seeds (paired compa
 :func:`evacgym.agents.grid_search`, and by mean reward), re-evaluated the same way.
 
 Intervals: a single design's re-evaluated ``J`` has a 95 % t interval over the fresh seeds; a
-searcher's row averages its searcher seeds (each the mean over the fresh seeds) with a 95 % t
-interval *across searcher seeds* (the spread of what the searcher finds; with one searcher seed the
-fresh-seed interval is given). ``ΔJ`` is paired by fresh seed against the reference optimum.
+searcher's row averages its searcher seeds and the fresh seeds, with an interval that adds the two
+sources of error, which design the searcher seeds found and which initial conditions the fresh seeds
+are (:func:`two_level_ci`). ``ΔJ`` is paired by fresh seed against the reference optimum.
 
 **Door control** (``DoorControl-v0``, doors of width ``--door-w`` when fully open): always-open, the
 best static opening (selected on ``--door-select-seeds`` selection seeds among ``w_grid / door_w``,
 or given by ``--best-static-w``), the density-threshold controller and a trained PPO policy
 (``--door-ppo model.zip`` from ``evacgym train door-control``), all on the same fresh seeds
-``DOOR_EVAL_SEED_BASE + i``: ``J``, time to 90 %, mean overlap, with 95 % intervals, and ``ΔJ``
+``DOOR_COMPARE_SEED_BASE + i`` (2 000 000 on: neither the trainer's training seeds, below 1 000 000,
+nor its held-out evaluation seeds, 1 000 000 on; asserted): ``J``, time to 90 %, mean overlap, with 95 % intervals, and ``ΔJ``
 paired against the best static design.
 
 Output (``--out``, each file written atomically): ``compare.json`` (everything), ``compare.md``
@@ -45,6 +46,9 @@ from pathlib import Path
 from typing import Any, Sequence
 
 __all__ = ["add_arguments", "run", "compare_designs", "compare_doors", "budgets_from_fractions"]
+
+#: Door-control comparison seeds start here (training uses [0, 1e6), its evaluation 1e6 + i).
+DOOR_COMPARE_SEED_BASE = 2_000_000
 
 SEARCHER_NAMES = ("grid", "random", "cma", "tpe", "ppo", "sac")
 CONTROLLER_NAMES = ("always-open", "best-static", "density-threshold", "ppo")
@@ -76,6 +80,36 @@ def _fmt(m, ci=None, spec=".2f") -> str:
     if ci is None or (isinstance(ci, float) and not math.isfinite(ci)):
         return format(m, spec)
     return f"{format(m, spec)} ± {format(ci, spec.replace('+', ''))}"
+
+
+def two_level_ci(values: Sequence[Sequence[float]]) -> tuple[float | None, float | None]:
+    """Mean and 95 % half-width for ``values[s][j]``: searcher seed ``s``, fresh seed ``j`` (the same
+    fresh seeds for every ``s``).
+
+    Two independent sources of error: which design a searcher seed finds (the variance of the
+    per-searcher-seed means, over ``n_s``) and which initial conditions the fresh seeds are (the
+    variance over ``j`` of the means across searcher seeds, over ``n_f``). The half-width is
+    ``t(df) · sqrt(v_s + v_f)`` with Welch–Satterthwaite ``df``; with one searcher seed it is the
+    ordinary interval over the fresh seeds.
+    """
+    from .stats import t975
+
+    import numpy as np
+
+    a = np.array([[float(x) for x in row] for row in values], dtype=float)
+    if a.size == 0 or not np.all(np.isfinite(a)):
+        a = a[:, np.all(np.isfinite(a), axis=0)] if a.size else a
+        if a.size == 0:
+            return None, None
+    ns, nf = a.shape
+    mean = float(a.mean())
+    v_s = float(a.mean(axis=1).var(ddof=1)) / ns if ns > 1 else 0.0
+    v_f = float(a.mean(axis=0).var(ddof=1)) / nf if nf > 1 else 0.0
+    if v_s + v_f == 0:
+        return mean, 0.0 if (ns > 1 or nf > 1) else None
+    terms = [(v, n - 1) for v, n in ((v_s, ns), (v_f, nf)) if n > 1 and v > 0]
+    df = (v_s + v_f) ** 2 / sum(v * v / d for v, d in terms)
+    return mean, t975(int(math.floor(df))) * math.sqrt(v_s + v_f)
 
 
 def budgets_from_fractions(fractions: Sequence[float], grid_budget: int, k: int) -> list[int]:
@@ -230,14 +264,22 @@ def compare_designs(problem, evaluator, *, searchers: Sequence[str], budgets: Se
                 per.append({"seed": s, "d": des[0], "w": des[1], "J": _ci(e.flows)["mean"], "J_ci": _ci(e.flows)["ci"],
                             "overlap": _ci(e.overlaps)["mean"], "reward": _ci(e.rewards)["mean"],
                             "simulations": spent, "best_in_search_reward": best_in, "dJ_vs_optimum": dj})
+                per[-1]["_values"] = {"J": e.flows, "overlap": e.overlaps, "reward": e.rewards,
+                                      "dJ": None if opt is None else [a - c for a, c in zip(e.flows, opt.flows)]}
             if not per:
                 continue
-            J, O, R, D = (_ci([p[k_] for p in per]) for k_ in ("J", "overlap", "reward", "dJ_vs_optimum"))
-            rows.append({"searcher": name, "budget": b, "fraction": b / problem.grid_budget, "runs": per,
-                         "J": J["mean"], "J_ci": J["ci"] if len(per) > 1 else per[0]["J_ci"],
-                         "overlap": O["mean"], "overlap_ci": O["ci"], "reward": R["mean"], "reward_ci": R["ci"],
-                         "dJ": D["mean"], "dJ_ci": D["ci"],
-                         "simulations": max(p["simulations"] for p in per)})
+            row = {"searcher": name, "budget": b, "fraction": b / problem.grid_budget,
+                   "simulations": max(p["simulations"] for p in per)}
+            for key in ("J", "overlap", "reward", "dJ"):
+                mats = [p["_values"][key] for p in per]
+                if any(m is None for m in mats):
+                    row[key], row[f"{key}_ci"] = None, None
+                    continue
+                row[key], row[f"{key}_ci"] = two_level_ci(mats)
+            for p in per:
+                del p["_values"]
+            row["runs"] = per
+            rows.append(row)
     out["table"] = rows
     out["runs"] = [dict(r.to_dict(), label=list(lab)) for lab, r in zip(labels, runs)]
     out["simulations_executed"] = evaluator.runs_executed
@@ -284,8 +326,8 @@ def _design_markdown(res: dict) -> str:
             f"{_fmt(ro['reeval']['overlap'], ro['reeval']['overlap_ci'], '.4f')} | "
             f"{_fmt(ro['reeval']['reward'], ro['reeval']['reward_ci'], '+.3f')} |", ""]
     n_seeds = res["searcher_seeds"]
-    lines += [f"Searchers ({n_seeds} searcher seed(s) each; ± is the 95 % interval across searcher seeds, "
-              "or over the fresh seeds when there is one):", "",
+    lines += [f"Searchers ({n_seeds} searcher seed(s) each; ± is the 95 % interval over searcher seeds and fresh "
+              "seeds together; ΔJ is paired by fresh seed with the grid optimum by J):", "",
               "| searcher | budget (sims) | designs found (d, w) per seed | re-evaluated J [p/s] | ΔJ vs grid optimum "
               "| overlap [m] | reward | best in-search reward |",
               "|---|---|---|---|---|---|---|---|"]
@@ -389,10 +431,15 @@ def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, s
     env = DoorControlEnv(**env_kwargs)  # validates
     W = env.w
     env.close()
-    fresh = list(range(DOOR_EVAL_SEED_BASE, DOOR_EVAL_SEED_BASE + seeds))
+    # Fresh crowds: above the training seeds [0, DOOR_EVAL_SEED_BASE) and the trainer's held-out
+    # evaluation seeds (DOOR_EVAL_SEED_BASE + i), so that no controller was tuned or selected on them.
+    fresh = list(range(DOOR_COMPARE_SEED_BASE, DOOR_COMPARE_SEED_BASE + seeds))
+    assert DOOR_COMPARE_SEED_BASE >= 2 * DOOR_EVAL_SEED_BASE
     out: dict[str, Any] = {"env": env_kwargs, "seeds": fresh}
     # -- best static opening, chosen on selection seeds (never the evaluation seeds)
-    if "best-static" in controllers and best_static_w is None:
+    needs_static = "best-static" in controllers or (
+        "density-threshold" in controllers and (threshold or {}).get("initial", "best-static") == "best-static")
+    if needs_static and best_static_w is None:
         sel = list(range(select_seeds))
         assert not set(sel) & set(fresh), "selection seeds overlap the evaluation seeds"
         cands = sorted({float(w) for w in w_grid if 0 < w <= W + 1e-9} | {W})
@@ -417,13 +464,27 @@ def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, s
         elif c == "best-static":
             specs[c] = ("best-static", {"opening": min(1.0, best_static_w / W)})
         elif c == "density-threshold":
-            specs[c] = ("density-threshold", dict(threshold or {}))
+            th = dict(threshold or {})
+            init = th.pop("initial", "best-static")
+            if init == "best-static":
+                if best_static_w is None:
+                    raise ValueError("--threshold-initial best-static needs the best-static controller or --best-static-w")
+                init = best_static_w / W
+            elif init == "open":
+                init = None
+            else:
+                init = float(init)
+            if init is not None:
+                init = min(max(init, th.get("f_min", 0.2)), th.get("f_max", 1.0))
+            specs[c] = ("density-threshold", {**th, "initial": init})
         elif c == "ppo":
             if not ppo_model:
                 continue
             cfg = Path(ppo_model).parent / "config.json"
             if cfg.exists():
-                trained_env = json.loads(cfg.read_text()).get("env_kwargs", {})
+                saved = json.loads(cfg.read_text())
+                assert not set(saved.get("eval_seeds", [])) & set(fresh), "PPO was evaluated on the comparison seeds"
+                trained_env = saved.get("env_kwargs", {})
                 diff = {k: (trained_env.get(k), v) for k, v in env_kwargs.items() if trained_env.get(k) != v}
                 if diff:
                     raise ValueError(f"--door-ppo {ppo_model} was trained on another DoorControl-v0 configuration: "
@@ -513,6 +574,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     dg.add_argument("--rho-band", type=float, default=0.5, help="half-width of its dead band (0.5)")
     dg.add_argument("--threshold-step", type=float, default=0.25, help="opening change per decision (0.25)")
     dg.add_argument("--threshold-min", type=float, default=0.2, help="smallest opening (0.2)")
+    dg.add_argument("--threshold-initial", default="best-static",
+                    help="opening at the start: 'best-static' (default), 'open', or a number in [0, 1]")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -574,8 +637,14 @@ def _run(args, out, progress, searchers, controllers, config, result, md, execut
         _plot(res, out / "compare.png")
     if args.part in ("all", "doors"):
         env_kwargs = env_kwargs_from(args, prefix="door-")
+        if args.threshold_initial not in ("best-static", "open"):
+            try:
+                float(args.threshold_initial)
+            except ValueError:
+                raise ValueError(f"--threshold-initial must be 'best-static', 'open' or a number in [0, 1], "
+                                 f"got {args.threshold_initial!r}") from None
         threshold = {"target": args.rho_target, "band": args.rho_band, "step": args.threshold_step,
-                     "f_min": args.threshold_min}
+                     "f_min": args.threshold_min, "initial": args.threshold_initial}
         res = compare_doors(env_kwargs, controllers=controllers, seeds=args.door_seeds,
                             select_seeds=args.door_select_seeds, w_grid=PAPER_W_GRID,
                             best_static_w=args.best_static_w, threshold=threshold, ppo_model=args.door_ppo,
