@@ -1,8 +1,8 @@
 """``evacgym stress``: numerical stability stress tests.
 
 Each case either stays physical — finite state, speeds under the guard, every agent still inside
-on its side of the walls (inside the building's bounding box grown by ``R``), per-agent overlap
-``o_i`` below ``MAX_OVERLAP`` — or stops with the engine's :class:`~evacgym.sfm.SimulationError`.
+on its side of the walls (inside the building's bounding box grown by ``R``), every pair overlap
+below ``MAX_OVERLAP`` — or stops with the engine's :class:`~evacgym.sfm.SimulationError`.
 A case that ends unphysical *without* an error is a ``VIOLATION`` (a silent wrong number), which
 must never happen. Cases: desired speeds 1–10 m/s; near-jamming initial density (≥ 5 agents/m²,
 overlapping); agents driven into a corner and a door jamb; a door panel closing onto agents; time
@@ -19,8 +19,11 @@ import time
 
 import numpy as np
 
-#: Largest per-agent total overlap ``o_i`` [m] counted as physical (one agent diameter).
-MAX_OVERLAP = 0.46
+#: Largest overlap of one pair ``R_ij − r_ij`` [m] counted as physical (one agent radius: two
+#: centres closer than ``R`` mean half-merged bodies). The per-agent total ``o_i`` (a sum over up
+#: to ~6 contacts) is reported too but not bounded: at v_d ≥ 8 it exceeds one diameter with the
+#: paper's own integrator and step, i.e. it is the model's behaviour, not a numerical failure.
+MAX_OVERLAP = 0.23
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -50,9 +53,26 @@ def check_physical(sim) -> tuple[bool, str]:
     if len(xi) and ((xi < xmin - R).any() or (xi > xmax + R).any() or (yi < ymin - R).any() or (yi > ymax + R).any()):
         return False, "an agent left the building without evacuating"
     o = sim.overlaps()
-    if len(o) and o.max() > MAX_OVERLAP:
-        return False, f"overlap {o.max():.3g} m above {MAX_OVERLAP} m"
-    return True, f"max speed {vmax:.2f} m/s, max overlap {o.max() if len(o) else 0:.3f} m"
+    pair = max_pair_overlap(x, y, sim.rad[:n])
+    if pair > MAX_OVERLAP:
+        return False, f"pair overlap {pair:.3g} m above {MAX_OVERLAP} m"
+    return True, (f"max speed {vmax:.2f} m/s, max pair overlap {pair:.3f} m, "
+                  f"max total o_i {o.max() if len(o) else 0:.3f} m")
+
+
+def max_pair_overlap(x: np.ndarray, y: np.ndarray, rad: np.ndarray) -> float:
+    """Largest ``R_i + R_j − r_ij`` over all pairs [m] (0 without contact); O(N²), N ≤ a few 1000."""
+    if len(x) < 2:
+        return 0.0
+    best = 0.0
+    for s in range(0, len(x), 512):
+        dx = x[s:s + 512, None] - x[None, :]
+        dy = y[s:s + 512, None] - y[None, :]
+        g = rad[s:s + 512, None] + rad[None, :] - np.hypot(dx, dy)
+        idx = np.arange(s, min(s + 512, len(x)))
+        g[idx - s, idx] = -np.inf
+        best = max(best, float(g.max()))
+    return max(best, 0.0)
 
 
 def _run_case(name: str, expect: str, build, duration: float) -> dict:
