@@ -53,7 +53,7 @@ import contextlib
 import math
 import random
 import sys
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
@@ -197,7 +197,6 @@ class DesignEvaluator:
         executor: from :mod:`evacgym.evaluation.executors` (default: this process).
         store: optional :class:`~evacgym.evaluation.store.ResultStore` or path: rows already there are
             reused and new rows are written (a study resumes).
-        progress: print nothing (False) or call ``progress(done, total)`` per batch.
     """
 
     def __init__(self, problem: DesignProblem, executor: Any = None, store: Any = None) -> None:

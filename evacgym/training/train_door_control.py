@@ -24,7 +24,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any
+
 
 from .train_design import _json_default, _versions, latest_checkpoint, write_json
 
