@@ -118,3 +118,21 @@ def test_crowd_cannot_push_an_agent_through_a_wall():
     y = sim.y[: sim.n_active]
     assert y.min() > -0.1
     assert (y > -P.radius).all()
+
+
+def test_replacing_walls_keeps_agents_on_their_side():
+    """An agent pressed a little past a wall line (48 kN > the 35 kN a wall at zero distance gives)
+    stays on its side when the walls are replaced (same walls, or a panel that slid along its
+    line): the side memory carries over, so it is pushed back out, not through."""
+    params = P.replace(max_speed=100.0)
+    sim = Simulation(_corridor(), params, positions=[[0.0, 0.3]], velocities=[[0.0, 0.0]], dt=1e-4)
+    sim.set_desire(heading=np.array([-math.pi / 2]), speed_factor=np.array([50.0]), absolute=True)
+    sim.step(60000)  # it bounces; the desire's damping (rate 1/τ) settles it within a few seconds
+    assert -P.radius < sim.y[0] < 0.0  # centre past the line, held by the growing wall force
+    sim.set_walls(sim.walls.copy())
+    sim.set_walls(np.array([[-50.0, 0.0, 60.0, 0.0]]))  # the wall grew along its own line
+    sim.step(2000)
+    assert -P.radius < sim.y[0] < 0.0
+    sim.set_desire(speed_factor=np.zeros(1))  # release the pressure
+    sim.step(5000)
+    assert sim.y[0] > 0.0

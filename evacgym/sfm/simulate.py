@@ -334,8 +334,12 @@ class Simulation:
         walls = np.ascontiguousarray(walls, dtype=np.float64).reshape(-1, 4)
         if not np.isfinite(walls).all():
             raise ValueError("walls must be finite")
+        side = np.zeros((self.n_agents, max(len(walls), 1)), dtype=np.int64)
+        if getattr(self, "walls", None) is not None:
+            for k, j in _same_lines(self.walls, walls):
+                side[:, k] = self._wall_side[:, j]  # the agents stay on their side of a kept/sliding wall
         self.walls = walls
-        self._wall_side = np.zeros((self.n_agents, max(len(walls), 1)), dtype=np.int64)
+        self._wall_side = side
         self._wbuf = np.zeros_like(self._wall_side) if self.reorder else np.zeros((1, 1), dtype=np.int64)
         # walls per cell of the agent grid (overlap measurement) and of the wall grid (forces)
         self._cw_start, self._cw_idx = wall_cells(walls, self.grid, self.params.wall_cutoff)
@@ -542,6 +546,27 @@ class Simulation:
         line, nrm, pieces, side = site_arrays(site)
         return int(blocking_cluster(self.n_active, self.x, self.y, self.rad, self.stage, self.n_stages,
                                     line, nrm, pieces, side, band, contact_tol, touch_tol))
+
+
+def _same_lines(old: np.ndarray, new: np.ndarray, tol: float = 1e-9) -> list[tuple[int, int]]:
+    """Pairs ``(new index, old index)`` of walls that lie on the same oriented line: an identical
+    wall, or a panel that slid along its own line. Their wall-side memory carries over."""
+    pairs = []
+    exact = {tuple(w): j for j, w in enumerate(old)}
+    for k, w in enumerate(new):
+        j = exact.get(tuple(w))
+        if j is None and k < len(old):
+            a = old[k]
+            u = a[2:] - a[:2]
+            v = w[2:] - w[:2]
+            lu = float(np.hypot(*u))
+            if lu > 0 and np.dot(u, v) > 0:
+                cross = lambda p: abs(u[0] * (p[1] - a[1]) - u[1] * (p[0] - a[0])) / lu  # noqa: E731
+                if cross(w[:2]) < tol and cross(w[2:]) < tol:
+                    j = k
+        if j is not None:
+            pairs.append((k, j))
+    return pairs
 
 
 def _sample_steps(interval: float, dt: float, name: str) -> int:
