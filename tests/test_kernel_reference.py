@@ -77,7 +77,7 @@ def test_forces_match_numpy_reference(builder, rng):
         x, v = crowded_state(rng, 60, np.array([19.0, 10.0]), 0.8)
         x[:, 0] = np.minimum(x[:, 0], 19.9)  # all in the room, some touching the inner wall
         x[:, 1] = np.clip(x[:, 1], 0.1, 19.9)
-        sim = Simulation(layout, P, positions=x, velocities=v, dt=1e-4)
+        sim = Simulation(layout, P, positions=x, velocities=v, dt=1e-4, integrator="velocity_verlet")
         ref = reference_forces(layout, x, v, P, np.zeros(len(x), dtype=int))
         got = np.column_stack([sim.fx[: sim.n_active], sim.fy[: sim.n_active]])
         assert np.abs(got).max() > 1e3  # the configuration really has contacts
@@ -89,7 +89,7 @@ def test_one_step_matches_numpy_velocity_verlet(rng):
     x, v = crowded_state(rng, 50, np.array([18.5, 10.0]), 0.7)
     x[:, 0] = np.minimum(x[:, 0], 19.9)
     dt = 1e-4
-    sim = Simulation(layout, P, positions=x, velocities=v, dt=dt)
+    sim = Simulation(layout, P, positions=x, velocities=v, dt=dt, integrator="velocity_verlet")
     stage = np.zeros(len(x), dtype=int)
     f0 = reference_forces(layout, x, v, P, stage)
     vh = v + 0.5 * dt * f0 / P.mass

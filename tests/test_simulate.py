@@ -109,7 +109,8 @@ def test_removed_agents_are_out_of_reach_and_cost_nothing():
 def test_time_step_too_large_raises_named_error():
     """A crowd integrated with an absurd step must stop with SimulationError naming step and agent."""
     with pytest.raises(SimulationError) as info:
-        simulate(Scenario(layout="none", n_agents=200), seed=0, dt=0.02, time_limit=60.0, measure=())
+        simulate(Scenario(layout="none", n_agents=200), seed=0, dt=0.02, integrator="velocity_verlet",
+                 time_limit=60.0, measure=())
     e = info.value
     assert e.kind in ("speed", "wall", "nonfinite") and e.step >= 0 and 0 <= e.agent < 200
     assert "step" in str(e) and "agent" in str(e)

@@ -19,8 +19,9 @@ def test_stress_quick_all_as_expected(tmp_path):
     assert any("jamming" in c["case"] for c in data["cases"])
 
 
-def test_too_large_step_raises_the_engine_error():
-    sim = Simulation(make_layout("one-door"), SFMParams.paper(), seed=1, n_agents=120, dt=2e-2)
+@pytest.mark.parametrize("integrator, dt", [("velocity_verlet", 2e-2), ("split", 5e-2)])
+def test_too_large_step_raises_the_engine_error(integrator, dt):
+    sim = Simulation(make_layout("one-door"), SFMParams.paper(), seed=1, n_agents=120, dt=dt, integrator=integrator)
     with pytest.raises(SimulationError) as exc:
         sim.step(500)
     assert exc.value.kind in {"speed", "wall", "nonfinite"} and exc.value.step >= 0

@@ -14,6 +14,8 @@ import json
 import math
 
 from ..sfm import LAYOUT_KINDS, ROUTING_RULES, Scenario, SFMParams, simulate
+from ..sfm.integrate import INTEGRATORS
+from ..sfm.simulate import DEFAULT_DT, DEFAULT_INTEGRATOR
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -24,7 +26,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--vd", type=float, default=6.0, help="desired speed v_d [m/s] (default 6)")
     p.add_argument("--n", type=int, default=200, help="number of agents (default 200)")
     p.add_argument("--seed", type=int, default=0, help="seed of the initial condition (default 0)")
-    p.add_argument("--dt", type=float, default=1e-4, help="time step [s] (default 1e-4, the paper's)")
+    p.add_argument("--dt", type=float, default=DEFAULT_DT,
+                   help=f"time step [s] (default {DEFAULT_DT:g}; the paper's is 1e-4 with --integrator velocity_verlet)")
+    p.add_argument("--integrator", choices=INTEGRATORS, default=DEFAULT_INTEGRATOR,
+                   help=f"integrator (default {DEFAULT_INTEGRATOR}, validated against the paper's velocity_verlet)")
     p.add_argument("--time-limit", type=float, default=300.0, help="simulated time limit [s] (default 300)")
     p.add_argument("--routing", choices=ROUTING_RULES, default="nearest", help="desired-direction rule")
     p.add_argument("--kappa-w", type=float, default=None, help="wall friction [kg/(m s)] (default kappa_t)")
@@ -48,7 +53,8 @@ def _fmt(v) -> str:
 def run(args: argparse.Namespace) -> int:
     scenario = Scenario(layout=args.layout, d=args.d, w=args.w, v_d=args.vd, n_agents=args.n)
     params = SFMParams.paper(v_d=args.vd, kappa_w=args.kappa_w)
-    result = simulate(scenario, seed=args.seed, params=params, dt=args.dt, time_limit=args.time_limit,
+    result = simulate(scenario, seed=args.seed, params=params, dt=args.dt, integrator=args.integrator,
+                      time_limit=args.time_limit,
                       routing=args.routing, progress=args.progress)
     out = result.summary()
     if args.trajectory:
@@ -82,7 +88,7 @@ def _write_trajectory(args: argparse.Namespace, scenario: Scenario, params: SFMP
     if not str(args.trajectory).endswith((".sqlite", ".db", ".sqlite3")):
         raise ValueError(f"trajectory must end in .sqlite (JuPedSim format), got {args.trajectory!r}")
     traj = record_trajectory(scenario, seed=args.seed, fps=args.fps, dt=args.dt, time_limit=args.time_limit,
-                             params=params, routing=args.routing)
+                             params=params, routing=args.routing, integrator=args.integrator)
     left = np.isfinite(result.t_evac)  # the recording runs one frame longer: compare who left in both
     if not (np.isfinite(traj.t_evac[left]).all() and np.allclose(traj.t_evac[left], result.t_evac[left], rtol=0,
                                                                  atol=1e-9)):

@@ -12,11 +12,13 @@ from .geometry import BlockingSite, Door, Layout, Region, Segment
 from .layouts import EXIT_WIDTH, LAYOUT_KINDS, ROOM_SIZE, make_layout, no_vestibule, one_door_vestibule, two_door_vestibule
 from .params import DIAMETER, RADIUS, SFMParams
 from .routing import ROUTING_RULES
-from .simulate import MEASUREMENTS, EvacuationResult, Scenario, Simulation, Trajectory, simulate
+from .simulate import (ACCURATE_FAST, DEFAULT_DT, DEFAULT_INTEGRATOR, MEASUREMENTS, PAPER_DT, EvacuationResult,
+                       Scenario, Simulation, Trajectory, simulate)
 
 __all__ = [
     "SFMParams", "DIAMETER", "RADIUS", "Segment", "Door", "Region", "BlockingSite", "Layout",
     "no_vestibule", "one_door_vestibule", "two_door_vestibule", "make_layout", "LAYOUT_KINDS",
     "ROOM_SIZE", "EXIT_WIDTH", "ROUTING_RULES", "Scenario", "Simulation", "EvacuationResult",
-    "Trajectory", "simulate", "MEASUREMENTS", "SimulationError",
+    "Trajectory", "simulate", "MEASUREMENTS", "SimulationError", "ACCURATE_FAST", "DEFAULT_DT",
+    "DEFAULT_INTEGRATOR", "PAPER_DT",
 ]

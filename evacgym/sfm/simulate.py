@@ -26,7 +26,8 @@ from .verlet_list import list_capacity
 from .params import SFMParams
 from .routing import routing_code
 
-__all__ = ["Scenario", "Simulation", "EvacuationResult", "simulate", "MEASUREMENTS", "Trajectory", "ACCURATE_FAST"]
+__all__ = ["Scenario", "Simulation", "EvacuationResult", "simulate", "MEASUREMENTS", "Trajectory", "ACCURATE_FAST",
+           "PAPER_DT", "DEFAULT_DT", "DEFAULT_INTEGRATOR"]
 
 #: Measurements :func:`simulate` can take; each is computed only when asked for.
 MEASUREMENTS = ("density", "overlap", "blocking")
@@ -37,6 +38,11 @@ PAPER_DT = 1e-4
 #: the paper's setup (velocity Verlet, dt = 1e-4) on J, inner density and overlap, with no failure
 #: over 30 seeds: ``simulate(scene, **ACCURATE_FAST)`` (≈ 10× fewer force evaluations).
 ACCURATE_FAST = {"integrator": "split", "dt": 1e-3}
+#: The engine's defaults: ``ACCURATE_FAST``, validated against the paper's setting on 30 seeds in
+#: each of the three layouts (README, "Accuracy"). Pass ``integrator="velocity_verlet",
+#: dt=PAPER_DT`` for the paper's own integrator and step.
+DEFAULT_DT = ACCURATE_FAST["dt"]
+DEFAULT_INTEGRATOR = ACCURATE_FAST["integrator"]
 #: Default Verlet-list skin [m] (see docs/performance.md).
 DEFAULT_SKIN = 0.2
 #: Side of the wall-lookup cells [m].
@@ -218,11 +224,11 @@ class Simulation:
         positions: np.ndarray | None = None,
         velocities: np.ndarray | None = None,
         initial_speed: str = "uniform",
-        dt: float = PAPER_DT,
+        dt: float = DEFAULT_DT,
         routing: str = "nearest",
         removal_distance: float | None = None,
         parallel: bool = False,
-        integrator: str = "velocity_verlet",
+        integrator: str = DEFAULT_INTEGRATOR,
         skin: float = DEFAULT_SKIN,
         reorder: bool | None = None,
         threads: int | None = None,
@@ -582,7 +588,7 @@ def simulate(
     seed: int | None = 0,
     params: SFMParams | None = None,
     n_agents: int | None = None,
-    dt: float = PAPER_DT,
+    dt: float = DEFAULT_DT,
     time_limit: float = 300.0,
     evac_fraction: float = 0.9,
     sample_interval: float = 0.5,
@@ -596,7 +602,7 @@ def simulate(
     parallel: bool = False,
     blocking_band: float = 1.5,
     progress: bool = False,
-    integrator: str = "velocity_verlet",
+    integrator: str = DEFAULT_INTEGRATOR,
     skin: float = DEFAULT_SKIN,
     reorder: bool | None = None,
     threads: int | None = None,
@@ -608,7 +614,8 @@ def simulate(
         seed: seed of the initial condition.
         params: model parameters; default the paper's at the scenario's ``v_d``.
         n_agents: overrides the scenario's ``n_agents`` (default 200 for a bare layout).
-        dt: time step [s] (the paper's 1e-4 by default).
+        dt: time step [s] (default ``DEFAULT_DT`` = 1e-3 with the ``split`` integrator; the
+            paper's setting is ``integrator="velocity_verlet", dt=PAPER_DT``).
         measure: which of ``MEASUREMENTS`` to take every ``sample_interval`` seconds.
         record: keep positions and velocities at every sample (:class:`Trajectory`).
         blocking_band: how far upstream of a site's line agents are candidates [m].
