@@ -43,21 +43,35 @@ def make_grid(bounds: tuple[float, float, float, float], cell_size: float, margi
     return Grid(xmin, ymin, float(cell_size), int(nx), int(ny))
 
 
-def _segment_rect_distance(seg: np.ndarray, rect: tuple[float, float, float, float]) -> float:
-    """Distance between a segment ``(x0, y0, x1, y1)`` and a rectangle ``(xmin, xmax, ymin, ymax)``."""
-    x0, y0, x1, y1 = seg
-    xmin, xmax, ymin, ymax = rect
+@nb.njit(cache=True)
+def _point_segment(px, py, x0, y0, dx, dy):
+    l2 = dx * dx + dy * dy
+    t = 0.0 if l2 == 0.0 else min(1.0, max(0.0, ((px - x0) * dx + (py - y0) * dy) / l2))
+    return math.hypot(px - x0 - t * dx, py - y0 - t * dy)
+
+
+@nb.njit(cache=True)
+def _segment_rect_distance(x0, y0, x1, y1, xmin, xmax, ymin, ymax):
+    """Distance between segment ``(x0, y0)–(x1, y1)`` and rectangle ``[xmin, xmax] × [ymin, ymax]``."""
     # Liang–Barsky clip: does the segment enter the rectangle?
     t0, t1, dx, dy = 0.0, 1.0, x1 - x0, y1 - y0
     inside = True
-    for p, q in ((-dx, x0 - xmin), (dx, xmax - x0), (-dy, y0 - ymin), (dy, ymax - y0)):
-        if p == 0:
-            if q < 0:
+    for k in range(4):
+        if k == 0:
+            p, q = -dx, x0 - xmin
+        elif k == 1:
+            p, q = dx, xmax - x0
+        elif k == 2:
+            p, q = -dy, y0 - ymin
+        else:
+            p, q = dy, ymax - y0
+        if p == 0.0:
+            if q < 0.0:
                 inside = False
                 break
         else:
             r = q / p
-            if p < 0:
+            if p < 0.0:
                 t0 = max(t0, r)
             else:
                 t1 = min(t1, r)
@@ -66,44 +80,51 @@ def _segment_rect_distance(seg: np.ndarray, rect: tuple[float, float, float, flo
                 break
     if inside:
         return 0.0
+    best = math.inf
+    for px, py in ((x0, y0), (x1, y1)):
+        best = min(best, math.hypot(max(xmin - px, 0.0, px - xmax), max(ymin - py, 0.0, py - ymax)))
+    for cx, cy in ((xmin, ymin), (xmin, ymax), (xmax, ymin), (xmax, ymax)):
+        best = min(best, _point_segment(cx, cy, x0, y0, dx, dy))
+    return best
 
-    def point_rect(px: float, py: float) -> float:
-        return math.hypot(max(xmin - px, 0.0, px - xmax), max(ymin - py, 0.0, py - ymax))
 
-    def point_seg(px: float, py: float) -> float:
-        l2 = dx * dx + dy * dy
-        t = 0.0 if l2 == 0 else min(1.0, max(0.0, ((px - x0) * dx + (py - y0) * dy) / l2))
-        return math.hypot(px - x0 - t * dx, py - y0 - t * dy)
-
-    corners = [(xmin, ymin), (xmin, ymax), (xmax, ymin), (xmax, ymax)]
-    return min([point_rect(x0, y0), point_rect(x1, y1)] + [point_seg(cx, cy) for cx, cy in corners])
+@nb.njit(cache=True)
+def _wall_cells(walls, gx0, gy0, size, nx, ny, cutoff, start, index, fill):
+    """Count (``fill=False``) or list (``fill=True``, ``start`` already prefix-summed) walls per cell."""
+    cursor = start.copy()
+    for k in range(walls.shape[0]):
+        x0, y0, x1, y1 = walls[k, 0], walls[k, 1], walls[k, 2], walls[k, 3]
+        # Only cells inside the segment's cutoff-grown bounding box can qualify.
+        lo_x = max(int(math.floor((min(x0, x1) - cutoff - gx0) / size)), 0)
+        hi_x = min(int(math.floor((max(x0, x1) + cutoff - gx0) / size)), nx - 1)
+        lo_y = max(int(math.floor((min(y0, y1) - cutoff - gy0) / size)), 0)
+        hi_y = min(int(math.floor((max(y0, y1) + cutoff - gy0) / size)), ny - 1)
+        for cy in range(lo_y, hi_y + 1):
+            for cx in range(lo_x, hi_x + 1):
+                d = _segment_rect_distance(x0, y0, x1, y1, gx0 + cx * size, gx0 + (cx + 1) * size,
+                                           gy0 + cy * size, gy0 + (cy + 1) * size)
+                if d < cutoff:
+                    c = cy * nx + cx
+                    if fill:
+                        index[cursor[c]] = k
+                        cursor[c] += 1
+                    else:
+                        start[c + 1] += 1
 
 
 def wall_cells(walls: np.ndarray, grid: Grid, cutoff: float) -> tuple[np.ndarray, np.ndarray]:
     """CSR lists of the walls within ``cutoff`` of each cell: ``(start (n_cells+1,), index)``.
 
-    Cell ``c = cy * nx + cx`` holds walls ``index[start[c]:start[c+1]]``.
+    Cell ``c = cy * nx + cx`` holds walls ``index[start[c]:start[c+1]]`` in increasing order.
     """
-    lists: list[list[int]] = [[] for _ in range(grid.n_cells)]
-    for k, seg in enumerate(walls):
-        # Only cells inside the segment's cutoff-grown bounding box can qualify.
-        lo_x = int(math.floor((min(seg[0], seg[2]) - cutoff - grid.x0) / grid.size))
-        hi_x = int(math.floor((max(seg[0], seg[2]) + cutoff - grid.x0) / grid.size))
-        lo_y = int(math.floor((min(seg[1], seg[3]) - cutoff - grid.y0) / grid.size))
-        hi_y = int(math.floor((max(seg[1], seg[3]) + cutoff - grid.y0) / grid.size))
-        for cy in range(max(lo_y, 0), min(hi_y, grid.ny - 1) + 1):
-            for cx in range(max(lo_x, 0), min(hi_x, grid.nx - 1) + 1):
-                rect = (
-                    grid.x0 + cx * grid.size,
-                    grid.x0 + (cx + 1) * grid.size,
-                    grid.y0 + cy * grid.size,
-                    grid.y0 + (cy + 1) * grid.size,
-                )
-                if _segment_rect_distance(seg, rect) < cutoff:
-                    lists[cy * grid.nx + cx].append(k)
+    walls = np.ascontiguousarray(walls, dtype=np.float64).reshape(-1, 4)
     start = np.zeros(grid.n_cells + 1, dtype=np.int64)
-    start[1:] = np.cumsum([len(x) for x in lists])
-    index = np.array([k for x in lists for k in x], dtype=np.int64)
+    none = np.zeros(0, dtype=np.int64)
+    args = (walls, float(grid.x0), float(grid.y0), float(grid.size), int(grid.nx), int(grid.ny), float(cutoff))
+    _wall_cells(*args, start, none, False)
+    start = np.cumsum(start)
+    index = np.zeros(int(start[-1]), dtype=np.int64)
+    _wall_cells(*args, start, index, True)
     return start, index
 
 
