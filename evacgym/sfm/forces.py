@@ -27,7 +27,7 @@ import numpy as np
 from .neighbours import cell_of
 from .params import SFMParams
 
-__all__ = ["param_vector", "desire_force", "pair_force", "wall_force", "agent_interactions", "wall_pass", "pair_kernel"]
+__all__ = ["param_vector", "desire_force", "pair_force", "wall_force", "wall_pass", "pair_kernel"]
 
 # Indices into the parameter vector handed to kernels.
 P_A, P_B, P_KT, P_KN, P_KW, P_TAU, P_M, P_VD, P_CUT, P_VMAX = range(10)
@@ -49,24 +49,13 @@ def desire_force(vx: float, vy: float, ex: float, ey: float, v_des: float, m: fl
 
 @nb.njit(cache=True, inline="always")
 def pair_force(dx, dy, r, rij, dvx, dvy, A, B, kn, kt):
-    """Force on ``i`` from ``j`` at centre distance ``r`` [m] (Eqs. 3–4).
+    """Force on ``i`` from ``j`` at centre distance ``r`` [m] (Eqs. 3–4), friction included.
 
-    ``(dx, dy) = x_i − x_j``; ``(dvx, dvy) = v_j − v_i``. Returns ``(fx, fy)`` [N].
+    ``(dx, dy) = x_i − x_j``; ``(dvx, dvy) = v_j − v_i``. Returns ``(fx, fy)`` [N]. The same
+    arithmetic as the engine's :func:`pair_kernel` (mode 0), which it calls.
     """
-    nx = dx / r
-    ny = dy / r
-    fn = A * math.exp((rij - r) / B)
-    fx = 0.0
-    fy = 0.0
-    g = rij - r
-    if g > 0.0:
-        fn += kn * g
-        tx = -ny
-        ty = nx
-        ft = kt * g * (dvx * tx + dvy * ty)
-        fx = ft * tx
-        fy = ft * ty
-    return fx + fn * nx, fy + fn * ny
+    fx, fy, _, _, _ = pair_kernel(dx, dy, r * r, rij, dvx, dvy, A, 1.0 / B, kn, kt, 0)
+    return fx, fy
 
 
 @nb.njit(cache=True, inline="always")
@@ -86,7 +75,7 @@ def closest_on_segment(px, py, x0, y0, x1, y1):
 def wall_force(nx, ny, r, ri, vx, vy, A, B, kn, kw):
     """Force on an agent of radius ``ri`` at distance ``r`` [m] from a wall at rest, ``(nx, ny)``
     the unit normal from the wall to the agent; ``r`` may be negative (centre pushed past the
-    line, see :func:`agent_interactions`). Returns ``(fx, fy)`` [N]."""
+    line, see :func:`wall_pass`). Returns ``(fx, fy)`` [N]."""
     g = ri - r
     fn = A * math.exp(g / B)
     fx = 0.0
@@ -102,140 +91,19 @@ def wall_force(nx, ny, r, ri, vx, vy, A, B, kn, kw):
 
 
 @nb.njit(cache=True, inline="always")
-def segments_cross(ax, ay, bx, by, x0, y0, x1, y1) -> bool:
-    """Whether the move ``a → b`` strictly crosses segment ``(x0, y0)–(x1, y1)``."""
-    wx = x1 - x0
-    wy = y1 - y0
-    d1 = wx * (ay - y0) - wy * (ax - x0)
-    d2 = wx * (by - y0) - wy * (bx - x0)
-    if d1 * d2 >= 0.0:
-        return False
-    mx = bx - ax
-    my = by - ay
-    e1 = mx * (y0 - ay) - my * (x0 - ax)
-    e2 = mx * (y1 - ay) - my * (x1 - ax)
-    return e1 * e2 <= 0.0
-
-
-@nb.njit(cache=True, inline="always")
-def agent_interactions(
-    i, x, y, vx, vy, rad, cell_start, cell_items, agent_cell, nx, ny, walls, cw_start, cw_idx, par,
-    wall_side, k_eval
-):
-    """Sum of social and physical forces on agent ``i`` from agents and walls [N].
-
-    Walls are impenetrable from the side the agent is on. ``wall_side[i, w]`` remembers that
-    side as ``±(k + 1)`` where ``k`` is the evaluation counter ``k_eval``; it is trusted only if
-    written at the previous evaluation (``|value| >= k_eval``) while the agent's centre projects
-    inside the segment and is within contact distance. If a crowd pushes a centre past a wall
-    line, the distance is continued to negative values, so the wall force keeps growing
-    (``A e^{(R + depth)/B}``) instead of saturating at ``A e^{R/B}`` ≈ 35 kN, which dense crowds
-    at ``v_d = 6`` exceed. Returns ``(fx, fy, wall index pierced by more than R or -1)``.
-    """
-    A = par[P_A]
-    B = par[P_B]
-    kt = par[P_KT]
-    kn = par[P_KN]
-    kw = par[P_KW]
-    cut = par[P_CUT]
-    xi = x[i]
-    yi = y[i]
-    vxi = vx[i]
-    vyi = vy[i]
-    ri = rad[i]
-    fx = 0.0
-    fy = 0.0
-    c = agent_cell[i]
-    cx = c % nx
-    cy = c // nx
-    for oy in range(-1, 2):
-        yy = cy + oy
-        if yy < 0 or yy >= ny:
-            continue
-        for ox in range(-1, 2):
-            xx = cx + ox
-            if xx < 0 or xx >= nx:
-                continue
-            cc = yy * nx + xx
-            for k in range(cell_start[cc], cell_start[cc + 1]):
-                j = cell_items[k]
-                if j == i:
-                    continue
-                dx = xi - x[j]
-                dy = yi - y[j]
-                rij = ri + rad[j]
-                rc = rij + cut
-                r2 = dx * dx + dy * dy
-                if r2 >= rc * rc or r2 == 0.0:
-                    continue
-                r = math.sqrt(r2)
-                gx, gy = pair_force(dx, dy, r, rij, vx[j] - vxi, vy[j] - vyi, A, B, kn, kt)
-                fx += gx
-                fy += gy
-    pierced = -1
-    rcw = ri + cut
-    for k in range(cw_start[c], cw_start[c + 1]):
-        w = cw_idx[k]
-        x0 = walls[w, 0]
-        y0 = walls[w, 1]
-        sx = walls[w, 2] - x0
-        sy = walls[w, 3] - y0
-        l2 = sx * sx + sy * sy
-        px = xi - x0
-        py = yi - y0
-        t = (px * sx + py * sy) / l2 if l2 > 0.0 else -1.0
-        if t <= 0.0 or t >= 1.0:
-            # Closest point is an end (a jamb): a point obstacle; sides do not apply.
-            if t >= 1.0:
-                px -= sx
-                py -= sy
-            r2 = px * px + py * py
-            wall_side[i, w] = 0
-            if r2 >= rcw * rcw or r2 == 0.0:
-                continue
-            r = math.sqrt(r2)
-            gx, gy = wall_force(px / r, py / r, r, ri, vxi, vyi, A, B, kn, kw)
-            fx += gx
-            fy += gy
-            continue
-        inv = 1.0 / math.sqrt(l2)
-        lnx = -sy * inv  # left unit normal
-        lny = sx * inv
-        sd = px * lnx + py * lny  # signed distance, > 0 on the left
-        mem = wall_side[i, w]
-        if mem != 0 and abs(mem) >= k_eval:
-            side = 1.0 if mem > 0 else -1.0
-        else:
-            side = 1.0 if sd >= 0.0 else -1.0
-        r = sd * side  # negative once the centre is past the line
-        if r < -ri:
-            pierced = w
-        wall_side[i, w] = int(side) * (k_eval + 1) if r < ri else 0
-        if r >= rcw:
-            continue
-        gx, gy = wall_force(side * lnx, side * lny, r, ri, vxi, vyi, A, B, kn, kw)
-        fx += gx
-        fy += gy
-    return fx, fy, pierced
-
-
-
-# --------------------------------------------------------------------------------------------
-# Verlet-list kernels (used by integrate.advance).
-#
-# ``mode`` 0 (velocity Verlet, the paper's): the total force of Eqs. 2-4.
-# ``mode`` 1 (split): only the conservative part (social + body forces of agents and walls); the
-# linear, velocity-dependent part (sliding friction and the desire relaxation) is integrated
-# exactly by integrate.dissipate, from the contact data recorded here.
-
-
-@nb.njit(cache=True, inline="always")
 def wall_pass(i, xi, yi, vxi, vyi, ri, walls, cw_start, cw_idx, c, par, wall_side, k_eval, mode):
     """Forces of the walls listed for wall-grid cell ``c`` on agent ``i``.
 
     Returns ``(fx, fy, pierced wall or -1, wxx, wxy, wyy)``; ``W = Σ κ_w g t tᵀ`` is the wall
     sliding-friction matrix (mode 1; zero in mode 0 where friction is in the force).
-    See :func:`agent_interactions` for the one-sided wall memory ``wall_side``.
+
+    Walls are impenetrable from the side the agent is on. ``wall_side[i, w]`` remembers that side
+    as ``±(k + 1)``, ``k`` the evaluation counter ``k_eval``; it is trusted only if written at the
+    previous evaluation (``|value| >= k_eval``), and it is written only while the centre projects
+    inside the segment and is in contact. If a crowd pushes a centre past a wall line, the distance
+    is continued to negative values, so the wall force keeps growing (``A e^{(R + depth)/B}``)
+    instead of saturating at ``A e^{R/B}`` ≈ 35 kN, which dense crowds at ``v_d = 6`` exceed. A
+    centre more than ``R`` past the line is reported as pierced.
     """
     A = par[P_A]
     inv_b = 1.0 / par[P_B]
