@@ -18,6 +18,7 @@ from gymnasium import spaces
 
 from ..sfm import DIAMETER, Scenario, SFMParams, Simulation, no_vestibule, simulate
 from . import _checks
+from .render import FrameRendering
 
 __all__ = [
     "VestibuleDesignEnv", "PAPER_D_GRID", "PAPER_W_GRID", "PAPER_OPTIMUM",
@@ -88,7 +89,7 @@ def _clean(summary: dict) -> dict:
     return {k: v for k, v in summary.items() if k not in _TIMING_KEYS}
 
 
-class VestibuleDesignEnv(gym.Env):
+class VestibuleDesignEnv(FrameRendering, gym.Env):
     """
     ## Description
 
@@ -209,6 +210,7 @@ class VestibuleDesignEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 1}
+    _window_title = "evacgym VestibuleDesign-v0"
 
     def __init__(
         self,
@@ -488,26 +490,5 @@ class VestibuleDesignEnv(gym.Env):
             (lambda r: (r.xmin, r.xmax, r.ymin, r.ymax))(layout.regions["inner_vestibule"])]
         return self._renderer.frame(walls, x, y, ov, doors=doors, regions=regions, title=title)
 
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
-            return None
-        if self._episode is None:
-            raise RuntimeError("call reset() before render()")
-        frame = self._frame()
-        if self.render_mode == "rgb_array":
-            return frame
-        from .render import HumanWindow
-
-        if self._window is None:
-            self._window = HumanWindow("evacgym VestibuleDesign-v0", self.metadata["render_fps"])
-        self._window.show(frame)
-        return None
-
-    def close(self) -> None:
-        if self._window is not None:
-            self._window.close()
-            self._window = None
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+    def _render_ready(self) -> bool:
+        return self._episode is not None

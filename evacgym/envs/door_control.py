@@ -17,6 +17,7 @@ from gymnasium import spaces
 
 from ..sfm import DIAMETER, SFMParams, Simulation, make_layout
 from . import _checks
+from .render import FrameRendering
 from ._doors import VestibuleDoors, approach, misplaced_agents
 
 __all__ = ["DoorControlEnv", "DENSITY_SCALE", "FLOW_SCALE"]
@@ -37,7 +38,7 @@ def _multiple(name: str, value: float, dt: float) -> int:
     return k
 
 
-class DoorControlEnv(gym.Env):
+class DoorControlEnv(FrameRendering, gym.Env):
     """
     ## Description
 
@@ -162,6 +163,7 @@ class DoorControlEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
+    _window_title = "evacgym DoorControl-v0"
 
     def __init__(
         self,
@@ -416,26 +418,5 @@ class DoorControlEnv(gym.Env):
                                     leaves=self.doors.leaves(self._openings),
                                     regions=[(r.xmin, r.xmax, r.ymin, r.ymax)], title=title)
 
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
-            return None
-        if self._sim is None:
-            raise RuntimeError("call reset() before render()")
-        frame = self._frame()
-        if self.render_mode == "rgb_array":
-            return frame
-        from .render import HumanWindow
-
-        if self._window is None:
-            self._window = HumanWindow("evacgym DoorControl-v0", self.metadata["render_fps"])
-        self._window.show(frame)
-        return None
-
-    def close(self) -> None:
-        if self._window is not None:
-            self._window.close()
-            self._window = None
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+    def _render_ready(self) -> bool:
+        return self._sim is not None

@@ -280,3 +280,41 @@ def record_episode(env, path: str | Path | None = None, *, policy: Callable | No
     if path is not None:
         save_video(frames, path, fps if fps is not None else env.metadata.get("render_fps", 4))
     return frames
+
+
+class FrameRendering:
+    """``render()`` and ``close()`` for a Gymnasium env that draws its state with ``_frame()``.
+
+    The env sets ``self._renderer = None`` and ``self._window = None`` in ``__init__``, names its
+    window ``_window_title`` and says with ``_render_ready()`` whether ``reset()`` was called.
+    Put this class before ``gymnasium.Env`` in the bases.
+    """
+
+    _window_title = "evacgym"
+
+    def _render_ready(self) -> bool:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def render(self):
+        import gymnasium as gym
+
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        if not self._render_ready():
+            raise RuntimeError("call reset() before render()")
+        frame = self._frame()
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._window is None:
+            self._window = HumanWindow(self._window_title, self.metadata["render_fps"])
+        self._window.show(frame)
+        return None
+
+    def close(self) -> None:
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
