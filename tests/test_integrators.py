@@ -98,7 +98,9 @@ def test_one_split_step_matches_numpy(rng):
     x[:, 0] = np.minimum(x[:, 0], 19.85)
     v = rng.normal(0, 1.5, (40, 2))
     dt = 2e-3
-    sim = Simulation(layout, P, positions=x, velocities=v, dt=dt, integrator="split")
+    # an artificial, heavily overlapping state: the overlap guard is widened to two radii
+    p = P.replace(max_overlap=2 * P.radius)
+    sim = Simulation(layout, p, positions=x, velocities=v, dt=dt, integrator="split")
     f0, contacts, W = conservative(layout, x, P)
     assert len(contacts) > 10 and (W[:, 0, 0] + W[:, 1, 1] > 0).sum() > 0  # contacts with agents and walls
     np.testing.assert_allclose(np.column_stack([sim.fx[:40], sim.fy[:40]]), f0, rtol=1e-9, atol=1e-6)

@@ -89,7 +89,9 @@ def test_one_step_matches_numpy_velocity_verlet(rng):
     x, v = crowded_state(rng, 50, np.array([18.5, 10.0]), 0.7)
     x[:, 0] = np.minimum(x[:, 0], 19.9)
     dt = 1e-4
-    sim = Simulation(layout, P, positions=x, velocities=v, dt=dt, integrator="velocity_verlet")
+    # an artificial, heavily overlapping state: the overlap guard is widened to two radii
+    sim = Simulation(layout, P.replace(max_overlap=2 * P.radius), positions=x, velocities=v, dt=dt,
+                     integrator="velocity_verlet")
     stage = np.zeros(len(x), dtype=int)
     f0 = reference_forces(layout, x, v, P, stage)
     vh = v + 0.5 * dt * f0 / P.mass

@@ -111,7 +111,9 @@ def test_crowd_cannot_push_an_agent_through_a_wall():
     rows, cols = 10, 8
     pos = np.array([[-2 + 0.5 * c, 0.25 + 0.45 * r] for r in range(rows) for c in range(cols)])
     n = len(pos)
-    sim = Simulation(_corridor(), P, positions=pos, velocities=np.zeros((n, 2)), dt=1e-4)
+    # 5 v_d squeezes pairs past the default overlap guard (one radius); this test is about walls
+    sim = Simulation(_corridor(), P.replace(max_overlap=2 * P.radius), positions=pos,
+                     velocities=np.zeros((n, 2)), dt=1e-4)
     sim.set_desire(heading=np.full(n, -math.pi / 2), speed_factor=np.full(n, 5.0), absolute=True)
     assert rows * 5 * P.mass * P.v_d / P.tau > P.A * math.exp(P.radius / P.B) + P.k_n * P.radius
     sim.step(30000)

@@ -112,8 +112,41 @@ def test_time_step_too_large_raises_named_error():
         simulate(Scenario(layout="none", n_agents=200), seed=0, dt=0.02, integrator="velocity_verlet",
                  time_limit=60.0, measure=())
     e = info.value
-    assert e.kind in ("speed", "wall", "nonfinite") and e.step >= 0 and 0 <= e.agent < 200
+    assert e.kind in ("speed", "wall", "nonfinite", "overlap") and e.step >= 0 and 0 <= e.agent < 200
     assert "step" in str(e) and "agent" in str(e)
+
+
+@pytest.mark.parametrize("integrator", ["velocity_verlet", "split"])
+@pytest.mark.parametrize("parallel", [False, True])
+def test_pair_overlap_guard_names_both_agents(integrator, parallel):
+    """Two agents driven into each other at 8 m/s compress past a 5 cm overlap guard: the engine
+    stops with kind "overlap" naming both agents, instead of returning squeezed bodies."""
+    from conftest import open_field
+
+    p = SFMParams.paper(v_d=6.0, max_overlap=0.05, max_speed=100.0)
+    sim = Simulation(open_field(), p, positions=[[-1.0, 0.0], [1.0, 0.0]], velocities=[[0, 0], [0, 0]],
+                     dt=1e-4, integrator=integrator, parallel=parallel)
+    sim.set_desire(heading=np.array([0.0, math.pi]), speed_factor=np.array([8.0, 8.0]) / 6.0, absolute=True)
+    with pytest.raises(SimulationError) as info:
+        sim.step(20000)
+    e = info.value
+    assert e.kind == "overlap" and {e.agent, e.other} == {0, 1}
+    gap = 2 * p.radius - math.hypot(sim.x[0] - sim.x[1], sim.y[0] - sim.y[1])
+    assert 0.05 < gap < 0.06  # stopped at the first step past the bound
+    assert "max_overlap" in str(e)
+    # the same head-on push with the default guard (one radius) settles: no error
+    sim = Simulation(open_field(), SFMParams.paper(v_d=6.0, max_speed=100.0), positions=[[-1.0, 0.0], [1.0, 0.0]],
+                     velocities=[[0, 0], [0, 0]], dt=1e-4, integrator=integrator, parallel=parallel)
+    sim.set_desire(heading=np.array([0.0, math.pi]), speed_factor=np.array([8.0, 8.0]) / 6.0, absolute=True)
+    sim.step(20000)
+    assert 2 * p.radius - math.hypot(sim.x[0] - sim.x[1], sim.y[0] - sim.y[1]) < p.radius
+
+
+def test_max_overlap_is_validated():
+    with pytest.raises(ValueError, match="max_overlap"):
+        SFMParams.paper(max_overlap=0.0)
+    with pytest.raises(ValueError, match="max_overlap"):
+        SFMParams.paper(max_overlap=1.0)
 
 
 def test_bad_arguments_are_value_errors():

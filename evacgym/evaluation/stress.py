@@ -20,9 +20,10 @@ import time
 import numpy as np
 
 #: Largest overlap of one pair ``R_ij − r_ij`` [m] counted as physical (one agent radius: two
-#: centres closer than ``R`` mean half-merged bodies). The per-agent total ``o_i`` (a sum over up
-#: to ~6 contacts) is reported too but not bounded: at v_d ≥ 8 it exceeds one diameter with the
-#: paper's own integrator and step, i.e. it is the model's behaviour, not a numerical failure.
+#: centres closer than ``R`` mean half-merged bodies). The engine raises ``SimulationError`` (kind
+#: ``"overlap"``) above its ``max_overlap``, by default the same bound, so this independent O(N²)
+#: check can only catch a bug in that guard. The per-agent total ``o_i`` (a sum over up to ~6
+#: contacts) is reported too but not bounded.
 MAX_OVERLAP = 0.23
 
 
@@ -144,7 +145,8 @@ def cases(integrators: list[str], quick: bool) -> list[tuple]:
     for integ in integrators:
         dt = _default_dt(integ)
         for vd in vds:
-            out.append((f"v_d = {vd:g} m/s, one-door, {integ} dt {dt:g}", "physical",
+            # above the paper's range (v_d ≤ 6) crowds press pairs past the overlap guard: either
+            out.append((f"v_d = {vd:g} m/s, one-door, {integ} dt {dt:g}", "physical" if vd <= 6 else "either",
                         lambda vd=vd, integ=integ, dt=dt: (Simulation(
                             make_layout("one-door"), SFMParams.paper(v_d=vd), seed=1, n_agents=n_crowd, dt=dt,
                             integrator=integ), None)))

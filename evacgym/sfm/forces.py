@@ -30,13 +30,14 @@ from .params import SFMParams
 __all__ = ["param_vector", "desire_force", "pair_force", "wall_force", "wall_pass", "pair_kernel"]
 
 # Indices into the parameter vector handed to kernels.
-P_A, P_B, P_KT, P_KN, P_KW, P_TAU, P_M, P_VD, P_CUT, P_VMAX = range(10)
+P_A, P_B, P_KT, P_KN, P_KW, P_TAU, P_M, P_VD, P_CUT, P_VMAX, P_OMAX = range(11)
 
 
 def param_vector(p: SFMParams) -> np.ndarray:
     """Pack :class:`SFMParams` into the float vector the kernels read."""
     return np.array(
-        [p.A, p.B, p.kappa_t, p.k_n, p.wall_friction, p.tau, p.mass, p.v_d, p.social_cutoff, p.speed_limit],
+        [p.A, p.B, p.kappa_t, p.k_n, p.wall_friction, p.tau, p.mass, p.v_d, p.social_cutoff, p.speed_limit,
+         p.overlap_limit],
         dtype=np.float64,
     )
 
@@ -179,8 +180,9 @@ def wall_pass(i, xi, yi, vxi, vyi, ri, walls, cw_start, cw_idx, c, par, wall_sid
 def pair_kernel(dx, dy, r2, rij, dvx, dvy, A, inv_b, kn, kt, mode):
     """Force on ``i`` from ``j`` (``r2 = |x_i − x_j|²``) and, for mode 1, the contact data.
 
-    Returns ``(fx, fy, c, tx, ty)``: ``c = κ_t g`` (0 without contact) and the tangent ``t``.
-    Mode 0 includes the sliding friction in the force; mode 1 does not.
+    Returns ``(fx, fy, g, tx, ty)``: the overlap ``g = R_ij − r`` (negative without contact) and the
+    tangent ``t``. Mode 0 includes the sliding friction ``κ_t g (Δv·t) t`` in the force; mode 1
+    does not (the caller integrates it exactly).
     """
     r = math.sqrt(r2)
     inv = 1.0 / r
@@ -190,12 +192,10 @@ def pair_kernel(dx, dy, r2, rij, dvx, dvy, A, inv_b, kn, kt, mode):
     fn = A * math.exp(g * inv_b)
     fx = 0.0
     fy = 0.0
-    c = 0.0
     if g > 0.0:
         fn += kn * g
-        c = kt * g
         if mode == 0:
-            ft = c * (dvx * -ny + dvy * nx)
+            ft = kt * g * (dvx * -ny + dvy * nx)
             fx = -ft * ny
             fy = ft * nx
-    return fx + fn * nx, fy + fn * ny, c, -ny, nx
+    return fx + fn * nx, fy + fn * ny, g, -ny, nx

@@ -9,7 +9,7 @@ Two integrators (``INTEGRATORS``):
     door crossings → stages, evacuation times (interpolated inside the step), removals
     neighbour list (rebuilt only if needed), F(x, v) at the half-step velocity (as LAMMPS)
     v ← v + (dt/2) F/m          second half kick
-    guards: NaN/inf, speed bound, wall crossing → error code, the caller raises
+    guards: NaN/inf, speed bound, wall crossing, pair overlap → error code, the caller raises
 
 ``"split"`` (code 1) — Strang splitting of the force into a conservative part ``F_c(x)`` (social
 and body forces of agents and walls) and the linear, velocity-dependent part (sliding friction of
@@ -47,15 +47,15 @@ import math
 import numba as nb
 import numpy as np
 
-from .forces import P_KT, P_M, P_TAU, P_VD, P_VMAX, P_A, P_B, P_KN, P_CUT, desire_force, pair_kernel, wall_pass
+from .forces import P_KT, P_M, P_TAU, P_VD, P_VMAX, P_OMAX, P_A, P_B, P_KN, P_CUT, pair_kernel, wall_pass
 from .neighbours import build_cells, cell_of
 from .routing import desired_direction
 from .verlet_list import build_half_list, build_transpose, permute_slots
 
-__all__ = ["ERR_NONE", "ERR_NONFINITE", "ERR_SPEED", "ERR_WALL", "ERR_CAPACITY", "INTEGRATORS",
+__all__ = ["ERR_NONE", "ERR_NONFINITE", "ERR_SPEED", "ERR_WALL", "ERR_CAPACITY", "ERR_OVERLAP", "INTEGRATORS",
            "integrator_code", "compute_forces", "refresh", "advance"]
 
-ERR_NONE, ERR_NONFINITE, ERR_SPEED, ERR_WALL, ERR_CAPACITY = 0, 1, 2, 3, 4
+ERR_NONE, ERR_NONFINITE, ERR_SPEED, ERR_WALL, ERR_CAPACITY, ERR_OVERLAP = 0, 1, 2, 3, 4, 5
 
 #: Integrator names, by code.
 INTEGRATORS = ("velocity_verlet", "split")
@@ -164,9 +164,10 @@ def _agents_parallel(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs
 
 @nb.njit(cache=True)
 def _pairs_serial(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, par, mode, hstep,
-                  ci, cj, cfac, ctx, cty):
+                  ci, cj, cfac, ctx, cty, omax):
     """Pair forces by Newton's third law, scattered in increasing pair order; contacts recorded
-    (mode 1) in the same order. Returns the number of contacts (may exceed the capacity)."""
+    (mode 1) in the same order; the largest overlap and its pair in ``omax = [g, i, j]``. Returns the
+    number of contacts (may exceed the capacity)."""
     A = par[P_A]
     inv_b = 1.0 / par[P_B]
     kn = par[P_KN]
@@ -175,6 +176,9 @@ def _pairs_serial(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, par, mode, hstep
     s2 = -2.0 * hstep / par[P_M]
     cap = ci.shape[0]
     nc = 0
+    gmax = 0.0
+    gi = -1
+    gj = -1
     for i in range(n):
         xi = x[i]
         yi = y[i]
@@ -192,29 +196,37 @@ def _pairs_serial(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, par, mode, hstep
             r2 = dx * dx + dy * dy
             if r2 >= rc * rc or r2 == 0.0:
                 continue
-            gx, gy, c, tx, ty = pair_kernel(dx, dy, r2, rij, vx[j] - vxi, vy[j] - vyi, A, inv_b, kn, kt, mode)
+            gx, gy, g, tx, ty = pair_kernel(dx, dy, r2, rij, vx[j] - vxi, vy[j] - vyi, A, inv_b, kn, kt, mode)
             fxi += gx
             fyi += gy
             fx[j] -= gx
             fy[j] -= gy
-            if mode == 1 and c > 0.0:
-                if nc < cap:
-                    ci[nc] = i
-                    cj[nc] = j
-                    cfac[nc] = math.exp(s2 * c)
-                    ctx[nc] = tx
-                    cty[nc] = ty
-                nc += 1
+            if g > 0.0:
+                if g > gmax:
+                    gmax = g
+                    gi = i
+                    gj = j
+                if mode == 1:
+                    if nc < cap:
+                        ci[nc] = i
+                        cj[nc] = j
+                        cfac[nc] = math.exp(s2 * (kt * g))
+                        ctx[nc] = tx
+                        cty[nc] = ty
+                    nc += 1
         fx[i] = fxi
         fy[i] = fyi
+    omax[0] = gmax
+    omax[1] = gi
+    omax[2] = gj
     return nc
 
 
 @nb.njit(cache=True, parallel=True)
 def _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, par,
-                    mode, hstep, ci, cj, cfac, ctx, cty):
+                    mode, hstep, ci, cj, cfac, ctx, cty, omax):
     """Same numbers as :func:`_pairs_serial`, in parallel: pair forces, then a per-agent gather in
-    increasing pair order, then a serial scan for the contacts."""
+    increasing pair order, then a serial scan for the contacts and the largest overlap."""
     A = par[P_A]
     inv_b = 1.0 / par[P_B]
     kn = par[P_KN]
@@ -235,12 +247,12 @@ def _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k
             rc = rij + cut
             r2 = dx * dx + dy * dy
             if r2 >= rc * rc or r2 == 0.0:
-                pc[k] = -1.0  # no interaction
+                pc[k] = -math.inf  # no interaction
                 continue
-            gx, gy, c, tx, ty = pair_kernel(dx, dy, r2, rij, vx[j] - vxi, vy[j] - vyi, A, inv_b, kn, kt, mode)
+            gx, gy, g, tx, ty = pair_kernel(dx, dy, r2, rij, vx[j] - vxi, vy[j] - vyi, A, inv_b, kn, kt, mode)
             pfx[k] = gx
             pfy[k] = gy
-            pc[k] = c
+            pc[k] = g
     for a in nb.prange(n):
         f0 = fx[a]
         f1 = fy[a]
@@ -248,28 +260,35 @@ def _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k
             q = tr_k[t]
             if q > 0:
                 k = q - 1
-                if pc[k] >= 0.0:
+                if pc[k] > -math.inf:
                     f0 += pfx[k]
                     f1 += pfy[k]
             else:
                 k = -q - 1
-                if pc[k] >= 0.0:
+                if pc[k] > -math.inf:
                     f0 -= pfx[k]
                     f1 -= pfy[k]
         fx[a] = f0
         fy[a] = f1
     nc = 0
-    if mode == 1:
-        cap = ci.shape[0]
-        for i in range(n):
-            for k in range(nb_start[i], nb_start[i + 1]):
-                c = pc[k]
-                if c > 0.0:
+    cap = ci.shape[0]
+    gmax = 0.0
+    gi = -1
+    gj = -1
+    for i in range(n):
+        for k in range(nb_start[i], nb_start[i + 1]):
+            g = pc[k]
+            if g > 0.0:
+                j = nb_j[k]
+                if g > gmax:
+                    gmax = g
+                    gi = i
+                    gj = j
+                if mode == 1:
                     if nc < cap:
-                        j = nb_j[k]
                         ci[nc] = i
                         cj[nc] = j
-                        cfac[nc] = math.exp(s2 * c)
+                        cfac[nc] = math.exp(s2 * (kt * g))
                         # the tangent, as pair_kernel computes it
                         dx = x[i] - x[j]
                         dy = y[i] - y[j]
@@ -277,6 +296,9 @@ def _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k
                         ctx[nc] = -(dy * inv)
                         cty[nc] = dx * inv
                     nc += 1
+    omax[0] = gmax
+    omax[1] = gi
+    omax[2] = gj
     return nc
 
 
@@ -284,7 +306,7 @@ def _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k
 def compute_forces(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
                    walls, cw_start, cw_idx, wgf, wgi, door_seg, door_nrm, door_stage, n_stages, par, rule,
                    wall_side, k_eval, flag, mode, hstep, udx, udy, wprop,
-                   nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, parallel):
+                   nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel):
     """Fill ``fx, fy`` for agents ``0..n-1`` from the current neighbour list [N] (mode 0: total
     force; mode 1: conservative part, plus the contact and wall data of the dissipative step).
 
@@ -297,11 +319,12 @@ def compute_forces(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, 
                          walls, cw_start, cw_idx, wgf, wgi, door_seg, door_nrm, door_stage, n_stages, par,
                          rule, wall_side, k_eval, flag, mode, hstep, udx, udy, wprop)
         return _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc,
-                               par, mode, hstep, ci, cj, cfac, ctx, cty)
+                               par, mode, hstep, ci, cj, cfac, ctx, cty, omax)
     _agents_serial(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
                    walls, cw_start, cw_idx, wgf, wgi, door_seg, door_nrm, door_stage, n_stages, par,
                    rule, wall_side, k_eval, flag, mode, hstep, udx, udy, wprop)
-    return _pairs_serial(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, par, mode, hstep, ci, cj, cfac, ctx, cty)
+    return _pairs_serial(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, par, mode, hstep, ci, cj, cfac, ctx, cty,
+                         omax)
 
 
 @nb.njit(cache=True)
@@ -368,7 +391,7 @@ def dissipate(n, vx, vy, udx, udy, wprop, nc, ci, cj, cfac, ctx, cty, edes, forw
 def refresh(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
             walls, cw_start, cw_idx, wgf, wgi, door_seg, door_nrm, door_stage, n_stages, par, rule,
             wall_side, k_eval, flag, mode, hstep, udx, udy, wprop,
-            nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, parallel,
+            nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel,
             reach, agf, agi, cell_start, cell_items, agent_cell, xref, yref, counters):
     """Rebuild the neighbour list and evaluate the forces at the current state. Returns
     ``ERR_NONE`` or ``ERR_CAPACITY`` (``counters[C_NEED]`` says how much is needed)."""
@@ -384,7 +407,7 @@ def refresh(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, abs
     nc = compute_forces(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
                         walls, cw_start, cw_idx, wgf, wgi, door_seg, door_nrm, door_stage, n_stages, par, rule,
                         wall_side, k_eval, flag, mode, hstep, udx, udy, wprop,
-                        nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, parallel)
+                        nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel)
     counters[C_CONTACTS] = nc
     counters[C_DIRTY] = 0
     if nc > ci.shape[0]:
@@ -400,12 +423,12 @@ def advance(x, y, vx, vy, fx, fy, rad, ids, stage, last_door, t_evac, hc, hs, sf
             counters, err, walls, cw_start, cw_idx, wgf, wgi,
             door_seg, door_nrm, door_stage, door_exit, n_stages, par, rule, fset, n_steps, n_target,
             parallel, flag, wall_side, mode, udx, udy, wprop,
-            nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty,
+            nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax,
             agf, agi, cell_start, cell_items, agent_cell, xref, yref, reorder, fbuf, ibuf, wbuf):
     """Advance up to ``n_steps`` steps in place.
 
     Stops early once ``counters[C_EVAC] >= n_target`` or on a guard failure, which fills
-    ``err = [code, agent id, step, wall]`` and returns with the state of the failing step. With
+    ``err = [code, agent id, step, wall or the other agent's id (ERR_OVERLAP)]`` and returns with the state of the failing step. With
     ``ERR_CAPACITY`` the neighbour or contact arrays are too small: the caller grows them and calls
     again; the interrupted step resumes (``counters[C_PHASE]``). Returns the number of steps taken.
     """
@@ -515,7 +538,7 @@ def advance(x, y, vx, vy, fx, fy, rad, ids, stage, last_door, t_evac, hc, hs, sf
         nc = compute_forces(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
                             walls, cw_start, cw_idx, wgf, wgi, door_seg, door_nrm, door_stage, n_stages, par,
                             rule, wall_side, step + 1, flag, mode, hstep, udx, udy, wprop,
-                            nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, parallel)
+                            nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel)
         if nc > ci.shape[0]:
             counters[C_NEED] = -nc
             err[0] = ERR_CAPACITY
@@ -541,6 +564,13 @@ def advance(x, y, vx, vy, fx, fy, rad, ids, stage, last_door, t_evac, hc, hs, sf
                 err[2] = step
                 counters[C_STEP] = step + 1
                 return taken + 1
+        if omax[0] > par[P_OMAX]:
+            err[0] = ERR_OVERLAP
+            err[1] = ids[int(omax[1])]
+            err[2] = step
+            err[3] = ids[int(omax[2])]
+            counters[C_STEP] = step + 1
+            return taken + 1
         counters[C_STEP] = step + 1
         taken += 1
         if counters[C_EVAC] >= n_target:

@@ -44,6 +44,10 @@ class SFMParams:
             At 1 m the neglected force is 7.5e-3 N (8e-6 of the desire force at v_d = 6).
         max_speed: a speed above this raises :class:`~evacgym.sfm.errors.SimulationError` [m/s];
             ``None`` means ``max(10, 3 v_d)``.
+        max_overlap: an overlap ``R_ij − r_ij`` of one pair above this raises
+            :class:`~evacgym.sfm.errors.SimulationError` [m]; ``None`` means ``radius`` (two centres
+            closer than one radius: half-merged bodies, far outside the model's range; the paper's
+            scene at ``v_d = 6`` stays below ≈ 0.19 m).
     """
 
     A: float = 2000.0
@@ -57,6 +61,7 @@ class SFMParams:
     v_d: float = 6.0
     social_cutoff: float = 1.0
     max_speed: float | None = None
+    max_overlap: float | None = None
 
     def __post_init__(self) -> None:
         _check("A", self.A, 0.0, low_open=False)
@@ -72,6 +77,8 @@ class SFMParams:
         _check("social_cutoff", self.social_cutoff, 0.0, 20.0, low_open=False)
         if self.max_speed is not None:
             _check("max_speed", self.max_speed, 0.0)
+        if self.max_overlap is not None:
+            _check("max_overlap", self.max_overlap, 0.0, 2.0 * self.radius)
 
     @classmethod
     def paper(cls, v_d: float = 6.0, **overrides: float) -> "SFMParams":
@@ -88,6 +95,11 @@ class SFMParams:
     def speed_limit(self) -> float:
         """Effective speed guard [m/s]."""
         return max(10.0, 3.0 * self.v_d) if self.max_speed is None else self.max_speed
+
+    @property
+    def overlap_limit(self) -> float:
+        """Effective pair-overlap guard [m]."""
+        return self.radius if self.max_overlap is None else self.max_overlap
 
     @property
     def agent_cutoff(self) -> float:

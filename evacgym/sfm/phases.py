@@ -37,15 +37,15 @@ def repeat_agents(reps, n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc,
 
 @nb.njit(cache=True)
 def repeat_pairs(reps, n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, par,
-                 mode, hstep, ci, cj, cfac, ctx, cty, parallel):
+                 mode, hstep, ci, cj, cfac, ctx, cty, omax, parallel):
     nc = 0
     for _ in range(reps):
         if parallel:
             nc = _int._pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k, pfx, pfy,
-                                      pc, par, mode, hstep, ci, cj, cfac, ctx, cty)
+                                      pc, par, mode, hstep, ci, cj, cfac, ctx, cty, omax)
         else:
             nc = _int._pairs_serial(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, par, mode, hstep,
-                                    ci, cj, cfac, ctx, cty)
+                                    ci, cj, cfac, ctx, cty, omax)
     return nc
 
 

@@ -301,6 +301,7 @@ class Simulation:
         self.counters = np.zeros(_int.N_COUNTERS, dtype=np.int64)
         self.counters[_int.C_ACTIVE] = n
         self._err = np.zeros(4, dtype=np.int64)
+        self._omax = np.zeros(3)  # largest pair overlap [m] at the last evaluation, and its slots
         self._flag = np.full(n, -1, dtype=np.int64)
 
         self._par = param_vector(p)
@@ -417,7 +418,7 @@ class Simulation:
                 self._door_seg, self._door_nrm, self._door_stage, self.n_stages, self._par, self.rule,
                 self._wall_side, self.steps + 1, self._flag, self._mode, 0.5 * self.dt, self._udx, self._udy,
                 self._wprop, self._nb_start, self._nb_j, self._tr_start, self._tr_k, self._pfx, self._pfy,
-                self._pc, self._ci, self._cj, self._cfac, self._ctx, self._cty, self.parallel,
+                self._pc, self._ci, self._cj, self._cfac, self._ctx, self._cty, self._omax, self.parallel,
                 self.params.social_cutoff + self.skin, self._grid_f, self._grid_i, self._cell_start,
                 self._cell_items, self._agent_cell, self._xref, self._yref, self.counters,
             )
@@ -488,7 +489,7 @@ class Simulation:
                 self.rule, self._fset, n_steps - taken, target, self.parallel, self._flag, self._wall_side,
                 self._mode, self._udx, self._udy, self._wprop, self._nb_start, self._nb_j, self._tr_start,
                 self._tr_k, self._pfx, self._pfy, self._pc, self._ci, self._cj, self._cfac, self._ctx, self._cty,
-                self._grid_f, self._grid_i, self._cell_start, self._cell_items, self._agent_cell, self._xref,
+                self._omax, self._grid_f, self._grid_i, self._cell_start, self._cell_items, self._agent_cell, self._xref,
                 self._yref, self.reorder, self._fbuf, self._ibuf, self._wbuf,
             )
             if self._err[0] != _int.ERR_CAPACITY:
@@ -511,6 +512,12 @@ class Simulation:
             msg = (f"speed {speed:.3g} m/s above the bound {self.params.speed_limit:g} m/s {where}; "
                    f"dt = {self.dt:g} s is probably too large")
             kind = "speed"
+        elif code == _int.ERR_OVERLAP:
+            msg = (f"agents {agent} and {wall} overlap by {self._omax[0]:.3g} m, above max_overlap = "
+                   f"{self.params.overlap_limit:g} m, {where}; the crowd is compressed beyond the model's "
+                   f"range (v_d too high or dt too large)")
+            kind = "overlap"
+            raise SimulationError(msg, kind=kind, step=step, time=t, agent=agent, other=wall)
         else:
             msg = f"agent pushed through wall segment {wall} {self.walls[wall].tolist()} {where}"
             kind = "wall"
