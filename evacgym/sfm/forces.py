@@ -42,13 +42,13 @@ def param_vector(p: SFMParams) -> np.ndarray:
     )
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def desire_force(vx: float, vy: float, ex: float, ey: float, v_des: float, m: float, tau: float):
     """Eq. 2: ``m (v_des ê − v) / τ`` [N]."""
     return m * (v_des * ex - vx) / tau, m * (v_des * ey - vy) / tau
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def pair_force(dx, dy, r, rij, dvx, dvy, A, B, kn, kt):
     """Force on ``i`` from ``j`` at centre distance ``r`` [m] (Eqs. 3–4), friction included.
 
@@ -59,7 +59,7 @@ def pair_force(dx, dy, r, rij, dvx, dvy, A, B, kn, kt):
     return fx, fy
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def closest_on_segment(px, py, x0, y0, x1, y1):
     """Closest point of segment ``(x0, y0)–(x1, y1)`` to ``(px, py)``."""
     sx = x1 - x0
@@ -72,7 +72,7 @@ def closest_on_segment(px, py, x0, y0, x1, y1):
     return x0 + t * sx, y0 + t * sy
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def wall_force(nx, ny, r, ri, vx, vy, A, B, kn, kw):
     """Force on an agent of radius ``ri`` at distance ``r`` [m] from a wall at rest, ``(nx, ny)``
     the unit normal from the wall to the agent; ``r`` may be negative (centre pushed past the
@@ -91,7 +91,7 @@ def wall_force(nx, ny, r, ri, vx, vy, A, B, kn, kw):
     return fx + fn * nx, fy + fn * ny
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def wall_pass(i, xi, yi, vxi, vyi, ri, walls, cw_start, cw_idx, c, par, wall_side, k_eval, mode):
     """Forces of the walls listed for wall-grid cell ``c`` on agent ``i``.
 
@@ -176,7 +176,7 @@ def wall_pass(i, xi, yi, vxi, vyi, ri, walls, cw_start, cw_idx, c, par, wall_sid
     return fx, fy, pierced, wxx, wxy, wyy
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def pair_kernel(dx, dy, r2, rij, dvx, dvy, A, inv_b, kn, kt, mode):
     """Force on ``i`` from ``j`` (``r2 = |x_i − x_j|²``) and, for mode 1, the contact data.
 

@@ -79,9 +79,9 @@ def integrator_code(name: str) -> int:
 
 
 # ------------------------------------------------------------------------------ force pieces
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _agents_range(lo, hi, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                  walls, cw_start, cw_idx, wgf, wgi, door_seg, door_nrm, door_stage, n_stages, par, rule,
+                  walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par, rule,
                   wall_side, k_eval, flag, mode, hstep, udx, udy, wprop):
     """Desire and wall forces of agents ``lo..hi-1`` (mode 1: their desired velocities and wall
     propagators ``exp(−W s/m)``)."""
@@ -90,7 +90,7 @@ def _agents_range(lo, hi, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, 
         a = ids[i]
         xi = x[i]
         yi = y[i]
-        ex, ey = desired_direction(xi, yi, stage[i], last_door[i], door_seg, door_nrm, door_stage,
+        ex, ey = desired_direction(xi, yi, stage[i], last_door[i], door_geo, door_nrm, stage_doors,
                                    n_stages, rad[i], rule)
         if absolute[a]:
             dxe = hc[a]
@@ -141,28 +141,28 @@ def _agents_range(lo, hi, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, 
                 wprop[i, 2] = 1.0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _agents_serial(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                   walls, cw_start, cw_idx, wgf, wgi, door_seg, door_nrm, door_stage, n_stages, par, rule,
+                   walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par, rule,
                    wall_side, k_eval, flag, mode, hstep, udx, udy, wprop):
     _agents_range(0, n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                  walls, cw_start, cw_idx, wgf, wgi, door_seg, door_nrm, door_stage, n_stages, par, rule,
+                  walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par, rule,
                   wall_side, k_eval, flag, mode, hstep, udx, udy, wprop)
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, error_model="numpy", parallel=True)
 def _agents_parallel(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                     walls, cw_start, cw_idx, wgf, wgi, door_seg, door_nrm, door_stage, n_stages, par, rule,
+                     walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par, rule,
                      wall_side, k_eval, flag, mode, hstep, udx, udy, wprop):
     chunk = 256
     nchunks = (n + chunk - 1) // chunk
     for c in nb.prange(nchunks):
         _agents_range(c * chunk, min(n, (c + 1) * chunk), x, y, vx, vy, fx, fy, rad, ids, stage, last_door,
-                      hc, hs, sf, absolute, walls, cw_start, cw_idx, wgf, wgi, door_seg, door_nrm, door_stage,
+                      hc, hs, sf, absolute, walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors,
                       n_stages, par, rule, wall_side, k_eval, flag, mode, hstep, udx, udy, wprop)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _pairs_serial(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, par, mode, hstep,
                   ci, cj, cfac, ctx, cty, omax):
     """Pair forces by Newton's third law, scattered in increasing pair order; contacts recorded
@@ -222,7 +222,7 @@ def _pairs_serial(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, par, mode, hstep
     return nc
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, error_model="numpy", parallel=True)
 def _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, par,
                     mode, hstep, ci, cj, cfac, ctx, cty, omax):
     """Same numbers as :func:`_pairs_serial`, in parallel: pair forces, then a per-agent gather in
@@ -302,32 +302,34 @@ def _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k
     return nc
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def compute_forces(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                   walls, cw_start, cw_idx, wgf, wgi, door_seg, door_nrm, door_stage, n_stages, par, rule,
+                   walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par, rule,
                    wall_side, k_eval, flag, mode, hstep, udx, udy, wprop,
                    nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel):
     """Fill ``fx, fy`` for agents ``0..n-1`` from the current neighbour list [N] (mode 0: total
     force; mode 1: conservative part, plus the contact and wall data of the dissipative step).
 
-    ``k_eval`` must grow by one per evaluation (it dates the wall-side memory); ``flag[i]`` is set
+    ``door_geo`` and ``stage_doors`` are the routing tables (:func:`.routing.door_geometry`,
+    :func:`.routing.stage_doors`). ``k_eval`` must grow by one per evaluation (it dates the
+    wall-side memory); ``flag[i]`` is set
     to a wall that agent ``i`` pierced by more than its radius, else -1. Returns the number of
     contacts (mode 1; a value above ``len(ci)`` means the contact arrays must grow).
     """
     if parallel:
         _agents_parallel(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                         walls, cw_start, cw_idx, wgf, wgi, door_seg, door_nrm, door_stage, n_stages, par,
+                         walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par,
                          rule, wall_side, k_eval, flag, mode, hstep, udx, udy, wprop)
         return _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc,
                                par, mode, hstep, ci, cj, cfac, ctx, cty, omax)
     _agents_serial(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                   walls, cw_start, cw_idx, wgf, wgi, door_seg, door_nrm, door_stage, n_stages, par,
+                   walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par,
                    rule, wall_side, k_eval, flag, mode, hstep, udx, udy, wprop)
     return _pairs_serial(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, par, mode, hstep, ci, cj, cfac, ctx, cty,
                          omax)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def rebuild(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, wall_side, reach, agf, agi,
             cell_start, cell_items, agent_cell, nb_start, nb_j, xref, yref, tr_start, tr_k,
             reorder, fbuf, ibuf, wbuf, parallel):
@@ -345,7 +347,7 @@ def rebuild(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, wall_side, reac
 
 
 # ------------------------------------------------------------------------ dissipative step
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def dissipate(n, vx, vy, udx, udy, wprop, nc, ci, cj, cfac, ctx, cty, edes, forward):
     """Exact linear part over half a step (see the module docstring); ``edes = e^{−(dt/2)/τ}``."""
     if forward:
@@ -387,9 +389,9 @@ def dissipate(n, vx, vy, udx, udy, wprop, nc, ci, cj, cfac, ctx, cty, edes, forw
             vy[j] -= du * ty
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def refresh(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-            walls, cw_start, cw_idx, wgf, wgi, door_seg, door_nrm, door_stage, n_stages, par, rule,
+            walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par, rule,
             wall_side, k_eval, flag, mode, hstep, udx, udy, wprop,
             nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel,
             reach, agf, agi, cell_start, cell_items, agent_cell, xref, yref, counters):
@@ -405,7 +407,7 @@ def refresh(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, abs
         counters[C_DIRTY] = 1
         return ERR_CAPACITY
     nc = compute_forces(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                        walls, cw_start, cw_idx, wgf, wgi, door_seg, door_nrm, door_stage, n_stages, par, rule,
+                        walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par, rule,
                         wall_side, k_eval, flag, mode, hstep, udx, udy, wprop,
                         nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel)
     counters[C_CONTACTS] = nc
@@ -418,10 +420,11 @@ def refresh(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, abs
 
 
 # -------------------------------------------------------------------------------- the loop
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def advance(x, y, vx, vy, fx, fy, rad, ids, stage, last_door, t_evac, hc, hs, sf, absolute,
             counters, err, walls, cw_start, cw_idx, wgf, wgi,
-            door_seg, door_nrm, door_stage, door_exit, n_stages, par, rule, fset, n_steps, n_target,
+            door_seg, door_nrm, door_stage, door_exit, door_geo, stage_doors, n_stages, par, rule, fset, n_steps,
+            n_target,
             parallel, flag, wall_side, mode, udx, udy, wprop,
             nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax,
             agf, agi, cell_start, cell_items, agent_cell, xref, yref, reorder, fbuf, ibuf, wbuf):
@@ -536,7 +539,7 @@ def advance(x, y, vx, vy, fx, fy, rad, ids, stage, last_door, t_evac, hc, hs, sf
                 return taken
             counters[C_DIRTY] = 0
         nc = compute_forces(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                            walls, cw_start, cw_idx, wgf, wgi, door_seg, door_nrm, door_stage, n_stages, par,
+                            walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par,
                             rule, wall_side, step + 1, flag, mode, hstep, udx, udy, wprop,
                             nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel)
         if nc > ci.shape[0]:

@@ -28,7 +28,7 @@ __all__ = ["overlaps", "blocking_cluster", "site_arrays", "BLOCK_KINDS"]
 BLOCK_KINDS = ("exit", "vestibule_door", "inside_vestibule")
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def overlaps(n, x, y, rad, cell_start, cell_items, agent_cell, nx, ny, walls, cw_start, cw_idx, out):
     """Fill ``out[i] = Σ_j (R_ij − r_ij)⁺`` over agents and walls touching agent ``i`` [m]."""
     for i in range(n):
@@ -74,7 +74,7 @@ def site_arrays(site: BlockingSite) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     )
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def _touches(i, x, y, rad, pieces, piece_side, side, tol):
     for p in range(pieces.shape[0]):
         if piece_side[p] != side:
@@ -85,7 +85,7 @@ def _touches(i, x, y, rad, pieces, piece_side, side, tol):
     return False
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def blocking_cluster(n, x, y, rad, stage, n_stages, line, normal, pieces, piece_side, band, contact_tol, touch_tol):
     """Size (agents) of the minimal blocking cluster at a site, or 0 if there is none."""
     ax = line[0]

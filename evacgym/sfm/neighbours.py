@@ -43,14 +43,14 @@ def make_grid(bounds: tuple[float, float, float, float], cell_size: float, margi
     return Grid(xmin, ymin, float(cell_size), int(nx), int(ny))
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _point_segment(px, py, x0, y0, dx, dy):
     l2 = dx * dx + dy * dy
     t = 0.0 if l2 == 0.0 else min(1.0, max(0.0, ((px - x0) * dx + (py - y0) * dy) / l2))
     return math.hypot(px - x0 - t * dx, py - y0 - t * dy)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _segment_rect_distance(x0, y0, x1, y1, xmin, xmax, ymin, ymax):
     """Distance between segment ``(x0, y0)–(x1, y1)`` and rectangle ``[xmin, xmax] × [ymin, ymax]``."""
     # Liang–Barsky clip: does the segment enter the rectangle?
@@ -88,7 +88,7 @@ def _segment_rect_distance(x0, y0, x1, y1, xmin, xmax, ymin, ymax):
     return best
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _wall_cells(walls, gx0, gy0, size, nx, ny, cutoff, start, index, fill):
     """Count (``fill=False``) or list (``fill=True``, ``start`` already prefix-summed) walls per cell."""
     cursor = start.copy()
@@ -128,7 +128,7 @@ def wall_cells(walls: np.ndarray, grid: Grid, cutoff: float) -> tuple[np.ndarray
     return start, index
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def cell_of(x: float, y: float, gx0: float, gy0: float, inv_size: float, nx: int, ny: int) -> int:
     """Flat index of the (clamped) cell holding point ``(x, y)``."""
     cx = int(math.floor((x - gx0) * inv_size))
@@ -138,7 +138,7 @@ def cell_of(x: float, y: float, gx0: float, gy0: float, inv_size: float, nx: int
     return cy * nx + cx
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def build_cells(
     x: np.ndarray,
     y: np.ndarray,

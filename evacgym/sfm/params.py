@@ -45,9 +45,11 @@ class SFMParams:
         max_speed: a speed above this raises :class:`~evacgym.sfm.errors.SimulationError` [m/s];
             ``None`` means ``max(10, 3 v_d)``.
         max_overlap: an overlap ``R_ij − r_ij`` of one pair above this raises
-            :class:`~evacgym.sfm.errors.SimulationError` [m]; ``None`` means ``radius`` (two centres
-            closer than one radius: half-merged bodies, far outside the model's range; the paper's
-            scene at ``v_d = 6`` stays below ≈ 0.19 m).
+            :class:`~evacgym.sfm.errors.SimulationError` [m]; ``None`` means ``1.5 radius`` (a centre
+            inside the inner half of the other body: bodies passing through each other). Crowd
+            pressure alone stays below it: the largest pair overlaps seen are ≈ 0.19 m in the
+            paper's scene at ``v_d = 6``, 0.23 m in a 1 000-agent scene at ``v_d = 6`` and 0.24 m at
+            ``v_d = 10``.
     """
 
     A: float = 2000.0
@@ -99,7 +101,7 @@ class SFMParams:
     @property
     def overlap_limit(self) -> float:
         """Effective pair-overlap guard [m]."""
-        return self.radius if self.max_overlap is None else self.max_overlap
+        return 1.5 * self.radius if self.max_overlap is None else self.max_overlap
 
     @property
     def agent_cutoff(self) -> float:

@@ -45,7 +45,7 @@ def phase_times(sim, budget_s: float = 0.2) -> dict:
     def agents(r):
         _ph.repeat_agents(r, n, s.x, s.y, s.vx, s.vy, s.fx, s.fy, s.rad, s.ids, s.stage, s.last_door,
                           s.heading_cos, s.heading_sin, s.speed_factor, s.absolute, s.walls, s._ww_start, s._ww_idx,
-                          s._wgrid_f, s._wgrid_i, s._door_seg, s._door_nrm, s._door_stage, s.n_stages, s._par,
+                          s._wgrid_f, s._wgrid_i, s._door_geo, s._door_nrm, s._stage_doors, s.n_stages, s._par,
                           s.rule, s._wall_side, k_eval, s._flag, s._mode, hstep, s._udx, s._udy, s._wprop, par)
 
     def pairs(r):

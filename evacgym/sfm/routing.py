@@ -12,6 +12,11 @@ Rules (``ROUTING_RULES``):
 * ``"centre"``: the door centre.
 
 "Nearest door" is the door whose target point is closest.
+
+The kernels read a per-door geometry table (:func:`door_geometry`: end point, direction, unit
+direction and length, computed once per door line) and the doors of each stage as a CSR list
+(:func:`stage_doors`), so an agent only looks at the doors of its own stage and no square root
+of a door length is taken per agent and step. The arithmetic is that of :func:`door_target`.
 """
 
 from __future__ import annotations
@@ -20,7 +25,13 @@ import math
 
 import numba as nb
 
-__all__ = ["ROUTING_RULES", "routing_code", "desired_direction"]
+import numpy as np
+
+__all__ = ["ROUTING_RULES", "routing_code", "desired_direction", "door_geometry", "stage_doors",
+           "G_X0", "G_Y0", "G_SX", "G_SY", "G_UX", "G_UY", "G_LEN"]
+
+# Columns of the door geometry table.
+G_X0, G_Y0, G_SX, G_SY, G_UX, G_UY, G_LEN = range(7)
 
 ROUTING_RULES = ("nearest", "centre")
 
@@ -32,7 +43,7 @@ def routing_code(rule: str) -> int:
     return ROUTING_RULES.index(rule)
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def door_target(px, py, x0, y0, x1, y1, margin, rule):
     """Target point on door ``(x0, y0)–(x1, y1)`` for an agent at ``(px, py)``."""
     sx = x1 - x0
@@ -47,10 +58,38 @@ def door_target(px, py, x0, y0, x1, y1, margin, rule):
     return x0 + t * ux, y0 + t * uy
 
 
-@nb.njit(cache=True, inline="always")
-def desired_direction(px, py, stage, last_door, door_seg, door_nrm, door_stage, n_stages, radius, rule):
+@nb.njit(cache=True, error_model="numpy")
+def door_geometry(door_seg: np.ndarray, out: np.ndarray) -> None:
+    """Fill ``out`` (K, 7) with ``x0, y0, sx, sy, ux, uy, length`` of each door line [m]."""
+    for k in range(door_seg.shape[0]):
+        x0 = door_seg[k, 0]
+        y0 = door_seg[k, 1]
+        sx = door_seg[k, 2] - x0
+        sy = door_seg[k, 3] - y0
+        length = math.sqrt(sx * sx + sy * sy)
+        out[k, G_X0] = x0
+        out[k, G_Y0] = y0
+        out[k, G_SX] = sx
+        out[k, G_SY] = sy
+        out[k, G_UX] = sx / length
+        out[k, G_UY] = sy / length
+        out[k, G_LEN] = length
+
+
+def stage_doors(door_stage: np.ndarray, n_stages: int) -> np.ndarray:
+    """The doors of each stage, in door order, as one CSR array: entries ``0..n_stages`` are the
+    offsets, stage ``s``'s doors are ``sd[n_stages + 1 + q]`` for ``q`` in ``sd[s]..sd[s + 1] - 1``."""
+    door_stage = np.asarray(door_stage)
+    doors = [np.nonzero(door_stage == s)[0] for s in range(n_stages)]
+    offsets = np.concatenate([[0], np.cumsum([len(d) for d in doors])])
+    return np.concatenate([offsets, *doors]).astype(np.int64)
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def desired_direction(px, py, stage, last_door, geo, door_nrm, sd, n_stages, radius, rule):
     """Unit vector ``ê_d`` for an agent at ``(px, py)`` in ``stage``.
 
+    ``geo`` is the :func:`door_geometry` table, ``sd`` the :func:`stage_doors` list;
     ``last_door`` is the exit crossed (used once ``stage == n_stages``).
     """
     if stage >= n_stages:
@@ -58,10 +97,21 @@ def desired_direction(px, py, stage, last_door, door_seg, door_nrm, door_stage, 
     best = math.inf
     ex = 0.0
     ey = 0.0
-    for k in range(door_seg.shape[0]):
-        if door_stage[k] != stage:
-            continue
-        tx, ty = door_target(px, py, door_seg[k, 0], door_seg[k, 1], door_seg[k, 2], door_seg[k, 3], radius, rule)
+    for q in range(sd[stage], sd[stage + 1]):
+        k = sd[n_stages + 1 + q]
+        x0 = geo[k, G_X0]
+        y0 = geo[k, G_Y0]
+        length = geo[k, G_LEN]
+        if rule == 1 or length <= 2.0 * radius:
+            tx = x0 + 0.5 * geo[k, G_SX]
+            ty = y0 + 0.5 * geo[k, G_SY]
+        else:
+            ux = geo[k, G_UX]
+            uy = geo[k, G_UY]
+            t = (px - x0) * ux + (py - y0) * uy
+            t = min(length - radius, max(radius, t))
+            tx = x0 + t * ux
+            ty = y0 + t * uy
         dx = tx - px
         dy = ty - py
         d2 = dx * dx + dy * dy

@@ -24,7 +24,7 @@ from .measure import BLOCK_KINDS, blocking_cluster, overlaps, site_arrays
 from .neighbours import build_cells, make_grid, wall_cells
 from .verlet_list import list_capacity
 from .params import SFMParams
-from .routing import routing_code
+from .routing import door_geometry, routing_code, stage_doors
 
 __all__ = ["Scenario", "Simulation", "EvacuationResult", "simulate", "MEASUREMENTS", "Trajectory", "ACCURATE_FAST",
            "PAPER_DT", "DEFAULT_DT", "DEFAULT_INTEGRATOR"]
@@ -308,6 +308,9 @@ class Simulation:
         seg, nrm, stg, ext = layout.door_arrays()
         self._door_seg, self._door_nrm, self._door_stage, self._door_exit = seg, nrm, stg, ext
         self.n_stages = layout.n_stages
+        self._door_geo = np.zeros((len(seg), 7))
+        door_geometry(self._door_seg, self._door_geo)
+        self._stage_doors = stage_doors(stg, self.n_stages)
         # Cells no smaller than the neighbour-list reach; margin so that agents walking out
         # stay on the grid until removal (agents off the grid are clamped into border cells,
         # which stays correct, only slower).
@@ -400,6 +403,7 @@ class Simulation:
         if seg.shape != (4,) or not np.isfinite(seg).all() or np.hypot(seg[2] - seg[0], seg[3] - seg[1]) <= 0:
             raise ValueError("segment must be four finite numbers with distinct end points")
         self._door_seg[index] = seg
+        door_geometry(self._door_seg, self._door_geo)
         self._forces()
 
     @property
@@ -415,7 +419,7 @@ class Simulation:
                 int(self.counters[_int.C_ACTIVE]), self.x, self.y, self.vx, self.vy, self.fx, self.fy, self.rad,
                 self.ids, self.stage, self.last_door, self.heading_cos, self.heading_sin, self.speed_factor,
                 self.absolute, self.walls, self._ww_start, self._ww_idx, self._wgrid_f, self._wgrid_i,
-                self._door_seg, self._door_nrm, self._door_stage, self.n_stages, self._par, self.rule,
+                self._door_geo, self._door_nrm, self._stage_doors, self.n_stages, self._par, self.rule,
                 self._wall_side, self.steps + 1, self._flag, self._mode, 0.5 * self.dt, self._udx, self._udy,
                 self._wprop, self._nb_start, self._nb_j, self._tr_start, self._tr_k, self._pfx, self._pfy,
                 self._pc, self._ci, self._cj, self._cfac, self._ctx, self._cty, self._omax, self.parallel,
@@ -485,7 +489,8 @@ class Simulation:
                 self.x, self.y, self.vx, self.vy, self.fx, self.fy, self.rad, self.ids, self.stage,
                 self.last_door, self.t_evac, self.heading_cos, self.heading_sin, self.speed_factor, self.absolute,
                 self.counters, self._err, self.walls, self._ww_start, self._ww_idx, self._wgrid_f, self._wgrid_i,
-                self._door_seg, self._door_nrm, self._door_stage, self._door_exit, self.n_stages, self._par,
+                self._door_seg, self._door_nrm, self._door_stage, self._door_exit, self._door_geo,
+                self._stage_doors, self.n_stages, self._par,
                 self.rule, self._fset, n_steps - taken, target, self.parallel, self._flag, self._wall_side,
                 self._mode, self._udx, self._udy, self._wprop, self._nb_start, self._nb_j, self._tr_start,
                 self._tr_k, self._pfx, self._pfy, self._pc, self._ci, self._cj, self._cfac, self._ctx, self._cty,

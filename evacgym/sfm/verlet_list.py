@@ -31,7 +31,7 @@ __all__ = ["build_half_list", "build_transpose", "permute_slots", "LIST_OK", "LI
 LIST_OK, LIST_OVERFLOW = 0, 1
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def build_half_list(n, x, y, rad, reach, gx0, gy0, inv_size, nx, ny, cell_start, cell_items, agent_cell,
                     nb_start, nb_j, xref, yref):
     """Fill the half list ``nb_start (n+1), nb_j`` for agents ``0..n-1``.
@@ -89,7 +89,7 @@ def build_half_list(n, x, y, rad, reach, gx0, gy0, inv_size, nx, ny, cell_start,
     return p
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def build_transpose(n, nb_start, nb_j, tr_start, tr_k):
     """Per agent, the signed pair numbers ``±(k + 1)`` it belongs to, in increasing ``k``."""
     for a in range(n + 1):
@@ -113,7 +113,7 @@ def build_transpose(n, nb_start, nb_j, tr_start, tr_k):
     tr_start[0] = 0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def permute_slots(n, order, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, wall_side, fbuf, ibuf, wbuf):
     """Reorder slots ``0..n-1`` so that new slot ``s`` holds old slot ``order[s]``."""
     for arr in (x, y, vx, vy, fx, fy, rad):
