@@ -262,11 +262,13 @@ def bench_pysocialforce(n: int, steps: int) -> dict:
     import logging
 
     level = logging.getLogger().level
+    logging.disable(logging.INFO)  # its import logs matplotlib's set-up at DEBUG
     try:
         import pysocialforce as psf
     except Exception as exc:
         return {"engine": "pysocialforce", "status": f"not installed ({type(exc).__name__})"}
     finally:  # pysocialforce turns the root logger to DEBUG on import (numba then logs every compile)
+        logging.disable(logging.NOTSET)
         logging.getLogger().setLevel(level)
         for h in list(logging.getLogger().handlers):
             h.setLevel(max(h.level, logging.WARNING))
