@@ -35,7 +35,7 @@ def test_near_jamming_start_with_overlaps_stays_physical():
                      dt=2e-3, integrator="split")
     assert sim.overlaps().max() > 0.0  # the start overlaps
     sim.step(250)
-    ok, why = check_physical(sim)
+    ok, why, _ = check_physical(sim)
     assert ok, why
 
 

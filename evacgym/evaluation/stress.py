@@ -38,27 +38,27 @@ def _default_dt(integrator: str) -> float:
     return 1e-4 if integrator == "velocity_verlet" else 2e-3
 
 
-def check_physical(sim) -> tuple[bool, str]:
-    """Whether the state is physical; a reason if not."""
+def check_physical(sim) -> tuple[bool, str, dict]:
+    """Whether the state is physical; a reason if not; the measured maxima."""
     n = sim.n_active
     x, y, vx, vy = sim.x[:n], sim.y[:n], sim.vx[:n], sim.vy[:n]
     if not (np.isfinite(x).all() and np.isfinite(y).all() and np.isfinite(vx).all() and np.isfinite(vy).all()):
-        return False, "non-finite state"
+        return False, "non-finite state", {}
     vmax = float(np.hypot(vx, vy).max()) if n else 0.0
+    o = sim.overlaps()
+    pair = max_pair_overlap(x, y, sim.rad[:n])
+    peaks = {"speed": vmax, "pair_overlap": pair, "total_overlap": float(o.max()) if len(o) else 0.0}
     if vmax > sim.params.speed_limit:
-        return False, f"speed {vmax:.3g} m/s above {sim.params.speed_limit:g}"
+        return False, f"speed {vmax:.3g} m/s above {sim.params.speed_limit:g}", peaks
     inside = sim.inside_mask()
     xmin, xmax, ymin, ymax = sim.layout.bounds()
     R = sim.params.radius
     xi, yi = x[inside], y[inside]
     if len(xi) and ((xi < xmin - R).any() or (xi > xmax + R).any() or (yi < ymin - R).any() or (yi > ymax + R).any()):
-        return False, "an agent left the building without evacuating"
-    o = sim.overlaps()
-    pair = max_pair_overlap(x, y, sim.rad[:n])
+        return False, "an agent left the building without evacuating", peaks
     if pair > MAX_OVERLAP:
-        return False, f"pair overlap {pair:.3g} m above {MAX_OVERLAP} m"
-    return True, (f"max speed {vmax:.2f} m/s, max pair overlap {pair:.3f} m, "
-                  f"max total o_i {o.max() if len(o) else 0:.3f} m")
+        return False, f"pair overlap {pair:.3g} m above {MAX_OVERLAP:.3g} m", peaks
+    return True, "", peaks
 
 
 def max_pair_overlap(x: np.ndarray, y: np.ndarray, rad: np.ndarray) -> float:
@@ -92,16 +92,21 @@ def _run_case(name: str, expect: str, build, duration: float) -> dict:
     chunk = max(1, int(round(0.1 / sim.dt)))
     total = int(round(duration / sim.dt))
     ok, detail = True, ""
+    peak = {"speed": 0.0, "pair_overlap": 0.0, "total_overlap": 0.0}
     try:
         while sim.steps < total:
             if hook is not None:
                 hook(sim, sim.time)
             sim.step(min(chunk, total - sim.steps))
-            ok, detail = check_physical(sim)
+            ok, detail, now = check_physical(sim)
+            peak = {k: max(v, now.get(k, 0.0)) for k, v in peak.items()}
             if not ok:
                 break
         outcome = "physical" if ok else "VIOLATION"
-        row.update(outcome=outcome, detail=detail)
+        if ok:  # peaks over the checks, every 0.1 s of simulated time
+            detail = (f"max speed {peak['speed']:.2f} m/s, max pair overlap {peak['pair_overlap']:.3f} m, "
+                      f"max total o_i {peak['total_overlap']:.3f} m")
+        row.update(outcome=outcome, detail=detail, peaks=peak)
     except SimulationError as exc:
         row.update(outcome="error", kind=exc.kind, detail=str(exc)[:200], t_error=exc.time)
     row["wall_s"] = time.perf_counter() - t0

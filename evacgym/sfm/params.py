@@ -47,9 +47,9 @@ class SFMParams:
         max_overlap: an overlap ``R_ij − r_ij`` of one pair above this raises
             :class:`~evacgym.sfm.errors.SimulationError` [m]; ``None`` means ``1.5 radius`` (a centre
             inside the inner half of the other body: bodies passing through each other). Crowd
-            pressure alone stays below it: the largest pair overlaps seen are ≈ 0.19 m in the
-            paper's scene at ``v_d = 6``, 0.23 m in a 1 000-agent scene at ``v_d = 6`` and 0.24 m at
-            ``v_d = 10``.
+            pressure alone stays below it: the largest pair overlaps seen (``evacgym stress``, peaks over
+            3 s) are 0.20 m in the paper's scene at ``v_d = 6``, 0.25 m at ``v_d = 10``, and 0.23 m in
+            a 1 000-agent scene at ``v_d = 6``.
     """
 
     A: float = 2000.0
