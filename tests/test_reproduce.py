@@ -3,6 +3,7 @@ resumes from its store."""
 
 from __future__ import annotations
 
+import json
 import sqlite3
 
 from evacgym.cli import main
@@ -63,3 +64,24 @@ def test_presets_cover_the_paper_grid():
 def test_bad_reproduce_arguments_exit_2(tmp_path):
     assert main(["reproduce", "--quick", "--out", str(tmp_path), "--w", "x"]) == 2
     assert main(["reproduce", "--quick", "--out", str(tmp_path), "--seeds", "0"]) == 2
+
+
+def test_estimate_runs_a_sample_into_the_store_and_extrapolates(tmp_path, capsys):
+    out = tmp_path / "est"
+    args = ["reproduce", "--quick", "--out", str(out), *TINY]
+    assert main([*args, "--estimate", "0.1"]) == 0
+    printed = capsys.readouterr().out
+    est = json.loads((out / "estimate.json").read_text())
+    plan_runs = est["runs"]
+    sampled = sum(g["sampled"] for g in est["by_n"].values())
+    assert set(est["by_n"]) == {"20", "30"} and 2 <= sampled < plan_runs
+    assert sum(g["planned"] for g in est["by_n"].values()) == plan_runs
+    assert est["core_hours"] > 0 and all(g["mean_core_s"] > 0 for g in est["by_n"].values())
+    assert "core-hours" in printed
+    # the sampled runs are in the store: the real run does only the rest
+    assert main(args) == 0
+    assert f"{sampled} already in" in capsys.readouterr().err
+
+
+def test_estimate_fraction_is_checked(tmp_path):
+    assert main(["reproduce", "--quick", "--out", str(tmp_path / "x"), *TINY, "--estimate", "0"]) == 2

@@ -14,9 +14,12 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
+import json
 import math
+import os
 import shlex
 import sys
+import tempfile
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -350,9 +353,6 @@ def make_figures(plan: Plan, points: list[dict], rows: list[dict], out: Path) ->
 def write_report(plan: Plan, result: dict, points: list[dict], rows: list[dict], figures: Sequence[Path],
                  out: Path, *, command: str, wall_time_s: float, sweep_line: str) -> Path:
     """Write ``REPORT.md`` atomically; returns its path."""
-    import os
-    import tempfile
-
     from .sweep import engine_source_hash, engine_version
 
     dts = sorted({r["dt"] for r in rows})
@@ -424,6 +424,59 @@ def write_report(plan: Plan, result: dict, points: list[dict], rows: list[dict],
     return path
 
 
+def estimate_cost(plan: Plan, out: str | Path, fraction: float, *, executor: Any = None, workers: int | None = None,
+                  allow_mixed: bool = False, progress: bool = True) -> dict:
+    """Run a seeded random ``fraction`` of the plan's runs (per crowd size) into ``out/runs.sqlite``
+    and extrapolate the cost of the whole plan from their wall times.
+
+    The sampled runs stay in the store, so a later ``reproduce`` skips them. Writes
+    ``out/estimate.json`` and returns its content: per crowd size the runs planned and sampled, the
+    mean core-seconds and agent-steps per run; the total core-hours and the wall time on
+    ``workers`` processes (default: all cores).
+    """
+    import random
+
+    from .executors import LocalExecutor
+    from .store import ResultStore
+    from .sweep import run_sweep
+
+    if not (isinstance(fraction, (int, float)) and 0.0 < fraction <= 1.0):
+        raise ValueError(f"estimate fraction must be in (0, 1], got {fraction!r}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tasks = plan_tasks(plan)
+    rng = random.Random(plan.seed_base)
+    groups: dict[int, list] = {}
+    for t in tasks:
+        groups.setdefault(t.n_agents, []).append(t)
+    sample = {n: rng.sample(g, max(1, round(fraction * len(g)))) for n, g in sorted(groups.items())}
+    with ResultStore(out / "runs.sqlite", allow_mixed=allow_mixed) as store:
+        run_sweep([t for g in sample.values() for t in g], store, executor or LocalExecutor(), progress=progress,
+                  desc=f"estimate {plan.name}")
+        rows = {r["key"]: r for r in store.rows()}
+    workers = workers or os.cpu_count() or 1
+    res: dict[str, Any] = {"plan": plan.name, "fraction": fraction, "runs": len(tasks), "workers": workers,
+                           "by_n": {}}
+    core_s = 0.0
+    for n, g in sample.items():
+        got = [rows[t.key] for t in g if t.key in rows and rows[t.key].get("wall_time_s") is not None]
+        if not got:
+            continue
+        mean_s = sum(r["wall_time_s"] for r in got) / len(got)
+        steps = [r["agent_steps"] for r in got if r.get("agent_steps")]
+        res["by_n"][str(n)] = {"planned": len(groups[n]), "sampled": len(got), "mean_core_s": mean_s,
+                               "mean_agent_steps": sum(steps) / len(steps) if steps else None}
+        core_s += mean_s * len(groups[n])
+    res["core_hours"] = core_s / 3600.0
+    res["wall_minutes"] = core_s / workers / 60.0
+    path = out / "estimate.json"
+    fd, tmp = tempfile.mkstemp(prefix=".estimate.", dir=out)
+    with os.fdopen(fd, "w") as fh:
+        json.dump(res, fh, indent=1)
+    os.replace(tmp, path)
+    return res
+
+
 def reproduce(plan: Plan, out: str | Path, *, executor: Any = None, allow_mixed: bool = False,
               progress: bool = True, command: str = "evacgym reproduce", run: bool = True) -> dict:
     """Run (or resume) the plan's sweeps into ``out/runs.sqlite``, then write figures and REPORT.md.
@@ -480,6 +533,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", dest="no_progress", action="store_true", help="no progress bar")
     p.add_argument("--report-only", dest="report_only", action="store_true",
                    help="run nothing: write figures and report from the runs already in the store")
+    p.add_argument("--estimate", type=float, metavar="FRACTION",
+                   help="run only a random FRACTION of the plan (kept in the store) and print the estimated "
+                        "cost of the whole plan")
     o = p.add_argument_group("overrides of the preset (e.g. to shrink a test)")
     o.add_argument("--d", help="vestibule widths, e.g. '2,4' or '2:5'")
     o.add_argument("--w", help="vestibule door widths for both layouts")
@@ -547,6 +603,15 @@ def run(args: argparse.Namespace) -> int:
     plan = plan_from_args(args)
     executor = make_executor(args.workers, args.scheduler)
     cmd = _command(args)
+    if args.estimate is not None:
+        est = estimate_cost(plan, args.out, args.estimate, executor=executor, workers=args.workers or None,
+                            allow_mixed=args.allow_mixed, progress=not args.no_progress)
+        for n, g in est["by_n"].items():
+            print(f"  N = {n}: {g['planned']} runs planned, {g['sampled']} sampled, "
+                  f"{g['mean_core_s']:.2f} core-s per run")
+        print(f"reproduce {plan.name}: {est['runs']} runs ≈ {est['core_hours']:.2f} core-hours, "
+              f"≈ {est['wall_minutes']:.1f} min on {est['workers']} workers; wrote {Path(args.out) / 'estimate.json'}")
+        return 0
     try:
         res = reproduce(plan, args.out, executor=executor, allow_mixed=args.allow_mixed,
                         progress=not args.no_progress, command=cmd, run=not args.report_only)
