@@ -226,7 +226,11 @@ def _pairs_serial(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, par, mode, hstep
 def _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, par,
                     mode, hstep, ci, cj, cfac, ctx, cty, omax):
     """Same numbers as :func:`_pairs_serial`, in parallel: pair forces, then a per-agent gather in
-    increasing pair order, then a serial scan for the contacts and the largest overlap."""
+    increasing pair order, then a serial scan for the contacts and the largest overlap.
+
+    The contact bookkeeping repeats that of :func:`_pairs_serial` on purpose: factored into an
+    inlined helper returning a tuple it made the whole serial step 15 % slower (284 vs 244 ns per
+    agent-step at N = 200)."""
     A = par[P_A]
     inv_b = 1.0 / par[P_B]
     kn = par[P_KN]
