@@ -36,8 +36,9 @@ reach of every agent still inside, so removal does not change their forces.
 Neighbours come from a half Verlet list with a skin (:mod:`.verlet_list`), rebuilt only when an
 agent moved more than ``skin/2`` since the last build (``skin = 0``: every step), when agents are
 removed, or when the caller asks. Forces use Newton's third law; the parallel version computes
-pair forces in parallel and gathers them per agent in the serial order, so results are bitwise
-identical for any thread count. The contact sweep of ``"split"`` is serial (it is cheap).
+the pair forces (the expensive part) in parallel and scatters them serially in the serial order,
+so results are bitwise identical for any thread count. The contact sweep of ``"split"`` is serial
+(it is cheap).
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ import numpy as np
 from .forces import P_KT, P_M, P_TAU, P_VD, P_VMAX, P_OMAX, P_A, P_B, P_KN, P_CUT, pair_kernel, wall_pass
 from .neighbours import build_cells, cell_of
 from .routing import desired_direction
-from .verlet_list import build_half_list, build_transpose, permute_slots
+from .verlet_list import build_half_list, permute_slots
 
 __all__ = ["ERR_NONE", "ERR_NONFINITE", "ERR_SPEED", "ERR_WALL", "ERR_CAPACITY", "ERR_OVERLAP", "INTEGRATORS",
            "integrator_code", "compute_forces", "refresh", "advance"]
@@ -223,10 +224,12 @@ def _pairs_serial(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, par, mode, hstep
 
 
 @nb.njit(cache=True, error_model="numpy", parallel=True)
-def _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, par,
+def _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, pfx, pfy, pc, par,
                     mode, hstep, ci, cj, cfac, ctx, cty, omax):
-    """Same numbers as :func:`_pairs_serial`, in parallel: pair forces, then a per-agent gather in
-    increasing pair order, then a serial scan for the contacts and the largest overlap.
+    """Same numbers as :func:`_pairs_serial`: the pair forces are computed in parallel into
+    ``pfx, pfy`` (``pc`` holds the overlap, ``-inf`` for pairs beyond the cutoff), then scattered
+    serially in increasing pair order, which is exactly the serial summation order; the contacts
+    and the largest overlap are recorded in the same pass.
 
     The contact bookkeeping repeats that of :func:`_pairs_serial` on purpose: factored into an
     inlined helper returning a tuple it made the whole serial step 15 % slower (284 vs 244 ns per
@@ -257,33 +260,26 @@ def _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k
             pfx[k] = gx
             pfy[k] = gy
             pc[k] = g
-    for a in nb.prange(n):
-        f0 = fx[a]
-        f1 = fy[a]
-        for t in range(tr_start[a], tr_start[a + 1]):
-            q = tr_k[t]
-            if q > 0:
-                k = q - 1
-                if pc[k] > -math.inf:
-                    f0 += pfx[k]
-                    f1 += pfy[k]
-            else:
-                k = -q - 1
-                if pc[k] > -math.inf:
-                    f0 -= pfx[k]
-                    f1 -= pfy[k]
-        fx[a] = f0
-        fy[a] = f1
-    nc = 0
     cap = ci.shape[0]
+    nc = 0
     gmax = 0.0
     gi = -1
     gj = -1
     for i in range(n):
+        fxi = fx[i]
+        fyi = fy[i]
         for k in range(nb_start[i], nb_start[i + 1]):
             g = pc[k]
+            if g == -math.inf:
+                continue
+            j = nb_j[k]
+            gx = pfx[k]
+            gy = pfy[k]
+            fxi += gx
+            fyi += gy
+            fx[j] -= gx
+            fy[j] -= gy
             if g > 0.0:
-                j = nb_j[k]
                 if g > gmax:
                     gmax = g
                     gi = i
@@ -300,6 +296,8 @@ def _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k
                         ctx[nc] = -(dy * inv)
                         cty[nc] = dx * inv
                     nc += 1
+        fx[i] = fxi
+        fy[i] = fyi
     omax[0] = gmax
     omax[1] = gi
     omax[2] = gj
@@ -310,7 +308,7 @@ def _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k
 def compute_forces(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
                    walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par, rule,
                    wall_side, k_eval, flag, mode, hstep, udx, udy, wprop,
-                   nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel):
+                   nb_start, nb_j, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel):
     """Fill ``fx, fy`` for agents ``0..n-1`` from the current neighbour list [N] (mode 0: total
     force; mode 1: conservative part, plus the contact and wall data of the dissipative step).
 
@@ -324,7 +322,7 @@ def compute_forces(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, 
         _agents_parallel(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
                          walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par,
                          rule, wall_side, k_eval, flag, mode, hstep, udx, udy, wprop)
-        return _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc,
+        return _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, pfx, pfy, pc,
                                par, mode, hstep, ci, cj, cfac, ctx, cty, omax)
     _agents_serial(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
                    walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par,
@@ -335,8 +333,7 @@ def compute_forces(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, 
 
 @nb.njit(cache=True, error_model="numpy")
 def rebuild(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, wall_side, reach, agf, agi,
-            cell_start, cell_items, agent_cell, nb_start, nb_j, xref, yref, tr_start, tr_k,
-            reorder, fbuf, ibuf, wbuf, parallel):
+            cell_start, cell_items, agent_cell, nb_start, nb_j, xref, yref, reorder, fbuf, ibuf, wbuf):
     """Rebuild the half list (after sorting slots by cell if ``reorder``). Returns the number of
     pairs (above ``len(nb_j)``: grow and call again)."""
     if reorder and n > 1:
@@ -345,8 +342,6 @@ def rebuild(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, wall_side, reac
                       wbuf)
     p = build_half_list(n, x, y, rad, reach, agf[0], agf[1], agf[2], agi[0], agi[1], cell_start, cell_items,
                         agent_cell, nb_start, nb_j, xref, yref)
-    if p <= nb_j.shape[0] and parallel:
-        build_transpose(n, nb_start, nb_j, tr_start, tr_k)
     return p
 
 
@@ -397,13 +392,12 @@ def dissipate(n, vx, vy, udx, udy, wprop, nc, ci, cj, cfac, ctx, cty, edes, forw
 def refresh(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
             walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par, rule,
             wall_side, k_eval, flag, mode, hstep, udx, udy, wprop,
-            nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel,
+            nb_start, nb_j, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel,
             reach, agf, agi, cell_start, cell_items, agent_cell, xref, yref, counters):
     """Rebuild the neighbour list and evaluate the forces at the current state. Returns
     ``ERR_NONE`` or ``ERR_CAPACITY`` (``counters[C_NEED]`` says how much is needed)."""
     p = rebuild(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, wall_side, reach, agf, agi,
-                cell_start, cell_items, agent_cell, nb_start, nb_j, xref, yref, tr_start, tr_k,
-                False, fx, ids, wall_side, parallel)
+                cell_start, cell_items, agent_cell, nb_start, nb_j, xref, yref, False, fx, ids, wall_side)
     counters[C_REBUILDS] += 1
     counters[C_PAIRS] = p
     if p > nb_j.shape[0]:
@@ -413,7 +407,7 @@ def refresh(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, abs
     nc = compute_forces(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
                         walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par, rule,
                         wall_side, k_eval, flag, mode, hstep, udx, udy, wprop,
-                        nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel)
+                        nb_start, nb_j, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel)
     counters[C_CONTACTS] = nc
     counters[C_DIRTY] = 0
     if nc > ci.shape[0]:
@@ -430,7 +424,7 @@ def advance(x, y, vx, vy, fx, fy, rad, ids, stage, last_door, t_evac, hc, hs, sf
             door_seg, door_nrm, door_stage, door_exit, door_geo, stage_doors, n_stages, par, rule, fset, n_steps,
             n_target,
             parallel, flag, wall_side, mode, udx, udy, wprop,
-            nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax,
+            nb_start, nb_j, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax,
             agf, agi, cell_start, cell_items, agent_cell, xref, yref, reorder, fbuf, ibuf, wbuf):
     """Advance up to ``n_steps`` steps in place.
 
@@ -533,8 +527,7 @@ def advance(x, y, vx, vy, fx, fy, rad, ids, stage, last_door, t_evac, hc, hs, sf
         # Neighbour list, forces.
         if counters[C_DIRTY] != 0 or skin <= 0.0:
             p = rebuild(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, wall_side, reach, agf, agi,
-                        cell_start, cell_items, agent_cell, nb_start, nb_j, xref, yref, tr_start, tr_k,
-                        reorder, fbuf, ibuf, wbuf, parallel)
+                        cell_start, cell_items, agent_cell, nb_start, nb_j, xref, yref, reorder, fbuf, ibuf, wbuf)
             counters[C_REBUILDS] += 1
             counters[C_PAIRS] = p
             if p > nb_j.shape[0]:
@@ -545,7 +538,7 @@ def advance(x, y, vx, vy, fx, fy, rad, ids, stage, last_door, t_evac, hc, hs, sf
         nc = compute_forces(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
                             walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par,
                             rule, wall_side, step + 1, flag, mode, hstep, udx, udy, wprop,
-                            nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel)
+                            nb_start, nb_j, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel)
         if nc > ci.shape[0]:
             counters[C_NEED] = -nc
             err[0] = ERR_CAPACITY

@@ -39,8 +39,7 @@ def phase_times(sim, budget_s: float = 0.2) -> dict:
     def rebuild(r):
         _ph.repeat_rebuild(r, n, s.x, s.y, s.vx, s.vy, s.fx, s.fy, s.rad, s.ids, s.stage, s.last_door,
                            s._wall_side, reach, s._grid_f, s._grid_i, s._cell_start, s._cell_items, s._agent_cell,
-                           s._nb_start, s._nb_j, s._xref, s._yref, s._tr_start, s._tr_k, s._fbuf, s._ibuf, s._wbuf,
-                           par)
+                           s._nb_start, s._nb_j, s._xref, s._yref, s._fbuf, s._ibuf, s._wbuf)
 
     def agents(r):
         _ph.repeat_agents(r, n, s.x, s.y, s.vx, s.vy, s.fx, s.fy, s.rad, s.ids, s.stage, s.last_door,
@@ -49,8 +48,7 @@ def phase_times(sim, budget_s: float = 0.2) -> dict:
                           s.rule, s._wall_side, k_eval, s._flag, s._mode, hstep, s._udx, s._udy, s._wprop, par)
 
     def pairs(r):
-        _ph.repeat_pairs(r, n, s.x, s.y, s.vx, s.vy, s.fx, s.fy, s.rad, s._nb_start, s._nb_j, s._tr_start, s._tr_k,
-                         s._pfx, s._pfy, s._pc, s._par, s._mode, hstep, s._ci, s._cj, s._cfac, s._ctx, s._cty, s._omax,
+        _ph.repeat_pairs(r, n, s.x, s.y, s.vx, s.vy, s.fx, s.fy, s.rad, s._nb_start, s._nb_j, s._pfx, s._pfy, s._pc, s._par, s._mode, hstep, s._ci, s._cj, s._cfac, s._ctx, s._cty, s._omax,
                          par)
 
     out = {"rebuild": _best(rebuild, budget_s), "agents": _best(agents, budget_s), "pairs": _best(pairs, budget_s)}

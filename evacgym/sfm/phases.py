@@ -10,13 +10,11 @@ from . import integrate as _int
 
 @nb.njit(cache=True, error_model="numpy")
 def repeat_rebuild(reps, n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, wall_side, reach, agf, agi,
-                   cell_start, cell_items, agent_cell, nb_start, nb_j, xref, yref, tr_start, tr_k,
-                   fbuf, ibuf, wbuf, parallel):
+                   cell_start, cell_items, agent_cell, nb_start, nb_j, xref, yref, fbuf, ibuf, wbuf):
     p = 0
     for _ in range(reps):
         p = _int.rebuild(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, wall_side, reach, agf, agi,
-                         cell_start, cell_items, agent_cell, nb_start, nb_j, xref, yref, tr_start, tr_k,
-                         False, fbuf, ibuf, wbuf, parallel)
+                         cell_start, cell_items, agent_cell, nb_start, nb_j, xref, yref, False, fbuf, ibuf, wbuf)
     return p
 
 
@@ -36,12 +34,12 @@ def repeat_agents(reps, n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc,
 
 
 @nb.njit(cache=True, error_model="numpy")
-def repeat_pairs(reps, n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k, pfx, pfy, pc, par,
+def repeat_pairs(reps, n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, pfx, pfy, pc, par,
                  mode, hstep, ci, cj, cfac, ctx, cty, omax, parallel):
     nc = 0
     for _ in range(reps):
         if parallel:
-            nc = _int._pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, tr_start, tr_k, pfx, pfy,
+            nc = _int._pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, pfx, pfy,
                                       pc, par, mode, hstep, ci, cj, cfac, ctx, cty, omax)
         else:
             nc = _int._pairs_serial(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, par, mode, hstep,

@@ -361,8 +361,6 @@ class Simulation:
         self._nb_start = np.zeros(n + 1, dtype=np.int64)
         self._nb_j = np.zeros(cap, dtype=np.int64)
         big = cap if self.parallel else 1
-        self._tr_start = np.zeros(n + 1 if self.parallel else 1, dtype=np.int64)
-        self._tr_k = np.zeros(2 * big, dtype=np.int64)
         self._pfx = np.zeros(big)
         self._pfy = np.zeros(big)
         self._pc = np.zeros(big)
@@ -421,7 +419,7 @@ class Simulation:
                 self.absolute, self.walls, self._ww_start, self._ww_idx, self._wgrid_f, self._wgrid_i,
                 self._door_geo, self._door_nrm, self._stage_doors, self.n_stages, self._par, self.rule,
                 self._wall_side, self.steps + 1, self._flag, self._mode, 0.5 * self.dt, self._udx, self._udy,
-                self._wprop, self._nb_start, self._nb_j, self._tr_start, self._tr_k, self._pfx, self._pfy,
+                self._wprop, self._nb_start, self._nb_j, self._pfx, self._pfy,
                 self._pc, self._ci, self._cj, self._cfac, self._ctx, self._cty, self._omax, self.parallel,
                 self.params.social_cutoff + self.skin, self._grid_f, self._grid_i, self._cell_start,
                 self._cell_items, self._agent_cell, self._xref, self._yref, self.counters,
@@ -492,8 +490,7 @@ class Simulation:
                 self._door_seg, self._door_nrm, self._door_stage, self._door_exit, self._door_geo,
                 self._stage_doors, self.n_stages, self._par,
                 self.rule, self._fset, n_steps - taken, target, self.parallel, self._flag, self._wall_side,
-                self._mode, self._udx, self._udy, self._wprop, self._nb_start, self._nb_j, self._tr_start,
-                self._tr_k, self._pfx, self._pfy, self._pc, self._ci, self._cj, self._cfac, self._ctx, self._cty,
+                self._mode, self._udx, self._udy, self._wprop, self._nb_start, self._nb_j, self._pfx, self._pfy, self._pc, self._ci, self._cj, self._cfac, self._ctx, self._cty,
                 self._omax, self._grid_f, self._grid_i, self._cell_start, self._cell_items, self._agent_cell, self._xref,
                 self._yref, self.reorder, self._fbuf, self._ibuf, self._wbuf,
             )

@@ -8,10 +8,9 @@ rebuilds the list only when an agent moved farther (tracked during the drift), w
 removed, or when the geometry changes.
 
 Pairs are numbered ``k = 0..P-1`` row by row. Newton's third law is applied by scattering each
-pair's force to both agents in increasing ``k``. The *transposed* list gives, for every agent, the
-pairs it belongs to in increasing ``k`` (``k + 1`` where it is ``i``, ``-(k + 1)`` where it is
-``j``), so a parallel gather adds the same numbers in the same order as the serial scatter: the
-forces are bitwise identical whatever the thread count.
+pair's force to both agents in increasing ``k`` (the parallel engine computes the pair forces in
+parallel and scatters them in the same order, so the forces are bitwise identical whatever the
+thread count).
 
 Sorting agents by cell at a rebuild (``reorder``) puts neighbours close in memory; it permutes the
 slots (``ids`` keep the identity).
@@ -26,7 +25,7 @@ import numpy as np
 
 from .neighbours import build_cells
 
-__all__ = ["build_half_list", "build_transpose", "permute_slots", "LIST_OK", "LIST_OVERFLOW"]
+__all__ = ["build_half_list", "permute_slots", "LIST_OK", "LIST_OVERFLOW"]
 
 LIST_OK, LIST_OVERFLOW = 0, 1
 
@@ -87,30 +86,6 @@ def build_half_list(n, x, y, rad, reach, gx0, gy0, inv_size, nx, ny, cell_start,
                 nb_j[b + 1] = v
     nb_start[n] = p
     return p
-
-
-@nb.njit(cache=True, error_model="numpy")
-def build_transpose(n, nb_start, nb_j, tr_start, tr_k):
-    """Per agent, the signed pair numbers ``±(k + 1)`` it belongs to, in increasing ``k``."""
-    for a in range(n + 1):
-        tr_start[a] = 0
-    for i in range(n):
-        for k in range(nb_start[i], nb_start[i + 1]):
-            tr_start[i + 1] += 1
-            tr_start[nb_j[k] + 1] += 1
-    for a in range(n):
-        tr_start[a + 1] += tr_start[a]
-    # running cursors in tr_start[a], shifted back afterwards
-    for i in range(n):
-        for k in range(nb_start[i], nb_start[i + 1]):
-            j = nb_j[k]
-            tr_k[tr_start[i]] = k + 1
-            tr_start[i] += 1
-            tr_k[tr_start[j]] = -(k + 1)
-            tr_start[j] += 1
-    for a in range(n, 0, -1):
-        tr_start[a] = tr_start[a - 1]
-    tr_start[0] = 0
 
 
 @nb.njit(cache=True, error_model="numpy")
