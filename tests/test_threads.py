@@ -25,6 +25,25 @@ def test_serial_parallel_and_thread_counts_identical(integrator, dt, steps):
         np.testing.assert_array_equal(sim.t_evac, ref.t_evac)
 
 
+def test_large_crowd_parallel_paths_identical():
+    """3 000 agents in the scaled scene (slots sorted by cell, agents removed at the exit):
+    serial and 2 threads agree bitwise, evacuation times too."""
+    from evacgym.sfm.scaled_layouts import scaled_one_door
+
+    def run(**kw):
+        sim = Simulation(scaled_one_door(3000), SFMParams.paper(), seed=5, n_agents=3000, dt=2e-3,
+                         integrator="split", reorder=True, **kw)
+        sim.step(1500)
+        return sim
+
+    ref = run()
+    assert ref.reorder and np.isfinite(ref.t_evac).sum() > 0  # slots sorted by cell; some agents left
+    sim = run(parallel=True, threads=2)
+    for name in ("x", "y", "vx", "vy", "ids", "stage"):
+        np.testing.assert_array_equal(getattr(sim, name), getattr(ref, name), err_msg=name)
+    np.testing.assert_array_equal(sim.t_evac, ref.t_evac)
+
+
 def test_skin_changes_only_rounding():
     """The Verlet skin changes which pairs are listed, not which interact: results agree to rounding
     over a short horizon (chaos amplifies rounding later)."""
