@@ -610,7 +610,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"  N = {n}: {g['planned']} runs planned, {g['sampled']} sampled, "
                   f"{g['mean_core_s']:.2f} core-s per run")
         print(f"reproduce {plan.name}: {est['runs']} runs ≈ {est['core_hours']:.2f} core-hours, "
-              f"≈ {est['wall_minutes']:.1f} min on {est['workers']} workers; wrote {Path(args.out) / 'estimate.json'}")
+              f"≈ {est['wall_minutes']:.1f} min on {est['workers']} workers; "
+              f"wrote {Path(args.out) / 'estimate.json'}")
         return 0
     try:
         res = reproduce(plan, args.out, executor=executor, allow_mixed=args.allow_mixed,

@@ -19,12 +19,14 @@ import time
 
 import numpy as np
 
+from ..sfm.params import RADIUS
+
 #: Largest overlap of one pair ``R_ij − r_ij`` [m] counted as physical (1.5 agent radii: a centre
 #: inside the inner half of the other body means bodies passing through each other). The engine
 #: raises ``SimulationError`` (kind ``"overlap"``) above its ``max_overlap``, by default the same
 #: bound, so this independent O(N²) check can only catch a bug in that guard. The per-agent total
 #: ``o_i`` (a sum over up to ~6 contacts) is reported too but not bounded.
-MAX_OVERLAP = 1.5 * 0.23
+MAX_OVERLAP = 1.5 * RADIUS
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

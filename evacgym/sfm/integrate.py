@@ -429,9 +429,10 @@ def advance(x, y, vx, vy, fx, fy, rad, ids, stage, last_door, t_evac, hc, hs, sf
     """Advance up to ``n_steps`` steps in place.
 
     Stops early once ``counters[C_EVAC] >= n_target`` or on a guard failure, which fills
-    ``err = [code, agent id, step, wall or the other agent's id (ERR_OVERLAP)]`` and returns with the state of the failing step. With
-    ``ERR_CAPACITY`` the neighbour or contact arrays are too small: the caller grows them and calls
-    again; the interrupted step resumes (``counters[C_PHASE]``). Returns the number of steps taken.
+    ``err = [code, agent id, step, wall or the other agent's id (ERR_OVERLAP)]`` and returns with
+    the state of the failing step. With ``ERR_CAPACITY`` the neighbour or contact arrays are too
+    small: the caller grows them and calls again; the interrupted step resumes
+    (``counters[C_PHASE]``). Returns the number of steps taken.
     """
     dt = fset[F_DT]
     skin = fset[F_SKIN]

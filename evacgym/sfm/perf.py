@@ -48,8 +48,8 @@ def phase_times(sim, budget_s: float = 0.2) -> dict:
                           s.rule, s._wall_side, k_eval, s._flag, s._mode, hstep, s._udx, s._udy, s._wprop, par)
 
     def pairs(r):
-        _ph.repeat_pairs(r, n, s.x, s.y, s.vx, s.vy, s.fx, s.fy, s.rad, s._nb_start, s._nb_j, s._pfx, s._pfy, s._pc, s._par, s._mode, hstep, s._ci, s._cj, s._cfac, s._ctx, s._cty, s._omax,
-                         par)
+        _ph.repeat_pairs(r, n, s.x, s.y, s.vx, s.vy, s.fx, s.fy, s.rad, s._nb_start, s._nb_j, s._pfx, s._pfy,
+                         s._pc, s._par, s._mode, hstep, s._ci, s._cj, s._cfac, s._ctx, s._cty, s._omax, par)
 
     out = {"rebuild": _best(rebuild, budget_s), "agents": _best(agents, budget_s), "pairs": _best(pairs, budget_s)}
     if s._mode == 1:

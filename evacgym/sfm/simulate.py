@@ -490,9 +490,10 @@ class Simulation:
                 self._door_seg, self._door_nrm, self._door_stage, self._door_exit, self._door_geo,
                 self._stage_doors, self.n_stages, self._par,
                 self.rule, self._fset, n_steps - taken, target, self.parallel, self._flag, self._wall_side,
-                self._mode, self._udx, self._udy, self._wprop, self._nb_start, self._nb_j, self._pfx, self._pfy, self._pc, self._ci, self._cj, self._cfac, self._ctx, self._cty,
-                self._omax, self._grid_f, self._grid_i, self._cell_start, self._cell_items, self._agent_cell, self._xref,
-                self._yref, self.reorder, self._fbuf, self._ibuf, self._wbuf,
+                self._mode, self._udx, self._udy, self._wprop, self._nb_start, self._nb_j, self._pfx, self._pfy,
+                self._pc, self._ci, self._cj, self._cfac, self._ctx, self._cty, self._omax, self._grid_f,
+                self._grid_i, self._cell_start, self._cell_items, self._agent_cell, self._xref, self._yref,
+                self.reorder, self._fbuf, self._ibuf, self._wbuf,
             )
             if self._err[0] != _int.ERR_CAPACITY:
                 break
@@ -503,11 +504,12 @@ class Simulation:
         return int(taken)
 
     def _raise(self) -> None:
-        code, agent, step, wall = (int(v) for v in self._err)
+        code, agent, step, extra = (int(v) for v in self._err)  # extra: the wall, or the other agent
         t = step * self.dt
         slot = int(np.nonzero(self.ids[: self.n_active] == agent)[0][0])
         where = f"at step {step} (t = {t:.4f} s), agent {agent} at ({self.x[slot]:.3f}, {self.y[slot]:.3f}) m"
         speed = math.hypot(self.vx[slot], self.vy[slot])
+        wall = other = -1
         if code == _int.ERR_NONFINITE:
             msg, kind = f"non-finite position or velocity {where}", "nonfinite"
         elif code == _int.ERR_SPEED:
@@ -515,15 +517,16 @@ class Simulation:
                    f"dt = {self.dt:g} s is probably too large")
             kind = "speed"
         elif code == _int.ERR_OVERLAP:
-            msg = (f"agents {agent} and {wall} overlap by {self._omax[0]:.3g} m, above max_overlap = "
+            other = extra
+            msg = (f"agents {agent} and {other} overlap by {self._omax[0]:.3g} m, above max_overlap = "
                    f"{self.params.overlap_limit:g} m, {where}; the crowd is compressed beyond the model's "
                    f"range (v_d too high or dt too large)")
             kind = "overlap"
-            raise SimulationError(msg, kind=kind, step=step, time=t, agent=agent, other=wall)
         else:
+            wall = extra
             msg = f"agent pushed through wall segment {wall} {self.walls[wall].tolist()} {where}"
             kind = "wall"
-        raise SimulationError(msg, kind=kind, step=step, time=t, agent=agent, wall=wall)
+        raise SimulationError(msg, kind=kind, step=step, time=t, agent=agent, wall=wall, other=other)
 
     # -------------------------------------------------------------------- observation
     def active(self) -> dict[str, np.ndarray]:
