@@ -6,11 +6,29 @@ import numpy as np
 import pytest
 
 from evacgym.sfm import Door, Layout, Region, Segment, SFMParams, Simulation
-from evacgym.sfm.forces import pair_force, wall_force
+from evacgym.sfm.forces import body, desire, pair_kernel, sliding, social, wall_sliding
 
 from conftest import open_field
 
 P = SFMParams.paper()
+
+
+def pair_force(dx, dy, r, rij, dvx, dvy, A, B, kn, kt):
+    """Total pair force on i (velocity-Verlet mode), through the engine's own pair kernel."""
+    fx, fy, _, _, _ = pair_kernel(dx, dy, r * r, rij, dvx, dvy, A, 1.0 / B, kn, kt, 0)
+    return fx, fy
+
+
+def test_force_terms_are_the_papers_equations():
+    """Eq. 2, 3, 4 term by term, as the engine evaluates them."""
+    g = 0.03
+    assert social(g, P.A, 1 / P.B) == pytest.approx(P.A * math.exp(g / P.B), rel=1e-15)
+    assert body(g, P.k_n) == P.k_n * g
+    # Δv·t with t = (0, 1): only the y component counts
+    assert sliding(g, P.kappa_t, 0.7, 0.5, 0.0, 1.0) == pytest.approx(P.kappa_t * g * 0.5, rel=1e-15)
+    assert wall_sliding(g, P.kappa_t, 0.7, 0.5, 1.0, 0.0) == pytest.approx(-P.kappa_t * g * 0.7, rel=1e-15)
+    fx, fy = desire(6.0, 0.6, 0.8, 1.0, -1.0, P.mass / P.tau)
+    assert (fx, fy) == pytest.approx((P.mass * (3.6 - 1.0) / P.tau, P.mass * (4.8 + 1.0) / P.tau), rel=1e-14)
 
 
 def test_free_agent_relaxes_exponentially(field):
@@ -67,12 +85,17 @@ def test_contact_force_form_and_signs():
 
 
 def test_wall_friction_opposes_sliding():
-    """Agent pressed into a wall while sliding along it: friction opposes the sliding."""
+    """Agent pressed into a wall while sliding along it: the engine's force is the desire (here
+    pure braking), the wall's social and body push, and friction −κ_w g v_t against the sliding."""
+    g = P.radius - 0.15
     for vt in (-3.0, -0.1, 0.2, 4.0):
-        # wall along x below the agent, normal (0, 1), tangent (-1, 0); agent slides with vx = vt
-        fx, fy = wall_force(0.0, 1.0, 0.15, 0.23, vt, 0.0, P.A, P.B, P.k_n, P.kappa_t)
-        assert fx * vt < 0
-        assert fy > 0
+        sim = Simulation(_corridor(), P, positions=[[0.0, 0.15]], velocities=[[vt, 0.0]], dt=1e-4,
+                         integrator="velocity_verlet")
+        sim.set_desire(speed_factor=np.zeros(1))
+        friction = -P.wall_friction * g * vt
+        assert friction * vt < 0
+        assert sim.fx[0] == pytest.approx(-P.mass / P.tau * vt + friction, rel=1e-12)
+        assert sim.fy[0] == pytest.approx(P.A * math.exp(g / P.B) + P.k_n * g, rel=1e-12)
 
 
 def _corridor() -> Layout:

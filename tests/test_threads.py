@@ -17,7 +17,7 @@ def _run(integrator, dt, steps, **kw):
 @pytest.mark.parametrize("integrator,dt,steps", [("velocity_verlet", 2e-4, 3000), ("split", 2e-3, 400)])
 def test_serial_parallel_and_thread_counts_identical(integrator, dt, steps):
     ref = _run(integrator, dt, steps)
-    assert ref.counters[5] > 0  # pairs in the list
+    assert ref.stats()["pairs"] > 0  # pairs in the list
     for kw in ({"parallel": True, "threads": 1}, {"parallel": True, "threads": 2}):
         sim = _run(integrator, dt, steps, **kw)
         for name in ("x", "y", "vx", "vy", "ids", "stage"):
@@ -52,7 +52,7 @@ def test_skin_changes_only_rounding():
     oa, ob = np.argsort(a.ids[: a.n_active]), np.argsort(b.ids[: b.n_active])
     np.testing.assert_allclose(a.x[: a.n_active][oa], b.x[: b.n_active][ob], rtol=0, atol=1e-9)
     np.testing.assert_allclose(a.vy[: a.n_active][oa], b.vy[: b.n_active][ob], rtol=0, atol=1e-7)
-    assert a.counters[4] > b.counters[4]  # more rebuilds without skin
+    assert a.stats()["rebuilds"] > b.stats()["rebuilds"]  # more rebuilds without skin
 
 
 def test_reorder_keeps_identities():

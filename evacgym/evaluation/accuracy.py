@@ -131,10 +131,9 @@ def _trajectory_run(task: tuple) -> dict:
     pos = np.column_stack([a["x"][keep], a["y"][keep]])
     vel = np.column_stack([a["vx"][keep], a["vy"][keep]])
     ids = a["id"][keep]
+    # the vestibule agents stay in their stage
     sim = Simulation(_layout(cfg), _params(cfg["vd"], setting["cutoff"]), positions=pos, velocities=vel,
-                     dt=setting["dt"], integrator=setting["integrator"])
-    sim.stage[: len(ids)] = a["stage"][keep]  # the vestibule agents stay in their stage
-    sim._forces()
+                     stages=a["stage"][keep], dt=setting["dt"], integrator=setting["integrator"])
     steps = int(round(cfg["horizon"] / setting["dt"]))
     t0 = time.perf_counter()
     try:

@@ -83,28 +83,23 @@ def make_sim(layout, params, state, **kw):
     from ..sfm import Simulation
 
     pos, vel, stage = state
-    sim = Simulation(layout, params, positions=pos, velocities=vel, **kw)
-    sim.stage[: len(stage)] = stage
-    sim._forces()
-    return sim
+    return Simulation(layout, params, positions=pos, velocities=vel, stages=stage, **kw)
 
 
 def time_steps(sim, steps: int, repeat: int) -> tuple[float, dict]:
     """Minimum ns per agent-step over ``repeat`` windows of ``steps`` steps (state advances)."""
-    from ..sfm import integrate as I
-
     best = math.inf
     info = {}
     sim.step(min(steps, 20))  # compile / touch
     for _ in range(repeat):
-        a0, r0, s0 = sim.agent_steps, int(sim.counters[I.C_REBUILDS]), sim.steps
+        a0, r0, s0 = sim.agent_steps, sim.stats()["rebuilds"], sim.steps
         t = time.perf_counter()
         sim.step(steps)
         dt = time.perf_counter() - t
         work = sim.agent_steps - a0
         if work > 0 and 1e9 * dt / work < best:
             best = 1e9 * dt / work
-            info = {"rebuild_every_steps": (sim.steps - s0) / max(1, int(sim.counters[I.C_REBUILDS]) - r0),
+            info = {"rebuild_every_steps": (sim.steps - s0) / max(1, sim.stats()["rebuilds"] - r0),
                     "n_active": sim.n_active}
     return best, info
 
@@ -129,11 +124,10 @@ def bench_size(args, n: int, threads: int, state=None) -> dict:
     phases = {"neighbour_list": 1e9 * ph["rebuild"] / na / every, "agent_forces": 1e9 * ph["pairs"] / na,
               "walls_routing_desire": 1e9 * ph["agents"] / na, "dissipative_step": 1e9 * ph["dissipate"] / na}
     phases["integration_other"] = max(0.0, ns - sum(phases.values()))
-    from ..sfm import integrate as I
-
+    st = sim.stats()
     return {"n": n, "n_active": sim.n_active, "threads": threads, "ns_per_agent_step": ns, "phases_ns": phases,
-            "rebuild_every_steps": every, "pairs_per_agent": int(sim.counters[I.C_PAIRS]) / na,
-            "contacts_per_agent": int(sim.counters[I.C_CONTACTS]) / na if sim._mode == 1 else None,
+            "rebuild_every_steps": every, "pairs_per_agent": st["pairs"] / na,
+            "contacts_per_agent": st["contacts"] / na if sim.integrator == "split" else None,
             "memory_bytes_per_agent": sim.memory_bytes / n, "integrator": sim.integrator, "dt": sim.dt,
             "cutoff": sim.params.social_cutoff, "skin": sim.skin, "reorder": sim.reorder, "steps": steps}
 
@@ -155,15 +149,6 @@ def _evac(args, dt, **kw):
             best, res = r.wall_time_s, r
     return {"wall_s": best, "agent_steps": res.agent_steps, "ns_per_agent_step": 1e9 * best / max(res.agent_steps, 1),
             "flow": res.flow, "finished": res.finished}
-
-
-def _all_walls_per_agent(sim):
-    """Make every agent look at every wall (undo the wall grid) — for the skip benchmark only."""
-    m = len(sim.walls)
-    sim._wgrid_f = np.array([-1e9, -1e9, 1e-12])
-    sim._wgrid_i = np.array([1, 1], dtype=np.int64)
-    sim._ww_start = np.array([0, m], dtype=np.int64)
-    sim._ww_idx = np.arange(m, dtype=np.int64)
 
 
 def bench_skips(args) -> list[dict]:
@@ -192,7 +177,7 @@ def bench_skips(args) -> list[dict]:
     steps = args.steps or max(20, int(0.5 / args.dt))
     for label, kw_a, kw_b, hook, what in (
         ("neighbour list rebuilt only when moved > skin/2", {}, {"skin": 0.0}, None, "skin 0.2 m vs rebuild every step"),
-        ("walls looked up by cell", {}, {}, _all_walls_per_agent, "wall grid vs every wall for every agent"),
+        ("walls looked up by cell", {}, {"wall_lookup": "all"}, None, "wall grid vs every wall for every agent"),
     ):
         sa = make_sim(layout, _params(args), state, dt=args.dt, integrator=args.integrator, **kw_a)
         sb = make_sim(layout, _params(args), state, dt=args.dt, integrator=args.integrator, **kw_b)

@@ -1,20 +1,29 @@
-"""The forces of the paper (Eqs. 1–4, SPEC §3), as numba kernels.
+"""The forces of the paper (Eqs. 1–4, SPEC §3), one small numba function per term.
 
-For agent ``i``: ``m dv_i/dt = f_d + Σ_j f_s + Σ_j f_p`` over agents and walls ``j``:
+For agent ``i``: ``m dv_i/dt = f_d + Σ_j f_s + Σ_j f_p`` over agents and walls ``j`` (Eq. 1):
 
-* desire  ``f_d = m (v_d ê_d − v_i) / τ``                               (Eq. 2, :func:`desire_force`)
-* social  ``f_s = A exp((R_ij − r_ij)/B) n_ij``                         (Eq. 3)
-* physical, when ``g = R_ij − r_ij > 0``:
-  ``f_p = κ_t g (Δv_ji · t_ij) t_ij + k_n g n_ij``                      (Eq. 4)
+=====================  ==========================================  ==========================
+term                   formula                                     function
+=====================  ==========================================  ==========================
+desire (Eq. 2)         ``m (v_d ê_d − v_i) / τ``                   :func:`desire`
+social (Eq. 3)         ``A exp(g/B) n_ij``, ``g = R_ij − r_ij``    :func:`social`
+body (Eq. 4, 2nd)      ``k_n g n_ij`` when ``g > 0``               :func:`body`
+sliding (Eq. 4, 1st)   ``κ_t g (Δv_ji · t_ij) t_ij`` when ``g > 0``  :func:`sliding`
+wall social, body      the same with ``R_ij = R_i``, walls at rest  :func:`social`, :func:`body`
+wall sliding           ``−κ_w g (v_i · t) t``                      :func:`wall_sliding`
+=====================  ==========================================  ==========================
 
 ``n_ij`` points from ``j`` to ``i``, ``t_ij`` is ``n_ij`` turned +90°, ``Δv_ji = v_j − v_i``.
-Walls are segments at rest: ``r`` is the distance to the closest point of the segment,
-``R_ij = R_i``, the same ``A``, ``B``, ``k_n``, and friction ``−κ_w g (v_i · t) t`` opposing the
-agent's sliding. Each wall segment acts on its own (per-segment walls, as LAMMPS-style segment
-walls do): where two segments meet at a concave corner an agent in the corner feels both; at a
-free end (a door jamb) the closest point is the end point, which then acts as a point obstacle.
+For walls, ``r`` is the distance to the closest point of the segment. Each wall segment acts on
+its own (per-segment walls, as LAMMPS-style segment walls do): where two segments meet at a
+concave corner an agent in the corner feels both; at a free end (a door jamb) the closest point
+is the end point, which then acts as a point obstacle. The social force is dropped beyond a
+surface gap of ``social_cutoff`` (``SFMParams``).
 
-The social force is dropped beyond a surface gap of ``social_cutoff`` (``SFMParams``).
+The engine's loops (:mod:`.integrate`) call :func:`pair_kernel` (one agent pair) and
+:func:`wall_pass` (the walls near one agent), which compose the terms; tests call the same
+functions. To add a term, write it here as an ``inline="always"`` function and add it where
+``pair_kernel`` or ``wall_pass`` sums the others (docs/performance.md walks through an example).
 """
 
 from __future__ import annotations
@@ -22,44 +31,75 @@ from __future__ import annotations
 import math
 
 import numba as nb
-import numpy as np
 
 from .neighbours import cell_of
-from .params import SFMParams
 
-__all__ = ["param_vector", "desire_force", "pair_force", "wall_force", "wall_pass", "pair_kernel"]
+__all__ = ["desire", "social", "body", "sliding", "wall_sliding", "sliding_decay", "wall_propagator",
+           "pair_kernel", "wall_pass", "closest_on_segment"]
 
-# Indices into the parameter vector handed to kernels.
-P_A, P_B, P_KT, P_KN, P_KW, P_TAU, P_M, P_VD, P_CUT, P_VMAX, P_OMAX = range(11)
-
-
-def param_vector(p: SFMParams) -> np.ndarray:
-    """Pack :class:`SFMParams` into the float vector the kernels read."""
-    return np.array(
-        [p.A, p.B, p.kappa_t, p.k_n, p.wall_friction, p.tau, p.mass, p.v_d, p.social_cutoff, p.speed_limit,
-         p.overlap_limit],
-        dtype=np.float64,
-    )
+_INLINE = dict(cache=True, error_model="numpy", inline="always")
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
-def desire_force(vx: float, vy: float, ex: float, ey: float, v_des: float, m: float, tau: float):
-    """Eq. 2: ``m (v_des ê − v) / τ`` [N]."""
-    return m * (v_des * ex - vx) / tau, m * (v_des * ey - vy) / tau
+# ----------------------------------------------------------------------------------- terms
+@nb.njit(**_INLINE)
+def desire(v_des, ex, ey, vx, vy, m_tau):
+    """Eq. 2: desire force ``(m/τ) (v_des ê − v)`` [N]; ``m_tau = m/τ`` [kg/s], ``v_des`` [m/s]."""
+    return m_tau * (v_des * ex - vx), m_tau * (v_des * ey - vy)
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
-def pair_force(dx, dy, r, rij, dvx, dvy, A, B, kn, kt):
-    """Force on ``i`` from ``j`` at centre distance ``r`` [m] (Eqs. 3–4), friction included.
-
-    ``(dx, dy) = x_i − x_j``; ``(dvx, dvy) = v_j − v_i``. Returns ``(fx, fy)`` [N]. The same
-    arithmetic as the engine's :func:`pair_kernel` (mode 0), which it calls.
-    """
-    fx, fy, _, _, _ = pair_kernel(dx, dy, r * r, rij, dvx, dvy, A, 1.0 / B, kn, kt, 0)
-    return fx, fy
+@nb.njit(**_INLINE)
+def social(g, A, inv_b):
+    """Eq. 3: magnitude of the social force ``A e^{g/B}`` [N] along ``n``; ``g = R_ij − r_ij`` [m],
+    ``inv_b = 1/B`` [1/m]."""
+    return A * math.exp(g * inv_b)
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@nb.njit(**_INLINE)
+def body(g, kn):
+    """Eq. 4, second term: magnitude of the body force ``k_n g`` [N] along ``n`` (for ``g > 0``)."""
+    return kn * g
+
+
+@nb.njit(**_INLINE)
+def sliding(g, kt, dvx, dvy, tx, ty):
+    """Eq. 4, first term: tangential component ``κ_t g (Δv_ji · t)`` [N] of the sliding friction on
+    ``i`` (for ``g > 0``), ``Δv_ji = v_j − v_i`` [m/s]; the force is this times ``t``."""
+    return kt * g * (dvx * tx + dvy * ty)
+
+
+@nb.njit(**_INLINE)
+def wall_sliding(g, kw, vx, vy, tx, ty):
+    """Wall friction: tangential component ``−κ_w g (v_i · t)`` [N] (for ``g > 0``); the wall is at
+    rest, so it opposes the agent's own sliding."""
+    return -(kw * g) * (vx * tx + vy * ty)
+
+
+@nb.njit(**_INLINE)
+def sliding_decay(g, kt, s2):
+    """Exact decay factor of a contact's relative sliding velocity over a sub-step ``s``
+    (split integrator): ``exp(−2 κ_t g s / m)``, with ``s2 = −2 s/m`` [s/kg]."""
+    return math.exp(s2 * (kt * g))
+
+
+@nb.njit(**_INLINE)
+def wall_propagator(wxx, wxy, wyy, s):
+    """``exp(−W s)`` of the symmetric wall-friction matrix ``W = Σ κ_w g t tᵀ / m`` [1/s] as
+    ``(xx, xy, yy)``, ``s`` [s] (by its eigenvalues; the identity without wall contact)."""
+    if wxx + wyy > 0.0:
+        mu = 0.5 * (wxx + wyy)
+        dd = math.sqrt(0.25 * (wxx - wyy) ** 2 + wxy * wxy)
+        e1 = math.exp(-s * (mu - dd))
+        e2 = math.exp(-s * (mu + dd))
+        ch = 0.5 * (e1 + e2)
+        if dd > 1e-12 * mu:
+            sh = 0.5 * (e1 - e2) / dd
+        else:
+            sh = s * math.exp(-s * mu)
+        return ch - sh * (wxx - mu), -sh * wxy, ch - sh * (wyy - mu)
+    return 1.0, 0.0, 1.0
+
+
+@nb.njit(**_INLINE)
 def closest_on_segment(px, py, x0, y0, x1, y1):
     """Closest point of segment ``(x0, y0)–(x1, y1)`` to ``(px, py)``."""
     sx = x1 - x0
@@ -72,28 +112,36 @@ def closest_on_segment(px, py, x0, y0, x1, y1):
     return x0 + t * sx, y0 + t * sy
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
-def wall_force(nx, ny, r, ri, vx, vy, A, B, kn, kw):
-    """Force on an agent of radius ``ri`` at distance ``r`` [m] from a wall at rest, ``(nx, ny)``
-    the unit normal from the wall to the agent; ``r`` may be negative (centre pushed past the
-    line, see :func:`wall_pass`). Returns ``(fx, fy)`` [N]."""
-    g = ri - r
-    fn = A * math.exp(g / B)
+# ------------------------------------------------------------------------------ composed
+@nb.njit(**_INLINE)
+def pair_kernel(dx, dy, r2, rij, dvx, dvy, A, inv_b, kn, kt, mode):
+    """Force on ``i`` from ``j`` (``(dx, dy) = x_i − x_j``, ``r2 = |x_i − x_j|²`` [m²],
+    ``(dvx, dvy) = v_j − v_i`` [m/s]) and the contact data.
+
+    Returns ``(fx, fy, g, tx, ty)``: the force [N], the overlap ``g = R_ij − r`` [m] (negative
+    without contact) and the tangent ``t``. Mode 0 includes the sliding friction (Eq. 4, first
+    term) in the force; mode 1 does not (the split integrator integrates it exactly).
+    """
+    r = math.sqrt(r2)
+    inv = 1.0 / r
+    nx = dx * inv
+    ny = dy * inv
+    g = rij - r
+    fn = social(g, A, inv_b)
     fx = 0.0
     fy = 0.0
     if g > 0.0:
-        fn += kn * g
-        tx = -ny
-        ty = nx
-        ft = -kw * g * (vx * tx + vy * ty)
-        fx = ft * tx
-        fy = ft * ty
-    return fx + fn * nx, fy + fn * ny
+        fn += body(g, kn)
+        if mode == 0:
+            ft = sliding(g, kt, dvx, dvy, -ny, nx)
+            fx = -ft * ny
+            fy = ft * nx
+    return fx + fn * nx, fy + fn * ny, g, -ny, nx
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
-def wall_pass(i, xi, yi, vxi, vyi, ri, walls, cw_start, cw_idx, c, par, wall_side, k_eval, mode):
-    """Forces of the walls listed for wall-grid cell ``c`` on agent ``i``.
+@nb.njit(**_INLINE)
+def wall_pass(i, xi, yi, vxi, vyi, ri, geometry, settings, wall_side, k_eval, mode):
+    """Forces of the walls near agent (slot) ``i`` at ``(xi, yi)`` [m], velocity [m/s], radius [m].
 
     Returns ``(fx, fy, pierced wall or -1, wxx, wxy, wyy)``; ``W = Σ κ_w g t tᵀ`` is the wall
     sliding-friction matrix (mode 1; zero in mode 0 where friction is in the force).
@@ -106,11 +154,16 @@ def wall_pass(i, xi, yi, vxi, vyi, ri, walls, cw_start, cw_idx, c, par, wall_sid
     instead of saturating at ``A e^{R/B}`` ≈ 35 kN, which dense crowds at ``v_d = 6`` exceed. A
     centre more than ``R`` past the line is reported as pierced.
     """
-    A = par[P_A]
-    inv_b = 1.0 / par[P_B]
-    kn = par[P_KN]
-    kw = par[P_KW]
-    cut = par[P_CUT]
+    A = settings.A
+    inv_b = 1.0 / settings.B
+    kn = settings.k_n
+    kw = settings.kappa_w
+    cut = settings.cutoff
+    walls = geometry.walls
+    cw_start = geometry.wall_start
+    cw_idx = geometry.wall_idx
+    g = geometry
+    c = cell_of(xi, yi, g.wall_x0, g.wall_y0, g.wall_inv, g.wall_nx, g.wall_ny)
     fx = 0.0
     fy = 0.0
     wxx = 0.0
@@ -159,43 +212,18 @@ def wall_pass(i, xi, yi, vxi, vyi, ri, walls, cw_start, cw_idx, c, par, wall_sid
             nxw = side * lnx
             nyw = side * lny
         g = ri - r
-        fn = A * math.exp(g * inv_b)
+        fn = social(g, A, inv_b)
         if g > 0.0:
-            fn += kn * g
-            cw = kw * g
+            fn += body(g, kn)
             if mode == 0:
-                ft = -cw * (vxi * -nyw + vyi * nxw)
+                ft = wall_sliding(g, kw, vxi, vyi, -nyw, nxw)
                 fx -= ft * nyw
                 fy += ft * nxw
             else:
+                cw = kw * g
                 wxx += cw * nyw * nyw
                 wxy -= cw * nxw * nyw
                 wyy += cw * nxw * nxw
         fx += fn * nxw
         fy += fn * nyw
     return fx, fy, pierced, wxx, wxy, wyy
-
-
-@nb.njit(cache=True, error_model="numpy", inline="always")
-def pair_kernel(dx, dy, r2, rij, dvx, dvy, A, inv_b, kn, kt, mode):
-    """Force on ``i`` from ``j`` (``r2 = |x_i − x_j|²``) and, for mode 1, the contact data.
-
-    Returns ``(fx, fy, g, tx, ty)``: the overlap ``g = R_ij − r`` (negative without contact) and the
-    tangent ``t``. Mode 0 includes the sliding friction ``κ_t g (Δv·t) t`` in the force; mode 1
-    does not (the caller integrates it exactly).
-    """
-    r = math.sqrt(r2)
-    inv = 1.0 / r
-    nx = dx * inv
-    ny = dy * inv
-    g = rij - r
-    fn = A * math.exp(g * inv_b)
-    fx = 0.0
-    fy = 0.0
-    if g > 0.0:
-        fn += kn * g
-        if mode == 0:
-            ft = kt * g * (dvx * -ny + dvy * nx)
-            fx = -ft * ny
-            fy = ft * nx
-    return fx + fn * nx, fy + fn * ny, g, -ny, nx

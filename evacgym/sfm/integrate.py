@@ -46,29 +46,19 @@ from __future__ import annotations
 import math
 
 import numba as nb
-import numpy as np
 
-from .forces import P_KT, P_M, P_TAU, P_VD, P_VMAX, P_OMAX, P_A, P_B, P_KN, P_CUT, pair_kernel, wall_pass
-from .neighbours import build_cells, cell_of
+from .crossing import cross_doors, remove_evacuated
+from .forces import desire, pair_kernel, sliding_decay, wall_pass, wall_propagator
 from .routing import desired_direction
-from .verlet_list import build_half_list, permute_slots
+from .state import FAULT_NONE, FAULT_NONFINITE, FAULT_OVERLAP, FAULT_SPEED, FAULT_WALL
+from .verlet_list import build_half_list, sort_by_cell
 
-__all__ = ["ERR_NONE", "ERR_NONFINITE", "ERR_SPEED", "ERR_WALL", "ERR_CAPACITY", "ERR_OVERLAP", "INTEGRATORS",
-           "integrator_code", "compute_forces", "refresh", "advance"]
-
-ERR_NONE, ERR_NONFINITE, ERR_SPEED, ERR_WALL, ERR_CAPACITY, ERR_OVERLAP = 0, 1, 2, 3, 4, 5
+__all__ = ["INTEGRATORS", "integrator_code", "compute_forces", "rebuild", "refresh", "dissipate", "advance"]
 
 #: Integrator names, by code.
 INTEGRATORS = ("velocity_verlet", "split")
 _ALIASES = {"verlet": "velocity_verlet", "vv": "velocity_verlet"}
-
-# Layout of the integer counter vector shared with Python.
-(C_ACTIVE, C_EVAC, C_STEP, C_AGENT_STEPS, C_REBUILDS, C_PAIRS, C_CONTACTS, C_PHASE, C_DIRTY,
- C_NEED) = range(10)
-N_COUNTERS = 10
-
-# Float settings vector: dt, skin, removal distance.
-F_DT, F_SKIN, F_REMOVAL = range(3)
+_JIT = dict(cache=True, error_model="numpy")
 
 
 def integrator_code(name: str) -> int:
@@ -79,102 +69,95 @@ def integrator_code(name: str) -> int:
     return INTEGRATORS.index(name)
 
 
-# ------------------------------------------------------------------------------ force pieces
-@nb.njit(cache=True, error_model="numpy")
-def _agents_range(lo, hi, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                  walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par, rule,
-                  wall_side, k_eval, flag, mode, hstep, udx, udy, wprop):
-    """Desire and wall forces of agents ``lo..hi-1`` (mode 1: their desired velocities and wall
-    propagators ``exp(−W s/m)``)."""
-    m_tau = par[P_M] / par[P_TAU]
+# ------------------------------------------------------------------------------ force loops
+@nb.njit(**_JIT)
+def agents_range(lo, hi, agents, control, geometry, scratch, settings, k_eval):
+    """Routing, desire and wall forces of slots ``lo..hi-1`` into ``agents.fx, fy``; in the split
+    integrator (code 1) the desire goes to ``scratch.udx, udy`` (the desired velocity) and the wall
+    friction to the propagators ``scratch.wprop`` instead. ``scratch.flag[i]`` is set to a wall
+    slot ``i`` pierced, else -1."""
+    mode = settings.integrator
+    m_tau = settings.mass / settings.tau
+    s_prop = 0.5 * settings.dt / settings.mass
+    x = agents.x
+    y = agents.y
+    vx = agents.vx
+    vy = agents.vy
+    fx = agents.fx
+    fy = agents.fy
+    rad = agents.rad
+    ids = agents.ids
+    hc = control.heading_cos
+    hs = control.heading_sin
+    sf = control.speed_factor
+    absolute = control.absolute
     for i in range(lo, hi):
         a = ids[i]
         xi = x[i]
         yi = y[i]
-        ex, ey = desired_direction(xi, yi, stage[i], last_door[i], door_geo, door_nrm, stage_doors,
-                                   n_stages, rad[i], rule)
+        ex, ey = desired_direction(xi, yi, agents.stage[i], agents.last_door[i], geometry.door_geo,
+                                   geometry.door_nrm, geometry.stage_doors, geometry.n_stages, rad[i],
+                                   settings.routing)
         if absolute[a]:
             dxe = hc[a]
             dye = hs[a]
         else:
             dxe = hc[a] * ex - hs[a] * ey
             dye = hs[a] * ex + hc[a] * ey
-        # walls: only if the agent's wall cell lists any (most agents are far from walls)
-        c = cell_of(xi, yi, wgf[0], wgf[1], wgf[2], wgi[0], wgi[1])
-        gx = 0.0
-        gy = 0.0
-        pierced = -1
-        wxx = 0.0
-        wxy = 0.0
-        wyy = 0.0
-        if cw_start[c + 1] > cw_start[c]:
-            gx, gy, pierced, wxx, wxy, wyy = wall_pass(i, xi, yi, vx[i], vy[i], rad[i], walls, cw_start, cw_idx,
-                                                       c, par, wall_side, k_eval, mode)
-        flag[i] = pierced
+        gx, gy, pierced, wxx, wxy, wyy = wall_pass(i, xi, yi, vx[i], vy[i], rad[i], geometry, settings,
+                                                   agents.wall_side, k_eval, mode)
+        scratch.flag[i] = pierced
+        vdes = settings.v_d * sf[a]
         if mode == 0:
-            vdes = par[P_VD] * sf[a]
-            fx[i] = m_tau * (vdes * dxe - vx[i]) + gx
-            fy[i] = m_tau * (vdes * dye - vy[i]) + gy
+            fdx, fdy = desire(vdes, dxe, dye, vx[i], vy[i], m_tau)
+            fx[i] = fdx + gx
+            fy[i] = fdy + gy
         else:
-            vdes = par[P_VD] * sf[a]
-            udx[i] = vdes * dxe
-            udy[i] = vdes * dye
+            scratch.udx[i] = vdes * dxe
+            scratch.udy[i] = vdes * dye
             fx[i] = gx
             fy[i] = gy
-            # exp(−W s/m) for the symmetric 2×2 W, s = hstep, by its eigenvalues
-            s = hstep / par[P_M]
-            if wxx + wyy > 0.0:
-                mu = 0.5 * (wxx + wyy)
-                dd = math.sqrt(0.25 * (wxx - wyy) ** 2 + wxy * wxy)
-                e1 = math.exp(-s * (mu - dd))
-                e2 = math.exp(-s * (mu + dd))
-                ch = 0.5 * (e1 + e2)
-                if dd > 1e-12 * mu:
-                    sh = 0.5 * (e1 - e2) / dd
-                else:
-                    sh = s * math.exp(-s * mu)
-                wprop[i, 0] = ch - sh * (wxx - mu)
-                wprop[i, 1] = -sh * wxy
-                wprop[i, 2] = ch - sh * (wyy - mu)
-            else:
-                wprop[i, 0] = 1.0
-                wprop[i, 1] = 0.0
-                wprop[i, 2] = 1.0
+            pxx, pxy, pyy = wall_propagator(wxx, wxy, wyy, s_prop)
+            scratch.wprop[i, 0] = pxx
+            scratch.wprop[i, 1] = pxy
+            scratch.wprop[i, 2] = pyy
 
 
-@nb.njit(cache=True, error_model="numpy")
-def _agents_serial(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                   walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par, rule,
-                   wall_side, k_eval, flag, mode, hstep, udx, udy, wprop):
-    _agents_range(0, n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                  walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par, rule,
-                  wall_side, k_eval, flag, mode, hstep, udx, udy, wprop)
-
-
-@nb.njit(cache=True, error_model="numpy", parallel=True)
-def _agents_parallel(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                     walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par, rule,
-                     wall_side, k_eval, flag, mode, hstep, udx, udy, wprop):
+@nb.njit(**_JIT, parallel=True)
+def agents_parallel(n, agents, control, geometry, scratch, settings, k_eval):
+    """:func:`agents_range` over slots ``0..n-1`` in chunks on numba threads (per-slot work only)."""
     chunk = 256
     nchunks = (n + chunk - 1) // chunk
     for c in nb.prange(nchunks):
-        _agents_range(c * chunk, min(n, (c + 1) * chunk), x, y, vx, vy, fx, fy, rad, ids, stage, last_door,
-                      hc, hs, sf, absolute, walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors,
-                      n_stages, par, rule, wall_side, k_eval, flag, mode, hstep, udx, udy, wprop)
+        agents_range(c * chunk, min(n, (c + 1) * chunk), agents, control, geometry, scratch, settings, k_eval)
 
 
-@nb.njit(cache=True, error_model="numpy")
-def _pairs_serial(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, par, mode, hstep,
-                  ci, cj, cfac, ctx, cty, omax):
+@nb.njit(**_JIT)
+def pairs_serial(n, agents, scratch, settings, tally):
     """Pair forces by Newton's third law, scattered in increasing pair order; contacts recorded
-    (mode 1) in the same order; the largest overlap and its pair in ``omax = [g, i, j]``. Returns the
-    number of contacts (may exceed the capacity)."""
-    A = par[P_A]
-    inv_b = 1.0 / par[P_B]
-    kn = par[P_KN]
-    kt = par[P_KT]
-    cut = par[P_CUT]
-    s2 = -2.0 * hstep / par[P_M]
+    (split) in the same order; the largest overlap and its slots in ``tally``. Returns the number
+    of contacts (may exceed the capacity)."""
+    mode = settings.integrator
+    A = settings.A
+    inv_b = 1.0 / settings.B
+    kn = settings.k_n
+    kt = settings.kappa_t
+    cut = settings.cutoff
+    s2 = -2.0 * (0.5 * settings.dt) / settings.mass
+    x = agents.x
+    y = agents.y
+    vx = agents.vx
+    vy = agents.vy
+    fx = agents.fx
+    fy = agents.fy
+    rad = agents.rad
+    nb_start = scratch.nb_start
+    nb_j = scratch.nb_j
+    ci = scratch.ci
+    cj = scratch.cj
+    cfac = scratch.cfac
+    ctx = scratch.ctx
+    cty = scratch.cty
     cap = ci.shape[0]
     nc = 0
     gmax = 0.0
@@ -211,35 +194,38 @@ def _pairs_serial(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, par, mode, hstep
                     if nc < cap:
                         ci[nc] = i
                         cj[nc] = j
-                        cfac[nc] = math.exp(s2 * (kt * g))
+                        cfac[nc] = sliding_decay(g, kt, s2)
                         ctx[nc] = tx
                         cty[nc] = ty
                     nc += 1
         fx[i] = fxi
         fy[i] = fyi
-    omax[0] = gmax
-    omax[1] = gi
-    omax[2] = gj
+    tally.max_overlap[0] = gmax
+    tally.overlap_i[0] = gi
+    tally.overlap_j[0] = gj
     return nc
 
 
-@nb.njit(cache=True, error_model="numpy", parallel=True)
-def _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, pfx, pfy, pc, par,
-                    mode, hstep, ci, cj, cfac, ctx, cty, omax):
-    """Same numbers as :func:`_pairs_serial`: the pair forces are computed in parallel into
-    ``pfx, pfy`` (``pc`` holds the overlap, ``-inf`` for pairs beyond the cutoff), then scattered
-    serially in increasing pair order, which is exactly the serial summation order; the contacts
-    and the largest overlap are recorded in the same pass.
-
-    The contact bookkeeping repeats that of :func:`_pairs_serial` on purpose: factored into an
-    inlined helper returning a tuple it made the whole serial step 15 % slower (284 vs 244 ns per
-    agent-step at N = 200)."""
-    A = par[P_A]
-    inv_b = 1.0 / par[P_B]
-    kn = par[P_KN]
-    kt = par[P_KT]
-    cut = par[P_CUT]
-    s2 = -2.0 * hstep / par[P_M]
+@nb.njit(**_JIT, parallel=True)
+def _pair_forces_parallel(n, agents, scratch, settings):
+    """Each listed pair's force into ``scratch.pfx, pfy`` and overlap into ``scratch.pc`` (``-inf``
+    beyond the cutoff), in parallel over rows."""
+    mode = settings.integrator
+    A = settings.A
+    inv_b = 1.0 / settings.B
+    kn = settings.k_n
+    kt = settings.kappa_t
+    cut = settings.cutoff
+    x = agents.x
+    y = agents.y
+    vx = agents.vx
+    vy = agents.vy
+    rad = agents.rad
+    nb_start = scratch.nb_start
+    nb_j = scratch.nb_j
+    pfx = scratch.pfx
+    pfy = scratch.pfy
+    pc = scratch.pc
     for i in nb.prange(n):
         xi = x[i]
         yi = y[i]
@@ -260,6 +246,36 @@ def _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, pfx, pfy, pc, 
             pfx[k] = gx
             pfy[k] = gy
             pc[k] = g
+
+
+@nb.njit(**_JIT)
+def pairs_parallel(n, agents, scratch, settings, tally):
+    """Same numbers as :func:`pairs_serial`: the pair forces are computed in parallel
+    (:func:`_pair_forces_parallel`), then scattered serially in increasing pair order, which is
+    exactly the serial summation order; the contacts and the largest overlap are recorded in the
+    same pass.
+
+    The contact bookkeeping repeats that of :func:`pairs_serial` on purpose: factored into an
+    inlined helper returning a tuple it made the whole serial step 15 % slower (284 vs 244 ns per
+    agent-step at N = 200)."""
+    _pair_forces_parallel(n, agents, scratch, settings)
+    mode = settings.integrator
+    kt = settings.kappa_t
+    s2 = -2.0 * (0.5 * settings.dt) / settings.mass
+    x = agents.x
+    y = agents.y
+    fx = agents.fx
+    fy = agents.fy
+    nb_start = scratch.nb_start
+    nb_j = scratch.nb_j
+    pfx = scratch.pfx
+    pfy = scratch.pfy
+    pc = scratch.pc
+    ci = scratch.ci
+    cj = scratch.cj
+    cfac = scratch.cfac
+    ctx = scratch.ctx
+    cty = scratch.cty
     cap = ci.shape[0]
     nc = 0
     gmax = 0.0
@@ -288,7 +304,7 @@ def _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, pfx, pfy, pc, 
                     if nc < cap:
                         ci[nc] = i
                         cj[nc] = j
-                        cfac[nc] = math.exp(s2 * (kt * g))
+                        cfac[nc] = sliding_decay(g, kt, s2)
                         # the tangent, as pair_kernel computes it
                         dx = x[i] - x[j]
                         dy = y[i] - y[j]
@@ -298,57 +314,54 @@ def _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, pfx, pfy, pc, 
                     nc += 1
         fx[i] = fxi
         fy[i] = fyi
-    omax[0] = gmax
-    omax[1] = gi
-    omax[2] = gj
+    tally.max_overlap[0] = gmax
+    tally.overlap_i[0] = gi
+    tally.overlap_j[0] = gj
     return nc
 
 
-@nb.njit(cache=True, error_model="numpy")
-def compute_forces(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                   walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par, rule,
-                   wall_side, k_eval, flag, mode, hstep, udx, udy, wprop,
-                   nb_start, nb_j, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel):
-    """Fill ``fx, fy`` for agents ``0..n-1`` from the current neighbour list [N] (mode 0: total
-    force; mode 1: conservative part, plus the contact and wall data of the dissipative step).
+@nb.njit(**_JIT)
+def compute_forces(n, agents, control, geometry, scratch, settings, tally, k_eval):
+    """Fill ``agents.fx, fy`` for slots ``0..n-1`` from the current neighbour list [N]
+    (velocity Verlet: the total force; split: the conservative part, plus the contact and wall
+    data of the dissipative step).
 
-    ``door_geo`` and ``stage_doors`` are the routing tables (:func:`.routing.door_geometry`,
-    :func:`.routing.stage_doors`). ``k_eval`` must grow by one per evaluation (it dates the
-    wall-side memory); ``flag[i]`` is set
-    to a wall that agent ``i`` pierced by more than its radius, else -1. Returns the number of
-    contacts (mode 1; a value above ``len(ci)`` means the contact arrays must grow).
+    ``k_eval`` must grow by one per evaluation (it dates the wall-side memory). Returns the number
+    of contacts (split; a value above ``len(scratch.ci)`` means the contact arrays must grow).
     """
-    if parallel:
-        _agents_parallel(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                         walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par,
-                         rule, wall_side, k_eval, flag, mode, hstep, udx, udy, wprop)
-        return _pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, pfx, pfy, pc,
-                               par, mode, hstep, ci, cj, cfac, ctx, cty, omax)
-    _agents_serial(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                   walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par,
-                   rule, wall_side, k_eval, flag, mode, hstep, udx, udy, wprop)
-    return _pairs_serial(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, par, mode, hstep, ci, cj, cfac, ctx, cty,
-                         omax)
+    if settings.parallel:
+        agents_parallel(n, agents, control, geometry, scratch, settings, k_eval)
+        return pairs_parallel(n, agents, scratch, settings, tally)
+    agents_range(0, n, agents, control, geometry, scratch, settings, k_eval)
+    return pairs_serial(n, agents, scratch, settings, tally)
 
 
-@nb.njit(cache=True, error_model="numpy")
-def rebuild(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, wall_side, reach, agf, agi,
-            cell_start, cell_items, agent_cell, nb_start, nb_j, xref, yref, reorder, fbuf, ibuf, wbuf):
-    """Rebuild the half list (after sorting slots by cell if ``reorder``). Returns the number of
-    pairs (above ``len(nb_j)``: grow and call again)."""
+@nb.njit(**_JIT)
+def rebuild(n, agents, geometry, scratch, settings, tally, reorder):
+    """Rebuild the half list (after sorting slots by cell if ``reorder``); counts the build.
+    Returns the number of pairs (above ``len(scratch.nb_j)``: grow and call again)."""
     if reorder and n > 1:
-        build_cells(x, y, n, agf[0], agf[1], agf[2], agi[0], agi[1], cell_start, cell_items, agent_cell)
-        permute_slots(n, cell_items, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, wall_side, fbuf, ibuf,
-                      wbuf)
-    p = build_half_list(n, x, y, rad, reach, agf[0], agf[1], agf[2], agi[0], agi[1], cell_start, cell_items,
-                        agent_cell, nb_start, nb_j, xref, yref)
+        sort_by_cell(n, agents, geometry, scratch)
+    p = build_half_list(n, agents, geometry, scratch, settings.cutoff + settings.skin)
+    tally.rebuilds[0] += 1
+    tally.pairs[0] = p
     return p
 
 
 # ------------------------------------------------------------------------ dissipative step
-@nb.njit(cache=True, error_model="numpy")
-def dissipate(n, vx, vy, udx, udy, wprop, nc, ci, cj, cfac, ctx, cty, edes, forward):
+@nb.njit(**_JIT)
+def dissipate(n, agents, scratch, nc, edes, forward):
     """Exact linear part over half a step (see the module docstring); ``edes = e^{−(dt/2)/τ}``."""
+    vx = agents.vx
+    vy = agents.vy
+    udx = scratch.udx
+    udy = scratch.udy
+    wprop = scratch.wprop
+    ci = scratch.ci
+    cj = scratch.cj
+    cfac = scratch.cfac
+    ctx = scratch.ctx
+    cty = scratch.cty
     if forward:
         for q in range(nc):
             i = ci[q]
@@ -388,71 +401,58 @@ def dissipate(n, vx, vy, udx, udy, wprop, nc, ci, cj, cfac, ctx, cty, edes, forw
             vy[j] -= du * ty
 
 
-@nb.njit(cache=True, error_model="numpy")
-def refresh(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-            walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par, rule,
-            wall_side, k_eval, flag, mode, hstep, udx, udy, wprop,
-            nb_start, nb_j, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel,
-            reach, agf, agi, cell_start, cell_items, agent_cell, xref, yref, counters):
-    """Rebuild the neighbour list and evaluate the forces at the current state. Returns
-    ``ERR_NONE`` or ``ERR_CAPACITY`` (``counters[C_NEED]`` says how much is needed)."""
-    p = rebuild(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, wall_side, reach, agf, agi,
-                cell_start, cell_items, agent_cell, nb_start, nb_j, xref, yref, False, fx, ids, wall_side)
-    counters[C_REBUILDS] += 1
-    counters[C_PAIRS] = p
-    if p > nb_j.shape[0]:
-        counters[C_NEED] = p
-        counters[C_DIRTY] = 1
-        return ERR_CAPACITY
-    nc = compute_forces(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                        walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par, rule,
-                        wall_side, k_eval, flag, mode, hstep, udx, udy, wprop,
-                        nb_start, nb_j, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel)
-    counters[C_CONTACTS] = nc
-    counters[C_DIRTY] = 0
-    if nc > ci.shape[0]:
-        counters[C_NEED] = -nc
-        counters[C_DIRTY] = 1
-        return ERR_CAPACITY
-    return ERR_NONE
+@nb.njit(**_JIT)
+def refresh(agents, control, geometry, scratch, settings, tally):
+    """Rebuild the neighbour list and evaluate the forces at the current state (after a change of
+    state, geometry or control). If an array is too small, ``tally.need_pairs`` or
+    ``tally.need_contacts`` says how large it must be: grow it and call again."""
+    n = tally.active[0]
+    p = rebuild(n, agents, geometry, scratch, settings, tally, False)
+    if p > scratch.nb_j.shape[0]:
+        tally.need_pairs[0] = p
+        tally.dirty[0] = 1
+        return
+    nc = compute_forces(n, agents, control, geometry, scratch, settings, tally, tally.step[0] + 1)
+    tally.contacts[0] = nc
+    tally.dirty[0] = 0
+    if nc > scratch.ci.shape[0]:
+        tally.need_contacts[0] = nc
+        tally.dirty[0] = 1
 
 
 # -------------------------------------------------------------------------------- the loop
-@nb.njit(cache=True, error_model="numpy")
-def advance(x, y, vx, vy, fx, fy, rad, ids, stage, last_door, t_evac, hc, hs, sf, absolute,
-            counters, err, walls, cw_start, cw_idx, wgf, wgi,
-            door_seg, door_nrm, door_stage, door_exit, door_geo, stage_doors, n_stages, par, rule, fset, n_steps,
-            n_target,
-            parallel, flag, wall_side, mode, udx, udy, wprop,
-            nb_start, nb_j, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax,
-            agf, agi, cell_start, cell_items, agent_cell, xref, yref, reorder, fbuf, ibuf, wbuf):
-    """Advance up to ``n_steps`` steps in place.
+@nb.njit(**_JIT)
+def advance(agents, control, geometry, scratch, settings, tally, fault, n_steps, n_target):
+    """Advance up to ``n_steps`` steps in place; returns the number of steps taken.
 
-    Stops early once ``counters[C_EVAC] >= n_target`` or on a guard failure, which fills
-    ``err = [code, agent id, step, wall or the other agent's id (ERR_OVERLAP)]`` and returns with
-    the state of the failing step. With ``ERR_CAPACITY`` the neighbour or contact arrays are too
-    small: the caller grows them and calls again; the interrupted step resumes
-    (``counters[C_PHASE]``). Returns the number of steps taken.
+    Stops early once ``tally.evacuated[0] >= n_target`` or on a guard failure, which fills
+    ``fault`` and returns with the state of the failing step. If an array is too small it returns
+    with ``tally.need_pairs`` or ``need_contacts`` set: the caller grows it and calls again, and
+    the interrupted step resumes (``tally.phase``).
     """
-    dt = fset[F_DT]
-    skin = fset[F_SKIN]
-    removal_distance = fset[F_REMOVAL]
-    reach = par[P_CUT] + skin
+    dt = settings.dt
+    skin = settings.skin
     lim2 = 0.25 * skin * skin
-    m = par[P_M]
-    vmax2 = par[P_VMAX] * par[P_VMAX]
-    h = 0.5 * dt / m
-    hstep = 0.5 * dt
-    edes = math.exp(-hstep / par[P_TAU])
-    n_doors = door_seg.shape[0]
-    n = counters[C_ACTIVE]
+    vmax2 = settings.v_max * settings.v_max
+    h = 0.5 * dt / settings.mass
+    edes = math.exp(-(0.5 * dt) / settings.tau)
+    split = settings.integrator == 1
+    x = agents.x
+    y = agents.y
+    vx = agents.vx
+    vy = agents.vy
+    fx = agents.fx
+    fy = agents.fy
+    xref = agents.xref
+    yref = agents.yref
+    n = tally.active[0]
     taken = 0
     for _ in range(n_steps):
-        step = counters[C_STEP]
+        step = tally.step[0]
         t = step * dt
-        if counters[C_PHASE] == 0:
-            if mode == 1:
-                dissipate(n, vx, vy, udx, udy, wprop, counters[C_CONTACTS], ci, cj, cfac, ctx, cty, edes, True)
+        if tally.phase[0] == 0:
+            if split:
+                dissipate(n, agents, scratch, tally.contacts[0], edes, True)
             # Half kick, drift, door crossings.
             disp2 = 0.0
             for i in range(n):
@@ -467,113 +467,66 @@ def advance(x, y, vx, vy, fx, fy, rad, ids, stage, last_door, t_evac, hc, hs, sf
                 d2 = ddx * ddx + ddy * ddy
                 if d2 > disp2:
                     disp2 = d2
-                s = stage[i]
-                if s >= n_stages:
-                    continue
-                for k in range(n_doors):
-                    ks = door_stage[k]
-                    if ks != s and ks != s - 1:
-                        continue
-                    # Position-based: past the door line and between its jambs.
-                    ax = door_seg[k, 0]
-                    ay = door_seg[k, 1]
-                    ux = door_seg[k, 2] - ax
-                    uy = door_seg[k, 3] - ay
-                    lat = (x[i] - ax) * ux + (y[i] - ay) * uy
-                    if lat <= 0.0 or lat >= ux * ux + uy * uy:
-                        continue
-                    s_new = (x[i] - ax) * door_nrm[k, 0] + (y[i] - ay) * door_nrm[k, 1]
-                    if ks == s and s_new > 0.0:
-                        stage[i] = s + 1
-                        last_door[i] = k
-                        if door_exit[k]:
-                            s_old = (ox - ax) * door_nrm[k, 0] + (oy - ay) * door_nrm[k, 1]
-                            frac = 0.0 if s_old >= 0.0 else -s_old / (s_new - s_old)
-                            t_evac[ids[i]] = t + frac * dt
-                            counters[C_EVAC] += 1
-                        break
-                    if ks == s - 1 and s_new < 0.0:
-                        stage[i] = s - 1
-                        break
+                cross_doors(agents, i, ox, oy, t, dt, geometry, tally)
             if disp2 > lim2:
-                counters[C_DIRTY] = 1
-            # Removal of agents far enough past their exit (swap with the last active slot).
-            i = 0
-            while i < n:
-                if stage[i] >= n_stages:
-                    k = last_door[i]
-                    past = (x[i] - door_seg[k, 0]) * door_nrm[k, 0] + (y[i] - door_seg[k, 1]) * door_nrm[k, 1]
-                    if past > removal_distance:
-                        j = n - 1
-                        x[i] = x[j]
-                        y[i] = y[j]
-                        vx[i] = vx[j]
-                        vy[i] = vy[j]
-                        fx[i] = fx[j]
-                        fy[i] = fy[j]
-                        rad[i] = rad[j]
-                        ids[i] = ids[j]
-                        stage[i] = stage[j]
-                        last_door[i] = last_door[j]
-                        xref[i] = xref[j]
-                        yref[i] = yref[j]
-                        wall_side[i, :] = wall_side[j, :]
-                        n -= 1
-                        counters[C_DIRTY] = 1
-                        continue
-                i += 1
-            counters[C_ACTIVE] = n
-            counters[C_AGENT_STEPS] += n
-            counters[C_PHASE] = 1
+                tally.dirty[0] = 1
+            n = remove_evacuated(agents, n, geometry, settings.removal_distance, tally)
+            tally.active[0] = n
+            tally.agent_steps[0] += n
+            tally.phase[0] = 1
         # Neighbour list, forces.
-        if counters[C_DIRTY] != 0 or skin <= 0.0:
-            p = rebuild(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, wall_side, reach, agf, agi,
-                        cell_start, cell_items, agent_cell, nb_start, nb_j, xref, yref, reorder, fbuf, ibuf, wbuf)
-            counters[C_REBUILDS] += 1
-            counters[C_PAIRS] = p
-            if p > nb_j.shape[0]:
-                counters[C_NEED] = p
-                err[0] = ERR_CAPACITY
+        if tally.dirty[0] != 0 or skin <= 0.0:
+            p = rebuild(n, agents, geometry, scratch, settings, tally, settings.reorder)
+            if p > scratch.nb_j.shape[0]:
+                tally.need_pairs[0] = p
                 return taken
-            counters[C_DIRTY] = 0
-        nc = compute_forces(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                            walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par,
-                            rule, wall_side, step + 1, flag, mode, hstep, udx, udy, wprop,
-                            nb_start, nb_j, pfx, pfy, pc, ci, cj, cfac, ctx, cty, omax, parallel)
-        if nc > ci.shape[0]:
-            counters[C_NEED] = -nc
-            err[0] = ERR_CAPACITY
+            tally.dirty[0] = 0
+        nc = compute_forces(n, agents, control, geometry, scratch, settings, tally, step + 1)
+        if nc > scratch.ci.shape[0]:
+            tally.need_contacts[0] = nc
             return taken
-        counters[C_CONTACTS] = nc
-        counters[C_PHASE] = 0
+        tally.contacts[0] = nc
+        tally.phase[0] = 0
         for i in range(n):
             vx[i] += h * fx[i]
             vy[i] += h * fy[i]
-        if mode == 1:
-            dissipate(n, vx, vy, udx, udy, wprop, nc, ci, cj, cfac, ctx, cty, edes, False)
-        for i in range(n):
-            v2 = vx[i] * vx[i] + vy[i] * vy[i]
-            if not (math.isfinite(x[i]) and math.isfinite(y[i]) and math.isfinite(v2)):
-                err[0] = ERR_NONFINITE
-            elif v2 > vmax2:
-                err[0] = ERR_SPEED
-            elif flag[i] >= 0:
-                err[0] = ERR_WALL
-                err[3] = flag[i]
-            if err[0] != ERR_NONE:
-                err[1] = ids[i]
-                err[2] = step
-                counters[C_STEP] = step + 1
-                return taken + 1
-        if omax[0] > par[P_OMAX]:
-            err[0] = ERR_OVERLAP
-            err[1] = ids[int(omax[1])]
-            err[2] = step
-            err[3] = ids[int(omax[2])]
-            counters[C_STEP] = step + 1
+        if split:
+            dissipate(n, agents, scratch, nc, edes, False)
+        if _check_guards(n, agents, scratch, settings, tally, fault, step, vmax2):
+            tally.step[0] = step + 1
             return taken + 1
-        counters[C_STEP] = step + 1
+        tally.step[0] = step + 1
         taken += 1
-        if counters[C_EVAC] >= n_target:
+        if tally.evacuated[0] >= n_target:
             break
     return taken
+
+
+@nb.njit(**_JIT, inline="always")
+def _check_guards(n, agents, scratch, settings, tally, fault, step, vmax2):
+    """NaN/inf, speed bound, wall piercing, pair overlap: fill ``fault`` and return True on the
+    first failure."""
+    vx = agents.vx
+    vy = agents.vy
+    code = FAULT_NONE
+    for i in range(n):
+        v2 = vx[i] * vx[i] + vy[i] * vy[i]
+        if not (math.isfinite(agents.x[i]) and math.isfinite(agents.y[i]) and math.isfinite(v2)):
+            code = FAULT_NONFINITE
+        elif v2 > vmax2:
+            code = FAULT_SPEED
+        elif scratch.flag[i] >= 0:
+            code = FAULT_WALL
+            fault.wall[0] = scratch.flag[i]
+        if code != FAULT_NONE:
+            fault.code[0] = code
+            fault.agent[0] = agents.ids[i]
+            fault.step[0] = step
+            return True
+    if tally.max_overlap[0] > settings.max_overlap:
+        fault.code[0] = FAULT_OVERLAP
+        fault.agent[0] = agents.ids[tally.overlap_i[0]]
+        fault.step[0] = step
+        fault.other[0] = agents.ids[tally.overlap_j[0]]
+        return True
+    return False

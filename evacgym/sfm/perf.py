@@ -7,7 +7,6 @@ import time
 
 import numpy as np
 
-from . import integrate as _int
 from . import phases as _ph
 
 
@@ -31,34 +30,25 @@ def phase_times(sim, budget_s: float = 0.2) -> dict:
     s = copy.deepcopy(sim)
     s._set_threads()
     n = s.n_active
-    par = s.parallel
-    hstep = 0.5 * s.dt
+    ag, ctl, geo, scr, st, tl = s._agents, s._control, s._geometry, s._scratch, s._settings, s._tally
     k_eval = s.steps + 1
-    reach = s.params.social_cutoff + s.skin
 
     def rebuild(r):
-        _ph.repeat_rebuild(r, n, s.x, s.y, s.vx, s.vy, s.fx, s.fy, s.rad, s.ids, s.stage, s.last_door,
-                           s._wall_side, reach, s._grid_f, s._grid_i, s._cell_start, s._cell_items, s._agent_cell,
-                           s._nb_start, s._nb_j, s._xref, s._yref, s._fbuf, s._ibuf, s._wbuf)
+        _ph.repeat_rebuild(r, n, ag, geo, scr, st, tl)
 
     def agents(r):
-        _ph.repeat_agents(r, n, s.x, s.y, s.vx, s.vy, s.fx, s.fy, s.rad, s.ids, s.stage, s.last_door,
-                          s.heading_cos, s.heading_sin, s.speed_factor, s.absolute, s.walls, s._ww_start, s._ww_idx,
-                          s._wgrid_f, s._wgrid_i, s._door_geo, s._door_nrm, s._stage_doors, s.n_stages, s._par,
-                          s.rule, s._wall_side, k_eval, s._flag, s._mode, hstep, s._udx, s._udy, s._wprop, par)
+        _ph.repeat_agents(r, n, ag, ctl, geo, scr, st, k_eval)
 
     def pairs(r):
-        _ph.repeat_pairs(r, n, s.x, s.y, s.vx, s.vy, s.fx, s.fy, s.rad, s._nb_start, s._nb_j, s._pfx, s._pfy,
-                         s._pc, s._par, s._mode, hstep, s._ci, s._cj, s._cfac, s._ctx, s._cty, s._omax, par)
+        _ph.repeat_pairs(r, n, ag, scr, st, tl)
 
     out = {"rebuild": _best(rebuild, budget_s), "agents": _best(agents, budget_s), "pairs": _best(pairs, budget_s)}
-    if s._mode == 1:
-        nc = int(s.counters[_int.C_CONTACTS])
-        edes = float(np.exp(-hstep / s.params.tau))
+    if st.integrator == 1:
+        nc = int(tl.contacts[0])
+        edes = float(np.exp(-(0.5 * s.dt) / s.params.tau))
 
         def diss(r):
-            _ph.repeat_dissipate(r, n, s.vx, s.vy, s._udx, s._udy, s._wprop, nc, s._ci, s._cj, s._cfac, s._ctx,
-                                 s._cty, edes)
+            _ph.repeat_dissipate(r, n, ag, scr, nc, edes)
 
         out["dissipate"] = 2 * _best(diss, budget_s)
     else:

@@ -9,45 +9,34 @@ from . import integrate as _int
 
 
 @nb.njit(cache=True, error_model="numpy")
-def repeat_rebuild(reps, n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, wall_side, reach, agf, agi,
-                   cell_start, cell_items, agent_cell, nb_start, nb_j, xref, yref, fbuf, ibuf, wbuf):
+def repeat_rebuild(reps, n, agents, geometry, scratch, settings, tally):
     p = 0
     for _ in range(reps):
-        p = _int.rebuild(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, wall_side, reach, agf, agi,
-                         cell_start, cell_items, agent_cell, nb_start, nb_j, xref, yref, False, fbuf, ibuf, wbuf)
+        p = _int.rebuild(n, agents, geometry, scratch, settings, tally, False)
     return p
 
 
 @nb.njit(cache=True, error_model="numpy")
-def repeat_agents(reps, n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                  walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages, par, rule,
-                  wall_side, k_eval, flag, mode, hstep, udx, udy, wprop, parallel):
+def repeat_agents(reps, n, agents, control, geometry, scratch, settings, k_eval):
     for r in range(reps):
-        if parallel:
-            _int._agents_parallel(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                                  walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages,
-                                  par, rule, wall_side, k_eval + r, flag, mode, hstep, udx, udy, wprop)
+        if settings.parallel:
+            _int.agents_parallel(n, agents, control, geometry, scratch, settings, k_eval + r)
         else:
-            _int._agents_serial(n, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, hc, hs, sf, absolute,
-                                walls, cw_start, cw_idx, wgf, wgi, door_geo, door_nrm, stage_doors, n_stages,
-                                par, rule, wall_side, k_eval + r, flag, mode, hstep, udx, udy, wprop)
+            _int.agents_range(0, n, agents, control, geometry, scratch, settings, k_eval + r)
 
 
 @nb.njit(cache=True, error_model="numpy")
-def repeat_pairs(reps, n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, pfx, pfy, pc, par,
-                 mode, hstep, ci, cj, cfac, ctx, cty, omax, parallel):
+def repeat_pairs(reps, n, agents, scratch, settings, tally):
     nc = 0
     for _ in range(reps):
-        if parallel:
-            nc = _int._pairs_parallel(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, pfx, pfy,
-                                      pc, par, mode, hstep, ci, cj, cfac, ctx, cty, omax)
+        if settings.parallel:
+            nc = _int.pairs_parallel(n, agents, scratch, settings, tally)
         else:
-            nc = _int._pairs_serial(n, x, y, vx, vy, fx, fy, rad, nb_start, nb_j, par, mode, hstep,
-                                    ci, cj, cfac, ctx, cty, omax)
+            nc = _int.pairs_serial(n, agents, scratch, settings, tally)
     return nc
 
 
 @nb.njit(cache=True, error_model="numpy")
-def repeat_dissipate(reps, n, vx, vy, udx, udy, wprop, nc, ci, cj, cfac, ctx, cty, edes):
+def repeat_dissipate(reps, n, agents, scratch, nc, edes):
     for r in range(reps):
-        _int.dissipate(n, vx, vy, udx, udy, wprop, nc, ci, cj, cfac, ctx, cty, edes, (r % 2) == 0)
+        _int.dissipate(n, agents, scratch, nc, edes, (r % 2) == 0)

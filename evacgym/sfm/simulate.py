@@ -16,18 +16,19 @@ from numba.core import config as _numba_config
 
 from . import integrate as _int
 from .errors import SimulationError
-from .forces import param_vector
 from .geometry import BlockingSite, Layout, Region
 from .initial import random_positions, random_velocities
 from .layouts import LAYOUT_KINDS, make_layout
 from .measure import BLOCK_KINDS, blocking_cluster, overlaps, site_arrays
-from .neighbours import build_cells, make_grid, wall_cells
+from .neighbours import Grid, build_cells, make_grid, wall_cells
 from .verlet_list import list_capacity
 from .params import SFMParams
 from .routing import door_geometry, routing_code, stage_doors
+from .state import (FAULT_KINDS, FAULT_NONE, FAULT_NONFINITE, FAULT_OVERLAP, FAULT_SPEED, Control, Geometry,
+                    Scratch, alloc_agents, alloc_fault, alloc_tally, make_settings)
 
 __all__ = ["Scenario", "Simulation", "EvacuationResult", "simulate", "MEASUREMENTS", "Trajectory", "ACCURATE_FAST",
-           "PAPER_DT", "DEFAULT_DT", "DEFAULT_INTEGRATOR"]
+           "PAPER_DT", "DEFAULT_DT", "DEFAULT_INTEGRATOR", "Snapshot", "infer_stages", "WALL_LOOKUPS"]
 
 #: Measurements :func:`simulate` can take; each is computed only when asked for.
 MEASUREMENTS = ("density", "overlap", "blocking")
@@ -188,6 +189,63 @@ def _as_layout(scene: Scenario | Layout) -> tuple[Layout, Scenario | None]:
     raise TypeError(f"expected a Scenario or a Layout, got {type(scene).__name__}")
 
 
+@dataclass(frozen=True)
+class Snapshot:
+    """The active agents of a :class:`Simulation` at one time (copies), in id order.
+
+    Attributes:
+        time: simulated time [s].
+        ids: agent ids.
+        positions: ``(n, 2)`` centres [m].
+        velocities: ``(n, 2)`` velocities [m/s].
+        stages: doors crossed (``n_stages``: evacuated, not yet removed).
+        n_stages: the layout's number of stages.
+    """
+
+    time: float
+    ids: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    stages: np.ndarray
+    n_stages: int
+
+    @property
+    def inside(self) -> np.ndarray:
+        """Mask of the agents not yet evacuated."""
+        return self.stages < self.n_stages
+
+
+#: How walls are found for the wall forces (``Simulation(wall_lookup=...)``).
+WALL_LOOKUPS = ("cells", "all")
+
+
+def _positive_real(name: str, value, low: float, high: float, *, low_open: bool = True) -> float:
+    """``value`` as a float if it is a real number in the range, else ``ValueError`` naming it."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
+    v = float(value)
+    ok = (v > low if low_open else v >= low) and v <= high
+    if not (math.isfinite(v) and ok):
+        raise ValueError(f"{name} must be in {'(' if low_open else '['}{low:g}, {high:g}], got {value!r}")
+    return v
+
+
+def infer_stages(layout: Layout, positions: np.ndarray) -> np.ndarray:
+    """Stage of each centre from its position: stage ``s + 1`` when the centre is past (on the
+    downstream side of the infinite line through) a door of stage ``s``, counted from stage 0 up.
+    Right for layouts whose doors of one stage lie on one wall line, as the paper's three do."""
+    seg, nrm, stg, _ = layout.door_arrays()
+    pos = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+    out = np.zeros(len(pos), dtype=np.int64)
+    for s in range(layout.n_stages):
+        doors = np.nonzero(stg == s)[0]
+        past = np.zeros(len(pos), dtype=bool)
+        for k in doors:
+            past |= (pos[:, 0] - seg[k, 0]) * nrm[k, 0] + (pos[:, 1] - seg[k, 1]) * nrm[k, 1] > 0.0
+        out += (out == s) & past
+    return out
+
+
 class Simulation:
     """A stepped SFM simulation of one layout.
 
@@ -197,7 +255,11 @@ class Simulation:
         seed: seed of the initial condition (ignored for what ``positions``/``velocities`` give).
         n_agents: number of agents when positions are drawn.
         positions: ``(N, 2)`` initial centres [m]; default uniformly random in ``layout.spawn``.
+            Each centre must lie inside the layout's bounds and off every wall line.
         velocities: ``(N, 2)`` initial velocities [m/s]; default per ``initial_speed``.
+        stages: ``(N,)`` doors already crossed by each agent given by ``positions`` (to start from
+            a state with agents in a vestibule); default inferred from the positions
+            (:func:`infer_stages`). An agent may not start evacuated.
         initial_speed: ``"uniform"`` (random direction, speed in ``[0, v_d]``) or ``"zero"``.
         dt: time step [s], in ``(0, 0.05]``.
         routing: ``"nearest"`` or ``"centre"`` (see :mod:`evacgym.sfm.routing`).
@@ -205,13 +267,18 @@ class Simulation:
             default the agent interaction range ``2R + social_cutoff``.
         parallel: compute forces with numba threads (identical results, faster for large N).
         integrator: ``"velocity_verlet"`` (the paper's) or ``"split"`` (exact friction and
-            desire relaxation, see :mod:`evacgym.sfm.integrate`); ``fx, fy`` then hold only the
+            desire relaxation, see :mod:`evacgym.sfm.integrate`); ``forces`` then holds only the
             conservative force.
         skin: Verlet-list skin [m], in ``[0, 2]``; the list is rebuilt when an agent moved more
             than ``skin/2``; 0 rebuilds every step. Results do not depend on it (up to rounding).
         reorder: sort slots by cell at each list rebuild (memory locality; slots move, ``ids``
             stay); default on for ``N >= 5000``.
         threads: numba threads for ``parallel`` (default: numba's setting).
+        wall_lookup: ``"cells"`` (each agent looks only at the walls listed for its 0.5 m cell)
+            or ``"all"`` (every wall, every agent; the same forces, for benchmarking the lookup).
+
+    The state lives in typed containers (:mod:`evacgym.sfm.state`); read it through
+    :meth:`snapshot`, :meth:`active` and the read-only views ``x, y, vx, vy, ids, stage``.
     """
 
     def __init__(
@@ -223,6 +290,7 @@ class Simulation:
         n_agents: int = 200,
         positions: np.ndarray | None = None,
         velocities: np.ndarray | None = None,
+        stages: np.ndarray | None = None,
         initial_speed: str = "uniform",
         dt: float = DEFAULT_DT,
         routing: str = "nearest",
@@ -232,14 +300,17 @@ class Simulation:
         skin: float = DEFAULT_SKIN,
         reorder: bool | None = None,
         threads: int | None = None,
+        wall_lookup: str = "cells",
     ) -> None:
+        if not isinstance(layout, Layout):
+            raise TypeError(f"layout must be a Layout, got {type(layout).__name__}")
         self.layout = layout
         self.params = params if params is not None else SFMParams.paper()
+        if not isinstance(self.params, SFMParams):
+            raise TypeError(f"params must be an SFMParams, got {type(self.params).__name__}")
         p = self.params
-        if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not (0.0 < dt <= 0.05):
-            raise ValueError(f"dt must be in (0, 0.05] s, got {dt!r}")
-        self.dt = float(dt)
-        self.rule = routing_code(routing)
+        self.dt = _positive_real("dt", dt, 0.0, 0.05)
+        rule = routing_code(routing)
         self.routing = routing
         self.seed = seed
         rng = np.random.default_rng(seed)
@@ -251,6 +322,7 @@ class Simulation:
             pos = np.array(positions, dtype=np.float64)
             if pos.ndim != 2 or pos.shape[1] != 2 or len(pos) < 1 or not np.isfinite(pos).all():
                 raise ValueError("positions must be a finite (N, 2) array with N >= 1")
+            self._check_positions(pos)
         n = len(pos)
         if velocities is None:
             vel = random_velocities(rng, n, p.v_d, initial_speed)
@@ -258,11 +330,20 @@ class Simulation:
             vel = np.array(velocities, dtype=np.float64)
             if vel.shape != (n, 2) or not np.isfinite(vel).all():
                 raise ValueError(f"velocities must be a finite ({n}, 2) array")
+        if stages is None:
+            stg = infer_stages(layout, pos) if positions is not None else np.zeros(n, dtype=np.int64)
+        else:
+            stg = np.asarray(stages)
+            if stg.shape != (n,) or not np.issubdtype(stg.dtype, np.integer):
+                raise ValueError(f"stages must be an integer array of shape ({n},)")
+            stg = stg.astype(np.int64)
+        if ((stg < 0) | (stg >= layout.n_stages)).any():
+            k = int(np.nonzero((stg < 0) | (stg >= layout.n_stages))[0][0])
+            raise ValueError(f"stages must be in [0, {layout.n_stages - 1}] (agents may not start evacuated); "
+                             f"agent {k} at {pos[k].tolist()} has stage {int(stg[k])}")
         if removal_distance is None:
             removal_distance = p.agent_cutoff
-        if not (isinstance(removal_distance, (int, float)) and 0.0 <= removal_distance < 1e3):
-            raise ValueError(f"removal_distance must be in [0, 1000) m, got {removal_distance!r}")
-        self.removal_distance = float(removal_distance)
+        self.removal_distance = _positive_real("removal_distance", removal_distance, 0.0, 1e3, low_open=False)
         self.parallel = bool(parallel)
         if threads is not None:
             if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not (
@@ -270,73 +351,199 @@ class Simulation:
                 raise ValueError(f"threads must be in [1, {_numba_config.NUMBA_NUM_THREADS}], got {threads!r}")
             threads = int(threads)
         self.threads = threads
-        self.integrator = integrator
-        self._mode = _int.integrator_code(integrator)
-        self.integrator = _int.INTEGRATORS[self._mode]
-        if isinstance(skin, bool) or not isinstance(skin, (int, float)) or not (0.0 <= skin <= 2.0):
-            raise ValueError(f"skin must be in [0, 2] m, got {skin!r}")
-        self.skin = float(skin)
+        mode = _int.integrator_code(integrator)
+        self.integrator = _int.INTEGRATORS[mode]
+        self.skin = _positive_real("skin", skin, 0.0, 2.0, low_open=False)
         self.reorder = bool(n >= 5000) if reorder is None else bool(reorder)
+        if wall_lookup not in WALL_LOOKUPS:
+            raise ValueError(f"wall_lookup must be one of {WALL_LOOKUPS}, got {wall_lookup!r}")
+        self.wall_lookup = wall_lookup
         self.n_agents = n
         self.initial_positions = pos.copy()
         self.initial_velocities = vel.copy()
 
-        # Per-slot state (compacted as agents are removed).
-        self.x = pos[:, 0].copy()
-        self.y = pos[:, 1].copy()
-        self.vx = vel[:, 0].copy()
-        self.vy = vel[:, 1].copy()
-        self.fx = np.zeros(n)
-        self.fy = np.zeros(n)
-        self.rad = np.full(n, p.radius)
-        self.ids = np.arange(n, dtype=np.int64)
-        self.stage = np.zeros(n, dtype=np.int64)
-        self.last_door = np.zeros(n, dtype=np.int64)
-        # Per-id state.
-        self.t_evac = np.full(n, np.nan)
-        self.heading_cos = np.ones(n)
-        self.heading_sin = np.zeros(n)
-        self.speed_factor = np.ones(n)
-        self.absolute = np.zeros(n, dtype=np.bool_)
-        self.counters = np.zeros(_int.N_COUNTERS, dtype=np.int64)
-        self.counters[_int.C_ACTIVE] = n
-        self._err = np.zeros(4, dtype=np.int64)
-        self._omax = np.zeros(3)  # largest pair overlap [m] at the last evaluation, and its slots
-        self._flag = np.full(n, -1, dtype=np.int64)
+        self._settings = make_settings(p, dt=self.dt, skin=self.skin, removal_distance=self.removal_distance,
+                                       integrator=mode, parallel=self.parallel, reorder=self.reorder, routing=rule)
+        walls = layout.wall_array()
+        ag = alloc_agents(n, len(walls))
+        ag.x[:] = pos[:, 0]
+        ag.y[:] = pos[:, 1]
+        ag.vx[:] = vel[:, 0]
+        ag.vy[:] = vel[:, 1]
+        ag.rad[:] = p.radius
+        ag.ids[:] = np.arange(n)
+        ag.stage[:] = stg
+        self._agents = ag
+        self._control = Control(heading_cos=np.ones(n), heading_sin=np.zeros(n), speed_factor=np.ones(n),
+                                absolute=np.zeros(n, dtype=np.bool_))
+        self._tally = alloc_tally(n)
+        self._fault = alloc_fault()
 
-        self._par = param_vector(p)
-        seg, nrm, stg, ext = layout.door_arrays()
-        self._door_seg, self._door_nrm, self._door_stage, self._door_exit = seg, nrm, stg, ext
-        self.n_stages = layout.n_stages
-        self._door_geo = np.zeros((len(seg), 7))
-        door_geometry(self._door_seg, self._door_geo)
-        self._stage_doors = stage_doors(stg, self.n_stages)
         # Cells no smaller than the neighbour-list reach; margin so that agents walking out
         # stay on the grid until removal (agents off the grid are clamped into border cells,
         # which stays correct, only slower).
         cell = p.agent_cutoff + self.skin
         margin = self.removal_distance + 2 * cell
         self.grid = make_grid(layout.bounds(), cell, margin)
-        self._grid_f = np.array([self.grid.x0, self.grid.y0, 1.0 / self.grid.size])
-        self._grid_i = np.array([self.grid.nx, self.grid.ny], dtype=np.int64)
-        # A finer grid for the walls: an agent only looks at the walls listed for its cell.
         self.wall_grid = make_grid(layout.bounds(), WALL_CELL, margin)
-        self._wgrid_f = np.array([self.wall_grid.x0, self.wall_grid.y0, 1.0 / self.wall_grid.size])
-        self._wgrid_i = np.array([self.wall_grid.nx, self.wall_grid.ny], dtype=np.int64)
-        self._cell_start = np.zeros(self.grid.n_cells + 1, dtype=np.int64)
-        self._cell_items = np.zeros(n, dtype=np.int64)
-        self._agent_cell = np.zeros(n, dtype=np.int64)
-        self._fset = np.array([self.dt, self.skin, self.removal_distance])
-        self._xref = np.zeros(n)
-        self._yref = np.zeros(n)
-        self._udx = np.zeros(n)
-        self._udy = np.zeros(n)
-        self._wprop = np.zeros((n, 3))
-        self._fbuf = np.zeros(n)
-        self._ibuf = np.zeros(n, dtype=np.int64)
+        seg, nrm, stg_d, ext = layout.door_arrays()
+        door_geo = np.zeros((len(seg), 7))
+        door_geometry(seg, door_geo)
+        empty = np.zeros(1, dtype=np.int64)
+        self._geometry = Geometry(
+            walls=np.zeros((0, 4)), wall_start=empty, wall_idx=empty, **_grid_fields("wall", self.wall_grid),
+            **_grid_fields("cell", self.grid), grid_wall_start=empty, grid_wall_idx=empty, door_seg=seg,
+            door_nrm=nrm, door_stage=stg_d, door_exit=ext, door_geo=door_geo,
+            stage_doors=stage_doors(stg_d, layout.n_stages), n_stages=int(layout.n_stages))
+        big = 1  # pair buffers of the parallel path, sized by _alloc_pairs
+        self._scratch = Scratch(
+            nb_start=np.zeros(n + 1, dtype=np.int64), nb_j=np.zeros(1, dtype=np.int64), pfx=np.zeros(big),
+            pfy=np.zeros(big), pc=np.zeros(big), ci=np.zeros(1, dtype=np.int64), cj=np.zeros(1, dtype=np.int64),
+            cfac=np.zeros(1), ctx=np.zeros(1), cty=np.zeros(1),
+            cell_start=np.zeros(self.grid.n_cells + 1, dtype=np.int64), cell_items=np.zeros(n, dtype=np.int64),
+            agent_cell=np.zeros(n, dtype=np.int64), udx=np.zeros(n), udy=np.zeros(n), wprop=np.zeros((n, 3)),
+            flag=np.full(n, -1, dtype=np.int64))
         self._alloc_pairs(list_capacity(n, p.social_cutoff + self.skin, p.radius))
         self._alloc_contacts(4 * n + 64)
-        self.set_walls(layout.wall_array())
+        self.set_walls(walls)
+
+    def _check_positions(self, pos: np.ndarray) -> None:
+        """Centres must lie inside the layout's bounds and off every wall line."""
+        xmin, xmax, ymin, ymax = self.layout.bounds()
+        out = (pos[:, 0] < xmin) | (pos[:, 0] > xmax) | (pos[:, 1] < ymin) | (pos[:, 1] > ymax)
+        if out.any():
+            k = int(np.nonzero(out)[0][0])
+            raise ValueError(f"positions must lie inside the layout's bounds x in [{xmin:g}, {xmax:g}], "
+                             f"y in [{ymin:g}, {ymax:g}] m; agent {k} is at {pos[k].tolist()}")
+        w = self.layout.wall_array()
+        if len(w):
+            a, b = w[None, :, :2], w[None, :, 2:]
+            u = b - a
+            l2 = np.maximum((u * u).sum(-1), 1e-300)
+            t = np.clip(((pos[:, None, :] - a) * u).sum(-1) / l2, 0.0, 1.0)
+            d = np.hypot(*np.moveaxis(pos[:, None, :] - (a + t[..., None] * u), -1, 0))
+            on = d < 1e-9
+            if on.any():
+                k, s = (int(v) for v in np.argwhere(on)[0])
+                raise ValueError(f"positions must be off the wall lines (a centre on a wall has no side); agent "
+                                 f"{k} at {pos[k].tolist()} lies on wall segment {s} {w[s].tolist()}")
+
+    # ------------------------------------------------------------------ state, read-only
+    @property
+    def x(self) -> np.ndarray:
+        """Centre x of each slot [m] (slots ``0..n_active-1`` are in use; see ``ids``)."""
+        return self._agents.x
+
+    @property
+    def y(self) -> np.ndarray:
+        return self._agents.y
+
+    @property
+    def vx(self) -> np.ndarray:
+        return self._agents.vx
+
+    @property
+    def vy(self) -> np.ndarray:
+        return self._agents.vy
+
+    @property
+    def fx(self) -> np.ndarray:
+        """Force x on each slot at the last evaluation [N] (split: the conservative part)."""
+        return self._agents.fx
+
+    @property
+    def fy(self) -> np.ndarray:
+        return self._agents.fy
+
+    @property
+    def rad(self) -> np.ndarray:
+        return self._agents.rad
+
+    @property
+    def ids(self) -> np.ndarray:
+        """Agent id held by each slot."""
+        return self._agents.ids
+
+    @property
+    def stage(self) -> np.ndarray:
+        """Doors crossed by each slot (``n_stages``: evacuated)."""
+        return self._agents.stage
+
+    @property
+    def t_evac(self) -> np.ndarray:
+        """Evacuation time of each agent id [s] (NaN until it leaves)."""
+        return self._tally.t_evac
+
+    @property
+    def n_stages(self) -> int:
+        return self._geometry.n_stages
+
+    @property
+    def walls(self) -> np.ndarray:
+        """Current wall segments ``(M, 4)`` [m]."""
+        return self._geometry.walls
+
+    @property
+    def heading_cos(self) -> np.ndarray:
+        return self._control.heading_cos
+
+    @property
+    def heading_sin(self) -> np.ndarray:
+        return self._control.heading_sin
+
+    @property
+    def speed_factor(self) -> np.ndarray:
+        return self._control.speed_factor
+
+    @property
+    def absolute(self) -> np.ndarray:
+        return self._control.absolute
+
+    def snapshot(self) -> Snapshot:
+        """Copies of the active agents' state, in id order (:class:`Snapshot`); feed it back with
+        ``Simulation(layout, positions=s.positions[s.inside], velocities=..., stages=...)``."""
+        n = self.n_active
+        a = self._agents
+        order = np.argsort(a.ids[:n], kind="stable")
+        return Snapshot(time=self.time, ids=a.ids[:n][order].copy(),
+                        positions=np.column_stack([a.x[:n], a.y[:n]])[order],
+                        velocities=np.column_stack([a.vx[:n], a.vy[:n]])[order],
+                        stages=a.stage[:n][order].copy(), n_stages=self.n_stages)
+
+    def set_state(self, ids: np.ndarray, *, positions: np.ndarray | None = None,
+                  velocities: np.ndarray | None = None) -> None:
+        """Move or re-launch active agents ``ids``: new ``positions`` ``(k, 2)`` [m] (inside the
+        bounds, off wall lines; stages are kept) and/or ``velocities`` ``(k, 2)`` [m/s]; forces
+        are recomputed."""
+        ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+        n = self.n_active
+        slot_of = {int(a): s for s, a in enumerate(self._agents.ids[:n])}
+        missing = [int(a) for a in ids if int(a) not in slot_of]
+        if missing:
+            raise ValueError(f"ids must be active agents; not active: {missing[:5]}")
+        slots = np.array([slot_of[int(a)] for a in ids], dtype=np.int64)
+        if positions is not None:
+            pos = np.asarray(positions, dtype=np.float64)
+            if pos.shape != (len(ids), 2) or not np.isfinite(pos).all():
+                raise ValueError(f"positions must be a finite ({len(ids)}, 2) array")
+            self._check_positions(pos)
+            self._agents.x[slots] = pos[:, 0]
+            self._agents.y[slots] = pos[:, 1]
+        if velocities is not None:
+            vel = np.asarray(velocities, dtype=np.float64)
+            if vel.shape != (len(ids), 2) or not np.isfinite(vel).all():
+                raise ValueError(f"velocities must be a finite ({len(ids)}, 2) array")
+            self._agents.vx[slots] = vel[:, 0]
+            self._agents.vy[slots] = vel[:, 1]
+        self._forces()
+
+    def stats(self) -> dict[str, int]:
+        """Work counters: steps, agent-steps, neighbour-list builds, listed pairs and contacts (at
+        the last build / evaluation), active and evacuated agents."""
+        t = self._tally
+        return {"steps": int(t.step[0]), "agent_steps": int(t.agent_steps[0]), "rebuilds": int(t.rebuilds[0]),
+                "pairs": int(t.pairs[0]), "contacts": int(t.contacts[0]), "active": int(t.active[0]),
+                "evacuated": int(t.evacuated[0])}
 
     # ----------------------------------------------------------------- geometry updates
     def set_walls(self, walls: np.ndarray) -> None:
@@ -344,89 +551,42 @@ class Simulation:
         walls = np.ascontiguousarray(walls, dtype=np.float64).reshape(-1, 4)
         if not np.isfinite(walls).all():
             raise ValueError("walls must be finite")
+        old = self._geometry.walls
         side = np.zeros((self.n_agents, max(len(walls), 1)), dtype=np.int64)
-        if getattr(self, "walls", None) is not None:
-            for k, j in _same_lines(self.walls, walls):
-                side[:, k] = self._wall_side[:, j]  # the agents stay on their side of a kept/sliding wall
-        self.walls = walls
-        self._wall_side = side
-        self._wbuf = np.zeros_like(self._wall_side) if self.reorder else np.zeros((1, 1), dtype=np.int64)
+        for k, j in _same_lines(old, walls):
+            side[:, k] = self._agents.wall_side[:, j]  # the agents stay on their side of a kept/sliding wall
+        self._agents = self._agents._replace(wall_side=side)
         # walls per cell of the agent grid (overlap measurement) and of the wall grid (forces)
-        self._cw_start, self._cw_idx = wall_cells(walls, self.grid, self.params.wall_cutoff)
-        self._ww_start, self._ww_idx = wall_cells(walls, self.wall_grid, self.params.wall_cutoff)
+        gs, gi = wall_cells(walls, self.grid, self.params.wall_cutoff)
+        if self.wall_lookup == "cells":
+            ws, wi = wall_cells(walls, self.wall_grid, self.params.wall_cutoff)
+            wgrid = _grid_fields("wall", self.wall_grid)
+        else:  # one cell holding every wall
+            ws, wi = np.array([0, len(walls)], dtype=np.int64), np.arange(len(walls), dtype=np.int64)
+            wgrid = {"wall_x0": -1e9, "wall_y0": -1e9, "wall_inv": 1e-12, "wall_nx": 1, "wall_ny": 1}
+        self._geometry = self._geometry._replace(walls=walls, wall_start=ws, wall_idx=wi, grid_wall_start=gs,
+                                                 grid_wall_idx=gi, **wgrid)
         self._forces()
-
-    def _alloc_pairs(self, cap: int) -> None:
-        n = self.n_agents
-        self._nb_start = np.zeros(n + 1, dtype=np.int64)
-        self._nb_j = np.zeros(cap, dtype=np.int64)
-        big = cap if self.parallel else 1
-        self._pfx = np.zeros(big)
-        self._pfy = np.zeros(big)
-        self._pc = np.zeros(big)
-
-    def _alloc_contacts(self, cap: int) -> None:
-        self._ci = np.zeros(cap, dtype=np.int64)
-        self._cj = np.zeros(cap, dtype=np.int64)
-        self._cfac = np.zeros(cap)
-        self._ctx = np.zeros(cap)
-        self._cty = np.zeros(cap)
-
-    def _grow(self) -> None:
-        need = int(self.counters[_int.C_NEED])
-        if need > 0:
-            self._alloc_pairs(int(need * 1.3) + 64)
-        else:
-            self._alloc_contacts(int(-need * 1.3) + 64)
-
-    def _set_threads(self) -> None:
-        if self.threads is not None and self.parallel:
-            import numba
-
-            numba.set_num_threads(self.threads)
-
-    @property
-    def memory_bytes(self) -> int:
-        """Bytes held by the per-agent and per-pair arrays of the engine."""
-        return int(sum(v.nbytes for v in vars(self).values() if isinstance(v, np.ndarray)))
 
     def set_door(self, index: int, segment: tuple[float, float, float, float]) -> None:
         """Move door ``index``'s line to ``segment = (x0, y0, x1, y1)`` [m] (e.g. the part of a
         vestibule door a sliding panel leaves open). Routing aims at it and crossings are counted
         between its new jambs; the normal and stage stay. Walls are not changed (see
         :meth:`set_walls`)."""
-        if not 0 <= index < len(self._door_seg):
-            raise ValueError(f"door index must be in [0, {len(self._door_seg)}), got {index!r}")
+        geo = self._geometry
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < len(geo.door_seg):
+            raise ValueError(f"door index must be an integer in [0, {len(geo.door_seg)}), got {index!r}")
         seg = np.asarray(segment, dtype=np.float64)
         if seg.shape != (4,) or not np.isfinite(seg).all() or np.hypot(seg[2] - seg[0], seg[3] - seg[1]) <= 0:
             raise ValueError("segment must be four finite numbers with distinct end points")
-        self._door_seg[index] = seg
-        door_geometry(self._door_seg, self._door_geo)
+        geo.door_seg[index] = seg
+        door_geometry(geo.door_seg, geo.door_geo)
         self._forces()
 
     @property
     def door_segments(self) -> np.ndarray:
         """Current door lines ``(K, 4)`` [m] (a copy), in ``layout.doors`` order."""
-        return self._door_seg.copy()
-
-    def _forces(self) -> None:
-        """Rebuild the neighbour list and evaluate the forces at the current state."""
-        self._set_threads()
-        while True:
-            code = _int.refresh(
-                int(self.counters[_int.C_ACTIVE]), self.x, self.y, self.vx, self.vy, self.fx, self.fy, self.rad,
-                self.ids, self.stage, self.last_door, self.heading_cos, self.heading_sin, self.speed_factor,
-                self.absolute, self.walls, self._ww_start, self._ww_idx, self._wgrid_f, self._wgrid_i,
-                self._door_geo, self._door_nrm, self._stage_doors, self.n_stages, self._par, self.rule,
-                self._wall_side, self.steps + 1, self._flag, self._mode, 0.5 * self.dt, self._udx, self._udy,
-                self._wprop, self._nb_start, self._nb_j, self._pfx, self._pfy,
-                self._pc, self._ci, self._cj, self._cfac, self._ctx, self._cty, self._omax, self.parallel,
-                self.params.social_cutoff + self.skin, self._grid_f, self._grid_i, self._cell_start,
-                self._cell_items, self._agent_cell, self._xref, self._yref, self.counters,
-            )
-            if code != _int.ERR_CAPACITY:
-                return
-            self._grow()
+        return self._geometry.door_seg.copy()
 
     def set_desire(self, heading: np.ndarray | None = None, speed_factor: np.ndarray | None = None,
                    *, absolute: bool | np.ndarray = False) -> None:
@@ -436,105 +596,145 @@ class Simulation:
         by ``(cos, sin)`` of the heading (``absolute=True``); ``speed_factor`` scales ``v_d``.
         Takes effect from the next step (forces are recomputed now).
         """
+        c = self._control
         if heading is not None:
             h = np.asarray(heading, dtype=np.float64)
             if h.shape != (self.n_agents,) or not np.isfinite(h).all():
                 raise ValueError(f"heading must be a finite array of shape ({self.n_agents},)")
-            self.heading_cos[:] = np.cos(h)
-            self.heading_sin[:] = np.sin(h)
+            c.heading_cos[:] = np.cos(h)
+            c.heading_sin[:] = np.sin(h)
         if speed_factor is not None:
             s = np.asarray(speed_factor, dtype=np.float64)
             if s.shape != (self.n_agents,) or not np.isfinite(s).all() or (s < 0).any():
                 raise ValueError(f"speed_factor must be a finite, non-negative array of shape ({self.n_agents},)")
-            self.speed_factor[:] = s
-        self.absolute[:] = absolute
+            c.speed_factor[:] = s
+        c.absolute[:] = absolute
         self._forces()
+
+    # -------------------------------------------------------------------- buffers
+    def _alloc_pairs(self, cap: int) -> None:
+        big = cap if self.parallel else 1
+        self._scratch = self._scratch._replace(
+            nb_start=np.zeros(self.n_agents + 1, dtype=np.int64), nb_j=np.zeros(cap, dtype=np.int64),
+            pfx=np.zeros(big), pfy=np.zeros(big), pc=np.zeros(big))
+
+    def _alloc_contacts(self, cap: int) -> None:
+        self._scratch = self._scratch._replace(
+            ci=np.zeros(cap, dtype=np.int64), cj=np.zeros(cap, dtype=np.int64), cfac=np.zeros(cap),
+            ctx=np.zeros(cap), cty=np.zeros(cap))
+
+    def _grow(self) -> bool:
+        """Grow what the last kernel call asked for; False if it asked for nothing."""
+        t = self._tally
+        if t.need_pairs[0] > 0:
+            self._alloc_pairs(int(t.need_pairs[0] * 1.3) + 64)
+        elif t.need_contacts[0] > 0:
+            self._alloc_contacts(int(t.need_contacts[0] * 1.3) + 64)
+        else:
+            return False
+        t.need_pairs[0] = t.need_contacts[0] = 0
+        return True
+
+    def _set_threads(self) -> None:
+        if self.threads is not None and self.parallel:
+            import numba
+
+            numba.set_num_threads(self.threads)
+
+    @property
+    def memory_bytes(self) -> int:
+        """Bytes held by the engine's arrays (per-agent, per-pair, geometry)."""
+        parts = (self._agents, self._control, self._geometry, self._scratch, self._tally, self._fault)
+        return int(sum(v.nbytes for part in parts for v in part if isinstance(v, np.ndarray)))
+
+    def _forces(self) -> None:
+        """Rebuild the neighbour list and evaluate the forces at the current state."""
+        self._set_threads()
+        while True:
+            _int.refresh(self._agents, self._control, self._geometry, self._scratch, self._settings, self._tally)
+            if not self._grow():
+                return
 
     # ----------------------------------------------------------------------- stepping
     @property
     def time(self) -> float:
         """Simulated time [s]."""
-        return float(self.counters[_int.C_STEP]) * self.dt
+        return float(self._tally.step[0]) * self.dt
 
     @property
     def n_active(self) -> int:
         """Agents still simulated (inside, or evacuated but not yet removed)."""
-        return int(self.counters[_int.C_ACTIVE])
+        return int(self._tally.active[0])
 
     @property
     def n_evacuated(self) -> int:
-        return int(self.counters[_int.C_EVAC])
+        return int(self._tally.evacuated[0])
 
     @property
     def steps(self) -> int:
-        return int(self.counters[_int.C_STEP])
+        return int(self._tally.step[0])
 
     @property
     def agent_steps(self) -> int:
-        return int(self.counters[_int.C_AGENT_STEPS])
+        return int(self._tally.agent_steps[0])
 
     def step(self, n_steps: int = 1, *, stop_at_evacuated: int | None = None) -> int:
         """Advance ``n_steps`` steps (fewer if ``stop_at_evacuated`` agents have left).
 
         Returns the steps taken. Raises :class:`SimulationError` if a guard fails.
         """
-        target = self.n_agents + 1 if stop_at_evacuated is None else int(stop_at_evacuated)
+        if isinstance(n_steps, (bool, np.bool_)) or not isinstance(n_steps, (int, np.integer)) or n_steps < 0:
+            raise ValueError(f"n_steps must be an integer >= 0, got {n_steps!r}")
+        if stop_at_evacuated is None:
+            target = self.n_agents + 1
+        elif isinstance(stop_at_evacuated, (bool, np.bool_)) or not isinstance(stop_at_evacuated, (int, np.integer)):
+            raise ValueError(f"stop_at_evacuated must be an integer or None, got {stop_at_evacuated!r}")
+        else:
+            target = int(stop_at_evacuated)
         self._set_threads()
         taken = 0
         n_steps = int(n_steps)
         while True:
-            taken += _int.advance(
-                self.x, self.y, self.vx, self.vy, self.fx, self.fy, self.rad, self.ids, self.stage,
-                self.last_door, self.t_evac, self.heading_cos, self.heading_sin, self.speed_factor, self.absolute,
-                self.counters, self._err, self.walls, self._ww_start, self._ww_idx, self._wgrid_f, self._wgrid_i,
-                self._door_seg, self._door_nrm, self._door_stage, self._door_exit, self._door_geo,
-                self._stage_doors, self.n_stages, self._par,
-                self.rule, self._fset, n_steps - taken, target, self.parallel, self._flag, self._wall_side,
-                self._mode, self._udx, self._udy, self._wprop, self._nb_start, self._nb_j, self._pfx, self._pfy,
-                self._pc, self._ci, self._cj, self._cfac, self._ctx, self._cty, self._omax, self._grid_f,
-                self._grid_i, self._cell_start, self._cell_items, self._agent_cell, self._xref, self._yref,
-                self.reorder, self._fbuf, self._ibuf, self._wbuf,
-            )
-            if self._err[0] != _int.ERR_CAPACITY:
+            taken += _int.advance(self._agents, self._control, self._geometry, self._scratch, self._settings,
+                                  self._tally, self._fault, n_steps - taken, target)
+            if not self._grow():
                 break
-            self._err[0] = _int.ERR_NONE
-            self._grow()
-        if self._err[0] != _int.ERR_NONE:
+        if self._fault.code[0] != FAULT_NONE:
             self._raise()
         return int(taken)
 
     def _raise(self) -> None:
-        code, agent, step, extra = (int(v) for v in self._err)  # extra: the wall, or the other agent
+        f = self._fault
+        code, agent, step = int(f.code[0]), int(f.agent[0]), int(f.step[0])
         t = step * self.dt
         slot = int(np.nonzero(self.ids[: self.n_active] == agent)[0][0])
         where = f"at step {step} (t = {t:.4f} s), agent {agent} at ({self.x[slot]:.3f}, {self.y[slot]:.3f}) m"
         speed = math.hypot(self.vx[slot], self.vy[slot])
         wall = other = -1
-        if code == _int.ERR_NONFINITE:
-            msg, kind = f"non-finite position or velocity {where}", "nonfinite"
-        elif code == _int.ERR_SPEED:
+        kind = FAULT_KINDS[code]
+        if code == FAULT_NONFINITE:
+            msg = f"non-finite position or velocity {where}"
+        elif code == FAULT_SPEED:
             msg = (f"speed {speed:.3g} m/s above the bound {self.params.speed_limit:g} m/s {where}; "
                    f"dt = {self.dt:g} s is probably too large")
-            kind = "speed"
-        elif code == _int.ERR_OVERLAP:
-            other = extra
-            msg = (f"agents {agent} and {other} overlap by {self._omax[0]:.3g} m, above max_overlap = "
+        elif code == FAULT_OVERLAP:
+            other = int(f.other[0])
+            msg = (f"agents {agent} and {other} overlap by {self._tally.max_overlap[0]:.3g} m, above max_overlap = "
                    f"{self.params.overlap_limit:g} m, {where}; the crowd is compressed beyond the model's "
                    f"range (v_d too high or dt too large)")
-            kind = "overlap"
         else:
-            wall = extra
+            wall = int(f.wall[0])
             msg = f"agent pushed through wall segment {wall} {self.walls[wall].tolist()} {where}"
-            kind = "wall"
         raise SimulationError(msg, kind=kind, step=step, time=t, agent=agent, wall=wall, other=other)
 
     # -------------------------------------------------------------------- observation
     def active(self) -> dict[str, np.ndarray]:
-        """Copies of the active agents' ``id, x, y, vx, vy, stage``."""
+        """Copies of the active agents' ``id, x, y, vx, vy, stage``, in slot order."""
         n = self.n_active
+        a = self._agents
         return {
-            "id": self.ids[:n].copy(), "x": self.x[:n].copy(), "y": self.y[:n].copy(),
-            "vx": self.vx[:n].copy(), "vy": self.vy[:n].copy(), "stage": self.stage[:n].copy(),
+            "id": a.ids[:n].copy(), "x": a.x[:n].copy(), "y": a.y[:n].copy(),
+            "vx": a.vx[:n].copy(), "vy": a.vy[:n].copy(), "stage": a.stage[:n].copy(),
         }
 
     def inside_mask(self) -> np.ndarray:
@@ -546,10 +746,12 @@ class Simulation:
         n = self.n_active
         out = np.zeros(n)
         g = self.grid
-        build_cells(self.x, self.y, n, g.x0, g.y0, 1.0 / g.size, g.nx, g.ny, self._cell_start, self._cell_items,
-                    self._agent_cell)
-        overlaps(n, self.x, self.y, self.rad, self._cell_start, self._cell_items, self._agent_cell,
-                 self.grid.nx, self.grid.ny, self.walls, self._cw_start, self._cw_idx, out)
+        s = self._scratch
+        geo = self._geometry
+        build_cells(self.x, self.y, n, g.x0, g.y0, 1.0 / g.size, g.nx, g.ny, s.cell_start, s.cell_items,
+                    s.agent_cell)
+        overlaps(n, self.x, self.y, self.rad, s.cell_start, s.cell_items, s.agent_cell, g.nx, g.ny, geo.walls,
+                 geo.grid_wall_start, geo.grid_wall_idx, out)
         return out
 
     def density(self, region: Region) -> float:
@@ -561,9 +763,16 @@ class Simulation:
     def blocking(self, site: BlockingSite, *, band: float = 1.5, contact_tol: float = 0.0,
                  touch_tol: float = 0.0) -> int:
         """Size of the minimal blocking cluster at ``site`` (0 if none); see :mod:`.measure`."""
+        band = _positive_real("band", band, 0.0, 1e3)
         line, nrm, pieces, side = site_arrays(site)
         return int(blocking_cluster(self.n_active, self.x, self.y, self.rad, self.stage, self.n_stages,
                                     line, nrm, pieces, side, band, contact_tol, touch_tol))
+
+
+def _grid_fields(prefix: str, grid: Grid) -> dict:
+    """The :class:`Geometry` fields of a grid: origin, inverse cell side, cells."""
+    return {f"{prefix}_x0": float(grid.x0), f"{prefix}_y0": float(grid.y0), f"{prefix}_inv": 1.0 / grid.size,
+            f"{prefix}_nx": int(grid.nx), f"{prefix}_ny": int(grid.ny)}
 
 
 def _same_lines(old: np.ndarray, new: np.ndarray, tol: float = 1e-9) -> list[tuple[int, int]]:
@@ -588,6 +797,7 @@ def _same_lines(old: np.ndarray, new: np.ndarray, tol: float = 1e-9) -> list[tup
 
 
 def _sample_steps(interval: float, dt: float, name: str) -> int:
+    interval = _positive_real(name, interval, 0.0, 1e5)
     k = round(interval / dt)
     if k < 1 or abs(k * dt - interval) > 1e-9 * max(interval, 1.0):
         raise ValueError(f"{name} ({interval} s) must be a positive multiple of dt ({dt} s)")
@@ -608,6 +818,7 @@ def simulate(
     record: bool = False,
     positions: np.ndarray | None = None,
     velocities: np.ndarray | None = None,
+    stages: np.ndarray | None = None,
     initial_speed: str = "uniform",
     routing: str = "nearest",
     removal_distance: float | None = None,
@@ -647,12 +858,11 @@ def simulate(
     for m in measure:
         if m not in MEASUREMENTS:
             raise ValueError(f"measure entries must be among {MEASUREMENTS}, got {m!r}")
-    if not (isinstance(time_limit, (int, float)) and 0 < time_limit <= 1e5):
-        raise ValueError(f"time_limit must be in (0, 1e5] s, got {time_limit!r}")
-    if not (isinstance(evac_fraction, (int, float)) and 0 < evac_fraction <= 1):
-        raise ValueError(f"evac_fraction must be in (0, 1], got {evac_fraction!r}")
+    time_limit = _positive_real("time_limit", time_limit, 0.0, 1e5)
+    evac_fraction = _positive_real("evac_fraction", evac_fraction, 0.0, 1.0)
+    blocking_band = _positive_real("blocking_band", blocking_band, 0.0, 1e3)
     sim = Simulation(layout, params, seed=seed, n_agents=n_agents, positions=positions, velocities=velocities,
-                     initial_speed=initial_speed, dt=dt, routing=routing, removal_distance=removal_distance,
+                     stages=stages, initial_speed=initial_speed, dt=dt, routing=routing, removal_distance=removal_distance,
                      parallel=parallel, integrator=integrator, skin=skin, reorder=reorder, threads=threads)
     k = _sample_steps(sample_interval, sim.dt, "sample_interval")
     n = sim.n_agents

@@ -24,23 +24,35 @@ import numba as nb
 import numpy as np
 
 from .neighbours import build_cells
+from .state import permute_slots
 
-__all__ = ["build_half_list", "permute_slots", "LIST_OK", "LIST_OVERFLOW"]
-
-LIST_OK, LIST_OVERFLOW = 0, 1
+__all__ = ["build_half_list", "sort_by_cell", "list_capacity"]
 
 
 @nb.njit(cache=True, error_model="numpy")
-def build_half_list(n, x, y, rad, reach, gx0, gy0, inv_size, nx, ny, cell_start, cell_items, agent_cell,
-                    nb_start, nb_j, xref, yref):
-    """Fill the half list ``nb_start (n+1), nb_j`` for agents ``0..n-1``.
+def build_half_list(n, agents, geometry, scratch, reach):
+    """Fill the half list ``scratch.nb_start (n+1), scratch.nb_j`` for slots ``0..n-1``.
 
-    ``reach`` is ``cutoff + skin`` (surface gap) [m]; the grid cells must be at least
-    ``2 R_max + reach`` wide. Records the build positions in ``xref, yref``. Returns the number of
-    pairs; if it exceeds ``len(nb_j)`` nothing past the capacity is written and the caller must
-    grow ``nb_j`` and build again.
+    The cells of the neighbour grid (``geometry.cell_*``) must be at least
+    ``2 R_max + reach`` wide; ``reach`` is ``cutoff + skin`` (surface gap) [m]. Records the build
+    positions in ``agents.xref, yref``. Returns the number of pairs; if it exceeds
+    ``len(scratch.nb_j)`` nothing past the capacity is written and the caller must grow ``nb_j``
+    and build again.
     """
-    build_cells(x, y, n, gx0, gy0, inv_size, nx, ny, cell_start, cell_items, agent_cell)
+    x = agents.x
+    y = agents.y
+    rad = agents.rad
+    xref = agents.xref
+    yref = agents.yref
+    cell_start = scratch.cell_start
+    cell_items = scratch.cell_items
+    agent_cell = scratch.agent_cell
+    nb_start = scratch.nb_start
+    nb_j = scratch.nb_j
+    nx = geometry.cell_nx
+    ny = geometry.cell_ny
+    build_cells(x, y, n, geometry.cell_x0, geometry.cell_y0, geometry.cell_inv, nx, ny, cell_start, cell_items,
+                agent_cell)
     cap = nb_j.shape[0]
     p = 0
     for i in range(n):
@@ -89,25 +101,12 @@ def build_half_list(n, x, y, rad, reach, gx0, gy0, inv_size, nx, ny, cell_start,
 
 
 @nb.njit(cache=True, error_model="numpy")
-def permute_slots(n, order, x, y, vx, vy, fx, fy, rad, ids, stage, last_door, wall_side, fbuf, ibuf, wbuf):
-    """Reorder slots ``0..n-1`` so that new slot ``s`` holds old slot ``order[s]``."""
-    for arr in (x, y, vx, vy, fx, fy, rad):
-        for s in range(n):
-            fbuf[s] = arr[order[s]]
-        for s in range(n):
-            arr[s] = fbuf[s]
-    for arr in (ids, stage, last_door):
-        for s in range(n):
-            ibuf[s] = arr[order[s]]
-        for s in range(n):
-            arr[s] = ibuf[s]
-    nw = wall_side.shape[1]
-    for s in range(n):
-        for w in range(nw):
-            wbuf[s, w] = wall_side[order[s], w]
-    for s in range(n):
-        for w in range(nw):
-            wall_side[s, w] = wbuf[s, w]
+def sort_by_cell(n, agents, geometry, scratch):
+    """Sort slots ``0..n-1`` by cell (memory locality; ``ids`` keep the identity)."""
+    g = geometry
+    build_cells(agents.x, agents.y, n, g.cell_x0, g.cell_y0, g.cell_inv, g.cell_nx, g.cell_ny, scratch.cell_start,
+                scratch.cell_items, scratch.agent_cell)
+    permute_slots(agents, scratch.cell_items, n)
 
 
 def list_capacity(n: int, reach: float, radius: float) -> int:
@@ -115,6 +114,3 @@ def list_capacity(n: int, reach: float, radius: float) -> int:
     per = 0.5 * 8.0 * math.pi * (2 * radius + reach) ** 2
     return max(64, int(n * per) + 64)
 
-
-def empty_int(n: int) -> np.ndarray:
-    return np.zeros(max(n, 1), dtype=np.int64)
