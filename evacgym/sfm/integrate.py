@@ -455,6 +455,7 @@ def advance(agents, control, geometry, scratch, settings, tally, fault, n_steps,
                 dissipate(n, agents, scratch, tally.contacts[0], edes, True)
             # Half kick, drift, door crossings.
             disp2 = 0.0
+            step2 = 0.0
             for i in range(n):
                 vx[i] += h * fx[i]
                 vy[i] += h * fy[i]
@@ -467,9 +468,16 @@ def advance(agents, control, geometry, scratch, settings, tally, fault, n_steps,
                 d2 = ddx * ddx + ddy * ddy
                 if d2 > disp2:
                     disp2 = d2
+                sx = x[i] - ox
+                sy = y[i] - oy
+                s2 = sx * sx + sy * sy
+                if s2 > step2:
+                    step2 = s2
                 cross_doors(agents, i, ox, oy, t, dt, geometry, tally)
             if disp2 > lim2:
                 tally.dirty[0] = 1
+            if step2 > tally.max_step[0] * tally.max_step[0]:
+                tally.max_step[0] = math.sqrt(step2)
             n = remove_evacuated(agents, n, geometry, settings.removal_distance, tally)
             tally.active[0] = n
             tally.agent_steps[0] += n

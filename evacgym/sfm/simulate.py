@@ -537,13 +537,14 @@ class Simulation:
             self._agents.vy[slots] = vel[:, 1]
         self._forces()
 
-    def stats(self) -> dict[str, int]:
+    def stats(self) -> dict[str, float]:
         """Work counters: steps, agent-steps, neighbour-list builds, listed pairs and contacts (at
-        the last build / evaluation), active and evacuated agents."""
+        the last build / evaluation), active and evacuated agents, and ``max_step_m``, the
+        largest distance any agent moved in one step so far [m]."""
         t = self._tally
         return {"steps": int(t.step[0]), "agent_steps": int(t.agent_steps[0]), "rebuilds": int(t.rebuilds[0]),
                 "pairs": int(t.pairs[0]), "contacts": int(t.contacts[0]), "active": int(t.active[0]),
-                "evacuated": int(t.evacuated[0])}
+                "evacuated": int(t.evacuated[0]), "max_step_m": float(t.max_step[0])}
 
     # ----------------------------------------------------------------- geometry updates
     def set_walls(self, walls: np.ndarray) -> None:

@@ -214,14 +214,15 @@ class Tally(NamedTuple):
     need_pairs: np.ndarray  #: > 0: the list needs this many pairs (grow and call again)
     need_contacts: np.ndarray  #: > 0: the contact arrays need this many entries
     max_overlap: np.ndarray  #: largest pair overlap at the last evaluation [m]
+    max_step: np.ndarray  #: largest distance an agent moved in one step, over the run [m]
     overlap_i: np.ndarray  #: its slots (-1: none)
     overlap_j: np.ndarray
     t_evac: np.ndarray  #: (n_agents,) evacuation time of each id [s], NaN until it leaves
 
 
 def alloc_tally(n_agents: int) -> Tally:
-    ints = {k: np.zeros(1, dtype=np.int64) for k in Tally._fields if k not in ("max_overlap", "t_evac")}
-    t = Tally(max_overlap=np.zeros(1), t_evac=np.full(n_agents, np.nan), **ints)
+    ints = {k: np.zeros(1, dtype=np.int64) for k in Tally._fields if k not in ("max_overlap", "max_step", "t_evac")}
+    t = Tally(max_overlap=np.zeros(1), max_step=np.zeros(1), t_evac=np.full(n_agents, np.nan), **ints)
     t.active[0] = n_agents
     t.overlap_i[0] = t.overlap_j[0] = -1
     return t
