@@ -28,7 +28,8 @@ from .state import (FAULT_KINDS, FAULT_NONE, FAULT_NONFINITE, FAULT_OVERLAP, FAU
                     Scratch, alloc_agents, alloc_fault, alloc_tally, make_settings)
 
 __all__ = ["Scenario", "Simulation", "EvacuationResult", "simulate", "MEASUREMENTS", "Trajectory", "ACCURATE_FAST",
-           "PAPER_DT", "DEFAULT_DT", "DEFAULT_INTEGRATOR", "Snapshot", "infer_stages", "WALL_LOOKUPS"]
+           "PAPER_DT", "DEFAULT_DT", "DEFAULT_INTEGRATOR", "Snapshot", "infer_stages", "WALL_LOOKUPS",
+           "Evacuation"]
 
 #: Measurements :func:`simulate` can take; each is computed only when asked for.
 MEASUREMENTS = ("density", "overlap", "blocking")
@@ -805,6 +806,151 @@ def _sample_steps(interval: float, dt: float, name: str) -> int:
     return k
 
 
+class Evacuation:
+    """One measured evacuation: a :class:`Simulation` and the sampling :func:`simulate` does.
+
+    :func:`simulate` drives one; :func:`evacgym.sfm.batch.simulate_many` drives many through one
+    compiled call. The arguments are those of :func:`simulate`.
+    """
+
+    def __init__(self, scene: Scenario | Layout, *, seed: int | None = 0, params: SFMParams | None = None,
+                 n_agents: int | None = None, time_limit: float = 300.0, evac_fraction: float = 0.9,
+                 sample_interval: float = 0.5, measure: Iterable[str] = MEASUREMENTS, record: bool = False,
+                 blocking_band: float = 1.5, **sim_kwargs) -> None:
+        layout, scenario = _as_layout(scene)
+        if params is None:
+            params = scenario.params() if scenario is not None else SFMParams.paper()
+        if n_agents is None:
+            n_agents = scenario.n_agents if scenario is not None else 200
+        measure = tuple(measure)
+        for m in measure:
+            if m not in MEASUREMENTS:
+                raise ValueError(f"measure entries must be among {MEASUREMENTS}, got {m!r}")
+        time_limit = _positive_real("time_limit", time_limit, 0.0, 1e5)
+        evac_fraction = _positive_real("evac_fraction", evac_fraction, 0.0, 1.0)
+        self.blocking_band = _positive_real("blocking_band", blocking_band, 0.0, 1e3)
+        self.sim = sim = Simulation(layout, params, seed=seed, n_agents=n_agents, **sim_kwargs)
+        self.layout, self.params, self.seed, self.record = layout, params, seed, bool(record)
+        self.k = _sample_steps(sample_interval, sim.dt, "sample_interval")
+        self.n_target = max(1, math.ceil(evac_fraction * sim.n_agents - 1e-9))
+        self.max_steps = int(math.ceil(time_limit / sim.dt - 1e-9))
+        self.time_limit = time_limit
+        self.inner = layout.regions.get("inner_vestibule")
+        self.do_density = "density" in measure and self.inner is not None
+        self.do_overlap = "overlap" in measure
+        self.do_block = "blocking" in measure
+        self.sites = layout.blocking_sites if self.do_block else ()
+        self.times: list[float] = []
+        self.dens: list[float] = []
+        self.over: list[float] = []
+        self.blocks: dict[str, list[int]] = {s.name: [] for s in self.sites}
+        self.traj: list[tuple] = []
+        self.wall_time_s = 0.0
+
+    @property
+    def done(self) -> bool:
+        """Whether the run is over (its target left or the time limit reached)."""
+        return self.sim.n_evacuated >= self.n_target or self.sim.steps >= self.max_steps
+
+    def steps_to_sample(self) -> int:
+        """Steps to the next sample time (or the time limit)."""
+        s = self.sim.steps
+        return min(self.k - s % self.k, self.max_steps - s)
+
+    def sample(self) -> None:
+        """Take the measurements if the run stands at a sample time (call after each advance)."""
+        sim = self.sim
+        if sim.steps % self.k or sim.n_evacuated >= self.n_target:
+            return  # stopped between samples: the run is over
+        self.times.append(sim.time)
+        inside = sim.inside_mask()
+        if self.do_density:
+            self.dens.append(sim.density(self.inner))
+        if self.do_overlap:
+            o = sim.overlaps()[inside]
+            self.over.append(float(o.mean()) if len(o) else 0.0)
+        for s in self.sites:
+            self.blocks[s.name].append(sim.blocking(s, band=self.blocking_band))
+        if self.record:
+            a = sim.active()
+            mk = a["stage"] < sim.n_stages
+            self.traj.append((np.full(mk.sum(), sim.time), a["id"][mk], a["x"][mk], a["y"][mk], a["vx"][mk],
+                              a["vy"][mk]))
+
+    def run(self, progress: bool = False) -> EvacuationResult:
+        """Run to the end and return the result."""
+        sim = self.sim
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=round(self.time_limit, 1), unit="s sim", desc=f"{self.layout.name} evacuation",
+                       leave=False)
+        t0 = _time.perf_counter()
+        while not self.done:
+            sim.step(self.steps_to_sample(), stop_at_evacuated=self.n_target)
+            if bar is not None:
+                bar.update(round(sim.time - bar.n, 1))
+            self.sample()
+        self.wall_time_s += _time.perf_counter() - t0
+        if bar is not None:
+            bar.close()
+        return self.result()
+
+    def result(self) -> EvacuationResult:
+        """The :class:`EvacuationResult` of the run so far."""
+        sim, layout, params = self.sim, self.layout, self.params
+        n_target = self.n_target
+        finished = sim.n_evacuated >= n_target
+        flow = None
+        if finished:
+            t_e = float(np.sort(sim.t_evac[np.isfinite(sim.t_evac)])[n_target - 1])
+            flow = n_target / t_e
+        block_arr = {name: np.array(v, dtype=np.int64) for name, v in self.blocks.items()}
+        p_block: dict[str, float] = {}
+        if self.do_block and self.times:
+            for kind in BLOCK_KINDS:
+                names = [s.name for s in self.sites if s.kind == kind]
+                if names:
+                    any_block = np.any(np.stack([block_arr[nm] > 0 for nm in names]), axis=0)
+                    p_block[kind] = float(any_block.mean())
+        trajectory = None
+        if self.record:
+            traj = self.traj
+            cols = [np.concatenate(c) for c in zip(*traj)] if traj else [np.zeros(0)] * 6
+            trajectory = Trajectory(*cols)
+            trajectory.agent = trajectory.agent.astype(np.int64)
+        dens, over = self.dens, self.over
+        return EvacuationResult(
+            finished=finished,
+            flow=flow,
+            n_agents=sim.n_agents,
+            n_target=n_target,
+            evacuated=sim.n_evacuated,
+            t_evac=sim.t_evac.copy(),
+            t_end=sim.time,
+            dt=sim.dt,
+            seed=self.seed,
+            layout=layout.name,
+            d=layout.d,
+            w=layout.w,
+            v_d=params.v_d,
+            sample_times=np.array(self.times),
+            inner_density=np.array(dens),
+            mean_inner_density=float(np.mean(dens)) if dens else None,
+            overlap=np.array(over),
+            mean_overlap=float(np.mean(over)) if over else None,
+            blocking=block_arr,
+            p_block=p_block,
+            steps=sim.steps,
+            agent_steps=sim.agent_steps,
+            wall_time_s=self.wall_time_s,
+            trajectory=trajectory,
+            options={"routing": sim.routing, "integrator": sim.integrator, "skin": sim.skin,
+                     "social_cutoff": params.social_cutoff},
+        )
+
+
 def simulate(
     scene: Scenario | Layout,
     *,
@@ -850,107 +996,9 @@ def simulate(
     Returns:
         :class:`EvacuationResult`; when the time limit is hit, ``finished`` is False and ``flow`` None.
     """
-    layout, scenario = _as_layout(scene)
-    if params is None:
-        params = scenario.params() if scenario is not None else SFMParams.paper()
-    if n_agents is None:
-        n_agents = scenario.n_agents if scenario is not None else 200
-    measure = tuple(measure)
-    for m in measure:
-        if m not in MEASUREMENTS:
-            raise ValueError(f"measure entries must be among {MEASUREMENTS}, got {m!r}")
-    time_limit = _positive_real("time_limit", time_limit, 0.0, 1e5)
-    evac_fraction = _positive_real("evac_fraction", evac_fraction, 0.0, 1.0)
-    blocking_band = _positive_real("blocking_band", blocking_band, 0.0, 1e3)
-    sim = Simulation(layout, params, seed=seed, n_agents=n_agents, positions=positions, velocities=velocities,
-                     stages=stages, initial_speed=initial_speed, dt=dt, routing=routing, removal_distance=removal_distance,
+    run = Evacuation(scene, seed=seed, params=params, n_agents=n_agents, time_limit=time_limit,
+                     evac_fraction=evac_fraction, sample_interval=sample_interval, measure=measure, record=record,
+                     blocking_band=blocking_band, positions=positions, velocities=velocities, stages=stages,
+                     initial_speed=initial_speed, dt=dt, routing=routing, removal_distance=removal_distance,
                      parallel=parallel, integrator=integrator, skin=skin, reorder=reorder, threads=threads)
-    k = _sample_steps(sample_interval, sim.dt, "sample_interval")
-    n = sim.n_agents
-    n_target = max(1, math.ceil(evac_fraction * n - 1e-9))
-    max_steps = int(math.ceil(time_limit / sim.dt - 1e-9))
-    inner = layout.regions.get("inner_vestibule")
-    do_density = "density" in measure and inner is not None
-    do_overlap = "overlap" in measure
-    do_block = "blocking" in measure
-    sites = layout.blocking_sites if do_block else ()
-
-    times, dens, over = [], [], []
-    blocks: dict[str, list[int]] = {s.name: [] for s in sites}
-    traj: list[tuple] = []
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=round(time_limit, 1), unit="s sim", desc=f"{layout.name} evacuation", leave=False)
-    t0 = _time.perf_counter()
-    while sim.n_evacuated < n_target and sim.steps < max_steps:
-        todo = min(k - sim.steps % k, max_steps - sim.steps)
-        sim.step(todo, stop_at_evacuated=n_target)
-        if bar is not None:
-            bar.update(round(sim.time - bar.n, 1))
-        if sim.steps % k or sim.n_evacuated >= n_target:
-            continue  # stopped between samples: the run is over
-        times.append(sim.time)
-        inside = sim.inside_mask()
-        if do_density:
-            dens.append(sim.density(inner))
-        if do_overlap:
-            o = sim.overlaps()[inside]
-            over.append(float(o.mean()) if len(o) else 0.0)
-        for s in sites:
-            blocks[s.name].append(sim.blocking(s, band=blocking_band))
-        if record:
-            a = sim.active()
-            mk = a["stage"] < sim.n_stages
-            traj.append((np.full(mk.sum(), sim.time), a["id"][mk], a["x"][mk], a["y"][mk], a["vx"][mk], a["vy"][mk]))
-    wall = _time.perf_counter() - t0
-    if bar is not None:
-        bar.close()
-
-    finished = sim.n_evacuated >= n_target
-    flow = None
-    if finished:
-        t_e = float(np.sort(sim.t_evac[np.isfinite(sim.t_evac)])[n_target - 1])
-        flow = n_target / t_e
-    block_arr = {name: np.array(v, dtype=np.int64) for name, v in blocks.items()}
-    p_block: dict[str, float] = {}
-    if do_block and times:
-        for kind in BLOCK_KINDS:
-            names = [s.name for s in sites if s.kind == kind]
-            if names:
-                any_block = np.any(np.stack([block_arr[nm] > 0 for nm in names]), axis=0)
-                p_block[kind] = float(any_block.mean())
-    trajectory = None
-    if record:
-        cols = [np.concatenate(c) if traj else np.zeros(0) for c in zip(*traj)] if traj else [np.zeros(0)] * 6
-        trajectory = Trajectory(*cols)
-        trajectory.agent = trajectory.agent.astype(np.int64)
-    return EvacuationResult(
-        finished=finished,
-        flow=flow,
-        n_agents=n,
-        n_target=n_target,
-        evacuated=sim.n_evacuated,
-        t_evac=sim.t_evac.copy(),
-        t_end=sim.time,
-        dt=sim.dt,
-        seed=seed,
-        layout=layout.name,
-        d=layout.d,
-        w=layout.w,
-        v_d=params.v_d,
-        sample_times=np.array(times),
-        inner_density=np.array(dens),
-        mean_inner_density=float(np.mean(dens)) if dens else None,
-        overlap=np.array(over),
-        mean_overlap=float(np.mean(over)) if over else None,
-        blocking=block_arr,
-        p_block=p_block,
-        steps=sim.steps,
-        agent_steps=sim.agent_steps,
-        wall_time_s=wall,
-        trajectory=trajectory,
-        options={"routing": routing, "integrator": sim.integrator, "skin": sim.skin,
-                 "social_cutoff": params.social_cutoff},
-    )
+    return run.run(progress)
