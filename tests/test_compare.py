@@ -4,7 +4,8 @@ import json
 
 import pytest
 
-from evacgym.agents.searchers import DesignEvaluator, DesignProblem
+from evacgym.agents import DesignProblem
+from evacgym.evaluation.design_evaluator import DesignEvaluator
 from evacgym.cli import main
 from evacgym.evaluation import compare
 

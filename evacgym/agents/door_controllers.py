@@ -34,6 +34,10 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from ..envs.door_control import DENSITY_SCALE, DoorControlEnv
+from ..sfm import SimulationError
+from ._ci import mean_ci
+
 __all__ = [
     "DoorController", "AlwaysOpen", "StaticOpening", "DensityThreshold", "PolicyController", "best_static",
     "make_controller", "run_episode", "evaluate_controller", "evaluate_episodes", "summarize", "paired_difference", "CONTROLLERS", "DOOR_EVAL_SEED_BASE",
@@ -156,8 +160,6 @@ class DensityThreshold(DoorController):
         return {"openings": [self.initial] * self.n_doors}
 
     def density(self, obs) -> float:
-        from ..envs.door_control import DENSITY_SCALE
-
         return float(np.asarray(obs, dtype=np.float64)[2]) * DENSITY_SCALE
 
     def decide(self, rho: float) -> float:
@@ -224,9 +226,6 @@ def make_controller(kind: str, **kwargs: Any) -> DoorController:
 
 def run_episode(env_kwargs: Mapping[str, Any], controller: DoorController | tuple[str, dict], sim_seed: int) -> dict:
     """Play one episode of ``DoorControl-v0(**env_kwargs)`` on ``sim_seed``; returns its measurements."""
-    from ..envs.door_control import DoorControlEnv
-    from ..sfm import SimulationError
-
     if isinstance(controller, tuple):
         controller = make_controller(controller[0], **controller[1])
     env = DoorControlEnv(**dict(env_kwargs))
@@ -305,8 +304,6 @@ def evaluate_controller(env_kwargs: Mapping[str, Any], spec: tuple[str, dict], s
 
 def summarize(episodes: Sequence[Mapping[str, Any]]) -> dict:
     """Means and 95 % t intervals of J, t_e (finished episodes), mean overlap and return."""
-    from ..evaluation.stats import mean_ci
-
     fin = [e for e in episodes if e["finished"]]
     out: dict[str, Any] = {"n": len(episodes), "n_unfinished": len(episodes) - len(fin),
                            "n_errors": sum(1 for e in episodes if e.get("error"))}
@@ -322,8 +319,6 @@ def summarize(episodes: Sequence[Mapping[str, Any]]) -> dict:
 
 def paired_difference(a: Sequence[Mapping[str, Any]], b: Sequence[Mapping[str, Any]], key: str = "flow") -> dict:
     """Mean and 95 % t interval of ``a − b`` over the seeds both finished (paired by seed)."""
-    from ..evaluation.stats import mean_ci
-
     bs = {e["seed"]: e for e in b}
     diffs = [e[key] - bs[e["seed"]][key] for e in a
              if e["seed"] in bs and e[key] is not None and bs[e["seed"]][key] is not None]

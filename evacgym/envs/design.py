@@ -7,8 +7,6 @@ contextual bandit (the context is the crowd: desired speed and number of agents)
 
 from __future__ import annotations
 
-import inspect
-import math
 from collections import OrderedDict
 from typing import Any, Sequence
 
@@ -16,13 +14,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..sfm import DIAMETER, Scenario, SFMParams, Simulation, no_vestibule, simulate
+from ..sfm import DEFAULT_DT, DIAMETER, Scenario, SFMParams, Simulation, no_vestibule, simulate
 from . import _checks
+from .rewards import OVERLAP_FLOOR, design_reward, effective_flow
 from .render import FrameRendering
 
 __all__ = [
     "VestibuleDesignEnv", "PAPER_D_GRID", "PAPER_W_GRID", "PAPER_OPTIMUM",
-    "design_to_action", "action_to_design", "reference_cache_clear",
+    "design_to_action", "action_to_design", "reference_cache_clear", "design_reward", "OVERLAP_FLOOR",
 ]
 
 #: The paper's vestibule widths ``d`` [agent diameters] (Figs. 4 and 7).
@@ -33,11 +32,8 @@ PAPER_W_GRID: tuple[float, ...] = tuple(float(w) for w in range(2, 15))
 #: The paper's best designs at ``v_d = 6`` m/s, N = 200: ``(d, w)`` per layout.
 PAPER_OPTIMUM: dict[str, tuple[float, float]] = {"one-door": (4.0, 6.0), "two-door": (4.0, 8.0)}
 
-_ENGINE_DT = inspect.signature(simulate).parameters["dt"].default
 #: Measurements dropped from ``info`` because they are wall-clock timings (not reproducible).
 _TIMING_KEYS = ("wall_time_s", "ns_per_agent_step")
-#: Floor of the reference overlap used in the normalisation [m].
-OVERLAP_FLOOR = 1e-3
 
 # No-vestibule reference runs, shared by all environments of a process: key -> run summary.
 _REFERENCE: OrderedDict = OrderedDict()
@@ -274,7 +270,7 @@ class VestibuleDesignEnv(FrameRendering, gym.Env):
             raise ValueError(f"reference must be 'paired' or None, got {reference!r}")
         self.flow_weight = _checks.number("flow_weight", flow_weight, 0.0)
         self.overlap_weight = _checks.number("overlap_weight", overlap_weight, 0.0)
-        self.dt = _ENGINE_DT if dt is None else _checks.number("dt", dt, 0.0, 0.05, low_open=True)
+        self.dt = DEFAULT_DT if dt is None else _checks.number("dt", dt, 0.0, 0.05, low_open=True)
         self._dt_arg = dt
         self.time_limit = _checks.number("time_limit", time_limit, 0.0, 1e5, low_open=True)
         self.evac_fraction = _checks.number("evac_fraction", evac_fraction, 0.0, 1.0, low_open=True)
@@ -397,8 +393,8 @@ class VestibuleDesignEnv(FrameRendering, gym.Env):
         return dict(hit, p_block=dict(hit["p_block"]))
 
     def _flow(self, s: dict) -> float:
-        """Flow of a run, or ``evacuated / time_limit`` when it did not finish."""
-        return float(s["flow"]) if s["finished"] else s["evacuated"] / self.time_limit
+        """Flow of a run, or ``evacuated / time_limit`` when it did not finish (:func:`effective_flow`)."""
+        return effective_flow(s["flow"], bool(s["finished"]), s["evacuated"], self.time_limit)
 
     @staticmethod
     def _means(runs: list[dict], flows: list[float]) -> dict:
@@ -441,12 +437,14 @@ class VestibuleDesignEnv(FrameRendering, gym.Env):
             if ref["flow"] <= 0:
                 raise ValueError(f"the no-vestibule reference evacuated nobody within time_limit={self.time_limit:g} s; "
                                  "raise time_limit")
-            flow_term = self.flow_weight * (m["flow"] / ref["flow"] - 1.0)
-            overlap_term = -self.overlap_weight * (m["mean_overlap"] / max(ref["mean_overlap"], OVERLAP_FLOOR) - 1.0)
+            flow_term, overlap_term = design_reward(m["flow"], m["mean_overlap"], ref["flow"], ref["mean_overlap"],
+                                                    flow_weight=self.flow_weight,
+                                                    overlap_weight=self.overlap_weight)
             info["reference"] = {**ref, "runs": ref_runs}
         else:
-            flow_term = self.flow_weight * m["flow"]
-            overlap_term = -self.overlap_weight * m["mean_overlap"] / DIAMETER
+            flow_term, overlap_term = design_reward(m["flow"], m["mean_overlap"], None, None,
+                                                    flow_weight=self.flow_weight,
+                                                    overlap_weight=self.overlap_weight)
         info["reward_terms"] = {"flow": flow_term, "overlap": overlap_term}
         reward = float(flow_term + overlap_term)
         self._done = True

@@ -7,7 +7,6 @@ controller moves sliding door leaves (:mod:`evacgym.envs._doors`).
 
 from __future__ import annotations
 
-import inspect
 import math
 from typing import Any
 
@@ -15,7 +14,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..sfm import DIAMETER, SFMParams, Simulation, make_layout
+from ..sfm import DEFAULT_DT, DIAMETER, SFMParams, Simulation, make_layout
 from . import _checks
 from .render import FrameRendering
 from ._doors import VestibuleDoors, approach, misplaced_agents
@@ -27,8 +26,6 @@ __all__ = ["DoorControlEnv", "DENSITY_SCALE", "FLOW_SCALE"]
 DENSITY_SCALE = 8.0
 #: The flow of the last interval is observed divided by this [agents/s] and clipped to 1.
 FLOW_SCALE = 20.0
-
-_ENGINE_DT = inspect.signature(Simulation.__init__).parameters["dt"].default
 
 
 def _multiple(name: str, value: float, dt: float) -> int:
@@ -198,7 +195,7 @@ class DoorControlEnv(FrameRendering, gym.Env):
         self.v_d = _checks.number("v_d", v_d, 0.0, 20.0, low_open=True)
         self.n_agents = _checks.integer("n_agents", n_agents, 1, 1000)
         self.params = SFMParams.paper(v_d=self.v_d, **(sfm_params or {}))
-        self.dt = _ENGINE_DT if dt is None else _checks.number("dt", dt, 0.0, 0.05, low_open=True)
+        self.dt = DEFAULT_DT if dt is None else _checks.number("dt", dt, 0.0, 0.05, low_open=True)
         self._dt_arg = dt
         self.control_interval = _checks.number("control_interval", control_interval, 0.0, 60.0, low_open=True)
         self.panel_speed = _checks.number("panel_speed", panel_speed, 0.0, 5.0, low_open=True)

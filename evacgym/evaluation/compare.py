@@ -147,9 +147,9 @@ def compare_designs(problem, evaluator, *, searchers: Sequence[str], budgets: Se
                     reeval_seeds: int, reference_seeds: int, batch: int = 4, seed: int = 0,
                     progress: bool = True) -> dict:
     """Run the design comparison (see the module doc); returns a JSON-ready dict."""
-    from ..agents.grid_search import grid_search
     from ..agents.searchers import REEVAL_SEED_BASE, make_searcher, run_searches
     from .executors import SerialExecutor
+    from .grid_search import grid_search
 
     k = problem.k
     t0 = time.perf_counter()
@@ -579,7 +579,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..agents.searchers import make_search_executor
+    from .executors import make_search_executor
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -606,8 +606,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _where(executor) -> dict:
     """Run door episodes where the design simulations run (same pool or Dask client)."""
-    from ..agents.searchers import PersistentLocalExecutor
-    from .executors import DaskExecutor
+    from .executors import DaskExecutor, PersistentLocalExecutor
 
     if isinstance(executor, PersistentLocalExecutor):
         return {"pool": executor._get()}
@@ -617,8 +616,9 @@ def _where(executor) -> dict:
 
 
 def _run(args, out, progress, searchers, controllers, config, result, md, executor) -> int:
-    from ..agents.searchers import DesignEvaluator, DesignProblem
+    from ..agents.design_problem import DesignProblem
     from ..envs.design import PAPER_W_GRID
+    from .design_evaluator import DesignEvaluator
     from ..training.train_door_control import env_kwargs_from
     from ..training.train_design import write_json
 

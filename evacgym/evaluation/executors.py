@@ -10,6 +10,8 @@ depends only on the task (its seed is part of it), so all executors give the sam
   when a worker process dies mid-task (segfault, OOM kill, ``os._exit``) that task is sent to a fresh
   worker, up to ``max_attempts`` times, and the others carry on. A task that raises a Python
   exception is retried ``retries`` times. Workers exit by themselves when the parent goes away.
+* :class:`PersistentLocalExecutor` — local worker processes kept alive across ``run`` calls (for the
+  many small batches of a design search).
 * :class:`DaskExecutor` — ``dask.distributed``: ``Client(address)`` (``"tcp://host:8786"``, a
   dask-jobqueue or Kubernetes scheduler, or ``"local"`` for a ``LocalCluster`` on this machine), or
   an existing ``client``. One task per run (``client.map`` with per-task keys, ``retries`` for
@@ -20,18 +22,21 @@ depends only on the task (its seed is part of it), so all executors give the sam
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import multiprocessing as mp
 import os
 import signal
 import traceback
 from collections import deque
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from multiprocessing.connection import wait
-from typing import Any, Iterator, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 from .sweep import Task, run_task
 
-__all__ = ["TaskFailure", "SerialExecutor", "LocalExecutor", "DaskExecutor", "make_executor"]
+__all__ = ["TaskFailure", "SerialExecutor", "LocalExecutor", "DaskExecutor", "PersistentLocalExecutor", "make_executor",
+           "make_search_executor"]
 
 
 @dataclass
@@ -270,3 +275,94 @@ def make_executor(workers: int | None = None, scheduler: str | None = None) -> A
     if workers == 0:
         return SerialExecutor()
     return LocalExecutor(workers)
+
+
+class PersistentLocalExecutor:
+    """Local worker processes (``spawn``) kept alive across :meth:`run` calls.
+
+    Same ``run(tasks) -> iterator of (task, row | TaskFailure)`` contract as the executors of
+    this module (rows depend only on the task). A search sends many small
+    batches; :class:`LocalExecutor` starts fresh workers for each batch
+    (seconds of interpreter and numba start-up), this one starts them once. A task whose worker dies
+    is retried once on a fresh pool, then reported as a failure. Call :meth:`close` (or use ``with``).
+    """
+
+    def __init__(self, workers: int | None = None) -> None:
+        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        self.workers = workers or os.cpu_count() or 1
+        self._pool = None
+
+    def _get(self) -> cf.ProcessPoolExecutor:
+        """The worker pool (started on first use)."""
+        if self._pool is None:
+            self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"))
+        return self._pool
+
+    def run(self, tasks: Sequence[Task]) -> Iterator[tuple[Task, Any]]:
+        todo, attempt = list(tasks), 0
+        while todo:
+            attempt += 1
+            pool = self._get()
+            futs = {pool.submit(run_task, t.to_dict()): t for t in todo}
+            todo = []
+            for f in cf.as_completed(futs):
+                t = futs[f]
+                try:
+                    yield t, f.result()
+                except BrokenProcessPool:
+                    if attempt >= 2:
+                        yield t, TaskFailure("worker process died (twice)", attempt)
+                    else:
+                        todo.append(t)
+                except Exception as exc:  # noqa: BLE001 - reported as a failure
+                    yield t, TaskFailure(f"{type(exc).__name__}: {exc}", attempt)
+            if todo:
+                self.close()
+
+    def close(self) -> None:
+        """Shut the worker pool down (a later :meth:`run` starts a new one)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self) -> "PersistentLocalExecutor":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def make_search_executor(workers: int | None = None,
+                         scheduler: str | None = None) -> tuple[Any, Callable[[], None]]:
+    """Executor for many small batches: ``workers=0`` this process; ``scheduler`` a Dask executor on one
+    client kept for the whole study (``"local"``: a ``LocalCluster`` of ``workers`` processes); otherwise
+    :class:`PersistentLocalExecutor`. Returns ``(executor, close)``."""
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
+        raise ValueError(f"workers must be an integer >= 0, got {workers!r}")
+    if scheduler:
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError as exc:  # pragma: no cover - depends on the environment
+            raise ValueError("scheduler: dask.distributed is not installed (pip install 'evacgym[dist]')") from exc
+        if scheduler == "local":
+            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+            client = Client(cluster)
+        else:
+            cluster = None
+            try:
+                client = Client(scheduler, timeout="30s")
+            except (OSError, TimeoutError) as exc:
+                raise ValueError(f"scheduler: cannot connect to {scheduler!r}: {exc}") from None
+
+        def close() -> None:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+        return DaskExecutor(client=client), close
+    if workers == 0:
+        return SerialExecutor(), lambda: None
+    ex = PersistentLocalExecutor(workers)
+    return ex, ex.close

@@ -1,0 +1,210 @@
+"""The design problem of ``evacgym/VestibuleDesign-v0`` and its evaluations, without simulating.
+
+* :class:`DesignProblem` — the env arguments that matter for a design's reward;
+* :class:`Evaluation` — one design evaluated on some initial conditions (seeds);
+* :func:`evaluation_from_rows` — the :class:`Evaluation` of a design from the simulation rows of
+  its runs and of the no-vestibule reference runs of the same seeds, with exactly the env's reward
+  (:func:`evacgym.envs.rewards.design_reward`).
+
+Running the simulations (executors, caches, result stores) is :mod:`evacgym.evaluation`'s job
+(:class:`evacgym.evaluation.design_evaluator.DesignEvaluator`); this module only knows rows.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Protocol, Sequence
+
+import numpy as np
+
+from ..envs.design import PAPER_D_GRID, PAPER_W_GRID, VestibuleDesignEnv, action_to_design, design_to_action
+from ..envs.rewards import design_reward, effective_flow
+
+__all__ = ["DesignProblem", "Evaluation", "Evaluator", "evaluation_from_rows", "REEVAL_SEED_BASE", "Design"]
+
+#: Fresh initial conditions for re-evaluating chosen designs start here (never used in a search).
+REEVAL_SEED_BASE = 10_000_000
+
+#: A design ``(d, w)`` in agent diameters.
+Design = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class DesignProblem:
+    """What is searched: the arguments of ``VestibuleDesign-v0`` that matter for a design's reward.
+
+    Defaults are the env's; ``n_agents``, ``dt`` and ``time_limit`` are what make a study cheap.
+    ``k`` initial conditions per evaluation, drawn from ``range(seed_pool)``.
+    """
+
+    layout: str = "one-door"
+    d_bounds: tuple[float, float] = (2.0, 5.0)
+    w_bounds: tuple[float, float] = (2.0, 14.0)
+    d_grid: tuple[float, ...] = PAPER_D_GRID
+    w_grid: tuple[float, ...] = PAPER_W_GRID
+    v_d: float = 6.0
+    n_agents: int = 200
+    k: int = 1
+    seed_pool: int = 30
+    dt: float | None = None
+    time_limit: float = 120.0
+    evac_fraction: float = 0.9
+    flow_weight: float = 1.0
+    overlap_weight: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("d_bounds", "w_bounds", "d_grid", "w_grid"):
+            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
+        if self.seed_pool is None or isinstance(self.seed_pool, bool) or not isinstance(self.seed_pool, int) \
+                or not 1 <= self.seed_pool < REEVAL_SEED_BASE:
+            raise ValueError(f"seed_pool must be an integer in [1, {REEVAL_SEED_BASE - 1}], got {self.seed_pool!r}")
+        env = self.make_env()  # the env validates every argument (ValueError naming it)
+        object.__setattr__(self, "dt", float(env.dt))
+        env.close()
+        for d in self.d_grid:
+            if not self.d_bounds[0] <= d <= self.d_bounds[1]:
+                raise ValueError(f"d_grid value {d:g} is outside d_bounds {self.d_bounds}")
+        for w in self.w_grid:
+            if not self.w_bounds[0] <= w <= self.w_bounds[1]:
+                raise ValueError(f"w_grid value {w:g} is outside w_bounds {self.w_bounds}")
+
+    def env_kwargs(self, **extra: Any) -> dict:
+        """Keyword arguments of ``gymnasium.make("evacgym/VestibuleDesign-v0", ...)`` for this problem."""
+        kw = dict(layout=self.layout, d_bounds=self.d_bounds, w_bounds=self.w_bounds, d_grid=self.d_grid,
+                  w_grid=self.w_grid, v_d=self.v_d, n_agents=self.n_agents, k=self.k, seed_pool=self.seed_pool,
+                  dt=self.dt, time_limit=self.time_limit, evac_fraction=self.evac_fraction,
+                  flow_weight=self.flow_weight, overlap_weight=self.overlap_weight)
+        kw.update(extra)
+        return kw
+
+    def make_env(self, **extra: Any) -> VestibuleDesignEnv:
+        """A :class:`~evacgym.envs.design.VestibuleDesignEnv` of this problem (``extra`` overrides)."""
+        return VestibuleDesignEnv(**self.env_kwargs(**extra))
+
+    @property
+    def grid(self) -> list[Design]:
+        """Every design of ``d_grid × w_grid`` (``d`` major)."""
+        return [(d, w) for d in self.d_grid for w in self.w_grid]
+
+    @property
+    def grid_budget(self) -> int:
+        """Simulations of the full grid: ``len(d_grid) · len(w_grid) · k``."""
+        return len(self.d_grid) * len(self.w_grid) * self.k
+
+    def to_action(self, d: float, w: float) -> np.ndarray:
+        return design_to_action(d, w, self.d_bounds, self.w_bounds)
+
+    def to_design(self, action) -> Design:
+        return action_to_design(action, self.d_bounds, self.w_bounds)
+
+    def clip(self, d: float, w: float) -> Design:
+        return (float(np.clip(d, *self.d_bounds)), float(np.clip(w, *self.w_bounds)))
+
+    def to_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
+
+
+# --------------------------------------------------------------------------------- evaluation
+@dataclass
+class Evaluation:
+    """One design evaluated on ``seeds``: the env's reward and the raw measurements.
+
+    ``flow`` and ``mean_overlap`` are means over the runs (an unfinished run counts with
+    ``evacuated / time_limit``, as in the env; a run that raised a simulation error counts with no
+    flow and the reference's overlap, and is counted in ``n_errors``). ``rewards`` holds the reward
+    of each seed alone (the env's reward with ``k = 1``), for confidence intervals.
+    """
+
+    d: float
+    w: float
+    seeds: list[int]
+    reward: float
+    flow: float
+    mean_overlap: float
+    flow_term: float
+    overlap_term: float
+    ref_flow: float
+    ref_overlap: float
+    finished: bool
+    n_errors: int
+    flows: list[float]
+    overlaps: list[float]
+    rewards: list[float]
+    t_e: list[float | None] = field(default_factory=list)
+    densities: list[float | None] = field(default_factory=list)
+
+    @property
+    def simulations(self) -> int:
+        return len(self.seeds)
+
+    @property
+    def design(self) -> Design:
+        return (self.d, self.w)
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+class Evaluator(Protocol):
+    """What the searchers' driver needs: any object evaluating ``(d, w, seeds)`` requests as one batch
+    (e.g. :class:`evacgym.evaluation.design_evaluator.DesignEvaluator`)."""
+
+    problem: DesignProblem
+
+    def evaluate_many(self, requests: Sequence[tuple[float, float, Sequence[int]]]) -> list[Evaluation]:
+        ...
+
+
+def _row_flow(row: Mapping[str, Any], time_limit: float) -> float:
+    return effective_flow(row.get("flow"), bool(row.get("finished")), row.get("evacuated"), time_limit,
+                          ok=row.get("status") == "ok")
+
+
+def evaluation_from_rows(problem: DesignProblem, d: float, w: float, seeds: Sequence[int],
+                         rows: Sequence[Mapping[str, Any]], refs: Sequence[Mapping[str, Any]]) -> Evaluation:
+    """The :class:`Evaluation` of design ``(d, w)`` on ``seeds`` from simulation rows.
+
+    Args:
+        problem: the problem (weights, ``time_limit``).
+        d, w: the design [agent diameters].
+        seeds: its initial conditions, one per row.
+        rows: the sweep rows (:func:`evacgym.evaluation.sweep.run_task`) of the design's runs, in the
+            order of ``seeds``: ``status`` (``"ok"`` or an error), ``finished``, ``flow`` [agents/s],
+            ``evacuated``, ``mean_overlap`` [m], ``t_e`` [s], ``mean_inner_density`` [agents/m²].
+        refs: the rows of the no-vestibule reference runs of the same seeds.
+
+    The reward is :func:`~evacgym.envs.rewards.design_reward` of the mean flow and overlap over the
+    runs against the reference means, exactly the env's reward for the same runs; an unfinished run
+    counts with ``evacuated / time_limit``, a run that raised a simulation error with flow 0 and the
+    reference's overlap (counted in ``n_errors``). ``rewards`` holds each seed's reward alone.
+
+    Raises:
+        ValueError: lengths differ, or a reference run failed or the references evacuated nobody.
+    """
+    seeds = [int(s) for s in seeds]
+    if not seeds or len(rows) != len(seeds) or len(refs) != len(seeds):
+        raise ValueError(f"seeds, rows and refs must be non-empty and of the same length, got {len(seeds)}, "
+                         f"{len(rows)} and {len(refs)}")
+    p = problem
+    ref_flows = [_row_flow(r, p.time_limit) for r in refs]
+    ref_ov = [float(r.get("mean_overlap") or 0.0) for r in refs]
+    if any(r.get("status") != "ok" for r in refs) or float(np.mean(ref_flows)) <= 0:
+        raise ValueError(f"the no-vestibule reference evacuated nobody (or failed) within "
+                         f"time_limit={p.time_limit:g} s for seeds {seeds}; raise time_limit")
+    errors = [r.get("status") != "ok" for r in rows]
+    flows = [_row_flow(r, p.time_limit) for r in rows]
+    overlaps = [ref_ov[i] if errors[i] else float(rows[i].get("mean_overlap") or 0.0) for i in range(len(rows))]
+    weights = {"flow_weight": p.flow_weight, "overlap_weight": p.overlap_weight}
+    J, O = float(np.mean(flows)), float(np.mean(overlaps))
+    J0, O0 = float(np.mean(ref_flows)), float(np.mean(ref_ov))
+    ft, ot = design_reward(J, O, J0, O0, **weights)
+    per_seed = [sum(design_reward(flows[i], overlaps[i], ref_flows[i], ref_ov[i], **weights))
+                if ref_flows[i] > 0 else math.nan for i in range(len(rows))]
+    return Evaluation(
+        d=float(d), w=float(w), seeds=seeds, reward=float(ft + ot), flow=J, mean_overlap=O, flow_term=float(ft),
+        overlap_term=float(ot), ref_flow=J0, ref_overlap=O0,
+        finished=all(bool(r.get("finished")) for r in rows), n_errors=int(sum(errors)), flows=flows,
+        overlaps=overlaps, rewards=[float(x) for x in per_seed],
+        t_e=[r.get("t_e") for r in rows], densities=[r.get("mean_inner_density") for r in rows],
+    )
