@@ -221,7 +221,7 @@ def test_leaf_moves_wait_while_an_agent_is_past_a_wall_line():
 
 
 def test_reward_terms_and_flow():
-    env = DoorControlEnv(n_agents=20, dt=5e-4, time_limit=20.0, overlap_weight=5.0, time_weight=0.1)
+    env = DoorControlEnv(n_agents=20, dt=5e-4, time_limit=20.0, overlap_weight=5.0, time_weight=0.1, reward="evacuated")
     env.reset(seed=2)
     total_evac = 0
     while True:

@@ -19,7 +19,10 @@ from . import _checks
 from .render import FrameRendering
 from ._doors import VestibuleDoors, approach, misplaced_agents
 
-__all__ = ["DoorControlEnv", "DENSITY_SCALE", "FLOW_SCALE"]
+__all__ = ["DoorControlEnv", "DENSITY_SCALE", "FLOW_SCALE", "REWARDS"]
+
+#: The rewards of ``reward=`` (see the env's Rewards section).
+REWARDS = ("time", "evacuated")
 
 #: Densities are observed divided by this [agents/m²] and clipped to 1 (close packing of discs of
 #: diameter 0.46 m is 5.5 agents/m²; pressed crowds overlap beyond it).
@@ -88,15 +91,36 @@ class DoorControlEnv(FrameRendering, gym.Env):
 
     ## Rewards
 
-    Per interval of length ``Δt`` (``control_interval``, shorter for the last one):
+    ``reward="time"`` (the default): the return is minus the evacuation time and the crowd pressure,
+    in units of ``time_scale`` (default 10 s), with no constant part. Per interval of length ``Δt``
+    [s] (``control_interval``, shorter for the last one):
+
+    ``r = −(Δt + overlap_weight · Δt · ō / D) / time_scale``
+
+    with ``ō`` the mean overlap [m] of the agents inside at the interval's end and ``D = 0.46 m``
+    (so ``Δt·ō/D`` is the overlap in agent diameters integrated over the interval, and
+    ``overlap_weight`` is dimensionless: one second of a mean overlap of one diameter costs as much as
+    ``overlap_weight`` seconds of evacuation). The undiscounted return of an episode that finishes
+    is therefore
+
+    ``G = −(t_e + overlap_weight · ∫ ō/D dt) / time_scale``
+
+    with ``t_e`` [s] the time at which ``evac_fraction`` of the agents have left: since the flow is
+    ``J = n_target / t_e``, the return orders episodes as their flows do (up to the overlap cost) and
+    spreads as much (``CV(t_e) ≈ CV(J)``). An episode truncated at ``time_limit`` is also charged
+    ``(1 − evacuated/n_target) · time_limit / time_scale`` on its last step (the agents short of the
+    target counted as if they needed another ``time_limit``), so it ranks below the episodes that
+    finish. ``info["reward_terms"]`` holds ``time``, ``overlap`` and ``unfinished``.
+
+    ``reward="evacuated"`` (the reward of ``DoorControl-v0`` before the ``reward`` argument):
 
     ``r = evac_weight · ΔN − overlap_weight · Δt · ō / D − time_weight · Δt``
 
-    with ``ΔN`` the agents evacuated in the interval, ``ō`` the mean overlap [m] of the agents
-    inside at its end and ``D = 0.46 m`` (so ``Δt·ō/D`` is the overlap in agent diameters integrated
-    over the interval). The undiscounted sum of ``ΔN`` is the same for every episode that reaches
-    the target, so speed is rewarded through discounting, the overlap accumulated over a longer
-    evacuation, and the optional ``time_weight``.
+    with ``ΔN`` the agents evacuated in the interval. Its undiscounted sum of ``ΔN`` is the same for
+    every episode that reaches the target (``n_target``), so its return is nearly a constant: speed
+    only counts through discounting, the overlap accumulated over a longer evacuation and the
+    optional ``time_weight`` [1/s]. ``info["reward_terms"]`` holds ``evacuated``, ``overlap`` and
+    ``time``. ``evac_weight`` and ``time_weight`` apply to this reward only.
 
     ## Starting State
 
@@ -140,9 +164,11 @@ class DoorControlEnv(FrameRendering, gym.Env):
     | ``evac_fraction`` | float | 0.9 | fraction of agents whose exit terminates the episode |
     | ``action_type`` | str | ``"continuous"`` | ``"continuous"`` or ``"discrete"`` |
     | ``initial_opening`` | float or sequence | 1.0 | openings at reset, in ``[0, 1]`` |
-    | ``evac_weight`` | float | 1.0 | reward per evacuated agent |
-    | ``overlap_weight`` | float | 5.0 | penalty per agent-diameter-second of mean overlap |
-    | ``time_weight`` | float | 0.0 | penalty per second |
+    | ``reward`` | str | ``"time"`` | ``"time"`` (evacuation time and overlap) or ``"evacuated"`` (see Rewards) |
+    | ``time_scale`` | float | 10.0 | seconds of evacuation per unit of return (``reward="time"``) [s] |
+    | ``evac_weight`` | float | 1.0 | reward per evacuated agent (``reward="evacuated"``) |
+    | ``overlap_weight`` | float | 5.0 | penalty per agent-diameter-second of mean overlap (``"time"``: in seconds of evacuation) |
+    | ``time_weight`` | float | 0.0 | penalty per second (``reward="evacuated"``) [1/s] |
     | ``front_depth`` | float | 1.0 | depth of the region observed in front of each door [m] |
     | ``reroute_closed`` | bool | True | pedestrians ignore fully closed doors while another is open |
     | ``sfm_params`` | dict | None | overrides of ``SFMParams.paper()`` (e.g. ``{"kappa_w": 0}``) |
@@ -156,7 +182,10 @@ class DoorControlEnv(FrameRendering, gym.Env):
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version. The ``reward`` argument (default ``"time"``) was added later; the former
+      reward is ``reward="evacuated"``. By Gymnasium's convention a changed reward is a new version:
+      the id ``evacgym/DoorControl-v1`` for the ``"time"`` reward, with ``v0`` pinned to
+      ``reward="evacuated"``, is registered in ``evacgym/__init__.py`` (see :data:`REWARDS`).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
@@ -178,6 +207,8 @@ class DoorControlEnv(FrameRendering, gym.Env):
         evac_fraction: float = 0.9,
         action_type: str = "continuous",
         initial_opening: float | list[float] = 1.0,
+        reward: str = "time",
+        time_scale: float = 10.0,
         evac_weight: float = 1.0,
         overlap_weight: float = 5.0,
         time_weight: float = 0.0,
@@ -217,9 +248,14 @@ class DoorControlEnv(FrameRendering, gym.Env):
         self.evac_fraction = _checks.number("evac_fraction", evac_fraction, 0.0, 1.0, low_open=True)
         self.n_target = max(1, math.ceil(self.evac_fraction * self.n_agents - 1e-9))
         self.action_type = _checks.choice("action_type", action_type, ("continuous", "discrete"))
+        self.reward_kind = _checks.choice("reward", reward, REWARDS)
+        self.time_scale = _checks.number("time_scale", time_scale, 0.0, 1e6, low_open=True)
         self.evac_weight = _checks.number("evac_weight", evac_weight, 0.0)
         self.overlap_weight = _checks.number("overlap_weight", overlap_weight, 0.0)
         self.time_weight = _checks.number("time_weight", time_weight, 0.0)
+        if self.reward_kind == "time" and (self.evac_weight != 1.0 or self.time_weight != 0.0):
+            raise ValueError(f"evac_weight and time_weight apply to reward='evacuated' only; with reward='time' "
+                             f"leave them at 1 and 0, got evac_weight={evac_weight!r}, time_weight={time_weight!r}")
         self.front_depth = _checks.number("front_depth", front_depth, 0.0, 20.0, low_open=True)
         self.reroute_closed = bool(reroute_closed)
         self.parallel = bool(parallel)
@@ -346,11 +382,7 @@ class DoorControlEnv(FrameRendering, gym.Env):
         obs, info = self._observe(dn, span)
         terminated = sim.n_evacuated >= self.n_target
         truncated = (not terminated) and sim.steps >= self._max_steps
-        ov = info["mean_overlap"]
-        reward = self.evac_weight * dn - self.overlap_weight * span * ov / DIAMETER - self.time_weight * span
-        info["reward_terms"] = {"evacuated": self.evac_weight * dn,
-                                "overlap": -self.overlap_weight * span * ov / DIAMETER,
-                                "time": -self.time_weight * span}
+        reward, info["reward_terms"] = self._reward(dn, span, info["mean_overlap"], truncated)
         if terminated:
             t = np.sort(sim.t_evac[np.isfinite(sim.t_evac)])
             info["t_e"] = float(t[self.n_target - 1])
@@ -359,6 +391,17 @@ class DoorControlEnv(FrameRendering, gym.Env):
         if self.render_mode == "human":
             self.render()
         return obs, float(reward), bool(terminated), bool(truncated), info
+
+    def _reward(self, dn: int, span: float, ov: float, truncated: bool) -> tuple[float, dict[str, float]]:
+        """The reward of one interval of ``span`` s with ``dn`` agents out and mean overlap ``ov`` [m]."""
+        overlap = self.overlap_weight * span * ov / DIAMETER  # agent-diameter-seconds, weighted
+        if self.reward_kind == "evacuated":
+            terms = {"evacuated": self.evac_weight * dn, "overlap": -overlap, "time": -self.time_weight * span}
+        else:
+            short = 1.0 - min(self._sim.n_evacuated, self.n_target) / self.n_target if truncated else 0.0
+            terms = {"time": -span / self.time_scale, "overlap": -overlap / self.time_scale,
+                     "unfinished": -short * self.time_limit / self.time_scale}
+        return float(sum(terms.values())), terms
 
     def _observe(self, dn: int, span: float) -> tuple[np.ndarray, dict]:
         sim = self._sim
