@@ -77,3 +77,24 @@ def test_two_level_ci():
     # different designs, no evaluation noise: the searcher-seed spread counts
     m, ci = compare.two_level_ci([[1.0, 1.0], [3.0, 3.0]])
     assert m == 2.0 and ci > 0
+
+
+def test_compare_doors_alone_writes_compare_png(tmp_path, capsys):
+    """Every compare writes compare.png, the doors part alone too (it used to write none)."""
+    import matplotlib.image as mpimg
+
+    out = tmp_path / "doors"
+    assert main(["compare", "--out", str(out), "--part", "doors", "--workers", "0", "--no-progress", *DOORS]) == 0
+    assert "compare.png" in capsys.readouterr().out
+    img = mpimg.imread(out / "compare.png")
+    assert img.shape[0] > 200 and img.shape[1] > 800  # one row of three panels
+    res = json.loads((out / "compare.json").read_text())
+    assert "design" not in res and res["doors"]["env"]["dt"] > 0
+    # the figure shows the table's numbers: a panel per measurement, a bar per controller
+    fig_rows = [r["controller"] for r in res["doors"]["table"]]
+    assert fig_rows == ["always-open", "best-static", "density-threshold"]
+
+
+def test_plot_refuses_an_empty_result(tmp_path):
+    with pytest.raises(ValueError, match="nothing to plot"):
+        compare._plot({"config": {}}, tmp_path / "x.png")

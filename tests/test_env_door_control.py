@@ -47,7 +47,8 @@ def test_spaces_and_observation_layout():
     obs, info = two.reset(seed=0)
     assert obs[0] == 0.0 and obs[1] == 1.0  # no time elapsed, everybody inside
     assert np.array_equal(obs[5:7], [1.0, 1.0])  # openings
-    assert info["openings"] == [1.0, 1.0] and set(info["blocking"]) == set(two.site_names)
+    assert info["openings"] == [1.0, 1.0] and set(info["blocking_sites"]) == set(two.site_names)
+    assert set(info["blocking"]) == {"exit", "vestibule_door", "inside_vestibule"}  # the engine's kinds
 
 
 def test_action_decoding():

@@ -15,6 +15,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..sfm import DEFAULT_DT, DIAMETER, SFMParams, Simulation, make_layout
+from ..sfm.measure import BLOCK_KINDS
 from . import _checks
 from .render import FrameRendering
 from ._doors import VestibuleDoors, approach, misplaced_agents
@@ -88,6 +89,18 @@ class DoorControlEnv(FrameRendering, gym.Env):
     Blocking sites: ``exit``, ``vestibule`` (one door); ``exit``, ``vestibule_lower``,
     ``vestibule_upper``, ``inside_upper``, ``inside_lower`` (two doors), evaluated at the static
     door jambs (see :mod:`evacgym.sfm.measure`).
+
+    ``info`` (every step and at reset): ``time`` [s], ``evacuated``, ``n_target``, ``inside``,
+    ``evacuated_in_interval``, ``interval`` [s], ``openings``, ``targets``, ``inner_density`` and
+    ``front_density`` [agents/m²], ``mean_overlap`` [m], ``panel_stalls``, ``sim_seed``, and
+
+    * ``blocking``: per blocking *kind* of the engine (``exit``, ``vestibule_door``,
+      ``inside_vestibule``: the keys of the engine's ``p_block`` and of ``VestibuleDesign-v0``'s
+      ``info["p_block"]``), the size of the largest blocking cluster now at a site of that kind
+      [agents] (0: none);
+    * ``blocking_sites``: the same per site, by the engine's site name (above);
+
+    and on the last step ``t_e`` [s] and ``flow`` [agents/s] when the episode terminated.
 
     ## Rewards
 
@@ -274,6 +287,8 @@ class DoorControlEnv(FrameRendering, gym.Env):
         self._fronts = self.doors.front_regions(self.front_depth)
         self._sites = self.layout.blocking_sites
         self.site_names = tuple(s.name for s in self._sites)
+        #: the engine's blocking kinds present in the layout (``evacgym.sfm.measure.BLOCK_KINDS`` order)
+        self.site_kinds = tuple(k for k in BLOCK_KINDS if any(s.kind == k for s in self._sites))
         n_obs = 4 + 2 * n + len(self._sites)
         self.observation_space = spaces.Box(0.0, 1.0, (n_obs,), dtype=np.float32)
         if self.action_type == "continuous":
@@ -432,7 +447,8 @@ class DoorControlEnv(FrameRendering, gym.Env):
             "inner_density": inner,
             "front_density": fronts,
             "mean_overlap": mean_ov,
-            "blocking": dict(zip(self.site_names, blocks)),
+            "blocking": {k: max(b for st, b in zip(self._sites, blocks) if st.kind == k) for k in self.site_kinds},
+            "blocking_sites": dict(zip(self.site_names, blocks)),
             "panel_stalls": self._stalls,
             "sim_seed": self.sim_seed,
         }

@@ -13,7 +13,7 @@ The design each run recommends is then **re-evaluated on fresh initial condition
 ``REEVAL_SEED_BASE + i`` that no search has seen (asserted against every seed each run used, and
 against the reference grid's), all designs on the same fresh seeds (paired comparisons). The
 *reference optimum* is the full grid on ``--reference-seeds`` initial conditions (by mean ``J``,
-:func:`evacgym.agents.grid_search`, and by mean reward), re-evaluated the same way.
+:func:`evacgym.evaluation.grid_search.grid_search`, and by mean reward), re-evaluated the same way.
 
 Intervals: a single design's re-evaluated ``J`` has a 95 % t interval over the fresh seeds; a
 searcher's row averages its searcher seeds and the fresh seeds, with an interval that adds the two
@@ -29,8 +29,9 @@ nor its held-out evaluation seeds, 1 000 000 on; asserted): ``J``, time to 90 %,
 paired against the best static design.
 
 Output (``--out``, each file written atomically): ``compare.json`` (everything), ``compare.md``
-(tables), ``compare.png`` (best-found reward in the search, re-evaluated ``J`` and reward against
-simulations spent), and ``runs.sqlite`` (every simulation; a rerun resumes from it).
+(tables), ``compare.png`` (designs: best-found reward in the search, re-evaluated ``J`` and reward
+against simulations spent; doors: ``J``, time to 90 % and overlap per controller; one row of panels
+per part compared), and ``runs.sqlite`` (every simulation; a rerun resumes from it).
 """
 
 from __future__ import annotations
@@ -346,14 +347,57 @@ def _design_markdown(res: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _plot(res: dict, path: Path) -> None:
+def _plot(result: dict, path: Path) -> None:
+    """Write ``compare.png``: a row of three panels for the designs and/or one for the door controllers
+    (whichever parts ``result`` holds), atomically."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    parts = [k for k in ("design", "doors") if k in result]
+    if not parts:
+        raise ValueError("nothing to plot: the result has neither a design nor a doors part")
+    fig, grid = plt.subplots(len(parts), 3, figsize=(15, 4.4 * len(parts)), squeeze=False)
+    for row, part in zip(grid, parts):
+        (_plot_design if part == "design" else _plot_doors)(result[part], row)
+    fig.tight_layout()
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _plot_doors(res: dict, axes: Sequence[Any]) -> None:
+    """Door controllers on the fresh seeds: J [p/s], time to 90 % [s] and mean overlap [m], 95 % intervals."""
     import numpy as np
 
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    rows = res["table"]
+    names = [r["controller"] for r in rows]
+    x = np.arange(len(rows))
+    for ax, key, title in ((axes[0], "J", "flow J [p/s]"), (axes[1], "t_e", "time to 90 % [s]"),
+                           (axes[2], "overlap", "mean overlap [m]")):
+        y = [np.nan if r[key] is None else r[key] for r in rows]
+        e = [r[f"{key}_ci"] or 0.0 for r in rows]
+        ax.bar(x, y, yerr=e, capsize=4, color="tab:blue", alpha=0.75)
+        ax.set_xticks(x, names, rotation=15)
+        ax.set_title(title)
+        ax.grid(alpha=0.3, axis="y")
+    e = res["env"]
+    axes[1].set_xlabel(f"door control ({e['layout']}, d = {e['d']:g}, w = {e['w']:g}, N = {e['n_agents']}), "
+                       f"{len(res['seeds'])} fresh seeds; best static w* = {res['best_static_w']}")
+
+
+def _plot_design(res: dict, axes: Sequence[Any]) -> None:
+    """Searchers: best in-search reward, re-evaluated J and reward against simulations spent."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
     colors = dict(zip(SEARCHER_NAMES, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
     budgets = res["budgets"]
     for name in res["searchers"]:
@@ -404,18 +448,9 @@ def _plot(res: dict, path: Path) -> None:
     axes[0].set_ylabel("reward")
     axes[1].legend(fontsize=7, loc="lower right")
     p = res["problem"]
-    fig.suptitle(f"{p['layout']}, N = {p['n_agents']}, v_d = {p['v_d']:g} m/s, k = {p['k']}, "
-                 f"{res['searcher_seeds']} searcher seed(s), {len(res['reeval']['seeds'])} fresh seeds")
-    fig.tight_layout()
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    axes[1].set_xlabel(f"simulations spent — {p['layout']}, N = {p['n_agents']}, v_d = {p['v_d']:g} m/s, "
+                       f"k = {p['k']}, {res['searcher_seeds']} searcher seed(s), "
+                       f"{len(res['reeval']['seeds'])} fresh seeds")
 
 
 # -------------------------------------------------------------------------------------- doors
@@ -426,10 +461,12 @@ def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, s
     ``where``: where episodes run (see :func:`evacgym.agents.door_controllers.evaluate_episodes`)."""
     from ..agents.door_controllers import DOOR_EVAL_SEED_BASE, evaluate_episodes, paired_difference, summarize
     from ..envs.door_control import DoorControlEnv
+    from ..training.config import env_kwargs_of
 
     t0 = time.perf_counter()
     env = DoorControlEnv(**env_kwargs)  # validates
     W = env.w
+    env_kwargs = {**env_kwargs, "dt": env.dt}  # the env's default step when none was given
     env.close()
     # Fresh crowds: above the training seeds [0, DOOR_EVAL_SEED_BASE) and the trainer's held-out
     # evaluation seeds (DOOR_EVAL_SEED_BASE + i), so that no controller was tuned or selected on them.
@@ -484,7 +521,7 @@ def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, s
             if cfg.exists():
                 saved = json.loads(cfg.read_text())
                 assert not set(saved.get("eval_seeds", [])) & set(fresh), "PPO was evaluated on the comparison seeds"
-                trained_env = saved.get("env_kwargs", {})
+                trained_env = env_kwargs_of(saved) if "env" in saved else saved.get("env_kwargs", {})
                 diff = {k: (trained_env.get(k), v) for k, v in env_kwargs.items() if trained_env.get(k) != v}
                 if diff:
                     raise ValueError(f"--door-ppo {ppo_model} was trained on another DoorControl-v0 configuration: "
@@ -548,7 +585,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--layout", default="one-door", choices=["one-door", "two-door"])
     g.add_argument("--n-agents", type=int, default=60, help="agents (default 60; the paper: 200)")
     g.add_argument("--vd", type=float, default=6.0, help="desired speed [m/s] (6)")
-    g.add_argument("--dt", type=float, default=2.5e-4, help="engine step [s] (2.5e-4)")
+    g.add_argument("--dt", type=float, default=None, help="engine step [s] (default: the env's, the engine's DEFAULT_DT)")
     g.add_argument("--time-limit", type=float, default=60.0, help="simulated time limit per run [s] (60)")
     g.add_argument("--k", type=int, default=2, help="initial conditions per design evaluation (2)")
     g.add_argument("--seed-pool", type=int, default=30, help="search initial conditions: range(seed_pool) (30)")
@@ -634,7 +671,6 @@ def _run(args, out, progress, searchers, controllers, config, result, md, execut
                                   progress=progress)
         result["design"] = res
         md.append(_design_markdown(res))
-        _plot(res, out / "compare.png")
     if args.part in ("all", "doors"):
         env_kwargs = env_kwargs_from(args, prefix="door-")
         if args.threshold_initial not in ("best-static", "open"):
@@ -652,11 +688,11 @@ def _run(args, out, progress, searchers, controllers, config, result, md, execut
         result["doors"] = res
         md.append(_doors_markdown(res))
     write_json(out / "compare.json", result)
+    _plot(result, out / "compare.png")
     text = "\n".join(md)
     _atomic_write(out / "compare.md", text)
     print(text)
-    print(f"written: {out / 'compare.md'}, {out / 'compare.json'}"
-          + (f", {out / 'compare.png'}" if "design" in result else ""))
+    print(f"written: {out / 'compare.md'}, {out / 'compare.json'}, {out / 'compare.png'}")
     return 0
 
 

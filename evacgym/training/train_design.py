@@ -8,14 +8,17 @@ disjoint from the training pool), deterministic actions.
 
 Output folder (``--out``):
 
-* ``config.json`` — every argument, env kwargs, versions (also printed at the start);
+* ``config.json`` — the trainers' one schema (:mod:`evacgym.training.config`): ``{"env": {"id":
+  "evacgym/VestibuleDesign-v0", **kwargs}, "algo": ..., "hyper": ..., ...}`` with every argument and
+  the versions (also printed at the start); ``gymnasium.make(**config["env"])`` rebuilds the env;
 * ``checkpoints/<algo>_<steps>_steps.zip`` (+ the replay buffer for SAC) every ``--checkpoint-every``
   env steps; a rerun with the same ``--out`` *resumes* from the newest checkpoint (``--fresh`` starts
   over) up to ``--timesteps`` in total;
 * ``best/best_model.zip`` and ``eval/evaluations.npz`` from the ``EvalCallback``;
 * ``logs/<segment>/progress.csv`` and TensorBoard event files there when ``tensorboard`` is installed;
 * ``model.zip`` (final) and ``result.json`` (the final deterministic design, its held-out reward and
-  measurements, simulations spent).
+  measurements; training simulations run in this invocation, ``simulations_run``, and in total over
+  all resumed runs, ``simulations_total``, both ``k`` per env step).
 
 Progress bar: SB3's (``progress_bar=True``; needs ``tqdm`` and ``rich``); ``--no-progress`` turns it off.
 torch and stable-baselines3 are imported inside functions only.
@@ -36,6 +39,8 @@ from typing import Any
 
 import numpy as np
 
+from .config import env_section, resume_conflict
+
 __all__ = ["train", "add_arguments", "run", "EVAL_SEED_BASE", "latest_checkpoint", "write_json",
            "HeldOutSeeds"]
 
@@ -43,6 +48,9 @@ __all__ = ["train", "add_arguments", "run", "EVAL_SEED_BASE", "latest_checkpoint
 EVAL_SEED_BASE = 1_000_000
 
 ALGOS = ("ppo", "sac")
+
+#: The env this trainer trains on.
+ENV_ID = "evacgym/VestibuleDesign-v0"
 
 
 def write_json(path: str | os.PathLike, obj: Any) -> None:
@@ -197,8 +205,9 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
 
-    probe = gym.make("evacgym/VestibuleDesign-v0", **env_kwargs).unwrapped  # validates the kwargs
+    probe = gym.make(ENV_ID, **env_kwargs).unwrapped  # validates the kwargs
     k, pool = probe.k, probe.seed_pool
+    env_kwargs = {**env_kwargs, "dt": probe.dt}  # the env's default step when none was given
     probe.close()
     if pool is None or pool > EVAL_SEED_BASE:
         raise ValueError(f"seed_pool must be an integer <= {EVAL_SEED_BASE} so that evaluation seeds are held out, "
@@ -206,7 +215,7 @@ def train(
     eval_seeds = list(range(EVAL_SEED_BASE, EVAL_SEED_BASE + eval_episodes * k))
     assert not set(eval_seeds) & set(range(pool)), "evaluation seeds overlap the training pool"
 
-    config = {"algo": algo, "env_id": "evacgym/VestibuleDesign-v0", "env_kwargs": env_kwargs, "timesteps": timesteps,
+    config = {"env": env_section(ENV_ID, env_kwargs), "algo": algo, "timesteps": timesteps,
               "n_envs": n_envs, "seed": seed, "hyper": h, "eval_freq": eval_freq, "eval_episodes": eval_episodes,
               "eval_seeds": eval_seeds, "train_seed_pool": pool, "checkpoint_every": checkpoint_every,
               "subproc": subproc, "device": device, "versions": _versions(),
@@ -215,20 +224,19 @@ def train(
     prev = latest_checkpoint(ckdir, algo) if resume else None
     if prev is not None and (out / "config.json").exists():
         old = json.loads((out / "config.json").read_text())
-        for key in ("algo", "env_kwargs", "n_envs", "seed", "hyper"):
-            if json.loads(json.dumps(old.get(key), default=_json_default)) != \
-                    json.loads(json.dumps(config[key], default=_json_default)):
-                raise ValueError(f"cannot resume {out}: {key} differs from the saved config.json "
-                                 f"({old.get(key)!r} vs {config[key]!r}); use --fresh or another --out")
+        key = resume_conflict(old, config, ("algo", "env", "n_envs", "seed", "hyper"))
+        if key is not None:
+            raise ValueError(f"cannot resume {out}: {key} differs from the saved config.json "
+                             f"({old.get(key)!r} vs {config[key]!r}); use --fresh or another --out")
     config["resumed_from"] = None if prev is None else {"checkpoint": str(prev[0]), "steps": prev[1]}
     write_json(out / "config.json", config)
     if not quiet:
         print("config:", json.dumps(config, indent=2, default=_json_default), flush=True)
 
     vec_cls = SubprocVecEnv if subproc and n_envs > 1 else DummyVecEnv
-    venv = make_vec_env("evacgym/VestibuleDesign-v0", n_envs=n_envs, seed=seed, env_kwargs=env_kwargs,
+    venv = make_vec_env(ENV_ID, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs,
                         vec_env_cls=vec_cls)
-    eval_env = DummyVecEnv([lambda: Monitor(HeldOutSeeds(gym.make("evacgym/VestibuleDesign-v0", **env_kwargs),
+    eval_env = DummyVecEnv([lambda: Monitor(HeldOutSeeds(gym.make(ENV_ID, **env_kwargs),
                                                          eval_seeds, k=k))])
     Algo = PPO if algo == "ppo" else SAC
     if prev is not None:
@@ -247,6 +255,7 @@ def train(
         callbacks.append(EvalCallback(eval_env, eval_freq=max(1, eval_freq // n_envs), n_eval_episodes=eval_episodes,
                                       best_model_save_path=str(out / "best"), log_path=str(out / "eval"),
                                       deterministic=True, verbose=0))
+    start_steps = int(model.num_timesteps)
     remaining = timesteps - model.num_timesteps
     t0 = time.perf_counter()
     if remaining > 0:
@@ -258,13 +267,16 @@ def train(
     eval_env.close()
 
     # The final deterministic design, measured on the held-out seeds.
-    env = gym.make("evacgym/VestibuleDesign-v0", **env_kwargs).unwrapped
+    env = gym.make(ENV_ID, **env_kwargs).unwrapped
     obs, _ = env.reset(seed=0, options={"seeds": eval_seeds})
     action, _ = model.predict(obs, deterministic=True)
     _, reward, _, _, info = env.step(action)
     env.close()
     d, w = info["d"], info["w"]
-    result = {"algo": algo, "timesteps": int(model.num_timesteps), "simulations": int(model.num_timesteps) * k,
+    steps = int(model.num_timesteps)
+    result = {"algo": algo, "timesteps": steps, "timesteps_run": steps - start_steps,
+              "resumed_from_steps": start_steps, "simulations_run": (steps - start_steps) * k,
+              "simulations_total": steps * k, "simulations": steps * k,
               "train_wall_s": wall, "design": {"d": d, "w": w}, "action": np.asarray(action).tolist(),
               "heldout": {"seeds": eval_seeds, "reward": reward, "flow": info["flow"],
                           "mean_overlap": info["mean_overlap"], "reference_flow": info["reference"]["flow"],
@@ -280,7 +292,7 @@ def add_env_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--layout", default="one-door", choices=["one-door", "two-door"])
     g.add_argument("--n-agents", type=int, default=60, help="agents (default 60; the paper: 200)")
     g.add_argument("--vd", type=float, default=6.0, help="desired speed [m/s] (default 6)")
-    g.add_argument("--dt", type=float, default=2.5e-4, help="engine step [s] (default 2.5e-4)")
+    g.add_argument("--dt", type=float, default=None, help="engine step [s] (default: the env's, the engine's DEFAULT_DT)")
     g.add_argument("--time-limit", type=float, default=60.0, help="simulated time limit per run [s] (default 60)")
     g.add_argument("--k", type=int, default=1, help="initial conditions per design evaluation (default 1)")
     g.add_argument("--seed-pool", type=int, default=30, help="training initial conditions: range(seed_pool) (30)")
@@ -289,9 +301,13 @@ def add_env_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def env_kwargs_from(args: argparse.Namespace) -> dict:
-    return {"layout": args.layout, "n_agents": args.n_agents, "v_d": args.vd, "dt": args.dt,
-            "time_limit": args.time_limit, "k": args.k, "seed_pool": args.seed_pool,
-            "overlap_weight": args.overlap_weight, "flow_weight": args.flow_weight}
+    """``VestibuleDesign-v0`` kwargs of the CLI options (``dt`` only when given)."""
+    kw = {"layout": args.layout, "n_agents": args.n_agents, "v_d": args.vd,
+          "time_limit": args.time_limit, "k": args.k, "seed_pool": args.seed_pool,
+          "overlap_weight": args.overlap_weight, "flow_weight": args.flow_weight}
+    if args.dt is not None:
+        kw["dt"] = args.dt
+    return kw
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -333,7 +349,10 @@ def run(args: argparse.Namespace) -> int:
                 checkpoint_every=args.checkpoint_every, subproc=args.subproc, resume=not args.fresh,
                 progress=not args.no_progress, device=args.device, verbose=args.verbose)
     h = res["heldout"]
-    print(f"{res['algo']}: {res['timesteps']} env steps ({res['simulations']} simulations, {res['train_wall_s']:.1f} s); "
+    resumed = f", resumed at {res['resumed_from_steps']}" if res["resumed_from_steps"] else ""
+    print(f"{res['algo']}: {res['timesteps_run']} env steps and {res['simulations_run']} training simulations in this "
+          f"run ({res['train_wall_s']:.1f} s{resumed}); {res['timesteps']} env steps and {res['simulations_total']} "
+          f"simulations in total; "
           f"design d = {res['design']['d']:.3f}, w = {res['design']['w']:.3f}; held-out reward {h['reward']:+.3f}, "
           f"J = {h['flow']:.3f} p/s (no vestibule {h['reference_flow']:.3f}), overlap {h['mean_overlap']:.4f} m")
     print(f"model: {res['model']}")

@@ -26,9 +26,14 @@ import time
 from pathlib import Path
 
 
+from ..envs.door_control import REWARDS
+from .config import env_section, resume_conflict
 from .train_design import _json_default, _versions, latest_checkpoint, write_json
 
-__all__ = ["train", "add_arguments", "run", "EVAL_SEED_BASE", "env_kwargs_from"]
+__all__ = ["train", "add_arguments", "run", "EVAL_SEED_BASE", "env_kwargs_from", "ENV_ID"]
+
+#: The env this trainer trains on.
+ENV_ID = "evacgym/DoorControl-v0"
 
 from ..agents.door_controllers import DOOR_EVAL_SEED_BASE as EVAL_SEED_BASE  # noqa: E402
 
@@ -104,10 +109,12 @@ def train(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
-    gym.make("evacgym/DoorControl-v0", **env_kwargs).close()  # validates the kwargs
+    probe = gym.make(ENV_ID, **env_kwargs)  # validates the kwargs
+    env_kwargs = {**env_kwargs, "dt": probe.unwrapped.dt}  # the env's default step when none was given
+    probe.close()
     eval_seeds = list(range(EVAL_SEED_BASE, EVAL_SEED_BASE + eval_episodes))
 
-    config = {"algo": "ppo", "env_id": "evacgym/DoorControl-v0", "env_kwargs": env_kwargs, "timesteps": timesteps,
+    config = {"env": env_section(ENV_ID, env_kwargs), "algo": "ppo", "timesteps": timesteps,
               "n_envs": n_envs, "seed": seed, "hyper": h, "eval_freq": eval_freq, "eval_episodes": eval_episodes,
               "eval_seeds": eval_seeds, "train_seeds": f"[0, {EVAL_SEED_BASE})", "checkpoint_every": checkpoint_every,
               "subproc": subproc, "device": device, "versions": _versions(),
@@ -116,11 +123,10 @@ def train(
     prev = latest_checkpoint(ckdir, "ppo") if resume else None
     if prev is not None and (out / "config.json").exists():
         old = json.loads((out / "config.json").read_text())
-        for key in ("env_kwargs", "n_envs", "seed", "hyper"):
-            if json.loads(json.dumps(old.get(key), default=_json_default)) != \
-                    json.loads(json.dumps(config[key], default=_json_default)):
-                raise ValueError(f"cannot resume {out}: {key} differs from the saved config.json "
-                                 f"({old.get(key)!r} vs {config[key]!r}); use --fresh or another --out")
+        key = resume_conflict(old, config, ("env", "n_envs", "seed", "hyper"))
+        if key is not None:
+            raise ValueError(f"cannot resume {out}: {key} differs from the saved config.json "
+                             f"({old.get(key)!r} vs {config[key]!r}); use --fresh or another --out")
     config["resumed_from"] = None if prev is None else {"checkpoint": str(prev[0]), "steps": prev[1]}
     write_json(out / "config.json", config)
     if not quiet:
@@ -128,13 +134,13 @@ def train(
 
     def make(i: int):
         def f():
-            return Monitor(_train_seeds_wrapper(gym.make("evacgym/DoorControl-v0", **env_kwargs), seed + 7919 * i))
+            return Monitor(_train_seeds_wrapper(gym.make(ENV_ID, **env_kwargs), seed + 7919 * i))
         return f
 
     vec_cls = SubprocVecEnv if subproc and n_envs > 1 else DummyVecEnv
     venv = vec_cls([make(i) for i in range(n_envs)])
     venv.seed(seed)
-    eval_env = DummyVecEnv([lambda: Monitor(HeldOutSeeds(gym.make("evacgym/DoorControl-v0", **env_kwargs),
+    eval_env = DummyVecEnv([lambda: Monitor(HeldOutSeeds(gym.make(ENV_ID, **env_kwargs),
                                                          eval_seeds, k=1, option="sim_seed"))])
     if prev is not None:
         model = PPO.load(prev[0], env=venv, device=device)
@@ -183,19 +189,30 @@ def add_env_arguments(p: argparse.ArgumentParser, prefix: str = "") -> None:
     g.add_argument(f"--{prefix}w", type=float, default=14.0, help="door width when fully open [agent diameters] (14)")
     g.add_argument(f"--{prefix}n-agents", type=int, default=60, help="agents (default 60; the paper: 200)")
     g.add_argument(f"--{prefix}vd", type=float, default=6.0, help="desired speed [m/s] (6)")
-    g.add_argument(f"--{prefix}dt", type=float, default=5e-4, help="engine step [s] (5e-4)")
+    g.add_argument(f"--{prefix}dt", type=float, default=None,
+                   help="engine step [s] (default: the env's, the engine's DEFAULT_DT)")
     g.add_argument(f"--{prefix}time-limit", type=float, default=60.0, help="simulated time limit [s] (60)")
     g.add_argument(f"--{prefix}action-type", default="continuous", choices=["continuous", "discrete"])
+    g.add_argument(f"--{prefix}reward", default="time", choices=list(REWARDS),
+                   help="'time': return = -(evacuation time + overlap cost) / time scale (default); "
+                        "'evacuated': +1 per agent out (the former reward)")
+    g.add_argument(f"--{prefix}time-scale", type=float, default=10.0,
+                   help="seconds of evacuation per unit of return, reward 'time' [s] (10)")
     g.add_argument(f"--{prefix}overlap-weight", type=float, default=5.0, help="reward weight of the overlap (5)")
-    g.add_argument(f"--{prefix}time-weight", type=float, default=0.0, help="reward penalty per second (0)")
+    g.add_argument(f"--{prefix}time-weight", type=float, default=0.0,
+                   help="reward penalty per second, reward 'evacuated' only (0)")
 
 
 def env_kwargs_from(args: argparse.Namespace, prefix: str = "") -> dict:
+    """``DoorControl-v0`` kwargs of the options of :func:`add_env_arguments` (``dt`` only when given)."""
     dest = prefix.replace("-", "_")
     a = {k[len(dest):]: v for k, v in vars(args).items() if k.startswith(dest)}
-    return {"layout": a["layout"], "d": a["d"], "w": a["w"], "n_agents": a["n_agents"], "v_d": a["vd"], "dt": a["dt"],
-            "time_limit": a["time_limit"], "action_type": a["action_type"], "overlap_weight": a["overlap_weight"],
-            "time_weight": a["time_weight"]}
+    kw = {"layout": a["layout"], "d": a["d"], "w": a["w"], "n_agents": a["n_agents"], "v_d": a["vd"],
+          "time_limit": a["time_limit"], "action_type": a["action_type"], "reward": a["reward"],
+          "time_scale": a["time_scale"], "overlap_weight": a["overlap_weight"], "time_weight": a["time_weight"]}
+    if a["dt"] is not None:
+        kw["dt"] = a["dt"]
+    return kw
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

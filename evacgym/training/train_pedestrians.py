@@ -22,6 +22,13 @@ Training seeds are ``seed + e + n_envs * j`` for copy ``e``'s ``j``-th episode; 
 uses held-out seeds from :data:`EVAL_SEED_BASE` on, against :func:`evacgym.agents.sfm_policy`,
 measuring the paper's flow ``J`` (90 % out) and mean overlap.
 
+Output (``--out``): ``config.json`` (the trainers' one schema, :mod:`evacgym.training.config`:
+``{"env": {"id": "evacgym/Pedestrians-v0", **kwargs}, "algo": "ppo", "hyper": ..., ...}``; the env is
+rebuilt with ``evacgym.envs.pedestrians.parallel_env(**kwargs)``, the section without ``id``, or
+:func:`evacgym.training.config.make_env`), ``model_initial.zip``, ``model.zip``,
+``checkpoints/ppo_pedestrians_<transitions>_steps.zip`` (every ``--checkpoint-every``
+transitions and always at the end), ``progress.csv`` and ``eval.json``.
+
 torch and stable-baselines3 are imported inside the functions that need them
 (``pip install torch==2.13.0 && pip install stable-baselines3 rich``).
 """
@@ -30,7 +37,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import math
 import time
 from pathlib import Path
@@ -38,10 +44,18 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["make_vec_env", "train", "evaluate", "compare", "add_arguments", "run", "EVAL_SEED_BASE"]
+from .config import env_section
+from .train_design import _versions, write_json
+
+__all__ = ["make_vec_env", "train", "evaluate", "compare", "add_arguments", "run", "EVAL_SEED_BASE", "ENV_ID",
+           "CHECKPOINT_PREFIX"]
 
 #: Evaluation seeds start here; training seeds stay below it.
 EVAL_SEED_BASE = 1_000_000
+#: The PettingZoo id of the env (config.json's ``env.id``); rebuilt by ``evacgym.envs.pedestrians.parallel_env``.
+ENV_ID = "evacgym/Pedestrians-v0"
+#: Checkpoints are ``OUT/checkpoints/<CHECKPOINT_PREFIX>_<transitions>_steps.zip``.
+CHECKPOINT_PREFIX = "ppo_pedestrians"
 
 
 # ------------------------------------------------------------------------------------ VecEnv
@@ -280,15 +294,16 @@ def train(
     gamma: float = 0.99,
     ent_coef: float = 0.0,
     init_sfm: bool = True,
-    checkpoint_every: int = 50_000,
+    checkpoint_every: int = 5_000,
     eval_seeds: int = 5,
     progress: bool = True,
     device: str = "cpu",
     verbose: int = 0,
 ) -> dict:
     """Train parameter-shared PPO; write ``model.zip`` (and ``model_initial.zip``, the untrained
-    policy), ``checkpoints/``, ``progress.csv``, ``config.json`` and ``eval.json`` (trained vs
-    ``sfm_policy`` vs the initial policy, on held-out seeds) under ``out``.
+    policy), ``checkpoints/`` (SB3 checkpoints every ``checkpoint_every`` transitions and one at the
+    end), ``progress.csv``, ``config.json`` and ``eval.json`` (trained vs ``sfm_policy`` vs the
+    initial policy, on held-out seeds) under ``out``.
 
     ``timesteps`` counts pedestrian-transitions (slots × steps, dead slots included).
     ``init_sfm`` (continuous actions) starts the policy's mean at the engine's action (heading 0,
@@ -304,6 +319,13 @@ def train(
         raise ValueError(f"timesteps must be an integer >= 1, got {timesteps!r}")
     if not isinstance(eval_seeds, int) or not 0 <= eval_seeds <= 1000:
         raise ValueError(f"eval_seeds must be an integer in [0, 1000], got {eval_seeds!r}")
+    if isinstance(checkpoint_every, bool) or not isinstance(checkpoint_every, int) or checkpoint_every < 1:
+        raise ValueError(f"checkpoint_every must be an integer >= 1 transitions, got {checkpoint_every!r}")
+    from ..envs.pedestrians import PedestrianEvacuationEnv
+
+    probe = PedestrianEvacuationEnv(**env_kwargs)  # validates the kwargs
+    env_kwargs = {**env_kwargs, "dt": probe.dt}  # the env's step (its default when none was given)
+    probe.close()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
@@ -322,17 +344,22 @@ def train(
             net.weight.mul_(0.01)
             net.bias.copy_(torch.tensor([0.0, 1.0]))
     model.set_logger(configure(str(out), ["csv"] + (["stdout"] if verbose else [])))
-    ckpt = CheckpointCallback(save_freq=max(1, checkpoint_every // venv.num_envs), save_path=str(out / "checkpoints"),
-                              name_prefix="ppo_pedestrians")
-    config = {"env": env_kwargs, "timesteps": timesteps, "n_envs": n_envs, "seed": seed, "n_steps": n_steps,
-              "batch_size": batch, "n_epochs": n_epochs, "learning_rate": learning_rate, "gamma": gamma,
-              "ent_coef": ent_coef, "init_sfm": init_sfm, "slots": venv.num_envs}
-    (out / "config.json").write_text(json.dumps(config, indent=2))
+    ckdir = out / "checkpoints"
+    ckdir.mkdir(exist_ok=True)
+    ckpt = CheckpointCallback(save_freq=max(1, checkpoint_every // venv.num_envs), save_path=str(ckdir),
+                              name_prefix=CHECKPOINT_PREFIX)
+    config = {"env": env_section(ENV_ID, env_kwargs), "algo": "ppo",
+              "hyper": {"n_steps": n_steps, "batch_size": batch, "n_epochs": n_epochs, "learning_rate": learning_rate,
+                        "gamma": gamma, "ent_coef": ent_coef, "init_sfm": init_sfm},
+              "timesteps": timesteps, "n_envs": n_envs, "seed": seed, "slots": venv.num_envs,
+              "checkpoint_every": checkpoint_every, "eval_seeds": eval_seeds, "device": device, "versions": _versions()}
+    write_json(out / "config.json", config)
     model.save(out / "model_initial")
     t0 = time.perf_counter()
     model.learn(total_timesteps=timesteps, callback=ckpt, progress_bar=progress)
     wall = time.perf_counter() - t0
     model.save(out / "model")
+    model.save(ckdir / f"{CHECKPOINT_PREFIX}_{model.num_timesteps}_steps")  # the end, whatever checkpoint_every
     summary = {
         "config": config,
         "train_wall_s": wall,
@@ -348,7 +375,7 @@ def train(
         seeds = list(range(EVAL_SEED_BASE, EVAL_SEED_BASE + eval_seeds))
         initial = PPO.load(out / "model_initial", device=device)
         summary["evaluation"] = compare(model, env_kwargs, seeds, initial=initial)
-    (out / "eval.json").write_text(json.dumps(summary, indent=2))
+    write_json(out / "eval.json", summary)
     return summary
 
 
@@ -360,7 +387,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--w", type=float, default=None, help="vestibule door width [agent diameters]")
     g.add_argument("--vd", type=float, default=6.0, help="desired speed [m/s] (default 6)")
     g.add_argument("--n-agents", type=int, default=40, help="pedestrians per env (default 40)")
-    g.add_argument("--dt", type=float, default=2e-4, help="engine step [s] (default 2e-4)")
+    g.add_argument("--dt", type=float, default=None,
+                   help="engine step [s] (default: the env's, the engine's DEFAULT_DT divided to fit --control-dt)")
     g.add_argument("--control-dt", type=float, default=0.1, help="control interval [s] (default 0.1)")
     g.add_argument("--max-cycles", type=int, default=600, help="control intervals per episode (default 600)")
     g.add_argument("--evac-fraction", type=float, default=0.9, help="episode ends when this fraction left (0.9)")
@@ -381,7 +409,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--gamma", type=float, default=0.99)
     t.add_argument("--ent-coef", type=float, default=0.0)
     t.add_argument("--no-init-sfm", action="store_true", help="start from a zero-mean policy instead of the engine's action")
-    t.add_argument("--checkpoint-every", type=int, default=50_000, help="transitions between checkpoints")
+    t.add_argument("--checkpoint-every", type=int, default=5_000,
+                   help="transitions between checkpoints in OUT/checkpoints (5000; one is always saved at the end)")
     t.add_argument("--eval-seeds", type=int, default=5, help="held-out evaluation seeds (default 5; 0 = none)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--device", default="cpu")
