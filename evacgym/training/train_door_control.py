@@ -25,17 +25,16 @@ import sys
 import time
 from pathlib import Path
 
-
+from ..agents.door_controllers import DOOR_EVAL_SEED_BASE as EVAL_SEED_BASE
+from ..agents.door_controllers import evaluate_controller, summarize
 from ..envs.door_control import REWARDS
 from .config import env_section, resume_conflict
-from .train_design import _json_default, _versions, latest_checkpoint, write_json
+from .train_design import HeldOutSeeds, _hyper, _json_default, _versions, latest_checkpoint, write_json
 
 __all__ = ["train", "add_arguments", "run", "EVAL_SEED_BASE", "env_kwargs_from", "ENV_ID"]
 
 #: The env this trainer trains on.
 ENV_ID = "evacgym/DoorControl-v0"
-
-from ..agents.door_controllers import DOOR_EVAL_SEED_BASE as EVAL_SEED_BASE  # noqa: E402
 
 
 def _train_seeds_wrapper(env, base_seed: int):
@@ -82,7 +81,10 @@ def train(
     verbose: int = 0,
     quiet: bool = False,
 ) -> dict:
-    """Train PPO on ``DoorControl-v0(**env_kwargs)`` for ``timesteps`` control steps in total."""
+    """Train PPO on ``DoorControl-v0(**env_kwargs)`` for ``timesteps`` control steps in total.
+
+    ``env_kwargs`` without ``dt`` use the env's default step (recorded in ``config.json``'s ``env``
+    section, which ``gymnasium.make(**config["env"])`` rebuilds). Returns ``result.json``."""
     import gymnasium as gym
     import torch
     from stable_baselines3 import PPO
@@ -92,9 +94,6 @@ def train(
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     import evacgym  # noqa: F401 - registers the envs
-
-    from ..agents.door_controllers import evaluate_controller, summarize
-    from ..training.train_design import HeldOutSeeds
 
     for name, v, lo in (("timesteps", timesteps, 1), ("n_envs", n_envs, 1), ("eval_freq", eval_freq, 0),
                         ("eval_episodes", eval_episodes, 1), ("checkpoint_every", checkpoint_every, 1),
@@ -234,8 +233,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .train_design import _hyper
-
     try:
         import stable_baselines3  # noqa: F401
     except ImportError as exc:
