@@ -62,6 +62,13 @@ def test_door_control_config_rebuilds_the_env(tmp_path):
     u = env.unwrapped
     assert (u.dt, u.w, u.n_agents, u.reward_kind) == (DEFAULT_DT, 14.0, 20, "evacuated")
     env.close()
+    # a default made explicit: the reward is recorded even when it was not given
+    out2 = tmp_path / "door2"
+    train_door_control.train(out2, DOOR_ENV, timesteps=8, n_envs=1, seed=0,
+                             hyper={"n_steps": 8, "batch_size": 8, "n_epochs": 1}, eval_freq=0, eval_episodes=1,
+                             checkpoint_every=8, progress=False, quiet=True)
+    cfg2 = json.loads((out2 / "config.json").read_text())
+    assert cfg2["env"]["reward"] == "time" and cfg2["env"]["dt"] == DEFAULT_DT
 
 
 def test_pedestrians_config_rebuilds_the_env_and_checkpoints_are_written(tmp_path, capsys):

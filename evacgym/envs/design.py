@@ -132,7 +132,8 @@ class VestibuleDesignEnv(FrameRendering, gym.Env):
 
     ``r = flow_weight · (J̄ / J̄₀ − 1) − overlap_weight · (Ō / max(Ō₀, 1 mm) − 1)``
 
-    so ``r = 0`` is "as good as no vestibule"; the paper reports about 70 % more flow at its
+    (:func:`evacgym.envs.rewards.design_reward`, the one definition the design searchers of
+    :mod:`evacgym.agents` use too), so ``r = 0`` is "as good as no vestibule"; the paper reports about 70 % more flow at its
     optimum, a flow term of about ``+0.7``. With ``reference=None`` the reward is raw: ``flow_weight · J̄ − overlap_weight · Ō / D``
     (agents/s and agent diameters).
 

@@ -109,7 +109,8 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
     probe = gym.make(ENV_ID, **env_kwargs)  # validates the kwargs
-    env_kwargs = {**env_kwargs, "dt": probe.unwrapped.dt}  # the env's default step when none was given
+    # The env's defaults made explicit, so that config.json rebuilds this env whatever the id's defaults.
+    env_kwargs = {**env_kwargs, "dt": probe.unwrapped.dt, "reward": probe.unwrapped.reward_kind}
     probe.close()
     eval_seeds = list(range(EVAL_SEED_BASE, EVAL_SEED_BASE + eval_episodes))
 
