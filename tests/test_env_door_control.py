@@ -47,7 +47,8 @@ def test_spaces_and_observation_layout():
     obs, info = two.reset(seed=0)
     assert obs[0] == 0.0 and obs[1] == 1.0  # no time elapsed, everybody inside
     assert np.array_equal(obs[5:7], [1.0, 1.0])  # openings
-    assert info["openings"] == [1.0, 1.0] and set(info["blocking"]) == set(two.site_names)
+    assert info["openings"] == [1.0, 1.0] and set(info["blocking_sites"]) == set(two.site_names)
+    assert set(info["blocking"]) == {"exit", "vestibule_door", "inside_vestibule"}  # the engine's kinds
 
 
 def test_action_decoding():
@@ -221,7 +222,7 @@ def test_leaf_moves_wait_while_an_agent_is_past_a_wall_line():
 
 
 def test_reward_terms_and_flow():
-    env = DoorControlEnv(n_agents=20, dt=5e-4, time_limit=20.0, overlap_weight=5.0, time_weight=0.1)
+    env = DoorControlEnv(n_agents=20, dt=5e-4, time_limit=20.0, overlap_weight=5.0, time_weight=0.1, reward="evacuated")
     env.reset(seed=2)
     total_evac = 0
     while True:
