@@ -2,9 +2,10 @@
 
 Importing the package registers its environments:
 
-* Gymnasium: ``evacgym/VestibuleDesign-v0``, ``evacgym/DoorControl-v0``
-  (``gymnasium.make("evacgym/DoorControl-v0")``, or without an import
-  ``gymnasium.make("evacgym:evacgym/DoorControl-v0")``);
+* Gymnasium: ``evacgym/VestibuleDesign-v0``, ``evacgym/DoorControl-v1``
+  (``gymnasium.make("evacgym/DoorControl-v1")``, or without an import
+  ``gymnasium.make("evacgym:evacgym/DoorControl-v1")``); ``evacgym/DoorControl-v0`` is the same
+  env with its first reward (``reward="evacuated"``), kept so old results stay reproducible;
 * PettingZoo: ``evacgym/Pedestrians-v0`` (``pettingzoo.make("parallel", "evacgym/Pedestrians-v0")``,
   or its AEC form ``pettingzoo.make("aec", "evacgym/Pedestrians-v0")``).
 
@@ -23,8 +24,11 @@ def _register() -> None:
     registered = gymnasium.envs.registration.registry
     if "evacgym/VestibuleDesign-v0" not in registered:
         gymnasium.register(id="evacgym/VestibuleDesign-v0", entry_point="evacgym.envs.design:VestibuleDesignEnv")
-    if "evacgym/DoorControl-v0" not in registered:
-        gymnasium.register(id="evacgym/DoorControl-v0", entry_point="evacgym.envs.door_control:DoorControlEnv")
+    if "evacgym/DoorControl-v0" not in registered:  # the first reward (agents evacuated per step)
+        gymnasium.register(id="evacgym/DoorControl-v0", entry_point="evacgym.envs.door_control:DoorControlEnv",
+                           kwargs={"reward": "evacuated"})
+    if "evacgym/DoorControl-v1" not in registered:  # reward: minus the time and overlap cost (see the env)
+        gymnasium.register(id="evacgym/DoorControl-v1", entry_point="evacgym.envs.door_control:DoorControlEnv")
     try:
         import pettingzoo
     except ImportError:  # pragma: no cover - pettingzoo is a core dependency
