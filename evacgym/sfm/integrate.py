@@ -421,7 +421,7 @@ def refresh(agents, control, geometry, scratch, settings, tally):
 
 
 # -------------------------------------------------------------------------------- the loop
-@nb.njit(**_JIT)
+@nb.njit(**_JIT, nogil=True)
 def advance(agents, control, geometry, scratch, settings, tally, fault, n_steps, n_target):
     """Advance up to ``n_steps`` steps in place; returns the number of steps taken.
 
