@@ -17,6 +17,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("evacgym.evaluation.sweep_cli", "run a parameter sweep into a results store"),
     "reproduce": ("evacgym.evaluation.reproduce", "reproduce the paper's figures and report"),
     "bench": ("evacgym.evaluation.bench", "engine throughput benchmark"),
+    "batch-bench": ("evacgym.evaluation.batch_bench", "many evacuations as one batch vs one after another"),
     "accuracy": ("evacgym.evaluation.accuracy", "work-precision study of integrators and steps"),
     "stress": ("evacgym.evaluation.stress", "numerical stability stress tests"),
     "compare": ("evacgym.evaluation.compare", "compare design searchers and door controllers"),

@@ -96,3 +96,15 @@ def test_bad_input_is_refused():
         simulate_many(SCENES, [1])
     with pytest.raises(ValueError, match="errors"):
         simulate_many(SCENES, errors="ignore")
+
+
+def test_batch_bench_cli_runs_and_writes_json(tmp_path):
+    import json
+
+    from evacgym.cli import main
+
+    out = tmp_path / "bb.json"
+    assert main(["batch-bench", "--runs", "3", "--n", "20", "--out", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert r["identical_results"] is True and r["runs"] == 3 and r["speedup_batch_2_threads"] > 0
+    assert main(["batch-bench", "--runs", "0"]) == 2
