@@ -107,4 +107,6 @@ def test_batch_bench_cli_runs_and_writes_json(tmp_path):
     assert main(["batch-bench", "--runs", "3", "--n", "20", "--out", str(out)]) == 0
     r = json.loads(out.read_text())
     assert r["identical_results"] is True and r["runs"] == 3 and r["speedup_batch_2_threads"] > 0
-    assert main(["batch-bench", "--runs", "0"]) == 2
+    with pytest.raises(SystemExit) as exc:
+        main(["batch-bench", "--runs", "0"])
+    assert exc.value.code == 2
