@@ -9,7 +9,8 @@ Importing the package registers its environments:
 * PettingZoo: ``evacgym/Pedestrians-v0`` (``pettingzoo.make("parallel", "evacgym/Pedestrians-v0")``,
   or its AEC form ``pettingzoo.make("aec", "evacgym/Pedestrians-v0")``).
 
-Entry points are strings, so no environment module (nor the engine's numba kernels) is imported
+Each Gymnasium id also has a native batched vector env (``gymnasium.make_vec(id, num_envs=n,
+vectorization_mode="vector_entry_point")``, :mod:`evacgym.envs.vector`). Entry points are strings, so no environment module (nor the engine's numba kernels) is imported
 until an environment is made.
 """
 
@@ -23,12 +24,14 @@ def _register() -> None:
 
     registered = gymnasium.envs.registration.registry
     if "evacgym/VestibuleDesign-v0" not in registered:
-        gymnasium.register(id="evacgym/VestibuleDesign-v0", entry_point="evacgym.envs.design:VestibuleDesignEnv")
+        gymnasium.register(id="evacgym/VestibuleDesign-v0", entry_point="evacgym.envs.design:VestibuleDesignEnv",
+                           vector_entry_point="evacgym.envs.vector:VestibuleDesignVectorEnv")
     if "evacgym/DoorControl-v0" not in registered:  # the first reward (agents evacuated per step)
         gymnasium.register(id="evacgym/DoorControl-v0", entry_point="evacgym.envs.door_control:DoorControlEnv",
-                           kwargs={"reward": "evacuated"})
+                           vector_entry_point="evacgym.envs.vector:DoorControlVectorEnv", kwargs={"reward": "evacuated"})
     if "evacgym/DoorControl-v1" not in registered:  # reward: minus the time and overlap cost (see the env)
-        gymnasium.register(id="evacgym/DoorControl-v1", entry_point="evacgym.envs.door_control:DoorControlEnv")
+        gymnasium.register(id="evacgym/DoorControl-v1", entry_point="evacgym.envs.door_control:DoorControlEnv",
+                           vector_entry_point="evacgym.envs.vector:DoorControlVectorEnv")
     try:
         import pettingzoo
     except ImportError:  # pragma: no cover - pettingzoo is a core dependency

@@ -15,6 +15,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..sfm import DEFAULT_DT, DIAMETER, Scenario, SFMParams, Simulation, no_vestibule, simulate
+from ..sfm.batch import simulate_many
 from . import _checks
 from .rewards import OVERLAP_FLOOR, design_reward, effective_flow
 from .render import FrameRendering
@@ -193,6 +194,7 @@ class VestibuleDesignEnv(FrameRendering, gym.Env):
     | ``evac_fraction`` | float | 0.9 | fraction of the agents that must leave |
     | ``sfm_params`` | dict | None | overrides of ``SFMParams.paper()`` |
     | ``parallel`` | bool | False | numba-threaded forces |
+    | ``threads`` | int | None | threads running the step's evacuations as one batch (default: numba's, all cores) |
     | ``render_mode`` | str | None | ``"rgb_array"`` or ``"human"`` |
     | ``render_time`` | float | 7.0 | simulated time of the rendered snapshot [s] (the paper's Fig. 9) |
 
@@ -233,6 +235,7 @@ class VestibuleDesignEnv(FrameRendering, gym.Env):
         evac_fraction: float = 0.9,
         sfm_params: dict | None = None,
         parallel: bool = False,
+        threads: int | None = None,
         render_mode: str | None = None,
         render_time: float = 7.0,
     ) -> None:
@@ -278,6 +281,7 @@ class VestibuleDesignEnv(FrameRendering, gym.Env):
         self.sfm_params = dict(sfm_params or {})
         SFMParams.paper(v_d=self.v_d, **self.sfm_params)  # validate now
         self.parallel = bool(parallel)
+        self.threads = None if threads is None else _checks.integer("threads", threads, 1, 1024)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
@@ -380,15 +384,21 @@ class VestibuleDesignEnv(FrameRendering, gym.Env):
                         time_limit=self.time_limit, evac_fraction=self.evac_fraction, record=record,
                         parallel=self.parallel, **kw)
 
+    def _reference_key(self, v_d: float, n: int, seed: int) -> tuple:
+        return (v_d, n, seed, self.dt, self.time_limit, self.evac_fraction, tuple(sorted(self.sfm_params.items())))
+
+    def _store_reference(self, v_d: float, n: int, seed: int, summary: dict) -> None:
+        _REFERENCE[self._reference_key(v_d, n, seed)] = summary
+        if len(_REFERENCE) > _REFERENCE_MAX:
+            _REFERENCE.popitem(last=False)
+
     def _reference_run(self, v_d: float, n: int, seed: int) -> dict:
-        key = (v_d, n, seed, self.dt, self.time_limit, self.evac_fraction, tuple(sorted(self.sfm_params.items())))
+        key = self._reference_key(v_d, n, seed)
         hit = _REFERENCE.get(key)
         if hit is None:
             res = self._run(Scenario(layout="none", v_d=v_d, n_agents=n), seed)
             hit = _clean(res.summary())
-            _REFERENCE[key] = hit
-            if len(_REFERENCE) > _REFERENCE_MAX:
-                _REFERENCE.popitem(last=False)
+            self._store_reference(v_d, n, seed, hit)
         else:
             _REFERENCE.move_to_end(key)
         return dict(hit, p_block=dict(hit["p_block"]))
@@ -411,6 +421,13 @@ class VestibuleDesignEnv(FrameRendering, gym.Env):
         }
 
     def step(self, action):
+        plan = self.plan_step(action)
+        return self.finish_step(plan, self.run_plans([plan], threads=self.threads)[0])
+
+    # The step in three parts, so that a vector env can run the simulations of many envs as one
+    # batch (:class:`evacgym.envs.vector.VestibuleDesignVectorEnv`).
+    def plan_step(self, action) -> dict:
+        """The simulations a step needs: the design's ``k`` runs and the uncached references."""
         if self._episode is None:
             raise RuntimeError("call reset() before step()")
         if self._done:
@@ -418,9 +435,41 @@ class VestibuleDesignEnv(FrameRendering, gym.Env):
         d, w = self.design_from_action(action)
         e = self._episode
         scenario = Scenario(layout=self.layout_kind, d=d, w=w, v_d=e["v_d"], n_agents=e["n_agents"])
+        jobs = [(scenario, seed) for seed in e["seeds"]]
+        missing = []
+        if self.reference == "paired":
+            missing = [s for s in dict.fromkeys(e["seeds"]) if self._reference_key(e["v_d"], e["n_agents"], s)
+                       not in _REFERENCE]
+            jobs += [(Scenario(layout="none", v_d=e["v_d"], n_agents=e["n_agents"]), s) for s in missing]
+        return {"action": action, "d": d, "w": w, "scenario": scenario, "jobs": jobs, "missing": missing}
+
+    def run_plans(self, plans: Sequence[dict], threads: int | None = None) -> list[list]:
+        """Run the jobs of several plans (of this env's settings) as one batch; results per plan."""
+        jobs = [j for p in plans for j in p["jobs"]]
+        kw = {} if self._dt_arg is None else {"dt": self.dt}
+        common = dict(time_limit=self.time_limit, evac_fraction=self.evac_fraction,
+                      record=self.render_mode is not None, **kw)
+        params = [SFMParams.paper(v_d=sc.v_d, **self.sfm_params) for sc, _ in jobs]
+        if self.parallel:  # each run on all threads, one after another
+            flat = [simulate(sc, seed=sd, params=pa, parallel=True, **common) for (sc, sd), pa in zip(jobs, params)]
+        else:
+            flat = simulate_many([sc for sc, _ in jobs], [sd for _, sd in jobs], params=params, threads=threads,
+                                 **common)
+        out, k = [], 0
+        for p in plans:
+            out.append(flat[k:k + len(p["jobs"])])
+            k += len(p["jobs"])
+        return out
+
+    def finish_step(self, plan: dict, results: list):
+        """Reward, observation and info from a plan's results."""
+        e = self._episode
+        d, w, scenario, action = plan["d"], plan["w"], plan["scenario"], plan["action"]
+        k = len(e["seeds"])
+        for seed, res in zip(plan["missing"], results[k:]):
+            self._store_reference(e["v_d"], e["n_agents"], seed, _clean(res.summary()))
         runs, flows = [], []
-        for i, seed in enumerate(e["seeds"]):
-            res = self._run(scenario, seed, record=(i == 0 and self.render_mode is not None))
+        for i, res in enumerate(results[:k]):
             if i == 0 and self.render_mode is not None:
                 self._snapshot = (scenario.build_layout(), res)
             s = _clean(res.summary())

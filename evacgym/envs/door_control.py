@@ -379,18 +379,42 @@ class DoorControlEnv(FrameRendering, gym.Env):
         return obs, info
 
     def step(self, action):
+        self.begin_step(action)
+        while (k := self.next_chunk()) > 0:
+            self.advanced(self._sim.step(k, stop_at_evacuated=self.n_target))
+        return self.end_step()
+
+    # The step in parts, so that a vector env can advance the simulations of many envs as one
+    # batch (:class:`evacgym.envs.vector.DoorControlVectorEnv`): ``begin_step``, then while
+    # ``next_chunk()`` gives ``k > 0`` steps, advance the simulation by up to ``k`` steps (stopping
+    # at ``n_target`` evacuated) and report them to ``advanced``, then ``end_step``.
+    def begin_step(self, action) -> None:
+        """Check the env can step and set the doors' targets from ``action``."""
         if self._sim is None:
             raise RuntimeError("call reset() before step()")
         if self._done:
             raise RuntimeError("the episode is over (terminated or truncated): call reset()")
         self._targets = self.openings_from_action(action)
         sim = self._sim
-        evac0, t0 = sim.n_evacuated, sim.time
-        todo = min(self._interval_steps, self._max_steps - sim.steps)
-        done = 0
-        while done < todo and sim.n_evacuated < self.n_target:
+        self._step_start = (sim.n_evacuated, sim.time)
+        self._step_todo = min(self._interval_steps, self._max_steps - sim.steps)
+        self._step_done = 0
+
+    def next_chunk(self) -> int:
+        """Steps to advance next (after moving the door leaves), 0 when the interval is over."""
+        if self._step_done < self._step_todo and self._sim.n_evacuated < self.n_target:
             self._move_leaves()
-            done += sim.step(min(self._panel_steps, todo - done), stop_at_evacuated=self.n_target)
+            return min(self._panel_steps, self._step_todo - self._step_done)
+        return 0
+
+    def advanced(self, steps: int) -> None:
+        """Record ``steps`` steps taken by the simulation."""
+        self._step_done += int(steps)
+
+    def end_step(self):
+        """Observation, reward, termination, truncation and info of the step."""
+        sim = self._sim
+        evac0, t0 = self._step_start
         dn = sim.n_evacuated - evac0
         span = sim.time - t0
         self._last_flow = dn / span if span > 0 else 0.0
@@ -406,6 +430,11 @@ class DoorControlEnv(FrameRendering, gym.Env):
         if self.render_mode == "human":
             self.render()
         return obs, float(reward), bool(terminated), bool(truncated), info
+
+    @property
+    def simulation(self) -> Simulation | None:
+        """The episode's engine simulation (``None`` before the first reset)."""
+        return self._sim
 
     def _reward(self, dn: int, span: float, ov: float, truncated: bool) -> tuple[float, dict[str, float]]:
         """The reward of one interval of ``span`` s with ``dn`` agents out and mean overlap ``ov`` [m]."""

@@ -1,0 +1,188 @@
+"""Native vector environments: ``n`` scenes stepped by one batched engine call.
+
+``gymnasium.make_vec("evacgym/DoorControl-v1", num_envs=n, vectorization_mode="vector_entry_point")``
+returns a :class:`DoorControlVectorEnv`; the same for ``evacgym/VestibuleDesign-v0``
+(:class:`VestibuleDesignVectorEnv`). Each holds ``n`` ordinary single envs and advances their
+simulations together (:class:`evacgym.sfm.batch.Batch`: in this process, on ``threads`` threads,
+no pickling), so the observations, rewards and infos are exactly those of ``n`` separate envs
+with the same seeds (``SyncVectorEnv``), only faster.
+
+Semantics are Gymnasium's own vector envs':
+
+* ``reset(seed=s)`` seeds env ``i`` with ``s + i`` (a list gives one seed per env); ``options`` go to
+  every env.
+* Autoreset ``NEXT_STEP`` (``metadata["autoreset_mode"]``): the step after an env terminated or was
+  truncated resets it instead of stepping it (its reward is 0, its flags False, its info the reset
+  info).
+* ``info`` is a dict of arrays with a boolean ``_key`` mask per key, as ``SyncVectorEnv`` builds it
+  (nested dicts are nested).
+
+For Stable-Baselines3, :func:`evacgym.envs.sb3_vec.to_sb3` turns one into an SB3 ``VecEnv``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space, concatenate, create_empty_array, iterate
+
+from ..sfm.batch import Batch
+from .design import VestibuleDesignEnv
+from .door_control import DoorControlEnv
+
+__all__ = ["DoorControlVectorEnv", "VestibuleDesignVectorEnv"]
+
+
+def _seeds(seed: int | Sequence[int | None] | None, n: int) -> list[int | None]:
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        return [int(seed) + i for i in range(n)]
+    seeds = list(seed)
+    if len(seeds) != n:
+        raise ValueError(f"seed must be an int, None or a list of {n} seeds, got {len(seeds)} seeds")
+    return seeds
+
+
+class _NativeVectorEnv(VectorEnv):
+    """The Gymnasium side shared by the two vector envs: spaces, reset, autoreset, infos."""
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    _env_class: type = None  # set by subclasses
+
+    def __init__(self, num_envs: int = 1, *, threads: int | None = None, **env_kwargs: Any) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if env_kwargs.get("render_mode") is not None:
+            raise ValueError("render_mode is not supported by the native vector env; use vectorization_mode='sync'")
+        if env_kwargs.get("parallel"):
+            raise ValueError("parallel must be False in a native vector env (it is parallel over envs)")
+        env_kwargs.pop("render_mode", None)
+        self.num_envs = int(num_envs)
+        self.envs = [self._env_class(**env_kwargs) for _ in range(self.num_envs)]
+        self.threads = threads
+        self.render_mode = None
+        self.single_observation_space = self.envs[0].observation_space
+        self.single_action_space = self.envs[0].action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
+        self._obs = create_empty_array(self.single_observation_space, self.num_envs)
+        self._started = False
+
+    def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict | None = None):
+        super().reset(seed=None if seed is None or not isinstance(seed, (int, np.integer)) else int(seed))
+        infos: dict[str, Any] = {}
+        obs = []
+        for i, (env, s) in enumerate(zip(self.envs, _seeds(seed, self.num_envs))):
+            o, info = env.reset(seed=s, options=options)
+            obs.append(o)
+            infos = self._add_info(infos, info, i)
+        self._autoreset[:] = False
+        self._started = True
+        return concatenate(self.single_observation_space, obs, self._obs).copy(), infos
+
+    def step(self, actions):
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        acts = list(iterate(self.action_space, actions))
+        if len(acts) != self.num_envs:
+            raise ValueError(f"actions must hold {self.num_envs} actions, got {len(acts)}")
+        stepping = [i for i in range(self.num_envs) if not self._autoreset[i]]
+        results = dict(zip(stepping, self._step_many(stepping, [acts[i] for i in stepping])))
+        obs, infos = [], {}
+        rewards = np.zeros(self.num_envs, dtype=np.float64)
+        terminated = np.zeros(self.num_envs, dtype=np.bool_)
+        truncated = np.zeros(self.num_envs, dtype=np.bool_)
+        for i, env in enumerate(self.envs):
+            if self._autoreset[i]:
+                o, info = env.reset()
+            else:
+                o, rewards[i], terminated[i], truncated[i], info = results[i]
+            obs.append(o)
+            infos = self._add_info(infos, info, i)
+        self._autoreset = terminated | truncated
+        return (concatenate(self.single_observation_space, obs, self._obs).copy(), rewards, terminated, truncated,
+                infos)
+
+    def _step_many(self, which: list[int], actions: list) -> list[tuple]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def close_extras(self, **kwargs: Any) -> None:
+        for env in self.envs:
+            env.close()
+
+
+class DoorControlVectorEnv(_NativeVectorEnv):
+    """``num_envs`` :class:`~evacgym.envs.door_control.DoorControlEnv` scenes in one batch.
+
+    Args:
+        num_envs: number of envs.
+        threads: threads advancing the scenes (default numba's thread count, i.e. the cores).
+        env_kwargs: the arguments of ``DoorControlEnv`` (``parallel`` and ``render_mode`` excepted).
+    """
+
+    _env_class = DoorControlEnv
+
+    def __init__(self, num_envs: int = 1, *, threads: int | None = None, **env_kwargs: Any) -> None:
+        super().__init__(num_envs, threads=threads, **env_kwargs)
+        self._batch: Batch | None = None
+
+    def _batch_of(self, sims: list) -> Batch:
+        if self._batch is None or len(self._batch) != len(sims):
+            if self._batch is not None:
+                self._batch.close()
+            self._batch = Batch(sims, threads=self.threads)
+        else:
+            for b, s in enumerate(sims):
+                if self._batch[b] is not s:
+                    self._batch.replace(b, s)
+        return self._batch
+
+    def _step_many(self, which: list[int], actions: list) -> list[tuple]:
+        envs = [self.envs[i] for i in which]
+        if not envs:
+            return []
+        for env, a in zip(envs, actions):
+            env.begin_step(a)
+        batch = self._batch_of([env.simulation for env in envs])
+        targets = np.array([env.n_target for env in envs], dtype=np.int64)
+        while True:
+            chunks = np.array([env.next_chunk() for env in envs], dtype=np.int64)
+            if not chunks.any():
+                break
+            taken = batch.step(chunks, stop_at_evacuated=targets)
+            for b, env in enumerate(envs):
+                if batch.errors[b] is not None:
+                    raise batch.errors[b]
+                env.advanced(taken[b])
+        return [env.end_step() for env in envs]
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._batch is not None:
+            self._batch.close()
+            self._batch = None
+        super().close_extras(**kwargs)
+
+
+class VestibuleDesignVectorEnv(_NativeVectorEnv):
+    """``num_envs`` :class:`~evacgym.envs.design.VestibuleDesignEnv` s whose evacuations (``k`` per
+    env and step, plus the uncached no-vestibule references) run as one batch.
+
+    Args:
+        num_envs: number of envs.
+        threads: threads running the evacuations (default numba's thread count).
+        env_kwargs: the arguments of ``VestibuleDesignEnv`` (``parallel`` and ``render_mode`` excepted).
+    """
+
+    _env_class = VestibuleDesignEnv
+
+    def _step_many(self, which: list[int], actions: list) -> list[tuple]:
+        envs = [self.envs[i] for i in which]
+        if not envs:
+            return []
+        plans = [env.plan_step(a) for env, a in zip(envs, actions)]
+        results = envs[0].run_plans(plans, threads=self.threads)
+        return [env.finish_step(p, r) for env, p, r in zip(envs, plans, results)]
