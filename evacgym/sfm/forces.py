@@ -20,6 +20,12 @@ concave corner an agent in the corner feels both; at a free end (a door jamb) th
 is the end point, which then acts as a point obstacle. The social force is dropped beyond a
 surface gap of ``social_cutoff`` (``SFMParams``).
 
+Options of the paper's unstated choices (``docs/fidelity.md``; defaults keep the behaviour above):
+each wall has a group (room / exit / panel) with its own ``κ_w`` (``Settings.kappa_w``,
+``kappa_w_exit``, ``kappa_w_panel``); ``Settings.wall_ends = False`` drops the end-point (jamb)
+interaction; ``Settings.coulomb_mu >= 0`` caps the sliding friction at ``μ |f_n|`` (velocity Verlet,
+mode 0, only).
+
 The engine's loops (:mod:`.integrate`) call :func:`pair_kernel` (one agent pair) and
 :func:`wall_pass` (the walls near one agent), which compose the terms; tests call the same
 functions. To add a term, write it here as an ``inline="always"`` function and add it where
@@ -34,7 +40,7 @@ import numba as nb
 
 from .neighbours import cell_of
 
-__all__ = ["desire", "social", "body", "sliding", "wall_sliding", "sliding_decay", "wall_propagator",
+__all__ = ["desire", "social", "body", "sliding", "wall_sliding", "coulomb_cap", "sliding_decay", "wall_propagator",
            "pair_kernel", "wall_pass", "closest_on_segment"]
 
 _INLINE = dict(cache=True, error_model="numpy", inline="always")
@@ -72,6 +78,19 @@ def wall_sliding(g, kw, vx, vy, tx, ty):
     """Wall friction: tangential component ``−κ_w g (v_i · t)`` [N] (for ``g > 0``); the wall is at
     rest, so it opposes the agent's own sliding."""
     return -(kw * g) * (vx * tx + vy * ty)
+
+
+@nb.njit(**_INLINE)
+def coulomb_cap(ft, fn, mu):
+    """Coulomb cap on a sliding-friction component: ``ft`` clipped to ``[−μ |f_n|, μ |f_n|]`` [N];
+    ``mu < 0`` means no cap (``ft`` returned unchanged, the paper's Eq. 4)."""
+    if mu >= 0.0:
+        cap = mu * abs(fn)
+        if ft > cap:
+            return cap
+        if ft < -cap:
+            return -cap
+    return ft
 
 
 @nb.njit(**_INLINE)
@@ -114,13 +133,14 @@ def closest_on_segment(px, py, x0, y0, x1, y1):
 
 # ------------------------------------------------------------------------------ composed
 @nb.njit(**_INLINE)
-def pair_kernel(dx, dy, r2, rij, dvx, dvy, A, inv_b, kn, kt, mode):
+def pair_kernel(dx, dy, r2, rij, dvx, dvy, A, inv_b, kn, kt, mode, mu=-1.0):
     """Force on ``i`` from ``j`` (``(dx, dy) = x_i − x_j``, ``r2 = |x_i − x_j|²`` [m²],
     ``(dvx, dvy) = v_j − v_i`` [m/s]) and the contact data.
 
     Returns ``(fx, fy, g, tx, ty)``: the force [N], the overlap ``g = R_ij − r`` [m] (negative
     without contact) and the tangent ``t``. Mode 0 includes the sliding friction (Eq. 4, first
-    term) in the force; mode 1 does not (the split integrator integrates it exactly).
+    term) in the force; mode 1 does not (the split integrator integrates it exactly). ``mu >= 0``
+    caps the sliding friction at ``μ |f_n|`` (:func:`coulomb_cap`, mode 0); ``mu < 0``: no cap.
     """
     r = math.sqrt(r2)
     inv = 1.0 / r
@@ -133,7 +153,7 @@ def pair_kernel(dx, dy, r2, rij, dvx, dvy, A, inv_b, kn, kt, mode):
     if g > 0.0:
         fn += body(g, kn)
         if mode == 0:
-            ft = sliding(g, kt, dvx, dvy, -ny, nx)
+            ft = coulomb_cap(sliding(g, kt, dvx, dvy, -ny, nx), fn, mu)
             fx = -ft * ny
             fy = ft * nx
     return fx + fn * nx, fy + fn * ny, g, -ny, nx
@@ -153,11 +173,20 @@ def wall_pass(i, xi, yi, vxi, vyi, ri, geometry, settings, wall_side, k_eval, mo
     is continued to negative values, so the wall force keeps growing (``A e^{(R + depth)/B}``)
     instead of saturating at ``A e^{R/B}`` ≈ 35 kN, which dense crowds at ``v_d = 6`` exceed. A
     centre more than ``R`` past the line is reported as pierced.
+
+    Each wall's friction is its group's (``geometry.wall_group``: 0 room ``settings.kappa_w``, 1 exit
+    ``kappa_w_exit``, 2 panel ``kappa_w_panel``). With ``settings.wall_ends`` false the end points
+    (jambs) do not act. ``settings.coulomb_mu >= 0`` caps the friction (mode 0).
     """
     A = settings.A
     inv_b = 1.0 / settings.B
     kn = settings.k_n
-    kw = settings.kappa_w
+    kw_room = settings.kappa_w
+    kw_exit = settings.kappa_w_exit
+    kw_panel = settings.kappa_w_panel
+    ends = settings.wall_ends
+    mu = settings.coulomb_mu
+    groups = geometry.wall_group
     cut = settings.cutoff
     walls = geometry.walls
     cw_start = geometry.wall_start
@@ -183,11 +212,13 @@ def wall_pass(i, xi, yi, vxi, vyi, ri, geometry, settings, wall_side, k_eval, mo
         t = (px * sx + py * sy) / l2 if l2 > 0.0 else -1.0
         if t <= 0.0 or t >= 1.0:
             # Closest point is an end (a jamb): a point obstacle; sides do not apply.
+            wall_side[i, w] = 0
+            if not ends:
+                continue
             if t >= 1.0:
                 px -= sx
                 py -= sy
             r2 = px * px + py * py
-            wall_side[i, w] = 0
             if r2 >= rcw * rcw or r2 == 0.0:
                 continue
             r = math.sqrt(r2)
@@ -215,8 +246,10 @@ def wall_pass(i, xi, yi, vxi, vyi, ri, geometry, settings, wall_side, k_eval, mo
         fn = social(g, A, inv_b)
         if g > 0.0:
             fn += body(g, kn)
+            grp = groups[w]
+            kw = kw_room if grp == 0 else (kw_exit if grp == 1 else kw_panel)
             if mode == 0:
-                ft = wall_sliding(g, kw, vxi, vyi, -nyw, nxw)
+                ft = coulomb_cap(wall_sliding(g, kw, vxi, vyi, -nyw, nxw), fn, mu)
                 fx -= ft * nyw
                 fy += ft * nxw
             else:

@@ -15,17 +15,39 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Segment", "Door", "Region", "BlockingSite", "Layout"]
+__all__ = ["WALL_GROUPS", "wall_group_code", "Segment", "Door", "Region", "BlockingSite", "Layout"]
+
+
+#: Wall groups, each with its own wall friction (``SFMParams.kappa_w``, ``kappa_w_exit``,
+#: ``kappa_w_panel``): the room's outer shell, the wall holding the exit door, and the vestibule's
+#: panels (the inner wall with the vestibule door(s)). The index is the code the kernels read.
+WALL_GROUPS = ("room", "exit", "panel")
+
+
+def wall_group_code(group: str) -> int:
+    """Kernel code of a wall group name (index in :data:`WALL_GROUPS`)."""
+    try:
+        return WALL_GROUPS.index(group)
+    except ValueError:
+        raise ValueError(f"wall group must be one of {WALL_GROUPS}, got {group!r}") from None
 
 
 @dataclass(frozen=True)
 class Segment:
-    """A zero-thickness line segment from ``(x0, y0)`` to ``(x1, y1)`` [m]."""
+    """A zero-thickness line segment from ``(x0, y0)`` to ``(x1, y1)`` [m].
+
+    ``group`` (one of :data:`WALL_GROUPS`) selects the wall friction of a wall; it does not
+    matter for door lines and measurement pieces.
+    """
 
     x0: float
     y0: float
     x1: float
     y1: float
+    group: str = "room"
+
+    def __post_init__(self) -> None:
+        wall_group_code(self.group)
 
     @property
     def length(self) -> float:
@@ -134,6 +156,7 @@ class Layout:
         blocking_sites: where blocking clusters are detected.
         d, w: structural parameters in agent diameters (``None`` when not applicable).
         exit_width: exit door width [m].
+        placement: where a vestibule sits, ``"appended"`` beyond the room or ``"inside"`` it.
     """
 
     name: str
@@ -145,6 +168,7 @@ class Layout:
     d: float | None = None
     w: float | None = None
     exit_width: float | None = None
+    placement: str = "appended"
 
     def __post_init__(self) -> None:
         if not self.doors:
@@ -182,6 +206,10 @@ class Layout:
         if not self.walls:
             return np.zeros((0, 4))
         return np.array([s.as_array() for s in self.walls])
+
+    def wall_group_array(self) -> np.ndarray:
+        """``(M,)`` int64 group codes of the walls (index in :data:`WALL_GROUPS`)."""
+        return np.array([wall_group_code(s.group) for s in self.walls], dtype=np.int64)
 
     def door_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(segments (K,4), normals (K,2), stages (K,), is_exit (K,))`` for the kernels."""

@@ -10,8 +10,11 @@ from .geometry import Region
 
 __all__ = ["INITIAL_SPEEDS", "random_positions", "random_velocities"]
 
-#: ``"uniform"``: random direction, speed uniform in ``[0, v_d]`` (default); ``"zero"``: at rest.
-INITIAL_SPEEDS = ("uniform", "zero")
+#: ``"uniform"``: random direction, speed uniform in ``[0, v_d]`` (default); ``"zero"``: at rest;
+#: ``"gaussian"``: each component normal with null mean and s.d. ``sigma`` (the group's phrase in
+#: related papers, "random velocities resembling a Gaussian distribution with null mean value";
+#: this paper only says "random positions and velocities").
+INITIAL_SPEEDS = ("uniform", "zero", "gaussian")
 
 
 def random_positions(rng: np.random.Generator, n: int, region: Region, radius: float,
@@ -60,11 +63,16 @@ def random_positions(rng: np.random.Generator, n: int, region: Region, radius: f
     return pos
 
 
-def random_velocities(rng: np.random.Generator, n: int, v_d: float, kind: str = "uniform") -> np.ndarray:
-    """``(n, 2)`` initial velocities [m/s]: random direction, speed uniform in ``[0, v_d]``,
-    or zero."""
+def random_velocities(rng: np.random.Generator, n: int, v_d: float, kind: str = "uniform",
+                      sigma: float = 1.0) -> np.ndarray:
+    """``(n, 2)`` initial velocities [m/s]: random direction, speed uniform in ``[0, v_d]``; zero;
+    or Gaussian components with null mean and s.d. ``sigma`` [m/s]."""
     if kind == "zero":
         return np.zeros((n, 2))
+    if kind == "gaussian":
+        if isinstance(sigma, bool) or not isinstance(sigma, (int, float)) or not (0.0 <= sigma <= 50.0):
+            raise ValueError(f"initial_sigma must be in [0, 50] m/s, got {sigma!r}")
+        return rng.normal(0.0, float(sigma), (n, 2))
     if kind != "uniform":
         raise ValueError(f"initial_speed must be one of {INITIAL_SPEEDS}, got {kind!r}")
     angle = rng.uniform(0.0, 2 * math.pi, n)

@@ -142,6 +142,7 @@ def pairs_serial(n, agents, scratch, settings, tally):
     inv_b = 1.0 / settings.B
     kn = settings.k_n
     kt = settings.kappa_t
+    mu = settings.coulomb_mu
     cut = settings.cutoff
     s2 = -2.0 * (0.5 * settings.dt) / settings.mass
     x = agents.x
@@ -180,7 +181,7 @@ def pairs_serial(n, agents, scratch, settings, tally):
             r2 = dx * dx + dy * dy
             if r2 >= rc * rc or r2 == 0.0:
                 continue
-            gx, gy, g, tx, ty = pair_kernel(dx, dy, r2, rij, vx[j] - vxi, vy[j] - vyi, A, inv_b, kn, kt, mode)
+            gx, gy, g, tx, ty = pair_kernel(dx, dy, r2, rij, vx[j] - vxi, vy[j] - vyi, A, inv_b, kn, kt, mode, mu)
             fxi += gx
             fyi += gy
             fx[j] -= gx
@@ -215,6 +216,7 @@ def _pair_forces_parallel(n, agents, scratch, settings):
     inv_b = 1.0 / settings.B
     kn = settings.k_n
     kt = settings.kappa_t
+    mu = settings.coulomb_mu
     cut = settings.cutoff
     x = agents.x
     y = agents.y
@@ -242,7 +244,7 @@ def _pair_forces_parallel(n, agents, scratch, settings):
             if r2 >= rc * rc or r2 == 0.0:
                 pc[k] = -math.inf  # no interaction
                 continue
-            gx, gy, g, tx, ty = pair_kernel(dx, dy, r2, rij, vx[j] - vxi, vy[j] - vyi, A, inv_b, kn, kt, mode)
+            gx, gy, g, tx, ty = pair_kernel(dx, dy, r2, rij, vx[j] - vxi, vy[j] - vyi, A, inv_b, kn, kt, mode, mu)
             pfx[k] = gx
             pfy[k] = gy
             pc[k] = g

@@ -5,6 +5,16 @@
 one seed gives one initial condition for all of them. The vestibule is a corridor
 ``x ∈ [20, 20 + d·D]`` as long as the room; the exit door (``DS = 1.84 m``) is centred on
 ``y = 10`` in the wall ``x = 20 + d·D`` (``x = 20`` without vestibule).
+
+``placement="inside"`` (a reading option, :data:`VESTIBULE_PLACEMENTS`) puts the vestibule inside
+the 20 × 20 m square instead: exit wall at ``x = 20``, inner wall at ``x = 20 − d·D``, agents start
+in the ``(20 − d·D) × 20`` m rest. It reads the paper's "Initially, the agents are placed in a
+20 m × 20 m area" as the whole floor, vestibule included; the default ("appended") reads it as the
+room the agents start in, with the vestibule "the room next to the exit door" added beyond it.
+
+Wall groups (:data:`.geometry.WALL_GROUPS`, each with its own wall friction): the outer shell is
+``"room"`` (its top and bottom walls run along the vestibule corridor too), the wall holding the
+exit door is ``"exit"``, the inner wall with the vestibule door(s) is ``"panel"``.
 """
 
 from __future__ import annotations
@@ -23,6 +33,8 @@ __all__ = [
     "two_door_vestibule",
     "make_layout",
     "LAYOUT_KINDS",
+    "VESTIBULE_PLACEMENTS",
+    "vestibule_inside",
 ]
 
 #: Side of the square main room [m].
@@ -33,6 +45,8 @@ EXIT_WIDTH: float = 4 * DIAMETER
 JAMB_WINDOW: float = DIAMETER
 
 LAYOUT_KINDS = ("none", "one-door", "two-door")
+#: Where the vestibule sits: beyond the 20 × 20 m room (default) or inside it.
+VESTIBULE_PLACEMENTS = ("appended", "inside")
 
 _EAST = (1.0, 0.0)
 
@@ -45,15 +59,15 @@ def _positive(name: str, value: float, high: float) -> float:
     return float(value)
 
 
-def _vertical_wall_with_openings(x: float, openings: list[tuple[float, float]]) -> list[Segment]:
+def _vertical_wall_with_openings(x: float, openings: list[tuple[float, float]], group: str) -> list[Segment]:
     """Pieces of the wall ``x = const, y ∈ [0, ROOM_SIZE]`` left between sorted openings."""
     pieces, y = [], 0.0
     for lo, hi in openings:
         if lo > y:
-            pieces.append(Segment(x, y, x, lo))
+            pieces.append(Segment(x, y, x, lo, group))
         y = hi
     if y < ROOM_SIZE:
-        pieces.append(Segment(x, y, x, ROOM_SIZE))
+        pieces.append(Segment(x, y, x, ROOM_SIZE, group))
     return pieces
 
 
@@ -82,7 +96,7 @@ def _exit(x: float, stage: int) -> tuple[Door, BlockingSite, list[Segment]]:
     lo, hi = ROOM_SIZE / 2 - EXIT_WIDTH / 2, ROOM_SIZE / 2 + EXIT_WIDTH / 2
     door = Door(Segment(x, lo, x, hi), stage=stage, role="exit", normal=_EAST, name="exit")
     site = _door_site("exit", "exit", x, lo, hi, JAMB_WINDOW)
-    return door, site, _vertical_wall_with_openings(x, [(lo, hi)])
+    return door, site, _vertical_wall_with_openings(x, [(lo, hi)], "exit")
 
 
 def no_vestibule(door_width: float = 4.0) -> Layout:
@@ -91,7 +105,7 @@ def no_vestibule(door_width: float = 4.0) -> Layout:
     lo, hi = ROOM_SIZE / 2 - width / 2, ROOM_SIZE / 2 + width / 2
     door = Door(Segment(ROOM_SIZE, lo, ROOM_SIZE, hi), stage=0, role="exit", normal=_EAST, name="exit")
     site = _door_site("exit", "exit", ROOM_SIZE, lo, hi, JAMB_WINDOW)
-    walls = _shell(ROOM_SIZE) + _vertical_wall_with_openings(ROOM_SIZE, [(lo, hi)])
+    walls = _shell(ROOM_SIZE) + _vertical_wall_with_openings(ROOM_SIZE, [(lo, hi)], "exit")
     return Layout(
         name="none",
         walls=tuple(walls),
@@ -129,7 +143,7 @@ def one_door_vestibule(d: float = 4.0, w: float = 6.0) -> Layout:
     lo, hi = c - width / 2, c + width / 2
     vdoor = Door(Segment(ROOM_SIZE, lo, ROOM_SIZE, hi), stage=0, role="vestibule", normal=_EAST, name="vestibule")
     exit_door, exit_site, exit_walls = _exit(x_exit, stage=1)
-    walls = _shell(x_exit) + _vertical_wall_with_openings(ROOM_SIZE, [(lo, hi)]) + exit_walls
+    walls = _shell(x_exit) + _vertical_wall_with_openings(ROOM_SIZE, [(lo, hi)], "panel") + exit_walls
     sites = (exit_site, _door_site("vestibule", "vestibule_door", ROOM_SIZE, lo, hi, JAMB_WINDOW))
     return Layout(
         name="one-door",
@@ -166,7 +180,7 @@ def two_door_vestibule(d: float = 4.0, w: float = 8.0) -> Layout:
         Door(Segment(ROOM_SIZE, *_ys(upper)), stage=0, role="vestibule", normal=_EAST, name="vestibule_upper"),
     )
     exit_door, exit_site, exit_walls = _exit(x_exit, stage=1)
-    walls = _shell(x_exit) + _vertical_wall_with_openings(ROOM_SIZE, [lower, upper]) + exit_walls
+    walls = _shell(x_exit) + _vertical_wall_with_openings(ROOM_SIZE, [lower, upper], "panel") + exit_walls
     win = JAMB_WINDOW
     # "Inside vestibule": a cluster across the corridor between a door and the inner vestibule,
     # anchored on the middle panel's end and on the exit wall beside the exit jamb.
@@ -211,13 +225,47 @@ def _ys(span: tuple[float, float]) -> tuple[float, float, float]:
     return span[0], ROOM_SIZE, span[1]
 
 
-def make_layout(kind: str, d: float | None = None, w: float | None = None) -> Layout:
+def _shift(seg: Segment, dx: float) -> Segment:
+    """``seg`` moved by ``dx`` along x, with x clamped at 0 (the room's back wall stays at x = 0)."""
+    return Segment(max(0.0, seg.x0 + dx), seg.y0, max(0.0, seg.x1 + dx), seg.y1, seg.group)
+
+
+def vestibule_inside(layout: Layout) -> Layout:
+    """The vestibule layout ``layout`` (built appended) with its vestibule moved inside the
+    20 × 20 m square: everything moves ``d·D`` towards ``x = 0`` except the back wall, and agents
+    start in ``[0, 20 − d·D] × [0, 20]``."""
+    if layout.d is None or "vestibule" not in layout.regions:
+        raise ValueError("placement='inside' needs a vestibule layout ('one-door' or 'two-door')")
+    dx = -layout.d * DIAMETER
+    room_x = ROOM_SIZE + dx
+    if room_x < 4 * DIAMETER:
+        raise ValueError(f"d must leave a room: with placement='inside' d < {(ROOM_SIZE / DIAMETER) - 4:.4g}, "
+                         f"got {layout.d!r}")
+
+    def reg(r: Region) -> Region:
+        return Region(max(0.0, r.xmin + dx), r.xmax + dx, r.ymin, r.ymax)
+
+    doors = tuple(Door(_shift(dr.segment, dx), dr.stage, dr.role, dr.normal, dr.name) for dr in layout.doors)
+    sites = tuple(BlockingSite(s.name, s.kind, _shift(s.line, dx), s.normal,
+                               tuple(_shift(p, dx) for p in s.side_a), tuple(_shift(p, dx) for p in s.side_b))
+                  for s in layout.blocking_sites)
+    return Layout(name=layout.name, walls=tuple(_shift(s, dx) for s in layout.walls), doors=doors,
+                  spawn=Region(0.0, room_x, 0.0, ROOM_SIZE), regions={k: reg(r) for k, r in layout.regions.items()},
+                  blocking_sites=sites, d=layout.d, w=layout.w, exit_width=layout.exit_width, placement="inside")
+
+
+def make_layout(kind: str, d: float | None = None, w: float | None = None, placement: str = "appended") -> Layout:
     """Build a layout by name: ``"none"`` (``w`` = exit width, default 4), ``"one-door"`` or
-    ``"two-door"`` (``d``, ``w`` in agent diameters)."""
+    ``"two-door"`` (``d``, ``w`` in agent diameters); ``placement`` (:data:`VESTIBULE_PLACEMENTS`)
+    puts a vestibule beyond the 20 × 20 m room (default) or inside it (no effect for ``"none"``)."""
+    if placement not in VESTIBULE_PLACEMENTS:
+        raise ValueError(f"placement must be one of {VESTIBULE_PLACEMENTS}, got {placement!r}")
     if kind == "none":
         return no_vestibule(4.0 if w is None else w)
     if kind == "one-door":
-        return one_door_vestibule(4.0 if d is None else d, 6.0 if w is None else w)
-    if kind == "two-door":
-        return two_door_vestibule(4.0 if d is None else d, 8.0 if w is None else w)
-    raise ValueError(f"layout must be one of {LAYOUT_KINDS}, got {kind!r}")
+        lay = one_door_vestibule(4.0 if d is None else d, 6.0 if w is None else w)
+    elif kind == "two-door":
+        lay = two_door_vestibule(4.0 if d is None else d, 8.0 if w is None else w)
+    else:
+        raise ValueError(f"layout must be one of {LAYOUT_KINDS}, got {kind!r}")
+    return vestibule_inside(lay) if placement == "inside" else lay

@@ -35,7 +35,21 @@ class SFMParams:
         B: social-force fall-off length ``B`` [m].
         kappa_t: agent–agent sliding friction ``κ_t`` [kg/(m s)].
         k_n: body (normal contact) stiffness ``k_n`` [N/m].
-        kappa_w: agent–wall sliding friction ``κ_w`` [kg/(m s)]; ``None`` means ``kappa_t``.
+        kappa_w: agent–wall sliding friction ``κ_w`` [kg/(m s)] of the room walls (wall group
+            ``"room"``: the outer shell); ``None`` means ``kappa_t``.
+        kappa_w_exit: ``κ_w`` of the exit-door wall (group ``"exit"``) [kg/(m s)]; ``None`` means
+            ``kappa_w``'s effective value (one κ_w for every wall, the default).
+        kappa_w_panel: ``κ_w`` of the vestibule panels (group ``"panel"``: the inner wall with the
+            vestibule door(s), and walls added later by door control) [kg/(m s)]; ``None`` means
+            ``kappa_w``'s effective value.
+        wall_ends: ``True`` (default): a segment's end points (the door jambs) act on agents as
+            point obstacles; ``False``: only a segment's interior acts (an agent whose centre
+            projects outside the segment feels nothing from it).
+        coulomb_mu: ``None`` (default, off) or a Coulomb coefficient ``μ >= 0`` capping the sliding
+            friction of every contact (agents and walls) at ``|f_t| <= μ |f_n|``, ``f_n`` the
+            contact's normal force (social + body). Velocity Verlet only (see ``docs/fidelity.md``).
+        initial_sigma: standard deviation of each velocity component for
+            ``initial_speed="gaussian"`` (null mean) [m/s].
         tau: relaxation (reaction) time ``τ`` [s].
         mass: agent mass ``m`` [kg].
         radius: agent radius ``R`` [m].
@@ -57,6 +71,11 @@ class SFMParams:
     kappa_t: float = 3.05e5
     k_n: float = 3600.0
     kappa_w: float | None = None
+    kappa_w_exit: float | None = None
+    kappa_w_panel: float | None = None
+    wall_ends: bool = True
+    coulomb_mu: float | None = None
+    initial_sigma: float = 1.0
     tau: float = 0.5
     mass: float = 80.0
     radius: float = RADIUS
@@ -72,6 +91,14 @@ class SFMParams:
         _check("k_n", self.k_n, 0.0, low_open=False)
         if self.kappa_w is not None:
             _check("kappa_w", self.kappa_w, 0.0, low_open=False)
+        for name in ("kappa_w_exit", "kappa_w_panel"):
+            if getattr(self, name) is not None:
+                _check(name, getattr(self, name), 0.0, low_open=False)
+        if not isinstance(self.wall_ends, bool):
+            raise ValueError(f"wall_ends must be True or False, got {self.wall_ends!r}")
+        if self.coulomb_mu is not None:
+            _check("coulomb_mu", self.coulomb_mu, 0.0, 100.0, low_open=False)
+        _check("initial_sigma", self.initial_sigma, 0.0, 50.0, low_open=False)
         _check("tau", self.tau, 0.0)
         _check("mass", self.mass, 0.0)
         _check("radius", self.radius, 0.0, 5.0)
@@ -92,6 +119,13 @@ class SFMParams:
     def wall_friction(self) -> float:
         """Effective ``κ_w`` [kg/(m s)]."""
         return self.kappa_t if self.kappa_w is None else self.kappa_w
+
+    @property
+    def wall_friction_groups(self) -> tuple[float, float, float]:
+        """Effective ``κ_w`` of the wall groups ``(room, exit, panel)`` [kg/(m s)]."""
+        kw = self.wall_friction
+        return (kw, kw if self.kappa_w_exit is None else self.kappa_w_exit,
+                kw if self.kappa_w_panel is None else self.kappa_w_panel)
 
     @property
     def speed_limit(self) -> float:

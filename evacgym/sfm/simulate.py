@@ -23,6 +23,7 @@ from .measure import BLOCK_KINDS, blocking_cluster, overlaps, site_arrays
 from .neighbours import Grid, build_cells, make_grid, wall_cells
 from .verlet_list import list_capacity
 from .params import SFMParams
+from .readings import Reading, get_reading
 from .routing import door_geometry, routing_code, stage_doors
 from .state import (FAULT_KINDS, FAULT_NONE, FAULT_NONFINITE, FAULT_OVERLAP, FAULT_SPEED, Control, Geometry,
                     Scratch, alloc_agents, alloc_fault, alloc_tally, make_settings)
@@ -261,7 +262,10 @@ class Simulation:
         stages: ``(N,)`` doors already crossed by each agent given by ``positions`` (to start from
             a state with agents in a vestibule); default inferred from the positions
             (:func:`infer_stages`). An agent may not start evacuated.
-        initial_speed: ``"uniform"`` (random direction, speed in ``[0, v_d]``) or ``"zero"``.
+        initial_speed: ``"uniform"`` (random direction, speed in ``[0, v_d]``; the default),
+            ``"zero"`` or ``"gaussian"`` (null mean, s.d. ``params.initial_sigma``).
+        reading: a named reading of the paper's unstated choices (:mod:`evacgym.sfm.readings`),
+            applied to ``params``, ``removal_distance`` and ``initial_speed``; ``None``: as given.
         dt: time step [s], in ``(0, 0.05]``.
         routing: ``"nearest"`` or ``"centre"`` (see :mod:`evacgym.sfm.routing`).
         removal_distance: an evacuated agent is removed this far past the exit line [m];
@@ -292,7 +296,7 @@ class Simulation:
         positions: np.ndarray | None = None,
         velocities: np.ndarray | None = None,
         stages: np.ndarray | None = None,
-        initial_speed: str = "uniform",
+        initial_speed: str | None = None,
         dt: float = DEFAULT_DT,
         routing: str = "nearest",
         removal_distance: float | None = None,
@@ -302,6 +306,7 @@ class Simulation:
         reorder: bool | None = None,
         threads: int | None = None,
         wall_lookup: str = "cells",
+        reading: "Reading | str | None" = None,
     ) -> None:
         if not isinstance(layout, Layout):
             raise TypeError(f"layout must be a Layout, got {type(layout).__name__}")
@@ -309,6 +314,18 @@ class Simulation:
         self.params = params if params is not None else SFMParams.paper()
         if not isinstance(self.params, SFMParams):
             raise TypeError(f"params must be an SFMParams, got {type(self.params).__name__}")
+        # A reading (evacgym.sfm.readings) fixes the paper's unstated choices; None leaves them as given.
+        self.reading = get_reading(reading)
+        if self.reading is not None:
+            if layout.d is not None and layout.placement != self.reading.placement:
+                raise ValueError(f"reading {self.reading.name!r} places the vestibule {self.reading.placement!r} but "
+                                 f"the layout's is {layout.placement!r}: build it with make_layout(..., "
+                                 f"placement={self.reading.placement!r}) or pass a Scenario to simulate()")
+            self.params = self.reading.apply(self.params)
+            rk = self.reading.sim_kwargs(removal_distance, initial_speed, self.params.agent_cutoff)
+            removal_distance, initial_speed = rk["removal_distance"], rk["initial_speed"]
+        if initial_speed is None:
+            initial_speed = "uniform"
         p = self.params
         self.dt = _positive_real("dt", dt, 0.0, 0.05)
         rule = routing_code(routing)
@@ -326,7 +343,7 @@ class Simulation:
             self._check_positions(pos)
         n = len(pos)
         if velocities is None:
-            vel = random_velocities(rng, n, p.v_d, initial_speed)
+            vel = random_velocities(rng, n, p.v_d, initial_speed, p.initial_sigma)
         else:
             vel = np.array(velocities, dtype=np.float64)
             if vel.shape != (n, 2) or not np.isfinite(vel).all():
@@ -354,6 +371,10 @@ class Simulation:
         self.threads = threads
         mode = _int.integrator_code(integrator)
         self.integrator = _int.INTEGRATORS[mode]
+        if p.coulomb_mu is not None and self.integrator != "velocity_verlet":
+            raise ValueError(f"coulomb_mu (the Coulomb cap on sliding friction) needs integrator='velocity_verlet', "
+                             f"got integrator={self.integrator!r}: the split integrator's exact friction decay "
+                             "assumes friction linear in the sliding velocity")
         self.skin = _positive_real("skin", skin, 0.0, 2.0, low_open=False)
         self.reorder = bool(n >= 5000) if reorder is None else bool(reorder)
         if wall_lookup not in WALL_LOOKUPS:
@@ -395,7 +416,8 @@ class Simulation:
             walls=np.zeros((0, 4)), wall_start=empty, wall_idx=empty, **_grid_fields("wall", self.wall_grid),
             **_grid_fields("cell", self.grid), grid_wall_start=empty, grid_wall_idx=empty, door_seg=seg,
             door_nrm=nrm, door_stage=stg_d, door_exit=ext, door_geo=door_geo,
-            stage_doors=stage_doors(stg_d, layout.n_stages), n_stages=int(layout.n_stages))
+            stage_doors=stage_doors(stg_d, layout.n_stages), n_stages=int(layout.n_stages),
+            wall_group=np.zeros(1, dtype=np.int64))
         big = 1  # pair buffers of the parallel path, sized by _alloc_pairs
         self._scratch = Scratch(
             nb_start=np.zeros(n + 1, dtype=np.int64), nb_j=np.zeros(1, dtype=np.int64), pfx=np.zeros(big),
@@ -406,7 +428,7 @@ class Simulation:
             flag=np.full(n, -1, dtype=np.int64))
         self._alloc_pairs(list_capacity(n, p.social_cutoff + self.skin, p.radius))
         self._alloc_contacts(4 * n + 64)
-        self.set_walls(walls)
+        self.set_walls(walls, layout.wall_group_array())
 
     def _check_positions(self, pos: np.ndarray) -> None:
         """Centres must lie inside the layout's bounds and off every wall line."""
@@ -548,14 +570,29 @@ class Simulation:
                 "evacuated": int(t.evacuated[0]), "max_step_m": float(t.max_step[0])}
 
     # ----------------------------------------------------------------- geometry updates
-    def set_walls(self, walls: np.ndarray) -> None:
-        """Replace the wall segments ``(M, 4)`` [m] (e.g. a sliding door panel) and recompute forces."""
+    def set_walls(self, walls: np.ndarray, groups: np.ndarray | None = None) -> None:
+        """Replace the wall segments ``(M, 4)`` [m] (e.g. a sliding door panel) and recompute forces.
+
+        ``groups``: ``(M,)`` wall-group codes (``geometry.WALL_GROUPS``: 0 room, 1 exit, 2 panel);
+        by default a kept or sliding wall keeps its group and a new wall is a panel (2).
+        """
         walls = np.ascontiguousarray(walls, dtype=np.float64).reshape(-1, 4)
         if not np.isfinite(walls).all():
             raise ValueError("walls must be finite")
         old = self._geometry.walls
         side = np.zeros((self.n_agents, max(len(walls), 1)), dtype=np.int64)
-        for k, j in _same_lines(old, walls):
+        same = _same_lines(old, walls)
+        if groups is None:
+            grp = np.full(max(len(walls), 1), 2, dtype=np.int64)
+            old_grp = self._geometry.wall_group
+            for k, j in same:
+                grp[k] = old_grp[j]
+        else:
+            grp = np.array(groups, dtype=np.int64).reshape(-1)
+            if grp.shape != (len(walls),) or ((grp < 0) | (grp > 2)).any():
+                raise ValueError(f"groups must be {len(walls)} wall-group codes in [0, 2]")
+            grp = np.concatenate([grp, np.zeros(max(0, 1 - len(grp)), dtype=np.int64)])
+        for k, j in same:
             side[:, k] = self._agents.wall_side[:, j]  # the agents stay on their side of a kept/sliding wall
         self._agents = self._agents._replace(wall_side=side)
         # walls per cell of the agent grid (overlap measurement) and of the wall grid (forces)
@@ -567,7 +604,7 @@ class Simulation:
             ws, wi = np.array([0, len(walls)], dtype=np.int64), np.arange(len(walls), dtype=np.int64)
             wgrid = {"wall_x0": -1e9, "wall_y0": -1e9, "wall_inv": 1e-12, "wall_nx": 1, "wall_ny": 1}
         self._geometry = self._geometry._replace(walls=walls, wall_start=ws, wall_idx=wi, grid_wall_start=gs,
-                                                 grid_wall_idx=gi, **wgrid)
+                                                 grid_wall_idx=gi, wall_group=grp, **wgrid)
         self._forces()
 
     def set_door(self, index: int, segment: tuple[float, float, float, float]) -> None:
@@ -818,6 +855,9 @@ class Evacuation:
                  sample_interval: float = 0.5, measure: Iterable[str] = MEASUREMENTS, record: bool = False,
                  blocking_band: float = 1.5, **sim_kwargs) -> None:
         layout, scenario = _as_layout(scene)
+        reading = get_reading(sim_kwargs.get("reading"))
+        if reading is not None and scenario is not None and layout.placement != reading.placement:
+            layout = make_layout(scenario.layout, scenario.d, scenario.w, placement=reading.placement)
         if params is None:
             params = scenario.params() if scenario is not None else SFMParams.paper()
         if n_agents is None:
@@ -830,6 +870,7 @@ class Evacuation:
         evac_fraction = _positive_real("evac_fraction", evac_fraction, 0.0, 1.0)
         self.blocking_band = _positive_real("blocking_band", blocking_band, 0.0, 1e3)
         self.sim = sim = Simulation(layout, params, seed=seed, n_agents=n_agents, **sim_kwargs)
+        params = sim.params  # with the reading's options
         self.layout, self.params, self.seed, self.record = layout, params, seed, bool(record)
         self.k = _sample_steps(sample_interval, sim.dt, "sample_interval")
         self.n_target = max(1, math.ceil(evac_fraction * sim.n_agents - 1e-9))
@@ -966,7 +1007,7 @@ def simulate(
     positions: np.ndarray | None = None,
     velocities: np.ndarray | None = None,
     stages: np.ndarray | None = None,
-    initial_speed: str = "uniform",
+    initial_speed: str | None = None,
     routing: str = "nearest",
     removal_distance: float | None = None,
     parallel: bool = False,
@@ -976,6 +1017,7 @@ def simulate(
     skin: float = DEFAULT_SKIN,
     reorder: bool | None = None,
     threads: int | None = None,
+    reading: "Reading | str | None" = None,
 ) -> EvacuationResult:
     """Run one evacuation until ``evac_fraction`` of the agents left or ``time_limit`` [s].
 
@@ -991,6 +1033,10 @@ def simulate(
         blocking_band: how far upstream of a site's line agents are candidates [m].
         progress: show a tqdm bar over simulated time.
         integrator, skin, reorder, threads: numerics, see :class:`Simulation`.
+        reading: a named reading of the paper's unstated choices (:mod:`evacgym.sfm.readings`:
+            ``"spec"``, ``"paper-literal"``, ...), a :class:`~evacgym.sfm.readings.Reading` or a
+            reading JSON path; ``None`` (default) leaves the options as given. With a
+            :class:`Scenario` the reading's vestibule placement builds the layout.
         Other arguments: see :class:`Simulation`.
 
     Returns:
@@ -1000,5 +1046,6 @@ def simulate(
                      evac_fraction=evac_fraction, sample_interval=sample_interval, measure=measure, record=record,
                      blocking_band=blocking_band, positions=positions, velocities=velocities, stages=stages,
                      initial_speed=initial_speed, dt=dt, routing=routing, removal_distance=removal_distance,
-                     parallel=parallel, integrator=integrator, skin=skin, reorder=reorder, threads=threads)
+                     parallel=parallel, integrator=integrator, skin=skin, reorder=reorder, threads=threads,
+                     reading=reading)
     return run.run(progress)

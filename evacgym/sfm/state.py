@@ -140,6 +140,7 @@ class Geometry(NamedTuple):
     door_geo: np.ndarray  #: (K, 7) routing table, :func:`.routing.door_geometry`
     stage_doors: np.ndarray  #: doors of each stage, :func:`.routing.stage_doors`
     n_stages: int
+    wall_group: np.ndarray  #: (M,) group of each wall (``geometry.WALL_GROUPS``: 0 room, 1 exit, 2 panel)
 
 
 class Scratch(NamedTuple):
@@ -181,13 +182,17 @@ class Settings(NamedTuple):
     B: float  #: social fall-off [m]
     kappa_t: float  #: agent sliding friction [kg/(m s)]
     k_n: float  #: body stiffness [N/m]
-    kappa_w: float  #: wall sliding friction [kg/(m s)]
+    kappa_w: float  #: wall sliding friction of the room walls (group 0) [kg/(m s)]
     tau: float  #: relaxation time [s]
     mass: float  #: mass [kg]
     v_d: float  #: desired speed [m/s]
     cutoff: float  #: social cutoff (surface gap) [m]
     v_max: float  #: speed guard [m/s]
     max_overlap: float  #: pair-overlap guard [m]
+    kappa_w_exit: float  #: sliding friction of the exit-door wall (group 1) [kg/(m s)]
+    kappa_w_panel: float  #: sliding friction of the vestibule panels (group 2) [kg/(m s)]
+    wall_ends: bool  #: segment end points (jambs) act on agents
+    coulomb_mu: float  #: Coulomb cap ``|f_t| <= μ |f_n|`` on sliding friction; ``-1``: off
 
 
 def make_settings(p: SFMParams, *, dt: float, skin: float, removal_distance: float, integrator: int,
@@ -196,7 +201,8 @@ def make_settings(p: SFMParams, *, dt: float, skin: float, removal_distance: flo
     return Settings(float(dt), float(skin), float(removal_distance), int(integrator), bool(parallel), bool(reorder),
                     int(routing), float(p.A), float(p.B), float(p.kappa_t), float(p.k_n), float(p.wall_friction),
                     float(p.tau), float(p.mass), float(p.v_d), float(p.social_cutoff), float(p.speed_limit),
-                    float(p.overlap_limit))
+                    float(p.overlap_limit), float(p.wall_friction_groups[1]), float(p.wall_friction_groups[2]),
+                    bool(p.wall_ends), -1.0 if p.coulomb_mu is None else float(p.coulomb_mu))
 
 
 class Tally(NamedTuple):
