@@ -238,7 +238,12 @@ class VestibuleDesignEnv(FrameRendering, gym.Env):
         threads: int | None = None,
         render_mode: str | None = None,
         render_time: float = 7.0,
+        reading=None,
     ) -> None:
+        from ..sfm.readings import get_reading
+
+        get_reading(reading)  # validate now: a name of evacgym.sfm.readings.READINGS, a Reading or a JSON path
+        self.reading = reading
         self.layout_kind = _checks.choice("layout", layout, ("one-door", "two-door"))
         self.action_type = _checks.choice("action_type", action_type, ("continuous", "discrete"))
         d_max = 2 * 20.0 / DIAMETER
@@ -382,10 +387,11 @@ class VestibuleDesignEnv(FrameRendering, gym.Env):
         kw = {} if self._dt_arg is None else {"dt": self.dt}
         return simulate(scenario, seed=seed, params=SFMParams.paper(v_d=scenario.v_d, **self.sfm_params),
                         time_limit=self.time_limit, evac_fraction=self.evac_fraction, record=record,
-                        parallel=self.parallel, **kw)
+                        parallel=self.parallel, reading=self.reading, **kw)
 
     def _reference_key(self, v_d: float, n: int, seed: int) -> tuple:
-        return (v_d, n, seed, self.dt, self.time_limit, self.evac_fraction, tuple(sorted(self.sfm_params.items())))
+        return (v_d, n, seed, self.dt, self.time_limit, self.evac_fraction, tuple(sorted(self.sfm_params.items())),
+                self.reading)
 
     def _store_reference(self, v_d: float, n: int, seed: int, summary: dict) -> None:
         _REFERENCE[self._reference_key(v_d, n, seed)] = summary
@@ -448,7 +454,7 @@ class VestibuleDesignEnv(FrameRendering, gym.Env):
         jobs = [j for p in plans for j in p["jobs"]]
         kw = {} if self._dt_arg is None else {"dt": self.dt}
         common = dict(time_limit=self.time_limit, evac_fraction=self.evac_fraction,
-                      record=self.render_mode is not None, **kw)
+                      record=self.render_mode is not None, reading=self.reading, **kw)
         params = [SFMParams.paper(v_d=sc.v_d, **self.sfm_params) for sc, _ in jobs]
         if self.parallel:  # each run on all threads, one after another
             flat = [simulate(sc, seed=sd, params=pa, parallel=True, **common) for (sc, sd), pa in zip(jobs, params)]
@@ -514,7 +520,7 @@ class VestibuleDesignEnv(FrameRendering, gym.Env):
             # Before the step: the crowd of the first initial condition in the bare room.
             layout = no_vestibule()
             sim = Simulation(layout, SFMParams.paper(v_d=e["v_d"], **self.sfm_params), seed=e["seeds"][0],
-                             n_agents=e["n_agents"])
+                             n_agents=e["n_agents"], reading=self.reading)
             x, y = sim.initial_positions[:, 0], sim.initial_positions[:, 1]
             title = f"v_d = {e['v_d']:.2f} m/s  N = {e['n_agents']}  (choose d, w)"
             walls, doors = layout.wall_array(), []

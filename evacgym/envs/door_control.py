@@ -230,8 +230,17 @@ class DoorControlEnv(FrameRendering, gym.Env):
         sfm_params: dict | None = None,
         parallel: bool = False,
         render_mode: str | None = None,
+        reading=None,
     ) -> None:
+        from ..sfm.readings import get_reading
+
         self.layout_kind = _checks.choice("layout", layout, ("one-door", "two-door"))
+        # a name of evacgym.sfm.readings.READINGS, a Reading or a JSON path (None: the engine's options)
+        self.reading = reading
+        r = get_reading(reading)
+        if r is not None and r.placement != "appended":
+            raise ValueError(f"reading {r.name!r}: DoorControl supports only placement='appended' (its door "
+                             f"panels are laid out on the appended vestibule), got {r.placement!r}")
         if w is None:
             w = 6.0 if layout == "one-door" else 8.0
         self.layout = make_layout(layout, d, w)
@@ -364,7 +373,7 @@ class DoorControlEnv(FrameRendering, gym.Env):
         openings = self._openings_arg("openings", options.get("openings", self.initial_opening))
         kw = {} if self._dt_arg is None else {"dt": self.dt}
         self._sim = Simulation(self.layout, self.params, seed=sim_seed, n_agents=self.n_agents,
-                               parallel=self.parallel, **kw)
+                               parallel=self.parallel, reading=self.reading, **kw)
         self._openings = np.ones(self.n_doors)
         if not np.all(openings >= 1.0):
             self._apply(openings)

@@ -33,6 +33,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--time-limit", type=float, default=300.0, help="simulated time limit [s] (default 300)")
     p.add_argument("--routing", choices=ROUTING_RULES, default="nearest", help="desired-direction rule")
     p.add_argument("--kappa-w", type=float, default=None, help="wall friction [kg/(m s)] (default kappa_t)")
+    p.add_argument("--reading", default=None,
+                   help="reading of the paper's unstated choices: spec, paper-literal, ... or a reading JSON "
+                        "file (docs/fidelity.md; default: the engine's options as given)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--progress", action="store_true", help="show a progress bar")
     p.add_argument("--trajectory", metavar="OUT.sqlite", default=None,
@@ -55,8 +58,10 @@ def run(args: argparse.Namespace) -> int:
     params = SFMParams.paper(v_d=args.vd, kappa_w=args.kappa_w)
     result = simulate(scenario, seed=args.seed, params=params, dt=args.dt, integrator=args.integrator,
                       time_limit=args.time_limit,
-                      routing=args.routing, progress=args.progress)
+                      routing=args.routing, progress=args.progress, reading=args.reading)
     out = result.summary()
+    if args.reading is not None:
+        out["reading"] = args.reading
     if args.trajectory:
         out["trajectory"] = _write_trajectory(args, scenario, params, result)
     if args.json:

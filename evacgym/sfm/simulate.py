@@ -988,7 +988,8 @@ class Evacuation:
             wall_time_s=self.wall_time_s,
             trajectory=trajectory,
             options={"routing": sim.routing, "integrator": sim.integrator, "skin": sim.skin,
-                     "social_cutoff": params.social_cutoff},
+                     "social_cutoff": params.social_cutoff,
+                     **({"reading": sim.reading.name} if sim.reading is not None else {})},
         )
 
 
