@@ -193,6 +193,7 @@ class VestibuleDesignEnv(FrameRendering, gym.Env):
     | ``time_limit`` | float | 120 | simulated time limit of each evacuation [s] |
     | ``evac_fraction`` | float | 0.9 | fraction of the agents that must leave |
     | ``sfm_params`` | dict | None | overrides of ``SFMParams.paper()`` |
+    | ``reading`` | str | None | a reading of the paper's unstated choices (``evacgym.sfm.readings``: ``"spec"``, ``"paper-literal"``, ... or a reading JSON path); None: the engine's options |
     | ``parallel`` | bool | False | numba-threaded forces |
     | ``threads`` | int | None | threads running the step's evacuations as one batch (default: numba's, all cores) |
     | ``render_mode`` | str | None | ``"rgb_array"`` or ``"human"`` |

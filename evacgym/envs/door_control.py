@@ -185,6 +185,7 @@ class DoorControlEnv(FrameRendering, gym.Env):
     | ``front_depth`` | float | 1.0 | depth of the region observed in front of each door [m] |
     | ``reroute_closed`` | bool | True | pedestrians ignore fully closed doors while another is open |
     | ``sfm_params`` | dict | None | overrides of ``SFMParams.paper()`` (e.g. ``{"kappa_w": 0}``) |
+    | ``reading`` | str | None | a reading of the paper's unstated choices (``evacgym.sfm.readings``: ``"spec"``, ``"paper-literal"``, ... or a reading JSON path); None: the engine's options |
     | ``parallel`` | bool | False | numba-threaded forces (faster for large crowds) |
     | ``render_mode`` | str | None | ``"rgb_array"`` or ``"human"`` |
 

@@ -404,19 +404,20 @@ class Calibrator:
                      + ("   *" if inc["trial"] == i else ""))
         return {"trials": trials, "incumbent": inc}
 
-    def sensitivity(self, best: Reading, n_seeds: int, points: int = 2) -> list[dict]:
-        """One factor at a time from ``best``: each searched option at its range's ends (continuous,
-        ``points`` values) or at each other value (categorical)."""
+    def sensitivity(self, best: Reading, n_seeds: int, points: int = 2, extra: SearchSpace | None = None) -> list[dict]:
+        """One factor at a time from ``best``: each searched option (and each of ``extra``) at its
+        range's ends (continuous, ``points`` values) or at each other value (categorical)."""
         rows = []
         base_ev = self.evaluate(best, n_seeds)
         rows.append({"option": "(best)", "value": None, **_brief(base_ev)})
-        for n, lo, hi in self.space.continuous:
+        extra = extra or SearchSpace()
+        for n, lo, hi in self.space.continuous + extra.continuous:
             for i in range(points):
                 v = lo + (hi - lo) * i / max(points - 1, 1)
                 if math.isclose(v, getattr(best, n), abs_tol=1e-12):
                     continue
                 rows.append({"option": n, "value": v, **_brief(self.evaluate(best.replace(**{n: v}), n_seeds))})
-        for n, choices in self.space.categorical:
+        for n, choices in self.space.categorical + extra.categorical:
             for v in choices:
                 if v == getattr(best, n):
                     continue
@@ -515,6 +516,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--compare", default="spec,paper-literal",
                    help="readings evaluated next to the best at --final-seeds (comma-separated; '' for none)")
     p.add_argument("--sens-seeds", type=int, default=6, help="seeds per sensitivity point (0: no table)")
+    p.add_argument("--sens-option", action="append", default=[], metavar="NAME=LO:HI|A,B",
+                   help="a further option varied (not fitted) in the sensitivity table; repeatable")
     p.add_argument("--name", default="calibrated", help="name of the best reading")
     p.add_argument("--n", type=int, default=200, help="agents (default 200)")
     p.add_argument("--vd", type=float, default=6.0, help="desired speed [m/s] (default 6)")
@@ -540,13 +543,19 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--max-seeds must be >= --seeds ({args.seeds}), got {args.max_seeds}")
     targets = load_targets(args.targets)
     base = get_reading(args.base)
-    cont, cat = [], []
-    for o in args.option:
-        name, spec = parse_option(o)
-        if name in [c[0] for c in cont] + [c[0] for c in cat]:
-            raise ValueError(f"--option {name} given twice")
-        (cont.append((name, *spec)) if isinstance(spec, tuple) else cat.append((name, tuple(spec))))
-    space = SearchSpace(tuple(cont), tuple(cat))
+    def space_of(opts: list[str], flag: str) -> SearchSpace:
+        cont, cat = [], []
+        for o in opts:
+            name, spec = parse_option(o)
+            if name in [c[0] for c in cont] + [c[0] for c in cat]:
+                raise ValueError(f"{flag} {name} given twice")
+            (cont.append((name, *spec)) if isinstance(spec, tuple) else cat.append((name, tuple(spec))))
+        return SearchSpace(tuple(cont), tuple(cat))
+
+    space = space_of(args.option, "--option")
+    extra = space_of(args.sens_option, "--sens-option")
+    if set(space.names) & set(extra.names):
+        raise ValueError(f"options both fitted and in --sens-option: {sorted(set(space.names) & set(extra.names))}")
     t0 = time.perf_counter()
     cal = Calibrator(targets, base, space, args.out, n_agents=args.n, v_d=args.vd, time_limit=args.time_limit,
                      dt=args.dt, integrator=args.integrator, workers=args.workers)
@@ -573,9 +582,9 @@ def run(args: argparse.Namespace) -> int:
     best = Reading.from_dict(final[0]["reading"])
     for name in [c for c in args.compare.split(",") if c.strip()]:
         final.append(cal.evaluate(get_reading(name.strip()), args.final_seeds))
-    sens = cal.sensitivity(best, args.sens_seeds) if args.sens_seeds and space.names else []
+    sens = cal.sensitivity(best, args.sens_seeds, extra=extra) if args.sens_seeds and (space.names or extra.names) else []
     result = {"targets_spec": args.targets, "targets": [t.__dict__ for t in targets], "base": base.name,
-              "space": space.names, "settings": {"n_agents": args.n, "v_d": args.vd, "time_limit": args.time_limit,
+              "space": space.names, "sensitivity_extra": extra.names, "settings": {"n_agents": args.n, "v_d": args.vd, "time_limit": args.time_limit,
                                                  "dt": args.dt, "integrator": args.integrator,
                                                  "seeds": args.seeds, "final_seeds": args.final_seeds,
                                                  "searcher": args.searcher, "budget": args.budget},
