@@ -187,11 +187,12 @@ _PAPER_LITERAL = Reading(
     removal_distance=0.0)
 _EXIT_SLIP = Reading(
     name="exit-slip",
-    justification="Best of the small calibration (docs/fidelity.md): frictionless exit-door wall (κ_w = 0 "
-                  "there), κ_w = κ_t on the room and vestibule panels, removal at the line; the paper names "
-                  "wall friction a design variable, so a per-wall coefficient contradicts no sentence, but "
-                  "'the same mathematical expression' read as the same coefficient it does.",
-    removal_distance=0.0, kappa_w_exit=0.0)
+    justification="Closest reproduction found (docs/fidelity.md): removal at the exit line, a slippery "
+                  "exit-door wall (κ_w = 0.15 κ_t) and rougher room walls and vestibule panels (1.5 κ_t). It keeps "
+                  "the paper's wall-friction expression and reads 'related to the contacting surface materials' "
+                  "as one coefficient per wall; the paper gives only κ_t, so a per-wall value is a fit, not a "
+                  "statement of the paper.",
+    removal_distance=0.0, kappa_w_exit=0.15, kappa_w_panel=1.5, kappa_w_room=1.5)
 
 #: The named readings.
 READINGS: dict[str, Reading] = {r.name: r for r in (_SPEC, _PAPER_LITERAL, _EXIT_SLIP)}
