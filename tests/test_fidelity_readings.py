@@ -108,3 +108,14 @@ def test_envs_accept_a_reading():
     env.reset(seed=0)
     assert env._sim.removal_distance == 0.0
     env.close()
+
+
+def test_exit_slip_is_the_reading_of_the_documented_table():
+    import pathlib
+
+    doc = json.loads((pathlib.Path(__file__).parent.parent / "docs" / "fidelity" / "refine" / "calibration.json").read_text())
+    runs = {e["reading"]["name"]: e["reading"] for e in doc["final"]}
+    from evacgym.sfm.readings import READING_OPTIONS
+
+    want = {k: runs["exit0.15-panel1.5"][k] for k in READING_OPTIONS}
+    assert READINGS["exit-slip"].options() == want
