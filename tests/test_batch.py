@@ -110,3 +110,22 @@ def test_batch_bench_cli_runs_and_writes_json(tmp_path):
     with pytest.raises(SystemExit) as exc:
         main(["batch-bench", "--runs", "0"])
     assert exc.value.code == 2
+
+
+def test_batch_executor_rows_equal_the_serial_rows():
+    from evacgym.evaluation.executors import BatchExecutor, SerialExecutor
+    from evacgym.evaluation.sweep import Task
+
+    tasks = [Task(layout="one-door", d=4.0, w=6.0, v_d=6.0, n_agents=30, seed=s, dt=1e-3, time_limit=8.0)
+             for s in range(3)]
+    tasks += [Task(layout="none", d=None, w=4.0, v_d=3.0, n_agents=25, seed=9, dt=1e-3, time_limit=8.0),
+              Task(layout="none", d=None, w=4.0, v_d=6.0, n_agents=25, seed=1, dt=0.05, time_limit=3.0)]
+    skip = {"wall_time_s", "ns_per_agent_step", "worker", "error"}
+    serial = {t.key: r for t, r in SerialExecutor().run(tasks)}
+    batched = {t.key: r for t, r in BatchExecutor(threads=2, batch=2).run(tasks)}
+    assert serial.keys() == batched.keys()
+    for k in serial:
+        a = {f: v for f, v in serial[k].items() if f not in skip}
+        b = {f: v for f, v in batched[k].items() if f not in skip}
+        assert a == b, k
+    assert sum(r["status"] == "error" for r in batched.values()) == 1

@@ -14,7 +14,7 @@ import time
 
 import pytest
 
-from evacgym.evaluation.executors import DaskExecutor, LocalExecutor, SerialExecutor, make_executor
+from evacgym.evaluation.executors import BatchExecutor, DaskExecutor, LocalExecutor, SerialExecutor, make_executor
 from evacgym.evaluation.store import NotComparableError, ResultStore, deterministic
 from evacgym.evaluation.sweep import (SweepSpec, Task, grid_from_mapping, load_spec, parse_seeds, parse_values,
                                       run_sweep, run_task)
@@ -130,7 +130,7 @@ def test_dask_local_cluster_gives_exactly_the_local_rows(local_run, tmp_path, mo
 
 
 def test_make_executor_choices():
-    assert isinstance(make_executor(0), SerialExecutor)
+    assert isinstance(make_executor(0), BatchExecutor)
     assert isinstance(make_executor(3), LocalExecutor) and make_executor(3).workers == 3
     assert isinstance(make_executor(None, "tcp://127.0.0.1:1"), DaskExecutor)
     with pytest.raises(ValueError, match="workers"):

@@ -1,11 +1,19 @@
 """``evacgym batch-bench``: many evacuations as one batch against one after another.
 
-In one run, on the same scenes and seeds: ``--runs`` evacuations of the paper's scene (default
+Three benchmarks (``--what``), each in one run with its variants back to back:
+
+* **evacuations**: on the same scenes and seeds, ``--runs`` evacuations of the paper's scene (default
 64 × N = 200, 1-door d = 4, w = 6, v_d = 6, to 90 %, the paper's measurements) run (1) one after
 another with :func:`~evacgym.sfm.simulate` on one thread, (2) as one batch
 (:func:`~evacgym.sfm.batch.simulate_many`) on one thread, and (3) as one batch on ``--threads``
-threads. It checks that the three give the same flows bit for bit and reports wall times, runs
-per second and the speed-ups, with the machine's load average (the machine may be shared).
+threads. It checks that the three give the same flows bit for bit.
+* **door**: ``DoorControl-v1`` with ``--envs`` envs, ``SyncVectorEnv`` against the native vector env
+  on 1 and ``--threads`` threads (env-steps per second, same seeded actions).
+* **design**: ``VestibuleDesign-v0`` at its defaults, one env (runs one after another) against the
+  native vector env (2 envs, ``--threads`` threads).
+
+Wall times, rates and speed-ups are printed with the machine's load average (it may be shared)
+and written to ``--out``.
 """
 
 from __future__ import annotations
@@ -35,6 +43,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--w", type=float, default=6.0, help="vestibule door width [agent diameters]")
     p.add_argument("--vd", type=float, default=6.0, help="desired speed [m/s]")
     p.add_argument("--threads", type=_positive_int, default=2, help="threads of the parallel batch (default 2)")
+    p.add_argument("--envs", type=_positive_int, default=8, help="envs of the vector-env benchmarks (default 8)")
+    p.add_argument("--env-steps", type=_positive_int, default=20,
+                   help="vector steps timed per DoorControl benchmark (default 20)")
+    p.add_argument("--design-steps", type=_positive_int, default=8,
+                   help="env-steps timed per VestibuleDesign benchmark (default 8)")
+    p.add_argument("--what", choices=("all", "runs", "door", "design"), default="all",
+                   help="which benchmarks: evacuations, DoorControl vector envs, VestibuleDesign (default all)")
     p.add_argument("--out", default="results/batch_bench.json", help="JSON output (written atomically)")
 
 
@@ -82,10 +97,122 @@ def bench(runs: int, n: int, layout: str, d: float | None, w: float | None, vd: 
             "identical_results": same, "mean_flow": sum(r.flow or 0.0 for r in seq) / runs}
 
 
+def _timed_steps(venv, steps: int, seed: int = 0) -> float:
+    """Seconds of ``steps`` vector steps with seeded random actions (after a reset and one step)."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    space = venv.action_space
+    venv.reset(seed=seed)
+    venv.step(rng.uniform(-1, 1, space.shape).astype(space.dtype))  # compile / warm
+    t = time.perf_counter()
+    for _ in range(steps):
+        venv.step(rng.uniform(-1, 1, space.shape).astype(space.dtype))
+    return time.perf_counter() - t
+
+
+def bench_door(envs: int, steps: int, n: int, threads: int) -> dict:
+    """DoorControl-v1 with ``envs`` envs: SyncVectorEnv vs the native vector env on 1 and ``threads``
+    threads, env-steps per second, same actions."""
+    import gymnasium as gym
+
+    import evacgym  # noqa: F401
+
+    kw = dict(n_agents=n)
+    out = {"envs": envs, "vector_steps": steps, "n_agents": n, "load_average_before": os.getloadavg()[0]}
+    sync = gym.make_vec("evacgym/DoorControl-v1", num_envs=envs, vectorization_mode="sync", **kw)
+    out["sync_s"] = _timed_steps(sync, steps)
+    sync.close()
+    for th in (1, threads):
+        nat = gym.make_vec("evacgym/DoorControl-v1", num_envs=envs, vectorization_mode="vector_entry_point",
+                           threads=th, **kw)
+        out[f"native_{th}_thread_s"] = _timed_steps(nat, steps)
+        nat.close()
+    for key in [k for k in out if k.endswith("_s")]:
+        out[key.replace("_s", "_env_steps_per_s")] = envs * steps / out[key]
+    out["native_1_thread_vs_sync"] = out["sync_s"] / out["native_1_thread_s"]
+    out[f"native_{threads}_vs_1_thread"] = out["native_1_thread_s"] / out[f"native_{threads}_thread_s"]
+    out["load_average_after"] = os.getloadavg()[0]
+    return out
+
+
+def bench_design(steps: int, n: int, threads: int, envs: int = 2) -> dict:
+    """VestibuleDesign-v0 at its defaults (k = 1, N = 200): env-steps per second of one env whose
+    evacuations run one after another (the engine before batching) against the native vector env
+    with ``envs`` envs on ``threads`` threads; the no-vestibule references are cached first."""
+    import gymnasium as gym
+
+    import evacgym  # noqa: F401
+    from ..envs import design as _design
+
+    kw = dict(n_agents=n)
+    out = {"design_steps": steps, "n_agents": n, "envs": envs, "load_average_before": os.getloadavg()[0]}
+    single = gym.make("evacgym/VestibuleDesign-v0", threads=1, **kw)
+    vec = gym.make_vec("evacgym/VestibuleDesign-v0", num_envs=envs, vectorization_mode="vector_entry_point",
+                       threads=threads, **kw)
+    # cache the references of the seed pool, so both time only design runs
+    _design.reference_cache_clear()
+    warm = gym.make_vec("evacgym/VestibuleDesign-v0", num_envs=1, vectorization_mode="vector_entry_point",
+                        threads=threads, **kw)
+    for s in range(warm.unwrapped.envs[0].seed_pool or 30):
+        warm.unwrapped.envs[0]._reference_run(6.0, n, s)
+    warm.close()
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    t = time.perf_counter()
+    for i in range(steps):
+        single.reset(seed=i)
+        single.step(rng.uniform(-1, 1, 2).astype(np.float32))
+    out["one_env_sequential_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    done = 0
+    i = 0
+    while done < steps:
+        vec.reset(seed=1000 + i)
+        vec.step(rng.uniform(-1, 1, (envs, 2)).astype(np.float32))
+        done += envs
+        i += 1
+    out["native_vector_s"] = time.perf_counter() - t
+    out["native_env_steps"] = done
+    out["one_env_sequential_env_steps_per_s"] = steps / out["one_env_sequential_s"]
+    out["native_vector_env_steps_per_s"] = done / out["native_vector_s"]
+    out["speedup"] = out["native_vector_env_steps_per_s"] / out["one_env_sequential_env_steps_per_s"]
+    out["load_average_after"] = os.getloadavg()[0]
+    single.close()
+    vec.close()
+    return out
+
+
 def run(args) -> int:
     d = None if args.layout == "none" else args.d
-    r = bench(args.runs, args.n, args.layout, d, args.w, args.vd, args.threads)
     t = args.threads
+    result: dict = {}
+    ok = True
+    if args.what in ("all", "door"):
+        r = bench_door(args.envs, args.env_steps, args.n, t)
+        result["door_control"] = r
+        print(f"DoorControl-v1, {r['envs']} envs, N = {r['n_agents']}, {r['vector_steps']} vector steps; load "
+              f"{r['load_average_before']:.2f} -> {r['load_average_after']:.2f}")
+        print(f"  SyncVectorEnv                 {r['sync_env_steps_per_s']:8.2f} env-steps/s")
+        print(f"  native, 1 thread              {r['native_1_thread_env_steps_per_s']:8.2f} env-steps/s  "
+              f"x{r['native_1_thread_vs_sync']:.2f} vs sync")
+        print(f"  native, {t} threads{' ' * max(0, 13 - len(str(t)))}{r[f'native_{t}_thread_env_steps_per_s']:8.2f} "
+              f"env-steps/s  x{r[f'native_{t}_vs_1_thread']:.2f} vs 1 thread")
+    if args.what in ("all", "design"):
+        r = bench_design(args.design_steps, args.n, t)
+        result["vestibule_design"] = r
+        print(f"VestibuleDesign-v0 defaults, N = {r['n_agents']}; load {r['load_average_before']:.2f} -> "
+              f"{r['load_average_after']:.2f}")
+        print(f"  one env, runs one after another {r['one_env_sequential_env_steps_per_s']:8.3f} env-steps/s")
+        print(f"  native vector env, {r['envs']} envs, {t} threads {r['native_vector_env_steps_per_s']:8.3f} env-steps/s  "
+              f"x{r['speedup']:.2f}")
+    if args.what not in ("all", "runs"):
+        _write_json(args.out, result)
+        print(f"wrote {args.out}")
+        return 0
+    r = bench(args.runs, args.n, args.layout, d, args.w, args.vd, args.threads)
+    result["evacuations"] = r
     print(f"evacgym batch-bench: {r['runs']} evacuations, N = {r['n_agents']}, {r['layout']}"
           f"{'' if d is None else f' d={d:g} w={args.w:g}'}, v_d = {r['v_d']:g}; load average "
           f"{r['load_average_before']:.2f} -> {r['load_average_after']:.2f} on {r['cpus']} CPUs")
@@ -95,6 +222,7 @@ def run(args) -> int:
     for label, wall, ratio in rows:
         print(f"  {label:<30}{wall:8.2f} s  {r['runs'] / wall:6.2f} runs/s  x{ratio:.2f}")
     print(f"  identical results: {r['identical_results']}   mean J = {r['mean_flow']:.3f} p/s")
-    _write_json(args.out, r)
+    ok = r["identical_results"]
+    _write_json(args.out, result)
     print(f"wrote {args.out}")
-    return 0 if r["identical_results"] else 1
+    return 0 if ok else 1

@@ -577,7 +577,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--part", default="all", choices=["all", "design", "doors"], help="what to compare (default all)")
     p.add_argument("--out", default="runs/compare", help="output folder (default runs/compare)")
-    p.add_argument("--workers", type=int, default=None, help="local worker processes (0 = this process; default all cores)")
+    p.add_argument("--workers", type=int, default=None, help="local worker processes (default or 0: this process, each generation one batch on all cores)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address, or 'local' for a LocalCluster")
     p.add_argument("--store", default=None, help="results store (default OUT/runs.sqlite); reruns resume from it")
     p.add_argument("--no-progress", action="store_true")

@@ -35,8 +35,8 @@ from typing import Any, Callable, Iterator, Sequence
 
 from .sweep import Task, run_task
 
-__all__ = ["TaskFailure", "SerialExecutor", "LocalExecutor", "DaskExecutor", "PersistentLocalExecutor", "make_executor",
-           "make_search_executor"]
+__all__ = ["TaskFailure", "SerialExecutor", "BatchExecutor", "LocalExecutor", "DaskExecutor",
+           "PersistentLocalExecutor", "make_executor", "make_search_executor"]
 
 
 @dataclass
@@ -68,6 +68,33 @@ class SerialExecutor:
                     continue
                 yield t, row
                 break
+
+
+class BatchExecutor:
+    """Run tasks in this process as batches of the batched engine (:func:`.sweep.run_tasks`), on
+    ``threads`` threads (default numba's, i.e. the cores): no worker processes, no pickling, each
+    row the same as :func:`run_task` gives. ``batch`` tasks go to the engine at a time (rows are
+    yielded, and so can be stored, batch by batch). A batch that raises (not a simulation error,
+    which is a row) is retried task by task."""
+
+    def __init__(self, threads: int | None = None, batch: int = 64) -> None:
+        if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+            raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
+        self.threads = threads
+        self.batch = batch
+
+    def run(self, tasks: Sequence[Task]) -> Iterator[tuple[Task, Any]]:
+        from .sweep import run_tasks
+
+        tasks = list(tasks)
+        for k in range(0, len(tasks), self.batch):
+            chunk = tasks[k:k + self.batch]
+            try:
+                rows = run_tasks(chunk, threads=self.threads)
+            except Exception:  # noqa: BLE001 - isolate the failing task
+                yield from SerialExecutor().run(chunk)
+                continue
+            yield from zip(chunk, rows)
 
 
 def _worker_main(conn: Any) -> None:
@@ -267,13 +294,14 @@ class DaskExecutor:
 
 def make_executor(workers: int | None = None, scheduler: str | None = None) -> Any:
     """The executor for CLI options: ``--scheduler ADDRESS`` -> :class:`DaskExecutor`;
-    ``--workers 0`` -> :class:`SerialExecutor`; otherwise :class:`LocalExecutor` with ``workers``."""
+    ``--workers 0`` -> :class:`BatchExecutor` (this process, batches on all cores); otherwise
+    :class:`LocalExecutor` with ``workers``."""
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
         raise ValueError(f"workers must be an integer >= 0, got {workers!r}")
     if scheduler:
         return DaskExecutor(scheduler, workers=workers or None)
     if workers == 0:
-        return SerialExecutor()
+        return BatchExecutor()
     return LocalExecutor(workers)
 
 
@@ -335,9 +363,11 @@ class PersistentLocalExecutor:
 
 def make_search_executor(workers: int | None = None,
                          scheduler: str | None = None) -> tuple[Any, Callable[[], None]]:
-    """Executor for many small batches: ``workers=0`` this process; ``scheduler`` a Dask executor on one
-    client kept for the whole study (``"local"``: a ``LocalCluster`` of ``workers`` processes); otherwise
-    :class:`PersistentLocalExecutor`. Returns ``(executor, close)``."""
+    """Executor for many small batches (a searcher's generations): by default and with ``workers=0``
+    :class:`BatchExecutor` (this process, each generation one batch of the batched engine on all
+    cores); ``scheduler`` a Dask executor on one client kept for the whole study (``"local"``: a
+    ``LocalCluster`` of ``workers`` processes); ``workers >= 1`` :class:`PersistentLocalExecutor`
+    with that many processes. Returns ``(executor, close)``."""
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
         raise ValueError(f"workers must be an integer >= 0, got {workers!r}")
     if scheduler:
@@ -362,7 +392,7 @@ def make_search_executor(workers: int | None = None,
                 cluster.close()
 
         return DaskExecutor(client=client), close
-    if workers == 0:
-        return SerialExecutor(), lambda: None
+    if not workers:
+        return BatchExecutor(), lambda: None
     ex = PersistentLocalExecutor(workers)
     return ex, ex.close

@@ -477,24 +477,68 @@ def run_task(task: Mapping[str, Any] | Task) -> dict:
     """
     t = task if isinstance(task, Task) else Task.from_dict(task)
     _fault_hook(t.to_dict())
-    from ..sfm import Scenario, SFMParams, SimulationError, simulate
+    from ..sfm import SimulationError, simulate
+
+    scene, params, kw = _task_inputs(t)
+    t0 = time.perf_counter()
+    try:
+        res = simulate(scene, seed=t.seed, params=params, dt=t.dt, time_limit=t.time_limit, **kw)
+    except SimulationError as exc:
+        return _row(t, exc, time.perf_counter() - t0)
+    return _row(t, res, 0.0)
+
+
+def _task_inputs(t: Task) -> tuple:
+    """``(scenario, params, simulate keywords)`` of a task."""
+    from ..sfm import Scenario, SFMParams
 
     sim_opts, par_opts = _engine_option_names()
     opts = dict(t.options)
     kw = {k: v for k, v in opts.items() if k in sim_opts}
     pkw = {k: v for k, v in opts.items() if k in par_opts}
     scene = Scenario(layout=t.layout, d=t.d, w=t.w, v_d=t.v_d, n_agents=t.n_agents)
+    return scene, SFMParams.paper(v_d=t.v_d, **pkw), kw
+
+
+def run_tasks(tasks: Sequence[Mapping[str, Any] | Task], threads: int | None = None) -> list[dict]:
+    """Rows of many tasks, run as batches (:func:`evacgym.sfm.batch.simulate_many`: in this process,
+    on ``threads`` threads); tasks with the same numerics (step, time limit, engine options) share a
+    batch. The rows equal those of :func:`run_task` (wall times aside: each run of a batch gets the
+    batch's wall time divided by its runs)."""
+    from ..sfm.batch import simulate_many
+
+    ts = [t if isinstance(t, Task) else Task.from_dict(t) for t in tasks]
+    groups: dict[str, list[int]] = {}
+    inputs = []
+    for i, t in enumerate(ts):
+        _fault_hook(t.to_dict())
+        scene, params, kw = _task_inputs(t)
+        inputs.append((scene, params))
+        groups.setdefault(json.dumps([t.dt, t.time_limit, sorted(kw.items())], sort_keys=True, default=str),
+                          []).append(i)
+    rows: list[dict | None] = [None] * len(ts)
+    for idx in groups.values():
+        t0 = ts[idx[0]]
+        kw = _task_inputs(t0)[2]
+        out = simulate_many([inputs[i][0] for i in idx], [ts[i].seed for i in idx],
+                            params=[inputs[i][1] for i in idx], dt=t0.dt, time_limit=t0.time_limit,
+                            threads=threads, errors="return", **kw)
+        for i, res in zip(idx, out):
+            rows[i] = _row(ts[i], res, 0.0)
+    return rows  # type: ignore[return-value]
+
+
+def _row(t: Task, res: Any, error_wall: float) -> dict:
+    """The store row of a task from its result (or its :class:`~evacgym.sfm.SimulationError`)."""
+    from ..sfm import SimulationError
+
     row: dict[str, Any] = {"key": t.key, **t.to_dict(), "options": t.options_json,
                            "engine_source": engine_source_hash()}
-    t0 = time.perf_counter()
-    try:
-        res = simulate(scene, seed=t.seed, params=SFMParams.paper(v_d=t.v_d, **pkw), dt=t.dt,
-                       time_limit=t.time_limit, **kw)
-    except SimulationError as exc:
-        row.update(status="error", finished=False, flow=None, error=str(exc), summary=None)
+    if isinstance(res, SimulationError):
+        row.update(status="error", finished=False, flow=None, error=str(res), summary=None)
         for k in ROW_MEASUREMENTS:
             row.setdefault(k, None)
-        row["wall_time_s"] = time.perf_counter() - t0
+        row["wall_time_s"] = error_wall
         row["ns_per_agent_step"] = None
         row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
         return row
