@@ -2,14 +2,19 @@
 
 Each subcommand lives in the module that owns its work and provides
 ``add_arguments(parser)`` and ``run(args) -> int``; this file only dispatches.
-Bad arguments print a one-line error and exit with status 2.
+Bad arguments print a one-line error and exit with status 2 (argparse's usage errors, and any
+``ValueError`` a subcommand raises while checking its inputs). A run that fails (the engine's
+:class:`~evacgym.sfm.SimulationError`, an unwritable or full output, a corrupt store) prints a
+one-line error and exits with status 1. ``EVACGYM_TRACEBACK=1`` shows the full traceback instead.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import sys
+from typing import Callable
 
 #: subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -22,6 +27,46 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "compare": ("evacgym.evaluation.compare", "compare design searchers and door controllers"),
     "train": ("evacgym.training.cli", "train RL agents (design, door-control, pedestrians)"),
 }
+
+
+#: Largest seed a results store can hold (SQLite's signed 64-bit INTEGER).
+MAX_SEED = 2**63 - 1
+
+
+def real_arg(low: float, high: float, *, low_open: bool = False, high_open: bool = False,
+             unit: str = "") -> Callable[[str], float]:
+    """An argparse ``type``: a finite float in the interval (ends open as asked); argparse turns
+    the ``ArgumentTypeError`` into a one-line usage error naming the flag (exit 2)."""
+    lo, hi = ("(" if low_open else "["), (")" if high_open else "]")
+    rng = f"{lo}{low:g}, {high:g}{hi}" + (f" {unit}" if unit else "")
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number in {rng}, got {text!r}") from None
+        if not math.isfinite(v) or (v <= low if low_open else v < low) or (v >= high if high_open else v > high):
+            raise argparse.ArgumentTypeError(f"must be a number in {rng}, got {text!r}")
+        return v
+
+    parse.__name__ = "number"
+    return parse
+
+
+def int_arg(low: int, high: int) -> Callable[[str], int]:
+    """An argparse ``type``: an integer in ``[low, high]`` (decimal digits only)."""
+
+    def parse(text: str) -> int:
+        t = text.strip()
+        if not (t.lstrip("+-").isdigit()):
+            raise argparse.ArgumentTypeError(f"expected an integer in [{low}, {high}], got {text!r}")
+        v = int(t)
+        if not low <= v <= high:
+            raise argparse.ArgumentTypeError(f"must be an integer in [{low}, {high}], got {text!r}")
+        return v
+
+    parse.__name__ = "integer"
+    return parse
 
 
 class _Parser(argparse.ArgumentParser):
@@ -54,11 +99,31 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2
+    import os
+    import sqlite3
+
+    from .sfm.errors import SimulationError
+
+    if os.environ.get("EVACGYM_TRACEBACK"):
+        return int(args._run(args) or 0)
     try:
         return int(args._run(args) or 0)
-    except ValueError as exc:
-        print(f"evacgym {args.command}: error: {exc}", file=sys.stderr)
+    except SimulationError as exc:  # a run left the model's physical regime: a result, not a bug
+        print(f"evacgym {args.command}: simulation failed: {_one_line(exc)}", file=sys.stderr)
+        return 1
+    except ValueError as exc:  # bad input (checked before running)
+        print(f"evacgym {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except (OSError, sqlite3.Error) as exc:  # unwritable or full disk, corrupt database
+        what = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        where = f" ({exc.filename})" if isinstance(exc, OSError) and exc.filename else ""
+        print(f"evacgym {args.command}: error: {what}{where}", file=sys.stderr)
+        return 1
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
 
 
 if __name__ == "__main__":

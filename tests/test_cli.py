@@ -28,12 +28,12 @@ def test_simulate_table(capsys):
 
 
 @pytest.mark.parametrize("args, word", [
-    (["simulate", "--layout", "one-door", "--d", "-1"], "d must be"),
-    (["simulate", "--layout", "two-door", "--w", "45"], "w must be"),
-    (["simulate", "--dt", "0"], "dt must be"),
-    (["simulate", "--n", "0"], "n_agents"),
+    (["simulate", "--layout", "one-door", "--d", "-1"], "argument --d: must be"),
+    (["simulate", "--layout", "two-door", "--w", "45"], "--d/--w: w must be"),
+    (["simulate", "--dt", "0"], "argument --dt: must be"),
+    (["simulate", "--n", "0"], "argument --n: must be"),
     (["simulate", "--layout", "tunnel"], "invalid choice"),
-    (["simulate", "--vd", "abc"], "invalid float"),
+    (["simulate", "--vd", "abc"], "argument --vd: expected a number"),
 ])
 def test_bad_arguments_exit_2_with_one_line(args, word):
     p = subprocess.run([sys.executable, "-m", "evacgym.cli", *args], capture_output=True, text=True)

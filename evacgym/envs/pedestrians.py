@@ -31,6 +31,8 @@ from . import _pedestrian_obs as _obs
 __all__ = ["PedestrianEvacuationEnv", "parallel_env", "env", "ACTION_TYPES", "HEADING_MODES"]
 
 ACTION_TYPES = ("continuous", "discrete")
+#: Largest accepted seed (it is stored as a signed 64-bit integer in the results store).
+MAX_SEED = 2**63 - 1
 HEADING_MODES = ("relative", "absolute")
 
 
@@ -151,7 +153,9 @@ class PedestrianEvacuationEnv(ParallelEnv):
     2. Truncation (all remaining agents): ``max_cycles`` control intervals have passed (default
        3000, i.e. 300 s), or ``evac_fraction`` of the agents have left (default 1.0: everyone).
 
-    The episode is over when ``agents`` is empty. A numerical failure of the engine (a
+    The episode is over when ``agents`` is empty; a further :meth:`step` (with actions only for
+    agents that left, or none) returns five empty dicts, as SuperSuit's ``black_death_v3`` expects
+    (see docs/pedestrians.md for the SuperSuit + SB3 recipe). A numerical failure of the engine (a
     :class:`~evacgym.sfm.SimulationError`) propagates; the env must then be reset.
 
     ## Arguments
@@ -314,13 +318,27 @@ class PedestrianEvacuationEnv(ParallelEnv):
         return self.action_spaces[agent]
 
     def reset(self, seed: int | None = None, options: dict | None = None):
-        """Start a new evacuation. ``seed`` is the engine's seed of the initial condition;
-        ``options`` is accepted for API compatibility and unused."""
+        """Start a new evacuation.
+
+        Args:
+            seed: the engine's seed of the initial condition, an integer in ``[0, 2**63 - 1]``
+                (``None`` draws one from the env's generator). A float (even ``3.0``), a bool or a
+                negative number raises ``ValueError``.
+            options: no reset options exist; ``None`` or ``{}``. Any key raises ``ValueError``.
+        """
         if seed is not None:
+            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED:
+                raise ValueError(f"seed must be None or an integer in [0, 2**63 - 1], got {seed!r}")
             self._np_random, _ = seeding.np_random(int(seed))
             sim_seed = int(seed)
         else:
             sim_seed = int(self._np_random.integers(2**31 - 1))
+        if options is not None:
+            if not isinstance(options, dict):
+                raise ValueError(f"options must be None or a dict, got {type(options).__name__}")
+            if options:
+                raise ValueError(f"options: unknown reset option(s) {sorted(map(str, options))}; "
+                                 "Pedestrians-v0 takes no reset options (pass None or {})")
         self.seed_used = sim_seed
         self.sim = self._make_sim(sim_seed, n_agents=self.n_agents)
         n = self.n_agents
@@ -342,10 +360,17 @@ class PedestrianEvacuationEnv(ParallelEnv):
     def step(self, actions: dict):
         if self.sim is None:
             raise RuntimeError("call reset() before step()")
-        if not self.agents:
-            raise RuntimeError("the episode is over (no agents left): call reset()")
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
+        if not self.agents:
+            # PettingZoo convention: actions of agents that left are ignored, so a step of a finished
+            # episode with no live agent is a no-op with empty dicts (SuperSuit's black_death_v3 does
+            # this step to detect the end of the episode). Any other action is an error.
+            for name in actions:
+                if name not in self._index:
+                    raise ValueError(f"unknown agent {name!r}: agents are 'pedestrian_0' .. "
+                                     f"'pedestrian_{self.n_agents - 1}'")
+            return {}, {}, {}, {}, {}
         sim = self.sim
         self._apply_actions(actions)
         t0 = sim.time
@@ -406,6 +431,11 @@ class PedestrianEvacuationEnv(ParallelEnv):
         return st.reshape(-1)
 
     def render(self):
+        """The current scene: an ``(H, W, 3)`` uint8 picture (``"rgb_array"``), a matplotlib window
+        (``"human"``), or ``None`` with a warning (no ``render_mode``). Raises ``RuntimeError``
+        before the first :meth:`reset`."""
+        if self.sim is None:
+            raise RuntimeError("call reset() before render(): there is no scene yet")
         if self.render_mode is None:
             import gymnasium
 
@@ -446,6 +476,8 @@ class PedestrianEvacuationEnv(ParallelEnv):
         while fewer than 90 % had left, of the mean ``o_i`` [m] over agents still inside),
         ``evacuated``, ``time`` [s]."""
         sim = self.sim
+        if sim is None:
+            raise RuntimeError("call reset() before episode_stats()")
         t = np.sort(sim.t_evac[np.isfinite(sim.t_evac)])
         flow = float(self._n_flow / t[self._n_flow - 1]) if len(t) >= self._n_flow else None
         return {

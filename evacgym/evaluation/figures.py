@@ -86,9 +86,11 @@ def _legend(ax: Any, **kw: Any) -> None:
 
 
 def _save(fig: Any, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
+    from .._fileio import atomic_path
+
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path, suffix=path.suffix) as tmp:  # whole figures only, with the umask's mode
+        fig.savefig(tmp, dpi=110)
     _plt().close(fig)
     return path
 

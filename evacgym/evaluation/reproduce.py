@@ -19,11 +19,12 @@ import math
 import os
 import shlex
 import sys
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
+
+from .._fileio import atomic_write_json, atomic_write_text
 
 __all__ = ["Plan", "PRESETS", "plan_tasks", "analyse", "write_report", "make_figures", "reproduce",
            "add_arguments", "run"]
@@ -417,10 +418,7 @@ def write_report(plan: Plan, result: dict, points: list[dict], rows: list[dict],
     lines.append(format_table(points, limit=10_000))
     lines += ["```", ""]
     path = out / "REPORT.md"
-    fd, tmp = tempfile.mkstemp(prefix=".REPORT.", dir=out)
-    with os.fdopen(fd, "w") as fh:
-        fh.write("\n".join(lines))
-    os.replace(tmp, path)
+    atomic_write_text(path, "\n".join(lines))
     return path
 
 
@@ -470,10 +468,7 @@ def estimate_cost(plan: Plan, out: str | Path, fraction: float, *, executor: Any
     res["core_hours"] = core_s / 3600.0
     res["wall_minutes"] = core_s / workers / 60.0
     path = out / "estimate.json"
-    fd, tmp = tempfile.mkstemp(prefix=".estimate.", dir=out)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(res, fh, indent=1)
-    os.replace(tmp, path)
+    atomic_write_json(path, res)
     return res
 
 

@@ -13,31 +13,33 @@ import argparse
 import json
 import math
 
-from ..sfm import LAYOUT_KINDS, ROUTING_RULES, Scenario, SFMParams, simulate
+from .._fileio import check_writable
+from ..cli import MAX_SEED, int_arg, real_arg
+from ..sfm import LAYOUT_KINDS, ROUTING_RULES, Scenario, SFMParams, make_layout, simulate
 from ..sfm.integrate import INTEGRATORS
 from ..sfm.simulate import DEFAULT_DT, DEFAULT_INTEGRATOR
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--layout", choices=LAYOUT_KINDS, default="none", help="scene (default: none)")
-    p.add_argument("--d", type=float, default=None, help="vestibule width, agent diameters (default 4)")
-    p.add_argument("--w", type=float, default=None,
+    p.add_argument("--d", type=real_arg(0, 1e3, low_open=True), default=None, help="vestibule width, agent diameters (default 4)")
+    p.add_argument("--w", type=real_arg(0, 1e3, low_open=True), default=None,
                    help="vestibule door width, agent diameters (default 6 one-door, 8 two-door; exit width for none, 4)")
-    p.add_argument("--vd", type=float, default=6.0, help="desired speed v_d [m/s] (default 6)")
-    p.add_argument("--n", type=int, default=200, help="number of agents (default 200)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the initial condition (default 0)")
-    p.add_argument("--dt", type=float, default=DEFAULT_DT,
+    p.add_argument("--vd", type=real_arg(0, 50, low_open=True, unit="m/s"), default=6.0, help="desired speed v_d [m/s] (default 6)")
+    p.add_argument("--n", type=int_arg(1, 100_000), default=200, help="number of agents (default 200)")
+    p.add_argument("--seed", type=int_arg(0, MAX_SEED), default=0, help="seed of the initial condition (default 0)")
+    p.add_argument("--dt", type=real_arg(0, 0.05, low_open=True, unit="s"), default=DEFAULT_DT,
                    help=f"time step [s] (default {DEFAULT_DT:g}; the paper's is 1e-4 with --integrator velocity_verlet)")
     p.add_argument("--integrator", choices=INTEGRATORS, default=DEFAULT_INTEGRATOR,
                    help=f"integrator (default {DEFAULT_INTEGRATOR}, validated against the paper's velocity_verlet)")
-    p.add_argument("--time-limit", type=float, default=300.0, help="simulated time limit [s] (default 300)")
+    p.add_argument("--time-limit", type=real_arg(0, 1e5, low_open=True, unit="s"), default=300.0, help="simulated time limit [s] (default 300)")
     p.add_argument("--routing", choices=ROUTING_RULES, default="nearest", help="desired-direction rule")
-    p.add_argument("--kappa-w", type=float, default=None, help="wall friction [kg/(m s)] (default kappa_t)")
+    p.add_argument("--kappa-w", type=real_arg(0, 1e12), default=None, help="wall friction [kg/(m s)] (default kappa_t)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--progress", action="store_true", help="show a progress bar")
     p.add_argument("--trajectory", metavar="OUT.sqlite", default=None,
                    help="also write the trajectory in JuPedSim's SQLite format (readable by PedPy)")
-    p.add_argument("--fps", type=float, default=10.0, help="frames per second of --trajectory (default 10)")
+    p.add_argument("--fps", type=real_arg(0, 1e4, low_open=True), default=10.0, help="frames per second of --trajectory (default 10)")
 
 
 def _fmt(v) -> str:
@@ -51,6 +53,15 @@ def _fmt(v) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the evacuation; inputs (the geometry, ``--trajectory``'s path) are checked before it."""
+    try:
+        make_layout(args.layout, args.d, args.w)
+    except ValueError as exc:
+        raise ValueError(f"--d/--w: {exc}") from None
+    if args.trajectory:
+        if not str(args.trajectory).endswith((".sqlite", ".db", ".sqlite3")):
+            raise ValueError(f"--trajectory must end in .sqlite (JuPedSim format), got {args.trajectory!r}")
+        check_writable(args.trajectory, "--trajectory")  # before the run, so a bad path loses nothing
     scenario = Scenario(layout=args.layout, d=args.d, w=args.w, v_d=args.vd, n_agents=args.n)
     params = SFMParams.paper(v_d=args.vd, kappa_w=args.kappa_w)
     result = simulate(scenario, seed=args.seed, params=params, dt=args.dt, integrator=args.integrator,
@@ -85,8 +96,6 @@ def _write_trajectory(args: argparse.Namespace, scenario: Scenario, params: SFMP
     from .. import __version__
     from ..sfm.trajectory_io import record_trajectory, write_jupedsim_sqlite
 
-    if not str(args.trajectory).endswith((".sqlite", ".db", ".sqlite3")):
-        raise ValueError(f"trajectory must end in .sqlite (JuPedSim format), got {args.trajectory!r}")
     traj = record_trajectory(scenario, seed=args.seed, fps=args.fps, dt=args.dt, time_limit=args.time_limit,
                              params=params, routing=args.routing, integrator=args.integrator)
     left = np.isfinite(result.t_evac)  # the recording runs one frame longer: compare who left in both

@@ -24,9 +24,10 @@ import datetime as _dt
 import json
 import os
 import sqlite3
-import tempfile
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
+
+from .._fileio import atomic_path
 
 __all__ = ["ResultStore", "NotComparableError", "COLUMNS", "DETERMINISTIC_COLUMNS"]
 
@@ -240,10 +241,7 @@ class ResultStore:
         suffix = out.suffix.lower()
         if suffix not in (".csv", ".parquet"):
             raise ValueError(f"export path must end in .csv or .parquet, got {out.name!r}")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
-        os.close(fd)
-        try:
+        with atomic_path(out, suffix=suffix) as tmp:
             if suffix == ".csv":
                 rows = self.rows(**kw)
                 with open(tmp, "w", newline="") as fh:
@@ -255,10 +253,6 @@ class ResultStore:
                     self.frame(**kw).to_parquet(tmp, index=False)
                 except ImportError as exc:
                     raise ValueError("Parquet export needs pyarrow: pip install 'evacgym[analysis]'") from exc
-            os.replace(tmp, out)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
         return out
 
 

@@ -32,7 +32,6 @@ import json
 import math
 import os
 import sqlite3
-import tempfile
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -257,9 +256,9 @@ def write_jupedsim_sqlite(
         meta[f"evacgym_{k}"] = json.dumps(v) if isinstance(v, (dict, list)) else v
     for k, v in (metadata or {}).items():
         meta[str(k)] = json.dumps(v) if isinstance(v, (dict, list)) else v
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".sqlite", dir=out.parent)
-    os.close(fd)
-    try:
+    from .._fileio import atomic_path
+
+    with atomic_path(out, suffix=".sqlite") as tmp:
         con = sqlite3.connect(tmp)
         try:
             with con:
@@ -282,8 +281,4 @@ def write_jupedsim_sqlite(
                                 [(i, float(t) if np.isfinite(t) else None) for i, t in enumerate(traj.t_evac)])
         finally:
             con.close()
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return out
