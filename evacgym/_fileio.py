@@ -20,7 +20,14 @@ from pathlib import Path
 from typing import Any, Callable, Iterator
 
 __all__ = ["current_umask", "file_mode", "atomic_path", "atomic_write_text", "atomic_write_json",
-           "check_writable"]
+           "check_writable", "is_read_only"]
+
+
+def is_read_only(path: str | os.PathLike) -> bool:
+    """Whether an existing file is read-only: this process may not write it, or no write
+    permission bit is set at all (a ``chmod a-w`` file counts as read-only even for root)."""
+    p = Path(path)
+    return not os.access(p, os.W_OK) or not (p.stat().st_mode & 0o222)
 
 
 def current_umask() -> int:
@@ -88,10 +95,12 @@ def check_writable(path: str | os.PathLike, what: str = "output") -> Path:
     p = Path(path)
     if p.is_dir():
         raise ValueError(f"{what} {str(p)!r} is a folder, not a file")
-    if p.exists() and not os.access(p, os.W_OK):
+    if p.exists() and is_read_only(p):
         raise ValueError(f"{what} {str(p)!r} is not writable (read-only file)")
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise ValueError(f"{what} {str(p)!r}: its folder cannot be created (a file is in the way)") from None
     except OSError as exc:
         raise ValueError(f"{what} {str(p)!r}: cannot create its folder: {exc.strerror or exc}") from None
     try:

@@ -14,7 +14,15 @@
   :mod:`evacgym.evaluation.stats` does).
 * Tasks that failed (worker deaths beyond the retry limit, crashes) go to a ``failures`` table, not
   to ``runs``; a later run of the sweep tries them again.
-* :meth:`ResultStore.export` writes CSV (stdlib) or Parquet (pandas + pyarrow), atomically.
+* :meth:`ResultStore.export` writes CSV (stdlib) or Parquet (pandas + pyarrow), atomically, with
+  the mode the umask implies.
+* Concurrent sweeps into one store share the work through a ``claims`` table: a task is claimed
+  (its key, the claiming sweep's host and pid) right before it runs, and released when its row is
+  stored or it failed. A task claimed by another live process is left to it; a claim whose process
+  is gone (same host, pid no longer running) is stale and is taken over (:func:`claim_task`).
+  Claims of processes on other hosts are respected until they are released.
+* Bad stores fail with a one-line ``ValueError``: a folder, a file that is not SQLite (corrupt),
+  a read-only file or folder (open it with ``readonly=True`` to read it).
 """
 
 from __future__ import annotations
@@ -23,13 +31,14 @@ import csv
 import datetime as _dt
 import json
 import os
+import socket
 import sqlite3
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-from .._fileio import atomic_path
+from .._fileio import atomic_path, check_writable, is_read_only
 
-__all__ = ["ResultStore", "NotComparableError", "COLUMNS", "DETERMINISTIC_COLUMNS"]
+__all__ = ["ResultStore", "NotComparableError", "COLUMNS", "DETERMINISTIC_COLUMNS", "claim_task", "process_alive"]
 
 #: Column name -> SQLite type, in table order.
 COLUMNS: dict[str, str] = {
@@ -50,6 +59,54 @@ DETERMINISTIC_COLUMNS: tuple[str, ...] = tuple(
 )
 
 _BOOL = ("finished",)
+
+_CLAIMS_TABLE = ("CREATE TABLE IF NOT EXISTS claims (key TEXT PRIMARY KEY, host TEXT NOT NULL, pid INTEGER NOT NULL, "
+                 "at TEXT NOT NULL)")
+
+
+def process_alive(host: str, pid: int) -> bool:
+    """Whether the process ``pid`` on ``host`` may still be running: checked on this host
+    (``os.kill(pid, 0)``), assumed alive on another host."""
+    if host != socket.gethostname():
+        return True
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except OverflowError:
+        return False
+    return True
+
+
+def claim_task(path: str | os.PathLike, key: str, host: str, pid: int) -> str:
+    """Claim task ``key`` in the store at ``path`` for the sweep process ``(host, pid)``.
+
+    Returns ``"claimed"`` (run it), ``"done"`` (its row is already in the store) or ``"taken"``
+    (another live process holds the claim). A claim of a dead process is taken over; a claim of
+    the same process (a retried task) is renewed. One ``BEGIN IMMEDIATE`` transaction, so two
+    processes cannot both claim a task.
+    """
+    con = sqlite3.connect(str(path), timeout=60, isolation_level=None)
+    try:
+        con.execute("BEGIN IMMEDIATE")
+        try:
+            if con.execute("SELECT 1 FROM runs WHERE key = ?", (key,)).fetchone():
+                con.execute("COMMIT")
+                return "done"
+            row = con.execute("SELECT host, pid FROM claims WHERE key = ?", (key,)).fetchone()
+            if row is not None and (row[0], int(row[1])) != (host, int(pid)) and process_alive(row[0], row[1]):
+                con.execute("COMMIT")
+                return "taken"
+            con.execute("INSERT OR REPLACE INTO claims VALUES (?, ?, ?, ?)", (key, host, int(pid), _now()))
+            con.execute("COMMIT")
+            return "claimed"
+        except BaseException:
+            con.execute("ROLLBACK")
+            raise
+    finally:
+        con.close()
 
 
 class NotComparableError(ValueError):
@@ -72,23 +129,42 @@ class ResultStore:
     def __init__(self, path: str | os.PathLike, *, allow_mixed: bool = False, readonly: bool = False) -> None:
         self.path = Path(path)
         self.allow_mixed = bool(allow_mixed)
-        if readonly:
-            if not self.path.is_file():
-                raise ValueError(f"store {str(self.path)!r} does not exist")
-            self._con = sqlite3.connect(f"file:{self.path}?mode=ro", uri=True, timeout=60)
-        else:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._con = sqlite3.connect(self.path, timeout=60)
-            self._con.execute("PRAGMA journal_mode=WAL")
-            self._con.execute("PRAGMA synchronous=FULL")
-            cols = ", ".join(f"{k} {v}" for k, v in COLUMNS.items())
-            with self._con:
-                self._con.execute(f"CREATE TABLE IF NOT EXISTS runs ({cols})")
-                self._con.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
-                self._con.execute("CREATE TABLE IF NOT EXISTS failures (key TEXT PRIMARY KEY, task TEXT NOT NULL, "
-                                  "error TEXT, attempts INTEGER, at TEXT)")
-                self._con.execute("CREATE INDEX IF NOT EXISTS runs_point ON runs(layout, d, w, v_d, n_agents)")
-                self._con.execute("INSERT OR IGNORE INTO meta VALUES ('schema', '1')")
+        self.readonly = bool(readonly)
+        if self.path.is_dir():
+            raise ValueError(f"store {str(self.path)!r} is a folder, not a results store file")
+        try:
+            if readonly:
+                if not self.path.is_file():
+                    raise ValueError(f"store {str(self.path)!r} does not exist")
+                self._con = sqlite3.connect(f"file:{self.path}?mode=ro", uri=True, timeout=60)
+                self._con.execute("SELECT COUNT(*) FROM runs").fetchone()
+            else:
+                if self.path.exists() and is_read_only(self.path):
+                    raise ValueError(f"store {str(self.path)!r} is a read-only file")
+                if not self.path.exists():
+                    check_writable(self.path, "store")
+                elif not os.access(self.path.parent, os.W_OK):
+                    raise ValueError(f"store {str(self.path)!r} is in a read-only folder (SQLite needs to "
+                                     "write its journal next to it)")
+                self._con = sqlite3.connect(self.path, timeout=60)
+                self._con.execute("PRAGMA journal_mode=WAL")
+                self._con.execute("PRAGMA synchronous=FULL")
+                cols = ", ".join(f"{k} {v}" for k, v in COLUMNS.items())
+                with self._con:
+                    self._con.execute(f"CREATE TABLE IF NOT EXISTS runs ({cols})")
+                    self._con.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+                    self._con.execute("CREATE TABLE IF NOT EXISTS failures (key TEXT PRIMARY KEY, task TEXT NOT NULL, "
+                                      "error TEXT, attempts INTEGER, at TEXT)")
+                    self._con.execute(_CLAIMS_TABLE)
+                    self._con.execute("CREATE INDEX IF NOT EXISTS runs_point ON runs(layout, d, w, v_d, n_agents)")
+                    self._con.execute("INSERT OR IGNORE INTO meta VALUES ('schema', '1')")
+                missing = set(COLUMNS) - {r[1] for r in self._con.execute("PRAGMA table_info(runs)")}
+                if missing:
+                    raise ValueError(f"store {str(self.path)!r} is not an evacgym results store (its runs table "
+                                     f"lacks {', '.join(sorted(missing))})")
+        except sqlite3.DatabaseError as exc:
+            raise ValueError(f"store {str(self.path)!r} cannot be used: {exc} (a corrupt file, or not an "
+                             "evacgym results store)") from None
         self._con.row_factory = sqlite3.Row
 
     # ----------------------------------------------------------------------------- context
@@ -192,6 +268,27 @@ class ResultStore:
             self._con.execute("INSERT OR REPLACE INTO failures VALUES (?, ?, ?, ?, ?)",
                               (task.key, json.dumps(task.to_dict(), sort_keys=True), str(error)[:4000],
                                int(attempts), _now()))
+
+    def release(self, key: str, host: str, pid: int) -> None:
+        """Release this process's claim of ``key`` (after its row was stored, or it failed)."""
+        with self._con:
+            self._con.execute("DELETE FROM claims WHERE key = ? AND host = ? AND pid = ?", (key, host, int(pid)))
+
+    def release_all(self, host: str, pid: int) -> None:
+        """Release every claim of the process ``(host, pid)`` (at the end of its sweep)."""
+        with self._con:
+            self._con.execute("DELETE FROM claims WHERE host = ? AND pid = ?", (host, int(pid)))
+
+    def claim_all(self, keys: Iterable[str], host: str, pid: int) -> tuple[list[str], list[str], list[str]]:
+        """Claim many tasks at once: ``(claimed, done, taken)`` key lists (see :func:`claim_task`)."""
+        claimed, done, taken = [], [], []
+        for k in keys:
+            {"claimed": claimed, "done": done, "taken": taken}[claim_task(self.path, k, host, pid)].append(k)
+        return claimed, done, taken
+
+    def claims(self) -> list[dict]:
+        """The current claims (``key``, ``host``, ``pid``, ``at``)."""
+        return [dict(r) for r in self._con.execute("SELECT * FROM claims ORDER BY at")]
 
     # ------------------------------------------------------------------------------ reading
     def done_keys(self) -> set[str]:

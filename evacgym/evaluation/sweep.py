@@ -49,7 +49,8 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 __all__ = [
     "Task", "Grid", "SweepSpec", "SweepReport", "parse_values", "parse_seeds", "engine_default_dt",
     "engine_version", "engine_source_hash", "run_task", "run_sweep", "load_spec", "LAYOUT_DEFAULTS",
-    "engine_options", "check_options", "grid_from_mapping", "ROW_MEASUREMENTS",
+    "engine_options", "check_options", "grid_from_mapping", "ROW_MEASUREMENTS", "preflight", "MAX_SEED",
+    "MAX_TASKS",
 ]
 
 #: Default ``(d, w)`` per layout when the grid does not give them (the paper's optima; ``w`` = exit width for "none").
@@ -134,6 +135,15 @@ def _num(name: str, text: Any) -> float:
     return v
 
 
+def _num_or_int(name: str, text: Any, integer: bool) -> float | int:
+    """Like :func:`_num`, but an integer literal stays an exact ``int`` when ``integer`` (large seeds)."""
+    if integer and isinstance(text, str) and text.strip().lstrip("+-").isdigit():
+        return int(text.strip())
+    if integer and isinstance(text, int) and not isinstance(text, bool):
+        return text
+    return _num(name, text)
+
+
 def _clean(v: float) -> float | int:
     v = round(v, 10)
     return v
@@ -154,8 +164,8 @@ def parse_values(name: str, spec: Any, *, integer: bool = False) -> list:
                 bits = part.split(":")
                 if len(bits) not in (2, 3):
                     raise ValueError(f"{name}: a range is start:stop[:step], got {part!r}")
-                lo, hi = _num(name, bits[0]), _num(name, bits[1])
-                step = _num(name, bits[2]) if len(bits) == 3 else 1.0
+                lo, hi = _num_or_int(name, bits[0], integer), _num_or_int(name, bits[1], integer)
+                step = _num_or_int(name, bits[2], integer) if len(bits) == 3 else 1
                 if step <= 0:
                     raise ValueError(f"{name}: range step must be > 0, got {part!r}")
                 if hi < lo:
@@ -163,20 +173,20 @@ def parse_values(name: str, spec: Any, *, integer: bool = False) -> list:
                 n = int(math.floor((hi - lo) / step + 1e-9)) + 1
                 if n > 100_000:
                     raise ValueError(f"{name}: range {part!r} has too many values ({n})")
-                items += [_clean(lo + i * step) for i in range(n)]
+                items += [lo + i * step if isinstance(lo + step, int) else _clean(lo + i * step) for i in range(n)]
             else:
-                items.append(_num(name, part))
+                items.append(_num_or_int(name, part, integer))
     elif isinstance(spec, (list, tuple, range)):
         if len(spec) == 0:
             raise ValueError(f"{name}: no values given")
         for x in spec:
-            items += parse_values(name, x, integer=integer) if isinstance(x, str) else [_num(name, x)]
+            items += parse_values(name, x, integer=integer) if isinstance(x, str) else [_num_or_int(name, x, integer)]
     else:
-        items = [_num(name, spec)]
+        items = [_num_or_int(name, spec, integer)]
     out: list = []
     for v in items:
         if integer:
-            if float(v) != int(v):
+            if not isinstance(v, int) and float(v) != int(v):
                 raise ValueError(f"{name}: expected integers, got {v!r}")
             v = int(v)
         else:
@@ -186,10 +196,17 @@ def parse_values(name: str, spec: Any, *, integer: bool = False) -> list:
     return out
 
 
-def parse_seeds(spec: Any, seed_base: int = 0) -> list[int]:
-    """Seeds: an integer ``n`` is ``n`` seeds from ``seed_base``; a list or range string lists them."""
-    if isinstance(seed_base, bool) or not isinstance(seed_base, int) or seed_base < 0:
-        raise ValueError(f"seed_base must be a non-negative integer, got {seed_base!r}")
+#: Largest seed (rows store it as SQLite's signed 64-bit INTEGER).
+MAX_SEED = 2**63 - 1
+#: Default cap on the number of tasks one sweep may plan (``max_tasks``; ``--max-tasks`` raises it).
+MAX_TASKS = 200_000
+
+
+def parse_seeds(spec: Any, seed_base: int = 0, *, max_count: int = 10**8) -> list[int]:
+    """Seeds: an integer ``n`` is ``n`` seeds from ``seed_base``; a list or range string lists them.
+    Seeds are integers in ``[0, 2**63 - 1]``; at most ``max_count`` of them."""
+    if isinstance(seed_base, bool) or not isinstance(seed_base, int) or not 0 <= seed_base <= MAX_SEED:
+        raise ValueError(f"seed_base must be an integer in [0, 2**63 - 1], got {seed_base!r}")
     single = None  # a count
     if isinstance(spec, int) and not isinstance(spec, bool):
         single = spec
@@ -198,10 +215,14 @@ def parse_seeds(spec: Any, seed_base: int = 0) -> list[int]:
     if single is not None:
         if single < 1:
             raise ValueError(f"seeds: a count must be >= 1, got {spec!r}")
+        if single > max_count:
+            raise ValueError(f"seeds: {single} seeds is above the limit of {max_count}")
+        if seed_base + single - 1 > MAX_SEED:
+            raise ValueError(f"seeds: the last seed {seed_base + single - 1} is above 2**63 - 1")
         return list(range(seed_base, seed_base + single))
     seeds = parse_values("seeds", spec, integer=True)
-    if any(s < 0 for s in seeds):
-        raise ValueError(f"seeds must be >= 0, got {spec!r}")
+    if any(s < 0 or s > MAX_SEED for s in seeds):
+        raise ValueError(f"seeds must be integers in [0, 2**63 - 1], got {spec!r}")
     return seeds
 
 
@@ -236,17 +257,94 @@ def _canon(value: Any) -> Any:
     raise ValueError(f"option value {value!r} is not a number, string, boolean or list")
 
 
+def _option_types() -> dict[str, str]:
+    """Option name -> its annotation text (``"bool"``, ``"float | None"``, ...)."""
+    from dataclasses import fields
+
+    from ..sfm import SFMParams, simulate
+
+    out = {n: str(p.annotation) for n, p in inspect.signature(simulate).parameters.items() if n not in _RESERVED}
+    out.update({f.name: str(f.type) for f in fields(SFMParams) if f.name != "v_d"})
+    return out
+
+
+_TRUE = ("true", "1")
+_FALSE = ("false", "0")
+
+
+def _typed_option(name: str, value: Any, annotation: str) -> Any:
+    """An option value checked (and converted) against its annotation; ``ValueError`` naming it."""
+    kinds = {k.strip() for k in annotation.split("|")}
+    if value is None:
+        if "None" in kinds:
+            return None
+        raise ValueError(f"option {name}: a value is required (types: {annotation})")
+    if "bool" in kinds:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, int) and value in (0, 1):
+            return bool(value)
+        if isinstance(value, str) and value.strip().lower() in _TRUE + _FALSE:
+            return value.strip().lower() in _TRUE
+        raise ValueError(f"option {name} must be true or false (or 1/0), got {value!r}")
+    if "int" in kinds:
+        if isinstance(value, bool) or not (isinstance(value, int) or (isinstance(value, float) and value.is_integer())):
+            raise ValueError(f"option {name} must be an integer, got {value!r}")
+        return int(value)
+    if "float" in kinds:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ValueError(f"option {name} must be a finite number, got {value!r}")
+        return float(value)
+    if "str" in kinds:
+        if not isinstance(value, str):
+            raise ValueError(f"option {name} must be a string, got {value!r}")
+        return value
+    return value
+
+
 def check_options(options: Mapping[str, Any] | None) -> dict:
-    """Validate engine options (names among :func:`engine_options`); returns a sorted plain dict."""
+    """Validate engine options: names among :func:`engine_options`, values of the option's type
+    (booleans strictly ``true``/``false``/``1``/``0``, finite numbers); returns a sorted plain dict.
+    The values' ranges are checked by :func:`preflight` (the engine's own checks)."""
     if not options:
         return {}
     sim, par = _engine_option_names()
+    types = _option_types()
     out = {}
     for k in sorted(options):
         if k not in sim and k not in par:
             raise ValueError(f"option {k!r} is not an engine option; known: {', '.join(sorted(sim | par))}")
-        out[k] = _canon(options[k])
+        out[k] = _canon(_typed_option(k, options[k], types.get(k, "")))
     return out
+
+
+def preflight(tasks: Sequence["Task"]) -> None:
+    """Check every distinct engine setting of the tasks (options, ``dt``, ``v_d``, layout) with the
+    engine's own input checks, by building each one and running a single step with two agents:
+    a bad option value raises ``ValueError`` here, before any task runs, instead of failing each
+    task at run time."""
+    from ..sfm import Scenario, SFMParams, SimulationError, simulate
+
+    sim_opts, par_opts = _engine_option_names()
+    seen: set = set()
+    for t in tasks:
+        sig = (t.layout, t.d, t.w, t.v_d, t.dt, t.options)
+        if sig in seen:
+            continue
+        seen.add(sig)
+        opts = dict(t.options)
+        kw = {k: v for k, v in opts.items() if k in sim_opts}
+        pkw = {k: v for k, v in opts.items() if k in par_opts}
+        kw.pop("threads", None)
+        try:
+            params = SFMParams.paper(v_d=t.v_d, **pkw)
+            simulate(Scenario(layout=t.layout, d=t.d, w=t.w, v_d=t.v_d, n_agents=min(2, t.n_agents)), seed=t.seed,
+                     params=params, dt=t.dt, time_limit=t.dt, **kw)
+        except SimulationError:
+            pass  # a physical outcome of the task itself, reported with its row
+        except (ValueError, TypeError) as exc:
+            what = f"options {t.options_json}" if opts else "the task"
+            raise ValueError(f"{what} (layout={t.layout}, v_d={t.v_d:g}, dt={t.dt:g}): {exc}") from None
 
 
 # -------------------------------------------------------------------------------------- tasks
@@ -300,6 +398,37 @@ class Task:
         return f"{self.layout} {geo} v_d={self.v_d:g} N={self.n_agents} seed={self.seed}"
 
 
+@dataclass(frozen=True)
+class _ClaimingTask(Task):
+    """A task that claims itself in the store before it runs (see :func:`run_task`): its dict
+    carries the store's path and the claiming sweep's host and pid. Same key as the plain task."""
+
+    claim: tuple[str, str, int] | None = field(default=None, compare=False)
+
+    def to_dict(self) -> dict:
+        d = Task.to_dict(self)
+        if self.claim is not None:
+            d["claim"] = list(self.claim)
+        return d
+
+    @property
+    def key(self) -> str:
+        blob = json.dumps(Task.to_dict(self), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha1(blob.encode()).hexdigest()[:20]
+
+
+#: Row statuses of tasks a worker did not run because of a claim (never stored).
+CLAIM_DONE, CLAIM_TAKEN = "claim:done", "claim:taken"
+
+
+def _check_plan_size(n: int, max_tasks: int) -> None:
+    if isinstance(max_tasks, bool) or not isinstance(max_tasks, int) or max_tasks < 1:
+        raise ValueError(f"max_tasks must be an integer >= 1, got {max_tasks!r}")
+    if n > max_tasks:
+        raise ValueError(f"the sweep plans {n} tasks, above the cap of {max_tasks} (a plan of this size takes "
+                         "minutes and gigabytes just to list; split it, or raise the cap with --max-tasks / max_tasks)")
+
+
 @dataclass
 class Grid:
     """One grid block: the Cartesian product of its value lists.
@@ -320,9 +449,25 @@ class Grid:
     options: dict = field(default_factory=dict)
     none_w: list[float] | None = None
 
-    def tasks(self) -> list[Task]:
+    def size(self) -> int:
+        """The number of tasks :meth:`tasks` gives (computed without building them)."""
+        vest = [x for x in self.layouts if x != "none"]
+        n_geo = 0
+        for lay in self.layouts:
+            if lay == "none":
+                n_geo += len(self.none_w if self.none_w is not None else (self.w if (self.w and not vest) else [0]))
+            else:
+                n_geo += len(self.d or [0]) * len(self.w or [0])
+        return n_geo * len(self.v_d) * len(self.n_agents) * len(self.dt or [0]) * len(self.seeds)
+
+    def tasks(self, max_tasks: int = MAX_TASKS) -> list[Task]:
+        """The tasks of the block; ``ValueError`` if there would be more than ``max_tasks``."""
         from ..sfm import make_layout
 
+        _check_plan_size(self.size(), max_tasks)
+        for s in self.seeds:
+            if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s <= MAX_SEED:
+                raise ValueError(f"seeds must be integers in [0, 2**63 - 1], got {s!r}")
         dts = self.dt if self.dt else [engine_default_dt()]
         for dt in dts:
             if not 0 < dt <= 0.05:
@@ -409,10 +554,17 @@ class SweepSpec:
 
     grids: list[Grid]
 
-    def tasks(self) -> list[Task]:
+    def size(self) -> int:
+        """An upper bound of the number of tasks (duplicates across blocks counted once each)."""
+        return sum(g.size() for g in self.grids)
+
+    def tasks(self, max_tasks: int = MAX_TASKS) -> list[Task]:
+        """All tasks; ``ValueError`` if the plan holds more than ``max_tasks`` (checked before any
+        task is built, so a huge plan fails at once instead of filling the memory)."""
+        _check_plan_size(self.size(), max_tasks)
         seen: dict[str, Task] = {}
         for g in self.grids:
-            for t in g.tasks():
+            for t in g.tasks(max_tasks):
                 seen.setdefault(t.key, t)
         return list(seen.values())
 
@@ -475,8 +627,15 @@ def run_task(task: Mapping[str, Any] | Task) -> dict:
     A :class:`~evacgym.sfm.SimulationError` (the integration left the physical regime) is a result,
     not a crash: the row gets ``status = "error"`` and the message, and it is not retried.
     """
+    claim = task.get("claim") if isinstance(task, Mapping) else getattr(task, "claim", None)
     t = task if isinstance(task, Task) else Task.from_dict(task)
-    _fault_hook(t.to_dict())
+    if claim:  # a concurrent sweep may hold this task, or have stored it meanwhile
+        from .store import claim_task
+
+        got = claim_task(claim[0], t.key, claim[1], int(claim[2]))
+        if got != "claimed":
+            return {"key": t.key, "status": CLAIM_DONE if got == "done" else CLAIM_TAKEN}
+    _fault_hook(Task.to_dict(t))
     from ..sfm import Scenario, SFMParams, SimulationError, simulate
 
     sim_opts, par_opts = _engine_option_names()
@@ -484,7 +643,7 @@ def run_task(task: Mapping[str, Any] | Task) -> dict:
     kw = {k: v for k, v in opts.items() if k in sim_opts}
     pkw = {k: v for k, v in opts.items() if k in par_opts}
     scene = Scenario(layout=t.layout, d=t.d, w=t.w, v_d=t.v_d, n_agents=t.n_agents)
-    row: dict[str, Any] = {"key": t.key, **t.to_dict(), "options": t.options_json,
+    row: dict[str, Any] = {"key": t.key, **Task.to_dict(t), "options": t.options_json,
                            "engine_source": engine_source_hash()}
     t0 = time.perf_counter()
     try:
@@ -518,7 +677,10 @@ def run_task(task: Mapping[str, Any] | Task) -> dict:
 
 @dataclass
 class SweepReport:
-    """What :func:`run_sweep` did."""
+    """What :func:`run_sweep` did: of ``total`` tasks, ``skipped`` were already in the store when it
+    started, ``ran`` were run by this process, ``by_other`` were stored meanwhile by another process
+    sharing the store, ``other_running`` are still claimed by another live process (not in the
+    store yet), ``failed`` could not be run (recorded in the store's ``failures``)."""
 
     total: int
     skipped: int
@@ -528,6 +690,8 @@ class SweepReport:
     unfinished: int = 0
     wall_time_s: float = 0.0
     failures: list[tuple[str, str]] = field(default_factory=list)
+    by_other: int = 0
+    other_running: int = 0
 
     @property
     def complete(self) -> bool:
@@ -535,8 +699,12 @@ class SweepReport:
 
     def line(self) -> str:
         rate = self.ran / self.wall_time_s if self.wall_time_s > 0 else 0.0
+        shared = ""
+        if self.by_other or self.other_running:
+            shared = (f", {self.by_other} done by another process"
+                      + (f", {self.other_running} still running in another process" if self.other_running else ""))
         return (f"{self.total} tasks: {self.skipped} already in the store, {self.ran} run now "
-                f"({rate:.2f}/s over {self.wall_time_s:.1f} s), {self.failed} failed, "
+                f"({rate:.2f}/s over {self.wall_time_s:.1f} s){shared}, {self.failed} failed, "
                 f"{self.errors} simulation errors, {self.unfinished} unfinished (time limit)")
 
 
@@ -559,7 +727,7 @@ def run_sweep(
         progress: show a tqdm bar (runs done, rate, ETA), or a callback ``(done, total)``.
         on_row: called with each new row.
     """
-    from .executors import LocalExecutor, TaskFailure
+    from .executors import LocalExecutor, SerialExecutor, TaskFailure
 
     if isinstance(tasks, SweepSpec):
         tasks = tasks.tasks()
@@ -574,8 +742,23 @@ def run_sweep(
     # seed (more agents, smaller dt) so the tail of the sweep is short.
     todo.sort(key=lambda t: (t.seed, -(t.n_agents * t.time_limit / t.dt)))
     report = SweepReport(total=len(tasks), skipped=len(tasks) - len(todo))
+    if todo:
+        preflight(todo)
     if executor is None:
         executor = LocalExecutor()
+    host, pid = socket.gethostname(), os.getpid()
+    taken: list[Task] = []
+    if isinstance(executor, (LocalExecutor, SerialExecutor)):
+        # Workers on this machine claim each task right before running it (see run_task).
+        claim = (str(Path(store.path).resolve()), host, pid)
+        todo = [_ClaimingTask(**{f: getattr(t, f) for f in Task.__dataclass_fields__}, claim=claim) for t in todo]
+    elif todo:
+        # Remote workers may not see the store's file: claim everything up front here.
+        claimed, done_now, taken_keys = store.claim_all([t.key for t in todo], host, pid)
+        report.by_other += len(done_now)
+        keep = set(claimed)
+        taken = [t for t in todo if t.key in set(taken_keys)]
+        todo = [t for t in todo if t.key in keep]
     bar = None
     if progress is True and todo:
         from tqdm.auto import tqdm
@@ -587,9 +770,16 @@ def run_sweep(
             if isinstance(outcome, TaskFailure):
                 report.failed += 1
                 report.failures.append((task.label(), outcome.error))
-                store.put_failure(task, outcome.error, outcome.attempts)
+                store.put_failure(Task(**{f: getattr(task, f) for f in Task.__dataclass_fields__}), outcome.error,
+                                  outcome.attempts)
+                store.release(task.key, host, pid)
+            elif outcome.get("status") == CLAIM_DONE:
+                report.by_other += 1
+            elif outcome.get("status") == CLAIM_TAKEN:
+                taken.append(task)
             else:
                 store.put(outcome)
+                store.release(task.key, host, pid)
                 report.ran += 1
                 if outcome.get("status") == "error":
                     report.errors += 1
@@ -608,4 +798,11 @@ def run_sweep(
         if bar is not None:
             bar.close()
         report.wall_time_s = time.perf_counter() - t0
+        if not getattr(store, "readonly", False):
+            store.release_all(host, pid)
+    if taken:  # held by another process when we reached them: stored by now, or still running there
+        now = store.done_keys()
+        n_done = sum(1 for t in taken if t.key in now)
+        report.by_other += n_done
+        report.other_running += len(taken) - n_done
     return report

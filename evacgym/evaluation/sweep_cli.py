@@ -15,6 +15,11 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
+
+from .._fileio import check_writable, is_read_only
+from ..cli import MAX_SEED, int_arg, real_arg
+from .sweep import MAX_TASKS
 
 _GRID_FLAGS = ("layout", "d", "w", "none_w", "vd", "n", "seeds", "seed_base", "dt", "time_limit", "option")
 
@@ -30,14 +35,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--vd", help="desired speeds v_d [m/s] (default 6)")
     g.add_argument("--n", help="numbers of agents (default 200)")
     g.add_argument("--seeds", help="an integer n (n seeds from --seed-base) or a list/range of seeds (default 1)")
-    g.add_argument("--seed-base", dest="seed_base", type=int, help="first seed when --seeds is a count (default 0)")
+    g.add_argument("--seed-base", dest="seed_base", type=int_arg(0, MAX_SEED),
+                   help="first seed when --seeds is a count (default 0)")
     g.add_argument("--dt", help="time steps [s] (default: the engine's default step)")
-    g.add_argument("--time-limit", dest="time_limit", type=float, help="simulated time limit [s] (default 300)")
+    g.add_argument("--time-limit", dest="time_limit", type=real_arg(0, 1e5, low_open=True, unit="s"),
+                   help="simulated time limit [s] (default 300)")
     g.add_argument("--option", action="append", metavar="KEY=VALUE",
-                   help="engine option passed to simulate or SFMParams (repeatable), e.g. routing=centre, kappa_w=1e5")
+                   help="engine option passed to simulate or SFMParams (repeatable), e.g. routing=centre, kappa_w=1e5; "
+                        "booleans are true/false/1/0; all options are checked before anything runs")
+    g.add_argument("--max-tasks", dest="max_tasks", type=int_arg(1, 10**9), default=MAX_TASKS,
+                   help=f"refuse plans of more tasks than this (default {MAX_TASKS})")
     r = p.add_argument_group("running")
     r.add_argument("--store", help="results store (SQLite; default: the file's 'store' or sweep.sqlite)")
-    r.add_argument("--workers", type=int, default=None,
+    r.add_argument("--workers", type=int_arg(0, 4096), default=None,
                    help="local worker processes (default all cores; 0 runs in this process)")
     r.add_argument("--scheduler", help="Dask scheduler address (tcp://host:port), or 'local' for a LocalCluster")
     r.add_argument("--allow-mixed", dest="allow_mixed", action="store_true",
@@ -45,19 +55,32 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     r.add_argument("--dry-run", dest="dry_run", action="store_true", help="list what would run, run nothing")
     r.add_argument("--no-progress", dest="no_progress", action="store_true", help="no progress bar")
     r.add_argument("--export", help="after the sweep, write the store to this .csv or .parquet file")
-    r.add_argument("--table", type=int, default=40, help="print at most this many points in the summary (default 40)")
+    r.add_argument("--table", type=int_arg(0, 10**6), default=40, help="print at most this many points in the summary (default 40)")
 
 
 def _options(items: list[str] | None) -> dict:
+    """``--option KEY=VALUE`` items as a dict (values parsed as JSON where they are JSON, else kept
+    as strings), checked by :func:`~evacgym.evaluation.sweep.check_options` (names and types)."""
+    from .sweep import check_options
+
     out = {}
     for item in items or []:
         if "=" not in item:
-            raise ValueError(f"option: expected KEY=VALUE, got {item!r}")
+            raise ValueError(f"--option: expected KEY=VALUE, got {item!r}")
         k, v = item.split("=", 1)
+        k = k.strip()
+        if not k:
+            raise ValueError(f"--option: empty KEY in {item!r}")
         try:
-            out[k.strip()] = json.loads(v)
+            out[k] = json.loads(v)
         except json.JSONDecodeError:
-            out[k.strip()] = v
+            out[k] = v
+        if isinstance(out[k], float) and not (out[k] == out[k] and abs(out[k]) != float("inf")):
+            raise ValueError(f"--option {k}: expected a finite number, got {v!r}")
+    try:
+        check_options(out)
+    except ValueError as exc:
+        raise ValueError(f"--option: {exc}") from None
     return out
 
 
@@ -73,6 +96,7 @@ def build_spec(args: argparse.Namespace):
             raise ValueError(f"give the grid either in --file or with flags, not both (got --{given[0].replace('_', '-')})")
         spec, raw = load_spec(args.file)
         return spec, store or raw.get("store") or "sweep.sqlite"
+
     if not given:
         return None, store or "sweep.sqlite"
     m = {"layout": args.layout, "d": args.d, "w": args.w, "none_w": args.none_w, "v_d": args.vd, "n": args.n,
@@ -81,12 +105,33 @@ def build_spec(args: argparse.Namespace):
     return SweepSpec([grid_from_mapping({k: v for k, v in m.items() if v is not None})]), store or "sweep.sqlite"
 
 
+def _open_store(path: str, allow_mixed: bool):
+    """The store for a sweep: writable, or read-only when the file is (then nothing may run)."""
+    from .store import ResultStore
+
+    p = Path(path)
+    if p.is_dir():
+        raise ValueError(f"--store {path!r} is a folder, not a results store file")
+    if p.is_file() and is_read_only(p):
+        return ResultStore(p, readonly=True, allow_mixed=allow_mixed)
+    if not p.exists():
+        check_writable(p, "--store")
+    return ResultStore(p, allow_mixed=allow_mixed)
+
+
 def run(args: argparse.Namespace) -> int:
+    """Run (or plan, with ``--dry-run``) the sweep. Everything is checked before any task runs:
+    the grid and its size, every engine option (:func:`~evacgym.evaluation.sweep.preflight`), the
+    store (a folder, a corrupt or read-only file) and the ``--export`` path."""
     from .executors import make_executor
     from .stats import aggregate, format_table
     from .store import ResultStore
-    from .sweep import run_sweep
+    from .sweep import preflight, run_sweep
 
+    if args.export:
+        if Path(args.export).suffix.lower() not in (".csv", ".parquet"):
+            raise ValueError(f"--export must end in .csv or .parquet, got {args.export!r}")
+        check_writable(args.export, "--export")
     spec, store_path = build_spec(args)
     if spec is None:
         if not args.export:
@@ -95,28 +140,38 @@ def run(args: argparse.Namespace) -> int:
             out = store.export(args.export)
             print(f"wrote {len(store)} rows of {store_path} to {out}")
         return 0
-    tasks = spec.tasks()
+    tasks = spec.tasks(max_tasks=args.max_tasks)
     executor = make_executor(args.workers, args.scheduler)
-    with ResultStore(store_path, allow_mixed=args.allow_mixed) as store:
+    with _open_store(store_path, args.allow_mixed) as store:
+        if len(store) and not store.readonly:
+            store.check_tasks(tasks)
+        done = store.done_keys()
+        todo = [t for t in tasks if t.key not in done]
+        if todo:
+            preflight(todo)  # every option value, before anything runs
+        if store.readonly and todo and not args.dry_run:
+            raise ValueError(f"--store {store_path!r} is a read-only file and {len(todo)} of the {len(tasks)} "
+                             "tasks are not in it; make it writable or use another store")
         if args.dry_run:
-            if len(store):
-                store.check_tasks(tasks)
-            done = store.done_keys()
-            todo = [t for t in tasks if t.key not in done]
             print(f"{len(tasks)} tasks, {len(tasks) - len(todo)} already in {store_path}, {len(todo)} to run")
             for t in todo[:20]:
                 print("  " + t.label() + f" dt={t.dt:g}")
             if len(todo) > 20:
                 print(f"  ... {len(todo) - 20} more")
             return 0
-        print(f"sweep: {len(tasks)} tasks into {store_path} on {type(executor).__name__}"
-              + (f" ({args.scheduler})" if args.scheduler else ""), file=sys.stderr)
-        try:
-            report = run_sweep(tasks, store, executor, progress=not args.no_progress)
-        except KeyboardInterrupt:
-            print(f"interrupted: {len(store)} rows are safe in {store_path}; re-run the command to resume",
-                  file=sys.stderr)
-            return 130
+        if not todo:
+            from .sweep import SweepReport
+
+            report = SweepReport(total=len(tasks), skipped=len(tasks))
+        else:
+            print(f"sweep: {len(tasks)} tasks into {store_path} on {type(executor).__name__}"
+                  + (f" ({args.scheduler})" if args.scheduler else ""), file=sys.stderr)
+            try:
+                report = run_sweep(tasks, store, executor, progress=not args.no_progress)
+            except KeyboardInterrupt:
+                print(f"interrupted: {len(store)} rows are safe in {store_path}; re-run the command to resume",
+                      file=sys.stderr)
+                return 130
         keys = {t.key for t in tasks}
         rows = [r for r in store.rows() if r["key"] in keys]
         print(report.line())
