@@ -8,7 +8,7 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["number", "integer", "bounds", "choice", "vector_action"]
+__all__ = ["number", "integer", "bounds", "choice", "vector_action", "numeric_array"]
 
 
 def number(name: str, value, low: float = -math.inf, high: float = math.inf, *,
@@ -54,16 +54,27 @@ def choice(name: str, value, allowed: Sequence[str]) -> str:
     return value
 
 
+def numeric_array(name: str, value, what: str) -> np.ndarray:
+    """``value`` as a float64 array if it holds real numbers (integer or float dtype), else
+    ``ValueError`` naming ``name``: strings such as ``"0.5"``, booleans, complex numbers (whose
+    imaginary part NumPy would drop) and ragged or object input are refused, not converted."""
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {what}, got {value!r}") from None
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be {what}, got {value!r} (dtype {raw.dtype})")
+    return raw.astype(np.float64)
+
+
 def vector_action(action, n: int) -> np.ndarray:
     """A continuous action as a float64 array of shape ``(n,)``, clipped to ``[-1, 1]``.
 
-    Malformed input (wrong shape, NaN, non-numeric) raises ``ValueError``; finite values outside the
-    box are clipped (as Gymnasium's continuous control environments do) and ``±inf`` clips too.
+    Malformed input (wrong shape, NaN, a non-numeric dtype: strings, booleans, complex numbers,
+    objects) raises ``ValueError``; finite values outside the box are clipped (as Gymnasium's
+    continuous control environments do) and ``±inf`` clips too.
     """
-    try:
-        a = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"action must be an array of {n} numbers in [-1, 1], got {action!r}") from None
+    a = numeric_array("action", action, f"an array of {n} numbers in [-1, 1]")
     if a.shape == () and n == 1:
         a = a.reshape(1)
     if a.shape != (n,):

@@ -542,10 +542,12 @@ class PedestrianEvacuationEnv(ParallelEnv):
         if ids:
             idx = np.asarray(ids, dtype=np.int64)
             if self.action_type == "continuous":
-                try:
-                    arr = np.asarray(acts, dtype=np.float64)
-                except (TypeError, ValueError) as exc:
-                    raise ValueError("continuous actions must be arrays of shape (2,) in [-1, 1]") from exc
+                for name_, act in zip((self.possible_agents[i] for i in ids), acts):
+                    a = np.asarray(act) if not isinstance(act, np.ndarray) else act
+                    if a.dtype.kind not in "iuf" or a.shape != (2,):
+                        raise ValueError(f"action of {name_} must be an array of shape (2,) of numbers in [-1, 1], "
+                                         f"got {act!r}")
+                arr = np.asarray(acts, dtype=np.float64)
                 if arr.shape != (len(ids), 2):
                     raise ValueError(f"continuous actions must have shape (2,), got {arr.shape[1:]}")
                 if not np.isfinite(arr).all():
@@ -556,10 +558,12 @@ class PedestrianEvacuationEnv(ParallelEnv):
                 heading[idx] = arr[:, 0] * scale
                 speed[idx] = 0.5 * (arr[:, 1] + 1.0)
             else:
-                arr = np.asarray(acts)
-                if arr.shape != (len(ids),) or not np.issubdtype(arr.dtype, np.integer) \
-                        or (arr < 0).any() or (arr > self.n_headings).any():
-                    raise ValueError(f"discrete actions must be integers in [0, {self.n_headings}]")
+                for name_, act in zip((self.possible_agents[i] for i in ids), acts):
+                    if isinstance(act, (bool, np.bool_)) or not isinstance(act, (int, np.integer, np.ndarray)) \
+                            or (isinstance(act, np.ndarray) and (act.shape != () or act.dtype.kind not in "iu")) \
+                            or not 0 <= int(act) <= self.n_headings:
+                        raise ValueError(f"discrete action of {name_} must be an integer in [0, {self.n_headings}], got {act!r}")
+                arr = np.asarray([int(a) for a in acts], dtype=np.int64)
                 heading[idx] = self.discrete_headings[arr]
                 speed[idx] = self.discrete_speeds[arr]
             if self.heading == "absolute":
