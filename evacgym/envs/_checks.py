@@ -54,6 +54,15 @@ def choice(name: str, value, allowed: Sequence[str]) -> str:
     return value
 
 
+def show(value, limit: int = 80) -> str:
+    """``repr(value)`` on one line, shortened to ``limit`` characters (for error messages)."""
+    try:
+        text = " ".join(repr(value).split())
+    except Exception:  # noqa: BLE001 - a broken __repr__ must not hide the real error
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def numeric_array(name: str, value, what: str) -> np.ndarray:
     """``value`` as a float64 array if it holds real numbers (integer or float dtype), else
     ``ValueError`` naming ``name``: strings such as ``"0.5"``, booleans, complex numbers (whose
@@ -61,9 +70,9 @@ def numeric_array(name: str, value, what: str) -> np.ndarray:
     try:
         raw = np.asarray(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be {what}, got {value!r}") from None
+        raise ValueError(f"{name} must be {what}, got {show(value)}") from None
     if raw.dtype.kind not in "iuf":
-        raise ValueError(f"{name} must be {what}, got {value!r} (dtype {raw.dtype})")
+        raise ValueError(f"{name} must be {what}, got {show(value)} (dtype {raw.dtype})")
     return raw.astype(np.float64)
 
 
@@ -80,5 +89,5 @@ def vector_action(action, n: int) -> np.ndarray:
     if a.shape != (n,):
         raise ValueError(f"action must have shape ({n},), got shape {a.shape}")
     if np.isnan(a).any():
-        raise ValueError(f"action must not contain NaN, got {a.tolist()}")
+        raise ValueError(f"action must not contain NaN, got {show(a.tolist())}")
     return np.clip(a, -1.0, 1.0)

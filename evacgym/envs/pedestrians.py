@@ -26,6 +26,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from ..sfm import LAYOUT_KINDS, ROUTING_RULES, Layout, SFMParams, Simulation, make_layout
 from ..sfm.routing import routing_code
+from . import _checks
 from . import _pedestrian_obs as _obs
 
 __all__ = ["PedestrianEvacuationEnv", "parallel_env", "env", "ACTION_TYPES", "HEADING_MODES"]
@@ -546,7 +547,7 @@ class PedestrianEvacuationEnv(ParallelEnv):
                     a = np.asarray(act) if not isinstance(act, np.ndarray) else act
                     if a.dtype.kind not in "iuf" or a.shape != (2,):
                         raise ValueError(f"action of {name_} must be an array of shape (2,) of numbers in [-1, 1], "
-                                         f"got {act!r}")
+                                         f"got {_checks.show(act)}")
                 arr = np.asarray(acts, dtype=np.float64)
                 if arr.shape != (len(ids), 2):
                     raise ValueError(f"continuous actions must have shape (2,), got {arr.shape[1:]}")
@@ -562,7 +563,7 @@ class PedestrianEvacuationEnv(ParallelEnv):
                     if isinstance(act, (bool, np.bool_)) or not isinstance(act, (int, np.integer, np.ndarray)) \
                             or (isinstance(act, np.ndarray) and (act.shape != () or act.dtype.kind not in "iu")) \
                             or not 0 <= int(act) <= self.n_headings:
-                        raise ValueError(f"discrete action of {name_} must be an integer in [0, {self.n_headings}], got {act!r}")
+                        raise ValueError(f"discrete action of {name_} must be an integer in [0, {self.n_headings}], got {_checks.show(act)}")
                 arr = np.asarray([int(a) for a in acts], dtype=np.int64)
                 heading[idx] = self.discrete_headings[arr]
                 speed[idx] = self.discrete_speeds[arr]

@@ -28,7 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--vd", type=real_arg(0, 50, low_open=True, unit="m/s"), default=6.0, help="desired speed v_d [m/s] (default 6)")
     p.add_argument("--n", type=int_arg(1, 100_000), default=200, help="number of agents (default 200)")
     p.add_argument("--seed", type=int_arg(0, MAX_SEED), default=0, help="seed of the initial condition (default 0)")
-    p.add_argument("--dt", type=real_arg(0, 0.05, low_open=True, unit="s"), default=DEFAULT_DT,
+    p.add_argument("--dt", type=real_arg(1e-6, 0.05, unit="s"), default=DEFAULT_DT,
                    help=f"time step [s] (default {DEFAULT_DT:g}; the paper's is 1e-4 with --integrator velocity_verlet)")
     p.add_argument("--integrator", choices=INTEGRATORS, default=DEFAULT_INTEGRATOR,
                    help=f"integrator (default {DEFAULT_INTEGRATOR}, validated against the paper's velocity_verlet)")

@@ -470,8 +470,8 @@ class Grid:
                 raise ValueError(f"seeds must be integers in [0, 2**63 - 1], got {s!r}")
         dts = self.dt if self.dt else [engine_default_dt()]
         for dt in dts:
-            if not 0 < dt <= 0.05:
-                raise ValueError(f"dt must be in (0, 0.05] s, got {dt!r}")
+            if not 1e-6 <= dt <= 0.05:  # below 1e-6 s a run is millions of steps per simulated second
+                raise ValueError(f"dt must be in [1e-06, 0.05] s, got {dt!r}")
         for v in self.v_d:
             if not 0 < v <= 20:
                 raise ValueError(f"v_d must be in (0, 20] m/s, got {v!r}")
@@ -492,7 +492,12 @@ class Grid:
             else:
                 pairs = [(d, w) for d in (self.d or [d0]) for w in (self.w or [w0])]
             for d, w in pairs:
-                make_layout(lay, d, w)  # validates d and w (ValueError naming them)
+                try:
+                    make_layout(lay, d, w)  # validates d and w (ValueError naming them)
+                except ValueError as exc:
+                    if lay == "none" and self.none_w is not None:
+                        raise ValueError(f"none_w: {exc}") from None
+                    raise
                 geo.append((lay, d, w))
         out = []
         for lay, d, w in geo:

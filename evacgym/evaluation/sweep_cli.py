@@ -43,7 +43,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--option", action="append", metavar="KEY=VALUE",
                    help="engine option passed to simulate or SFMParams (repeatable), e.g. routing=centre, kappa_w=1e5; "
                         "booleans are true/false/1/0; all options are checked before anything runs")
-    g.add_argument("--max-tasks", dest="max_tasks", type=int_arg(1, 10**9), default=MAX_TASKS,
+    g.add_argument("--max-tasks", dest="max_tasks", type=int_arg(1, 2_000_000), default=MAX_TASKS,
                    help=f"refuse plans of more tasks than this (default {MAX_TASKS})")
     r = p.add_argument_group("running")
     r.add_argument("--store", help="results store (SQLite; default: the file's 'store' or sweep.sqlite)")
@@ -102,7 +102,27 @@ def build_spec(args: argparse.Namespace):
     m = {"layout": args.layout, "d": args.d, "w": args.w, "none_w": args.none_w, "v_d": args.vd, "n": args.n,
          "seeds": args.seeds, "seed_base": args.seed_base, "dt": args.dt, "time_limit": args.time_limit,
          "options": _options(args.option)}
-    return SweepSpec([grid_from_mapping({k: v for k, v in m.items() if v is not None})]), store or "sweep.sqlite"
+    try:
+        spec = SweepSpec([grid_from_mapping({k: v for k, v in m.items() if v is not None})])
+        spec.tasks(max_tasks=getattr(args, "max_tasks", None) or MAX_TASKS)  # the grid's own checks, by flag
+    except ValueError as exc:
+        raise ValueError(_name_flag(str(exc))) from None
+    return spec, store or "sweep.sqlite"
+
+
+#: Leading parameter name of a grid error -> the flag that sets it.
+_FLAG_OF = {"layout": "--layout", "d": "--d", "w": "--w", "door_width": "--w", "none_w": "--none-w",
+            "v_d": "--vd", "n_agents": "--n", "seeds": "--seeds", "seed_base": "--seed-base", "dt": "--dt",
+            "time_limit": "--time-limit"}
+
+
+def _name_flag(msg: str) -> str:
+    """Prefix a grid error with the flag its parameter comes from (``"--vd: v_d must be ..."``)."""
+    import re
+
+    m = re.match(r"([a-z_]+)", msg)
+    flag = _FLAG_OF.get(m.group(1)) if m else None
+    return f"{flag}: {msg}" if flag else msg
 
 
 def _open_store(path: str, allow_mixed: bool):
