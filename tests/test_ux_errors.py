@@ -9,6 +9,7 @@ import stat
 import subprocess
 import sys
 import textwrap
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -25,14 +26,34 @@ SMALL = ["--n", "20", "--dt", "5e-4", "--time-limit", "5"]
 SWEEP = ["sweep", "--n", "20", "--dt", "5e-4", "--time-limit", "5", "--no-progress", "--workers", "0", "--table", "0"]
 
 
-def cli(args: list[str], cwd: Path | None = None, env: dict | None = None) -> subprocess.CompletedProcess:
-    e = {**os.environ, "PYTHONPATH": str(REPO), **(env or {})}
-    e.pop("EVACGYM_TRACEBACK", None)
-    return subprocess.run([sys.executable, "-m", "evacgym.cli", *args], capture_output=True, text=True, cwd=cwd,
-                          env=e, timeout=300)
+@dataclass
+class Ran:
+    returncode: int
+    stdout: str
+    stderr: str
 
 
-def one_line_error(p: subprocess.CompletedProcess, code: int | tuple[int, ...], *words: str) -> str:
+def cli(args: list[str], cwd: Path | None = None) -> Ran:
+    """Run ``evacgym ARGS`` in this process (as the console script would) and capture its output."""
+    import contextlib
+    import io
+
+    out, err = io.StringIO(), io.StringIO()
+    old = os.getcwd()
+    if cwd is not None:
+        os.chdir(cwd)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                rc = main(args)
+            except SystemExit as exc:  # argparse's usage errors
+                rc = exc.code
+    finally:
+        os.chdir(old)
+    return Ran(int(rc or 0), out.getvalue(), err.getvalue())
+
+
+def one_line_error(p: Ran, code: int | tuple[int, ...], *words: str) -> str:
     codes = (code,) if isinstance(code, int) else code
     assert p.returncode in codes, (p.returncode, p.stderr)
     assert "Traceback" not in p.stderr, p.stderr
