@@ -9,8 +9,8 @@ marked as not run.
   (a reason is required);
 * when a code block is followed by a line starting with "Output" and then a plain fenced block,
   that block is the expected output: its numbers are compared with what the code printed (rounded
-  as printed). Lines with wall-clock numbers (``wall time``, ``/s``, ``per second``, ``ns per``,
-  ``took``) are not compared.
+  as printed). Lines with wall-clock numbers (``wall time``, ``steps/s``, ``ns per``, ``per step``,
+  ``took``, a rate such as ``23.5/s``) are not compared.
 
 ``python tests/test_docs.py`` lists the blocks; ``python tests/test_docs.py FILE:LINE`` runs one
 and prints its output (to refresh a doc).
@@ -35,7 +35,7 @@ DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 RUN_LANGS = ("python", "bash", "sh", "toml")
 NOT_RUN = re.compile(r"^<!--\s*not run:\s*(\S.*?)\s*-->$")
 NUMBER = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
-TIMING = re.compile(r"wall time|/s\b|per second|ns per|took|elapsed|\bs/it\b", re.IGNORECASE)
+TIMING = re.compile(r"wall|steps/s|ns per|per step|per second|took|elapsed|\bs/it\b|\d/s\b", re.IGNORECASE)
 
 
 @dataclass
@@ -135,6 +135,15 @@ def compare_output(b: Block, got: str) -> None:
         # rounded as printed: the doc's number has the printed precision
         assert g == pytest.approx(w, rel=1e-6, abs=1e-9), (f"{b.name}: doc says {w}, code prints {g}"
                                                            f"\n--- doc\n{b.output}\n--- printed\n{got}")
+
+
+def test_output_check_catches_a_stale_number() -> None:
+    b = Block(ROOT / "README.md", 1, "python", "", None, "flow J [p/s]  7.899\nwall time [s]  0.64\n")
+    compare_output(b, "flow J [p/s]  7.899\nwall time [s]  1.2\n")  # wall time is not compared
+    with pytest.raises(AssertionError, match="doc says 7.899"):
+        compare_output(b, "flow J [p/s]  7.9\nwall time [s]  0.64\n")
+    with pytest.raises(AssertionError, match="numbers"):
+        compare_output(b, "flow J [p/s]  7.899 8\n")
 
 
 @pytest.mark.parametrize("block", ALL, ids=[b.name for b in ALL])
