@@ -78,3 +78,15 @@ def test_record_video_writes_an_mp4(tmp_path):
     videos = sorted(tmp_path.glob("*.mp4"))
     assert steps >= 2 and len(videos) == 1 and videos[0].stat().st_size > 1000
     assert videos[0].read_bytes()[4:8] == b"ftyp"  # an MP4 container
+
+
+def test_registries_are_as_the_readme_says():
+    """README: the two Gymnasium envs are in Gymnasium's registry, Pedestrians only in PettingZoo's."""
+    import gymnasium
+    import pettingzoo
+
+    reg = gymnasium.envs.registration.registry
+    assert "evacgym/VestibuleDesign-v0" in reg and "evacgym/DoorControl-v0" in reg
+    assert "evacgym/Pedestrians-v0" not in reg
+    assert "evacgym/Pedestrians-v0" in pettingzoo.parallel_registry
+    assert "evacgym/Pedestrians-v0" in pettingzoo.aec_registry

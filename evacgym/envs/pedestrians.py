@@ -80,8 +80,9 @@ class PedestrianEvacuationEnv(ParallelEnv):
 
     ## Action Space
 
-    ``action_type="continuous"``: ``Box(-1, 1, (2,), float32)``; out-of-range values are clipped,
-    NaN or a wrong shape raises ``ValueError``.
+    ``action_type="continuous"``: ``Box(-1, 1, (2,), float32)``; finite out-of-range values are
+    clipped to the box; NaN or ``±inf``, a wrong shape or a non-numeric dtype (strings, booleans,
+    complex, objects) raises ``ValueError``. Discrete actions must be integers in range.
 
     | Num | Action | -1 | +1 |
     | --- | --- | --- | --- |
@@ -145,7 +146,9 @@ class PedestrianEvacuationEnv(ParallelEnv):
     The engine's initial condition for ``seed``: positions uniformly random in the room without
     overlaps, velocities in a random direction with speed uniform in ``[0, v_d]``.
     ``reset(seed=s)`` gives exactly ``Simulation(layout, seed=s)``'s agents;
-    ``reset()`` without a seed draws the engine seed from the env's generator.
+    ``reset()`` without a seed draws the engine seed from the env's generator. ``seed`` must be an
+    integer in ``[0, 2**63 - 1]`` (a float, even ``3.0``, raises ``ValueError`` rather than being
+    truncated); there are no reset ``options`` (any key raises ``ValueError``).
 
     ## Episode End
 
@@ -431,7 +434,7 @@ class PedestrianEvacuationEnv(ParallelEnv):
         st[a["id"], 4] = (a["stage"] < self.layout.n_stages).astype(np.float32)
         return st.reshape(-1)
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
         """The current scene: an ``(H, W, 3)`` uint8 picture (``"rgb_array"``), a matplotlib window
         (``"human"``), or ``None`` with a warning (no ``render_mode``). Raises ``RuntimeError``
         before the first :meth:`reset`."""
