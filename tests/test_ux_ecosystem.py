@@ -68,14 +68,14 @@ def test_record_video_writes_an_mp4(tmp_path):
     import gymnasium as gym
 
     env = gym.make("evacgym/DoorControl-v0", n_agents=20, time_limit=4.0, render_mode="rgb_array")
-    env = gym.wrappers.RecordVideo(env, str(tmp_path), episode_trigger=lambda e: True, disable_logger=True)
+    env = gym.wrappers.RecordVideo(env, str(tmp_path / "videos"), episode_trigger=lambda e: True, disable_logger=True)
     env.reset(seed=0)
     done, steps = False, 0
     while not done:
         _, _, term, trunc, _ = env.step(env.action_space.sample())
         done, steps = term or trunc, steps + 1
     env.close()
-    videos = sorted(tmp_path.glob("*.mp4"))
+    videos = sorted((tmp_path / "videos").glob("*.mp4"))
     assert steps >= 2 and len(videos) == 1 and videos[0].stat().st_size > 1000
     assert videos[0].read_bytes()[4:8] == b"ftyp"  # an MP4 container
 
