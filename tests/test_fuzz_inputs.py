@@ -28,7 +28,7 @@ from evacgym.sfm import SimulationError
 
 ENV_EXAMPLES = 50
 CLI_EXAMPLES = 80
-FUZZ = settings(max_examples=ENV_EXAMPLES, deadline=None, derandomize=True,
+FUZZ = settings(max_examples=ENV_EXAMPLES, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 FUZZ_CLI = settings(FUZZ, max_examples=CLI_EXAMPLES)
 
