@@ -26,11 +26,14 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from ..sfm import LAYOUT_KINDS, ROUTING_RULES, Layout, SFMParams, Simulation, make_layout
 from ..sfm.routing import routing_code
+from . import _checks
 from . import _pedestrian_obs as _obs
 
 __all__ = ["PedestrianEvacuationEnv", "parallel_env", "env", "ACTION_TYPES", "HEADING_MODES"]
 
 ACTION_TYPES = ("continuous", "discrete")
+#: Largest accepted seed (it is stored as a signed 64-bit integer in the results store).
+MAX_SEED = 2**63 - 1
 HEADING_MODES = ("relative", "absolute")
 
 
@@ -77,8 +80,9 @@ class PedestrianEvacuationEnv(ParallelEnv):
 
     ## Action Space
 
-    ``action_type="continuous"``: ``Box(-1, 1, (2,), float32)``; out-of-range values are clipped,
-    NaN or a wrong shape raises ``ValueError``.
+    ``action_type="continuous"``: ``Box(-1, 1, (2,), float32)``; finite out-of-range values are
+    clipped to the box; NaN or ``±inf``, a wrong shape or a non-numeric dtype (strings, booleans,
+    complex, objects) raises ``ValueError``. Discrete actions must be integers in range.
 
     | Num | Action | -1 | +1 |
     | --- | --- | --- | --- |
@@ -142,7 +146,9 @@ class PedestrianEvacuationEnv(ParallelEnv):
     The engine's initial condition for ``seed``: positions uniformly random in the room without
     overlaps, velocities in a random direction with speed uniform in ``[0, v_d]``.
     ``reset(seed=s)`` gives exactly ``Simulation(layout, seed=s)``'s agents;
-    ``reset()`` without a seed draws the engine seed from the env's generator.
+    ``reset()`` without a seed draws the engine seed from the env's generator. ``seed`` must be an
+    integer in ``[0, 2**63 - 1]`` (a float, even ``3.0``, raises ``ValueError`` rather than being
+    truncated); there are no reset ``options`` (any key raises ``ValueError``).
 
     ## Episode End
 
@@ -151,7 +157,9 @@ class PedestrianEvacuationEnv(ParallelEnv):
     2. Truncation (all remaining agents): ``max_cycles`` control intervals have passed (default
        3000, i.e. 300 s), or ``evac_fraction`` of the agents have left (default 1.0: everyone).
 
-    The episode is over when ``agents`` is empty. A numerical failure of the engine (a
+    The episode is over when ``agents`` is empty; a further :meth:`step` (with actions only for
+    agents that left, or none) returns five empty dicts, as SuperSuit's ``black_death_v3`` expects
+    (see docs/pedestrians.md for the SuperSuit + SB3 recipe). A numerical failure of the engine (a
     :class:`~evacgym.sfm.SimulationError`) propagates; the env must then be reset.
 
     ## Arguments
@@ -314,13 +322,27 @@ class PedestrianEvacuationEnv(ParallelEnv):
         return self.action_spaces[agent]
 
     def reset(self, seed: int | None = None, options: dict | None = None):
-        """Start a new evacuation. ``seed`` is the engine's seed of the initial condition;
-        ``options`` is accepted for API compatibility and unused."""
+        """Start a new evacuation.
+
+        Args:
+            seed: the engine's seed of the initial condition, an integer in ``[0, 2**63 - 1]``
+                (``None`` draws one from the env's generator). A float (even ``3.0``), a bool or a
+                negative number raises ``ValueError``.
+            options: no reset options exist; ``None`` or ``{}``. Any key raises ``ValueError``.
+        """
         if seed is not None:
+            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED:
+                raise ValueError(f"seed must be None or an integer in [0, 2**63 - 1], got {seed!r}")
             self._np_random, _ = seeding.np_random(int(seed))
             sim_seed = int(seed)
         else:
             sim_seed = int(self._np_random.integers(2**31 - 1))
+        if options is not None:
+            if not isinstance(options, dict):
+                raise ValueError(f"options must be None or a dict, got {type(options).__name__}")
+            if options:
+                raise ValueError(f"options: unknown reset option(s) {sorted(map(str, options))}; "
+                                 "Pedestrians-v0 takes no reset options (pass None or {})")
         self.seed_used = sim_seed
         self.sim = self._make_sim(sim_seed, n_agents=self.n_agents)
         n = self.n_agents
@@ -342,10 +364,17 @@ class PedestrianEvacuationEnv(ParallelEnv):
     def step(self, actions: dict):
         if self.sim is None:
             raise RuntimeError("call reset() before step()")
-        if not self.agents:
-            raise RuntimeError("the episode is over (no agents left): call reset()")
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
+        if not self.agents:
+            # PettingZoo convention: actions of agents that left are ignored, so a step of a finished
+            # episode with no live agent is a no-op with empty dicts (SuperSuit's black_death_v3 does
+            # this step to detect the end of the episode). Any other action is an error.
+            for name in actions:
+                if name not in self._index:
+                    raise ValueError(f"unknown agent {name!r}: agents are 'pedestrian_0' .. "
+                                     f"'pedestrian_{self.n_agents - 1}'")
+            return {}, {}, {}, {}, {}
         sim = self.sim
         self._apply_actions(actions)
         t0 = sim.time
@@ -405,7 +434,12 @@ class PedestrianEvacuationEnv(ParallelEnv):
         st[a["id"], 4] = (a["stage"] < self.layout.n_stages).astype(np.float32)
         return st.reshape(-1)
 
-    def render(self):
+    def render(self) -> np.ndarray | None:
+        """The current scene: an ``(H, W, 3)`` uint8 picture (``"rgb_array"``), a matplotlib window
+        (``"human"``), or ``None`` with a warning (no ``render_mode``). Raises ``RuntimeError``
+        before the first :meth:`reset`."""
+        if self.sim is None:
+            raise RuntimeError("call reset() before render(): there is no scene yet")
         if self.render_mode is None:
             import gymnasium
 
@@ -446,6 +480,8 @@ class PedestrianEvacuationEnv(ParallelEnv):
         while fewer than 90 % had left, of the mean ``o_i`` [m] over agents still inside),
         ``evacuated``, ``time`` [s]."""
         sim = self.sim
+        if sim is None:
+            raise RuntimeError("call reset() before episode_stats()")
         t = np.sort(sim.t_evac[np.isfinite(sim.t_evac)])
         flow = float(self._n_flow / t[self._n_flow - 1]) if len(t) >= self._n_flow else None
         return {
@@ -510,10 +546,12 @@ class PedestrianEvacuationEnv(ParallelEnv):
         if ids:
             idx = np.asarray(ids, dtype=np.int64)
             if self.action_type == "continuous":
-                try:
-                    arr = np.asarray(acts, dtype=np.float64)
-                except (TypeError, ValueError) as exc:
-                    raise ValueError("continuous actions must be arrays of shape (2,) in [-1, 1]") from exc
+                for name_, act in zip((self.possible_agents[i] for i in ids), acts):
+                    a = np.asarray(act) if not isinstance(act, np.ndarray) else act
+                    if a.dtype.kind not in "iuf" or a.shape != (2,):
+                        raise ValueError(f"action of {name_} must be an array of shape (2,) of numbers in [-1, 1], "
+                                         f"got {_checks.show(act)}")
+                arr = np.asarray(acts, dtype=np.float64)
                 if arr.shape != (len(ids), 2):
                     raise ValueError(f"continuous actions must have shape (2,), got {arr.shape[1:]}")
                 if not np.isfinite(arr).all():
@@ -524,10 +562,12 @@ class PedestrianEvacuationEnv(ParallelEnv):
                 heading[idx] = arr[:, 0] * scale
                 speed[idx] = 0.5 * (arr[:, 1] + 1.0)
             else:
-                arr = np.asarray(acts)
-                if arr.shape != (len(ids),) or not np.issubdtype(arr.dtype, np.integer) \
-                        or (arr < 0).any() or (arr > self.n_headings).any():
-                    raise ValueError(f"discrete actions must be integers in [0, {self.n_headings}]")
+                for name_, act in zip((self.possible_agents[i] for i in ids), acts):
+                    if isinstance(act, (bool, np.bool_)) or not isinstance(act, (int, np.integer, np.ndarray)) \
+                            or (isinstance(act, np.ndarray) and (act.shape != () or act.dtype.kind not in "iu")) \
+                            or not 0 <= int(act) <= self.n_headings:
+                        raise ValueError(f"discrete action of {name_} must be an integer in [0, {self.n_headings}], got {_checks.show(act)}")
+                arr = np.asarray([int(a) for a in acts], dtype=np.int64)
                 heading[idx] = self.discrete_headings[arr]
                 speed[idx] = self.discrete_speeds[arr]
             if self.heading == "absolute":
