@@ -104,9 +104,13 @@ def test_batch_bench_cli_runs_and_writes_json(tmp_path):
     from evacgym.cli import main
 
     out = tmp_path / "bb.json"
-    assert main(["batch-bench", "--runs", "3", "--n", "20", "--out", str(out)]) == 0
+    assert main(["batch-bench", "--runs", "3", "--n", "20", "--envs", "2", "--env-steps", "1", "--design-steps", "2",
+                 "--out", str(out)]) == 0
     r = json.loads(out.read_text())
-    assert r["identical_results"] is True and r["runs"] == 3 and r["speedup_batch_2_threads"] > 0
+    ev = r["evacuations"]
+    assert ev["identical_results"] is True and ev["runs"] == 3 and ev["speedup_batch_2_threads"] > 0
+    assert r["door_control"]["sync_env_steps_per_s"] > 0 and r["door_control"]["native_2_vs_1_thread"] > 0
+    assert r["vestibule_design"]["native_env_steps"] >= 2 and r["vestibule_design"]["speedup"] > 0
     with pytest.raises(SystemExit) as exc:
         main(["batch-bench", "--runs", "0"])
     assert exc.value.code == 2
