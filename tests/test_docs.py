@@ -146,10 +146,11 @@ def test_output_check_catches_a_stale_number() -> None:
         compare_output(b, "flow J [p/s]  7.899 8\n")
 
 
-@pytest.mark.parametrize("block", ALL, ids=[b.name for b in ALL])
+RUN = [b for b in ALL if not b.not_run]  # marked blocks are listed by test_every_marker_has_a_reason...
+
+
+@pytest.mark.parametrize("block", RUN, ids=[b.name for b in RUN])
 def test_doc_block(block: Block, tmp_path: Path) -> None:
-    if block.not_run:
-        pytest.skip(f"not run: {block.not_run}")
     got = run_block(block, tmp_path)
     if block.output is not None:
         compare_output(block, got)

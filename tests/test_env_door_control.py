@@ -1,4 +1,4 @@
-"""DoorControl-v0: API checkers, determinism, all-closed / all-open, leaf geometry, closing onto a
+"""DoorControl-v1: API checkers, determinism, all-closed / all-open, leaf geometry, closing onto a
 crowd, vector envs and the import-free ``make`` form."""
 
 import subprocess
@@ -21,7 +21,7 @@ SMALL = dict(n_agents=20, dt=5e-4, time_limit=5.0)
 @pytest.mark.parametrize("layout", ["one-door", "two-door"])
 @pytest.mark.parametrize("action_type", ["continuous", "discrete"])
 def test_gymnasium_check_env(layout, action_type):
-    env = gym.make("evacgym/DoorControl-v0", layout=layout, action_type=action_type, **SMALL)
+    env = gym.make("evacgym/DoorControl-v1", layout=layout, action_type=action_type, **SMALL)
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)
         check_env(env.unwrapped)
@@ -274,7 +274,7 @@ def test_reset_options():
 
 
 def test_make_vec_async_steps_and_resets():
-    envs = gym.make_vec("evacgym:evacgym/DoorControl-v0", num_envs=2, vectorization_mode="async",
+    envs = gym.make_vec("evacgym:evacgym/DoorControl-v1", num_envs=2, vectorization_mode="async",
                         n_agents=20, dt=5e-4, time_limit=2.0)
     try:
         obs, infos = envs.reset(seed=0)
@@ -295,7 +295,7 @@ def test_import_free_make_in_a_fresh_interpreter():
     code = (
         "import sys, gymnasium as gym\n"
         "assert 'evacgym' not in sys.modules\n"
-        "env = gym.make('evacgym:evacgym/DoorControl-v0', n_agents=10, dt=5e-4, time_limit=2.0)\n"
+        "env = gym.make('evacgym:evacgym/DoorControl-v1', n_agents=10, dt=5e-4, time_limit=2.0)\n"
         "obs, _ = env.reset(seed=0)\n"
         "obs, r, *_ = env.step(env.action_space.sample())\n"
         "print(type(env.unwrapped).__name__, obs.shape)\n"
@@ -309,7 +309,7 @@ def test_sb3_ppo_trains_a_few_steps():
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
 
-    venv = make_vec_env("evacgym/DoorControl-v0", n_envs=2, seed=0,
+    venv = make_vec_env("evacgym/DoorControl-v1", n_envs=2, seed=0,
                         env_kwargs=dict(n_agents=10, dt=5e-4, time_limit=2.0, action_type="discrete"))
     model = PPO("MlpPolicy", venv, n_steps=8, batch_size=16, n_epochs=1, seed=0, device="cpu")
     model.learn(total_timesteps=16)

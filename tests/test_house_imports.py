@@ -117,34 +117,11 @@ def test_the_import_walker_sees_lazy_and_relative_imports():
     assert _layer(found[0]) not in ALLOWED["agents"]
 
 
-def test_agents_reach_evaluation_only_through_the_moved_names_forwarder():
-    """The moved names (``evacgym.agents.DesignEvaluator`` ...) are looked up by ``importlib`` in
-    ``agents/_moved.py`` only; no other agents module imports dynamically."""
-    from evacgym.agents import MOVED_TO_EVALUATION
-
+def test_agents_import_nothing_dynamically():
+    """No agents module reaches another layer through importlib (the old forwarders are gone)."""
     for path in sorted((ROOT / "agents").glob("*.py")):
         text = path.read_text(encoding="utf-8")
-        if path.name == "_moved.py":
-            assert "import_module" in text
-            continue
         assert "import_module" not in text and "__import__" not in text, path.name
-    assert all(_layer(m) == "evaluation" for m in MOVED_TO_EVALUATION.values())
-
-
-def test_moved_names_still_import_with_a_warning():
-    import evacgym.agents as agents
-    import evacgym.agents.searchers as searchers
-    from evacgym.evaluation.design_evaluator import DesignEvaluator
-    from evacgym.evaluation.executors import PersistentLocalExecutor, make_search_executor
-
-    with pytest.warns(DeprecationWarning, match="evacgym.evaluation.design_evaluator"):
-        assert agents.DesignEvaluator is DesignEvaluator
-    with pytest.warns(DeprecationWarning, match="evacgym.evaluation.executors"):
-        assert searchers.PersistentLocalExecutor is PersistentLocalExecutor
-    with pytest.warns(DeprecationWarning):
-        assert searchers.make_search_executor is make_search_executor
-    with pytest.raises(AttributeError):
-        agents.no_such_name  # noqa: B018
 
 
 def test_agents_confidence_interval_matches_evaluation_stats():

@@ -1,4 +1,4 @@
-"""VestibuleDesign-v0 and DoorControl-v0 name the blocking measurements alike: the engine's kinds."""
+"""VestibuleDesign-v0 and DoorControl-v1 name the blocking measurements alike: the engine's kinds."""
 
 import numpy as np
 

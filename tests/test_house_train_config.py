@@ -57,7 +57,7 @@ def test_door_control_config_rebuilds_the_env(tmp_path):
                              hyper={"n_steps": 8, "batch_size": 8, "n_epochs": 1}, eval_freq=0, eval_episodes=1,
                              checkpoint_every=8, progress=False, quiet=True)
     cfg = json.loads((out / "config.json").read_text())
-    _check_schema(cfg, "evacgym/DoorControl-v0", "ppo")
+    _check_schema(cfg, "evacgym/DoorControl-v1", "ppo")
     env = gym.make(**cfg["env"])
     u = env.unwrapped
     assert (u.dt, u.w, u.n_agents, u.reward_kind) == (DEFAULT_DT, 14.0, 20, "evacuated")
@@ -113,11 +113,11 @@ def test_resumed_design_run_reports_simulations_now_and_in_total(tmp_path, capsy
 
 
 def test_resume_conflict_reads_the_former_schema():
-    old = {"env_id": "evacgym/DoorControl-v0", "env_kwargs": {"n_agents": 20}, "seed": 1}
-    new = {"env": trainer_config.env_section("evacgym/DoorControl-v0", {"n_agents": 20}), "seed": 1}
+    old = {"env_id": "evacgym/DoorControl-v1", "env_kwargs": {"n_agents": 20}, "seed": 1}
+    new = {"env": trainer_config.env_section("evacgym/DoorControl-v1", {"n_agents": 20}), "seed": 1}
     assert trainer_config.resume_conflict(old, new, ("env", "seed")) is None
     assert trainer_config.resume_conflict(old, {**new, "seed": 2}, ("env", "seed")) == "seed"
     with pytest.raises(ValueError, match="id"):
-        trainer_config.env_section("evacgym/DoorControl-v0", {"id": 3})
+        trainer_config.env_section("evacgym/DoorControl-v1", {"id": 3})
     with pytest.raises(ValueError, match="env"):
         trainer_config.make_env({"algo": "ppo"})

@@ -228,7 +228,7 @@ def test_killed_sweep_resumes_with_every_row_exactly_once(tmp_path):
 
 # ---------------------------------------------------------------------------- grid search
 def test_grid_search_returns_the_best_mean_flow_with_ci():
-    from evacgym.agents import grid_search
+    from evacgym.evaluation.grid_search import grid_search
 
     res = grid_search("one-door", d=[4], w=[4, 6], n_agents=20, seeds=2, dt=5e-4, time_limit=20, workers=0)
     assert len(res.table) == 2 and res.n_seeds == 2

@@ -58,7 +58,7 @@ def test_train_door_control_end_to_end(tmp_path):
     assert res["timesteps"] == 16
     assert res["heldout"]["ppo"]["n"] == 1
     model = PPO.load(out / "model.zip")
-    env = gym.make("evacgym/DoorControl-v0", **DOOR_ENV)
+    env = gym.make("evacgym/DoorControl-v1", **DOOR_ENV)
     obs, _ = env.reset(seed=0)
     action, _ = model.predict(obs, deterministic=True)
     assert env.action_space.contains(np.asarray(action, dtype=np.float32))

@@ -67,7 +67,7 @@ def test_record_video_writes_an_mp4(tmp_path):
     pytest.importorskip("moviepy")
     import gymnasium as gym
 
-    env = gym.make("evacgym/DoorControl-v0", n_agents=20, time_limit=4.0, render_mode="rgb_array")
+    env = gym.make("evacgym/DoorControl-v1", n_agents=20, time_limit=4.0, render_mode="rgb_array")
     env = gym.wrappers.RecordVideo(env, str(tmp_path / "videos"), episode_trigger=lambda e: True, disable_logger=True)
     env.reset(seed=0)
     done, steps = False, 0
@@ -86,7 +86,7 @@ def test_registries_are_as_the_readme_says():
     import pettingzoo
 
     reg = gymnasium.envs.registration.registry
-    assert "evacgym/VestibuleDesign-v0" in reg and "evacgym/DoorControl-v0" in reg
+    assert "evacgym/VestibuleDesign-v0" in reg and "evacgym/DoorControl-v1" in reg
     assert "evacgym/Pedestrians-v0" not in reg
     assert "evacgym/Pedestrians-v0" in pettingzoo.parallel_registry
     assert "evacgym/Pedestrians-v0" in pettingzoo.aec_registry

@@ -13,17 +13,3 @@ from .searchers import (SEARCHERS, CMAESSearcher, GridSearcher, PPOSearcher, Ran
 from .search_driver import SearchRun, run_search, run_searches  # noqa: F401
 from .door_controllers import (AlwaysOpen, DensityThreshold, PolicyController, StaticOpening,  # noqa: F401
                                evaluate_controller)
-from ._moved import MOVED_TO_EVALUATION, _moved  # noqa: F401
-
-from typing import Any as _Any
-
-
-def grid_search(*args: _Any, **kwargs: _Any) -> _Any:
-    """Deprecated alias of :func:`evacgym.evaluation.grid_search.grid_search` (same arguments)."""
-    return _moved(__name__, "grid_search")(*args, **kwargs)
-
-
-def __getattr__(name: str) -> _Any:
-    if name in MOVED_TO_EVALUATION:
-        return _moved(__name__, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

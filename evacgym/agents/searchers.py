@@ -66,7 +66,6 @@ import numpy as np
 from .design_problem import REEVAL_SEED_BASE, Design, DesignProblem, Evaluation, Evaluator, evaluation_from_rows
 from .sb3_design import PPOSearcher, SACSearcher
 from .search_driver import SearchRun, run_search, run_searches
-from ._moved import MOVED_TO_EVALUATION, _moved
 from .searcher_base import DesignSearcher, _private_rng
 
 __all__ = [
@@ -237,10 +236,3 @@ def make_searcher(name: str, problem: DesignProblem, seed: int = 0, **kw: Any) -
     if name not in SEARCHERS:
         raise ValueError(f"searcher must be one of {tuple(SEARCHERS)}, got {name!r}")
     return SEARCHERS[name](problem, seed, **kw)
-
-
-def __getattr__(name: str) -> Any:
-    """Names that moved to :mod:`evacgym.evaluation` (see ``evacgym.agents.MOVED_TO_EVALUATION``)."""
-    if name in MOVED_TO_EVALUATION:
-        return _moved(__name__, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

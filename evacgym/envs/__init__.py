@@ -2,7 +2,7 @@
 
 * ``evacgym/VestibuleDesign-v0`` — :class:`~evacgym.envs.design.VestibuleDesignEnv`: choose a
   closed vestibule's geometry ``(d, w)``, one evacuation per step;
-* ``evacgym/DoorControl-v0`` — :class:`~evacgym.envs.door_control.DoorControlEnv`: slide the
+* ``evacgym/DoorControl-v1`` — :class:`~evacgym.envs.door_control.DoorControlEnv`: slide the
   vestibule doors open and shut every 0.5 s of an evacuation;
 * :mod:`evacgym.envs.render` — frames coloured by overlap, a window, GIF/MP4 saving.
 

@@ -1,4 +1,4 @@
-"""Sliding leaves for the vestibule doors of a layout (used by ``DoorControl-v0``).
+"""Sliding leaves for the vestibule doors of a layout (used by ``DoorControl-v1``).
 
 Every vestibule door (a door of stage 0) lies in the inner wall, the line ``x = 20`` m. A door's
 *opening* ``f ∈ [0, 1]`` is the fraction of its width left open by its leaves; the leaves are wall

@@ -1,4 +1,4 @@
-"""``evacgym/DoorControl-v0``: open and close the doors of a closed vestibule during an evacuation.
+"""``evacgym/DoorControl-v1``: open and close the doors of a closed vestibule during an evacuation.
 
 The crowd model is the Social Force Model of Sticco, Frank & Dorso, "Faster and safer evacuations
 induced by closed vestibules" (:mod:`evacgym.sfm`); the vestibule geometry is fixed and the
@@ -156,9 +156,9 @@ class DoorControlEnv(FrameRendering, gym.Env):
     ```python
     >>> import gymnasium as gym
     >>> import evacgym
-    >>> env = gym.make("evacgym/DoorControl-v0", n_agents=20, dt=5e-4, time_limit=10.0)
+    >>> env = gym.make("evacgym/DoorControl-v1", n_agents=20, dt=5e-4, time_limit=10.0)
     >>> env
-    <OrderEnforcing<PassiveEnvChecker<DoorControlEnv<evacgym/DoorControl-v0>>>>
+    <OrderEnforcing<PassiveEnvChecker<DoorControlEnv<evacgym/DoorControl-v1>>>>
 
     ```
 
@@ -190,19 +190,21 @@ class DoorControlEnv(FrameRendering, gym.Env):
 
     ## Vectorized environment
 
-    ``gymnasium.make_vec("evacgym:evacgym/DoorControl-v0", num_envs=4, vectorization_mode="async")``
-    runs one simulation per process (numba kernels are cached on disk, so workers do not recompile).
+    ``gymnasium.make_vec("evacgym/DoorControl-v1", num_envs=8, vectorization_mode="vector_entry_point")``
+    gives :class:`evacgym.envs.vector.DoorControlVectorEnv`: all scenes advance as one batch of the
+    engine, on all cores, in this process (the same numbers as ``SyncVectorEnv``);
+    ``evacgym.envs.sb3_vec.to_sb3`` makes it an SB3 ``VecEnv``. ``vectorization_mode="async"`` runs
+    one simulation per process (numba kernels are cached on disk, so workers do not recompile).
 
     ## Version History
 
-    * v0: initial version. The ``reward`` argument (default ``"time"``) was added later; the former
-      reward is ``reward="evacuated"``. By Gymnasium's convention a changed reward is a new version:
-      the id ``evacgym/DoorControl-v1`` for the ``"time"`` reward, with ``v0`` pinned to
-      ``reward="evacuated"``, is registered in ``evacgym/__init__.py`` (see :data:`REWARDS`).
+    * v1: the default reward is ``reward="time"`` (minus the time and the overlap cost, see Rewards).
+    * v0: initial version; reward ``"evacuated"`` (agents out per step). ``evacgym/DoorControl-v0``
+      stays registered with ``reward="evacuated"`` so that old results can be reproduced.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
-    _window_title = "evacgym DoorControl-v0"
+    _window_title = "evacgym DoorControl-v1"
 
     def __init__(
         self,

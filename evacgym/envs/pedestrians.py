@@ -24,7 +24,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
-from ..sfm import LAYOUT_KINDS, ROUTING_RULES, Layout, SFMParams, Simulation, make_layout
+from ..sfm import DEFAULT_DT, LAYOUT_KINDS, ROUTING_RULES, Layout, SFMParams, Simulation, make_layout
 from ..sfm.routing import routing_code
 from . import _checks
 from . import _pedestrian_obs as _obs
@@ -267,7 +267,7 @@ class PedestrianEvacuationEnv(ParallelEnv):
 
         # Engine step and substeps per control interval.
         if self.dt is None:  # the engine's default step, shrunk if needed to divide control_dt
-            default_dt = self._make_sim(0, n_agents=1).dt
+            default_dt = DEFAULT_DT
             k = max(1, math.ceil(self.control_dt / default_dt - 1e-9))
             self.dt = self.control_dt / k if abs(k * default_dt - self.control_dt) > 1e-9 * self.control_dt else default_dt
         k = round(self.control_dt / self.dt)

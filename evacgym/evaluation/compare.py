@@ -20,7 +20,7 @@ searcher's row averages its searcher seeds and the fresh seeds, with an interval
 sources of error, which design the searcher seeds found and which initial conditions the fresh seeds
 are (:func:`two_level_ci`). ``ΔJ`` is paired by fresh seed against the reference optimum.
 
-**Door control** (``DoorControl-v0``, doors of width ``--door-w`` when fully open): always-open, the
+**Door control** (``DoorControl-v1``, doors of width ``--door-w`` when fully open): always-open, the
 best static opening (selected on ``--door-select-seeds`` selection seeds among ``w_grid / door_w``,
 or given by ``--best-static-w``), the density-threshold controller and a trained PPO policy
 (``--door-ppo model.zip`` from ``evacgym train door-control``), all on the same fresh seeds
@@ -524,7 +524,7 @@ def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, s
                 trained_env = env_kwargs_of(saved) if "env" in saved else saved.get("env_kwargs", {})
                 diff = {k: (trained_env.get(k), v) for k, v in env_kwargs.items() if trained_env.get(k) != v}
                 if diff:
-                    raise ValueError(f"--door-ppo {ppo_model} was trained on another DoorControl-v0 configuration: "
+                    raise ValueError(f"--door-ppo {ppo_model} was trained on another DoorControl-v1 configuration: "
                                      f"{diff} (trained, here)")
             specs[c] = ("ppo", {"model": str(ppo_model)})
     if progress:

@@ -6,43 +6,14 @@ reported as ``n_unfinished``); densities, overlaps and blocking probabilities us
 
 from __future__ import annotations
 
-import math
 from typing import Any, Iterable, Mapping, Sequence
+
+from ..agents._ci import mean_ci, t975  # one implementation (agents may not import evaluation)
 
 __all__ = ["t975", "mean_ci", "aggregate", "POINT_KEYS", "format_table"]
 
 #: Columns that identify a grid point (rows that differ only in seed are averaged).
 POINT_KEYS = ("layout", "d", "w", "v_d", "n_agents", "dt", "time_limit", "options", "engine_version")
-
-# Two-sided 95 % quantiles of Student's t for df = 1..30.
-_T = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
-      2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042]
-
-
-def t975(df: int) -> float:
-    """0.975 quantile of Student's t with ``df`` degrees of freedom (``inf`` for df < 1)."""
-    if df < 1:
-        return math.inf
-    if df <= 30:
-        return _T[df - 1]
-    # Beyond 30: t ≈ z + (z^3 + z) / (4 df) (Cornish–Fisher, error < 1e-3 here).
-    z = 1.959964
-    return z + (z ** 3 + z) / (4 * df)
-
-
-def mean_ci(values: Iterable[float | None]) -> dict[str, float | int | None]:
-    """``n, mean, sd, sem, ci`` (half-width of the 95 % t interval) of the non-None values."""
-    v = [float(x) for x in values if x is not None and math.isfinite(float(x))]
-    n = len(v)
-    if n == 0:
-        return {"n": 0, "mean": None, "sd": None, "sem": None, "ci": None}
-    m = sum(v) / n
-    if n == 1:
-        return {"n": 1, "mean": m, "sd": None, "sem": None, "ci": None}
-    sd = math.sqrt(sum((x - m) ** 2 for x in v) / (n - 1))
-    sem = sd / math.sqrt(n)
-    return {"n": n, "mean": m, "sd": sd, "sem": sem, "ci": t975(n - 1) * sem}
-
 
 _MEASURES = {
     "J": "flow", "rho": "mean_inner_density", "overlap": "mean_overlap", "p_exit": "p_block_exit",

@@ -96,11 +96,10 @@ def engine_source_hash() -> str:
 
 
 def engine_default_dt() -> float:
-    """The engine's default step: the ``dt`` default of :func:`evacgym.sfm.simulate` (it follows the
-    engine when a cheaper validated default is set there)."""
-    from ..sfm import simulate
+    """The engine's default step, :data:`evacgym.sfm.DEFAULT_DT` [s]."""
+    from ..sfm import DEFAULT_DT
 
-    return float(inspect.signature(simulate).parameters["dt"].default)
+    return float(DEFAULT_DT)
 
 
 def _engine_option_names() -> tuple[set[str], set[str]]:

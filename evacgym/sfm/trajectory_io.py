@@ -98,12 +98,10 @@ def record_trajectory(
         dt: step [s] (default: :func:`~evacgym.sfm.simulate`'s default).
         sim_options: further :class:`~evacgym.sfm.simulate.Simulation` arguments (``routing``, ...).
     """
-    import inspect
-
-    from .simulate import Scenario, Simulation, simulate
+    from .simulate import DEFAULT_DT, Scenario, Simulation
 
     if dt is None:
-        dt = inspect.signature(simulate).parameters["dt"].default
+        dt = DEFAULT_DT
     if not (isinstance(fps, (int, float)) and 0 < fps <= 1000):
         raise ValueError(f"fps must be in (0, 1000], got {fps!r}")
     k = round(1.0 / (fps * dt))

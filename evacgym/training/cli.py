@@ -16,7 +16,7 @@ TRAINERS: dict[str, tuple[str, str]] = {
     "pedestrians": ("evacgym.training.train_pedestrians",
                     "parameter-shared PPO where every pedestrian is an agent (PettingZoo env)"),
     "design": ("evacgym.training.train_design", "PPO or SAC choosing the vestibule design (VestibuleDesign-v0)"),
-    "door-control": ("evacgym.training.train_door_control", "PPO opening and closing the vestibule doors (DoorControl-v0)"),
+    "door-control": ("evacgym.training.train_door_control", "PPO opening and closing the vestibule doors (DoorControl-v1)"),
 }
 
 

@@ -1,4 +1,4 @@
-"""Train PPO (Stable-Baselines3) on ``evacgym/DoorControl-v0`` (``evacgym train door-control``).
+"""Train PPO (Stable-Baselines3) on ``evacgym/DoorControl-v1`` (``evacgym train door-control``).
 
 Every 0.5 s of an evacuation the policy sets the target opening of each vestibule door. Training
 episodes draw their simulation seed below :data:`EVAL_SEED_BASE` (a wrapper seeded by ``--seed``);
@@ -34,7 +34,7 @@ from .train_design import HeldOutSeeds, _hyper, _json_default, _versions, latest
 __all__ = ["train", "add_arguments", "run", "EVAL_SEED_BASE", "env_kwargs_from", "ENV_ID"]
 
 #: The env this trainer trains on.
-ENV_ID = "evacgym/DoorControl-v0"
+ENV_ID = "evacgym/DoorControl-v1"
 
 
 def _train_seeds_wrapper(env, base_seed: int):
@@ -81,7 +81,7 @@ def train(
     verbose: int = 0,
     quiet: bool = False,
 ) -> dict:
-    """Train PPO on ``DoorControl-v0(**env_kwargs)`` for ``timesteps`` control steps in total.
+    """Train PPO on ``DoorControl-v1(**env_kwargs)`` for ``timesteps`` control steps in total.
 
     ``env_kwargs`` without ``dt`` use the env's default step (recorded in ``config.json``'s ``env``
     section, which ``gymnasium.make(**config["env"])`` rebuilds). Returns ``result.json``."""
@@ -183,7 +183,7 @@ def train(
 
 # ------------------------------------------------------------------------------------- CLI
 def add_env_arguments(p: argparse.ArgumentParser, prefix: str = "") -> None:
-    g = p.add_argument_group("environment (DoorControl-v0)")
+    g = p.add_argument_group("environment (DoorControl-v1)")
     g.add_argument(f"--{prefix}layout", default="one-door", choices=["one-door", "two-door"])
     g.add_argument(f"--{prefix}d", type=float, default=4.0, help="vestibule width [agent diameters] (4)")
     g.add_argument(f"--{prefix}w", type=float, default=14.0, help="door width when fully open [agent diameters] (14)")
@@ -204,7 +204,7 @@ def add_env_arguments(p: argparse.ArgumentParser, prefix: str = "") -> None:
 
 
 def env_kwargs_from(args: argparse.Namespace, prefix: str = "") -> dict:
-    """``DoorControl-v0`` kwargs of the options of :func:`add_env_arguments` (``dt`` only when given)."""
+    """``DoorControl-v1`` kwargs of the options of :func:`add_env_arguments` (``dt`` only when given)."""
     dest = prefix.replace("-", "_")
     a = {k[len(dest):]: v for k, v in vars(args).items() if k.startswith(dest)}
     kw = {"layout": a["layout"], "d": a["d"], "w": a["w"], "n_agents": a["n_agents"], "v_d": a["vd"],
