@@ -26,11 +26,12 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "evacgym"
 
 ALLOWED: dict[str, set[str]] = {
-    "sfm": {"sfm"},
-    "envs": {"envs", "sfm", "root"},
-    "agents": {"agents", "envs", "sfm", "root"},
-    "training": {"training", "agents", "envs", "sfm", "root"},
-    "evaluation": {"evaluation", "training", "agents", "envs", "sfm", "root"},
+    "util": {"util"},  # evacgym/_fileio.py, _cliargs.py: import no other evacgym module
+    "sfm": {"sfm", "util"},
+    "envs": {"envs", "sfm", "root", "util"},
+    "agents": {"agents", "envs", "sfm", "root", "util"},
+    "training": {"training", "agents", "envs", "sfm", "root", "util"},
+    "evaluation": {"evaluation", "training", "agents", "envs", "sfm", "root", "util"},
 }
 
 
@@ -84,6 +85,8 @@ def _layer(module: str) -> str | None:
         return parts[1]
     if parts[1] in ("cli", "_register"):
         return parts[1]
+    if parts[1] in ("_fileio", "_cliargs"):
+        return "util"
     raise AssertionError(f"unknown evacgym module {module!r}: add it to a layer")
 
 

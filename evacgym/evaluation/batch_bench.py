@@ -19,10 +19,10 @@ and written to ``--out``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import tempfile
 import time
+
+from .._fileio import atomic_write_json
 
 
 def _positive_int(text: str) -> int:
@@ -51,22 +51,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--what", choices=("all", "runs", "door", "design"), default="all",
                    help="which benchmarks: evacuations, DoorControl vector envs, VestibuleDesign (default all)")
     p.add_argument("--out", default="results/batch_bench.json", help="JSON output (written atomically)")
-
-
-def _write_json(path: str, data: dict) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".batch_bench.", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2)
-    os.chmod(tmp, 0o666 & ~_umask())
-    os.replace(tmp, path)
-
-
-def _umask() -> int:
-    m = os.umask(0)
-    os.umask(m)
-    return m
 
 
 def bench(runs: int, n: int, layout: str, d: float | None, w: float | None, vd: float, threads: int) -> dict:
@@ -208,7 +192,7 @@ def run(args) -> int:
         print(f"  native vector env, {r['envs']} envs, {t} threads {r['native_vector_env_steps_per_s']:8.3f} env-steps/s  "
               f"x{r['speedup']:.2f}")
     if args.what not in ("all", "runs"):
-        _write_json(args.out, result)
+        atomic_write_json(args.out, result)
         print(f"wrote {args.out}")
         return 0
     r = bench(args.runs, args.n, args.layout, d, args.w, args.vd, args.threads)
@@ -223,6 +207,6 @@ def run(args) -> int:
         print(f"  {label:<30}{wall:8.2f} s  {r['runs'] / wall:6.2f} runs/s  x{ratio:.2f}")
     print(f"  identical results: {r['identical_results']}   mean J = {r['mean_flow']:.3f} p/s")
     ok = r["identical_results"]
-    _write_json(args.out, result)
+    atomic_write_json(args.out, result)
     print(f"wrote {args.out}")
     return 0 if ok else 1

@@ -14,7 +14,7 @@ import json
 import math
 
 from .._fileio import check_writable
-from ..cli import MAX_SEED, int_arg, real_arg
+from .._cliargs import MAX_SEED, int_arg, real_arg
 from ..sfm import LAYOUT_KINDS, ROUTING_RULES, Scenario, SFMParams, make_layout, simulate
 from ..sfm.integrate import INTEGRATORS
 from ..sfm.simulate import DEFAULT_DT, DEFAULT_INTEGRATOR

@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 from .._fileio import check_writable, is_read_only
-from ..cli import MAX_SEED, int_arg, real_arg
+from .._cliargs import MAX_SEED, int_arg, real_arg
 from .sweep import MAX_TASKS
 
 _GRID_FLAGS = ("layout", "d", "w", "none_w", "vd", "n", "seeds", "seed_base", "dt", "time_limit", "option")

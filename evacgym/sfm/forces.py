@@ -35,7 +35,7 @@ import numba as nb
 from .neighbours import cell_of
 
 __all__ = ["desire", "social", "body", "sliding", "wall_sliding", "sliding_decay", "wall_propagator",
-           "pair_kernel", "wall_pass", "closest_on_segment"]
+           "near_weight", "pair_kernel", "wall_pass", "closest_on_segment"]
 
 _INLINE = dict(cache=True, error_model="numpy", inline="always")
 
@@ -97,6 +97,19 @@ def wall_propagator(wxx, wxy, wyy, s):
             sh = s * math.exp(-s * mu)
         return ch - sh * (wxx - mu), -sh * wxy, ch - sh * (wyy - mu)
     return 1.0, 0.0, 1.0
+
+
+@nb.njit(**_INLINE)
+def near_weight(gap, g0, g1):
+    """Multiple time stepping: the share of a pair's social force that is *near* (computed every
+    step) at surface gap ``gap`` [m]: 1 below ``g0``, 0 above ``g1``, a smoothstep in between; the
+    rest, ``1 − weight``, is *far* (applied as an impulse every few steps)."""
+    if gap <= g0:
+        return 1.0
+    if gap >= g1:
+        return 0.0
+    u = (g1 - gap) / (g1 - g0)
+    return u * u * (3.0 - 2.0 * u)
 
 
 @nb.njit(**_INLINE)

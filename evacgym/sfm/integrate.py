@@ -48,7 +48,7 @@ import math
 import numba as nb
 
 from .crossing import cross_doors, remove_evacuated
-from .forces import desire, pair_kernel, sliding_decay, wall_pass, wall_propagator
+from .forces import desire, near_weight, pair_kernel, sliding_decay, wall_pass, wall_propagator
 from .routing import desired_direction
 from .state import FAULT_NONE, FAULT_NONFINITE, FAULT_OVERLAP, FAULT_SPEED, FAULT_WALL
 from .verlet_list import build_half_list, sort_by_cell
@@ -142,7 +142,10 @@ def pairs_serial(n, agents, scratch, settings, tally):
     inv_b = 1.0 / settings.B
     kn = settings.k_n
     kt = settings.kappa_t
-    cut = settings.cutoff
+    mts = settings.far_every > 1
+    cut = settings.far_gap1 if mts else settings.cutoff
+    g0 = settings.far_gap0
+    g1 = settings.far_gap1
     s2 = -2.0 * (0.5 * settings.dt) / settings.mass
     x = agents.x
     y = agents.y
@@ -181,6 +184,10 @@ def pairs_serial(n, agents, scratch, settings, tally):
             if r2 >= rc * rc or r2 == 0.0:
                 continue
             gx, gy, g, tx, ty = pair_kernel(dx, dy, r2, rij, vx[j] - vxi, vy[j] - vyi, A, inv_b, kn, kt, mode)
+            if mts and -g > g0:  # part of this social force is far (see pairs_far)
+                wn = near_weight(-g, g0, g1)
+                gx *= wn
+                gy *= wn
             fxi += gx
             fyi += gy
             fx[j] -= gx
@@ -215,7 +222,10 @@ def _pair_forces_parallel(n, agents, scratch, settings):
     inv_b = 1.0 / settings.B
     kn = settings.k_n
     kt = settings.kappa_t
-    cut = settings.cutoff
+    mts = settings.far_every > 1
+    cut = settings.far_gap1 if mts else settings.cutoff
+    g0 = settings.far_gap0
+    g1 = settings.far_gap1
     x = agents.x
     y = agents.y
     vx = agents.vx
@@ -243,6 +253,10 @@ def _pair_forces_parallel(n, agents, scratch, settings):
                 pc[k] = -math.inf  # no interaction
                 continue
             gx, gy, g, tx, ty = pair_kernel(dx, dy, r2, rij, vx[j] - vxi, vy[j] - vyi, A, inv_b, kn, kt, mode)
+            if mts and -g > g0:
+                wn = near_weight(-g, g0, g1)
+                gx *= wn
+                gy *= wn
             pfx[k] = gx
             pfy[k] = gy
             pc[k] = g
@@ -318,6 +332,67 @@ def pairs_parallel(n, agents, scratch, settings, tally):
     tally.overlap_i[0] = gi
     tally.overlap_j[0] = gj
     return nc
+
+
+@nb.njit(**_JIT)
+def pairs_far(n, agents, scratch, settings):
+    """Multiple time stepping (r-RESPA with impulses): the *far* part ``(1 − w) f_s`` of the social
+    forces (Eq. 3, ``w`` = :func:`.forces.near_weight` of the surface gap, so pairs closer than
+    ``far_gap0`` have none) of slots ``0..n-1`` into ``scratch.ffx, ffy`` [N], by Newton's third
+    law in increasing pair order. The step loop applies it as a kick of ``far_every · dt`` every
+    ``far_every`` steps; every step's pair forces carry only the near part ``w f_s`` (and all contact
+    forces). Far pairs are never in contact, so this part is conservative and smooth."""
+    A = settings.A
+    inv_b = 1.0 / settings.B
+    cut = settings.cutoff
+    g0 = settings.far_gap0
+    g1 = settings.far_gap1
+    x = agents.x
+    y = agents.y
+    rad = agents.rad
+    nb_start = scratch.nb_start
+    nb_j = scratch.nb_j
+    ffx = scratch.ffx
+    ffy = scratch.ffy
+    for i in range(n):
+        ffx[i] = 0.0
+        ffy[i] = 0.0
+    for i in range(n):
+        xi = x[i]
+        yi = y[i]
+        ri = rad[i]
+        fxi = ffx[i]
+        fyi = ffy[i]
+        for k in range(nb_start[i], nb_start[i + 1]):
+            j = nb_j[k]
+            dx = xi - x[j]
+            dy = yi - y[j]
+            rij = ri + rad[j]
+            lo = rij + g0
+            rc = rij + cut
+            r2 = dx * dx + dy * dy
+            if r2 >= rc * rc or r2 <= lo * lo:
+                continue
+            gx, gy, g, tx, ty = pair_kernel(dx, dy, r2, rij, 0.0, 0.0, A, inv_b, 0.0, 0.0, 1)
+            wf = 1.0 - near_weight(-g, g0, g1)
+            gx *= wf
+            gy *= wf
+            fxi += gx
+            fyi += gy
+            ffx[j] -= gx
+            ffy[j] -= gy
+        ffx[i] = fxi
+        ffy[i] = fyi
+
+
+@nb.njit(**_JIT)
+def far_kick(n, agents, scratch, settings, span):
+    """``v += span · f_far / m`` for slots ``0..n-1`` (``span`` [s]), after :func:`pairs_far`."""
+    pairs_far(n, agents, scratch, settings)
+    c = span / settings.mass
+    for i in range(n):
+        agents.vx[i] += c * scratch.ffx[i]
+        agents.vy[i] += c * scratch.ffy[i]
 
 
 @nb.njit(**_JIT)
@@ -437,6 +512,7 @@ def advance(agents, control, geometry, scratch, settings, tally, fault, n_steps,
     h = 0.5 * dt / settings.mass
     edes = math.exp(-(0.5 * dt) / settings.tau)
     split = settings.integrator == 1
+    far_every = settings.far_every
     x = agents.x
     y = agents.y
     vx = agents.vx
@@ -451,6 +527,8 @@ def advance(agents, control, geometry, scratch, settings, tally, fault, n_steps,
         step = tally.step[0]
         t = step * dt
         if tally.phase[0] == 0:
+            if far_every > 1 and step == 0:
+                far_kick(n, agents, scratch, settings, 0.5 * far_every * dt)  # the first outer half kick
             if split:
                 dissipate(n, agents, scratch, tally.contacts[0], edes, True)
             # Half kick, drift, door crossings.
@@ -505,6 +583,9 @@ def advance(agents, control, geometry, scratch, settings, tally, fault, n_steps,
             return taken + 1
         tally.step[0] = step + 1
         taken += 1
+        if far_every > 1 and (step + 1) % far_every == 0:
+            # outer kicks of two outer steps at the same positions: one kick of far_every * dt
+            far_kick(n, agents, scratch, settings, far_every * dt)
         if tally.evacuated[0] >= n_target:
             break
     return taken

@@ -277,6 +277,11 @@ class Simulation:
         threads: numba threads for ``parallel`` (default: numba's setting).
         wall_lookup: ``"cells"`` (each agent looks only at the walls listed for its 0.5 m cell)
             or ``"all"`` (every wall, every agent; the same forces, for benchmarking the lookup).
+        far_every: multiple time stepping: the far part of the agent–agent social forces (surface
+            gaps beyond about ``far_gap``) is evaluated every ``far_every`` steps and applied as an
+            impulse (r-RESPA); 1 (default) evaluates every force every step. In ``[1, 64]``.
+        far_gap: surface gap [m] beyond which a pair's social force is all far (a smooth switch
+            over the 0.1 m below it), in ``(0.1, social_cutoff]``; used when ``far_every > 1``.
 
     The state lives in typed containers (:mod:`evacgym.sfm.state`); read it through
     :meth:`snapshot`, :meth:`active` and the read-only views ``x, y, vx, vy, ids, stage``.
@@ -302,6 +307,8 @@ class Simulation:
         reorder: bool | None = None,
         threads: int | None = None,
         wall_lookup: str = "cells",
+        far_every: int = 1,
+        far_gap: float = 0.3,
     ) -> None:
         if not isinstance(layout, Layout):
             raise TypeError(f"layout must be a Layout, got {type(layout).__name__}")
@@ -359,12 +366,18 @@ class Simulation:
         if wall_lookup not in WALL_LOOKUPS:
             raise ValueError(f"wall_lookup must be one of {WALL_LOOKUPS}, got {wall_lookup!r}")
         self.wall_lookup = wall_lookup
+        if isinstance(far_every, (bool, np.bool_)) or not isinstance(far_every, (int, np.integer)) or not (
+                1 <= far_every <= 64):
+            raise ValueError(f"far_every must be an integer in [1, 64], got {far_every!r}")
+        self.far_every = int(far_every)
+        self.far_gap = _positive_real("far_gap", far_gap, 0.1, p.social_cutoff)
         self.n_agents = n
         self.initial_positions = pos.copy()
         self.initial_velocities = vel.copy()
 
         self._settings = make_settings(p, dt=self.dt, skin=self.skin, removal_distance=self.removal_distance,
-                                       integrator=mode, parallel=self.parallel, reorder=self.reorder, routing=rule)
+                                       integrator=mode, parallel=self.parallel, reorder=self.reorder, routing=rule,
+                                       far_every=self.far_every, far_gap=self.far_gap)
         walls = layout.wall_array()
         ag = alloc_agents(n, len(walls))
         ag.x[:] = pos[:, 0]
@@ -403,7 +416,8 @@ class Simulation:
             cfac=np.zeros(1), ctx=np.zeros(1), cty=np.zeros(1),
             cell_start=np.zeros(self.grid.n_cells + 1, dtype=np.int64), cell_items=np.zeros(n, dtype=np.int64),
             agent_cell=np.zeros(n, dtype=np.int64), udx=np.zeros(n), udy=np.zeros(n), wprop=np.zeros((n, 3)),
-            flag=np.full(n, -1, dtype=np.int64))
+            flag=np.full(n, -1, dtype=np.int64), ffx=np.zeros(n if self.far_every > 1 else 1),
+            ffy=np.zeros(n if self.far_every > 1 else 1))
         self._alloc_pairs(list_capacity(n, p.social_cutoff + self.skin, p.radius))
         self._alloc_contacts(4 * n + 64)
         self.set_walls(walls)
@@ -947,7 +961,8 @@ class Evacuation:
             wall_time_s=self.wall_time_s,
             trajectory=trajectory,
             options={"routing": sim.routing, "integrator": sim.integrator, "skin": sim.skin,
-                     "social_cutoff": params.social_cutoff},
+                     "social_cutoff": params.social_cutoff,
+                     **({"far_every": sim.far_every, "far_gap": sim.far_gap} if sim.far_every > 1 else {})},
         )
 
 
@@ -976,6 +991,8 @@ def simulate(
     skin: float = DEFAULT_SKIN,
     reorder: bool | None = None,
     threads: int | None = None,
+    far_every: int = 1,
+    far_gap: float = 0.3,
 ) -> EvacuationResult:
     """Run one evacuation until ``evac_fraction`` of the agents left or ``time_limit`` [s].
 
@@ -990,7 +1007,7 @@ def simulate(
         record: keep positions and velocities at every sample (:class:`Trajectory`).
         blocking_band: how far upstream of a site's line agents are candidates [m].
         progress: show a tqdm bar over simulated time.
-        integrator, skin, reorder, threads: numerics, see :class:`Simulation`.
+        integrator, skin, reorder, threads, far_every, far_gap: numerics, see :class:`Simulation`.
         Other arguments: see :class:`Simulation`.
 
     Returns:
@@ -1000,5 +1017,6 @@ def simulate(
                      evac_fraction=evac_fraction, sample_interval=sample_interval, measure=measure, record=record,
                      blocking_band=blocking_band, positions=positions, velocities=velocities, stages=stages,
                      initial_speed=initial_speed, dt=dt, routing=routing, removal_distance=removal_distance,
-                     parallel=parallel, integrator=integrator, skin=skin, reorder=reorder, threads=threads)
+                     parallel=parallel, integrator=integrator, skin=skin, reorder=reorder, threads=threads,
+                     far_every=far_every, far_gap=far_gap)
     return run.run(progress)

@@ -162,6 +162,8 @@ class Scratch(NamedTuple):
     udy: np.ndarray
     wprop: np.ndarray  #: (n, 3) wall friction propagators ``exp(−W s/m)`` (xx, xy, yy)
     flag: np.ndarray  #: wall pierced by each slot at the last evaluation, or -1
+    ffx: np.ndarray  #: far social force x of each slot at the last far evaluation [N] (size 1 if off)
+    ffy: np.ndarray
 
 
 class Settings(NamedTuple):
@@ -188,15 +190,20 @@ class Settings(NamedTuple):
     cutoff: float  #: social cutoff (surface gap) [m]
     v_max: float  #: speed guard [m/s]
     max_overlap: float  #: pair-overlap guard [m]
+    far_every: int  #: multiple time stepping: far social forces every this many steps (1: off)
+    far_gap0: float  #: surface gap where the far part starts to take over [m]
+    far_gap1: float  #: surface gap beyond which a pair's force is all far [m]
 
 
 def make_settings(p: SFMParams, *, dt: float, skin: float, removal_distance: float, integrator: int,
-                  parallel: bool, reorder: bool, routing: int) -> Settings:
-    """The :class:`Settings` of a parameter set and the numerics."""
+                  parallel: bool, reorder: bool, routing: int, far_every: int = 1, far_gap: float = 0.3,
+                  far_band: float = 0.1) -> Settings:
+    """The :class:`Settings` of a parameter set and the numerics (``far_*``: see
+    :func:`.integrate.pairs_far`)."""
     return Settings(float(dt), float(skin), float(removal_distance), int(integrator), bool(parallel), bool(reorder),
                     int(routing), float(p.A), float(p.B), float(p.kappa_t), float(p.k_n), float(p.wall_friction),
                     float(p.tau), float(p.mass), float(p.v_d), float(p.social_cutoff), float(p.speed_limit),
-                    float(p.overlap_limit))
+                    float(p.overlap_limit), int(far_every), float(far_gap - far_band), float(far_gap))
 
 
 class Tally(NamedTuple):
