@@ -22,7 +22,7 @@ def test_vec_env_slots_end_when_their_pedestrian_leaves():
         obs, rew, dones, infos = venv.step(sfm_policy(obs))
         for i, inf in enumerate(infos):
             if inf.get("dead"):
-                assert dones[i] and rew[i] == 0
+                assert not dones[i] and rew[i] == 0
                 dead_seen[i] = True
             elif dones[i]:
                 ends[i] += 1

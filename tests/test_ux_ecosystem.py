@@ -53,9 +53,6 @@ def _adapter_episodes(n_agents: int = 6):
     return episodes, returns
 
 
-@pytest.mark.xfail(strict=True, reason="evacgym/training/train_pedestrians.py (not owned here) reports every "
-                   "dead slot as done each step, so VecMonitor counts 1-step 0-reward episodes; the fix is in "
-                   "the ux report (dead slots: done=False)")
 def test_vecmonitor_counts_one_episode_per_pedestrian():
     episodes, returns = _adapter_episodes()
     assert len(episodes) == 6  # one per pedestrian of the one evacuation

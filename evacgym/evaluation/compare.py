@@ -39,9 +39,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any, Sequence
@@ -57,16 +55,9 @@ CONTROLLER_NAMES = ("always-open", "best-static", "density-threshold", "ppo")
 
 # ------------------------------------------------------------------------------------ helpers
 def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    from .._fileio import atomic_write_text
+
+    atomic_write_text(path, text)  # atomic, with the mode the umask implies (mkstemp alone gives 0600)
 
 
 def _ci(values) -> dict:
@@ -362,15 +353,13 @@ def _plot(result: dict, path: Path) -> None:
     for row, part in zip(grid, parts):
         (_plot_design if part == "design" else _plot_doors)(result[part], row)
     fig.tight_layout()
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(fd)
+    from .._fileio import atomic_path
+
     try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
+        with atomic_path(path, suffix=".png") as tmp:
+            fig.savefig(tmp, dpi=110)
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _plot_doors(res: dict, axes: Sequence[Any]) -> None:

@@ -159,8 +159,7 @@ def _vec_env_class():
                         self._obs[i] = obs[a]
                 if not env.agents:
                     self._reset_copy(e)
-            dead = ~was_alive
-            dones[dead] = True
+            dead = ~was_alive  # a departed pedestrian's slot: zeros, not done (its episode already ended)
             for i in np.flatnonzero(dead):
                 infos[i] = {"dead": True}
             self.dead_transitions += int(dead.sum())
