@@ -2,7 +2,10 @@
 
 Each subcommand lives in the module that owns its work and provides
 ``add_arguments(parser)`` and ``run(args) -> int``; this file only dispatches.
-Bad arguments print a one-line error and exit with status 2.
+Bad arguments print a one-line error and exit with status 2 (argparse's usage errors, and any
+``ValueError`` a subcommand raises while checking its inputs). A run that fails (the engine's
+:class:`~evacgym.sfm.SimulationError`, an unwritable or full output, a corrupt store) prints a
+one-line error and exits with status 1. ``EVACGYM_TRACEBACK=1`` shows the full traceback instead.
 """
 
 from __future__ import annotations
@@ -24,6 +27,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "calibrate": ("evacgym.evaluation.calibrate", "fit the paper's unstated choices (readings) to target observables"),
     "train": ("evacgym.training.cli", "train RL agents (design, door-control, pedestrians)"),
 }
+
+
+from ._cliargs import MAX_SEED, int_arg, real_arg  # noqa: E402,F401  (argument types of the subcommands)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -56,11 +62,31 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2
+    import os
+    import sqlite3
+
+    from .sfm.errors import SimulationError
+
+    if os.environ.get("EVACGYM_TRACEBACK"):
+        return int(args._run(args) or 0)
     try:
         return int(args._run(args) or 0)
-    except ValueError as exc:
-        print(f"evacgym {args.command}: error: {exc}", file=sys.stderr)
+    except SimulationError as exc:  # a run left the model's physical regime: a result, not a bug
+        print(f"evacgym {args.command}: simulation failed: {_one_line(exc)}", file=sys.stderr)
+        return 1
+    except ValueError as exc:  # bad input (checked before running)
+        print(f"evacgym {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except (OSError, sqlite3.Error) as exc:  # unwritable or full disk, corrupt database
+        what = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        where = f" ({exc.filename})" if isinstance(exc, OSError) and exc.filename else ""
+        print(f"evacgym {args.command}: error: {what}{where}", file=sys.stderr)
+        return 1
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
 
 
 if __name__ == "__main__":

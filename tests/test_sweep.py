@@ -14,7 +14,7 @@ import time
 
 import pytest
 
-from evacgym.evaluation.executors import DaskExecutor, LocalExecutor, SerialExecutor, make_executor
+from evacgym.evaluation.executors import BatchExecutor, DaskExecutor, LocalExecutor, SerialExecutor, make_executor
 from evacgym.evaluation.store import NotComparableError, ResultStore, deterministic
 from evacgym.evaluation.sweep import (SweepSpec, Task, grid_from_mapping, load_spec, parse_seeds, parse_values,
                                       run_sweep, run_task)
@@ -130,7 +130,7 @@ def test_dask_local_cluster_gives_exactly_the_local_rows(local_run, tmp_path, mo
 
 
 def test_make_executor_choices():
-    assert isinstance(make_executor(0), SerialExecutor)
+    assert isinstance(make_executor(0), BatchExecutor)
     assert isinstance(make_executor(3), LocalExecutor) and make_executor(3).workers == 3
     assert isinstance(make_executor(None, "tcp://127.0.0.1:1"), DaskExecutor)
     with pytest.raises(ValueError, match="workers"):
@@ -228,7 +228,7 @@ def test_killed_sweep_resumes_with_every_row_exactly_once(tmp_path):
 
 # ---------------------------------------------------------------------------- grid search
 def test_grid_search_returns_the_best_mean_flow_with_ci():
-    from evacgym.agents import grid_search
+    from evacgym.evaluation.grid_search import grid_search
 
     res = grid_search("one-door", d=[4], w=[4, 6], n_agents=20, seeds=2, dt=5e-4, time_limit=20, workers=0)
     assert len(res.table) == 2 and res.n_seeds == 2

@@ -20,7 +20,7 @@ searcher's row averages its searcher seeds and the fresh seeds, with an interval
 sources of error, which design the searcher seeds found and which initial conditions the fresh seeds
 are (:func:`two_level_ci`). ``ΔJ`` is paired by fresh seed against the reference optimum.
 
-**Door control** (``DoorControl-v0``, doors of width ``--door-w`` when fully open): always-open, the
+**Door control** (``DoorControl-v1``, doors of width ``--door-w`` when fully open): always-open, the
 best static opening (selected on ``--door-select-seeds`` selection seeds among ``w_grid / door_w``,
 or given by ``--best-static-w``), the density-threshold controller and a trained PPO policy
 (``--door-ppo model.zip`` from ``evacgym train door-control``), all on the same fresh seeds
@@ -39,9 +39,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any, Sequence
@@ -57,16 +55,9 @@ CONTROLLER_NAMES = ("always-open", "best-static", "density-threshold", "ppo")
 
 # ------------------------------------------------------------------------------------ helpers
 def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    from .._fileio import atomic_write_text
+
+    atomic_write_text(path, text)  # atomic, with the mode the umask implies (mkstemp alone gives 0600)
 
 
 def _ci(values) -> dict:
@@ -362,15 +353,13 @@ def _plot(result: dict, path: Path) -> None:
     for row, part in zip(grid, parts):
         (_plot_design if part == "design" else _plot_doors)(result[part], row)
     fig.tight_layout()
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(fd)
+    from .._fileio import atomic_path
+
     try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
+        with atomic_path(path, suffix=".png") as tmp:
+            fig.savefig(tmp, dpi=110)
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _plot_doors(res: dict, axes: Sequence[Any]) -> None:
@@ -524,7 +513,7 @@ def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, s
                 trained_env = env_kwargs_of(saved) if "env" in saved else saved.get("env_kwargs", {})
                 diff = {k: (trained_env.get(k), v) for k, v in env_kwargs.items() if trained_env.get(k) != v}
                 if diff:
-                    raise ValueError(f"--door-ppo {ppo_model} was trained on another DoorControl-v0 configuration: "
+                    raise ValueError(f"--door-ppo {ppo_model} was trained on another DoorControl-v1 configuration: "
                                      f"{diff} (trained, here)")
             specs[c] = ("ppo", {"model": str(ppo_model)})
     if progress:
@@ -577,7 +566,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--part", default="all", choices=["all", "design", "doors"], help="what to compare (default all)")
     p.add_argument("--out", default="runs/compare", help="output folder (default runs/compare)")
-    p.add_argument("--workers", type=int, default=None, help="local worker processes (0 = this process; default all cores)")
+    p.add_argument("--workers", type=int, default=None, help="local worker processes (default or 0: this process, each generation one batch on all cores)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address, or 'local' for a LocalCluster")
     p.add_argument("--store", default=None, help="results store (default OUT/runs.sqlite); reruns resume from it")
     p.add_argument("--no-progress", action="store_true")

@@ -32,7 +32,6 @@ import json
 import math
 import os
 import sqlite3
-import tempfile
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -99,12 +98,10 @@ def record_trajectory(
         dt: step [s] (default: :func:`~evacgym.sfm.simulate`'s default).
         sim_options: further :class:`~evacgym.sfm.simulate.Simulation` arguments (``routing``, ...).
     """
-    import inspect
-
-    from .simulate import Scenario, Simulation, simulate
+    from .simulate import DEFAULT_DT, Scenario, Simulation
 
     if dt is None:
-        dt = inspect.signature(simulate).parameters["dt"].default
+        dt = DEFAULT_DT
     if not (isinstance(fps, (int, float)) and 0 < fps <= 1000):
         raise ValueError(f"fps must be in (0, 1000], got {fps!r}")
     k = round(1.0 / (fps * dt))
@@ -257,9 +254,9 @@ def write_jupedsim_sqlite(
         meta[f"evacgym_{k}"] = json.dumps(v) if isinstance(v, (dict, list)) else v
     for k, v in (metadata or {}).items():
         meta[str(k)] = json.dumps(v) if isinstance(v, (dict, list)) else v
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".sqlite", dir=out.parent)
-    os.close(fd)
-    try:
+    from .._fileio import atomic_path
+
+    with atomic_path(out, suffix=".sqlite") as tmp:
         con = sqlite3.connect(tmp)
         try:
             with con:
@@ -282,8 +279,4 @@ def write_jupedsim_sqlite(
                                 [(i, float(t) if np.isfinite(t) else None) for i, t in enumerate(traj.t_evac)])
         finally:
             con.close()
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return out
