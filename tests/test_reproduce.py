@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 import sqlite3
 
+import pytest
+
 from evacgym.cli import main
 from evacgym.evaluation.reproduce import PRESETS, figure_files, plan_tasks
 
@@ -85,3 +87,19 @@ def test_estimate_runs_a_sample_into_the_store_and_extrapolates(tmp_path, capsys
 
 def test_estimate_fraction_is_checked(tmp_path):
     assert main(["reproduce", "--quick", "--out", str(tmp_path / "x"), *TINY, "--estimate", "0"]) == 2
+
+
+def test_reproduce_reading_goes_into_every_task_and_the_report(tmp_path):
+    import argparse
+
+    from evacgym.evaluation import reproduce as R
+
+    p = argparse.ArgumentParser()
+    R.add_arguments(p)
+    args = p.parse_args(["--out", str(tmp_path), "--reading", "paper-literal", "--seeds", "1"])
+    plan = R.plan_from_args(args)
+    tasks = R.plan_tasks(plan)
+    assert tasks and all(dict(t.options).get("reading") == "paper-literal" for t in tasks)
+    assert "paper-literal" in R._reading_lines(plan)[0]
+    with pytest.raises(ValueError):
+        R.plan_from_args(p.parse_args(["--out", str(tmp_path), "--reading", "no-such-reading"]))

@@ -57,6 +57,7 @@ class Plan:
     time_limit_large: float = 600.0
     seed_base: int = 0
     main_vd: float = 6.0
+    reading: str | None = None  #: a reading of :mod:`evacgym.sfm.readings` (None: the engine's default)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -73,6 +74,14 @@ PRESETS: dict[str, Plan] = {
 }
 
 
+def _reading_lines(plan: Plan) -> list[str]:
+    """The report's line naming the reading the runs used."""
+    from ..sfm.readings import get_reading
+
+    r = get_reading(plan.reading or "spec")
+    return [f"- Reading `{r.name}`: {r.justification}"]
+
+
 def plan_tasks(plan: Plan) -> list:
     """The sweep tasks of ``plan`` (duplicates removed)."""
     from .sweep import Grid, SweepSpec
@@ -80,9 +89,10 @@ def plan_tasks(plan: Plan) -> list:
     seeds = list(range(plan.seed_base, plan.seed_base + plan.seeds))
     seeds_l = list(range(plan.seed_base, plan.seed_base + plan.seeds_large))
     dt = [plan.dt] if plan.dt else None
-    common = dict(n_agents=[plan.n], seeds=seeds, dt=dt, time_limit=plan.time_limit)
+    opts = {"reading": plan.reading} if plan.reading else {}
+    common = dict(n_agents=[plan.n], seeds=seeds, dt=dt, time_limit=plan.time_limit, options=opts)
     large = dict(n_agents=[plan.n_large], seeds=seeds_l, dt=dt, time_limit=plan.time_limit_large,
-                 v_d=[plan.main_vd])
+                 v_d=[plan.main_vd], options=opts)
     grids = [
         Grid(layouts=["one-door"], d=plan.d, w=plan.w_one, v_d=plan.v_d, **common),
         Grid(layouts=["two-door"], d=plan.d, w=plan.w_two, v_d=plan.v_d, **common),
@@ -365,6 +375,7 @@ def write_report(plan: Plan, result: dict, points: list[dict], rows: list[dict],
         f"# Reproduction report: closed vestibules ({plan.name})",
         "",
         f"- Generated {_dt.datetime.now().isoformat(timespec='seconds')} by `{command}`",
+        *_reading_lines(plan),
         f"- Engine {engine_version()} (source {engine_source_hash()}), dt = {', '.join(f'{x:g}' for x in dts)} s, "
         f"time limit {plan.time_limit:g} s (N = {plan.n_large}: {plan.time_limit_large:g} s)",
         f"- N = {plan.n}: {plan.seeds} seeds per point (seeds {plan.seed_base}–{plan.seed_base + plan.seeds - 1}); "
@@ -547,6 +558,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     o.add_argument("--d-large", dest="d_large", help="vestibule widths at --n-large")
     o.add_argument("--w-large", dest="w_large", help="door widths at --n-large")
     o.add_argument("--dt", type=float, help="time step [s] (default: the engine's default)")
+    o.add_argument("--reading", help="run under a named reading of the paper's unstated choices "
+                                     "(evacgym.sfm.readings: spec, paper-literal, exit-slip, or a JSON file)")
     o.add_argument("--time-limit", dest="time_limit", type=float, help="simulated time limit [s] (default 300)")
     o.add_argument("--time-limit-large", dest="time_limit_large", type=float,
                    help="time limit at --n-large [s] (default 600)")
@@ -565,6 +578,11 @@ def plan_from_args(args: argparse.Namespace) -> Plan:
         v = getattr(args, arg)
         if v is not None:
             ch[field_] = parse_values(arg, v)
+    if getattr(args, "reading", None) is not None:
+        from ..sfm.readings import get_reading
+
+        get_reading(args.reading)  # unknown names fail here, before any run
+        ch["reading"] = args.reading
     for field_ in ("seeds", "seed_base", "n", "n_large", "seeds_large", "dt", "time_limit", "time_limit_large"):
         v = getattr(args, field_)
         if v is not None:
