@@ -1,9 +1,12 @@
 """evacgym.sfm — the Social Force Model engine of Sticco, Frank & Dorso (closed vestibules).
 
-Modules, one concern each: ``params`` (model constants), ``geometry`` (walls, doors, regions),
-``layouts`` (the paper's three scenes), ``neighbours`` (cell lists), ``forces`` (Eqs. 2–4),
-``routing`` (desired direction), ``integrate`` (velocity Verlet loop), ``measure`` (flow,
-density, overlap, blocking clusters), ``initial`` (initial conditions), ``simulate`` (drivers).
+Modules, one concern each: ``params`` (model constants), ``state`` (the typed containers the
+kernels take), ``geometry`` (walls, doors, regions), ``layouts`` (the paper's three scenes),
+``neighbours`` and ``verlet_list`` (cell and neighbour lists), ``forces`` (Eqs. 2–4, one function
+per term), ``routing`` (desired direction), ``crossing`` (door crossings, removal), ``integrate``
+(the integrators and the step loop), ``measure`` (flow, density, overlap, blocking clusters),
+``initial`` (initial conditions), ``readings`` (named readings of the paper's unstated choices),
+``simulate`` (the stepped simulation and ``simulate()``), ``batch`` (many scenes per call).
 The engine knows nothing of Gymnasium.
 """
 
@@ -11,6 +14,7 @@ from .errors import SimulationError
 from .geometry import BlockingSite, Door, Layout, Region, Segment
 from .layouts import EXIT_WIDTH, LAYOUT_KINDS, ROOM_SIZE, make_layout, no_vestibule, one_door_vestibule, two_door_vestibule
 from .params import DIAMETER, RADIUS, SFMParams
+from .readings import READINGS, Reading, get_reading
 from .routing import ROUTING_RULES
 from .simulate import (ACCURATE_FAST, DEFAULT_DT, DEFAULT_INTEGRATOR, MEASUREMENTS, PAPER_DT, EvacuationResult,
                        Scenario, Simulation, Trajectory, simulate)
@@ -20,5 +24,7 @@ __all__ = [
     "no_vestibule", "one_door_vestibule", "two_door_vestibule", "make_layout", "LAYOUT_KINDS",
     "ROOM_SIZE", "EXIT_WIDTH", "ROUTING_RULES", "Scenario", "Simulation", "EvacuationResult",
     "Trajectory", "simulate", "MEASUREMENTS", "SimulationError", "ACCURATE_FAST", "DEFAULT_DT",
-    "DEFAULT_INTEGRATOR", "PAPER_DT",
+    "DEFAULT_INTEGRATOR", "PAPER_DT", "READINGS", "Reading", "get_reading", "Batch", "simulate_many",
 ]
+
+from .batch import Batch, simulate_many  # noqa: E402  (after simulate, which it builds on)
