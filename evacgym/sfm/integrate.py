@@ -523,6 +523,8 @@ def advance(agents, control, geometry, scratch, settings, tally, fault, n_steps,
     fy = agents.fy
     xref = agents.xref
     yref = agents.yref
+    xold = scratch.xold
+    yold = scratch.yold
     n = tally.active[0]
     taken = 0
     for _ in range(n_steps):
@@ -553,7 +555,9 @@ def advance(agents, control, geometry, scratch, settings, tally, fault, n_steps,
                 s2 = sx * sx + sy * sy
                 if s2 > step2:
                     step2 = s2
-                cross_doors(agents, i, ox, oy, t, dt, geometry, tally)
+                xold[i] = ox
+                yold[i] = oy
+            cross_doors(n, agents, scratch, geometry, tally, t, dt)
             if disp2 > lim2:
                 tally.dirty[0] = 1
             if step2 > tally.max_step[0] * tally.max_step[0]:

@@ -439,7 +439,7 @@ class Simulation:
             cell_start=np.zeros(self.grid.n_cells + 1, dtype=np.int64), cell_items=np.zeros(n, dtype=np.int64),
             agent_cell=np.zeros(n, dtype=np.int64), udx=np.zeros(n), udy=np.zeros(n), wprop=np.zeros((n, 3)),
             flag=np.full(n, -1, dtype=np.int64), ffx=np.zeros(n if self.far_every > 1 else 1),
-            ffy=np.zeros(n if self.far_every > 1 else 1))
+            ffy=np.zeros(n if self.far_every > 1 else 1), xold=np.zeros(n), yold=np.zeros(n))
         self._alloc_pairs(list_capacity(n, p.social_cutoff + self.skin, p.radius))
         self._alloc_contacts(4 * n + 64)
         self.set_walls(walls, layout.wall_group_array())

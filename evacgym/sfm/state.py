@@ -165,6 +165,8 @@ class Scratch(NamedTuple):
     flag: np.ndarray  #: wall pierced by each slot at the last evaluation, or -1
     ffx: np.ndarray  #: far social force x of each slot at the last far evaluation [N] (size 1 if off)
     ffy: np.ndarray
+    xold: np.ndarray  #: position x of each slot before this step's drift [m] (door crossings)
+    yold: np.ndarray
 
 
 class Settings(NamedTuple):
