@@ -15,6 +15,7 @@ import numpy as np
 from numba.core import config as _numba_config
 
 from . import integrate as _int
+from . import validation as _validation
 from .errors import SimulationError
 from .geometry import BlockingSite, Layout, Region
 from .initial import random_positions, random_velocities
@@ -120,6 +121,9 @@ class EvacuationResult:
         p_block: per kind, fraction of samples with a blocking cluster at any site of that kind.
         steps, agent_steps: integration work done.
         wall_time_s: wall-clock time of the integration and measurements [s].
+        validated: whether the run's setting is in :data:`evacgym.sfm.validation.VALIDATED` and its
+            largest one-step displacement passed the step check (``options["validation"]`` says why not).
+        max_step_m: largest distance any agent moved in one step over the run [m].
     """
 
     finished: bool
@@ -147,6 +151,8 @@ class EvacuationResult:
     wall_time_s: float
     trajectory: Trajectory | None = None
     options: dict = field(default_factory=dict)
+    validated: bool = False
+    max_step_m: float = math.nan
 
     @property
     def t_e(self) -> float | None:
@@ -177,6 +183,8 @@ class EvacuationResult:
             "agent_steps": self.agent_steps,
             "wall_time_s": self.wall_time_s,
             "ns_per_agent_step": 1e9 * self.wall_time_s / max(self.agent_steps, 1),
+            "validated": self.validated,
+            "max_step_m": self.max_step_m,
             **self.options,
         }
 
@@ -406,6 +414,7 @@ class Simulation:
         self._alloc_pairs(list_capacity(n, p.social_cutoff + self.skin, p.radius))
         self._alloc_contacts(4 * n + 64)
         self.set_walls(walls)
+        _validation.warn_unvalidated(self.integrator, self.dt, p.social_cutoff)
 
     def _check_positions(self, pos: np.ndarray) -> None:
         """Centres must lie inside the layout's bounds and off every wall line."""
@@ -926,6 +935,8 @@ def simulate(
         cols = [np.concatenate(c) if traj else np.zeros(0) for c in zip(*traj)] if traj else [np.zeros(0)] * 6
         trajectory = Trajectory(*cols)
         trajectory.agent = trajectory.agent.astype(np.int64)
+    max_step_m = sim.stats()["max_step_m"]
+    validated, validation = _validation.check_run(sim.integrator, sim.dt, params.social_cutoff, max_step_m, params.B)
     return EvacuationResult(
         finished=finished,
         flow=flow,
@@ -952,5 +963,7 @@ def simulate(
         wall_time_s=wall,
         trajectory=trajectory,
         options={"routing": routing, "integrator": sim.integrator, "skin": sim.skin,
-                 "social_cutoff": params.social_cutoff},
+                 "social_cutoff": params.social_cutoff, "validation": validation},
+        validated=validated,
+        max_step_m=max_step_m,
     )
