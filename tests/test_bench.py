@@ -1,16 +1,30 @@
-"""`evacgym bench` runs end to end on tiny sizes and writes its JSON."""
+"""`evacgym bench` runs end to end on tiny sizes and writes its JSON (never asserts wall time)."""
 
 import json
 
+import pytest
+
 from evacgym.cli import main
+from evacgym.sfm import DEFAULT_DT, DEFAULT_INTEGRATOR
 
 
 def test_bench_tiny(tmp_path):
     out = tmp_path / "bench.json"
     rc = main(["bench", "--sizes", "200,400", "--threads", "1", "--steps", "20", "--repeat", "1", "--warmup", "0.2",
-               "--integrator", "split", "--dt", "2e-3", "--skips", "--skip-dt", "2e-3", "--peers", "--out", str(out)])
+               "--integrator", "split", "--dt", "2e-3", "--skips", "--skip-dt", "2e-3", "--peers", "--tts-n", "30",
+               "--out", str(out)])
     assert rc == 0
     data = json.loads(out.read_text())
+    # the headline first: one whole evacuation at the default and at the paper's setting
+    assert list(data)[3] == "time_to_solution"
+    tts = data["time_to_solution"]
+    assert tts["n"] == 30 and tts["scene"] == "one-door d=4 w=6"
+    assert (tts["default"]["integrator"], tts["default"]["dt"]) == (DEFAULT_INTEGRATOR, DEFAULT_DT)
+    assert (tts["paper"]["integrator"], tts["paper"]["dt"]) == ("velocity_verlet", 1e-4)
+    for r in (tts["default"], tts["paper"]):
+        assert r["finished"] and r["wall_s"] > 0 and r["agent_steps"] > 0 and r["ns_per_agent_step"] > 0
+        assert r["validated"]
+    assert tts["speedup"] > 0 and len(tts["load_avg"]) == 3
     assert [r["n"] for r in data["sizes"]] == [200, 400]
     for r in data["sizes"]:
         assert r["ns_per_agent_step"] > 0 and r["memory_bytes_per_agent"] > 0
@@ -23,6 +37,13 @@ def test_bench_tiny(tmp_path):
     assert all("status" in p for p in data["peers"]["engines"])
 
 
-def test_bench_rejects_bad_arguments(capsys):
-    assert main(["bench", "--dt", "0"]) == 2
-    assert "--dt" in capsys.readouterr().err
+@pytest.mark.parametrize("argv, flag", [
+    (["--dt", "0"], "--dt"), (["--steps", "-5"], "--steps"), (["--steps", "0"], "--steps"),
+    (["--repeat", "0"], "--repeat"), (["--sizes", "1"], "--sizes"), (["--warmup", "-1"], "--warmup"),
+    (["--threads", "0"], "--threads"), (["--dt", "inf"], "--dt"), (["--tts-n", "1"], "--tts-n")])
+def test_bench_rejects_bad_arguments(argv, flag, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", *argv])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert flag in err and "must be in" in err and len(err.splitlines()) == 1

@@ -17,6 +17,20 @@ def test_stress_quick_all_as_expected(tmp_path):
     assert data["violations"] == 0
     assert rc == 0 and data["all_pass"]
     assert any("jamming" in c["case"] for c in data["cases"])
+    rows = {c["case"]: c for c in data["cases"]}
+    coarse = rows["dt = 0.01 too large, split"]
+    assert coarse["outcome"] in ("coarse", "error") and not coarse["validated"]  # never filed as physical
+    assert coarse["max_step_m"] > data["max_step_bound_m"]
+    for c in data["cases"]:
+        assert c["max_step_m"] >= 0 and "validation" in c
+        if c["outcome"] == "physical":
+            assert c["step_check"] and c["max_step_m"] <= data["max_step_bound_m"]
+
+
+def test_stress_rejects_bad_duration(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["stress", "--duration", "-3"])
+    assert exc.value.code == 2 and "--duration" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("integrator, dt", [("velocity_verlet", 2e-2), ("split", 5e-2)])

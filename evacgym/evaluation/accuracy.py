@@ -1,19 +1,31 @@
-"""``evacgym accuracy``: work–precision study of integrators × time steps × social-force cutoffs.
+"""``evacgym accuracy``: work–precision study of numerical settings against the paper's.
 
-Errors are measured against the paper's setup (velocity Verlet, ``dt = 1e-4``, cutoff 1 m):
+The reference is the paper's setup (velocity Verlet, ``dt = 1e-4`` s, social cutoff 1 m). Each
+candidate (``--candidates``, ``integrator:dt[:cut=C][:key=value...]``; extra keys are passed to
+:func:`~evacgym.sfm.simulate`, e.g. a future multiple-time-stepping factor) is compared with it:
 
-(a) trajectory: from one identical dense state (the reference run at ``--t-start``), every setting
-    integrates ``--horizon`` seconds; the RMS position difference against velocity Verlet at
-    ``--traj-ref-dt`` (1e-5) over the agents present in both is reported. The dynamics are chaotic,
-    so this is only meaningful next to the paper setting's own error.
-(b) ensemble: ``--seeds`` paired initial conditions (same seed = same start) run to 90 %; for the
-    flow ``J``, the mean inner-vestibule density and the mean overlap we report the setting's
-    mean, the paired difference to the reference with its 95 % confidence interval, and whether
-    the setting's mean lies inside the reference mean's 95 % confidence interval.
-(c) failures: runs that raised :class:`~evacgym.sfm.SimulationError` (blow-up, wall crossing)
-    or hit the time limit.
+(a) ensemble, in every layout of ``--layouts`` (default: no vestibule; 1-door d = 4, w = 6;
+    2-doors d = 4, w = 8): ``--seeds`` paired initial conditions (same seed = same start) run to
+    90 % with the paper's measurements. For the flow ``J``, the mean inner-vestibule density
+    (vestibule layouts), the mean overlap and the exit blocking probability ``p_block["exit"]``
+    we report the paired difference to the reference with its 95 % confidence interval (Student
+    t). A setting is **accurate** in a layout when no run failed and, for every metric, the CI of
+    the paired difference contains 0 or lies within ``--tolerance`` (2 %) of the reference mean;
+    it is accurate when it is so in every layout. The largest one-step displacement
+    (``max_step_m``) of every run is kept (the accuracy guard's step bound is chosen from it,
+    :mod:`evacgym.sfm.validation`).
+(b) trajectory (``--traj-seeds`` > 0): from one identical dense state (the reference run at
+    ``--t-start`` in ``--traj-layout``), every setting integrates ``--horizon`` seconds; the RMS
+    position difference against velocity Verlet at ``--traj-ref-dt`` (1e-5) is reported. The
+    dynamics are chaotic, so this is only meaningful next to the paper setting's own error.
+(c) failures: runs that raised :class:`~evacgym.sfm.SimulationError` or hit the time limit.
 
-Output: a table, JSON (``--out``) and a work–precision plot (``--plot``; wall time vs error).
+The engine default (``evacgym.sfm.DEFAULT_INTEGRATOR`` / ``DEFAULT_DT``) always runs as a
+candidate; the study reports the fastest accurate setting and whether it is the default.
+``--resume`` reuses the runs already in ``--out`` (same N, v_d, seeds, time limit).
+
+Output: tables, JSON (``--out``) and a figure (``--plot``): per layout, wall time per run vs the
+relative error of each metric.
 """
 
 from __future__ import annotations
@@ -23,12 +35,20 @@ import json
 import math
 import os
 import time
+import warnings
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-METRICS = ("flow", "mean_inner_density", "mean_overlap")
+from .argtypes import bounded_float, bounded_floats, bounded_int
+
+METRICS = ("flow", "mean_inner_density", "mean_overlap", "p_block_exit")
+METRIC_LABELS = {"flow": "J [p/s]", "mean_inner_density": "rho [p/m2]", "mean_overlap": "overlap [m]",
+                 "p_block_exit": "P_exit"}
 REFERENCE = {"integrator": "velocity_verlet", "dt": 1e-4, "cutoff": 1.0}
+#: The issue's minimum list; the engine default is added when missing.
+DEFAULT_CANDIDATES = ("split:1e-3,split:2e-3,split:5e-3,split:1e-2,velocity_verlet:2e-4,velocity_verlet:5e-4")
+DEFAULT_LAYOUTS = "none,one-door:4:6,two-door:4:8"
 
 
 def _floats(text: str) -> list[float]:
@@ -45,27 +65,117 @@ def _names(text: str) -> list[str]:
     return [v.strip() for v in text.split(",") if v.strip()]
 
 
+def _number(text: str):
+    try:
+        v = int(text)
+    except ValueError:
+        v = float(text)
+    return v
+
+
+def parse_candidates(text: str) -> list[dict]:
+    """``"split:1e-3,velocity_verlet:2e-4:cut=0.5,split:1e-3:mts=2"`` -> settings.
+
+    Each entry is ``integrator:dt`` [s] with optional ``cut=C`` (social cutoff [m], default 1) and
+    further ``key=value`` pairs, passed to :func:`evacgym.sfm.simulate` as keyword arguments.
+    """
+    from ..sfm.integrate import INTEGRATORS
+
+    out = []
+    for item in _names(text):
+        parts = item.split(":")
+        if len(parts) < 2:
+            raise argparse.ArgumentTypeError(f"candidate {item!r}: expected integrator:dt[:cut=C][:key=value]")
+        integ = parts[0].strip()
+        if integ not in INTEGRATORS:
+            raise argparse.ArgumentTypeError(f"candidate {item!r}: integrator must be one of {INTEGRATORS}")
+        dt = bounded_float(0.0, 0.05, lo_open=True)(parts[1])
+        s = {"integrator": integ, "dt": dt, "cutoff": 1.0}
+        extra = {}
+        for kv in parts[2:]:
+            if "=" not in kv:
+                raise argparse.ArgumentTypeError(f"candidate {item!r}: {kv!r} is not key=value")
+            k, v = (x.strip() for x in kv.split("=", 1))
+            try:
+                val = _number(v)
+            except ValueError as exc:
+                raise argparse.ArgumentTypeError(f"candidate {item!r}: {k} must be a number, got {v!r}") from exc
+            if k in ("cut", "cutoff"):
+                s["cutoff"] = bounded_float(0.0, 20.0)(v)
+            else:
+                extra[k] = val
+        if extra:
+            s["extra"] = extra
+        k_ = round(0.5 / dt)
+        if k_ < 1 or abs(k_ * dt - 0.5) > 1e-9:
+            raise argparse.ArgumentTypeError(f"candidate {item!r}: dt must divide the 0.5 s sample interval")
+        out.append(s)
+    if not out:
+        raise argparse.ArgumentTypeError("empty candidate list")
+    return out
+
+
+def parse_layouts(text: str) -> list[dict]:
+    """``"none,one-door:4:6,two-door:4:8"`` -> ``[{"layout", "d", "w"}]`` (d, w in diameters)."""
+    from ..sfm import LAYOUT_KINDS
+
+    out = []
+    for item in _names(text):
+        parts = item.split(":")
+        if parts[0] not in LAYOUT_KINDS:
+            raise argparse.ArgumentTypeError(f"layout {item!r}: must start with one of {LAYOUT_KINDS}")
+        vals = [bounded_float(0.0, 100.0, lo_open=True)(v) for v in parts[1:]]
+        if parts[0] == "none":
+            if len(vals) > 1:
+                raise argparse.ArgumentTypeError(f"layout {item!r}: none takes at most the exit width")
+            out.append({"layout": "none", "d": None, "w": vals[0] if vals else None})
+        else:
+            if len(vals) not in (0, 2):
+                raise argparse.ArgumentTypeError(f"layout {item!r}: expected {parts[0]}:d:w")
+            out.append({"layout": parts[0], "d": vals[0] if vals else None, "w": vals[1] if vals else None})
+    if not out:
+        raise argparse.ArgumentTypeError("empty layout list")
+    return out
+
+
+def layout_key(lay: dict) -> str:
+    from ..sfm import make_layout
+
+    L = make_layout(lay["layout"], lay["d"], lay["w"])
+    if lay["layout"] == "none":
+        return f"none w={L.w:g}"
+    return f"{lay['layout']} d={L.d:g} w={L.w:g}"
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--layout", default="one-door", choices=("none", "one-door", "two-door"))
-    p.add_argument("--d", type=float, default=None)
-    p.add_argument("--w", type=float, default=None)
-    p.add_argument("--vd", type=float, default=6.0, help="desired speed [m/s] (default 6)")
-    p.add_argument("--n", type=int, default=200, help="agents (default 200)")
-    p.add_argument("--seeds", type=int, default=30, help="paired seeds of the ensemble (default 30)")
-    p.add_argument("--integrators", type=_names, default=["velocity_verlet", "split"])
-    p.add_argument("--dts", type=_floats, default=[2e-4, 5e-4, 1e-3],
-                   help="velocity-Verlet steps of the ensemble study [s] (the reference 1e-4 always runs)")
-    p.add_argument("--split-dts", type=_floats, default=[1e-3, 2e-3, 2.5e-3, 5e-3],
-                   help="steps of the other integrators in the ensemble study [s]")
-    p.add_argument("--traj-dts", type=_floats, default=[1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3],
-                   help="steps of the trajectory study [s]")
-    p.add_argument("--cutoffs", type=_floats, default=[1.0, 0.5], help="social cutoffs (surface gap) [m]")
-    p.add_argument("--traj-ref-dt", type=float, default=1e-5, help="trajectory reference step (default 1e-5)")
-    p.add_argument("--t-start", type=float, default=5.0, help="time of the trajectory start state [s]")
-    p.add_argument("--horizon", type=float, default=1.0, help="trajectory horizon [s] (default 1)")
-    p.add_argument("--traj-seeds", type=int, default=3, help="start states of the trajectory study")
-    p.add_argument("--time-limit", type=float, default=200.0)
-    p.add_argument("--workers", type=int, default=1, help="processes (default 1: the machine is shared)")
+    p.add_argument("--candidates", type=parse_candidates, default=parse_candidates(DEFAULT_CANDIDATES),
+                   help="settings compared with the reference, integrator:dt[:cut=C][:key=value] comma-separated "
+                        f"(default {DEFAULT_CANDIDATES}; the engine default is always added)")
+    p.add_argument("--layouts", type=parse_layouts, default=parse_layouts(DEFAULT_LAYOUTS),
+                   help=f"layouts of the ensemble study, kind[:d:w] (default {DEFAULT_LAYOUTS})")
+    p.add_argument("--vd", type=bounded_float(0.0, 20.0, lo_open=True), default=6.0,
+                   help="desired speed [m/s] (default 6)")
+    p.add_argument("--n", type=bounded_int(2, 100000), default=200, help="agents (default 200)")
+    p.add_argument("--seeds", type=bounded_int(1, 10000), default=30,
+                   help="paired seeds per layout (default 30)")
+    p.add_argument("--tolerance", type=bounded_float(0.0, 1.0), default=0.02,
+                   help="accepted paired difference, fraction of the reference mean (default 0.02)")
+    p.add_argument("--traj-layout", type=parse_layouts, default=parse_layouts("one-door:4:6"),
+                   help="layout of the trajectory study (default one-door:4:6)")
+    p.add_argument("--traj-dts", type=bounded_floats(0.0, 0.05, lo_open=True),
+                   default=[1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3], help="steps of the trajectory study [s]")
+    p.add_argument("--traj-ref-dt", type=bounded_float(0.0, 0.05, lo_open=True), default=1e-5,
+                   help="trajectory reference step [s] (default 1e-5)")
+    p.add_argument("--t-start", type=bounded_float(0.0, 1e4), default=5.0,
+                   help="time of the trajectory start state [s]")
+    p.add_argument("--horizon", type=bounded_float(0.0, 1e3, lo_open=True), default=1.0,
+                   help="trajectory horizon [s], > 0 (default 1)")
+    p.add_argument("--traj-seeds", type=bounded_int(0, 1000), default=3,
+                   help="start states of the trajectory study (0: skip it)")
+    p.add_argument("--time-limit", type=bounded_float(0.0, 1e5, lo_open=True), default=200.0,
+                   help="simulated time limit per run [s] (default 200)")
+    p.add_argument("--workers", type=bounded_int(1, 64), default=1,
+                   help="processes (default 1: the machine is shared)")
     p.add_argument("--skip-ensemble", action="store_true", help="only the trajectory study")
     p.add_argument("--resume", action="store_true",
                    help="reuse the runs (trajectory and ensemble) already in --out; compute only the missing ones")
@@ -86,22 +196,30 @@ def _layout(args_d: dict):
     return make_layout(args_d["layout"], args_d["d"], args_d["w"])
 
 
+def _quiet():
+    """Suppress the engine's AccuracyWarning: the study runs unvalidated settings on purpose."""
+    from ..sfm.validation import AccuracyWarning
+
+    warnings.simplefilter("ignore", AccuracyWarning)
+
+
 def _ensemble_run(task: tuple) -> dict:
     cfg, setting, seed = task
     from ..sfm import SimulationError, simulate
 
+    _quiet()
     p = _params(cfg["vd"], setting["cutoff"])
     t0 = time.perf_counter()
     try:
         r = simulate(_layout(cfg), seed=seed, params=p, n_agents=cfg["n"], dt=setting["dt"],
                      integrator=setting["integrator"], time_limit=cfg["time_limit"],
-                     measure=("density", "overlap"))
+                     measure=("density", "overlap", "blocking"), **setting.get("extra", {}))
     except SimulationError as exc:
         return {"seed": seed, "failed": exc.kind, "message": str(exc), "wall_s": time.perf_counter() - t0}
     out = {"seed": seed, "failed": None if r.finished else "time_limit", "wall_s": r.wall_time_s,
-           "agent_steps": r.agent_steps}
+           "agent_steps": r.agent_steps, "max_step_m": r.max_step_m}
     for m in METRICS:
-        out[m] = getattr(r, m)
+        out[m] = r.p_block.get("exit") if m == "p_block_exit" else getattr(r, m)
     return out
 
 
@@ -115,7 +233,7 @@ def _start_state(cfg: dict, seed: int):
     key = (json.dumps(cfg, sort_keys=True), seed)
     if key not in _STARTS:  # cached per process: every setting starts from the same state
         sim = Simulation(_layout(cfg), _params(cfg["vd"], REFERENCE["cutoff"]), seed=seed, n_agents=cfg["n"],
-                         dt=REFERENCE["dt"])
+                         dt=REFERENCE["dt"], integrator=REFERENCE["integrator"])
         sim.step(int(round(cfg["t_start"] / REFERENCE["dt"])))
         _STARTS[key] = sim
     return _STARTS[key]
@@ -125,6 +243,7 @@ def _trajectory_run(task: tuple) -> dict:
     cfg, setting, seed = task
     from ..sfm import Simulation, SimulationError
 
+    _quiet()
     start = _start_state(cfg, seed)
     a = start.active()
     keep = a["stage"] < start.n_stages  # agents still inside
@@ -182,37 +301,71 @@ def _t975(dof: int) -> float:
 
 
 def _key(s: dict) -> str:
-    return f"{s['integrator']}|dt={s['dt']:g}|cut={s['cutoff']:g}"
+    extra = "".join(f"|{k}={v:g}" if isinstance(v, (int, float)) else f"|{k}={v}"
+                    for k, v in sorted(s.get("extra", {}).items()))
+    return f"{s['integrator']}|dt={s['dt']:g}|cut={s['cutoff']:g}{extra}"
 
 
-def summarise_ensemble(settings: list[dict], runs: dict[str, list[dict]], ref_key: str) -> list[dict]:
+def _label(s: dict) -> str:
+    name = {"velocity_verlet": "VV"}.get(s["integrator"], s["integrator"])
+    extra = "".join(f" {k}={v}" for k, v in sorted(s.get("extra", {}).items()))
+    cut = "" if s["cutoff"] == 1.0 else f" cut {s['cutoff']:g}"
+    return f"{name} {s['dt']:g}{cut}{extra}"
+
+
+def metric_accurate(diff: float, half: float, ref_mean: float, tolerance: float) -> bool:
+    """The paired difference ``diff ± half`` is accurate when its CI contains 0 or lies within
+    ``tolerance · |ref_mean|`` of 0 (both ends)."""
+    if not (math.isfinite(diff) and math.isfinite(half)):
+        return False
+    if diff - half <= 0.0 <= diff + half:
+        return True
+    return abs(diff) + half <= tolerance * abs(ref_mean)
+
+
+def summarise_ensemble(settings: list[dict], runs: dict[str, list[dict]], ref_key: str,
+                       tolerance: float = 0.02, metrics: tuple[str, ...] = METRICS) -> list[dict]:
+    """Per setting: failures, work, wall time, ``max_step_m`` and, per metric, the paired
+    difference to the reference ± 95 % CI; ``accurate`` (no failure and every metric accurate,
+    :func:`metric_accurate`) and ``fails_on`` (the metrics that are not)."""
     ref = {r["seed"]: r for r in runs[ref_key]}
     rows = []
     for s in settings:
         key = _key(s)
         rs = runs[key]
         ok = [r for r in rs if r["failed"] is None]
-        row = {**s, "key": key, "runs": len(rs), "failures": len(rs) - len(ok),
+        steps = [r["max_step_m"] for r in ok if r.get("max_step_m") is not None]
+        row = {**s, "key": key, "label": _label(s), "runs": len(rs), "failures": len(rs) - len(ok),
                "failure_kinds": sorted({r["failed"] for r in rs if r["failed"]}),
                "wall_s_mean": float(np.mean([r["wall_s"] for r in rs])) if rs else math.nan,
                "wall_s_per_run_ok": float(np.mean([r["wall_s"] for r in ok])) if ok else math.nan,
-               "agent_steps_per_run": float(np.mean([r["agent_steps"] for r in ok])) if ok else math.nan}
-        within_all = bool(ok) and row["failures"] == 0
-        for m in METRICS:
-            vals = np.array([r[m] for r in ok if r[m] is not None], dtype=float)
-            mean, half = _ci(vals)
-            ref_vals = np.array([ref[r["seed"]][m] for r in ok if r["seed"] in ref and ref[r["seed"]]["failed"] is None
-                                 and ref[r["seed"]][m] is not None and r[m] is not None], dtype=float)
-            mine = np.array([r[m] for r in ok if r["seed"] in ref and ref[r["seed"]]["failed"] is None
-                             and ref[r["seed"]][m] is not None and r[m] is not None], dtype=float)
+               "agent_steps_per_run": float(np.mean([r["agent_steps"] for r in ok])) if ok else math.nan,
+               "max_step_m": float(np.max(steps)) if steps else math.nan,
+               "max_step_m_median": float(np.median(steps)) if steps else math.nan}
+        accurate = bool(ok) and row["failures"] == 0
+        fails_on = [] if accurate else ["failures"]
+        for m in metrics:
+            if all(r.get(m) is None for r in runs[ref_key]):
+                row[m] = None  # not defined in this layout (inner density without a vestibule)
+                continue
+            pairs = [(r[m], ref[r["seed"]][m]) for r in ok if r["seed"] in ref and ref[r["seed"]]["failed"] is None
+                     and ref[r["seed"]].get(m) is not None and r.get(m) is not None]
+            mine = np.array([a for a, _ in pairs], dtype=float)
+            ref_vals = np.array([b for _, b in pairs], dtype=float)
+            mean, half = _ci(np.array([r[m] for r in ok if r.get(m) is not None], dtype=float))
             dmean, dhalf = _ci(mine - ref_vals) if len(mine) else (math.nan, math.nan)
-            rmean, rhalf = _ci(np.array([r[m] for r in runs[ref_key] if r["failed"] is None and r[m] is not None]))
-            inside = bool(np.isfinite(mean) and abs(mean - rmean) <= rhalf)
-            within_all = within_all and inside
+            rmean, rhalf = _ci(np.array([r[m] for r in runs[ref_key] if r["failed"] is None and r.get(m) is not None]))
+            good = metric_accurate(dmean, dhalf, rmean, tolerance)
+            if not good:
+                accurate = False
+                fails_on.append(m)
             row[m] = {"mean": mean, "ci95": half, "paired_diff": dmean, "paired_diff_ci95": dhalf,
-                      "rel_diff": dmean / rmean if rmean else math.nan, "inside_ref_ci": inside,
+                      "rel_diff": dmean / rmean if rmean else math.nan,
+                      "rel_diff_ci95": dhalf / abs(rmean) if rmean else math.nan,
+                      "accurate": good, "inside_ref_ci": bool(np.isfinite(mean) and abs(mean - rmean) <= rhalf),
                       "ref_mean": rmean, "ref_ci95": rhalf}
-        row["accurate"] = within_all
+        row["accurate"] = accurate
+        row["fails_on"] = fails_on
         rows.append(row)
     return rows
 
@@ -242,45 +395,85 @@ def summarise_trajectories(settings: list[dict], runs: dict[str, list[dict]], re
     return rows
 
 
+def overall(settings: list[dict], per_layout: dict[str, list[dict]]) -> list[dict]:
+    """Per setting over all layouts: accurate everywhere, failing layouts, mean wall time per run and
+    agent-steps per run (averaged over layouts), largest ``max_step_m``."""
+    out = []
+    for s in settings:
+        k = _key(s)
+        rows = [next(r for r in rs if r["key"] == k) for rs in per_layout.values() if any(r["key"] == k for r in rs)]
+        walls = [r["wall_s_per_run_ok"] for r in rows]
+        out.append({**s, "key": k, "label": _label(s), "layouts": len(rows),
+                    "accurate": bool(rows) and len(rows) == len(per_layout) and all(r["accurate"] for r in rows),
+                    "fails_in": {lk: next(r for r in rs if r["key"] == k)["fails_on"] for lk, rs in per_layout.items()
+                                 if any(r["key"] == k and not r["accurate"] for r in rs)},
+                    "wall_s_per_run": float(np.mean(walls)) if walls and all(np.isfinite(walls)) else math.nan,
+                    "agent_steps_per_run": float(np.mean([r["agent_steps_per_run"] for r in rows])) if rows else math.nan,
+                    "max_step_m": float(np.nanmax([r["max_step_m"] for r in rows])) if rows else math.nan})
+    return out
+
+
 # ----------------------------------------------------------------------------- output
 def _atomic_json(path: str, data: dict) -> None:
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     tmp = f"{path}.tmp{os.getpid()}"
+
+    def clean(o):
+        if isinstance(o, float) and not math.isfinite(o):
+            return None
+        if isinstance(o, dict):
+            return {k: clean(v) for k, v in o.items()}
+        if isinstance(o, (list, tuple)):
+            return [clean(v) for v in o]
+        return o
     with open(tmp, "w") as f:
-        json.dump(data, f, indent=1, default=lambda o: None if isinstance(o, float) and not math.isfinite(o) else o)
+        json.dump(clean(data), f, indent=1)
     os.replace(tmp, path)
 
 
-def _plot(path: str, traj: list[dict], ens: list[dict]) -> None:
+def _plot(path: str, per_layout: dict[str, list[dict]], tolerance: float) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    panels = [("trajectory RMS error [m]", traj, lambda r: r["rms_position_error_m"], "wall_s")]
-    for m in METRICS:
-        panels.append((f"|Δ {m}| / ref", ens, lambda r, m=m: abs(r[m]["rel_diff"]) if isinstance(r.get(m), dict) else math.nan,
-                       "wall_s_per_run_ok"))
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6))
-    for ax, (title, rows, fy, wk) in zip(np.atleast_1d(axes), panels):
-        groups: dict[tuple, list] = {}
-        for r in rows:
-            groups.setdefault((r["integrator"], r["cutoff"]), []).append(r)
-        for (integ, cut), rs in sorted(groups.items()):
-            rs = sorted(rs, key=lambda r: r["dt"])
-            xs = [r[wk] for r in rs]
-            ys = [fy(r) for r in rs]
-            ax.loglog(xs, ys, "o-", label=f"{integ}, cut {cut:g}")
-            for r, xv, yv in zip(rs, xs, ys):
-                if np.isfinite(xv) and np.isfinite(yv) and yv > 0:
-                    ax.annotate(f"{r['dt']:g}", (xv, yv), fontsize=6)
-        ax.set_xlabel("wall time per run [s]")
-        ax.set_title(title, fontsize=9)
-    np.atleast_1d(axes)[0].legend(fontsize=7)
+    lays = list(per_layout)
+    fig, axes = plt.subplots(len(lays), len(METRICS), figsize=(3.6 * len(METRICS), 3.0 * len(lays)), squeeze=False)
+    colours = {"velocity_verlet": "tab:blue", "split": "tab:orange"}
+    for i, lk in enumerate(lays):
+        rows = [r for r in per_layout[lk] if r["key"] != _key(REFERENCE)]
+        ref_row = next((r for r in per_layout[lk] if r["key"] == _key(REFERENCE)), None)
+        for j, m in enumerate(METRICS):
+            ax = axes[i, j]
+            if ref_row is None or ref_row.get(m) is None:
+                ax.set_axis_off()
+                ax.set_title(f"{lk}: {METRIC_LABELS[m]} (n/a)", fontsize=8)
+                continue
+            for r in rows:
+                d = r.get(m)
+                x = r["wall_s_per_run_ok"]
+                if not isinstance(d, dict) or not np.isfinite(x):
+                    continue
+                y = abs(d["rel_diff"]) if np.isfinite(d["rel_diff"]) else math.nan
+                e = d["rel_diff_ci95"] if np.isfinite(d.get("rel_diff_ci95") or math.nan) else 0.0
+                mk = "o" if d["accurate"] else "x"
+                ax.errorbar([x], [max(y, 1e-4)], yerr=[[min(e, max(y, 1e-4) - 1e-4)], [e]], fmt=mk,
+                            color=colours.get(r["integrator"], "k"), ms=5, capsize=2, lw=0.8)
+                ax.annotate(r["label"], (x, max(y, 1e-4)), fontsize=6, xytext=(3, 3), textcoords="offset points")
+            ax.axhline(tolerance, color="grey", ls="--", lw=0.7)
+            ax.axvline(ref_row["wall_s_per_run_ok"], color="grey", ls=":", lw=0.7)
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xlabel("wall time per run [s]", fontsize=8)
+            ax.set_ylabel(f"|Δ| / ref (± 95 % CI)", fontsize=8)
+            ax.set_title(f"{lk}: {METRIC_LABELS[m]}", fontsize=8)
+            ax.tick_params(labelsize=7)
+    fig.suptitle(f"work–precision vs VV 1e-4 (dotted: its wall time; dashed: {tolerance:.0%}; o accurate on "
+                 "that metric, x not; blue VV, orange split)", fontsize=9)
     fig.tight_layout()
     tmp = f"{path}.tmp{os.getpid()}.png"
-    fig.savefig(tmp, dpi=110)
+    fig.savefig(tmp, dpi=100)
     plt.close(fig)
     os.replace(tmp, path)
 
@@ -291,99 +484,137 @@ def _fmt(v, spec=".3g") -> str:
     return format(v, spec)
 
 
-def run(args: argparse.Namespace) -> int:
-    from ..sfm.integrate import integrator_code
+def _cell(d) -> str:
+    if not isinstance(d, dict):
+        return "n/a"
+    return f"{_fmt(d['paired_diff'], '+.3g')}±{_fmt(d['paired_diff_ci95'], '.2g')}{'' if d['accurate'] else '*'}"
 
-    for name in args.integrators:
-        integrator_code(name)
-    for name, v, lo, hi in (("--seeds", args.seeds, 1, 10000), ("--n", args.n, 2, 100000),
-                            ("--workers", args.workers, 1, 64), ("--traj-seeds", args.traj_seeds, 1, 1000)):
-        if not lo <= v <= hi:
-            raise ValueError(f"{name} must be in [{lo}, {hi}], got {v}")
-    for dt in args.dts + args.split_dts + args.traj_dts + [args.traj_ref_dt]:
-        if not 0 < dt <= 0.05:
-            raise ValueError(f"time steps must be in (0, 0.05] s, got {dt}")
-    for dt in args.dts + args.split_dts:
-        k = round(0.5 / dt)
-        if k < 1 or abs(k * dt - 0.5) > 1e-9:
-            raise ValueError(f"ensemble time steps must divide the 0.5 s sample interval, got {dt}")
+
+def print_layout_table(lk: str, rows: list[dict]) -> None:
+    ref = rows[0]
+    print(f"\n{lk}: reference {ref['label']}: " + ", ".join(
+        f"{METRIC_LABELS[m]} {_fmt(ref[m]['ref_mean'])}±{_fmt(ref[m]['ref_ci95'], '.2g')}"
+        for m in METRICS if isinstance(ref.get(m), dict)))
+    print(f"{'setting':<16}{'fail':>5}{'wall/run':>9}{'Mag-st':>8}{'max step':>9}  "
+          + "".join(f"{'Δ' + METRIC_LABELS[m]:>22}" for m in METRICS) + "  accurate")
+    for r in rows:
+        print(f"{r['label']:<16}{r['failures']:>5}{_fmt(r['wall_s_per_run_ok']):>9}"
+              f"{_fmt(r['agent_steps_per_run'] / 1e6):>8}{_fmt(r['max_step_m']):>9}  "
+              + "".join(f"{_cell(r.get(m)):>22}" for m in METRICS)
+              + f"  {'yes' if r['accurate'] else 'no (' + ', '.join(r['fails_on']) + ')'}", flush=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..sfm import DEFAULT_DT, DEFAULT_INTEGRATOR
+
+    default = {"integrator": DEFAULT_INTEGRATOR, "dt": DEFAULT_DT, "cutoff": 1.0}
+    candidates = [c for c in args.candidates if _key(c) != _key(REFERENCE)]
+    if _key(default) not in {_key(c) for c in candidates} and _key(default) != _key(REFERENCE):
+        candidates.insert(0, default)
+    seen, uniq = set(), []
+    for c in candidates:
+        if _key(c) not in seen:
+            seen.add(_key(c))
+            uniq.append(c)
+    settings = [dict(REFERENCE)] + uniq
+    base = {"vd": args.vd, "n": args.n, "time_limit": args.time_limit}
     previous = {}
     if args.resume and os.path.exists(args.out):
         with open(args.out) as f:
             previous = json.load(f)
-    for c in args.cutoffs:
-        if not 0 <= c <= 20:
-            raise ValueError(f"cutoffs must be in [0, 20] m, got {c}")
-    cfg = {"layout": args.layout, "d": args.d, "w": args.w, "vd": args.vd, "n": args.n,
-           "time_limit": args.time_limit, "t_start": args.t_start, "horizon": args.horizon}
-    out = {"config": cfg, "reference": REFERENCE, "machine": os.uname().nodename, "cpus": os.cpu_count()}
+        pc = previous.get("config", {})
+        if any(pc.get(k) != v for k, v in {**base, "seeds": args.seeds}.items()):
+            print(f"--resume: {args.out} has another configuration ({pc}); nothing reused")
+            previous = {}
+    out = {"config": {**base, "seeds": args.seeds, "tolerance": args.tolerance,
+                      "layouts": [layout_key(lay) for lay in args.layouts]},
+           "reference": REFERENCE, "default": default, "candidates": [_key(c) for c in uniq],
+           "machine": os.uname().nodename, "cpus": os.cpu_count(), "load_avg_start": os.getloadavg(),
+           "criterion": f"no failure, and for every metric the paired difference's 95 % CI contains 0 or lies "
+                        f"within {args.tolerance:.0%} of the reference mean, in every layout"}
 
-    # (a) trajectories
-    tref = {"integrator": "velocity_verlet", "dt": args.traj_ref_dt, "cutoff": REFERENCE["cutoff"]}
-    tsettings = [tref] + [{"integrator": i, "dt": dt, "cutoff": c} for i in args.integrators
-                          for c in args.cutoffs for dt in args.traj_dts
-                          if not (i == "velocity_verlet" and dt == args.traj_ref_dt and c == REFERENCE["cutoff"])]
-    t0 = time.perf_counter()
-    if previous.get("trajectory"):
-        traj = previous["trajectory"]
-        print("(a) trajectory study reused from", args.out)
-    else:
-        tasks = [(cfg, s, seed) for s in tsettings for seed in range(args.traj_seeds)]
-        res = _map(_trajectory_run, tasks, args.workers)
-        truns: dict[str, list] = {}
-        for (c_, s, _), r in zip(tasks, res):
-            truns.setdefault(_key(s), []).append(r)
-        traj = summarise_trajectories(tsettings[1:], truns, _key(tref))
-    out["trajectory"] = traj
-    print(f"(a) trajectory error after {args.horizon:g} s from {args.traj_seeds} dense states at t = "
-          f"{args.t_start:g} s vs velocity Verlet dt = {args.traj_ref_dt:g} ({time.perf_counter() - t0:.0f} s)")
-    print(f"{'integrator':<16}{'cutoff':>7}{'dt':>9}{'RMS err [m]':>13}{'fail':>6}{'wall [s]':>10}")
-    for r in traj:
-        print(f"{r['integrator']:<16}{r['cutoff']:>7g}{r['dt']:>9g}{_fmt(r['rms_position_error_m']):>13}"
-              f"{r['failures']:>6}{_fmt(r['wall_s']):>10}", flush=True)
-    _atomic_json(args.out, out)
-
-    # (b, c) ensembles
+    # (a) ensembles: one setting at a time over every layout (partial results are kept)
+    per_layout: dict[str, list[dict]] = {}
     if not args.skip_ensemble:
-        settings = [dict(REFERENCE)] + [
-            {"integrator": i, "dt": dt, "cutoff": c} for i in args.integrators for c in args.cutoffs
-            for dt in (args.dts if i == "velocity_verlet" else args.split_dts)
-            if _key({"integrator": i, "dt": dt, "cutoff": c}) != _key(REFERENCE)]
+        lkeys = [layout_key(lay) for lay in args.layouts]
+        cfgs = {lk: {**lay, **base} for lk, lay in zip(lkeys, args.layouts)}
+        runs: dict[str, dict[str, list]] = {lk: dict(previous.get("ensemble_runs", {}).get(lk, {})) for lk in lkeys}
+        out["ensemble_runs"] = runs
         t0 = time.perf_counter()
-        runs: dict[str, list] = dict(previous.get("ensemble_runs", {}))
-        for k, st in enumerate(settings):  # one setting at a time: partial results are kept
-            if _key(st) in runs and len(runs[_key(st)]) == args.seeds:
+        for st in settings:
+            todo = [(cfgs[lk], st, seed) for lk in lkeys if len(runs[lk].get(_key(st), [])) != args.seeds
+                    for seed in range(args.seeds)]
+            if not todo:
                 continue
-            runs[_key(st)] = _map(_ensemble_run, [(cfg, st, seed) for seed in range(args.seeds)], args.workers)
-            ens = summarise_ensemble(settings[: k + 1], runs, _key(REFERENCE))
-            out["ensemble"] = ens
-            out["ensemble_runs"] = runs
+            res = _map(_ensemble_run, todo, args.workers)
+            for lk in lkeys:
+                mine = [r for (c, _, _), r in zip(todo, res) if c is cfgs[lk]]
+                if mine:
+                    runs[lk][_key(st)] = mine
             _atomic_json(args.out, out)
-            print(f"  done {_key(st)} ({time.perf_counter() - t0:.0f} s)", flush=True)
-        ens = summarise_ensemble([st for st in settings if _key(st) in runs], runs, _key(REFERENCE))
-        out["ensemble"] = ens
-        ref_wall = ens[0]["wall_s_per_run_ok"]
-        print(f"\n(b, c) ensemble over {args.seeds} paired seeds, {args.layout}, v_d = {args.vd:g}, N = {args.n} "
-              f"({time.perf_counter() - t0:.0f} s); paired difference to the reference ± 95 % CI")
-        print(f"{'integrator':<16}{'cut':>5}{'dt':>8}{'fail':>5}{'wall/run':>9}{'speed-up':>9}  "
-              f"{'J':>7} {'ΔJ':>15}  {'rho':>6} {'Δrho':>15}  {'ovl':>7} {'Δovl':>17}  ok")
-        for r in ens:
-            cells = []
-            for m in METRICS:
-                d = r[m]
-                cells.append(f"{_fmt(d['mean'], '.3g'):>7} {_fmt(d['paired_diff'], '+.3f'):>7}±{_fmt(d['paired_diff_ci95'], '.3f'):<7}")
-            sp = ref_wall / r["wall_s_per_run_ok"] if r["wall_s_per_run_ok"] else math.nan
-            print(f"{r['integrator']:<16}{r['cutoff']:>5g}{r['dt']:>8g}{r['failures']:>5}"
-                  f"{_fmt(r['wall_s_per_run_ok']):>9}{_fmt(sp):>9}  " + "  ".join(cells) + f"  {'yes' if r['accurate'] else 'no'}")
-        good = [r for r in ens if r["accurate"]]
+            print(f"  done {_key(st)} in {len(lkeys)} layouts ({time.perf_counter() - t0:.0f} s, load "
+                  f"{os.getloadavg()[0]:.1f})", flush=True)
+        for lk in lkeys:
+            per_layout[lk] = summarise_ensemble(settings, runs[lk], _key(REFERENCE), args.tolerance)
+        out["ensemble"] = per_layout
+        tot = overall(settings, per_layout)
+        out["overall"] = tot
+        print(f"\nensemble: {args.seeds} paired seeds per layout, v_d = {args.vd:g}, N = {args.n}; paired difference "
+              f"to VV 1e-4 ± 95 % CI (* = not accurate: CI excludes 0 and exceeds {args.tolerance:.0%} of the "
+              f"reference); Mag-st = million agent-steps per run; max step = largest one-step displacement [m]")
+        for lk in lkeys:
+            print_layout_table(lk, per_layout[lk])
+        ref_wall = tot[0]["wall_s_per_run"]
+        print(f"\n{'setting':<16}{'wall/run':>9}{'speed-up':>9}{'max step':>9}  accurate in every layout")
+        for r in tot:
+            print(f"{r['label']:<16}{_fmt(r['wall_s_per_run']):>9}{_fmt(ref_wall / r['wall_s_per_run']):>9}"
+                  f"{_fmt(r['max_step_m']):>9}  {'yes' if r['accurate'] else 'no ' + json.dumps(r['fails_in'])}")
+        good = [r for r in tot if r["accurate"] and np.isfinite(r["wall_s_per_run"])]
         if good:
-            best = min(good, key=lambda r: r["wall_s_per_run_ok"])
-            out["fastest_accurate"] = {k: best[k] for k in ("integrator", "dt", "cutoff", "wall_s_per_run_ok")}
-            print(f"fastest setting inside the reference CI on every metric with no failure: {best['key']} "
-                  f"({_fmt(best['wall_s_per_run_ok'])} s per run, {_fmt(ref_wall / best['wall_s_per_run_ok'])}× faster)")
+            best = min(good, key=lambda r: r["wall_s_per_run"])
+            out["fastest_accurate"] = {k: best[k] for k in ("integrator", "dt", "cutoff", "key", "wall_s_per_run",
+                                                            "agent_steps_per_run", "max_step_m")}
+            out["default_is_fastest_accurate"] = best["key"] == _key(default)
+            print(f"fastest accurate setting: {best['label']} ({_fmt(best['wall_s_per_run'])} s per run, "
+                  f"{_fmt(ref_wall / best['wall_s_per_run'])}x the reference); engine default "
+                  f"{_label(default)} is {'the fastest accurate' if out['default_is_fastest_accurate'] else 'NOT the fastest accurate'}")
+        else:
+            out["fastest_accurate"] = None
+            out["default_is_fastest_accurate"] = False
+            print("no candidate is accurate in every layout")
+        _atomic_json(args.out, out)
+
+    # (b) trajectories
+    if args.traj_seeds > 0:
+        tcfg = {**args.traj_layout[0], **base, "t_start": args.t_start, "horizon": args.horizon}
+        tref = {"integrator": "velocity_verlet", "dt": args.traj_ref_dt, "cutoff": REFERENCE["cutoff"]}
+        pairs = sorted({(s["integrator"], s["cutoff"]) for s in settings if not s.get("extra")})
+        tsettings = [tref] + [{"integrator": i, "dt": dt, "cutoff": c} for i, c in pairs for dt in args.traj_dts
+                              if _key({"integrator": i, "dt": dt, "cutoff": c}) != _key(tref)]
+        prev_t = previous.get("trajectory_study") or {}
+        t0 = time.perf_counter()
+        if prev_t.get("config") == {**tcfg, "seeds": args.traj_seeds} and prev_t.get("rows"):
+            traj = prev_t["rows"]
+            print("(b) trajectory study reused from", args.out)
+        else:
+            tasks = [(tcfg, s, seed) for s in tsettings for seed in range(args.traj_seeds)]
+            res = _map(_trajectory_run, tasks, args.workers)
+            truns: dict[str, list] = {}
+            for (_, s, _), r in zip(tasks, res):
+                truns.setdefault(_key(s), []).append(r)
+            traj = summarise_trajectories(tsettings[1:], truns, _key(tref))
+        out["trajectory_study"] = {"config": {**tcfg, "seeds": args.traj_seeds}, "rows": traj}
+        print(f"\n(b) trajectory error after {args.horizon:g} s from {args.traj_seeds} dense states at t = "
+              f"{args.t_start:g} s ({layout_key(args.traj_layout[0])}) vs velocity Verlet dt = {args.traj_ref_dt:g} "
+              f"({time.perf_counter() - t0:.0f} s)")
+        print(f"{'integrator':<16}{'cutoff':>7}{'dt':>9}{'RMS err [m]':>13}{'fail':>6}{'wall [s]':>10}")
+        for r in traj:
+            print(f"{r['integrator']:<16}{r['cutoff']:>7g}{r['dt']:>9g}{_fmt(r['rms_position_error_m']):>13}"
+                  f"{r['failures']:>6}{_fmt(r['wall_s']):>10}", flush=True)
+    out["load_avg_end"] = os.getloadavg()
     _atomic_json(args.out, out)
     print(f"wrote {args.out}")
-    if args.plot:
-        _plot(args.plot, traj, out.get("ensemble", []))
+    if args.plot and per_layout:
+        _plot(args.plot, per_layout, args.tolerance)
         print(f"wrote {args.plot}")
     return 0

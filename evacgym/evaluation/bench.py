@@ -1,4 +1,10 @@
-"""``evacgym bench``: engine throughput (ns per agent-step) with a per-phase breakdown.
+"""``evacgym bench``: time to solution, then engine throughput (ns per agent-step) per phase.
+
+The headline (``--no-time-to-solution`` skips it) is the wall time of one whole evacuation: the
+paper's N = 200 scene (1-door vestibule d = 4, w = 6, v_d = 6), run to 90 % with the paper's
+measurements (inner density, overlap, blocking clusters), at the engine default
+(``evacgym.sfm.DEFAULT_INTEGRATOR`` / ``DEFAULT_DT``) and at the paper's setting (velocity Verlet,
+``dt = 1e-4``), in the same process, with their ratio.
 
 Sizes ``N`` run in the paper's 1-door vestibule (d = 4, w = 6) scaled to the paper's density
 (0.5 agents/m², :mod:`evacgym.sfm.scaled_layouts`); ``N = 200`` is the paper's scene itself. Each
@@ -20,29 +26,34 @@ import time
 
 import numpy as np
 
-
-def _ints(text: str) -> list[int]:
-    try:
-        return [int(v) for v in text.split(",") if v.strip()]
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from exc
+from .argtypes import bounded_float, bounded_int, bounded_ints
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--sizes", type=_ints, default=[200, 1000, 5000, 20000], help="numbers of agents")
-    p.add_argument("--threads", type=_ints, default=None, help="thread counts (default: 1 and all)")
+    p.add_argument("--sizes", type=bounded_ints(2, 200000), default=[200, 1000, 5000, 20000],
+                   help="numbers of agents, each in [2, 200000]")
+    p.add_argument("--threads", type=bounded_ints(1, 1024), default=None, help="thread counts (default: 1 and all)")
     p.add_argument("--integrator", default="velocity_verlet", help="integrator benchmarked (default: the paper's)")
-    p.add_argument("--dt", type=float, default=1e-4, help="time step [s] (default 1e-4)")
-    p.add_argument("--cutoff", type=float, default=None, help="social cutoff [m] (default: SFMParams)")
-    p.add_argument("--skin", type=float, default=None, help="Verlet skin [m] (default: the engine's)")
-    p.add_argument("--vd", type=float, default=6.0)
-    p.add_argument("--kappa-t", type=float, default=None, help="agent friction (default: the paper's)")
-    p.add_argument("--steps", type=int, default=None,
+    p.add_argument("--dt", type=bounded_float(0.0, 0.05, lo_open=True), default=1e-4,
+                   help="time step [s], in (0, 0.05] (default 1e-4)")
+    p.add_argument("--cutoff", type=bounded_float(0.0, 20.0), default=None,
+                   help="social cutoff [m] (default: SFMParams)")
+    p.add_argument("--skin", type=bounded_float(0.0, 2.0), default=None, help="Verlet skin [m] (default: the engine's)")
+    p.add_argument("--vd", type=bounded_float(0.0, 20.0, lo_open=True), default=6.0, help="desired speed [m/s]")
+    p.add_argument("--kappa-t", type=bounded_float(0.0, 1e9), default=None,
+                   help="agent friction [kg/(m s)] (default: the paper's)")
+    p.add_argument("--steps", type=bounded_int(1, 10**9), default=None,
                    help="timed steps per repeat (default: ~2e6/N, at most 0.5 s of simulated time)")
-    p.add_argument("--repeat", type=int, default=3, help="timed repeats, the minimum is reported")
-    p.add_argument("--warmup", type=float, default=4.0, help="simulated seconds before timing")
+    p.add_argument("--repeat", type=bounded_int(1, 1000), default=3, help="timed repeats, the minimum is reported")
+    p.add_argument("--warmup", type=bounded_float(0.0, 1e3), default=4.0, help="simulated seconds before timing")
     p.add_argument("--skips", action="store_true", help="time the skip items on N = 200 evacuations")
-    p.add_argument("--skip-dt", type=float, default=None, help="step of the skip runs (default --dt)")
+    p.add_argument("--skip-dt", type=bounded_float(0.0, 0.05, lo_open=True), default=None,
+                   help="step of the skip runs [s] (default --dt)")
+    p.add_argument("--no-time-to-solution", dest="time_to_solution", action="store_false",
+                   help="skip the headline (one whole evacuation at the default and at the paper's setting)")
+    p.add_argument("--tts-n", type=bounded_int(2, 100000), default=200,
+                   help="agents of the time-to-solution run (default 200, the paper's)")
+    p.add_argument("--tts-seed", type=bounded_int(0, 2**31 - 1), default=0, help="seed of the time-to-solution run")
     p.add_argument("--peers", action="store_true", help="also time JuPedSim and PySocialForce if installed")
     p.add_argument("--out", default="results/bench.json")
 
@@ -68,9 +79,14 @@ def _params(args, **over):
 
 def warm_state(layout, params, n: int, warmup: float, seed: int = 0):
     """State after ``warmup`` s with the split integrator at dt = 2e-3 (a crowded start)."""
-    from ..sfm import Simulation
+    import warnings
 
-    sim = Simulation(layout, params, seed=seed, n_agents=n, dt=2e-3, integrator="split")
+    from ..sfm import Simulation
+    from ..sfm.validation import AccuracyWarning
+
+    with warnings.catch_warnings():  # a warm-up only: its accuracy does not matter
+        warnings.simplefilter("ignore", AccuracyWarning)
+        sim = Simulation(layout, params, seed=seed, n_agents=n, dt=2e-3, integrator="split")
     if warmup > 0:
         sim.step(int(round(warmup / 2e-3)))
     a = sim.active()
@@ -130,6 +146,36 @@ def bench_size(args, n: int, threads: int, state=None) -> dict:
             "contacts_per_agent": st["contacts"] / na if sim.integrator == "split" else None,
             "memory_bytes_per_agent": sim.memory_bytes / n, "integrator": sim.integrator, "dt": sim.dt,
             "cutoff": sim.params.social_cutoff, "skin": sim.skin, "reorder": sim.reorder, "steps": steps}
+
+
+# ------------------------------------------------------------------------------ time to solution
+def time_to_solution(n: int = 200, seed: int = 0, vd: float = 6.0) -> dict:
+    """Wall time [s] of one evacuation of the paper's 1-door scene (d = 4, w = 6) to 90 % with the
+    paper's measurements, at the engine default and at the paper's setting (VV, dt = 1e-4), in
+    this process (both kernels loaded first by a 0.5 s run, so neither pays the JIT load)."""
+    import warnings
+
+    from ..sfm import DEFAULT_DT, DEFAULT_INTEGRATOR, MEASUREMENTS, PAPER_DT, Scenario, simulate
+    from ..sfm.validation import AccuracyWarning
+
+    settings = {"default": (DEFAULT_INTEGRATOR, DEFAULT_DT), "paper": ("velocity_verlet", PAPER_DT)}
+    scene = Scenario(layout="one-door", d=4.0, w=6.0, v_d=vd, n_agents=n)
+    out: dict = {"scene": "one-door d=4 w=6", "n": n, "v_d": vd, "seed": seed, "measure": list(MEASUREMENTS),
+                 "load_avg": os.getloadavg()}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", AccuracyWarning)
+        for integ, dt in settings.values():  # load the compiled kernels
+            simulate(scene, seed=seed, dt=dt, integrator=integ, time_limit=0.5)
+        for name, (integ, dt) in settings.items():
+            t = time.perf_counter()
+            r = simulate(scene, seed=seed, dt=dt, integrator=integ, measure=MEASUREMENTS)
+            wall = time.perf_counter() - t
+            out[name] = {"integrator": integ, "dt": dt, "wall_s": wall, "loop_wall_s": r.wall_time_s,
+                         "agent_steps": r.agent_steps, "ns_per_agent_step": 1e9 * r.wall_time_s / max(r.agent_steps, 1),
+                         "finished": r.finished, "flow": r.flow, "validated": r.validated, "max_step_m": r.max_step_m}
+    out["speedup"] = out["paper"]["wall_s"] / out["default"]["wall_s"] if out["default"]["wall_s"] else math.nan
+    out["load_avg_end"] = os.getloadavg()
+    return out
 
 
 # ------------------------------------------------------------------------------ skip items
@@ -307,21 +353,26 @@ def run(args: argparse.Namespace) -> int:
     from ..sfm.integrate import integrator_code
 
     integrator_code(args.integrator)
-    if not 0 < args.dt <= 0.05:
-        raise ValueError(f"--dt must be in (0, 0.05] s, got {args.dt}")
-    if args.repeat < 1:
-        raise ValueError(f"--repeat must be >= 1, got {args.repeat}")
-    for n in args.sizes:
-        if not 2 <= n <= 200000:
-            raise ValueError(f"--sizes entries must be in [2, 200000], got {n}")
     maxt = numba.config.NUMBA_NUM_THREADS
     threads = args.threads or sorted({1, maxt})
     for t in threads:
         if not 1 <= t <= maxt:
             raise ValueError(f"--threads entries must be in [1, {maxt}], got {t}")
-    out = {"machine": os.uname().nodename, "cpus": os.cpu_count(), "load_avg_start": os.getloadavg(),
-           "setting": {"integrator": args.integrator, "dt": args.dt, "cutoff": _params(args).social_cutoff,
-                       "skin": args.skin, "vd": args.vd}, "sizes": []}
+    out: dict = {"machine": os.uname().nodename, "cpus": os.cpu_count(), "load_avg_start": os.getloadavg()}
+    if args.time_to_solution:
+        tts = time_to_solution(args.tts_n, args.tts_seed, args.vd)
+        out["time_to_solution"] = tts
+        d, p = tts["default"], tts["paper"]
+        print(f"time to solution: one N = {tts['n']} evacuation ({tts['scene']}, v_d = {args.vd:g}, to 90 %, with "
+              f"the paper's measurements), load average {tts['load_avg'][0]:.2f}:")
+        for name, r in (("default", d), ("paper", p)):
+            print(f"  {name:<8}{r['integrator']} dt = {r['dt']:g}: {r['wall_s']:.3f} s ({r['agent_steps'] / 1e6:.2f} M "
+                  f"agent-steps, {r['ns_per_agent_step']:.0f} ns each, J = {r['flow'] or float('nan'):.2f} p/s, "
+                  f"validated {r['validated']})")
+        print(f"  ratio paper / default: {tts['speedup']:.2f}x\n", flush=True)
+        _atomic_json(args.out, out)
+    out.update({"setting": {"integrator": args.integrator, "dt": args.dt, "cutoff": _params(args).social_cutoff,
+                       "skin": args.skin, "vd": args.vd}, "sizes": []})
     print(f"evacgym bench: {args.integrator}, dt = {args.dt:g} s, cutoff {_params(args).social_cutoff:g} m, "
           f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs (minimum of {args.repeat} repeats)")
     print(f"{'N':>6}{'thr':>4}{'active':>7}{'ns/ag-st':>10}{'nlist':>7}{'pairs':>7}{'walls':>7}{'diss':>6}"

@@ -1,5 +1,9 @@
 """``evacgym simulate``: run one evacuation and print its measurements (a table, or JSON).
 
+The output includes ``validated`` (the setting is in :data:`evacgym.sfm.validation.VALIDATED` and
+the largest one-step displacement ``max_step_m`` passed the step check) and ``validation`` (the
+reason when not); an unvalidated result also prints a one-line warning on stderr.
+
 ``--trajectory out.sqlite`` also writes the run's trajectory (all agents every ``1/--fps`` s, with
 the walkable area) in JuPedSim's SQLite format, which PedPy loads
 (``pedpy.load_trajectory_from_jupedsim_sqlite``, ``pedpy.load_walkable_area_from_jupedsim_sqlite``);
@@ -12,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 
 from ..sfm import LAYOUT_KINDS, ROUTING_RULES, Scenario, SFMParams, simulate
 from ..sfm.integrate import INTEGRATORS
@@ -57,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
                       time_limit=args.time_limit,
                       routing=args.routing, progress=args.progress)
     out = result.summary()
+    if not out["validated"]:
+        print(f"evacgym simulate: warning: result not validated ({out['validation']})", file=sys.stderr)
     if args.trajectory:
         out["trajectory"] = _write_trajectory(args, scenario, params, result)
     if args.json:
@@ -70,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
         ("inner-vestibule density [p/m^2]", out["mean_inner_density"]), ("mean overlap [m]", out["mean_overlap"]),
         ("P(blocking cluster)", out["p_block"]), ("steps", out["steps"]), ("agent-steps", out["agent_steps"]),
         ("wall time [s]", out["wall_time_s"]), ("ns per agent-step", out["ns_per_agent_step"]),
+        ("max step [m]", out["max_step_m"]), ("validated", out["validated"]), ("validation", out["validation"]),
     ]
     if args.trajectory:
         rows.append(("trajectory", out["trajectory"]))

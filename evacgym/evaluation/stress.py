@@ -4,7 +4,11 @@ Each case either stays physical — finite state, speeds under the guard, every 
 on its side of the walls (inside the building's bounding box grown by ``R``), every pair overlap
 below ``MAX_OVERLAP`` — or stops with the engine's :class:`~evacgym.sfm.SimulationError`.
 A case that ends unphysical *without* an error is a ``VIOLATION`` (a silent wrong number), which
-must never happen. Cases: desired speeds 1–10 m/s; near-jamming initial density (≥ 5 agents/m²,
+must never happen. A case whose state stays physical but whose largest one-step displacement
+(``Simulation.stats()["max_step_m"]``) exceeds the accuracy guard's bound
+(:func:`evacgym.sfm.validation.max_step_bound`, a fraction of the force length ``B``) is
+``coarse``: the engine flags such a run ``validated: false``, so it is not filed as physical.
+Every row also says whether its setting is in the validated table (``validated``, ``validation``). Cases: desired speeds 1–10 m/s; near-jamming initial density (≥ 5 agents/m²,
 overlapping); agents driven into a corner and a door jamb; a door panel closing onto agents; time
 steps too large for the integrator.
 """
@@ -20,6 +24,7 @@ import time
 import numpy as np
 
 from ..sfm.params import RADIUS
+from .argtypes import bounded_float
 
 #: Largest overlap of one pair ``R_ij − r_ij`` [m] counted as physical (1.5 agent radii: a centre
 #: inside the inner half of the other body means bodies passing through each other). The engine
@@ -31,7 +36,8 @@ MAX_OVERLAP = 1.5 * RADIUS
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--integrators", default="velocity_verlet,split")
-    p.add_argument("--duration", type=float, default=3.0, help="simulated seconds per case (default 3)")
+    p.add_argument("--duration", type=bounded_float(0.0, 600.0, lo_open=True), default=3.0,
+                   help="simulated seconds per case, in (0, 600] (default 3)")
     p.add_argument("--quick", action="store_true", help="fewer, shorter cases (for tests)")
     p.add_argument("--out", default="results/stress.json")
 
@@ -78,17 +84,28 @@ def max_pair_overlap(x: np.ndarray, y: np.ndarray, rad: np.ndarray) -> float:
     return max(best, 0.0)
 
 
+#: Expectations: ``physical``; ``error`` (the engine's SimulationError); ``rejected`` (an error or
+#: ``coarse``: never filed as physical); ``either`` (anything but a VIOLATION).
+EXPECT = {"physical": ("physical",), "error": ("error",), "rejected": ("error", "coarse"),
+          "either": ("physical", "error", "coarse")}
+
+
 def _run_case(name: str, expect: str, build, duration: float) -> dict:
     """``build()`` returns ``(sim, hook)``; ``hook(sim, t)`` may change the scene while running."""
+    import warnings
+
     from ..sfm import SimulationError
+    from ..sfm.validation import AccuracyWarning, check_run, max_step_bound
 
     t0 = time.perf_counter()
     row = {"case": name, "expect": expect}
     try:
-        sim, hook = build()
+        with warnings.catch_warnings():  # the row says whether the setting is validated
+            warnings.simplefilter("ignore", AccuracyWarning)
+            sim, hook = build()
     except ValueError as exc:  # refused input is a clear error too
         row.update(outcome="error", kind="ValueError", detail=str(exc)[:200], wall_s=time.perf_counter() - t0)
-        row["pass"] = expect in ("error", "either")
+        row["pass"] = "error" in EXPECT[expect]
         return row
     row.update(integrator=sim.integrator, dt=sim.dt, n=sim.n_agents)
     chunk = max(1, int(round(0.1 / sim.dt)))
@@ -105,18 +122,24 @@ def _run_case(name: str, expect: str, build, duration: float) -> dict:
             if not ok:
                 break
         outcome = "physical" if ok else "VIOLATION"
+        max_step = sim.stats()["max_step_m"]
+        bound = max_step_bound(sim.params.B)
         if ok:  # peaks over the checks, every 0.1 s of simulated time
             detail = (f"max speed {peak['speed']:.2f} m/s, max pair overlap {peak['pair_overlap']:.3f} m, "
-                      f"max total o_i {peak['total_overlap']:.3f} m")
+                      f"max total o_i {peak['total_overlap']:.3f} m, max step {max_step:.3g} m")
+            if not max_step <= bound:
+                outcome = "coarse"
+                detail = f"step too coarse: {max_step:.3g} m > {bound:.3g} m; " + detail
         row.update(outcome=outcome, detail=detail, peaks=peak)
     except SimulationError as exc:
         row.update(outcome="error", kind=exc.kind, detail=str(exc)[:200], t_error=exc.time)
+    max_step = sim.stats()["max_step_m"]
+    validated, why = check_run(sim.integrator, sim.dt, sim.params.social_cutoff, max_step, sim.params.B)
+    row.update(max_step_m=max_step, step_bound_m=max_step_bound(sim.params.B), step_check=max_step <= max_step_bound(
+        sim.params.B), validated=validated and row["outcome"] == "physical", validation=why)
     row["wall_s"] = time.perf_counter() - t0
     row["t_end"] = sim.time
-    if row["outcome"] == "VIOLATION":
-        row["pass"] = False
-    else:
-        row["pass"] = expect == "either" or row["outcome"] == expect
+    row["pass"] = row["outcome"] != "VIOLATION" and row["outcome"] in EXPECT[expect]
     return row
 
 
@@ -214,7 +237,9 @@ def cases(integrators: list[str], quick: bool) -> list[tuple]:
         if integ not in integrators:
             continue
         for dt in dts:
-            out.append((f"dt = {dt:g} too large, {integ}", "either",
+            # VV 2e-3 may survive a short case; 1e-2 and above must never be filed as physical
+            expect = "either" if (integ, dt) == ("velocity_verlet", 2e-3) else "rejected"
+            out.append((f"dt = {dt:g} too large, {integ}", expect,
                         lambda dt=dt, integ=integ: (Simulation(make_layout("one-door"), SFMParams.paper(v_d=6.0),
                                                                seed=1, n_agents=n_crowd, dt=dt, integrator=integ),
                                                     None)))
@@ -231,14 +256,19 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--duration must be in (0, 600] s, got {args.duration}")
     duration = min(args.duration, 1.0) if args.quick else args.duration
     rows = []
-    print(f"{'case':<52}{'expect':>9}{'outcome':>11}{'pass':>6}  detail")
+    print(f"{'case':<52}{'expect':>9}{'outcome':>11}{'pass':>6}{'max step':>9}{'valid':>6}  detail")
     for name, expect, build in cases(integrators, args.quick):
         r = _run_case(name, expect, build, duration)
         rows.append(r)
         kind = f"({r.get('kind')})" if r["outcome"] == "error" else ""
-        print(f"{name:<52}{expect:>9}{r['outcome'] + kind:>11}{'yes' if r['pass'] else 'NO':>6}  {r['detail'][:90]}",
-              flush=True)
-    out = {"duration_s": duration, "max_overlap_bound_m": MAX_OVERLAP, "cases": rows,
+        ms = r.get("max_step_m")
+        print(f"{name:<52}{expect:>9}{r['outcome'] + kind:>11}{'yes' if r['pass'] else 'NO':>6}"
+              f"{(f'{ms:.3g}' if ms is not None else '-'):>9}{('yes' if r.get('validated') else 'no'):>6}  "
+              f"{r['detail'][:90]}", flush=True)
+    from ..sfm.validation import MAX_STEP_FRACTION, max_step_bound
+
+    out = {"duration_s": duration, "max_overlap_bound_m": MAX_OVERLAP, "max_step_fraction_of_B": MAX_STEP_FRACTION,
+           "max_step_bound_m": max_step_bound(), "cases": rows,
            "violations": sum(r["outcome"] == "VIOLATION" for r in rows), "all_pass": all(r["pass"] for r in rows)}
     os.makedirs(os.path.dirname(os.path.abspath(args.out)) or ".", exist_ok=True)
     tmp = f"{args.out}.tmp{os.getpid()}"
