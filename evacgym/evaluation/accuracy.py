@@ -504,6 +504,46 @@ def print_layout_table(lk: str, rows: list[dict]) -> None:
               + f"  {'yes' if r['accurate'] else 'no (' + ', '.join(r['fails_on']) + ')'}", flush=True)
 
 
+def markdown_tables(data: dict) -> str:
+    """The study's tables (per layout, then overall) in Markdown, from its JSON (``--out``)."""
+    def cell(d, spec):
+        if not isinstance(d, dict):
+            return "n/a"
+        t = f"{_fmt(d['paired_diff'], spec)} ± {_fmt(d['paired_diff_ci95'], spec.lstrip('+'))}"
+        rel = d.get("rel_diff")
+        t += f" ({_fmt(100 * rel, '+.1f')} %)" if rel is not None and math.isfinite(rel) else ""
+        return t if d["accurate"] else f"**{t}**"
+    specs = {"flow": "+.2f", "mean_inner_density": "+.3f", "mean_overlap": "+.4f", "p_block_exit": "+.3f"}
+    lines = []
+    for lk, rows in data.get("ensemble", {}).items():
+        ref = rows[0]
+        refs = ", ".join(f"{METRIC_LABELS[m]} = {_fmt(ref[m]['ref_mean'], '.4g')} ± {_fmt(ref[m]['ref_ci95'], '.2g')}"
+                         for m in METRICS if isinstance(ref.get(m), dict))
+        lines += [f"**{lk}** (reference VV 1e-4: {refs}; {_fmt(ref['wall_s_per_run_ok'], '.3g')} s and "
+                  f"{_fmt(ref['agent_steps_per_run'] / 1e6, '.3g')} M agent-steps per run)", "",
+                  "| setting | fail | wall/run [s] | M agent-steps | max step [m] | ΔJ [p/s] | Δρ [p/m²] | Δoverlap [m] "
+                  "| ΔP_exit | accurate |", "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in rows[1:]:
+            verdict = "yes" if r["accurate"] else "no (" + ", ".join(
+                {"flow": "J", "mean_inner_density": "ρ", "mean_overlap": "overlap", "p_block_exit": "P_exit"}.get(f, f)
+                for f in r["fails_on"]) + ")"
+            lines.append(f"| {r['label']} | {r['failures']} | {_fmt(r['wall_s_per_run_ok'], '.3g')} | "
+                         f"{_fmt(r['agent_steps_per_run'] / 1e6, '.3g')} | {_fmt(r['max_step_m'], '.2g')} | "
+                         + " | ".join(cell(r.get(m), specs[m]) for m in METRICS) + f" | {verdict} |")
+        lines.append("")
+    tot = data.get("overall") or []
+    if tot:
+        ref_wall = tot[0]["wall_s_per_run"]
+        lines += ["| setting | wall/run [s] (mean of layouts) | speed-up | M agent-steps | max step [m] | accurate in every layout |",
+                  "|---|---|---|---|---|---|"]
+        for r in tot:
+            sp = ref_wall / r["wall_s_per_run"] if r["wall_s_per_run"] else math.nan
+            lines.append(f"| {r['label']} | {_fmt(r['wall_s_per_run'], '.3g')} | {_fmt(sp, '.3g')}× | "
+                         f"{_fmt(r['agent_steps_per_run'] / 1e6, '.3g')} | {_fmt(r['max_step_m'], '.2g')} | "
+                         f"{'yes' if r['accurate'] else 'no'} |")
+    return "\n".join(lines)
+
+
 def run(args: argparse.Namespace) -> int:
     from ..sfm import DEFAULT_DT, DEFAULT_INTEGRATOR
 

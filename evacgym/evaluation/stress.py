@@ -43,7 +43,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _default_dt(integrator: str) -> float:
-    return 1e-4 if integrator == "velocity_verlet" else 2e-3
+    """The step of the ordinary cases: the paper's for velocity Verlet, the engine default otherwise [s]."""
+    from ..sfm import DEFAULT_DT, DEFAULT_INTEGRATOR, PAPER_DT
+
+    if integrator == "velocity_verlet":
+        return PAPER_DT
+    return DEFAULT_DT if integrator == DEFAULT_INTEGRATOR else 1e-3
 
 
 def check_physical(sim) -> tuple[bool, str, dict]:
@@ -233,12 +238,13 @@ def cases(integrators: list[str], quick: bool) -> list[tuple]:
         out.append((f"door panel closing onto agents, {integ}", "either", closing))
 
     # steps too large for the integrator: must raise (or stay physical), never silently wrong
-    for integ, dts in (("velocity_verlet", [2e-3, 1e-2]), ("split", [1e-2, 5e-2])):
+    for integ, dts in (("velocity_verlet", [2e-3, 1e-2]), ("split", [2e-3, 5e-3, 1e-2, 5e-2])):
         if integ not in integrators:
             continue
         for dt in dts:
-            # VV 2e-3 may survive a short case; 1e-2 and above must never be filed as physical
-            expect = "either" if (integ, dt) == ("velocity_verlet", 2e-3) else "rejected"
+            # 2e-3 may survive a short case (VV) or pass the step check at low speed (split);
+            # 5e-3 and above must never be filed as physical
+            expect = "either" if dt <= 2e-3 else "rejected"
             out.append((f"dt = {dt:g} too large, {integ}", expect,
                         lambda dt=dt, integ=integ: (Simulation(make_layout("one-door"), SFMParams.paper(v_d=6.0),
                                                                seed=1, n_agents=n_crowd, dt=dt, integrator=integ),

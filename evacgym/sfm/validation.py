@@ -71,7 +71,7 @@ VALIDATED: tuple[ValidatedSetting, ...] = (
 #: ``max_step_m`` at v_d = 6, N = 200 (largest over 30 seeds and the three layouts, study of
 #: docs/accuracy.json): see docs/performance.md, "Accuracy guard". The bound sits above the
 #: validated settings and below split 1e-2 (which biases J by +70 % without the bound).
-MAX_STEP_FRACTION = 1.0 / 4.0
+MAX_STEP_FRACTION = 1.0 / 8.0
 
 _REL_TOL = 1e-9
 _warned: set[tuple] = set()
