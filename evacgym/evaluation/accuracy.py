@@ -563,7 +563,7 @@ def run(args: argparse.Namespace) -> int:
         with open(args.out) as f:
             previous = json.load(f)
         pc = previous.get("config", {})
-        if any(pc.get(k) != v for k, v in {**base, "seeds": args.seeds}.items()):
+        if any(pc.get(k) != v for k, v in base.items()):
             print(f"--resume: {args.out} has another configuration ({pc}); nothing reused")
             previous = {}
     out = {"config": {**base, "seeds": args.seeds, "tolerance": args.tolerance,
@@ -573,33 +573,65 @@ def run(args: argparse.Namespace) -> int:
            "criterion": f"no failure, and for every metric the paired difference's 95 % CI contains 0 or lies "
                         f"within {args.tolerance:.0%} of the reference mean, in every layout"}
 
-    # (a) ensembles: one setting at a time over every layout (partial results are kept)
+    # (a) ensembles, seed-major (seed 0 of every setting and layout, then seed 1, ...), saved every
+    # ~30 s: a study stopped at any point leaves complete paired data for its first seeds, and
+    # --resume continues it run by run
     per_layout: dict[str, list[dict]] = {}
     if not args.skip_ensemble:
         lkeys = [layout_key(lay) for lay in args.layouts]
         cfgs = {lk: {**lay, **base} for lk, lay in zip(lkeys, args.layouts)}
-        runs: dict[str, dict[str, list]] = {lk: dict(previous.get("ensemble_runs", {}).get(lk, {})) for lk in lkeys}
+        runs: dict[str, dict[str, list]] = {lk: {k: list(v) for k, v in previous.get("ensemble_runs", {}).get(lk, {}).items()}
+                                            for lk in lkeys}
         out["ensemble_runs"] = runs
+        have = {(lk, k, r["seed"]) for lk in lkeys for k, rs in runs[lk].items() for r in rs}
+        todo = [(lk, st, seed) for seed in range(args.seeds) for st in settings for lk in lkeys
+                if (lk, _key(st), seed) not in have]
         t0 = time.perf_counter()
-        for st in settings:
-            todo = [(cfgs[lk], st, seed) for lk in lkeys if len(runs[lk].get(_key(st), [])) != args.seeds
-                    for seed in range(args.seeds)]
-            if not todo:
-                continue
-            res = _map(_ensemble_run, todo, args.workers)
-            for lk in lkeys:
-                mine = [r for (c, _, _), r in zip(todo, res) if c is cfgs[lk]]
-                if mine:
-                    runs[lk][_key(st)] = mine
-            _atomic_json(args.out, out)
-            print(f"  done {_key(st)} in {len(lkeys)} layouts ({time.perf_counter() - t0:.0f} s, load "
-                  f"{os.getloadavg()[0]:.1f})", flush=True)
+        last = [time.perf_counter()]
+        done = [0]
+
+        def keep(lk: str, st: dict, r: dict) -> None:
+            runs[lk].setdefault(_key(st), []).append(r)
+            runs[lk][_key(st)].sort(key=lambda q: q["seed"])
+            done[0] += 1
+            if time.perf_counter() - last[0] > 30 or done[0] == len(todo):
+                last[0] = time.perf_counter()
+                _atomic_json(args.out, out)
+                print(f"  {done[0]}/{len(todo)} runs ({time.perf_counter() - t0:.0f} s, up to seed {r['seed']}, "
+                      f"load {os.getloadavg()[0]:.1f})", flush=True)
+
+        if todo:
+            print(f"{len(todo)} runs to do ({len(have)} reused)", flush=True)
+        if args.workers <= 1:
+            for lk, st, seed in todo:
+                keep(lk, st, _ensemble_run((cfgs[lk], st, seed)))
+        elif todo:
+            import multiprocessing as mp
+            from concurrent.futures import as_completed
+
+            with ProcessPoolExecutor(args.workers, mp_context=mp.get_context("fork")) as ex:
+                futs = {ex.submit(_ensemble_run, (cfgs[lk], st, seed)): (lk, st) for lk, st, seed in todo}
+                for f in as_completed(futs):
+                    keep(*futs[f], f.result())
+        have = {(lk, k, r["seed"]) for lk in lkeys for k, rs in runs[lk].items() for r in rs}
+        complete = [sd for sd in range(args.seeds) if all((lk, _key(st), sd) in have for lk in lkeys for st in settings)]
+        out["seeds_complete"] = len(complete)
+        if len(complete) < args.seeds:
+            print(f"PARTIAL: {len(complete)} of {args.seeds} seeds complete in every setting and layout; "
+                  "the tables use those (rerun with --resume to finish)")
+        cset = set(complete)
+        runs_c = {lk: {k: [r for r in rs if r["seed"] in cset] for k, rs in runs[lk].items()} for lk in lkeys}
         for lk in lkeys:
-            per_layout[lk] = summarise_ensemble(settings, runs[lk], _key(REFERENCE), args.tolerance)
+            if complete:
+                per_layout[lk] = summarise_ensemble(settings, runs_c[lk], _key(REFERENCE), args.tolerance)
+        if not complete:
+            print("no seed complete yet")
+            _atomic_json(args.out, out)
+            return 0
         out["ensemble"] = per_layout
         tot = overall(settings, per_layout)
         out["overall"] = tot
-        print(f"\nensemble: {args.seeds} paired seeds per layout, v_d = {args.vd:g}, N = {args.n}; paired difference "
+        print(f"\nensemble: {len(complete)} paired seeds per layout, v_d = {args.vd:g}, N = {args.n}; paired difference "
               f"to VV 1e-4 ± 95 % CI (* = not accurate: CI excludes 0 and exceeds {args.tolerance:.0%} of the "
               f"reference); Mag-st = million agent-steps per run; max step = largest one-step displacement [m]")
         for lk in lkeys:
