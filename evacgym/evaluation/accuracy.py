@@ -315,7 +315,7 @@ def _label(s: dict) -> str:
 
 def metric_accurate(diff: float, half: float, ref_mean: float, tolerance: float) -> bool:
     """The paired difference ``diff ± half`` is accurate when its CI contains 0 or lies within
-    ``tolerance · |ref_mean|`` of 0 (both ends)."""
+    ``tolerance · |ref_mean|`` of 0 (both ends); an infinite CI (one pair) is not accurate."""
     if not (math.isfinite(diff) and math.isfinite(half)):
         return False
     if diff - half <= 0.0 <= diff + half:
@@ -355,7 +355,8 @@ def summarise_ensemble(settings: list[dict], runs: dict[str, list[dict]], ref_ke
             mean, half = _ci(np.array([r[m] for r in ok if r.get(m) is not None], dtype=float))
             dmean, dhalf = _ci(mine - ref_vals) if len(mine) else (math.nan, math.nan)
             rmean, rhalf = _ci(np.array([r[m] for r in runs[ref_key] if r["failed"] is None and r.get(m) is not None]))
-            good = metric_accurate(dmean, dhalf, rmean, tolerance)
+            # the reference is accurate by definition (even on one seed, whose CI is infinite)
+            good = key == ref_key or metric_accurate(dmean, dhalf, rmean, tolerance)
             if not good:
                 accurate = False
                 fails_on.append(m)
