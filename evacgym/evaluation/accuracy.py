@@ -11,7 +11,9 @@ candidate (``--candidates``, ``integrator:dt[:cut=C][:key=value...]``; extra key
     we report the paired difference to the reference with its 95 % confidence interval (Student
     t). A setting is **accurate** in a layout when no run failed and, for every metric, the CI of
     the paired difference contains 0 or lies within ``--tolerance`` (2 %) of the reference mean;
-    it is accurate when it is so in every layout. The largest one-step displacement
+    it is accurate when it is so in every layout. The fastest accurate setting whose runs also pass
+    the engine's step check (:func:`evacgym.sfm.validation.max_step_bound`) is the candidate default.
+    The largest one-step displacement
     (``max_step_m``) of every run is kept (the accuracy guard's step bound is chosen from it,
     :mod:`evacgym.sfm.validation`).
 (b) trajectory (``--traj-seeds`` > 0): from one identical dense state (the reference run at
@@ -535,13 +537,13 @@ def markdown_tables(data: dict) -> str:
     tot = data.get("overall") or []
     if tot:
         ref_wall = tot[0]["wall_s_per_run"]
-        lines += ["| setting | wall/run [s] (mean of layouts) | speed-up | M agent-steps | max step [m] | accurate in every layout |",
-                  "|---|---|---|---|---|---|"]
+        lines += ["| setting | wall/run [s] (mean of layouts) | speed-up | M agent-steps | max step [m] | step ≤ B/8 "
+                  "| accurate in every layout |", "|---|---|---|---|---|---|---|"]
         for r in tot:
             sp = ref_wall / r["wall_s_per_run"] if r["wall_s_per_run"] else math.nan
             lines.append(f"| {r['label']} | {_fmt(r['wall_s_per_run'], '.3g')} | {_fmt(sp, '.3g')}× | "
                          f"{_fmt(r['agent_steps_per_run'] / 1e6, '.3g')} | {_fmt(r['max_step_m'], '.2g')} | "
-                         f"{'yes' if r['accurate'] else 'no'} |")
+                         f"{'yes' if r.get('step_check') else 'no'} | {'yes' if r['accurate'] else 'no'} |")
     return "\n".join(lines)
 
 
@@ -642,7 +644,12 @@ def run(args: argparse.Namespace) -> int:
         for r in tot:
             print(f"{r['label']:<16}{_fmt(r['wall_s_per_run']):>9}{_fmt(ref_wall / r['wall_s_per_run']):>9}"
                   f"{_fmt(r['max_step_m']):>9}  {'yes' if r['accurate'] else 'no ' + json.dumps(r['fails_in'])}")
-        good = [r for r in tot if r["accurate"] and np.isfinite(r["wall_s_per_run"])]
+        # the default must also pass the engine's per-run step check (else its every run says validated: false)
+        from ..sfm.validation import max_step_bound
+
+        for r in tot:
+            r["step_check"] = bool(r["max_step_m"] <= max_step_bound())
+        good = [r for r in tot if r["accurate"] and r["step_check"] and np.isfinite(r["wall_s_per_run"])]
         if good:
             best = min(good, key=lambda r: r["wall_s_per_run"])
             out["fastest_accurate"] = {k: best[k] for k in ("integrator", "dt", "cutoff", "key", "wall_s_per_run",
