@@ -14,6 +14,8 @@ def test_table_holds_the_reference_and_the_default():
     assert val.is_validated("velocity_verlet", PAPER_DT, 1.0)
     assert val.is_validated(DEFAULT_INTEGRATOR, DEFAULT_DT, SFMParams.paper().social_cutoff)
     assert not val.is_validated("split", 1e-2, 1.0)
+    assert val.is_validated(DEFAULT_INTEGRATOR, DEFAULT_DT / 2, 1.0)  # a finer step of a validated setting
+    assert val.is_validated("velocity_verlet", PAPER_DT / 10, 1.0)
     assert not val.is_validated(DEFAULT_INTEGRATOR, DEFAULT_DT, 0.5)  # another cutoff
     assert not val.is_validated(DEFAULT_INTEGRATOR, DEFAULT_DT, 1.0, mts=2)  # another MTS factor
     assert val.STUDY_COMMAND.startswith("evacgym accuracy")

@@ -82,9 +82,15 @@ def _close(a: float, b: float) -> bool:
 
 
 def is_validated(integrator: str, dt: float, social_cutoff: float, mts: int = 1) -> bool:
-    """Whether ``(integrator, dt [s], social_cutoff [m], mts)`` is in :data:`VALIDATED` (pure)."""
-    return any(s.integrator == integrator and _close(s.dt, float(dt)) and _close(s.social_cutoff, float(social_cutoff))
-               and s.mts == int(mts) for s in VALIDATED)
+    """Whether ``(integrator, dt [s], social_cutoff [m], mts)`` is covered by :data:`VALIDATED` (pure).
+
+    A step no larger than a validated step of the same integrator, cutoff and multiple-time-step
+    factor is covered too: both integrators converge at second order towards the reference
+    (trajectory study, docs/performance.md), so a finer step is at least as close to it.
+    """
+    dt = float(dt)
+    return any(s.integrator == integrator and (dt <= s.dt or _close(s.dt, dt))
+               and _close(s.social_cutoff, float(social_cutoff)) and s.mts == int(mts) for s in VALIDATED)
 
 
 def max_step_bound(B: float = 0.08) -> float:
