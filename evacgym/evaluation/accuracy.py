@@ -49,7 +49,7 @@ METRIC_LABELS = {"flow": "J [p/s]", "mean_inner_density": "rho [p/m2]", "mean_ov
                  "p_block_exit": "P_exit"}
 REFERENCE = {"integrator": "velocity_verlet", "dt": 1e-4, "cutoff": 1.0}
 #: The issue's minimum list; the engine default is added when missing.
-DEFAULT_CANDIDATES = ("split:1e-3,split:2e-3,split:5e-3,split:1e-2,velocity_verlet:2e-4,velocity_verlet:5e-4")
+DEFAULT_CANDIDATES = "split:1e-3,split:2e-3,split:5e-3,split:1e-2,velocity_verlet:5e-4,velocity_verlet:2e-4"
 DEFAULT_LAYOUTS = "none,one-door:4:6,two-door:4:8"
 
 

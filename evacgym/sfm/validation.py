@@ -7,7 +7,7 @@ d = 4, w = 8) at ``N = 200``, ``v_d = 6``, on 30 paired seeds: every paired diff
 the flow ``J``, the inner-vestibule density, the mean overlap and the exit blocking probability
 contains 0 or lies within 2 % of the reference mean, and no run failed. The study::
 
-    evacgym accuracy --workers 2 --out docs/accuracy.json --plot docs/img/accuracy_layouts.png
+    evacgym accuracy --workers 2 --seeds 30 --traj-seeds 2 --out docs/accuracy.json --plot docs/img/accuracy_layouts.png
 
 (results and the table in ``docs/performance.md``, "Work–precision study"). New settings (a
 cheaper integrator, a multiple-time-stepping factor) enter the table only through that study
@@ -35,7 +35,8 @@ __all__ = ["AccuracyWarning", "ValidatedSetting", "VALIDATED", "MAX_STEP_FRACTIO
            "is_validated", "max_step_bound", "check_run", "warn_unvalidated"]
 
 #: The command that produced :data:`VALIDATED` (docs/performance.md, "Work–precision study").
-STUDY_COMMAND = "evacgym accuracy --workers 2 --out docs/accuracy.json --plot docs/img/accuracy_layouts.png"
+STUDY_COMMAND = ("evacgym accuracy --workers 2 --seeds 30 --traj-seeds 2 --out docs/accuracy.json "
+                 "--plot docs/img/accuracy_layouts.png")
 
 
 class AccuracyWarning(UserWarning):
