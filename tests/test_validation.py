@@ -26,6 +26,7 @@ def test_step_check_bound_and_reasons():
     assert bound == pytest.approx(val.MAX_STEP_FRACTION * 0.08)
     ok, why = val.check_run("split", 1e-3, 1.0, 0.0078, 0.08)  # largest measured at split 1e-3
     assert ok and why == "ok"
+    assert not val.check_run("split", 1e-3, 1.0, 0.0131, 0.08)[0]  # smallest measured at split 2e-3
     ok, why = val.check_run("split", 1e-3, 1.0, 0.061, 0.08)  # a validated setting, a coarse run
     assert not ok and "step too coarse: 0.061 m" in why
     ok, why = val.check_run("split", 1e-2, 1.0, 0.001, 0.08)

@@ -537,7 +537,7 @@ def markdown_tables(data: dict) -> str:
     tot = data.get("overall") or []
     if tot:
         ref_wall = tot[0]["wall_s_per_run"]
-        lines += ["| setting | wall/run [s] (mean of layouts) | speed-up | M agent-steps | max step [m] | step ≤ B/8 "
+        lines += ["| setting | wall/run [s] (mean of layouts) | speed-up | M agent-steps | max step [m] | step check "
                   "| accurate in every layout |", "|---|---|---|---|---|---|---|"]
         for r in tot:
             sp = ref_wall / r["wall_s_per_run"] if r["wall_s_per_run"] else math.nan

@@ -68,11 +68,13 @@ VALIDATED: tuple[ValidatedSetting, ...] = (
     ValidatedSetting("split", 1e-3, 1.0, 1, "accurate in all three layouts (docs/accuracy.json)"),
 )
 
-#: Largest one-step displacement accepted, as a fraction of the force length ``B``. Measured
-#: ``max_step_m`` at v_d = 6, N = 200 (largest over 30 seeds and the three layouts, study of
-#: docs/accuracy.json): see docs/performance.md, "Accuracy guard". The bound sits above the
-#: validated settings and below split 1e-2 (which biases J by +70 % without the bound).
-MAX_STEP_FRACTION = 1.0 / 8.0
+#: Largest one-step displacement accepted, as a fraction of the force length ``B``, chosen from the
+#: ``max_step_m`` the study measured (v_d = 6, N = 200, three layouts; docs/accuracy.json and
+#: docs/performance.md, "Accuracy guard"): split 1e-3 moved agents at most 0.0085 m per step,
+#: split 2e-3 at least 0.0131 m; B/7 = 0.0114 m lies between (≈ their geometric mean), so every
+#: validated run passes with a margin of ≥ 1.3× and split 2e-3 and coarser (split 1e-2: 0.065–0.079 m,
+#: its J biased by +70 % without a vestibule) fail.
+MAX_STEP_FRACTION = 1.0 / 7.0
 
 _REL_TOL = 1e-9
 _warned: set[tuple] = set()
@@ -117,7 +119,7 @@ def check_run(integrator: str, dt: float, social_cutoff: float, max_step_m: floa
 
     Returns:
         ``(True, "ok")`` when the setting is in the table and the step check passes, else
-        ``False`` and every reason, e.g. ``"step too coarse: 0.061 m > B/4 (0.02 m)"``.
+        ``False`` and every reason, e.g. ``"step too coarse: 0.061 m > B/7 (0.0114 m)"``.
     """
     reasons = []
     if not is_validated(integrator, dt, social_cutoff, mts):
