@@ -65,7 +65,9 @@ class ValidatedSetting(NamedTuple):
 #: definition; the others passed the study in all three layouts.
 VALIDATED: tuple[ValidatedSetting, ...] = (
     ValidatedSetting("velocity_verlet", 1e-4, 1.0, 1, "the paper's setting (the study's reference)"),
-    ValidatedSetting("split", 1e-3, 1.0, 1, "accurate in all three layouts (docs/accuracy.json)"),
+    ValidatedSetting("velocity_verlet", 5e-4, 1.0, 1, "accurate in all three layouts, 30 seeds (docs/accuracy.json)"),
+    ValidatedSetting("split", 1e-3, 1.0, 1, "accurate in all three layouts, 30 seeds (docs/accuracy.json); "
+                     "the engine default"),
 )
 
 #: Largest one-step displacement accepted, as a fraction of the force length ``B``, chosen from the
