@@ -15,6 +15,7 @@ import numpy as np
 from numba.core import config as _numba_config
 
 from . import integrate as _int
+from . import validation as _validation
 from .errors import SimulationError
 from .geometry import BlockingSite, Layout, Region
 from .initial import random_positions, random_velocities
@@ -122,6 +123,9 @@ class EvacuationResult:
         p_block: per kind, fraction of samples with a blocking cluster at any site of that kind.
         steps, agent_steps: integration work done.
         wall_time_s: wall-clock time of the integration and measurements [s].
+        validated: whether the run's setting is in :data:`evacgym.sfm.validation.VALIDATED` and its
+            largest one-step displacement passed the step check (``options["validation"]`` says why not).
+        max_step_m: largest distance any agent moved in one step over the run [m].
     """
 
     finished: bool
@@ -149,6 +153,8 @@ class EvacuationResult:
     wall_time_s: float
     trajectory: Trajectory | None = None
     options: dict = field(default_factory=dict)
+    validated: bool = False
+    max_step_m: float = math.nan
 
     @property
     def t_e(self) -> float | None:
@@ -179,6 +185,8 @@ class EvacuationResult:
             "agent_steps": self.agent_steps,
             "wall_time_s": self.wall_time_s,
             "ns_per_agent_step": 1e9 * self.wall_time_s / max(self.agent_steps, 1),
+            "validated": self.validated,
+            "max_step_m": self.max_step_m,
             **self.options,
         }
 
@@ -443,6 +451,7 @@ class Simulation:
         self._alloc_pairs(list_capacity(n, p.social_cutoff + self.skin, p.radius))
         self._alloc_contacts(4 * n + 64)
         self.set_walls(walls, layout.wall_group_array())
+        _validation.warn_unvalidated(self.integrator, self.dt, p.social_cutoff, mts=self.far_every)
 
     def _check_positions(self, pos: np.ndarray) -> None:
         """Centres must lie inside the layout's bounds and off every wall line."""
@@ -976,6 +985,9 @@ class Evacuation:
             trajectory = Trajectory(*cols)
             trajectory.agent = trajectory.agent.astype(np.int64)
         dens, over = self.dens, self.over
+        max_step_m = sim.stats()["max_step_m"]
+        validated, validation = _validation.check_run(sim.integrator, sim.dt, params.social_cutoff, max_step_m,
+                                                      params.B, mts=sim.far_every)
         return EvacuationResult(
             finished=finished,
             flow=flow,
@@ -1001,8 +1013,10 @@ class Evacuation:
             agent_steps=sim.agent_steps,
             wall_time_s=self.wall_time_s,
             trajectory=trajectory,
+            validated=validated,
+            max_step_m=max_step_m,
             options={"routing": sim.routing, "integrator": sim.integrator, "skin": sim.skin,
-                     "social_cutoff": params.social_cutoff,
+                     "social_cutoff": params.social_cutoff, "validation": validation,
                      **({"far_every": sim.far_every, "far_gap": sim.far_gap} if sim.far_every > 1 else {}),
                      **({"reading": sim.reading.name} if sim.reading is not None else {})},
         )
