@@ -248,3 +248,25 @@ def test_run_task_row_has_every_measurement():
               "layout", "d", "w", "v_d", "n_agents", "summary"):
         assert k in row
     assert json.loads(row["summary"])["flow"] == row["flow"]
+
+
+def test_rows_carry_the_accuracy_guard_and_old_stores_gain_its_columns(tmp_path):
+    import sqlite3 as _sq
+
+    from evacgym.evaluation.store import COLUMNS, ResultStore
+    from evacgym.evaluation.sweep import Task, run_task
+
+    good = run_task(Task(layout="none", d=None, w=4.0, v_d=6.0, n_agents=10, seed=1, dt=1e-3, time_limit=2.0))
+    coarse = run_task(Task(layout="none", d=None, w=4.0, v_d=6.0, n_agents=10, seed=1, dt=1e-2, time_limit=2.0))
+    assert good["validated"] is True and good["max_step_m"] > 0
+    assert coarse["validated"] is False and coarse["validation"]
+    path = tmp_path / "old.sqlite"
+    con = _sq.connect(path)  # a store of the schema before the guard
+    old = {k: v for k, v in COLUMNS.items() if k not in ("validated", "max_step_m", "validation")}
+    con.execute(f"CREATE TABLE runs ({', '.join(f'{k} {v}' for k, v in old.items())})")
+    con.commit()
+    con.close()
+    with ResultStore(path) as st:
+        st.put(good)
+        (row,) = st.rows()
+    assert row["validated"] is True and row["max_step_m"] == good["max_step_m"]

@@ -74,6 +74,17 @@ PRESETS: dict[str, Plan] = {
 }
 
 
+def _validation_line(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The report's accuracy-guard line: how many runs the validated settings and the step check cover."""
+    bad = [r for r in rows if r.get("validated") is False]
+    unknown = sum(1 for r in rows if r.get("validated") is None)
+    if not bad:
+        return (f"- Accuracy guard: all {len(rows) - unknown} runs validated"
+                + (f" ({unknown} rows from an engine without the guard)" if unknown else ""))
+    reasons = sorted({str(r.get("validation")) for r in bad})
+    return f"- Accuracy guard: **{len(bad)} of {len(rows)} runs NOT validated** ({'; '.join(reasons)[:300]})"
+
+
 def _reading_lines(plan: Plan) -> list[str]:
     """The report's line naming the reading the runs used."""
     from ..sfm.readings import get_reading
@@ -378,6 +389,7 @@ def write_report(plan: Plan, result: dict, points: list[dict], rows: list[dict],
         *_reading_lines(plan),
         f"- Engine {engine_version()} (source {engine_source_hash()}), dt = {', '.join(f'{x:g}' for x in dts)} s, "
         f"time limit {plan.time_limit:g} s (N = {plan.n_large}: {plan.time_limit_large:g} s)",
+        _validation_line(rows),
         f"- N = {plan.n}: {plan.seeds} seeds per point (seeds {plan.seed_base}–{plan.seed_base + plan.seeds - 1}); "
         f"d ∈ {{{', '.join(f'{x:g}' for x in plan.d)}}}, 1-door w ∈ {{{', '.join(f'{x:g}' for x in plan.w_one)}}}, "
         f"2-doors w ∈ {{{', '.join(f'{x:g}' for x in plan.w_two)}}}, v_d ∈ {{{', '.join(f'{x:g}' for x in plan.v_d)}}}; "

@@ -50,6 +50,7 @@ COLUMNS: dict[str, str] = {
     "t_e": "REAL", "t_end": "REAL", "mean_inner_density": "REAL", "mean_overlap": "REAL", "p_block_exit": "REAL",
     "p_block_vestibule_door": "REAL", "p_block_inside_vestibule": "REAL", "steps": "INTEGER",
     "agent_steps": "INTEGER", "error": "TEXT", "summary": "TEXT",
+    "validated": "INTEGER", "max_step_m": "REAL", "validation": "TEXT",
     "wall_time_s": "REAL", "ns_per_agent_step": "REAL", "worker": "TEXT", "created_at": "TEXT",
 }
 
@@ -58,7 +59,9 @@ DETERMINISTIC_COLUMNS: tuple[str, ...] = tuple(
     c for c in COLUMNS if c not in ("wall_time_s", "ns_per_agent_step", "worker", "created_at")
 )
 
-_BOOL = ("finished",)
+_BOOL = ("finished", "validated")
+#: Columns added after schema 1: a store without them gains them (NULL in its old rows).
+_ADDED_COLUMNS = ("validated", "max_step_m", "validation")
 
 _CLAIMS_TABLE = ("CREATE TABLE IF NOT EXISTS claims (key TEXT PRIMARY KEY, host TEXT NOT NULL, pid INTEGER NOT NULL, "
                  "at TEXT NOT NULL)")
@@ -159,6 +162,11 @@ class ResultStore:
                     self._con.execute("CREATE INDEX IF NOT EXISTS runs_point ON runs(layout, d, w, v_d, n_agents)")
                     self._con.execute("INSERT OR IGNORE INTO meta VALUES ('schema', '1')")
                 missing = set(COLUMNS) - {r[1] for r in self._con.execute("PRAGMA table_info(runs)")}
+                if missing and missing <= set(_ADDED_COLUMNS):
+                    with self._con:
+                        for c in (c for c in _ADDED_COLUMNS if c in missing):
+                            self._con.execute(f"ALTER TABLE runs ADD COLUMN {c} {COLUMNS[c]}")
+                    missing = set()
                 if missing:
                     raise ValueError(f"store {str(self.path)!r} is not an evacgym results store (its runs table "
                                      f"lacks {', '.join(sorted(missing))})")
@@ -252,8 +260,9 @@ class ResultStore:
             vals["options"] = "{}"
         if isinstance(vals["summary"], Mapping):
             vals["summary"] = json.dumps(vals["summary"], sort_keys=True)
-        if vals["finished"] is not None:
-            vals["finished"] = int(bool(vals["finished"]))
+        for c in _BOOL:
+            if vals[c] is not None:
+                vals[c] = int(bool(vals[c]))
         vals["created_at"] = vals["created_at"] or _now()
         names = ", ".join(vals)
         marks = ", ".join("?" for _ in vals)
@@ -319,8 +328,9 @@ class ResultStore:
         out = []
         for r in self._con.execute(sql, args):
             d = dict(r)
-            if d["finished"] is not None:
-                d["finished"] = bool(d["finished"])
+            for c in _BOOL:
+                if d.get(c) is not None:
+                    d[c] = bool(d[c])
             out.append(d)
         return out
 

@@ -64,7 +64,7 @@ _RESERVED = {"scene", "seed", "params", "n_agents", "dt", "time_limit", "measure
 #: Measured columns of a row (besides the task's own fields).
 ROW_MEASUREMENTS = ("status", "finished", "flow", "evacuated", "n_target", "t_e", "t_end", "mean_inner_density",
                     "mean_overlap", "p_block_exit", "p_block_vestibule_door", "p_block_inside_vestibule", "steps",
-                    "agent_steps", "error")
+                    "agent_steps", "error", "validated", "max_step_m", "validation")
 
 
 def engine_version() -> str:
@@ -714,7 +714,8 @@ def _row(t: Task, res: Any, error_wall: float) -> dict:
     row: dict[str, Any] = {"key": t.key, **Task.to_dict(t), "options": t.options_json,
                            "engine_source": engine_source_hash()}
     if isinstance(res, SimulationError):
-        row.update(status="error", finished=False, flow=None, error=str(res), summary=None)
+        row.update(status="error", finished=False, flow=None, error=str(res), summary=None, validated=False,
+                   validation=f"error: {res.kind}")
         for k in ROW_MEASUREMENTS:
             row.setdefault(k, None)
         row["wall_time_s"] = error_wall
@@ -729,7 +730,8 @@ def _row(t: Task, res: Any, error_wall: float) -> dict:
         mean_inner_density=s["mean_inner_density"], mean_overlap=s["mean_overlap"],
         p_block_exit=pb.get("exit"), p_block_vestibule_door=pb.get("vestibule_door"),
         p_block_inside_vestibule=pb.get("inside_vestibule"), steps=int(s["steps"]),
-        agent_steps=int(s["agent_steps"]), error=None,
+        agent_steps=int(s["agent_steps"]), error=None, validated=bool(s["validated"]),
+        max_step_m=float(s["max_step_m"]), validation=str(s["validation"]),
         wall_time_s=float(s["wall_time_s"]), ns_per_agent_step=float(s["ns_per_agent_step"]),
         worker=f"{socket.gethostname()}:{os.getpid()}",
     )
