@@ -10,7 +10,7 @@ threads. It checks that the three give the same flows bit for bit.
 * **door**: ``DoorControl-v1`` with ``--envs`` envs, ``SyncVectorEnv`` against the native vector env
   on 1 and ``--threads`` threads (env-steps per second, same seeded actions).
 * **design**: ``VestibuleDesign-v0`` at its defaults, one env (runs one after another) against the
-  native vector env (2 envs, ``--threads`` threads).
+  native vector env (``--envs`` envs, ``--threads`` threads), on the same designs and seeds.
 
 Wall times, rates and speed-ups are printed with the machine's load average (it may be shared)
 and written to ``--out``.
@@ -46,8 +46,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--envs", type=_positive_int, default=8, help="envs of the vector-env benchmarks (default 8)")
     p.add_argument("--env-steps", type=_positive_int, default=20,
                    help="vector steps timed per DoorControl benchmark (default 20)")
-    p.add_argument("--design-steps", type=_positive_int, default=8,
-                   help="env-steps timed per VestibuleDesign benchmark (default 8)")
+    p.add_argument("--design-steps", type=_positive_int, default=16,
+                   help="env-steps timed per VestibuleDesign benchmark (default 16, rounded up to whole vector steps)")
     p.add_argument("--what", choices=("all", "runs", "door", "design"), default="all",
                    help="which benchmarks: evacuations, DoorControl vector envs, VestibuleDesign (default all)")
     p.add_argument("--out", default="results/batch_bench.json", help="JSON output (written atomically)")
@@ -123,7 +123,8 @@ def bench_door(envs: int, steps: int, n: int, threads: int) -> dict:
 def bench_design(steps: int, n: int, threads: int, envs: int = 2) -> dict:
     """VestibuleDesign-v0 at its defaults (k = 1, N = 200): env-steps per second of one env whose
     evacuations run one after another (the engine before batching) against the native vector env
-    with ``envs`` envs on ``threads`` threads; the no-vestibule references are cached first."""
+    with ``envs`` envs on ``threads`` threads, on the same designs and seeds; the no-vestibule
+    references are cached first."""
     import gymnasium as gym
 
     import evacgym  # noqa: F401
@@ -144,22 +145,22 @@ def bench_design(steps: int, n: int, threads: int, envs: int = 2) -> dict:
     import numpy as np
 
     rng = np.random.default_rng(0)
+    n_steps = -(-steps // envs) * envs  # whole vector steps
+    actions = rng.uniform(-1, 1, (n_steps, 2)).astype(np.float32)  # the same designs and seeds for both
     t = time.perf_counter()
-    for i in range(steps):
+    for i in range(n_steps):
         single.reset(seed=i)
-        single.step(rng.uniform(-1, 1, 2).astype(np.float32))
+        single.step(actions[i])
     out["one_env_sequential_s"] = time.perf_counter() - t
     t = time.perf_counter()
     done = 0
-    i = 0
-    while done < steps:
-        vec.reset(seed=1000 + i)
-        vec.step(rng.uniform(-1, 1, (envs, 2)).astype(np.float32))
+    for j in range(0, n_steps, envs):
+        vec.reset(seed=list(range(j, j + envs)))
+        vec.step(actions[j:j + envs])
         done += envs
-        i += 1
     out["native_vector_s"] = time.perf_counter() - t
     out["native_env_steps"] = done
-    out["one_env_sequential_env_steps_per_s"] = steps / out["one_env_sequential_s"]
+    out["one_env_sequential_env_steps_per_s"] = n_steps / out["one_env_sequential_s"]
     out["native_vector_env_steps_per_s"] = done / out["native_vector_s"]
     out["speedup"] = out["native_vector_env_steps_per_s"] / out["one_env_sequential_env_steps_per_s"]
     out["load_average_after"] = os.getloadavg()[0]
@@ -184,7 +185,7 @@ def run(args) -> int:
         print(f"  native, {t} threads{' ' * max(0, 13 - len(str(t)))}{r[f'native_{t}_thread_env_steps_per_s']:8.2f} "
               f"env-steps/s  x{r[f'native_{t}_vs_1_thread']:.2f} vs 1 thread")
     if args.what in ("all", "design"):
-        r = bench_design(args.design_steps, args.n, t)
+        r = bench_design(args.design_steps, args.n, t, envs=args.envs)
         result["vestibule_design"] = r
         print(f"VestibuleDesign-v0 defaults, N = {r['n_agents']}; load {r['load_average_before']:.2f} -> "
               f"{r['load_average_after']:.2f}")
