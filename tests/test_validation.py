@@ -17,7 +17,8 @@ def test_table_holds_the_reference_and_the_default():
     assert val.is_validated(DEFAULT_INTEGRATOR, DEFAULT_DT / 2, 1.0)  # a finer step of a validated setting
     assert val.is_validated("velocity_verlet", PAPER_DT / 10, 1.0)
     assert not val.is_validated(DEFAULT_INTEGRATOR, DEFAULT_DT, 0.5)  # another cutoff
-    assert not val.is_validated(DEFAULT_INTEGRATOR, DEFAULT_DT, 1.0, mts=2)  # another MTS factor
+    assert val.is_validated(DEFAULT_INTEGRATOR, DEFAULT_DT, 1.0, mts=4)  # studied: far_every=4 passed
+    assert not val.is_validated(DEFAULT_INTEGRATOR, DEFAULT_DT, 1.0, mts=8)  # not studied
     assert val.STUDY_COMMAND.startswith("evacgym accuracy")
 
 

@@ -68,6 +68,10 @@ VALIDATED: tuple[ValidatedSetting, ...] = (
     ValidatedSetting("velocity_verlet", 5e-4, 1.0, 1, "accurate in all three layouts, 30 seeds (docs/accuracy.json)"),
     ValidatedSetting("split", 1e-3, 1.0, 1, "accurate in all three layouts, 30 seeds (docs/accuracy.json); "
                      "the engine default"),
+    ValidatedSetting("split", 1e-3, 1.0, 2, "far_every=2 (far_gap 0.3 m): accurate in all three layouts, 30 seeds "
+                     "(docs/accuracy.json)"),
+    ValidatedSetting("split", 1e-3, 1.0, 4, "far_every=4 (far_gap 0.3 m): accurate in all three layouts, 30 seeds "
+                     "(docs/accuracy.json); the fastest accurate setting, 1.24x the default's time to solution"),
 )
 
 #: Largest one-step displacement accepted, as a fraction of the force length ``B``, chosen from the
