@@ -179,6 +179,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=bounded_int(1, 64), default=1,
                    help="processes (default 1: the machine is shared)")
     p.add_argument("--skip-ensemble", action="store_true", help="only the trajectory study")
+    p.add_argument("--reading", default=None,
+                   help="run the whole study (reference included) under a reading of evacgym.sfm.readings")
     p.add_argument("--resume", action="store_true",
                    help="reuse the runs (trajectory and ensemble) already in --out; compute only the missing ones")
     p.add_argument("--out", default="results/accuracy.json", help="JSON output path")
@@ -215,7 +217,8 @@ def _ensemble_run(task: tuple) -> dict:
     try:
         r = simulate(_layout(cfg), seed=seed, params=p, n_agents=cfg["n"], dt=setting["dt"],
                      integrator=setting["integrator"], time_limit=cfg["time_limit"],
-                     measure=("density", "overlap", "blocking"), **setting.get("extra", {}))
+                     measure=("density", "overlap", "blocking"),
+                     **({"reading": cfg["reading"]} if cfg.get("reading") else {}), **setting.get("extra", {}))
     except SimulationError as exc:
         return {"seed": seed, "failed": exc.kind, "message": str(exc), "wall_s": time.perf_counter() - t0}
     out = {"seed": seed, "failed": None if r.finished else "time_limit", "wall_s": r.wall_time_s,
@@ -561,6 +564,11 @@ def run(args: argparse.Namespace) -> int:
             uniq.append(c)
     settings = [dict(REFERENCE)] + uniq
     base = {"vd": args.vd, "n": args.n, "time_limit": args.time_limit}
+    if args.reading is not None:
+        from ..sfm.readings import get_reading
+
+        get_reading(args.reading)  # an unknown reading fails before any run
+        base["reading"] = args.reading
     previous = {}
     if args.resume and os.path.exists(args.out):
         with open(args.out) as f:
