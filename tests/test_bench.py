@@ -46,4 +46,5 @@ def test_bench_rejects_bad_arguments(argv, flag, capsys):
         main(["bench", *argv])
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip()
-    assert flag in err and "must be in" in err and len(err.splitlines()) == 1
+    assert flag in err and (" in [" in err or " in (" in err)  # the flag and its range
+    assert len(err.splitlines()) == 1
