@@ -9,10 +9,10 @@ from evacgym.evaluation.design_evaluator import DesignEvaluator
 from evacgym.cli import main
 from evacgym.evaluation import compare
 
-TINY = ["--n-agents", "20", "--dt", "5e-4", "--time-limit", "30", "--k", "1", "--seed-pool", "6",
+TINY = ["--layout", "one-door", "--n-agents", "20", "--dt", "5e-4", "--time-limit", "30", "--k", "1", "--seed-pool", "6",
         "--budgets", "0.1", "--searcher-seeds", "1", "--reeval-seeds", "2", "--reference-seeds", "1",
         "--batch", "2", "--workers", "0", "--no-progress"]
-DOORS = ["--door-n-agents", "20", "--door-time-limit", "10", "--door-seeds", "2", "--door-select-seeds", "1",
+DOORS = ["--door-layout", "one-door", "--door-n-agents", "20", "--door-time-limit", "10", "--door-seeds", "2", "--door-select-seeds", "1",
          "--controllers", "always-open,best-static,density-threshold"]
 
 
@@ -24,25 +24,29 @@ def test_compare_cli_end_to_end(tmp_path, capsys):
     for name in ("compare.md", "compare.json", "compare.png", "runs.sqlite"):
         assert (out / name).exists(), name
     res = json.loads((out / "compare.json").read_text())
-    d = res["design"]
+    d = res["design"]["one-door"]
     assert {r["searcher"] for r in d["table"]} == set(compare.SEARCHER_NAMES)
     fresh = set(d["reeval"]["seeds"])
     p = DesignProblem(n_agents=20, dt=5e-4, time_limit=30.0, k=1, seed_pool=6)
+    assert "design_summary" in res and (out / "summary.png").exists()
     for run in d["runs"]:
         assert not fresh & set(run["seeds_seen"])           # never re-evaluated on seen seeds
         assert run["spent"] <= max(d["budgets"])
         assert all(h["spent"] <= run["budget"] for h in run["history"])
         for dd, ww in run["recommendations"].values():
             assert p.d_bounds[0] <= dd <= p.d_bounds[1] and p.w_bounds[0] <= ww <= p.w_bounds[1]
+            assert dd == round(dd) and ww == round(ww)      # --resolution 1 (default): whole diameters
+        for h in run["history"]:
+            assert h["d"] == round(h["d"]) and h["w"] == round(h["w"])
     assert not fresh & set(d["reference"]["seeds"])
-    doors = res["doors"]
+    doors = res["doors"]["one-door"]
     assert [r["controller"] for r in doors["table"]] == ["always-open", "best-static", "density-threshold"]
     assert not set(doors["seeds"]) & set(doors["best_static_selection"]["seeds"])
     # rerun resumes from the store: no new simulations, same table
     assert main(["compare", "--out", str(out), "--part", "design", *TINY]) == 0
     res2 = json.loads((out / "compare.json").read_text())
-    assert res2["design"]["simulations_executed"] == 0
-    assert [r["J"] for r in res2["design"]["table"]] == [r["J"] for r in d["table"]]
+    assert res2["design"]["one-door"]["simulations_executed"] == 0
+    assert [r["J"] for r in res2["design"]["one-door"]["table"]] == [r["J"] for r in d["table"]]
 
 
 def test_reeval_seed_overlap_is_caught(monkeypatch):
@@ -89,12 +93,74 @@ def test_compare_doors_alone_writes_compare_png(tmp_path, capsys):
     img = mpimg.imread(out / "compare.png")
     assert img.shape[0] > 200 and img.shape[1] > 800  # one row of three panels
     res = json.loads((out / "compare.json").read_text())
-    assert "design" not in res and res["doors"]["env"]["dt"] > 0
+    assert "design" not in res and res["doors"]["one-door"]["env"]["dt"] > 0
     # the figure shows the table's numbers: a panel per measurement, a bar per controller
-    fig_rows = [r["controller"] for r in res["doors"]["table"]]
+    fig_rows = [r["controller"] for r in res["doors"]["one-door"]["table"]]
     assert fig_rows == ["always-open", "best-static", "density-threshold"]
 
 
 def test_plot_refuses_an_empty_result(tmp_path):
     with pytest.raises(ValueError, match="nothing to plot"):
         compare._plot({"config": {}}, tmp_path / "x.png")
+
+
+def test_design_summary_scores_and_budget_to_ci():
+    """The summary: score = J / J*, IQM with a bootstrap interval, and the budget from which on the
+    searcher stays within the optimum's interval (a dip at a larger budget moves it)."""
+    def res(layout, js_by_budget, opt_J=10.0, opt_ci=0.5):
+        table = [{"searcher": "cma", "budget": b, "fraction": b / 104, "J": sum(js) / len(js),
+                  "runs": [{"J": j} for j in js]} for b, js in js_by_budget.items()]
+        return {"searchers": ["cma"], "grid_budget": 104, "table": table,
+                "problem": {"d_grid": [2, 3, 4, 5], "w_grid": list(range(2, 15))},
+                "reference": {"seeds": list(range(10)), "J_optimum": {"reeval": {"J": opt_J, "J_ci": opt_ci}}}}
+
+    by = {"one-door": res("one-door", {4: [8.0, 9.0, 9.6], 26: [9.8, 9.9, 9.0], 104: [9.7, 9.8, 10.1]}),
+          "two-door": res("two-door", {4: [9.0, 9.0, 9.0], 26: [9.6, 9.6, 9.6], 104: [9.2, 9.4, 9.5]})}
+    s = compare.design_summary(by, reps=200)
+    one = next(r for r in s["budget_to_ci"] if r["layout"] == "one-door")
+    two = next(r for r in s["budget_to_ci"] if r["layout"] == "two-door")
+    assert one["budget_to_ci"] == 26 and one["budget_to_ci_all"] == 104      # 9.0 < 9.5 at 26
+    assert one["budget_to_ci_fraction"] == pytest.approx(26 / 104)
+    assert one["budget_to_ci_fraction_of_reference"] == pytest.approx(26 / 520)
+    assert two["budget_to_ci"] is None                                        # 9.6 at 26, then 9.37 at 104: it dips
+    c26 = next(c for c in s["curves"] if c["fraction"] == pytest.approx(26 / 104))
+    assert c26["n_runs"] == 6 and c26["within_ci"] == pytest.approx(5 / 6)
+    lo, hi = c26["score_iqm_ci"]
+    assert lo <= c26["score_iqm"] <= hi and 0.9 < c26["score_iqm"] < 1.0
+
+
+def test_iqm_and_stratified_bootstrap():
+    from evacgym.evaluation.stats import iqm, stratified_bootstrap_ci
+
+    assert iqm([1, 2, 3, 4, 100, 5, 6, 7]) == pytest.approx(4.5)        # the middle half: 3, 4, 5, 6
+    m, lo, hi = stratified_bootstrap_ci([[1.0] * 5, [2.0] * 5], reps=100)
+    assert m == lo == hi == 1.5                                            # no spread inside strata
+    m, lo, hi = stratified_bootstrap_ci([[0.0, 1.0, 2.0, 3.0], [10.0, 11.0, 12.0, 13.0]], reps=500)
+    assert lo < m < hi
+    assert stratified_bootstrap_ci([[0.0, 1.0, 2.0, 3.0], [10.0, 11.0, 12.0, 13.0]], reps=500) == (m, lo, hi)
+    with pytest.raises(ValueError, match="strata"):
+        stratified_bootstrap_ci([[1.0], []])
+    with pytest.raises(ValueError, match="reps"):
+        stratified_bootstrap_ci([[1.0]], reps=5)
+
+
+def test_pooled_ppo_row_counts_training_seeds():
+    base = [{"seed": s, "flow": 5.0, "t_e": 20.0, "mean_overlap": 0.01, "finished": True, "return": -2.0,
+             "mean_inner_density": 2.0, "mean_opening": 1.0} for s in range(4)]
+
+    def model(f):
+        return [dict(e, flow=f + 0.1 * e["seed"]) for e in base]
+
+    row = compare._pooled_row("ppo (2 seeds)", [model(6.0), model(4.0)], base)
+    assert row["J"] == pytest.approx(5.15) and row["dJ_vs_best_static"]["mean"] == pytest.approx(0.15)
+    assert row["J_ci"] > 1.0          # the two training seeds disagree by 2 p/s: a wide interval
+    assert row["n"] == 8 and row["n_unfinished"] == 0
+
+
+def test_design_problem_resolution_rounds_to_the_lattice():
+    p = DesignProblem(n_agents=20, resolution=1)
+    assert p.clip(3.49, 7.51) == (3.0, 8.0) and p.clip(1.2, 14.9) == (2.0, 14.0)
+    assert DesignProblem(n_agents=20).clip(3.3, 4.4) == (3.3, 4.4)
+    assert "resolution" not in p.env_kwargs()
+    with pytest.raises(ValueError, match="resolution"):
+        DesignProblem(n_agents=20, resolution=0)

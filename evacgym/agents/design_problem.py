@@ -36,6 +36,13 @@ class DesignProblem:
 
     Defaults are the env's; ``n_agents``, ``dt`` and ``time_limit`` are what make a study cheap.
     ``k`` initial conditions per evaluation, drawn from ``range(seed_pool)``.
+
+    ``resolution`` [agent diameters]: the design lattice. ``None`` (default) searches the continuous
+    box; ``1.0`` rounds every proposed and recommended ``(d, w)`` to whole diameters, the paper's own
+    design space (its grid is ``d ∈ {2,…,5}``, ``w ∈ {2,…,14}``). On a lattice that holds the grid,
+    every evaluation a searcher asks for is a run of the reference grid on the same seeds, so a
+    study with a stored reference grid simulates only the re-evaluations (a *tabular* benchmark);
+    the searchers are still charged every simulation they ask for. Not an env argument.
     """
 
     layout: str = "one-door"
@@ -52,8 +59,14 @@ class DesignProblem:
     evac_fraction: float = 0.9
     flow_weight: float = 1.0
     overlap_weight: float = 0.5
+    resolution: float | None = None
 
     def __post_init__(self) -> None:
+        if self.resolution is not None:
+            r = self.resolution
+            if isinstance(r, bool) or not isinstance(r, (int, float)) or not (math.isfinite(r) and 0 < r <= 12):
+                raise ValueError(f"resolution must be None or a number in (0, 12] agent diameters, got {r!r}")
+            object.__setattr__(self, "resolution", float(r))
         for name in ("d_bounds", "w_bounds", "d_grid", "w_grid"):
             object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
         if self.seed_pool is None or isinstance(self.seed_pool, bool) or not isinstance(self.seed_pool, int) \
@@ -99,7 +112,20 @@ class DesignProblem:
         return action_to_design(action, self.d_bounds, self.w_bounds)
 
     def clip(self, d: float, w: float) -> Design:
-        return (float(np.clip(d, *self.d_bounds)), float(np.clip(w, *self.w_bounds)))
+        """``(d, w)`` clipped to the box and, with a ``resolution``, rounded to the lattice inside it."""
+        out = []
+        for v, (lo, hi) in ((d, self.d_bounds), (w, self.w_bounds)):
+            v = float(np.clip(v, lo, hi))
+            if self.resolution is not None:
+                r = self.resolution
+                v = r * round(v / r)
+                if v < lo - 1e-9:
+                    v += r
+                if v > hi + 1e-9:
+                    v -= r
+                v = float(np.clip(round(v, 9), lo, hi))
+            out.append(v)
+        return (out[0], out[1])
 
     def to_dict(self) -> dict:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}

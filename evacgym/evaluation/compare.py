@@ -346,12 +346,12 @@ def _plot(result: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    parts = [k for k in ("design", "doors") if k in result]
+    parts = [(k, res) for k in ("design", "doors") if k in result for res in result[k].values()]
     if not parts:
         raise ValueError("nothing to plot: the result has neither a design nor a doors part")
     fig, grid = plt.subplots(len(parts), 3, figsize=(15, 4.4 * len(parts)), squeeze=False)
-    for row, part in zip(grid, parts):
-        (_plot_design if part == "design" else _plot_doors)(result[part], row)
+    for row, (part, res) in zip(grid, parts):
+        (_plot_design if part == "design" else _plot_doors)(res, row)
     fig.tight_layout()
     from .._fileio import atomic_path
 
@@ -504,18 +504,21 @@ def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, s
                 init = min(max(init, th.get("f_min", 0.2)), th.get("f_max", 1.0))
             specs[c] = ("density-threshold", {**th, "initial": init})
         elif c == "ppo":
-            if not ppo_model:
-                continue
-            cfg = Path(ppo_model).parent / "config.json"
-            if cfg.exists():
-                saved = json.loads(cfg.read_text())
-                assert not set(saved.get("eval_seeds", [])) & set(fresh), "PPO was evaluated on the comparison seeds"
-                trained_env = env_kwargs_of(saved) if "env" in saved else saved.get("env_kwargs", {})
-                diff = {k: (trained_env.get(k), v) for k, v in env_kwargs.items() if trained_env.get(k) != v}
-                if diff:
-                    raise ValueError(f"--door-ppo {ppo_model} was trained on another DoorControl-v1 configuration: "
-                                     f"{diff} (trained, here)")
-            specs[c] = ("ppo", {"model": str(ppo_model)})
+            models = [ppo_model] if isinstance(ppo_model, str) else list(ppo_model or [])
+            for i, model in enumerate(models):
+                cfg = Path(model).parent / "config.json"
+                name = "ppo" if len(models) == 1 else f"ppo-{i}"
+                if cfg.exists():
+                    saved = json.loads(cfg.read_text())
+                    assert not set(saved.get("eval_seeds", [])) & set(fresh), "PPO was evaluated on the comparison seeds"
+                    trained_env = env_kwargs_of(saved) if "env" in saved else saved.get("env_kwargs", {})
+                    diff = {k: (trained_env.get(k), v) for k, v in env_kwargs.items() if trained_env.get(k) != v}
+                    if diff:
+                        raise ValueError(f"--door-ppo {model} was trained on another DoorControl-v1 configuration: "
+                                         f"{diff} (trained, here)")
+                    if len(models) > 1 and "seed" in saved:
+                        name = f"ppo-seed{saved['seed']}"
+                specs[name] = ("ppo", {"model": str(model)})
     if progress:
         print(f"door control: {', '.join(specs)} on {len(fresh)} fresh seeds", file=sys.stderr, flush=True)
     flat = evaluate_episodes([(env_kwargs, spec, s) for spec in specs.values() for s in fresh], **where)
@@ -530,10 +533,43 @@ def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, s
             row["dt_e_vs_best_static"] = paired_difference(eps, base, "t_e")
             row["doverlap_vs_best_static"] = paired_difference(eps, base, "mean_overlap")
         rows.append(row)
+    ppo_names = [c for c in episodes if c.startswith("ppo-")]
+    if len(ppo_names) > 1:
+        rows.append(_pooled_row(f"ppo ({len(ppo_names)} seeds)", [episodes[c] for c in ppo_names], base))
     out["table"] = rows
     out["episodes"] = episodes
     out["wall_s"] = time.perf_counter() - t0
     return out
+
+
+def _pooled_row(name: str, per_model: Sequence[Sequence[dict]], base: Sequence[dict] | None) -> dict:
+    """One row for several trained models (training seeds) on the same fresh seeds: means with the
+    two-level interval of :func:`two_level_ci` (which model training found, which crowds), and the
+    paired differences against ``base`` the same way. Unfinished episodes leave J and t_e out."""
+    def mat(key):
+        return [[e[key] for e in eps] for eps in per_model]
+
+    def two(values):
+        vals = [[v for v in row if v is not None] for row in values]
+        n = min(len(r) for r in vals)
+        return two_level_ci([r[:n] for r in vals]) if n else (None, None)
+
+    row: dict[str, Any] = {"controller": name, "spec": {"models": len(per_model)},
+                           "n": sum(len(e) for e in per_model),
+                           "n_unfinished": sum(1 for eps in per_model for e in eps if not e["finished"]),
+                           "n_errors": sum(1 for eps in per_model for e in eps if e.get("error"))}
+    for key, src in (("J", "flow"), ("t_e", "t_e"), ("overlap", "mean_overlap"), ("return", "return"),
+                     ("rho", "mean_inner_density"), ("opening", "mean_opening")):
+        row[key], row[f"{key}_ci"] = two(mat(src))
+    if base is not None:
+        bs = {e["seed"]: e for e in base}
+        for out_key, src in (("dJ_vs_best_static", "flow"), ("dt_e_vs_best_static", "t_e"),
+                             ("doverlap_vs_best_static", "mean_overlap")):
+            diffs = [[None if e[src] is None or bs[e["seed"]][src] is None else e[src] - bs[e["seed"]][src]
+                      for e in eps if e["seed"] in bs] for eps in per_model]
+            m, ci = two(diffs)
+            row[out_key] = {"mean": m, "ci": ci, "n": sum(1 for r in diffs for v in r if v is not None)}
+    return row
 
 
 def _doors_markdown(res: dict) -> str:
@@ -571,31 +607,40 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--store", default=None, help="results store (default OUT/runs.sqlite); reruns resume from it")
     p.add_argument("--no-progress", action="store_true")
     g = p.add_argument_group("design problem (VestibuleDesign-v0)")
-    g.add_argument("--layout", default="one-door", choices=["one-door", "two-door"])
-    g.add_argument("--n-agents", type=int, default=60, help="agents (default 60; the paper: 200)")
+    g.add_argument("--layout", default="one-door,two-door",
+                   help="comma-separated layouts, each compared on its own (default one-door,two-door)")
+    g.add_argument("--n-agents", type=int, default=200, help="agents (default 200, the paper's)")
     g.add_argument("--vd", type=float, default=6.0, help="desired speed [m/s] (6)")
     g.add_argument("--dt", type=float, default=None, help="engine step [s] (default: the env's, the engine's DEFAULT_DT)")
     g.add_argument("--time-limit", type=float, default=60.0, help="simulated time limit per run [s] (60)")
     g.add_argument("--k", type=int, default=2, help="initial conditions per design evaluation (2)")
-    g.add_argument("--seed-pool", type=int, default=30, help="search initial conditions: range(seed_pool) (30)")
+    g.add_argument("--seed-pool", type=int, default=10,
+                   help="search initial conditions: range(seed_pool) (10, the reference grid's seeds)")
+    g.add_argument("--resolution", type=float, default=1.0,
+                   help="design lattice [agent diameters]: 1 (default) rounds designs to whole diameters, the "
+                        "paper's design space, so every search evaluation is a stored reference-grid run; "
+                        "0 searches the continuous box")
     g.add_argument("--overlap-weight", type=float, default=0.5, help="reward weight of the overlap penalty (0.5)")
     g.add_argument("--flow-weight", type=float, default=1.0, help="reward weight of the flow gain (1)")
     s = p.add_argument_group("searchers")
     s.add_argument("--searchers", default=",".join(SEARCHER_NAMES), help=f"subset of {','.join(SEARCHER_NAMES)}")
-    s.add_argument("--budgets", default="0.1,0.25,0.5,1", help="fractions of the full grid's simulations (0.1,0.25,0.5,1)")
+    s.add_argument("--budgets", default="0.05,0.1,0.25,0.5,1",
+                   help="fractions of the full grid's simulations (0.05,0.1,0.25,0.5,1)")
     s.add_argument("--searcher-seeds", type=int, default=3, help="seeds per searcher (3)")
     s.add_argument("--seed", type=int, default=0, help="first searcher seed (0)")
     s.add_argument("--batch", type=int, default=4, help="designs per generation (random, TPE, PPO/SAC envs; 4)")
     s.add_argument("--reeval-seeds", type=int, default=10, help="fresh initial conditions for re-evaluation (10)")
     s.add_argument("--reference-seeds", type=int, default=10,
                    help="initial conditions of the reference full grid (10; 0 = no reference)")
-    add_env_arguments(p, prefix="door-")
+    add_env_arguments(p, prefix="door-", layouts=True)
     dg = p.add_argument_group("door controllers")
     dg.add_argument("--controllers", default=",".join(CONTROLLER_NAMES), help=f"subset of {','.join(CONTROLLER_NAMES)}")
     dg.add_argument("--door-seeds", type=int, default=10, help="fresh evaluation seeds (10)")
     dg.add_argument("--door-select-seeds", type=int, default=5, help="seeds that choose the best static opening (5)")
     dg.add_argument("--best-static-w", type=float, default=None, help="skip the selection: best static door width")
-    dg.add_argument("--door-ppo", default=None, help="model.zip from 'evacgym train door-control' (same env options)")
+    dg.add_argument("--door-ppo", default=None,
+                    help="comma-separated model.zip files from 'evacgym train door-control' (same env options), "
+                         "one per training seed; '{layout}' in a path is replaced by each door layout")
     dg.add_argument("--rho-target", type=float, default=2.5, help="density-threshold target [agents/m²] (2.5)")
     dg.add_argument("--rho-band", type=float, default=0.5, help="half-width of its dead band (0.5)")
     dg.add_argument("--threshold-step", type=float, default=0.25, help="opening change per decision (0.25)")
@@ -641,6 +686,9 @@ def _where(executor) -> dict:
     return {"workers": 0}
 
 
+LAYOUTS = ("one-door", "two-door")
+
+
 def _run(args, out, progress, searchers, controllers, config, result, md, executor) -> int:
     from ..agents.design_problem import DesignProblem
     from ..envs.design import PAPER_W_GRID
@@ -648,20 +696,32 @@ def _run(args, out, progress, searchers, controllers, config, result, md, execut
     from ..training.train_door_control import env_kwargs_from
     from ..training.train_design import write_json
 
+    if args.resolution < 0:
+        raise ValueError(f"--resolution must be 0 (continuous) or a number in (0, 12] agent diameters, "
+                         f"got {args.resolution}")
     if args.part in ("all", "design"):
-        problem = DesignProblem(layout=args.layout, n_agents=args.n_agents, v_d=args.vd, dt=args.dt,
-                                time_limit=args.time_limit, k=args.k, seed_pool=args.seed_pool,
-                                overlap_weight=args.overlap_weight, flow_weight=args.flow_weight)
-        budgets = budgets_from_fractions(_parse_floats("--budgets", args.budgets), problem.grid_budget, problem.k)
-        with DesignEvaluator(problem, executor, store=args.store or (out / "runs.sqlite")) as ev:
-            res = compare_designs(problem, ev, searchers=searchers, budgets=budgets,
-                                  searcher_seeds=args.searcher_seeds, reeval_seeds=args.reeval_seeds,
-                                  reference_seeds=args.reference_seeds, batch=args.batch, seed=args.seed,
-                                  progress=progress)
-        result["design"] = res
-        md.append(_design_markdown(res))
+        layouts = _parse_list("--layout", args.layout, LAYOUTS)
+        result["design"] = {}
+        for layout in layouts:
+            problem = DesignProblem(layout=layout, n_agents=args.n_agents, v_d=args.vd, dt=args.dt,
+                                    time_limit=args.time_limit, k=args.k, seed_pool=args.seed_pool,
+                                    overlap_weight=args.overlap_weight, flow_weight=args.flow_weight,
+                                    resolution=args.resolution or None)
+            budgets = budgets_from_fractions(_parse_floats("--budgets", args.budgets), problem.grid_budget, problem.k)
+            if progress:
+                print(f"== design searchers, {layout}", file=sys.stderr, flush=True)
+            with DesignEvaluator(problem, executor, store=args.store or (out / "runs.sqlite")) as ev:
+                res = compare_designs(problem, ev, searchers=searchers, budgets=budgets,
+                                      searcher_seeds=args.searcher_seeds, reeval_seeds=args.reeval_seeds,
+                                      reference_seeds=args.reference_seeds, batch=args.batch, seed=args.seed,
+                                      progress=progress)
+            result["design"][layout] = res
+            md.append(_design_markdown(res))
+        if args.reference_seeds:
+            result["design_summary"] = design_summary(result["design"])
+            md.insert(2, _summary_markdown(result["design_summary"]))
     if args.part in ("all", "doors"):
-        env_kwargs = env_kwargs_from(args, prefix="door-")
+        door_layouts = _parse_list("--door-layout", args.door_layout, LAYOUTS)
         if args.threshold_initial not in ("best-static", "open"):
             try:
                 float(args.threshold_initial)
@@ -670,19 +730,180 @@ def _run(args, out, progress, searchers, controllers, config, result, md, execut
                                  f"got {args.threshold_initial!r}") from None
         threshold = {"target": args.rho_target, "band": args.rho_band, "step": args.threshold_step,
                      "f_min": args.threshold_min, "initial": args.threshold_initial}
-        res = compare_doors(env_kwargs, controllers=controllers, seeds=args.door_seeds,
-                            select_seeds=args.door_select_seeds, w_grid=PAPER_W_GRID,
-                            best_static_w=args.best_static_w, threshold=threshold, ppo_model=args.door_ppo,
-                            progress=progress, **_where(executor))
-        result["doors"] = res
-        md.append(_doors_markdown(res))
+        result["doors"] = {}
+        for layout in door_layouts:
+            env_kwargs = {**env_kwargs_from(args, prefix="door-"), "layout": layout}
+            models = [m.strip().replace("{layout}", layout) for m in (args.door_ppo or "").split(",") if m.strip()]
+            for m in models:
+                if not Path(m).exists():
+                    raise ValueError(f"--door-ppo: no model file {m}")
+            if progress:
+                print(f"== door controllers, {layout}", file=sys.stderr, flush=True)
+            res = compare_doors(env_kwargs, controllers=controllers, seeds=args.door_seeds,
+                                select_seeds=args.door_select_seeds, w_grid=PAPER_W_GRID,
+                                best_static_w=args.best_static_w, threshold=threshold, ppo_model=models or None,
+                                progress=progress, **_where(executor))
+            result["doors"][layout] = res
+            md.append(_doors_markdown(res))
     write_json(out / "compare.json", result)
     _plot(result, out / "compare.png")
+    written = [out / "compare.md", out / "compare.json", out / "compare.png"]
+    if "design_summary" in result:
+        _plot_summary(result["design_summary"], out / "summary.png")
+        written.append(out / "summary.png")
     text = "\n".join(md)
     _atomic_write(out / "compare.md", text)
     print(text)
-    print(f"written: {out / 'compare.md'}, {out / 'compare.json'}, {out / 'compare.png'}")
+    print("written: " + ", ".join(str(x) for x in written))
     return 0
+
+
+# ------------------------------------------------------------------------------- summaries
+def design_summary(by_layout: dict, reps: int = 2000) -> dict:
+    """Across layouts, per searcher and budget fraction: how close the re-evaluated designs come to the
+    grid optimum, with ``rliable``'s aggregate statistics.
+
+    * **score** of a run: its design's re-evaluated ``J`` over the grid optimum's (both on the same
+      fresh seeds); **regret** ``1 − score``. Aggregates: the interquartile mean over all runs (searcher
+      seeds × layouts) and the mean, each with a 95 % stratified-bootstrap interval (strata: layouts),
+      :func:`evacgym.evaluation.stats.stratified_bootstrap_ci`.
+    * **within CI**: a run's re-evaluated ``J`` is at least the lower end of the grid optimum's 95 %
+      interval. ``budget_to_ci``: per searcher and layout, the smallest budget from which on the
+      searcher's mean re-evaluated ``J`` (over its seeds) stays within the optimum's interval
+      (``budget_to_ci_all``: every seed's does), as simulations and as a fraction of the full grid's
+      simulations (``52 · k``) and of the reference grid's (``52 · reference seeds``).
+    """
+    import numpy as np
+
+    from .stats import stratified_bootstrap_ci
+
+    layouts = list(by_layout)
+    searchers = list(dict.fromkeys(n for res in by_layout.values() for n in res["searchers"]))
+    fractions = sorted({round(r["fraction"], 9) for res in by_layout.values() for r in res["table"]})
+    ci_rows, curves = [], []
+    for layout in layouts:
+        res = by_layout[layout]
+        opt = res["reference"]["J_optimum"]["reeval"]
+        lo = opt["J"] - (opt["J_ci"] or 0.0)
+        ref_sims = len(res["reference"]["seeds"]) * len(res["problem"]["d_grid"]) * len(res["problem"]["w_grid"])
+        for name in searchers:
+            rows = sorted((r for r in res["table"] if r["searcher"] == name), key=lambda r: r["budget"])
+            if not rows:
+                continue
+            ok_mean = [r["J"] is not None and r["J"] >= lo for r in rows]
+            ok_all = [all(x["J"] is not None and x["J"] >= lo for x in r["runs"]) for r in rows]
+
+            def first_stay(ok):
+                for i in range(len(ok)):
+                    if all(ok[i:]):
+                        return rows[i]["budget"]
+                return None
+
+            rec = {"layout": layout, "searcher": name, "optimum_J": opt["J"], "optimum_ci_low": lo,
+                   "grid_budget": res["grid_budget"], "reference_simulations": ref_sims,
+                   "within_ci": {str(r["budget"]): sum(1 for x in r["runs"] if x["J"] is not None and x["J"] >= lo)
+                                 / len(r["runs"]) for r in rows}}
+            for key, ok in (("budget_to_ci", ok_mean), ("budget_to_ci_all", ok_all)):
+                b = first_stay(ok)
+                rec[key] = b
+                rec[f"{key}_fraction"] = None if b is None else b / res["grid_budget"]
+                rec[f"{key}_fraction_of_reference"] = None if b is None else b / ref_sims
+            ci_rows.append(rec)
+    for name in searchers:
+        for f in fractions:
+            strata, within = [], []
+            for layout in layouts:
+                res = by_layout[layout]
+                opt = res["reference"]["J_optimum"]["reeval"]
+                lo = opt["J"] - (opt["J_ci"] or 0.0)
+                row = next((r for r in res["table"] if r["searcher"] == name and abs(r["fraction"] - f) < 1e-6), None)
+                if row is None:
+                    continue
+                strata.append([x["J"] / opt["J"] for x in row["runs"] if x["J"] is not None])
+                within += [x["J"] is not None and x["J"] >= lo for x in row["runs"]]
+            strata = [g for g in strata if g]
+            if not strata:
+                continue
+            rec = {"searcher": name, "fraction": f, "n_runs": sum(len(g) for g in strata),
+                   "within_ci": float(np.mean(within))}
+            for stat, fn in (("iqm", None), ("mean", np.mean)):
+                kw = {} if fn is None else {"statistic": lambda a: float(np.mean(a))}
+                m, l, h = stratified_bootstrap_ci(strata, reps=reps, seed=0, **kw)
+                rec[f"score_{stat}"], rec[f"score_{stat}_ci"] = m, [l, h]
+            curves.append(rec)
+    return {"layouts": layouts, "searchers": searchers, "fractions": fractions, "budget_to_ci": ci_rows,
+            "curves": curves, "bootstrap_reps": reps}
+
+
+def _summary_markdown(summ: dict) -> str:
+    lines = ["## Summary across layouts", "",
+             "Score of a run: its design's re-evaluated J over the grid optimum's, on the same fresh seeds (1 = the "
+             "optimum). IQM: interquartile mean over every run (searcher seeds × layouts); [ ] are 95 % "
+             "stratified-bootstrap intervals (strata: layouts), as `rliable` computes them. Within CI: share of "
+             "runs whose re-evaluated J reaches the lower end of the grid optimum's 95 % interval.", "",
+             "| searcher | budget (fraction of the grid) | runs | score IQM | score mean | within CI |",
+             "|---|---|---|---|---|---|"]
+    for c in summ["curves"]:
+        lines.append(f"| {c['searcher']} | {100 * c['fraction']:.0f} % | {c['n_runs']} | "
+                     f"{c['score_iqm']:.3f} [{c['score_iqm_ci'][0]:.3f}, {c['score_iqm_ci'][1]:.3f}] | "
+                     f"{c['score_mean']:.3f} [{c['score_mean_ci'][0]:.3f}, {c['score_mean_ci'][1]:.3f}] | "
+                     f"{100 * c['within_ci']:.0f} % |")
+    lines += ["", "Budget from which on the searcher's mean re-evaluated J stays within the grid optimum's 95 % "
+              "interval (all seeds: every searcher seed's does), as simulations and as a fraction of the full "
+              "grid's simulations (52 · k) and of the reference grid's (52 · reference seeds); – : not within "
+              "the largest budget.", "",
+              "| searcher | layout | optimum J (CI low) | budget, mean | fraction of grid | fraction of reference | "
+              "budget, all seeds | fraction of grid |",
+              "|---|---|---|---|---|---|---|---|"]
+
+    def pct(v):
+        return "–" if v is None else f"{100 * v:.0f} %"
+
+    for r in summ["budget_to_ci"]:
+        lines.append(f"| {r['searcher']} | {r['layout']} | {r['optimum_J']:.2f} ({r['optimum_ci_low']:.2f}) | "
+                     f"{r['budget_to_ci'] if r['budget_to_ci'] is not None else '–'} | "
+                     f"{pct(r['budget_to_ci_fraction'])} | {pct(r['budget_to_ci_fraction_of_reference'])} | "
+                     f"{r['budget_to_ci_all'] if r['budget_to_ci_all'] is not None else '–'} | "
+                     f"{pct(r['budget_to_ci_all_fraction'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def _plot_summary(summ: dict, path: Path) -> None:
+    """``summary.png``: IQM score (with its bootstrap band) and the share of runs within the optimum's
+    interval, against the budget as a fraction of the full grid's simulations, per searcher."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .._fileio import atomic_path
+
+    colors = dict(zip(SEARCHER_NAMES, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
+    fig, (a0, a1) = plt.subplots(1, 2, figsize=(12, 4.4))
+    for name in summ["searchers"]:
+        cs = [c for c in summ["curves"] if c["searcher"] == name]
+        if not cs:
+            continue
+        x = [c["fraction"] for c in cs]
+        a0.plot(x, [c["score_iqm"] for c in cs], "o-", color=colors.get(name), label=name)
+        a0.fill_between(x, [c["score_iqm_ci"][0] for c in cs], [c["score_iqm_ci"][1] for c in cs],
+                        color=colors.get(name), alpha=0.15)
+        a1.plot(x, [c["within_ci"] for c in cs], "o-", color=colors.get(name), label=name)
+    a0.axhline(1.0, color="k", lw=1, ls="--", label="grid optimum")
+    a0.set_ylabel("re-evaluated J / grid optimum's J (IQM, 95 % CI)")
+    a1.set_ylabel("runs within the optimum's 95 % interval")
+    a1.set_ylim(-0.03, 1.03)
+    for ax in (a0, a1):
+        ax.set_xscale("log")
+        ax.set_xlabel(f"simulations, fraction of the full grid's ({', '.join(summ['layouts'])})")
+        ax.grid(alpha=0.3)
+    a0.legend(fontsize=8)
+    fig.tight_layout()
+    try:
+        with atomic_path(path, suffix=".png") as tmp:
+            fig.savefig(tmp, dpi=110)
+    finally:
+        plt.close(fig)
 
 
 if __name__ == "__main__":  # pragma: no cover

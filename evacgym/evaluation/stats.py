@@ -10,7 +10,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 from ..agents._ci import mean_ci, t975  # one implementation (agents may not import evaluation)
 
-__all__ = ["t975", "mean_ci", "aggregate", "POINT_KEYS", "format_table"]
+__all__ = ["t975", "mean_ci", "aggregate", "POINT_KEYS", "format_table", "iqm", "stratified_bootstrap_ci"]
 
 #: Columns that identify a grid point (rows that differ only in seed are averaged).
 POINT_KEYS = ("layout", "d", "w", "v_d", "n_agents", "dt", "time_limit", "options", "engine_version")
@@ -74,3 +74,44 @@ def format_table(points: Sequence[Mapping[str, Any]], limit: int = 60) -> str:
     if len(points) > limit:
         lines.append(f"... {len(points) - limit} more points (export the store for all)")
     return "\n".join(lines)
+
+
+# ------------------------------------------------------------------ rliable's aggregate statistics
+def iqm(values: Iterable[float]) -> float:
+    """Interquartile mean: the mean of the middle 50 % of ``values`` (25 % trimmed from each end,
+    ``scipy.stats.trim_mean``), as ``rliable.metrics.aggregate_iqm`` computes it over all runs."""
+    import numpy as np
+    from scipy.stats import trim_mean
+
+    a = np.asarray([float(v) for v in values], dtype=float)
+    if a.size == 0 or not np.all(np.isfinite(a)):
+        raise ValueError(f"iqm needs a non-empty list of finite values, got {a.tolist()!r}")
+    return float(trim_mean(a, proportiontocut=0.25))
+
+
+def stratified_bootstrap_ci(strata: Sequence[Sequence[float]], statistic=iqm, *, reps: int = 2000,
+                            level: float = 0.95, seed: int = 0) -> tuple[float, float, float]:
+    """``(point, low, high)``: ``statistic`` of all values pooled, with a percentile interval from the
+    stratified bootstrap of ``rliable`` (Agarwal et al. 2021): each replicate resamples the runs
+    within every stratum (task) with replacement, keeping the strata sizes, and pools them.
+
+    ``rliable`` itself (1.2.0) is not a dependency: it pins ``arch < 8``, whose 7.x releases fail to
+    import under pandas 3 (``deprecate_kwarg() missing 1 required positional argument``); this is
+    its ``StratifiedBootstrap`` with the percentile interval, in numpy.
+    """
+    import numpy as np
+
+    if isinstance(reps, bool) or not isinstance(reps, int) or reps < 100:
+        raise ValueError(f"reps must be an integer >= 100, got {reps!r}")
+    if not 0 < level < 1:
+        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    groups = [np.asarray([float(v) for v in g], dtype=float) for g in strata]
+    if not groups or any(g.size == 0 for g in groups):
+        raise ValueError("strata must be a non-empty list of non-empty lists")
+    point = statistic(np.concatenate(groups))
+    rng = np.random.default_rng(seed)
+    samples = np.empty(reps)
+    for i in range(reps):
+        samples[i] = statistic(np.concatenate([g[rng.integers(0, g.size, g.size)] for g in groups]))
+    lo, hi = np.quantile(samples, [(1 - level) / 2, (1 + level) / 2])
+    return float(point), float(lo), float(hi)

@@ -182,12 +182,17 @@ def train(
 
 
 # ------------------------------------------------------------------------------------- CLI
-def add_env_arguments(p: argparse.ArgumentParser, prefix: str = "") -> None:
+def add_env_arguments(p: argparse.ArgumentParser, prefix: str = "", layouts: bool = False) -> None:
+    """The env's options; ``layouts=True``: ``--{prefix}layout`` is a comma-separated list (default both)."""
     g = p.add_argument_group("environment (DoorControl-v1)")
-    g.add_argument(f"--{prefix}layout", default="one-door", choices=["one-door", "two-door"])
+    if layouts:
+        g.add_argument(f"--{prefix}layout", default="one-door,two-door",
+                       help="comma-separated layouts, each compared on its own (default one-door,two-door)")
+    else:
+        g.add_argument(f"--{prefix}layout", default="one-door", choices=["one-door", "two-door"])
     g.add_argument(f"--{prefix}d", type=float, default=4.0, help="vestibule width [agent diameters] (4)")
     g.add_argument(f"--{prefix}w", type=float, default=14.0, help="door width when fully open [agent diameters] (14)")
-    g.add_argument(f"--{prefix}n-agents", type=int, default=60, help="agents (default 60; the paper: 200)")
+    g.add_argument(f"--{prefix}n-agents", type=int, default=200, help="agents (default 200, the env's and the paper's)")
     g.add_argument(f"--{prefix}vd", type=float, default=6.0, help="desired speed [m/s] (6)")
     g.add_argument(f"--{prefix}dt", type=float, default=None,
                    help="engine step [s] (default: the env's, the engine's DEFAULT_DT)")
