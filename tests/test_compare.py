@@ -164,3 +164,16 @@ def test_design_problem_resolution_rounds_to_the_lattice():
     assert "resolution" not in p.env_kwargs()
     with pytest.raises(ValueError, match="resolution"):
         DesignProblem(n_agents=20, resolution=0)
+
+
+def test_compare_both_layouts_share_a_store_and_a_summary(tmp_path, capsys):
+    out = tmp_path / "both"
+    args = [a for a in TINY if a not in ("--layout", "one-door")]
+    assert main(["compare", "--out", str(out), "--part", "design", "--layout", "one-door,two-door",
+                 "--searchers", "grid,random", *args]) == 0
+    text = capsys.readouterr().out
+    res = json.loads((out / "compare.json").read_text())
+    assert list(res["design"]) == ["one-door", "two-door"]
+    assert {r["layout"] for r in res["design_summary"]["budget_to_ci"]} == {"one-door", "two-door"}
+    assert "## Summary across layouts" in text and "two-door" in text
+    assert main(["compare", "--out", str(tmp_path / "x"), "--layout", "one-door,three-door"]) == 2

@@ -1,13 +1,23 @@
 """Compare design searchers under equal simulation budgets, and door controllers (``evacgym compare``).
 
+Defaults are the paper's scene: ``N = 200``, ``v_d = 6`` m/s, the engine's validated default step, both
+layouts (``--layout one-door,two-door``, each compared on its own), the paper's grid
+``d ∈ {2,…,5} × w ∈ {2,…,14}`` as reference on 10 seeds.
+
 **Designs** (``VestibuleDesign-v0``): every searcher of :mod:`evacgym.agents.searchers` (grid,
 random, CMA-ES, TPE, SB3 PPO and SAC) gets the same budgets of simulations, given as fractions
-of the full grid's (``len(d_grid) · len(w_grid) · k``; default 10/25/50/100 %), with
+of the full grid's (``len(d_grid) · len(w_grid) · k``; default 5/10/25/50/100 %), with
 ``--searcher-seeds`` seeds each. All searchers run in lockstep and every batch of simulations goes
 to one executor (``--workers`` local processes, ``--workers 0`` this process, ``--scheduler`` Dask).
 The anytime searchers run once to the largest budget and report their recommendation at each
 budget (a prefix of their run is exactly their run at the smaller budget); the grid is run once per
 budget on an evenly spread sub-grid that fits it.
+
+``--resolution 1`` (default) searches the paper's design space, whole agent diameters
+(:attr:`evacgym.agents.DesignProblem.resolution`): with ``--seed-pool`` equal to the reference seeds
+(default 10), every evaluation a searcher asks for is a run of the reference grid, so the searches
+cost no new simulations (a tabular benchmark); each searcher is still charged every simulation it
+asked for. ``--resolution 0`` searches the continuous box (every evaluation is a new simulation).
 
 The design each run recommends is then **re-evaluated on fresh initial conditions**
 ``REEVAL_SEED_BASE + i`` that no search has seen (asserted against every seed each run used, and
@@ -18,20 +28,25 @@ against the reference grid's), all designs on the same fresh seeds (paired compa
 Intervals: a single design's re-evaluated ``J`` has a 95 % t interval over the fresh seeds; a
 searcher's row averages its searcher seeds and the fresh seeds, with an interval that adds the two
 sources of error, which design the searcher seeds found and which initial conditions the fresh seeds
-are (:func:`two_level_ci`). ``ΔJ`` is paired by fresh seed against the reference optimum.
+are (:func:`two_level_ci`). ``ΔJ`` is paired by fresh seed against the reference optimum. Across
+layouts (:func:`design_summary`): each run's score ``J / J*`` aggregated by the interquartile mean with
+a stratified-bootstrap interval, as ``rliable`` does it, and the budget from which on each searcher
+stays within the grid optimum's interval.
 
-**Door control** (``DoorControl-v1``, doors of width ``--door-w`` when fully open): always-open, the
-best static opening (selected on ``--door-select-seeds`` selection seeds among ``w_grid / door_w``,
-or given by ``--best-static-w``), the density-threshold controller and a trained PPO policy
-(``--door-ppo model.zip`` from ``evacgym train door-control``), all on the same fresh seeds
+**Door control** (``DoorControl-v1``, doors of width ``--door-w`` when fully open, each of
+``--door-layout``): always-open, the best static opening (selected on ``--door-select-seeds``
+selection seeds among ``w_grid / door_w``, or given by ``--best-static-w``), the density-threshold
+controller and trained PPO policies (``--door-ppo a.zip,b.zip,…`` from ``evacgym train door-control``,
+one per training seed, pooled in one more row with the two-level interval), all on the same fresh seeds
 ``DOOR_COMPARE_SEED_BASE + i`` (2 000 000 on: neither the trainer's training seeds, below 1 000 000,
-nor its held-out evaluation seeds, 1 000 000 on; asserted): ``J``, time to 90 %, mean overlap, with 95 % intervals, and ``ΔJ``
-paired against the best static design.
+nor its held-out evaluation seeds, 1 000 000 on; asserted): ``J``, time to 90 %, mean overlap, with 95 %
+intervals, and ``ΔJ`` paired against the best static design.
 
-Output (``--out``, each file written atomically): ``compare.json`` (everything), ``compare.md``
-(tables), ``compare.png`` (designs: best-found reward in the search, re-evaluated ``J`` and reward
-against simulations spent; doors: ``J``, time to 90 % and overlap per controller; one row of panels
-per part compared), and ``runs.sqlite`` (every simulation; a rerun resumes from it).
+Output (``--out``, each file written atomically): ``compare.json`` (everything; ``design`` and
+``doors`` keyed by layout), ``compare.md`` (tables), ``compare.png`` (per layout: designs: best-found
+reward in the search, re-evaluated ``J`` and reward against simulations spent; doors: ``J``, time to
+90 % and overlap per controller), ``summary.png`` (the IQM score and the share of runs within the
+optimum's interval against the budget), and ``runs.sqlite`` (every simulation; a rerun resumes from it).
 """
 
 from __future__ import annotations
