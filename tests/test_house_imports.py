@@ -26,7 +26,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "evacgym"
 
 ALLOWED: dict[str, set[str]] = {
-    "util": {"util"},  # evacgym/_fileio.py, _cliargs.py: import no other evacgym module
+    "util": {"util"},  # evacgym/_fileio.py, _cliargs.py, _procs.py: import no other evacgym module
     "sfm": {"sfm", "util"},
     "envs": {"envs", "sfm", "root", "util"},
     "agents": {"agents", "envs", "sfm", "root", "util"},
@@ -85,7 +85,7 @@ def _layer(module: str) -> str | None:
         return parts[1]
     if parts[1] in ("cli", "_register"):
         return parts[1]
-    if parts[1] in ("_fileio", "_cliargs"):
+    if parts[1] in ("_fileio", "_cliargs", "_procs"):
         return "util"
     raise AssertionError(f"unknown evacgym module {module!r}: add it to a layer")
 

@@ -30,6 +30,8 @@ return; :func:`summarize` gives means with 95 % intervals.
 
 from __future__ import annotations
 
+import os
+
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -292,7 +294,10 @@ def evaluate_episodes(jobs: Sequence[tuple[Mapping[str, Any], tuple[str, dict], 
     import concurrent.futures as cf
     import multiprocessing as mp
 
-    with cf.ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn")) as ex:
+    from .._procs import die_with_parent
+
+    with cf.ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn"),
+                                initializer=die_with_parent, initargs=(os.getpid(),)) as ex:
         return list(ex.map(_episode_job, jobs))
 
 

@@ -324,7 +324,11 @@ class PersistentLocalExecutor:
     def _get(self) -> cf.ProcessPoolExecutor:
         """The worker pool (started on first use)."""
         if self._pool is None:
-            self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"))
+            from .._procs import die_with_parent
+
+            # spawn: no inherited numba/thread state; workers end with this process if it is killed
+            self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context("spawn"),
+                                                initializer=die_with_parent, initargs=(os.getpid(),))
         return self._pool
 
     def run(self, tasks: Sequence[Task]) -> Iterator[tuple[Task, Any]]:
