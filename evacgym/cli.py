@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "accuracy": ("evacgym.evaluation.accuracy", "work-precision study of integrators and steps"),
     "stress": ("evacgym.evaluation.stress", "numerical stability stress tests"),
     "compare": ("evacgym.evaluation.compare", "compare design searchers and door controllers"),
+    "contextual": ("evacgym.evaluation.contextual", "benchmark a contextual design policy against per-crowd searches"),
     "calibrate": ("evacgym.evaluation.calibrate", "fit the paper's unstated choices (readings) to target observables"),
     "train": ("evacgym.training.cli", "train RL agents (design, door-control, pedestrians)"),
 }
