@@ -15,7 +15,7 @@ reported too). Methods, all at the same total of ``S`` simulations (``--budget``
   ``J / J0 − 1``, initial conditions from the reference seeds ``0 … reference_seeds − 1``, so their
   no-vestibule reference runs and the grid's runs come from the reference grid's cache).
 
-Held-out test contexts: ``--test-contexts`` points of a Latin hypercube of the context box from
+Held-out test contexts: ``--test-contexts`` points of a maximin Latin hypercube of the context box from
 ``numpy.random.default_rng([seed, 0x7E57])`` (the training stream is ``[seed, 0x7A1]``; no test
 context is a training context, asserted). Per test context, the reference is the coarse grid
 ``d ∈ {2, 3, 4, 5} × w ∈ {2, 4, …, 14}`` on ``--reference-seeds`` seeds; its optimum by mean ``J``
@@ -68,8 +68,15 @@ def _lhs(rng: np.random.Generator, n: int, dims: int) -> np.ndarray:
 
 
 def test_contexts(n: int, vd_range, n_range, seed: int = 0) -> list[tuple[float, int]]:
-    """The held-out test contexts ``(v_d, N)``: a Latin hypercube (stream ``[seed, 0x7E57]``)."""
-    u = _lhs(np.random.default_rng([seed, 0x7E57]), n, 2)
+    """The held-out test contexts ``(v_d, N)``: a maximin Latin hypercube (of 64 drawn from the stream
+    ``[seed, 0x7E57]``, the one whose closest pair is farthest apart), sorted."""
+    rng = np.random.default_rng([seed, 0x7E57])
+    best, u = -1.0, None
+    for _ in range(64):
+        cand = _lhs(rng, n, 2)
+        dist = np.sqrt(((cand[:, None, :] - cand[None, :, :]) ** 2).sum(-1)) + np.eye(n) * 9
+        if dist.min() > best:
+            best, u = float(dist.min()), cand
     out = [(round(float(vd_range[0] + a * (vd_range[1] - vd_range[0])), 2),
             int(round(n_range[0] + b * (n_range[1] - n_range[0])))) for a, b in u]
     return sorted(out)
