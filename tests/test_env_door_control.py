@@ -317,3 +317,17 @@ def test_sb3_ppo_trains_a_few_steps():
     action, _ = model.predict(obs, deterministic=True)
     assert action.shape == (2,) and all(0 <= a < 2 for a in action)
     venv.close()
+
+
+@pytest.mark.parametrize("layout", ["one-door", "two-door"])
+def test_a_leaf_a_rounding_error_short_of_closed_closes_the_door(layout):
+    """A tiny positive opening (a sliding leaf stopping 1e-17 short of its jamb) is a closed door:
+    it used to give a door line of zero length, and the engine refused it (a PPO run crashed)."""
+    env = DoorControlEnv(layout=layout, n_agents=20, dt=1e-3, time_limit=5.0)
+    n = len(env.doors.spans)
+    for f in (1e-17, 1e-12, 5e-324):
+        op = [f] + [0.5] * (n - 1)
+        assert env.doors.open_span(0, f) is None
+        for _, (x0, y0, x1, y1) in env.doors.door_lines(op):
+            assert abs(y1 - y0) + abs(x1 - x0) > 0
+    env.close()

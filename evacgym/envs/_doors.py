@@ -38,6 +38,9 @@ HIDDEN_Y = -1.0e4
 _TOL = 1e-9
 
 
+#: Open gaps narrower than this [m] count as closed (a leaf a rounding error short of its jamb).
+MIN_GAP = 1e-6
+
 class VestibuleDoors:
     """Geometry of a layout's vestibule doors as a function of their openings.
 
@@ -91,9 +94,11 @@ class VestibuleDoors:
         lo, hi = self.spans[k]
         if f >= 1.0:
             return lo, hi
-        if f <= 0.0:
-            return None
         length = f * (hi - lo)
+        if f <= 0.0 or length < MIN_GAP:
+            # a leaf that stops a rounding error short of its jamb closes the door: a gap of zero
+            # width would be a door line of zero length, which the engine refuses
+            return None
         if self.mode == "centre":
             c = 0.5 * (lo + hi)
             return c - 0.5 * length, c + 0.5 * length
