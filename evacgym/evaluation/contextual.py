@@ -405,8 +405,8 @@ def markdown(res: dict) -> str:
         lines.append("")
     lines += ["Per test context (fresh-seed mean J [p/s]; regret relative to the grid optimum's J*):", ""]
     names = [n for n in res["method_order"] if n in res["methods"] and "skipped" not in res["methods"][n]]
-    head = "| v_d [m/s] | N | J0 (no vestibule) | grid optimum (d, w): J* | " + " | ".join(
-        f"{n}: (d, w) J, regret" for n in names) + " |"
+    head = "| " + " | ".join(["v_d [m/s]", "N", "J0 (no vestibule)", "grid optimum (d, w): J*"]
+                             + [f"{n}: (d, w) J, regret" for n in names]) + " |"
     lines += [head, "|" + "---|" * (4 + len(names))]
     for i, r in enumerate(res["reference"]):
         f = r.get("fresh", {})
