@@ -177,3 +177,15 @@ def test_compare_both_layouts_share_a_store_and_a_summary(tmp_path, capsys):
     assert {r["layout"] for r in res["design_summary"]["budget_to_ci"]} == {"one-door", "two-door"}
     assert "## Summary across layouts" in text and "two-door" in text
     assert main(["compare", "--out", str(tmp_path / "x"), "--layout", "one-door,three-door"]) == 2
+
+
+def test_iqm_is_scipys_trim_mean():
+    import numpy as np
+
+    from evacgym.evaluation.stats import iqm
+
+    trim_mean = pytest.importorskip("scipy.stats").trim_mean   # the reference rliable uses
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 3, 5, 8, 13, 40):
+        x = rng.normal(size=n)
+        assert iqm(x) == pytest.approx(trim_mean(x, 0.25), abs=1e-12)

@@ -78,15 +78,16 @@ def format_table(points: Sequence[Mapping[str, Any]], limit: int = 60) -> str:
 
 # ------------------------------------------------------------------ rliable's aggregate statistics
 def iqm(values: Iterable[float]) -> float:
-    """Interquartile mean: the mean of the middle 50 % of ``values`` (25 % trimmed from each end,
-    ``scipy.stats.trim_mean``), as ``rliable.metrics.aggregate_iqm`` computes it over all runs."""
+    """Interquartile mean: the mean of the middle 50 % of ``values``, ``int(0.25 n)`` values cut from
+    each end of the sorted values, as ``scipy.stats.trim_mean(x, 0.25)`` (which
+    ``rliable.metrics.aggregate_iqm`` uses) computes it over all runs."""
     import numpy as np
-    from scipy.stats import trim_mean
 
-    a = np.asarray([float(v) for v in values], dtype=float)
+    a = np.sort(np.asarray([float(v) for v in values], dtype=float))
     if a.size == 0 or not np.all(np.isfinite(a)):
         raise ValueError(f"iqm needs a non-empty list of finite values, got {a.tolist()!r}")
-    return float(trim_mean(a, proportiontocut=0.25))
+    cut = int(0.25 * a.size)
+    return float(a[cut:a.size - cut].mean())
 
 
 def stratified_bootstrap_ci(strata: Sequence[Sequence[float]], statistic=iqm, *, reps: int = 2000,
