@@ -117,3 +117,14 @@ def check_writable(path: str | os.PathLike, what: str = "output") -> Path:
         os.close(fd)
         os.unlink(probe)
     return p
+
+
+def atomic_savefig(fig, path: str | os.PathLike, *, dpi: int = 110) -> None:
+    """Save a matplotlib figure to ``path`` atomically (:func:`atomic_path`), then close it."""
+    import matplotlib.pyplot as plt
+
+    try:
+        with atomic_path(path, suffix=Path(path).suffix) as tmp:
+            fig.savefig(tmp, dpi=dpi)
+    finally:
+        plt.close(fig)

@@ -368,13 +368,9 @@ def _plot(result: dict, path: Path) -> None:
     for row, (part, res) in zip(grid, parts):
         (_plot_design if part == "design" else _plot_doors)(res, row)
     fig.tight_layout()
-    from .._fileio import atomic_path
+    from .._fileio import atomic_savefig
 
-    try:
-        with atomic_path(path, suffix=".png") as tmp:
-            fig.savefig(tmp, dpi=110)
-    finally:
-        plt.close(fig)
+    atomic_savefig(fig, path)
 
 
 def _plot_doors(res: dict, axes: Sequence[Any]) -> None:
@@ -891,7 +887,7 @@ def _plot_summary(summ: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .._fileio import atomic_path
+    from .._fileio import atomic_savefig
 
     colors = dict(zip(SEARCHER_NAMES, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
     fig, (a0, a1) = plt.subplots(1, 2, figsize=(12, 4.4))
@@ -914,11 +910,7 @@ def _plot_summary(summ: dict, path: Path) -> None:
         ax.grid(alpha=0.3)
     a0.legend(fontsize=8)
     fig.tight_layout()
-    try:
-        with atomic_path(path, suffix=".png") as tmp:
-            fig.savefig(tmp, dpi=110)
-    finally:
-        plt.close(fig)
+    atomic_savefig(fig, path)
 
 
 if __name__ == "__main__":  # pragma: no cover

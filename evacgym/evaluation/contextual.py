@@ -433,7 +433,7 @@ def plot(res: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .._fileio import atomic_path
+    from .._fileio import atomic_savefig
 
     names = [n for n in res["method_order"] if n in res.get("methods", {}) and "skipped" not in res["methods"][n]]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 4.4))
@@ -460,11 +460,7 @@ def plot(res: dict, path: Path) -> None:
         a2.legend(fontsize=8)
     a2.set_title("per held-out context (fresh seeds)")
     fig.tight_layout()
-    try:
-        with atomic_path(path, suffix=".png") as tmp:
-            fig.savefig(tmp, dpi=110)
-    finally:
-        plt.close(fig)
+    atomic_savefig(fig, path)
 
 
 # ------------------------------------------------------------------------------------ CLI
