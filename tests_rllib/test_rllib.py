@@ -18,7 +18,7 @@ pytest.importorskip("ray.rllib")
 from evacgym.training import rllib  # noqa: E402
 
 DOOR_ENV = {"layout": "one-door", "n_agents": 20, "time_limit": 5.0}  # <= 10 control steps per episode
-PED_ENV = {"layout": "none", "n_agents": 4, "max_cycles": 10}
+PED_ENV = {"layout": "none", "n_agents": 4, "max_cycles": 5}  # 20 agent steps per episode at most
 TINY = {"train_batch_size": 32, "minibatch_size": 16, "num_epochs": 1, "hidden": (16, 16)}
 
 
@@ -105,3 +105,13 @@ def test_configs_check_their_inputs() -> None:
         rllib.pedestrians_config(PED_ENV, train_batch_size=8, minibatch_size=16)
     with pytest.raises(ValueError, match="n_agents"):
         rllib.pedestrians_config({"n_agents": -1})
+
+
+def test_envs_pass_the_api_checks_on_rllibs_gymnasium() -> None:
+    """``ray[rllib]`` pins its own Gymnasium (1.2.2 for ray 2.61): the envs pass its checker there."""
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+    for env_id, kw in (("evacgym/DoorControl-v1", DOOR_ENV), ("evacgym/VestibuleDesign-v0", {"n_agents": 10})):
+        env = gym.make(env_id, **kw)
+        check_env(env.unwrapped, skip_render_check=True)
+        env.close()
