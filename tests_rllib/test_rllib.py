@@ -7,6 +7,7 @@ the main suite. This folder is outside ``testpaths``, so ``python -m pytest -q``
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -34,6 +35,7 @@ def _finite(x) -> bool:
 
 
 def _check(summary: dict, modules: set[str]) -> None:
+    json.dumps(summary)  # plain numbers
     assert summary["iteration"] == 1
     assert _finite(summary["env_steps"]) and summary["env_steps"] > 0
     assert _finite(summary["agent_steps"]) and summary["agent_steps"] >= summary["env_steps"]

@@ -24,12 +24,15 @@ imported inside functions only.
 
 Example::
 
+    import os
+
     from evacgym.training import rllib
 
     rllib.init_local_ray(num_cpus=2)
     config = rllib.door_control_config({"n_agents": 20, "time_limit": 10.0}, train_batch_size=64)
     algo, results = rllib.train(config, iterations=1)
     print(rllib.summarize(results[-1]))
+    algo.save(os.path.abspath("runs/rllib-doors"))  # RLlib wants an absolute path
     algo.stop()
 """
 
@@ -206,7 +209,14 @@ def _get(d: Mapping[str, Any], *path: str) -> Any:
         if not isinstance(d, Mapping) or k not in d:
             return None
         d = d[k]
-    return d
+    return _plain(d)
+
+
+def _plain(v: Any) -> Any:
+    """numpy scalars as Python numbers (so that a summary is plain JSON)."""
+    if hasattr(v, "item") and getattr(v, "shape", None) == ():
+        return v.item()
+    return v
 
 
 def summarize(result: Mapping[str, Any]) -> dict:
@@ -224,8 +234,8 @@ def summarize(result: Mapping[str, Any]) -> dict:
         "losses": {},
     }
     if isinstance(out["agent_steps"], Mapping):  # per agent id in multi-agent results
-        out["agent_steps"] = sum(v for v in out["agent_steps"].values() if isinstance(v, (int, float)))
+        out["agent_steps"] = sum(_plain(v) for v in out["agent_steps"].values())
     for module, m in (result.get("learners") or {}).items():
         if isinstance(m, Mapping) and "total_loss" in m:
-            out["losses"][module] = {k: m.get(k) for k in ("total_loss", "policy_loss", "vf_loss")}
+            out["losses"][module] = {k: _plain(m.get(k)) for k in ("total_loss", "policy_loss", "vf_loss")}
     return out
