@@ -33,23 +33,11 @@ def run_episode(e, policy, seed, max_steps=10_000):
 
 
 # ------------------------------------------------------------------------------ PettingZoo tests
-def probe_ok(e):
-    """PettingZoo's api tests call ``reset(seed=0, options={"options": 1})`` only to check the
-    signature; the env rejects unknown reset options (``ValueError``), so that one probe is dropped
-    here and everything else goes to the env unchanged."""
-    orig = e.reset
-
-    def reset(seed=None, options=None):
-        return orig(seed=seed, options=None if options == {"options": 1} else options)
-
-    e.reset = reset
-    return e
-
-
-def aec_probe_ok(**kw):
+def official_aec(**kw):
+    """The AEC form as PettingZoo's users build it from a ParallelEnv."""
     from pettingzoo.utils.conversions import parallel_to_aec
 
-    return parallel_to_aec(probe_ok(parallel_env(**kw)))
+    return parallel_to_aec(parallel_env(**kw))
 
 
 @pytest.mark.parametrize("kw", [
@@ -59,7 +47,7 @@ def aec_probe_ok(**kw):
     dict(layout="one-door", action_type="discrete", k_neighbours=0, n_walls=0),
 ])
 def test_parallel_api(kw):
-    parallel_api_test(probe_ok(parallel_env(**FAST, **kw)), num_cycles=300)
+    parallel_api_test(parallel_env(**FAST, **kw), num_cycles=300)  # unpatched: the official checker
 
 
 def test_parallel_seed():
@@ -67,7 +55,8 @@ def test_parallel_seed():
 
 
 def test_aec_api_seed_and_render():
-    api_test(aec_probe_ok(**FAST), num_cycles=50)
+    api_test(official_aec(**FAST), num_cycles=50)
+    api_test(aec_env(**FAST), num_cycles=50)
     seed_test(lambda: aec_env(**FAST), num_cycles=50)
     render_test(lambda render_mode=None: aec_env(render_mode=render_mode, **FAST))
 

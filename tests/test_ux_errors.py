@@ -13,6 +13,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import warnings
+
 import pytest
 
 from evacgym import _fileio
@@ -281,7 +283,7 @@ def test_atomic_write_leaves_the_old_file_on_failure(tmp_path):
 
 
 # ------------------------------------------------------------------------------- pedestrians
-def test_pedestrians_rejects_float_seeds_unknown_options_and_early_render():
+def test_pedestrians_rejects_float_seeds_warns_on_unknown_options_and_early_render():
     from evacgym.envs.pedestrians import parallel_env
 
     e = parallel_env(n_agents=5, dt=2e-4, render_mode="rgb_array")
@@ -292,7 +294,10 @@ def test_pedestrians_rejects_float_seeds_unknown_options_and_early_render():
     for bad in (3.0, 2.7, -1, True, "3", 2**63):
         with pytest.raises(ValueError, match="seed"):
             e.reset(seed=bad)
-    with pytest.raises(ValueError, match="options.*warp"):
+    with pytest.warns(UserWarning, match="warp"):  # ignored, as Gymnasium and PettingZoo envs do
+        e.reset(seed=0, options={"warp": 1})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # warned once per env
         e.reset(seed=0, options={"warp": 1})
     with pytest.raises(ValueError, match="options"):
         e.reset(seed=0, options=[1])

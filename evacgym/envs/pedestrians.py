@@ -15,6 +15,8 @@ Frank & Dorso); each pedestrian only chooses its *desired velocity* for the next
 
 from __future__ import annotations
 
+import warnings
+
 import math
 from typing import Any
 
@@ -148,7 +150,7 @@ class PedestrianEvacuationEnv(ParallelEnv):
     ``reset(seed=s)`` gives exactly ``Simulation(layout, seed=s)``'s agents;
     ``reset()`` without a seed draws the engine seed from the env's generator. ``seed`` must be an
     integer in ``[0, 2**63 - 1]`` (a float, even ``3.0``, raises ``ValueError`` rather than being
-    truncated); there are no reset ``options`` (any key raises ``ValueError``).
+    truncated); there are no reset ``options`` (unknown keys are ignored, with one warning).
 
     ## Episode End
 
@@ -328,7 +330,8 @@ class PedestrianEvacuationEnv(ParallelEnv):
             seed: the engine's seed of the initial condition, an integer in ``[0, 2**63 - 1]``
                 (``None`` draws one from the env's generator). A float (even ``3.0``), a bool or a
                 negative number raises ``ValueError``.
-            options: no reset options exist; ``None`` or ``{}``. Any key raises ``ValueError``.
+            options: no reset options exist. As in Gymnasium and PettingZoo, unknown keys are
+                ignored (with one ``UserWarning`` per env); a non-dict raises ``ValueError``.
         """
         if seed is not None:
             if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED:
@@ -340,9 +343,10 @@ class PedestrianEvacuationEnv(ParallelEnv):
         if options is not None:
             if not isinstance(options, dict):
                 raise ValueError(f"options must be None or a dict, got {type(options).__name__}")
-            if options:
-                raise ValueError(f"options: unknown reset option(s) {sorted(map(str, options))}; "
-                                 "Pedestrians-v0 takes no reset options (pass None or {})")
+            if options and not getattr(self, "_warned_options", False):
+                self._warned_options = True
+                warnings.warn(f"Pedestrians-v0 takes no reset options; ignoring {sorted(map(str, options))}",
+                              UserWarning, stacklevel=2)
         self.seed_used = sim_seed
         self.sim = self._make_sim(sim_seed, n_agents=self.n_agents)
         n = self.n_agents

@@ -21,6 +21,7 @@ import sys
 from .._fileio import check_writable
 from .._cliargs import MAX_SEED, int_arg, real_arg
 from ..sfm import LAYOUT_KINDS, ROUTING_RULES, Scenario, SFMParams, make_layout, simulate
+from ..sfm.initial import max_agents
 from ..sfm.integrate import INTEGRATORS
 from ..sfm.simulate import DEFAULT_DT, DEFAULT_INTEGRATOR
 
@@ -63,9 +64,13 @@ def _fmt(v) -> str:
 def run(args: argparse.Namespace) -> int:
     """Run the evacuation; inputs (the geometry, ``--trajectory``'s path) are checked before it."""
     try:
-        make_layout(args.layout, args.d, args.w)
+        layout = make_layout(args.layout, args.d, args.w)
     except ValueError as exc:
         raise ValueError(f"--d/--w: {exc}") from None
+    cap = max_agents(layout.spawn, SFMParams.paper().radius)
+    if args.n > cap:
+        raise ValueError(f"--n must be at most {cap} (the agents the {args.layout!r} spawn area holds at random), "
+                         f"got {args.n}")
     if args.trajectory:
         if not str(args.trajectory).endswith((".sqlite", ".db", ".sqlite3")):
             raise ValueError(f"--trajectory must end in .sqlite (JuPedSim format), got {args.trajectory!r}")

@@ -8,7 +8,7 @@ import numpy as np
 
 from .geometry import Region
 
-__all__ = ["INITIAL_SPEEDS", "random_positions", "random_velocities"]
+__all__ = ["INITIAL_SPEEDS", "MAX_COVERAGE", "max_agents", "random_positions", "random_velocities"]
 
 #: ``"uniform"``: random direction, speed uniform in ``[0, v_d]`` (default); ``"zero"``: at rest;
 #: ``"gaussian"``: each component normal with null mean and s.d. ``sigma`` (the group's phrase in
@@ -16,22 +16,38 @@ __all__ = ["INITIAL_SPEEDS", "random_positions", "random_velocities"]
 #: this paper only says "random positions and velocities").
 INITIAL_SPEEDS = ("uniform", "zero", "gaussian")
 
+#: Largest fraction of a spawn area that random placement fills: well below random sequential
+#: adsorption's jamming coverage (≈ 0.547), where the last agents would need unbounded tries.
+MAX_COVERAGE: float = 0.45
+
+
+def _usable(region: Region, radius: float) -> tuple[float, float, float, float]:
+    """Bounds of the centres ``radius`` inside ``region`` [m]."""
+    return region.xmin + radius, region.xmax - radius, region.ymin + radius, region.ymax - radius
+
+
+def max_agents(region: Region, radius: float) -> int:
+    """The largest number of agents of ``radius`` [m] that :func:`random_positions` places in
+    ``region``: a coverage of :data:`MAX_COVERAGE` (1 083 agents in the paper's 20 m × 20 m room)."""
+    xmin, xmax, ymin, ymax = _usable(region, radius)
+    if xmax <= xmin or ymax <= ymin:
+        return 0
+    area = (xmax - xmin + 2 * radius) * (ymax - ymin + 2 * radius)
+    return int(MAX_COVERAGE * area / (math.pi * radius**2))
+
 
 def random_positions(rng: np.random.Generator, n: int, region: Region, radius: float,
                      max_tries: int = 2000) -> np.ndarray:
     """``(n, 2)`` uniformly random centres in ``region``, at least ``radius`` from its sides and
     ``2 radius`` from each other (sequential rejection sampling with a grid) [m]."""
-    xmin, xmax = region.xmin + radius, region.xmax - radius
-    ymin, ymax = region.ymin + radius, region.ymax - radius
+    xmin, xmax, ymin, ymax = _usable(region, radius)
     if xmax <= xmin or ymax <= ymin:
         raise ValueError("spawn region is smaller than one agent")
-    # A square lattice at spacing 2R is the densest arrangement a random sequential fill can hope
-    # to approach only far below it (jamming ≈ 0.547 coverage); refuse impossible requests early.
-    coverage = n * math.pi * radius**2 / ((xmax - xmin + 2 * radius) * (ymax - ymin + 2 * radius))
-    if coverage > 0.5:
+    cap = max_agents(region, radius)
+    if n > cap:
         raise ValueError(
-            f"n_agents={n} cannot be placed at random without overlap in a "
-            f"{region.xmax - region.xmin:g} × {region.ymax - region.ymin:g} m area (coverage {coverage:.2f} > 0.5); "
+            f"n_agents={n} is more than the {cap} agents a {region.xmax - region.xmin:g} × "
+            f"{region.ymax - region.ymin:g} m spawn area holds at random (coverage <= {MAX_COVERAGE}); "
             "pass explicit positions"
         )
     cell = 2 * radius
@@ -59,8 +75,39 @@ def random_positions(rng: np.random.Generator, n: int, region: Region, radius: f
                 grid.setdefault((gx, gy), []).append(i)
                 break
         else:
-            raise ValueError(f"could not place agent {i} of {n} without overlap; pass explicit positions")
+            # Near the cap a free spot is rare: place the rest on the free points of a fine lattice
+            # (only runs that failed before reach this, so earlier results are unchanged).
+            _fill_from_lattice(rng, pos, i, (xmin, xmax, ymin, ymax), radius)
+            break
     return pos
+
+
+def _fill_from_lattice(rng: np.random.Generator, pos: np.ndarray, start: int,
+                       bounds: tuple[float, float, float, float], radius: float) -> None:
+    """Place agents ``start..`` at uniformly chosen free points of a lattice of spacing ``R/5``."""
+    xmin, xmax, ymin, ymax = bounds
+    h = radius / 5
+    xs = np.linspace(xmin, xmax, max(2, int((xmax - xmin) / h) + 1))
+    ys = np.linspace(ymin, ymax, max(2, int((ymax - ymin) / h) + 1))
+    free = np.ones((len(xs), len(ys)), dtype=bool)
+    reach = 2 * radius
+
+    def occupy(px: float, py: float) -> None:
+        i0, i1 = np.searchsorted(xs, px - reach), np.searchsorted(xs, px + reach, side="right")
+        j0, j1 = np.searchsorted(ys, py - reach), np.searchsorted(ys, py + reach, side="right")
+        dx2 = (xs[i0:i1, None] - px) ** 2
+        dy2 = (ys[None, j0:j1] - py) ** 2
+        free[i0:i1, j0:j1] &= dx2 + dy2 >= reach**2
+
+    for k in range(start):
+        occupy(pos[k, 0], pos[k, 1])
+    for k in range(start, len(pos)):
+        cand = np.flatnonzero(free)
+        if len(cand) == 0:
+            raise ValueError(f"could not place agent {k} of {len(pos)} without overlap; pass explicit positions")
+        gi, gj = np.unravel_index(cand[rng.integers(len(cand))], free.shape)
+        pos[k] = xs[gi], ys[gj]
+        occupy(pos[k, 0], pos[k, 1])
 
 
 def random_velocities(rng: np.random.Generator, n: int, v_d: float, kind: str = "uniform",
