@@ -2,7 +2,8 @@
 
 Importing the package registers its environments:
 
-* Gymnasium: ``evacgym/VestibuleDesign-v0``, ``evacgym/DoorControl-v1``
+* Gymnasium: ``evacgym/VestibuleDesign-v0``, ``evacgym/Design-v0`` (any scene family:
+  ``gymnasium.make("evacgym/Design-v0", family="two-door")``), ``evacgym/DoorControl-v1``
   (``gymnasium.make("evacgym/DoorControl-v1")``, or without an import
   ``gymnasium.make("evacgym:evacgym/DoorControl-v1")``); ``evacgym/DoorControl-v0`` is the same
   env with its first reward (``reward="evacuated"``), kept so old results stay reproducible;
@@ -12,11 +13,25 @@ Importing the package registers its environments:
 Each Gymnasium id also has a native batched vector env (``gymnasium.make_vec(id, num_envs=n,
 vectorization_mode="vector_entry_point")``, :mod:`evacgym.envs.vector`). Entry points are strings, so no environment module (nor the engine's numba kernels) is imported
 until an environment is made.
+
+Scene families (:mod:`evacgym.sfm.families`) are registered with :func:`register_family`, as
+environments are with ``gymnasium.register``; the paper's three are built in.
 """
 
 from __future__ import annotations
 
 __version__ = "0.2.0"
+
+__all__ = ["register_family", "get_family", "family_names", "__version__"]
+
+
+def __getattr__(name: str):
+    # The scene-family registry lives in the engine; import it only when asked (no numba on import).
+    if name in ("register_family", "get_family", "family_names"):
+        from .sfm import families
+
+        return getattr(families, name)
+    raise AttributeError(f"module 'evacgym' has no attribute {name!r}")
 
 
 def _register() -> None:
@@ -26,6 +41,8 @@ def _register() -> None:
     if "evacgym/VestibuleDesign-v0" not in registered:
         gymnasium.register(id="evacgym/VestibuleDesign-v0", entry_point="evacgym.envs.design:VestibuleDesignEnv",
                            vector_entry_point="evacgym.envs.vector:VestibuleDesignVectorEnv")
+    if "evacgym/Design-v0" not in registered:  # the design task of any scene family
+        gymnasium.register(id="evacgym/Design-v0", entry_point="evacgym.envs.design:DesignEnv")
     if "evacgym/DoorControl-v0" not in registered:  # the first reward (agents evacuated per step)
         gymnasium.register(id="evacgym/DoorControl-v0", entry_point="evacgym.envs.door_control:DoorControlEnv",
                            vector_entry_point="evacgym.envs.vector:DoorControlVectorEnv", kwargs={"reward": "evacuated"})

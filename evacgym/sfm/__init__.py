@@ -1,7 +1,8 @@
 """evacgym.sfm — the Social Force Model engine of Sticco, Frank & Dorso (closed vestibules).
 
 Modules, one concern each: ``params`` (model constants), ``state`` (the typed containers the
-kernels take), ``geometry`` (walls, doors, regions), ``layouts`` (the paper's three scenes),
+kernels take), ``geometry`` (walls, doors, regions), ``families`` (scene families: parameter schemas and the
+registry), ``layouts`` and ``paper_families`` (the paper's three scenes),
 ``neighbours`` and ``verlet_list`` (cell and neighbour lists), ``forces`` (Eqs. 2–4, one function
 per term), ``routing`` (desired direction), ``crossing`` (door crossings, removal), ``integrate``
 (the integrators and the step loop), ``measure`` (flow, density, overlap, blocking clusters),
@@ -12,6 +13,7 @@ The engine knows nothing of Gymnasium.
 
 from .errors import SimulationError
 from .geometry import BlockingSite, Door, Layout, Region, Segment
+from .families import Param, SceneFamily, family_names, get_family, register_family
 from .layouts import EXIT_WIDTH, LAYOUT_KINDS, ROOM_SIZE, make_layout, no_vestibule, one_door_vestibule, two_door_vestibule
 from .params import DIAMETER, RADIUS, SFMParams
 from .readings import READINGS, Reading, get_reading
@@ -25,6 +27,7 @@ __all__ = [
     "ROOM_SIZE", "EXIT_WIDTH", "ROUTING_RULES", "Scenario", "Simulation", "EvacuationResult",
     "Trajectory", "simulate", "MEASUREMENTS", "SimulationError", "ACCURATE_FAST", "DEFAULT_DT",
     "DEFAULT_INTEGRATOR", "PAPER_DT", "READINGS", "Reading", "get_reading", "Batch", "simulate_many",
+    "Param", "SceneFamily", "register_family", "get_family", "family_names",
 ]
 
 from .batch import Batch, simulate_many  # noqa: E402  (after simulate, which it builds on)

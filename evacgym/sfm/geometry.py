@@ -157,6 +157,8 @@ class Layout:
         d, w: structural parameters in agent diameters (``None`` when not applicable).
         exit_width: exit door width [m].
         placement: where a vestibule sits, ``"appended"`` beyond the room or ``"inside"`` it.
+        design: the scene family's parameters it was built from (``{name: value}``; filled by
+            :meth:`evacgym.sfm.families.SceneFamily.build`, empty for a hand-made layout).
     """
 
     name: str
@@ -169,6 +171,7 @@ class Layout:
     w: float | None = None
     exit_width: float | None = None
     placement: str = "appended"
+    design: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.doors:

@@ -251,21 +251,28 @@ def vestibule_inside(layout: Layout) -> Layout:
                   for s in layout.blocking_sites)
     return Layout(name=layout.name, walls=tuple(_shift(s, dx) for s in layout.walls), doors=doors,
                   spawn=Region(0.0, room_x, 0.0, ROOM_SIZE), regions={k: reg(r) for k, r in layout.regions.items()},
-                  blocking_sites=sites, d=layout.d, w=layout.w, exit_width=layout.exit_width, placement="inside")
+                  blocking_sites=sites, d=layout.d, w=layout.w, exit_width=layout.exit_width, placement="inside",
+                  design=dict(layout.design))
 
 
-def make_layout(kind: str, d: float | None = None, w: float | None = None, placement: str = "appended") -> Layout:
-    """Build a layout by name: ``"none"`` (``w`` = exit width, default 4), ``"one-door"`` or
-    ``"two-door"`` (``d``, ``w`` in agent diameters); ``placement`` (:data:`VESTIBULE_PLACEMENTS`)
-    puts a vestibule beyond the 20 × 20 m room (default) or inside it (no effect for ``"none"``)."""
+def make_layout(kind: str, d: float | None = None, w: float | None = None, placement: str = "appended",
+                **values: float) -> Layout:
+    """Build a layout of the registered scene family ``kind`` (:mod:`evacgym.sfm.families`).
+
+    For the paper's families: ``"none"`` (``w`` = exit width, default 4), ``"one-door"`` or
+    ``"two-door"`` (``d``, ``w`` in agent diameters, defaults the paper's optima); ``d`` or ``w``
+    given to a family without that parameter is ignored (the bare room has no ``d``). Any other
+    family takes its parameters by name in ``values``. ``placement``
+    (:data:`VESTIBULE_PLACEMENTS`) puts a vestibule beyond the 20 × 20 m room (default) or inside it
+    (no effect without a vestibule)."""
+    from .families import get_family
+
     if placement not in VESTIBULE_PLACEMENTS:
         raise ValueError(f"placement must be one of {VESTIBULE_PLACEMENTS}, got {placement!r}")
-    if kind == "none":
-        return no_vestibule(4.0 if w is None else w)
-    if kind == "one-door":
-        lay = one_door_vestibule(4.0 if d is None else d, 6.0 if w is None else w)
-    elif kind == "two-door":
-        lay = two_door_vestibule(4.0 if d is None else d, 8.0 if w is None else w)
-    else:
-        raise ValueError(f"layout must be one of {LAYOUT_KINDS}, got {kind!r}")
-    return vestibule_inside(lay) if placement == "inside" else lay
+    family = get_family(kind)
+    given = {k: v for k, v in (("d", d), ("w", w)) if v is not None and k in family.param_names}
+    given.update(values)
+    lay = family.build(given)
+    if placement == "inside" and lay.d is not None and "vestibule" in lay.regions:
+        return vestibule_inside(lay)
+    return lay

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import time as _time
 from dataclasses import asdict, dataclass, field
-from typing import Iterable
+from typing import Iterable, Mapping
 
 import numpy as np
 from numba.core import config as _numba_config
@@ -58,11 +58,14 @@ class Scenario:
     """A serialisable description of one evacuation scene.
 
     Attributes:
-        layout: ``"none"``, ``"one-door"`` or ``"two-door"``.
-        d: vestibule width in agent diameters (ignored for ``"none"``).
+        layout: the name of a registered scene family (:mod:`evacgym.sfm.families`): the paper's
+            ``"none"``, ``"one-door"``, ``"two-door"``, or any family registered since.
+        d: vestibule width in agent diameters (the paper's families; ignored for ``"none"``).
         w: vestibule door width in agent diameters; for ``"none"`` the exit width (default 4).
         v_d: desired speed [m/s].
         n_agents: number of agents in the room.
+        design: the other parameters of the family by name (``{"radius": 0.5}``); with ``d``/``w``
+            they make :meth:`values`. Stored as sorted ``(name, value)`` pairs, so a Scenario hashes.
     """
 
     layout: str = "none"
@@ -70,21 +73,47 @@ class Scenario:
     w: float | None = None
     v_d: float = 6.0
     n_agents: int = 200
+    design: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
-        if self.layout not in LAYOUT_KINDS:
-            raise ValueError(f"layout must be one of {LAYOUT_KINDS}, got {self.layout!r}")
+        from .families import get_family
+
+        family = get_family(self.layout)  # ValueError naming the registered families
         if isinstance(self.n_agents, bool) or not isinstance(self.n_agents, (int, np.integer)) or self.n_agents < 1:
             raise ValueError(f"n_agents must be an integer >= 1, got {self.n_agents!r}")
+        design = self.design
+        if isinstance(design, Mapping):
+            design = tuple(sorted(design.items()))
+        elif not isinstance(design, tuple):
+            design = tuple(sorted(dict(design).items()))
+        for k, _ in design:
+            if k in ("d", "w"):
+                raise ValueError(f"design: give {k!r} as Scenario({k}=...), not in design")
+            family.param(k)  # ValueError naming the family's parameters
+        object.__setattr__(self, "design", design)
 
-    def build_layout(self) -> Layout:
-        return make_layout(self.layout, self.d, self.w)
+    def values(self) -> dict[str, float]:
+        """The family parameters this scenario sets (``d``, ``w`` where the family has them, then
+        ``design``); the others take the family's defaults."""
+        from .families import get_family
+
+        names = get_family(self.layout).param_names
+        out = {k: v for k, v in (("d", self.d), ("w", self.w)) if v is not None and k in names}
+        out.update(self.design)
+        return out
+
+    def build_layout(self, placement: str = "appended") -> Layout:
+        return make_layout(self.layout, placement=placement, **self.values())
 
     def params(self, **overrides: float) -> SFMParams:
         return SFMParams.paper(v_d=self.v_d, **overrides)
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        out = asdict(self)
+        out["design"] = dict(self.design)
+        if not out["design"]:
+            del out["design"]  # the paper's scenes serialise as before
+        return out
 
 
 @dataclass
@@ -155,6 +184,7 @@ class EvacuationResult:
     options: dict = field(default_factory=dict)
     validated: bool = False
     max_step_m: float = math.nan
+    design: dict = field(default_factory=dict)
 
     @property
     def t_e(self) -> float | None:
@@ -188,6 +218,8 @@ class EvacuationResult:
             "validated": self.validated,
             "max_step_m": self.max_step_m,
             **self.options,
+            # a family's parameters beyond the paper's d and w (the paper's scenes print as before)
+            **({"design": dict(self.design)} if set(self.design) - {"d", "w"} else {}),
         }
 
 
@@ -880,7 +912,7 @@ class Evacuation:
         layout, scenario = _as_layout(scene)
         reading = get_reading(sim_kwargs.get("reading"))
         if reading is not None and scenario is not None and layout.placement != reading.placement:
-            layout = make_layout(scenario.layout, scenario.d, scenario.w, placement=reading.placement)
+            layout = scenario.build_layout(placement=reading.placement)
         if params is None:
             params = scenario.params() if scenario is not None else SFMParams.paper()
         if n_agents is None:
@@ -1015,6 +1047,7 @@ class Evacuation:
             trajectory=trajectory,
             validated=validated,
             max_step_m=max_step_m,
+            design=dict(layout.design),
             options={"routing": sim.routing, "integrator": sim.integrator, "skin": sim.skin,
                      "social_cutoff": params.social_cutoff, "validation": validation,
                      **({"far_every": sim.far_every, "far_gap": sim.far_gap} if sim.far_every > 1 else {}),
