@@ -37,20 +37,28 @@ Example::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
+import errno
+import fcntl
 import hashlib
 import itertools
 import json
 import math
 import os
 import pathlib
-import tempfile
+import socket
+import sys
 import time
+import uuid
+import warnings
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
+from .._fileio import atomic_savefig, atomic_write_json, atomic_write_text, check_writable
 from ..sfm.readings import CATEGORICAL_OPTIONS, CONTINUOUS_OPTIONS, READING_OPTIONS, Reading, get_reading
 from .stats import mean_ci
+from .store import process_alive
 
 __all__ = ["Target", "SearchSpace", "PAPER_TARGETS", "OBSERVABLES", "parse_scene", "load_targets",
            "parse_option", "Calibrator", "add_arguments", "run", "objective"]
@@ -58,6 +66,14 @@ __all__ = ["Target", "SearchSpace", "PAPER_TARGETS", "OBSERVABLES", "parse_scene
 #: Observables a target may name (keys of a run's measurements).
 OBSERVABLES = ("flow", "mean_inner_density", "p_block_exit", "p_block_vestibule_door", "p_block_inside_vestibule",
                "mean_overlap")
+
+#: Observables a layout does not have (the run reports no value): ``none`` has no vestibule,
+#: ``one-door`` no inner vestibule door.
+UNDEFINED_OBSERVABLES: dict[str, tuple[str, ...]] = {
+    "none": ("mean_inner_density", "p_block_vestibule_door", "p_block_inside_vestibule"),
+    "one-door": ("p_block_inside_vestibule",),
+    "two-door": (),
+}
 
 
 def parse_scene(text: str) -> tuple[str, float | None, float | None]:
@@ -100,6 +116,17 @@ class Target:
                              f"got {self.value!r} ± {self.uncertainty!r}")
         if self.kind not in ("eq", "le", "ge"):
             raise ValueError(f"target kind must be 'eq', 'le' or 'ge', got {self.kind!r}")
+        lay, d, w = parse_scene(self.scene)
+        from ..sfm import make_layout
+
+        try:
+            make_layout(lay, d, w)
+        except ValueError as exc:
+            raise ValueError(f"scene {self.scene!r}: {exc}") from None
+        if self.observable in UNDEFINED_OBSERVABLES[lay]:
+            raise ValueError(f"target {self.scene} {self.observable}: not defined for layout {lay!r} (it has no "
+                             f"{'vestibule' if lay == 'none' else 'inner vestibule door'}); observables of "
+                             f"{lay!r}: {', '.join(o for o in OBSERVABLES if o not in UNDEFINED_OBSERVABLES[lay])}")
 
     def residual(self, mean: float | None) -> float:
         if mean is None or not math.isfinite(mean):
@@ -122,24 +149,105 @@ PAPER_TARGETS = (
 )
 
 
+#: Columns of a targets CSV: required, then optional.
+TARGET_COLUMNS = ("scene", "observable", "value", "uncertainty")
+TARGET_OPTIONAL_COLUMNS = ("kind", "note")
+
+
+def _csv_number(where: str, column: str, text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise ValueError(f"{where}, column {column}: expected a number (decimal point '.'), got {text!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{where}, column {column}: expected a finite number, got {text!r}")
+    return v
+
+
 def load_targets(spec: str) -> tuple[Target, ...]:
-    """``"paper"`` (:data:`PAPER_TARGETS`) or a CSV path (scene, observable, value, uncertainty[, kind])."""
+    """``"paper"`` (:data:`PAPER_TARGETS`) or a CSV path, read strictly.
+
+    The CSV (UTF-8, a byte-order mark allowed) has a header with the columns ``scene, observable,
+    value, uncertainty`` and optionally ``kind`` (``eq``/``le``/``ge``, empty: ``eq``) and ``note``,
+    in any order. A row with more fields than the header (e.g. a decimal comma ``6,5``) or fewer, a
+    value that is not a number, an unknown column, a duplicate row and two rows for the same scene
+    and observable are errors (``ValueError`` naming the line, 1-based, and the column). Blank lines
+    are skipped. Scenes are compared as parsed (``one-door:4:6`` = ``one-door:4.0:6``).
+    """
     if spec == "paper":
         return PAPER_TARGETS
     path = pathlib.Path(spec)
     if not path.is_file():
         raise ValueError(f"--targets must be 'paper' or a CSV file, got {spec!r}")
-    out = []
-    with path.open(newline="") as f:
-        for i, row in enumerate(csv.DictReader(f)):
-            try:
-                out.append(Target(row["scene"].strip(), row["observable"].strip(), float(row["value"]),
-                                  float(row["uncertainty"]), (row.get("kind") or "eq").strip() or "eq"))
-            except KeyError as exc:
-                raise ValueError(f"{spec}: row {i + 1} lacks column {exc}; need scene, observable, value, "
-                                 "uncertainty") from None
+    name = path.name
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as f:
+            rows = [(reader.line_num, row) for reader in [csv.reader(f, strict=True)] for row in reader]
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{name}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except csv.Error as exc:
+        raise ValueError(f"{name}: not a valid CSV file: {exc}") from None
+    rows = [(n, r) for n, r in rows if any(c.strip() for c in r)]
+    if not rows:
+        raise ValueError(f"{name}: empty file; need a header scene,observable,value,uncertainty[,kind][,note]")
+    hline, header = rows[0]
+    header = [h.strip() for h in header]
+    allowed = TARGET_COLUMNS + TARGET_OPTIONAL_COLUMNS
+    for i, h in enumerate(header):
+        if h not in allowed:
+            raise ValueError(f"{name} line {hline} (header), column {i + 1}: unknown column {h!r}; allowed: "
+                             f"{', '.join(allowed)}")
+        if header.index(h) != i:
+            raise ValueError(f"{name} line {hline} (header): column {h!r} given twice")
+    missing = [c for c in TARGET_COLUMNS if c not in header]
+    if missing:
+        raise ValueError(f"{name} line {hline} (header): missing column(s) {', '.join(missing)}; need "
+                         f"{', '.join(TARGET_COLUMNS)}[, kind][, note]")
+    out: list[Target] = []
+    seen: dict[tuple, tuple[int, Target]] = {}
+    for line, raw in rows[1:]:
+        where = f"{name} line {line}"
+        if len(raw) > len(header):
+            raise ValueError(f"{where}: {len(raw)} fields but the header has {len(header)} (a decimal comma? "
+                             "write numbers with '.', or quote a field that holds a comma)")
+        if len(raw) < len(header):
+            raise ValueError(f"{where}: {len(raw)} fields but the header has {len(header)}; missing column "
+                             f"{header[len(raw)]!r}")
+        row = {h: c.strip() for h, c in zip(header, raw)}
+        for c in ("scene", "observable"):
+            if not row[c]:
+                raise ValueError(f"{where}, column {c}: empty")
+        try:
+            scene = parse_scene(row["scene"])
+        except ValueError as exc:
+            raise ValueError(f"{where}, column scene: {exc}") from None
+        if row["observable"] not in OBSERVABLES:
+            raise ValueError(f"{where}, column observable: must be one of {', '.join(OBSERVABLES)}, "
+                             f"got {row['observable']!r}")
+        value = _csv_number(where, "value", row["value"])
+        unc = _csv_number(where, "uncertainty", row["uncertainty"])
+        if unc <= 0:
+            raise ValueError(f"{where}, column uncertainty: must be > 0, got {row['uncertainty']!r}")
+        kind = row.get("kind") or "eq"
+        if kind not in ("eq", "le", "ge"):
+            raise ValueError(f"{where}, column kind: must be eq, le or ge (or empty), got {kind!r}")
+        try:
+            t = Target(row["scene"], row["observable"], value, unc, kind, row.get("note") or "")
+        except ValueError as exc:
+            col = "observable" if "not defined" in str(exc) else "scene"
+            raise ValueError(f"{where}, column {col}: {exc}") from None
+        k = (scene, t.observable)
+        if k in seen:
+            first, other = seen[k]
+            if (other.value, other.uncertainty, other.kind) == (t.value, t.uncertainty, t.kind):
+                raise ValueError(f"{where}: duplicates line {first} (scene {t.scene}, observable {t.observable}); "
+                                 "give each target once")
+            raise ValueError(f"{where}: conflicts with line {first}: two targets for scene {t.scene}, observable "
+                             f"{t.observable}; keep one")
+        seen[k] = (line, t)
+        out.append(t)
     if not out:
-        raise ValueError(f"{spec}: no targets")
+        raise ValueError(f"{name}: no targets (only a header)")
     return tuple(out)
 
 
@@ -196,73 +304,217 @@ def objective(targets: Sequence[Target], means: dict[tuple[str, str], float | No
     return float(sum(t.residual(means.get((t.scene, t.observable))) ** 2 for t in targets))
 
 
-def _atomic_write(path: pathlib.Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _atomic_savefig(fig, path: pathlib.Path) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
-    os.close(fd)
-    fig.savefig(tmp, dpi=110)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-
-
 def _rkey(options: dict) -> str:
     return json.dumps(options, sort_keys=True, separators=(",", ":"))
 
 
+#: Files and folders a calibration writes in its output folder.
+STORE_NAME, LOCK_NAME, CLAIMS_NAME, READINGS_DIR = "runs.jsonl", ".calibrate.lock", "claims.json", "readings"
+OUTPUT_NAMES = ("calibration.json", "best_reading.json", "calibration.md", "calibration.png", "sensitivity.png")
+
+
+def check_inside(out: pathlib.Path, path: pathlib.Path) -> pathlib.Path:
+    """``path`` (in the output folder ``out``) unless it is a symlink, or lies below one, that leads
+    out of ``out``: writing there would change a foreign file (``ValueError``, one line)."""
+    root = out.resolve()
+    real = path.resolve()
+    if real != root and root not in real.parents:
+        raise ValueError(f"{path} is a symlink to {real}, outside the output folder {out}; refusing to write "
+                         "through it (remove the link or choose another --out)")
+    return path
+
+
+class RunFailure(RuntimeError):
+    """Runs that could not be done (a worker died, an exception), after the executor's retries."""
+
+
 class Calibrator:
     """Evaluates readings on scenes × seeds with a run store, and runs the search.
+
+    The run store ``<out>/runs.jsonl`` holds one JSON line per run. Each line is appended with a
+    single ``os.write`` on an ``O_APPEND`` descriptor under an exclusive ``flock`` of
+    ``<out>/.calibrate.lock`` and fsynced, so a line is whole or absent; a torn last line (a writer
+    killed mid-write, a full disk) is cut off, with a warning, before the next append and when the
+    store is opened, and its run is simply done again. Concurrent calibrations on one ``out`` share
+    the work through claims (``<out>/claims.json``, read and written under the same lock): a run is
+    claimed before it is simulated and released once its line is stored; a run another live process
+    (or another :class:`Calibrator`) holds is waited for, and a claim of a dead process is taken
+    over (:func:`evacgym.evaluation.store.process_alive`). Every run is therefore stored once.
 
     Args:
         targets: the targets.
         base: the reading whose other options stay fixed.
         space: the options to fit.
         out: output directory (holds the run store ``runs.jsonl``).
-        n_agents, v_d, time_limit, dt, integrator: the runs' settings.
-        workers: threads of :func:`~evacgym.sfm.batch.simulate_many`.
+        n_agents, v_d, time_limit, dt, integrator: the runs' settings (``time_limit``, ``dt`` in s).
+        workers: threads of the in-process batch executor (when ``executor`` is not given).
+        executor: an executor of :mod:`evacgym.evaluation.executors` (e.g. a
+            :class:`~evacgym.evaluation.executors.DaskExecutor`); default
+            :class:`~evacgym.evaluation.executors.BatchExecutor` on ``workers`` threads. Runs are
+            sweep tasks whose ``reading`` option is a JSON file in ``<out>/readings/`` (so remote
+            workers must see ``out``); a run's result depends only on its task, so every executor
+            gives the same results.
         runner: replaces the simulations (tests): ``runner(reading, scenes, seeds) -> list[dict]``.
+        poll_s: how often [s] to look for runs another process holds.
+        log: where progress lines go.
     """
 
     def __init__(self, targets: Sequence[Target], base: Reading, space: SearchSpace, out: str | os.PathLike, *,
                  n_agents: int = 200, v_d: float = 6.0, time_limit: float = 120.0, dt: float | None = None,
-                 integrator: str | None = None, workers: int = 1,
+                 integrator: str | None = None, workers: int = 1, executor: Any = None,
                  runner: Callable[[Reading, list[str], list[int]], list[dict]] | None = None,
-                 log: Callable[[str], None] = print) -> None:
+                 poll_s: float = 0.5, log: Callable[[str], None] = print) -> None:
         self.targets = tuple(targets)
         self.base = base
         self.space = space
         self.out = pathlib.Path(out)
+        if self.out.exists() and not self.out.is_dir():
+            raise ValueError(f"--out {str(self.out)!r} is a file, not a folder")
         self.out.mkdir(parents=True, exist_ok=True)
         self.n_agents, self.v_d, self.time_limit = int(n_agents), float(v_d), float(time_limit)
         self.dt, self.integrator, self.workers = dt, integrator, int(workers)
+        self.executor = executor
         self.runner = runner
+        self.poll_s = float(poll_s)
         self.log = log
         self.scenes = sorted({t.scene for t in self.targets})
-        self.store_path = self.out / "runs.jsonl"
+        for name in (STORE_NAME, LOCK_NAME, CLAIMS_NAME, READINGS_DIR):
+            check_inside(self.out, self.out / name)
+        self.store_path = self.out / STORE_NAME
+        self.lock_path = self.out / LOCK_NAME
+        self.claims_path = self.out / CLAIMS_NAME
         self.cache: dict[str, dict] = {}
         self.simulated = 0
         self.sim_wall_s = 0.0
-        if self.store_path.exists():
-            for line in self.store_path.read_text().splitlines():
-                try:
-                    row = json.loads(line)
-                except json.JSONDecodeError:
-                    continue  # a torn last line of an interrupted run
+        #: Runs another process stored while this one waited for them.
+        self.by_other = 0
+        #: This calibrator's identity in the claims: (host, pid, token).
+        self.owner = (socket.gethostname(), os.getpid(), uuid.uuid4().hex[:12])
+        self._offset = 0
+        with self._locked():
+            self._repair()
+            self._refresh()
+
+    # ------------------------------------------------------------------ the store
+    @contextlib.contextmanager
+    def _locked(self) -> Iterator[None]:
+        """Hold the output folder's lock (``flock``, exclusive) for store appends and claims."""
+        fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            yield
+        finally:
+            os.close(fd)  # releases the lock
+
+    def _repair(self) -> None:
+        """Cut a torn last line off the store (call with the lock held: no writer is mid-line)."""
+        try:
+            size = self.store_path.stat().st_size
+        except FileNotFoundError:
+            return
+        if size == 0:
+            return
+        with self.store_path.open("rb+") as f:
+            f.seek(size - 1)
+            if f.read(1) == b"\n":
+                return
+            keep = size
+            while keep > 0:  # find the end of the last whole line
+                step = min(keep, 65536)
+                f.seek(keep - step)
+                chunk = f.read(step)
+                i = chunk.rfind(b"\n")
+                if i >= 0:
+                    keep = keep - step + i + 1
+                    break
+                keep -= step
+            f.truncate(keep)
+            f.flush()
+            os.fsync(f.fileno())
+        self._offset = min(self._offset, keep)
+        warnings.warn(f"{self.store_path}: cut off a torn last line ({size - keep} bytes, a run of an interrupted "
+                      "calibration); that run is done again", RuntimeWarning, stacklevel=3)
+
+    def _refresh(self) -> None:
+        """Read the whole lines appended to the store since the last read (by any process)."""
+        try:
+            with self.store_path.open("rb") as f:
+                f.seek(self._offset)
+                data = f.read()
+        except FileNotFoundError:
+            return
+        end = data.rfind(b"\n") + 1  # a line being written is read next time
+        bad = 0
+        for line in data[:end].splitlines():
+            if not line.strip():
+                continue
+            try:
+                row = json.loads(line)
                 self.cache[row["key"]] = row
+            except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError):
+                bad += 1
+        if bad:
+            warnings.warn(f"{self.store_path}: skipped {bad} unreadable line(s); their runs are done again",
+                          RuntimeWarning, stacklevel=3)
+        self._offset += end
+
+    def _append(self, row: dict) -> None:
+        """Store one run: one whole line, one ``os.write`` (``O_APPEND``), fsynced, under the lock."""
+        data = (json.dumps(row, sort_keys=True) + "\n").encode()
+        with self._locked():
+            self._repair()
+            fd = os.open(self.store_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+            try:
+                n = os.write(fd, data)
+                if n != len(data):  # a full disk: leave no torn line behind
+                    self._repair()
+                    raise OSError(errno.ENOSPC, f"short write to the run store ({n} of {len(data)} bytes)",
+                                  str(self.store_path))
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        self.cache[row["key"]] = row
+
+    # ------------------------------------------------------------------ claims
+    def _read_claims(self) -> dict[str, list]:
+        try:
+            return json.loads(self.claims_path.read_text())
+        except FileNotFoundError:
+            return {}
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            return {}  # claims are advisory: a broken file only costs duplicate work
+
+    def _claim(self, keys: Sequence[str]) -> tuple[list[str], list[str]]:
+        """Claim the runs ``keys`` not in the store: ``(claimed, held by another live claimant)``."""
+        host, pid, token = self.owner
+        with self._locked():
+            self._repair()
+            self._refresh()
+            claims = self._read_claims()
+            mine, taken = [], []
+            for k in keys:
+                if k in self.cache:
+                    continue
+                c = claims.get(k)
+                if c is not None and tuple(c[:3]) != self.owner and process_alive(c[0], int(c[1])):
+                    taken.append(k)
+                    continue
+                claims[k] = [host, pid, token]
+                mine.append(k)
+            if mine:
+                atomic_write_json(self.claims_path, claims, indent=None)
+        return mine, taken
+
+    def _release(self, keys: Sequence[str]) -> None:
+        if not keys:
+            return
+        with self._locked():
+            claims = self._read_claims()
+            drop = [k for k in keys if k in claims and tuple(claims[k][:3]) == self.owner]
+            if drop:
+                for k in drop:
+                    del claims[k]
+                atomic_write_json(self.claims_path, claims, indent=None)
 
     # ------------------------------------------------------------------ runs
     def _numerics(self) -> dict:
@@ -273,50 +525,101 @@ class Calibrator:
         blob = _rkey({"o": reading.options(), "s": scene, "k": int(seed), **self._numerics()})
         return hashlib.sha1(blob.encode()).hexdigest()[:20]
 
-    def _simulate(self, reading: Reading, scenes: list[str], seeds: list[int]) -> list[dict]:
-        from ..sfm import Scenario, SimulationError
-        from ..sfm.batch import simulate_many
+    def reading_file(self, reading: Reading) -> pathlib.Path:
+        """The reading's JSON file in ``<out>/readings/`` (named by its options; written once)."""
+        opts = reading.options()
+        h = hashlib.sha1(_rkey(opts).encode()).hexdigest()[:16]
+        path = self.out / READINGS_DIR / f"{h}.json"
+        if not path.is_file():
+            atomic_write_json(path, {"reading": {"name": f"calibrate-{h}", "justification": "a calibration trial",
+                                                 **opts}})
+        return path.resolve()
 
-        sc = []
-        for s in scenes:
-            lay, d, w = parse_scene(s)
-            sc.append(Scenario(layout=lay, d=d, w=w, v_d=self.v_d, n_agents=self.n_agents))
-        kw = {}
-        if self.dt is not None:
-            kw["dt"] = self.dt
+    def tasks(self, reading: Reading, scenes: Sequence[str], seeds: Sequence[int]) -> list:
+        """The sweep tasks (:class:`evacgym.evaluation.sweep.Task`) of ``reading`` on ``scenes[i]``, ``seeds[i]``."""
+        from .sweep import Task, engine_default_dt, engine_version
+
+        opts = {"reading": str(self.reading_file(reading))}
         if self.integrator is not None:
-            kw["integrator"] = self.integrator
-        res = simulate_many(sc, seeds, reading=reading, threads=self.workers, errors="return",
-                            time_limit=self.time_limit, **kw)
-        rows = []
-        for r in res:
-            if isinstance(r, SimulationError):
-                rows.append({"status": "error", "error": str(r), **{k: None for k in OBSERVABLES}})
+            opts["integrator"] = self.integrator
+        dt = float(self.dt) if self.dt is not None else engine_default_dt()
+        version = engine_version()
+        out = []
+        for s, k in zip(scenes, seeds):
+            lay, d, w = parse_scene(s)
+            out.append(Task(layout=lay, d=d, w=float(w), v_d=self.v_d, n_agents=self.n_agents, seed=int(k), dt=dt,
+                            time_limit=self.time_limit, options=tuple(sorted(opts.items())), engine_version=version))
+        return out
+
+    def _executor(self) -> Any:
+        if self.executor is None:
+            from .executors import BatchExecutor
+
+            self.executor = BatchExecutor(threads=self.workers)
+        return self.executor
+
+    @staticmethod
+    def _row_of(sweep_row: dict) -> dict:
+        """A calibrate row (status and observables) from a sweep row."""
+        if sweep_row.get("status") != "ok":
+            return {"status": "error", "error": sweep_row.get("error"), **{k: None for k in OBSERVABLES}}
+        return {"status": "ok", "finished": bool(sweep_row["finished"]), **{k: sweep_row.get(k) for k in OBSERVABLES}}
+
+    def _simulate(self, reading: Reading, need: list[tuple[str, int]], store: Callable[[str, int, dict], None]) -> None:
+        """Run ``need`` (scene, seed) of ``reading``, storing each run as it arrives."""
+        if self.runner is not None:
+            rows = self.runner(reading, [s for s, _ in need], [k for _, k in need])
+            for (s, k), row in zip(need, rows):
+                store(s, k, row)
+            return
+        from .executors import TaskFailure
+
+        tasks = self.tasks(reading, [s for s, _ in need], [k for _, k in need])
+        where = {t.key: sk for t, sk in zip(tasks, need)}
+        failed = []
+        for task, outcome in self._executor().run(tasks):
+            s, k = where[task.key]
+            if isinstance(outcome, TaskFailure):
+                failed.append(f"{s} seed {k}: {outcome.error.splitlines()[0] if outcome.error else '?'}")
                 continue
-            s = r.summary()
-            pb = s.get("p_block") or {}
-            rows.append({"status": "ok", "finished": bool(s["finished"]), "flow": s["flow"],
-                         "mean_inner_density": s["mean_inner_density"], "mean_overlap": s["mean_overlap"],
-                         "p_block_exit": pb.get("exit"), "p_block_vestibule_door": pb.get("vestibule_door"),
-                         "p_block_inside_vestibule": pb.get("inside_vestibule")})
-        return rows
+            store(s, k, self._row_of(outcome))
+        if failed:
+            raise RunFailure(f"{len(failed)} run(s) of reading {reading.name!r} could not be done; first: {failed[0]}")
 
     def runs(self, reading: Reading, seeds: Sequence[int]) -> dict[str, list[dict]]:
-        """The runs of ``reading`` on every target scene and ``seeds`` (from the store or simulated)."""
-        need = [(s, k) for s in self.scenes for k in seeds if self._key(reading, s, k) not in self.cache]
-        if need:
-            t0 = time.perf_counter()
-            rows = (self.runner or self._simulate)(reading, [s for s, _ in need], [k for _, k in need])
-            self.sim_wall_s += time.perf_counter() - t0
-            self.simulated += len(need)
-            with self.store_path.open("a") as f:
-                for (s, k), row in zip(need, rows):
-                    row = {"key": self._key(reading, s, k), "scene": s, "seed": int(k),
-                           "options": reading.options(), **self._numerics(), **row}
-                    self.cache[row["key"]] = row
-                    f.write(json.dumps(row, sort_keys=True) + "\n")
-                f.flush()
-                os.fsync(f.fileno())
+        """The runs of ``reading`` on every target scene and ``seeds``: from the store, simulated
+        here, or (held by another calibration on the same ``out``) waited for."""
+        want = {self._key(reading, s, k): (s, int(k)) for s in self.scenes for k in seeds}
+
+        def store(s: str, k: int, row: dict) -> None:
+            key = self._key(reading, s, k)
+            self._append({"key": key, "scene": s, "seed": int(k), "options": reading.options(), **self._numerics(),
+                          **row})
+            self._release([key])
+
+        waited = False
+        while True:
+            missing = [key for key in want if key not in self.cache]
+            if not missing:
+                break
+            mine, taken = self._claim(missing)
+            if mine:
+                need = [want[key] for key in mine]
+                t0 = time.perf_counter()
+                try:
+                    self._simulate(reading, need, store)
+                finally:
+                    self.sim_wall_s += time.perf_counter() - t0
+                    self._release(mine)
+                self.simulated += sum(1 for key in mine if key in self.cache)
+            elif taken:
+                if not waited:
+                    self.log(f"waiting for {len(taken)} run(s) another calibration on {self.out} is doing")
+                    waited = True
+                time.sleep(self.poll_s)
+                with self._locked():
+                    self._refresh()
+                self.by_other += sum(1 for key in taken if key in self.cache)
         return {s: [self.cache[self._key(reading, s, k)] for k in seeds] for s in self.scenes}
 
     def evaluate(self, reading: Reading, n_seeds: int) -> dict:
@@ -481,7 +784,7 @@ def _plots(result: dict, out: pathlib.Path) -> None:
         ax.set_ylabel("χ²")
         ax.legend()
         fig.tight_layout()
-        _atomic_savefig(fig, out / "calibration.png")
+        atomic_savefig(fig, out / "calibration.png")
         plt.close(fig)
     sens = result.get("sensitivity") or []
     if sens:
@@ -498,7 +801,7 @@ def _plots(result: dict, out: pathlib.Path) -> None:
             ax.set_yticks(range(len(sens)))
             ax.set_yticklabels(labels if ax is axes[0][0] else [], fontsize=7)
         fig.tight_layout()
-        _atomic_savefig(fig, out / "sensitivity.png")
+        atomic_savefig(fig, out / "sensitivity.png")
         plt.close(fig)
 
 
@@ -526,7 +829,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--time-limit", type=float, default=120.0, help="simulated time limit [s] (default 120)")
     p.add_argument("--dt", type=float, default=None, help="time step (default the engine's)")
     p.add_argument("--integrator", default=None, help="integrator (default the engine's)")
-    p.add_argument("--workers", type=int, default=1, help="threads for the simulations (default 1)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="threads for the simulations in this process (default 1); with --scheduler local, the "
+                        "LocalCluster's processes")
+    p.add_argument("--scheduler", default=None,
+                   help="run the simulations on Dask: a scheduler address (tcp://host:port) or 'local' for a "
+                        "LocalCluster (as evacgym sweep); the workers must import evacgym and see --out")
     p.add_argument("--seed", type=int, default=0, help="searcher seed")
     p.add_argument("--out", default="calibration", help="output directory (also the run store; resumes)")
 
@@ -537,14 +845,63 @@ def _check_int(name: str, v: int, lo: int) -> int:
     return v
 
 
+def _check_numerics(args: argparse.Namespace) -> None:
+    """The runs' settings in the engine's ranges (the sweep's limits)."""
+    from ..sfm.integrate import INTEGRATORS
+
+    if not (math.isfinite(args.vd) and 0 < args.vd <= 20):
+        raise ValueError(f"--vd must be in (0, 20] m/s, got {args.vd!r}")
+    if not (math.isfinite(args.time_limit) and 0 < args.time_limit <= 1e5):
+        raise ValueError(f"--time-limit must be in (0, 1e5] s, got {args.time_limit!r}")
+    if args.dt is not None and not (math.isfinite(args.dt) and 1e-6 <= args.dt <= 0.05):
+        raise ValueError(f"--dt must be in [1e-06, 0.05] s, got {args.dt!r}")
+    if args.integrator is not None and args.integrator not in INTEGRATORS:
+        raise ValueError(f"--integrator must be one of {', '.join(INTEGRATORS)}, got {args.integrator!r}")
+    if args.n > 100_000:
+        raise ValueError(f"--n must be in [1, 100000], got {args.n}")
+
+
+def _check_outputs(out: pathlib.Path) -> None:
+    """The output folder and every file written there: writable, no symlink leading out of it."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {str(out)!r} is a file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"--out {str(out)!r}: cannot create the folder: {exc.strerror or exc}") from None
+    for name in (STORE_NAME, LOCK_NAME, CLAIMS_NAME, READINGS_DIR) + OUTPUT_NAMES:
+        check_inside(out, out / name)
+    for name in OUTPUT_NAMES + (CLAIMS_NAME,):
+        check_writable(out / name, "output")
+    store = out / STORE_NAME
+    if store.is_dir():
+        raise ValueError(f"run store {str(store)!r} is a folder, not a file")
+    if store.exists() and not os.access(store, os.R_OK | os.W_OK):
+        raise ValueError(f"run store {str(store)!r} is not readable and writable")
+    if (out / READINGS_DIR).exists() and not (out / READINGS_DIR).is_dir():
+        raise ValueError(f"{str(out / READINGS_DIR)!r} is a file, not a folder")
+
+
 def run(args: argparse.Namespace) -> int:
+    # Every argument and output path is checked here, before the first simulation.
     for n, lo in (("--budget", 0), ("--seeds", 1), ("--final-seeds", 1), ("--top", 1), ("--sens-seeds", 0),
                   ("--workers", 1), ("--grid-points", 2), ("--n", 1)):
         _check_int(n, getattr(args, n[2:].replace("-", "_")), lo)
     if args.max_seeds < args.seeds:
         raise ValueError(f"--max-seeds must be >= --seeds ({args.seeds}), got {args.max_seeds}")
+    if args.searcher not in ("tpe", "random", "grid"):
+        raise ValueError(f"--searcher must be tpe, random or grid, got {args.searcher!r}")
+    _check_numerics(args)
     targets = load_targets(args.targets)
     base = get_reading(args.base)
+    Reading(name=args.name, justification="")  # --name usable as a reading name
+    compare = []
+    for name in [c.strip() for c in args.compare.split(",") if c.strip()]:
+        try:
+            compare.append(get_reading(name))
+        except (ValueError, TypeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"--compare {name!r}: {exc}") from None
+
     def space_of(opts: list[str], flag: str) -> SearchSpace:
         cont, cat = [], []
         for o in opts:
@@ -558,9 +915,41 @@ def run(args: argparse.Namespace) -> int:
     extra = space_of(args.sens_option, "--sens-option")
     if set(space.names) & set(extra.names):
         raise ValueError(f"options both fitted and in --sens-option: {sorted(set(space.names) & set(extra.names))}")
+    if args.scheduler is not None and not args.scheduler.strip():
+        raise ValueError("--scheduler: give a scheduler address (tcp://host:port) or 'local'")
+    out = pathlib.Path(args.out)
+    _check_outputs(out)
     t0 = time.perf_counter()
-    cal = Calibrator(targets, base, space, args.out, n_agents=args.n, v_d=args.vd, time_limit=args.time_limit,
-                     dt=args.dt, integrator=args.integrator, workers=args.workers)
+    executor, close = None, (lambda: None)
+    if args.scheduler:
+        from .executors import make_search_executor
+
+        executor, close = make_search_executor(args.workers, args.scheduler)  # connects (or fails) here
+    try:
+        cal = Calibrator(targets, base, space, out, n_agents=args.n, v_d=args.vd, time_limit=args.time_limit,
+                         dt=args.dt, integrator=args.integrator, workers=args.workers, executor=executor)
+        _preflight(cal, [base] + compare)
+        return _calibrate(args, cal, targets, base, space, extra, compare, out, t0)
+    except RunFailure as exc:
+        print(f"evacgym calibrate: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        close()
+
+
+def _preflight(cal: Calibrator, readings: Sequence[Reading]) -> None:
+    """The engine's own input checks on every scene and reading (one step, two agents each)."""
+    from .sweep import preflight
+
+    if cal.runner is not None:
+        return
+    for r in readings:
+        preflight(cal.tasks(r, cal.scenes, [0] * len(cal.scenes)))
+
+
+def _calibrate(args: argparse.Namespace, cal: Calibrator, targets: Sequence[Target], base: Reading,
+               space: SearchSpace, extra: SearchSpace, compare: Sequence[Reading], out: pathlib.Path,
+               t0: float) -> int:
     search = {"trials": [], "incumbent": None}
     if space.names and args.budget > 0:
         search = cal.search(budget=args.budget, seeds=args.seeds, max_seeds=args.max_seeds, searcher=args.searcher,
@@ -582,23 +971,22 @@ def run(args: argparse.Namespace) -> int:
             e["reading"]["name"] = final[0]["reading"]["name"]
     final[0]["reading"]["name"] = args.name
     best = Reading.from_dict(final[0]["reading"])
-    for name in [c for c in args.compare.split(",") if c.strip()]:
-        final.append(cal.evaluate(get_reading(name.strip()), args.final_seeds))
+    for r in compare:
+        final.append(cal.evaluate(r, args.final_seeds))
     sens = cal.sensitivity(best, args.sens_seeds, extra=extra) if args.sens_seeds and (space.names or extra.names) else []
     result = {"targets_spec": args.targets, "targets": [t.__dict__ for t in targets], "base": base.name,
-              "space": space.names, "sensitivity_extra": extra.names, "settings": {"n_agents": args.n, "v_d": args.vd, "time_limit": args.time_limit,
-                                                 "dt": args.dt, "integrator": args.integrator,
-                                                 "seeds": args.seeds, "final_seeds": args.final_seeds,
-                                                 "searcher": args.searcher, "budget": args.budget},
+              "space": space.names, "sensitivity_extra": extra.names,
+              "settings": {"n_agents": args.n, "v_d": args.vd, "time_limit": args.time_limit, "dt": args.dt,
+                           "integrator": args.integrator, "seeds": args.seeds, "final_seeds": args.final_seeds,
+                           "searcher": args.searcher, "budget": args.budget, "scheduler": args.scheduler},
               "search": search, "final": final, "best": best.to_dict(), "sensitivity": sens,
-              "simulated": cal.simulated, "sim_wall_s": cal.sim_wall_s, "wall_s": time.perf_counter() - t0,
-              "load_avg": os.getloadavg()}
-    out = pathlib.Path(args.out)
-    _atomic_write(out / "calibration.json", json.dumps(result, indent=1, default=str))
-    _atomic_write(out / "best_reading.json", json.dumps({"reading": best.to_dict(),
-                                                         "targets": final[0]["targets"]}, indent=1))
+              "simulated": cal.simulated, "by_other": cal.by_other, "sim_wall_s": cal.sim_wall_s,
+              "wall_s": time.perf_counter() - t0, "load_avg": os.getloadavg()}
+    atomic_write_text(out / "calibration.json", json.dumps(result, indent=1, default=str))
+    atomic_write_text(out / "best_reading.json", json.dumps({"reading": best.to_dict(),
+                                                             "targets": final[0]["targets"]}, indent=1))
     md = _markdown(result)
-    _atomic_write(out / "calibration.md", md)
+    atomic_write_text(out / "calibration.md", md)
     _plots(result, out)
     print(md)
     print(f"wrote {out / 'calibration.json'}, {out / 'best_reading.json'} (use: --reading {out / 'best_reading.json'})")
