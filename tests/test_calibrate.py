@@ -48,6 +48,8 @@ def test_recovers_a_known_exit_wall_friction(tmp_path):
     assert main(argv) == 0
     res2 = json.loads((out / "calibration.json").read_text())
     assert res2["simulated"] == 0 and res2["best"] == res["best"]
+    keys = [json.loads(x)["key"] for x in (out / "runs.jsonl").read_text().splitlines()]
+    assert len(keys) == len(set(keys)) == res["simulated"]  # each run stored once
     # the written reading is usable as a reading
     r = simulate(Scenario(layout="none", n_agents=N), seed=0, reading=str(out / "best_reading.json"), time_limit=TL)
     assert r.flow == simulate(Scenario(layout="none", n_agents=N), seed=0, reading=truth, time_limit=TL).flow

@@ -170,6 +170,35 @@ def test_two_concurrent_calibrations_share_the_work(tmp_path):
     assert json.loads((tmp_path / "claims.json").read_text()) == {}  # all released
 
 
+_TWO_PROC = """
+import json, sys
+sys.path.insert(0, {tests!r})
+from test_calibrate_inputs import _cal, _fake
+cal = _cal(sys.argv[1], _fake(sleep=0.02))
+res = cal.search(budget=6, seeds=2, max_seeds=4, searcher="tpe", seed=3)
+print(json.dumps({{"simulated": cal.simulated, "chi2": [t["chi2"] for t in res["trials"]]}}))
+"""
+
+
+def test_two_calibrate_processes_on_one_folder_store_each_run_once(tmp_path):
+    import pathlib
+    import sys
+
+    import evacgym
+
+    script = tmp_path / "cal.py"
+    script.write_text(_TWO_PROC.format(tests=str(pathlib.Path(__file__).parent)))
+    env = dict(os.environ, PYTHONPATH=str(pathlib.Path(evacgym.__file__).parent.parent))
+    out = tmp_path / "cal"
+    procs = [subprocess.Popen([sys.executable, str(script), str(out)], stdout=subprocess.PIPE, env=env, text=True)
+             for _ in range(2)]
+    res = [json.loads(p.communicate(timeout=120)[0].strip().splitlines()[-1]) for p in procs]
+    assert all(p.returncode == 0 for p in procs)
+    keys = [json.loads(x)["key"] for x in _lines(out) if x]
+    assert len(keys) == len(set(keys)) == res[0]["simulated"] + res[1]["simulated"]
+    assert res[0]["chi2"] == res[1]["chi2"]
+
+
 def test_a_live_claim_is_waited_for_and_a_dead_one_taken_over(tmp_path):
     r = READINGS["spec"]
     a = _cal(tmp_path, _fake())
