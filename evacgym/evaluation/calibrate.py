@@ -7,10 +7,13 @@ from a base reading (``--base``), lets the options named by ``--option`` vary, a
 
 (a one-sided target, ``kind = le`` or ``ge``, counts only when violated). Targets are the paper's
 (``--targets paper``, SPEC §6: J without vestibule and at the two optima, ρ and the exit blocking
-at the 1-door optimum) or a CSV file with columns ``scene, observable, value, uncertainty`` and an
-optional ``kind`` (``eq``, ``le``, ``ge``). Scenes are written ``none``, ``one-door:4:6``,
-``two-door:4:8`` (layout, d, w in agent diameters); observables are those of
-:data:`OBSERVABLES`.
+at the 1-door optimum) or a CSV file (UTF-8, a byte-order mark allowed) with the header columns
+``scene, observable, value, uncertainty`` and optional ``kind`` (``eq``, ``le``, ``ge``) and ``note``,
+read strictly (:func:`load_targets`: extra or missing fields, non-numbers, duplicate or conflicting
+rows are one-line errors naming the line and column). Scenes are written ``none``, ``one-door:4:6``,
+``two-door:4:8`` (layout, d, w in agent diameters); observables are those of :data:`OBSERVABLES`,
+except those a layout does not have (:data:`UNDEFINED_OBSERVABLES`: no density or vestibule-door
+blocking without a vestibule).
 
 Search: Optuna ask/tell (``--searcher tpe``, ``random`` or ``grid``; the project's own searchers
 only know (d, w)), each trial on ``--seeds`` common initial conditions (seeds ``0..k-1``, the
@@ -21,12 +24,20 @@ seed count. At the end the ``--top`` best trials and the ``--compare`` readings 
 ``--final-seeds`` seeds; their residuals and 95 % CIs are reported, and a one-factor-at-a-time
 sensitivity table varies each searched option of the best reading over its range (``--sens-seeds``).
 
-Simulations run in this process through :func:`evacgym.sfm.batch.simulate_many` on ``--workers``
-threads. Every finished run is appended to ``<out>/runs.jsonl`` (keyed by reading options, scene,
-seed and numerics); a rerun with the same arguments replays the same trials from that store and
-simulates only what is missing (resume). Outputs, each written atomically: ``calibration.json``
-(everything), ``best_reading.json`` (usable as ``--reading``), ``calibration.md`` (tables) and
-``calibration.png``, ``sensitivity.png``.
+Simulations are sweep tasks (:class:`evacgym.evaluation.sweep.Task`, the reading passed as a JSON
+file in ``<out>/readings/``) run by an executor of :mod:`evacgym.evaluation.executors`: by default
+in this process as batches of :func:`evacgym.sfm.batch.simulate_many` on ``--workers`` threads;
+with ``--scheduler ADDRESS`` (or ``local``) on a Dask cluster, as ``evacgym sweep`` does (the
+workers must import evacgym and see ``--out``). A run depends only on its task, so both give the
+same results. Every finished run is appended to ``<out>/runs.jsonl`` (keyed by reading options,
+scene, seed and numerics) as one whole line (one ``O_APPEND`` write under a lock, fsynced; a torn
+last line is cut off with a warning and its run done again); a rerun with the same arguments
+replays the same trials from that store and simulates only what is missing (resume), and
+calibrations running at once on one ``--out`` share the runs through claims (each run simulated
+and stored once). Every argument and output path is checked before the first simulation; a
+symlink in ``--out`` that leads out of it is refused. Outputs, each written atomically:
+``calibration.json`` (everything), ``best_reading.json`` (usable as ``--reading``),
+``calibration.md`` (tables) and ``calibration.png``, ``sensitivity.png``.
 
 Example::
 
@@ -60,8 +71,9 @@ from ..sfm.readings import CATEGORICAL_OPTIONS, CONTINUOUS_OPTIONS, READING_OPTI
 from .stats import mean_ci
 from .store import process_alive
 
-__all__ = ["Target", "SearchSpace", "PAPER_TARGETS", "OBSERVABLES", "parse_scene", "load_targets",
-           "parse_option", "Calibrator", "add_arguments", "run", "objective"]
+__all__ = ["Target", "SearchSpace", "PAPER_TARGETS", "OBSERVABLES", "UNDEFINED_OBSERVABLES", "parse_scene",
+           "load_targets", "parse_option", "Calibrator", "RunFailure", "check_inside", "add_arguments", "run",
+           "objective"]
 
 #: Observables a target may name (keys of a run's measurements).
 OBSERVABLES = ("flow", "mean_inner_density", "p_block_exit", "p_block_vestibule_door", "p_block_inside_vestibule",
@@ -208,11 +220,12 @@ def load_targets(spec: str) -> tuple[Target, ...]:
     for line, raw in rows[1:]:
         where = f"{name} line {line}"
         if len(raw) > len(header):
-            raise ValueError(f"{where}: {len(raw)} fields but the header has {len(header)} (a decimal comma? "
-                             "write numbers with '.', or quote a field that holds a comma)")
+            raise ValueError(f"{where}, column {len(header) + 1}: {len(raw)} fields but the header has {len(header)}, "
+                             f"the last {header[-1]!r} (a decimal comma? write numbers with '.', or quote a field "
+                             "that holds a comma)")
         if len(raw) < len(header):
-            raise ValueError(f"{where}: {len(raw)} fields but the header has {len(header)}; missing column "
-                             f"{header[len(raw)]!r}")
+            raise ValueError(f"{where}, column {header[len(raw)]}: missing ({len(raw)} fields but the header has "
+                             f"{len(header)}: {', '.join(header)})")
         row = {h: c.strip() for h, c in zip(header, raw)}
         for c in ("scene", "observable"):
             if not row[c]:
@@ -240,10 +253,10 @@ def load_targets(spec: str) -> tuple[Target, ...]:
         if k in seen:
             first, other = seen[k]
             if (other.value, other.uncertainty, other.kind) == (t.value, t.uncertainty, t.kind):
-                raise ValueError(f"{where}: duplicates line {first} (scene {t.scene}, observable {t.observable}); "
-                                 "give each target once")
-            raise ValueError(f"{where}: conflicts with line {first}: two targets for scene {t.scene}, observable "
-                             f"{t.observable}; keep one")
+                raise ValueError(f"{where}, columns scene, observable: duplicates line {first} ({t.scene}, "
+                                 f"{t.observable}); give each target once")
+            raise ValueError(f"{where}, columns scene, observable: conflicts with line {first}, another target for "
+                             f"{t.scene}, {t.observable}; keep one")
         seen[k] = (line, t)
         out.append(t)
     if not out:
