@@ -45,13 +45,21 @@ class VestibuleDoors:
     """Geometry of a layout's vestibule doors as a function of their openings.
 
     Args:
-        layout: a vestibule layout (``"one-door"`` or ``"two-door"``): its stage-0 doors must lie in
-            one vertical wall line.
+        layout: a layout whose controlled doors lie in one vertical wall line (the paper's
+            vestibules).
+        names: the doors with sliding leaves (:attr:`evacgym.sfm.families.SceneFamily.sliding_doors`);
+            default every inner door of stage 0.
     """
 
-    def __init__(self, layout: Layout) -> None:
+    def __init__(self, layout: Layout, names: tuple[str, ...] | None = None) -> None:
         self.layout = layout
-        self.indices = tuple(k for k, d in enumerate(layout.doors) if d.stage == 0 and d.role != "exit")
+        if names is None:  # every inner door of stage 0
+            self.indices = tuple(k for k, d in enumerate(layout.doors) if d.stage == 0 and d.role != "exit")
+        else:  # the scene family's sliding doors, in layout order
+            missing = set(names) - {d.name for d in layout.doors}
+            if missing:
+                raise ValueError(f"layout {layout.name!r} has no door(s) {sorted(missing)} to control")
+            self.indices = tuple(k for k, d in enumerate(layout.doors) if d.name in names)
         if not self.indices:
             raise ValueError(f"layout {layout.name!r} has no vestibule doors to control")
         segs = [layout.doors[k].segment for k in self.indices]

@@ -164,9 +164,10 @@ class DoorControlEnv(FrameRendering, gym.Env):
 
     | Parameter | Type | Default | Description |
     |-----------|------|---------|-------------|
-    | ``layout`` | str | ``"one-door"`` | ``"one-door"`` or ``"two-door"`` |
+    | ``layout`` | str | ``"one-door"`` | a scene family with sliding doors: ``"one-door"``, ``"two-door"`` or one registered |
     | ``d`` | float | 4 | vestibule width [agent diameters] |
     | ``w`` | float | 6 / 8 | total vestibule door width [agent diameters] (paper optimum per layout) |
+    | ``design`` | dict | None | other parameters of the scene family (any registered family with sliding doors) |
     | ``v_d`` | float | 6 | desired speed [m/s] |
     | ``n_agents`` | int | 200 | agents in the room |
     | ``dt`` | float | engine default | integration step [s] |
@@ -234,20 +235,28 @@ class DoorControlEnv(FrameRendering, gym.Env):
         parallel: bool = False,
         render_mode: str | None = None,
         reading=None,
+        design: dict | None = None,
     ) -> None:
+        from ..sfm.families import families, get_family
         from ..sfm.readings import get_reading
 
-        self.layout_kind = _checks.choice("layout", layout, ("one-door", "two-door"))
+        controllable = tuple(f.name for f in families() if f.sliding_doors)
+        self.layout_kind = _checks.choice("layout", layout, controllable)
+        self.family = get_family(layout)
         # a name of evacgym.sfm.readings.READINGS, a Reading or a JSON path (None: the engine's options)
         self.reading = reading
         r = get_reading(reading)
         if r is not None and r.placement != "appended":
             raise ValueError(f"reading {r.name!r}: DoorControl supports only placement='appended' (its door "
                              f"panels are laid out on the appended vestibule), got {r.placement!r}")
-        if w is None:
-            w = 6.0 if layout == "one-door" else 8.0
-        self.layout = make_layout(layout, d, w)
-        self.d, self.w = float(d), float(w)
+        values = dict(design or {})
+        names = self.family.param_names
+        for k, v in (("d", d), ("w", w)):
+            if k in names and v is not None:
+                values.setdefault(k, v)
+        self.design = self.family.values(values)  # the family's defaults (the paper's optima) fill in
+        self.layout = make_layout(layout, **self.design)
+        self.d, self.w = self.design.get("d"), self.design.get("w")
         self.v_d = _checks.number("v_d", v_d, 0.0, 20.0, low_open=True)
         self.n_agents = _checks.integer("n_agents", n_agents, 1, 1000)
         self.params = SFMParams.paper(v_d=self.v_d, **(sfm_params or {}))
@@ -288,14 +297,14 @@ class DoorControlEnv(FrameRendering, gym.Env):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
 
-        self.doors = VestibuleDoors(self.layout)
+        self.doors = VestibuleDoors(self.layout, names=self.family.sliding_doors)
         n = self.doors.n
         self.n_doors = n
         self.initial_opening = self._openings_arg("initial_opening", initial_opening)
         # Opening fraction per second of each door: both leaves move (centre) or one (inner).
         leaves = 2.0 if self.doors.mode == "centre" else 1.0
         self._rate = np.array([leaves * self.panel_speed / wd for wd in self.doors.widths])
-        self._inner = self.layout.regions["inner_vestibule"]
+        self._inner = self.layout.regions[self.family.density_region]
         self._fronts = self.doors.front_regions(self.front_depth)
         self._sites = self.layout.blocking_sites
         self.site_names = tuple(s.name for s in self._sites)
