@@ -129,3 +129,24 @@ def test_door_env_takes_its_leaves_from_the_sliding_doors(pillar):
     assert env.doors.names == get_family("two-door").sliding_doors and env.design == {"d": 4.0, "w": 8.0}
     with pytest.raises(ValueError, match="layout must be one of"):
         DoorControlEnv(layout="pillar-test")  # no sliding doors: nothing to control
+
+
+def test_a_package_entry_point_registers_a_family(tmp_path, monkeypatch):
+    """A distribution on the path whose ``evacgym.families`` entry point names a SceneFamily."""
+    from evacgym.sfm import families as fam_mod
+
+    (tmp_path / "roomfam_pkg.py").write_text(
+        "from evacgym.sfm import Param, SceneFamily, no_vestibule\n"
+        "ROOM = SceneFamily('ep-room', (Param('w', 'agent diameters', 2, 8, 4, limits=(0, 40)),),\n"
+        "                   lambda w: no_vestibule(w))\n")
+    dist = tmp_path / "roomfam_pkg-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: roomfam-pkg\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[evacgym.families]\nep-room = roomfam_pkg:ROOM\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(fam_mod, "_ENTRY_POINTS_LOADED", False)
+    try:
+        assert get_family("ep-room").build(w=5).w == 5.0
+        assert make_layout("ep-room", w=3).name == "ep-room"
+    finally:
+        unregister_family("ep-room")
