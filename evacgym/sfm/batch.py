@@ -66,6 +66,16 @@ def advance_many(sims: Sequence[Simulation], n_steps: np.ndarray, n_target: np.n
     return taken
 
 
+def _check_distinct(sims: Sequence[Simulation]) -> None:
+    """One Simulation object in two slots would be stepped by two threads at once: refuse it."""
+    seen: dict[int, int] = {}
+    for b, s in enumerate(sims):
+        c = seen.setdefault(id(s), b)
+        if c != b:
+            raise ValueError(f"sims[{c}] and sims[{b}] are the same Simulation object; each slot needs its own "
+                             "(two threads would step one state)")
+
+
 def _int_array(name: str, value, size: int) -> np.ndarray:
     arr = np.broadcast_to(np.asarray(value), (size,))
     if not np.issubdtype(arr.dtype, np.integer) or (arr < 0).any():
@@ -90,6 +100,7 @@ class Batch:
             raise ValueError("sims must hold at least one Simulation")
         for b, s in enumerate(sims):
             self._check(b, s)
+        _check_distinct(sims)
         if threads is not None:
             if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not (
                     1 <= threads <= _numba_config.NUMBA_NUM_THREADS):
@@ -138,10 +149,30 @@ class Batch:
             pass
 
     def replace(self, b: int, sim: Simulation) -> None:
-        """Put a new scene in slot ``b`` (its error, if any, is cleared)."""
+        """Put a new scene in slot ``b`` (its error, if any, is cleared). ``sim`` may not be in
+        another slot (two threads would step one state); to move scenes between slots use
+        :meth:`assign`."""
+        if isinstance(b, bool) or not isinstance(b, (int, np.integer)) or not 0 <= b < len(self.sims):
+            raise ValueError(f"slot must be an integer in [0, {len(self.sims)}), got {b!r}")
         self._check(b, sim)
+        for c, other in enumerate(self.sims):
+            if other is sim and c != b:
+                raise ValueError(f"sims[{b}]: this Simulation is already in slot {c}; one Simulation object may "
+                                 "fill one slot only (two threads would step the same state)")
         self.sims[b] = sim
         self.errors[b] = None
+
+    def assign(self, sims: Sequence[Simulation]) -> None:
+        """Fill every slot at once (``len(sims)`` must equal ``len(self)``); a slot whose scene
+        changes has its error cleared. The scenes may move between slots but must be distinct."""
+        sims = list(sims)
+        if len(sims) != len(self.sims):
+            raise ValueError(f"sims must hold {len(self.sims)} Simulations (one per slot), got {len(sims)}")
+        for b, s in enumerate(sims):
+            self._check(b, s)
+        _check_distinct(sims)
+        self.errors = [e if s is old else None for e, s, old in zip(self.errors, sims, self.sims)]
+        self.sims = sims
 
     def step(self, n_steps: int | Sequence[int] = 1, *, stop_at_evacuated: int | Sequence[int] | None = None
              ) -> np.ndarray:

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 
 from .geometry import BlockingSite, Door, Layout, Region, Segment
-from .params import DIAMETER
+from .params import DIAMETER, is_real
 
 __all__ = [
     "ROOM_SIZE",
@@ -52,7 +52,9 @@ _EAST = (1.0, 0.0)
 
 
 def _positive(name: str, value: float, high: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    """``value`` [agent diameters] as a float if it is a real number (numpy scalars included, bools
+    not) in ``(0, high)``, else a one-line ``ValueError`` naming ``name``."""
+    if not is_real(value) or not math.isfinite(value):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
     if not 0 < value < high:
         raise ValueError(f"{name} must be in (0, {high:.4g}) agent diameters, got {value!r}")

@@ -6,7 +6,9 @@ All quantities are SI: metres, seconds, kilograms, newtons.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, fields, replace
+
+import numpy as np
 
 __all__ = ["SFMParams", "DIAMETER", "RADIUS"]
 
@@ -16,9 +18,32 @@ DIAMETER: float = 0.46
 RADIUS: float = DIAMETER / 2
 
 
+#: Lower bound of ``social_cutoff`` [m] (open): the multiple-time-stepping switch (``far_gap``,
+#: :class:`~evacgym.sfm.simulate.Simulation`) needs its 0.1 m band below the cutoff, and a cutoff
+#: near 0 drops the social force ``A`` [N] of touching agents (2000 N, twice the desire force).
+SOCIAL_CUTOFF_MIN: float = 0.1
+
+
+def is_real(value: object) -> bool:
+    """Whether ``value`` is a real number: ``int``, ``float`` or a numpy integer/floating scalar,
+    not a bool (``np.bool_`` included) and not complex."""
+    return (not isinstance(value, (bool, np.bool_))
+            and isinstance(value, (int, float, np.integer, np.floating)))
+
+
+def plain_real(value: object) -> object:
+    """A numpy integer/floating scalar as the Python ``int``/``float`` of the same value; anything
+    else unchanged (so a stored field never holds a float32 that changes the arithmetic)."""
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        return float(value)
+    return value
+
+
 def _check(name: str, value: float, low: float, high: float = math.inf, *, low_open: bool = True) -> None:
     """Raise ``ValueError`` naming ``name`` unless ``value`` is finite and in range."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    if not is_real(value) or not math.isfinite(value):
         raise ValueError(f"{name} must be a finite real number, got {value!r}")
     above = value > low if low_open else value >= low
     if not (above and value <= high):
@@ -54,8 +79,9 @@ class SFMParams:
         mass: agent mass ``m`` [kg].
         radius: agent radius ``R`` [m].
         v_d: desired speed ``v_d`` [m/s].
-        social_cutoff: the social force is dropped when the surface gap ``r − R_ij`` exceeds this [m].
-            At 1 m the neglected force is 7.5e-3 N (8e-6 of the desire force at v_d = 6).
+        social_cutoff: the social force is dropped when the surface gap ``r − R_ij`` exceeds this [m],
+            in ``(0.1, 20]`` (:data:`SOCIAL_CUTOFF_MIN`). At 1 m the neglected force is 7.5e-3 N (8e-6
+            of the desire force at v_d = 6).
         max_speed: a speed above this raises :class:`~evacgym.sfm.errors.SimulationError` [m/s];
             ``None`` means ``max(10, 3 v_d)``.
         max_overlap: an overlap ``R_ij − r_ij`` of one pair above this raises
@@ -85,6 +111,10 @@ class SFMParams:
     max_overlap: float | None = None
 
     def __post_init__(self) -> None:
+        for f in fields(self):  # numpy scalars are accepted and stored as Python numbers
+            v = getattr(self, f.name)
+            if is_real(v):
+                object.__setattr__(self, f.name, plain_real(v))
         _check("A", self.A, 0.0, low_open=False)
         _check("B", self.B, 0.0)
         _check("kappa_t", self.kappa_t, 0.0, low_open=False)
@@ -103,7 +133,7 @@ class SFMParams:
         _check("mass", self.mass, 0.0)
         _check("radius", self.radius, 0.0, 5.0)
         _check("v_d", self.v_d, 0.0, 50.0)
-        _check("social_cutoff", self.social_cutoff, 0.0, 20.0, low_open=False)
+        _check("social_cutoff", self.social_cutoff, SOCIAL_CUTOFF_MIN, 20.0)
         if self.max_speed is not None:
             _check("max_speed", self.max_speed, 0.0)
         if self.max_overlap is not None:

@@ -44,7 +44,7 @@ from typing import Any
 
 from .initial import INITIAL_SPEEDS
 from .layouts import VESTIBULE_PLACEMENTS
-from .params import SFMParams
+from .params import SFMParams, is_real, plain_real
 
 __all__ = ["Reading", "READINGS", "READING_OPTIONS", "get_reading", "register_reading", "reading_names",
            "CONTINUOUS_OPTIONS", "CATEGORICAL_OPTIONS"]
@@ -109,7 +109,10 @@ class Reading:
             v = getattr(self, k)
             if k in ("coulomb_mu", "removal_distance") and v is None:
                 continue
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
+            if is_real(v):  # numpy scalars are accepted and stored as Python numbers
+                v = plain_real(v)
+                object.__setattr__(self, k, v)
+            if not is_real(v) or not math.isfinite(v) or not lo <= v <= hi:
                 raise ValueError(f"reading {self.name!r}: {k} must be a number in [{lo:g}, {hi:g}], got {v!r}")
         for k, values in CATEGORICAL_OPTIONS.items():
             if getattr(self, k) not in values or (k == "wall_ends" and not isinstance(self.wall_ends, bool)):
@@ -161,6 +164,8 @@ class Reading:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Reading":
+        if not isinstance(d, dict):
+            raise ValueError(f"a reading must be a dict of its fields, got {type(d).__name__} {d!r:.60}")
         known = {f.name for f in fields(cls)}
         bad = sorted(set(d) - known)
         if bad:
@@ -209,6 +214,27 @@ def reading_names() -> list[str]:
     return list(READINGS)
 
 
+_JSON_KINDS = {list: "array", str: "string", int: "number", float: "number", bool: "boolean", type(None): "null"}
+
+
+def _read_file(path: pathlib.Path) -> Reading:
+    """The reading in JSON file ``path`` (the reading's fields, or ``{"reading": {...}}``); a file
+    that is not such a JSON object gives a one-line ``ValueError`` naming it."""
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"reading file {str(path)!r} is not readable JSON: {str(exc).splitlines()[0]}") from None
+    if isinstance(d, dict) and "reading" in d:
+        d = d["reading"]
+    if not isinstance(d, dict):
+        raise ValueError(f"reading file {str(path)!r} must hold a JSON object (a reading's fields, or "
+                         f"{{'reading': {{...}}}}), got a JSON {_JSON_KINDS.get(type(d), type(d).__name__)}")
+    try:
+        return Reading.from_dict(d)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"reading file {str(path)!r}: {str(exc).splitlines()[0]}") from None
+
+
 def get_reading(reading: "Reading | str | dict | None") -> Reading | None:
     """A :class:`Reading` from itself, a name in :data:`READINGS`, a dict, or a JSON file path
     (a file ``evacgym calibrate`` writes: the reading itself, or ``{"reading": {...}}``)."""
@@ -221,7 +247,6 @@ def get_reading(reading: "Reading | str | dict | None") -> Reading | None:
             return READINGS[reading]
         path = pathlib.Path(reading)
         if reading.endswith(".json") and path.is_file():
-            d = json.loads(path.read_text())
-            return Reading.from_dict(d.get("reading", d))
+            return _read_file(path)
         raise ValueError(f"reading must be one of {sorted(READINGS)} or a reading JSON file, got {reading!r}")
     raise TypeError(f"reading must be a Reading, a name or a JSON path, got {type(reading).__name__}")

@@ -223,6 +223,20 @@ class EvacuationResult:
         }
 
 
+def scenario_params(scenario: Scenario | None, params: SFMParams | None) -> SFMParams:
+    """The parameters of a run of ``scenario`` (``None``: a bare layout): ``params``, or the paper's
+    at the scenario's ``v_d`` when ``params`` is ``None``. ``params.v_d`` [m/s] different from the
+    scenario's ``v_d`` is a ``ValueError`` rather than a silent override."""
+    if params is None:
+        return scenario.params() if scenario is not None else SFMParams.paper()
+    if scenario is not None and isinstance(params, SFMParams):
+        want = scenario.params().v_d  # validates the scenario's v_d
+        if not math.isclose(params.v_d, want, rel_tol=1e-12, abs_tol=0.0):
+            raise ValueError(f"params.v_d={params.v_d!r} contradicts the scenario's v_d={scenario.v_d!r} [m/s]; "
+                             "set one or the other (e.g. params=scenario.params(...))")
+    return params
+
+
 def _as_layout(scene: Scenario | Layout) -> tuple[Layout, Scenario | None]:
     if isinstance(scene, Scenario):
         return scene.build_layout(), scene
@@ -297,7 +311,8 @@ class Simulation:
         seed: seed of the initial condition (ignored for what ``positions``/``velocities`` give).
         n_agents: number of agents when positions are drawn.
         positions: ``(N, 2)`` initial centres [m]; default uniformly random in ``layout.spawn``.
-            Each centre must lie inside the layout's bounds and off every wall line.
+            Each centre must lie inside the layout's bounds, off every wall line and off every exit
+            line (between its jambs).
         velocities: ``(N, 2)`` initial velocities [m/s]; default per ``initial_speed``.
         stages: ``(N,)`` doors already crossed by each agent given by ``positions`` (to start from
             a state with agents in a vestibule); default inferred from the positions
@@ -486,7 +501,9 @@ class Simulation:
         _validation.warn_unvalidated(self.integrator, self.dt, p.social_cutoff, mts=self.far_every)
 
     def _check_positions(self, pos: np.ndarray) -> None:
-        """Centres must lie inside the layout's bounds and off every wall line."""
+        """Centres must lie inside the layout's bounds, off every wall line and off every exit
+        line: a centre on an exit line (between its jambs) would cross it at the step's start, with
+        an evacuation time of no duration (``J = n / 0`` when it is the last to leave)."""
         xmin, xmax, ymin, ymax = self.layout.bounds()
         out = (pos[:, 0] < xmin) | (pos[:, 0] > xmax) | (pos[:, 1] < ymin) | (pos[:, 1] > ymax)
         if out.any():
@@ -505,6 +522,20 @@ class Simulation:
                 k, s = (int(v) for v in np.argwhere(on)[0])
                 raise ValueError(f"positions must be off the wall lines (a centre on a wall has no side); agent "
                                  f"{k} at {pos[k].tolist()} lies on wall segment {s} {w[s].tolist()}")
+        geo = getattr(self, "_geometry", None)  # the current door lines (set_door), once built
+        seg, nrm, _, ext = self.layout.door_arrays() if geo is None else (geo.door_seg, geo.door_nrm, None,
+                                                                          geo.door_exit)
+        for j in np.nonzero(ext)[0]:
+            x0, y0, x1, y1 = seg[j]
+            ux, uy = x1 - x0, y1 - y0
+            lat = (pos[:, 0] - x0) * ux + (pos[:, 1] - y0) * uy
+            off = (pos[:, 0] - x0) * nrm[j, 0] + (pos[:, 1] - y0) * nrm[j, 1]
+            on = (np.abs(off) < 1e-9) & (lat >= 0.0) & (lat <= ux * ux + uy * uy)
+            if on.any():
+                k = int(np.nonzero(on)[0][0])
+                raise ValueError(f"positions must be off the exit lines (a centre on one is neither in nor out); "
+                                 f"agent {k} at {pos[k].tolist()} lies on door {int(j)} "
+                                 f"{self.layout.doors[j].name!r} {seg[j].tolist()}: start it upstream of the line")
 
     # ------------------------------------------------------------------ state, read-only
     @property
@@ -913,8 +944,7 @@ class Evacuation:
         reading = get_reading(sim_kwargs.get("reading"))
         if reading is not None and scenario is not None and layout.placement != reading.placement:
             layout = scenario.build_layout(placement=reading.placement)
-        if params is None:
-            params = scenario.params() if scenario is not None else SFMParams.paper()
+        params = scenario_params(scenario, params)
         if n_agents is None:
             n_agents = scenario.n_agents if scenario is not None else 200
         measure = tuple(measure)
@@ -1089,7 +1119,8 @@ def simulate(
     Args:
         scene: a :class:`Scenario` (which also sets ``v_d`` and ``n_agents``) or a :class:`Layout`.
         seed: seed of the initial condition.
-        params: model parameters; default the paper's at the scenario's ``v_d``.
+        params: model parameters; default the paper's at the scenario's ``v_d`` (with a
+            :class:`Scenario`, ``params.v_d`` must equal its ``v_d``).
         n_agents: overrides the scenario's ``n_agents`` (default 200 for a bare layout).
         dt: time step [s] (default ``DEFAULT_DT`` = 1e-3 with the ``split`` integrator; the
             paper's setting is ``integrator="velocity_verlet", dt=PAPER_DT``).
