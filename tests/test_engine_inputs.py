@@ -162,6 +162,9 @@ def test_one_simulation_in_two_batch_slots_is_refused():
     assert batch[0] is u and batch[1] is s
     with pytest.raises(ValueError, match=r"sims\[0\] and sims\[1\]"):
         batch.assign([t, t])
+    batch.sims[0] = s  # edited in place: stepping refuses it
+    with pytest.raises(ValueError, match=r"sims\[0\] and sims\[1\] are the same Simulation"):
+        batch.step(1)
 
 
 # ------------------------------------------------------------------ 4. an agent on the exit line

@@ -180,6 +180,7 @@ class Batch:
         ``b`` stopping early once ``stop_at_evacuated[b]`` agents have left. Returns the steps
         each scene took. Failed scenes take none; see ``errors``."""
         B = len(self.sims)
+        _check_distinct(self.sims)  # ``sims`` is a public list: it may have been edited in place
         todo = _int_array("n_steps", n_steps, B).copy()
         if stop_at_evacuated is None:
             target = np.array([s.n_agents + 1 for s in self.sims], dtype=np.int64)
