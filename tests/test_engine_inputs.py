@@ -39,8 +39,10 @@ def _room(walls=(), doors=None, spawn=Region(0.0, 20.0, 0.0, 20.0)) -> Layout:
     lambda: no_vestibule(), lambda: no_vestibule(0.5), lambda: no_vestibule(43),
     lambda: one_door_vestibule(), lambda: one_door_vestibule(0.5, 43), lambda: one_door_vestibule(86, 1),
     lambda: two_door_vestibule(), lambda: two_door_vestibule(0.5, 39), lambda: two_door_vestibule(86, 1),
-    lambda: make_layout("one-door", 4, 6, placement="inside"), lambda: make_layout("two-door", 4, 8, placement="inside"),
-    lambda: make_layout("one-door", 39, 43, placement="inside"), lambda: make_layout("two-door", 0.5, 39, placement="inside"),
+    lambda: make_layout("one-door", 4, 6, placement="inside"),
+    lambda: make_layout("two-door", 4, 8, placement="inside"),
+    lambda: make_layout("one-door", 39, 43, placement="inside"),
+    lambda: make_layout("two-door", 0.5, 39, placement="inside"),
     lambda: scaled_one_door(1000), lambda: scaled_one_door(20_000, d=10, w=20), lambda: scaled_no_vestibule(5000),
     lambda: open_field(), lambda: open_field(20.0),
 ])
@@ -219,7 +221,8 @@ def test_bools_complex_and_strings_are_still_refused(value):
 def test_a_reading_file_that_is_no_json_object_is_a_one_line_error(tmp_path, text, kind):
     path = tmp_path / "reading.json"
     path.write_text(text)
-    with pytest.raises(ValueError, match=rf"reading file .*reading\.json.* must hold a JSON object.*JSON {kind}") as exc:
+    with pytest.raises(ValueError, match=rf"reading file .*reading\.json.* must hold a JSON object.*JSON {kind}"
+                       ) as exc:
         get_reading(str(path))
     _one_line(exc)
 
