@@ -199,7 +199,7 @@ def test_numpy_scalars_are_accepted_as_numbers():
     assert one_door_vestibule(d=np.int64(4), w=np.float32(6)) == one_door_vestibule(4, 6)
     assert two_door_vestibule(np.float64(4), np.int32(8)) == two_door_vestibule(4, 8)
     assert no_vestibule(np.float32(4)) == no_vestibule(4)
-    assert Scenario(layout="one-door", d=np.float32(3), w=np.int64(5)).build_layout() == one_door_vestibule(3, 5)
+    assert Scenario(layout="one-door", d=np.float32(3), w=np.int64(5)).build_layout() == make_layout("one-door", 3, 5)
     p = SFMParams(v_d=np.float64(2.0), A=np.int64(2000), social_cutoff=np.float32(0.5))
     assert p == SFMParams(v_d=2.0, A=2000, social_cutoff=0.5)
     assert type(p.v_d) is float and type(p.A) is int and type(p.social_cutoff) is float
