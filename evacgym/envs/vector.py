@@ -135,10 +135,8 @@ class DoorControlVectorEnv(_NativeVectorEnv):
             if self._batch is not None:
                 self._batch.close()
             self._batch = Batch(sims, threads=self.threads)
-        else:
-            for b, s in enumerate(sims):
-                if self._batch[b] is not s:
-                    self._batch.replace(b, s)
+        else:  # all slots at once: a scene may move to another slot (one Simulation never in two)
+            self._batch.assign(sims)
         return self._batch
 
     def _step_many(self, which: list[int], actions: list) -> list[tuple]:

@@ -446,6 +446,9 @@ class Simulation:
                 1 <= far_every <= 64):
             raise ValueError(f"far_every must be an integer in [1, 64], got {far_every!r}")
         self.far_every = int(far_every)
+        if self.far_every == 1 and isinstance(far_gap, (int, float)) and far_gap > p.social_cutoff:
+            far_gap = p.social_cutoff  # unused without multiple time stepping: the default 0.3 m must not
+            # refuse a social cutoff below it (runs that passed before are unchanged)
         self.far_gap = _positive_real("far_gap", far_gap, 0.1, p.social_cutoff)
         self.n_agents = n
         self.initial_positions = pos.copy()

@@ -98,7 +98,7 @@ def record_trajectory(
         dt: step [s] (default: :func:`~evacgym.sfm.simulate`'s default).
         sim_options: further :class:`~evacgym.sfm.simulate.Simulation` arguments (``routing``, ...).
     """
-    from .simulate import DEFAULT_DT, Scenario, Simulation
+    from .simulate import DEFAULT_DT, Scenario, Simulation, scenario_params
 
     if dt is None:
         dt = DEFAULT_DT
@@ -109,7 +109,7 @@ def record_trajectory(
         raise ValueError(f"fps: 1/fps ({1 / fps:g} s) must be a multiple of dt ({dt:g} s)")
     if isinstance(scene, Scenario):
         layout = scene.build_layout()
-        params = params if params is not None else scene.params()
+        params = scenario_params(scene, params)  # refuses a params.v_d contradicting the scenario
         n_agents = scene.n_agents
         meta = {"scenario": scene.to_dict()}
     elif isinstance(scene, Layout):
