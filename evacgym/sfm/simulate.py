@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import time as _time
 from dataclasses import asdict, dataclass, field
-from typing import Iterable
+from typing import Iterable, Mapping
 
 import numpy as np
 from numba.core import config as _numba_config
@@ -58,11 +58,14 @@ class Scenario:
     """A serialisable description of one evacuation scene.
 
     Attributes:
-        layout: ``"none"``, ``"one-door"`` or ``"two-door"``.
-        d: vestibule width in agent diameters (ignored for ``"none"``).
+        layout: the name of a registered scene family (:mod:`evacgym.sfm.families`): the paper's
+            ``"none"``, ``"one-door"``, ``"two-door"``, or any family registered since.
+        d: vestibule width in agent diameters (the paper's families; ignored for ``"none"``).
         w: vestibule door width in agent diameters; for ``"none"`` the exit width (default 4).
         v_d: desired speed [m/s].
         n_agents: number of agents in the room.
+        design: the other parameters of the family by name (``{"radius": 0.5}``); with ``d``/``w``
+            they make :meth:`values`. Stored as sorted ``(name, value)`` pairs, so a Scenario hashes.
     """
 
     layout: str = "none"
@@ -70,21 +73,47 @@ class Scenario:
     w: float | None = None
     v_d: float = 6.0
     n_agents: int = 200
+    design: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
-        if self.layout not in LAYOUT_KINDS:
-            raise ValueError(f"layout must be one of {LAYOUT_KINDS}, got {self.layout!r}")
+        from .families import get_family
+
+        family = get_family(self.layout)  # ValueError naming the registered families
         if isinstance(self.n_agents, bool) or not isinstance(self.n_agents, (int, np.integer)) or self.n_agents < 1:
             raise ValueError(f"n_agents must be an integer >= 1, got {self.n_agents!r}")
+        design = self.design
+        if isinstance(design, Mapping):
+            design = tuple(sorted(design.items()))
+        elif not isinstance(design, tuple):
+            design = tuple(sorted(dict(design).items()))
+        for k, _ in design:
+            if k in ("d", "w"):
+                raise ValueError(f"design: give {k!r} as Scenario({k}=...), not in design")
+            family.param(k)  # ValueError naming the family's parameters
+        object.__setattr__(self, "design", design)
 
-    def build_layout(self) -> Layout:
-        return make_layout(self.layout, self.d, self.w)
+    def values(self) -> dict[str, float]:
+        """The family parameters this scenario sets (``d``, ``w`` where the family has them, then
+        ``design``); the others take the family's defaults."""
+        from .families import get_family
+
+        names = get_family(self.layout).param_names
+        out = {k: v for k, v in (("d", self.d), ("w", self.w)) if v is not None and k in names}
+        out.update(self.design)
+        return out
+
+    def build_layout(self, placement: str = "appended") -> Layout:
+        return make_layout(self.layout, placement=placement, **self.values())
 
     def params(self, **overrides: float) -> SFMParams:
         return SFMParams.paper(v_d=self.v_d, **overrides)
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        out = asdict(self)
+        out["design"] = dict(self.design)
+        if not out["design"]:
+            del out["design"]  # the paper's scenes serialise as before
+        return out
 
 
 @dataclass
@@ -155,6 +184,7 @@ class EvacuationResult:
     options: dict = field(default_factory=dict)
     validated: bool = False
     max_step_m: float = math.nan
+    design: dict = field(default_factory=dict)
 
     @property
     def t_e(self) -> float | None:
@@ -188,7 +218,23 @@ class EvacuationResult:
             "validated": self.validated,
             "max_step_m": self.max_step_m,
             **self.options,
+            # a family's parameters beyond the paper's d and w (the paper's scenes print as before)
+            **({"design": dict(self.design)} if set(self.design) - {"d", "w"} else {}),
         }
+
+
+def scenario_params(scenario: Scenario | None, params: SFMParams | None) -> SFMParams:
+    """The parameters of a run of ``scenario`` (``None``: a bare layout): ``params``, or the paper's
+    at the scenario's ``v_d`` when ``params`` is ``None``. ``params.v_d`` [m/s] different from the
+    scenario's ``v_d`` is a ``ValueError`` rather than a silent override."""
+    if params is None:
+        return scenario.params() if scenario is not None else SFMParams.paper()
+    if scenario is not None and isinstance(params, SFMParams):
+        want = scenario.params().v_d  # validates the scenario's v_d
+        if not math.isclose(params.v_d, want, rel_tol=1e-12, abs_tol=0.0):
+            raise ValueError(f"params.v_d={params.v_d!r} contradicts the scenario's v_d={scenario.v_d!r} [m/s]; "
+                             "set one or the other (e.g. params=scenario.params(...))")
+    return params
 
 
 def _as_layout(scene: Scenario | Layout) -> tuple[Layout, Scenario | None]:
@@ -265,7 +311,8 @@ class Simulation:
         seed: seed of the initial condition (ignored for what ``positions``/``velocities`` give).
         n_agents: number of agents when positions are drawn.
         positions: ``(N, 2)`` initial centres [m]; default uniformly random in ``layout.spawn``.
-            Each centre must lie inside the layout's bounds and off every wall line.
+            Each centre must lie inside the layout's bounds, off every wall line and off every exit
+            line (between its jambs).
         velocities: ``(N, 2)`` initial velocities [m/s]; default per ``initial_speed``.
         stages: ``(N,)`` doors already crossed by each agent given by ``positions`` (to start from
             a state with agents in a vestibule); default inferred from the positions
@@ -399,6 +446,9 @@ class Simulation:
                 1 <= far_every <= 64):
             raise ValueError(f"far_every must be an integer in [1, 64], got {far_every!r}")
         self.far_every = int(far_every)
+        if self.far_every == 1 and isinstance(far_gap, (int, float)) and far_gap > p.social_cutoff:
+            far_gap = p.social_cutoff  # unused without multiple time stepping: the default 0.3 m must not
+            # refuse a social cutoff below it (runs that passed before are unchanged)
         self.far_gap = _positive_real("far_gap", far_gap, 0.1, p.social_cutoff)
         self.n_agents = n
         self.initial_positions = pos.copy()
@@ -454,7 +504,9 @@ class Simulation:
         _validation.warn_unvalidated(self.integrator, self.dt, p.social_cutoff, mts=self.far_every)
 
     def _check_positions(self, pos: np.ndarray) -> None:
-        """Centres must lie inside the layout's bounds and off every wall line."""
+        """Centres must lie inside the layout's bounds, off every wall line and off every exit
+        line: a centre on an exit line (between its jambs) would cross it at the step's start, with
+        an evacuation time of no duration (``J = n / 0`` when it is the last to leave)."""
         xmin, xmax, ymin, ymax = self.layout.bounds()
         out = (pos[:, 0] < xmin) | (pos[:, 0] > xmax) | (pos[:, 1] < ymin) | (pos[:, 1] > ymax)
         if out.any():
@@ -473,6 +525,20 @@ class Simulation:
                 k, s = (int(v) for v in np.argwhere(on)[0])
                 raise ValueError(f"positions must be off the wall lines (a centre on a wall has no side); agent "
                                  f"{k} at {pos[k].tolist()} lies on wall segment {s} {w[s].tolist()}")
+        geo = getattr(self, "_geometry", None)  # the current door lines (set_door), once built
+        seg, nrm, _, ext = self.layout.door_arrays() if geo is None else (geo.door_seg, geo.door_nrm, None,
+                                                                          geo.door_exit)
+        for j in np.nonzero(ext)[0]:
+            x0, y0, x1, y1 = seg[j]
+            ux, uy = x1 - x0, y1 - y0
+            lat = (pos[:, 0] - x0) * ux + (pos[:, 1] - y0) * uy
+            off = (pos[:, 0] - x0) * nrm[j, 0] + (pos[:, 1] - y0) * nrm[j, 1]
+            on = (np.abs(off) < 1e-9) & (lat >= 0.0) & (lat <= ux * ux + uy * uy)
+            if on.any():
+                k = int(np.nonzero(on)[0][0])
+                raise ValueError(f"positions must be off the exit lines (a centre on one is neither in nor out); "
+                                 f"agent {k} at {pos[k].tolist()} lies on door {int(j)} "
+                                 f"{self.layout.doors[j].name!r} {seg[j].tolist()}: start it upstream of the line")
 
     # ------------------------------------------------------------------ state, read-only
     @property
@@ -880,9 +946,8 @@ class Evacuation:
         layout, scenario = _as_layout(scene)
         reading = get_reading(sim_kwargs.get("reading"))
         if reading is not None and scenario is not None and layout.placement != reading.placement:
-            layout = make_layout(scenario.layout, scenario.d, scenario.w, placement=reading.placement)
-        if params is None:
-            params = scenario.params() if scenario is not None else SFMParams.paper()
+            layout = scenario.build_layout(placement=reading.placement)
+        params = scenario_params(scenario, params)
         if n_agents is None:
             n_agents = scenario.n_agents if scenario is not None else 200
         measure = tuple(measure)
@@ -1015,6 +1080,7 @@ class Evacuation:
             trajectory=trajectory,
             validated=validated,
             max_step_m=max_step_m,
+            design=dict(layout.design),
             options={"routing": sim.routing, "integrator": sim.integrator, "skin": sim.skin,
                      "social_cutoff": params.social_cutoff, "validation": validation,
                      **({"far_every": sim.far_every, "far_gap": sim.far_gap} if sim.far_every > 1 else {}),
@@ -1056,7 +1122,8 @@ def simulate(
     Args:
         scene: a :class:`Scenario` (which also sets ``v_d`` and ``n_agents``) or a :class:`Layout`.
         seed: seed of the initial condition.
-        params: model parameters; default the paper's at the scenario's ``v_d``.
+        params: model parameters; default the paper's at the scenario's ``v_d`` (with a
+            :class:`Scenario`, ``params.v_d`` must equal its ``v_d``).
         n_agents: overrides the scenario's ``n_agents`` (default 200 for a bare layout).
         dt: time step [s] (default ``DEFAULT_DT`` = 1e-3 with the ``split`` integrator; the
             paper's setting is ``integrator="velocity_verlet", dt=PAPER_DT``).
