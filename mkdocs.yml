@@ -14,6 +14,7 @@ nav:
       - PettingZoo pedestrians: pedestrians.md
       - Training on many seeds: training.md
       - RLlib: rllib.md
+      - Scene families: families.md
       - Physics: physics.md
       - Fidelity: fidelity.md
       - Performance: performance.md
