@@ -16,13 +16,26 @@ until an environment is made.
 
 Scene families (:mod:`evacgym.sfm.families`) are registered with :func:`register_family`, as
 environments are with ``gymnasium.register``; the paper's three are built in.
+
+Step limits (``EnvSpec.max_episode_steps``, the ``TimeLimit`` of ``gymnasium.make`` and the
+``max_episode_steps`` of ``make_vec``): ``DoorControl-v0``/``-v1`` have :data:`DOOR_CONTROL_STEPS`
+(240 = the default ``time_limit`` of 120 s at the default 0.5 s per step, so at the defaults the
+env's own time limit and the step limit coincide); with a longer ``time_limit`` or a shorter
+``control_interval``, pass ``max_episode_steps`` (or ``-1``: none) as well. ``VestibuleDesign-v0``
+and ``Design-v0`` have none: an episode is one step that terminates, and a ``TimeLimit`` of 1 would
+also flag every episode as truncated (``gymnasium.make(..., max_episode_steps=1)`` gives it where a
+wrapper needs one).
 """
 
 from __future__ import annotations
 
 __version__ = "0.2.0"
 
-__all__ = ["register_family", "get_family", "family_names", "__version__"]
+__all__ = ["register_family", "get_family", "family_names", "DOOR_CONTROL_STEPS", "__version__"]
+
+#: The registered ``max_episode_steps`` of ``evacgym/DoorControl-v0`` and ``-v1``: the default
+#: ``time_limit`` (120 s) over the default ``control_interval`` (0.5 s).
+DOOR_CONTROL_STEPS = 240
 
 
 def __getattr__(name: str):
@@ -45,10 +58,12 @@ def _register() -> None:
         gymnasium.register(id="evacgym/Design-v0", entry_point="evacgym.envs.design:DesignEnv")
     if "evacgym/DoorControl-v0" not in registered:  # the first reward (agents evacuated per step)
         gymnasium.register(id="evacgym/DoorControl-v0", entry_point="evacgym.envs.door_control:DoorControlEnv",
-                           vector_entry_point="evacgym.envs.vector:DoorControlVectorEnv", kwargs={"reward": "evacuated"})
+                           vector_entry_point="evacgym.envs.vector:DoorControlVectorEnv", kwargs={"reward": "evacuated"},
+                           max_episode_steps=DOOR_CONTROL_STEPS)
     if "evacgym/DoorControl-v1" not in registered:  # reward: minus the time and overlap cost (see the env)
         gymnasium.register(id="evacgym/DoorControl-v1", entry_point="evacgym.envs.door_control:DoorControlEnv",
-                           vector_entry_point="evacgym.envs.vector:DoorControlVectorEnv")
+                           vector_entry_point="evacgym.envs.vector:DoorControlVectorEnv",
+                           max_episode_steps=DOOR_CONTROL_STEPS)
     try:
         import pettingzoo
     except ImportError:  # pragma: no cover - pettingzoo is a core dependency

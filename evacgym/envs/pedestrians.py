@@ -31,12 +31,14 @@ from ..sfm.routing import routing_code
 from . import _checks
 from . import _pedestrian_obs as _obs
 
-__all__ = ["PedestrianEvacuationEnv", "parallel_env", "env", "ACTION_TYPES", "HEADING_MODES"]
+__all__ = ["PedestrianEvacuationEnv", "parallel_env", "env", "ACTION_TYPES", "HEADING_MODES", "INFO_KEYS"]
 
 ACTION_TYPES = ("continuous", "discrete")
 #: Largest accepted seed (it is stored as a signed 64-bit integer in the results store).
 MAX_SEED = 2**63 - 1
 HEADING_MODES = ("relative", "absolute")
+#: The keys of every ``infos[agent]``, at reset and at every step (see the env's Rewards section).
+INFO_KEYS = ("r_evac", "r_time", "r_overlap", "overlap", "stage", "t_evac")
 
 
 def _real(name: str, value: Any, low: float, high: float, *, low_open: bool = True, high_open: bool = False) -> float:
@@ -141,7 +143,10 @@ class PedestrianEvacuationEnv(ParallelEnv):
       (default 1 per metre-second).
 
     ``infos[agent]`` holds the three terms (``r_evac``, ``r_time``, ``r_overlap``), ``overlap``
-    [m], ``stage`` and, once it left, ``t_evac`` [s]. ``reward = r_evac + r_time + r_overlap``.
+    [m], ``stage`` and ``t_evac`` [s], its evacuation time (NaN until it left).
+    ``reward = r_evac + r_time + r_overlap``. Every info dict has these six keys (:data:`INFO_KEYS`),
+    from :meth:`reset` on (where the three terms are 0 and ``t_evac`` NaN) to the last step, so that
+    wrappers that fix their specs at reset (TorchRL's ``PettingZooWrapper``) see one key set.
 
     ## Starting State
 
@@ -360,7 +365,9 @@ class PedestrianEvacuationEnv(ParallelEnv):
         obs_mat, over = self._observe()
         self._record_overlap(over)
         obs = {a: obs_mat[i] for i, a in enumerate(self.agents)}
-        infos = {a: {"overlap": float(over[i]), "stage": 0} for i, a in enumerate(self.agents)}
+        stage = self._stage_by_id()
+        infos = {a: {"r_evac": 0.0, "r_time": 0.0, "r_overlap": 0.0, "overlap": float(over[i]), "stage": int(stage[i]),
+                     "t_evac": math.nan} for i, a in enumerate(self.agents)}
         if self.render_mode == "human":
             self.render()
         return obs, infos
@@ -408,11 +415,8 @@ class PedestrianEvacuationEnv(ParallelEnv):
             rewards[a] = float(reward[k])
             terms[a] = bool(left[k])
             truncs[a] = bool(truncate and not left[k])
-            info = {"r_evac": float(r_evac[k]), "r_time": float(r_time[k]), "r_overlap": float(r_over[k]),
-                    "overlap": float(over[k]), "stage": int(stage[k])}
-            if left[k]:
-                info["t_evac"] = float(t_ev[k])
-            infos[a] = info
+            infos[a] = {"r_evac": float(r_evac[k]), "r_time": float(r_time[k]), "r_overlap": float(r_over[k]),
+                        "overlap": float(over[k]), "stage": int(stage[k]), "t_evac": float(t_ev[k])}  # NaN: inside
         if truncate:
             self._alive[:] = False
         else:

@@ -4,8 +4,13 @@
 vectorization_mode="vector_entry_point"))`` gives a ``DummyVecEnv`` whose ``step_wait`` advances
 all ``n`` scenes as one batch, with SB3's own semantics: same-step reset,
 ``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]``, seeds from
-``venv.seed(s)`` (env ``i`` gets ``s + i``). ``PPO("MlpPolicy", venv)`` trains on it directly;
-wrap it in ``VecMonitor`` for episode statistics.
+``venv.seed(s)`` (env ``i`` gets ``s + i``), the native env's ``max_episode_steps``.
+``PPO("MlpPolicy", venv)`` trains on it directly; wrap it in ``VecMonitor`` for episode statistics.
+
+Gymnasium *vector wrappers* (``gymnasium.wrappers.vector.NormalizeObservation``, ...) are refused
+(``TypeError``): the adapter steps the scenes itself with SB3's same-step reset, which Gymnasium's
+``NEXT_STEP`` wrappers cannot see, so they would be skipped silently. Use SB3's own ``VecEnv``
+wrappers on the result instead (``VecNormalize``, ``VecMonitor``, ``VecFrameStack``, ...).
 """
 
 from __future__ import annotations
@@ -27,8 +32,13 @@ class BatchedVecEnv(DummyVecEnv):
         self.native = native
         super().__init__([lambda e=e: e for e in native.envs])
 
+    def reset(self):
+        obs = super().reset()  # resets every single env itself (seeds and options of SB3's seed()/set_options())
+        self.native._elapsed[:] = 0
+        return obs
+
     def step_wait(self):
-        results = self.native._step_many(list(range(self.num_envs)), [self.actions[i] for i in range(self.num_envs)])
+        results = self.native._step_envs(list(range(self.num_envs)), [self.actions[i] for i in range(self.num_envs)])
         for i, (obs, reward, terminated, truncated, info) in enumerate(results):
             self.buf_rews[i] = reward
             self.buf_dones[i] = terminated or truncated
@@ -36,7 +46,7 @@ class BatchedVecEnv(DummyVecEnv):
             self.buf_infos[i] = info
             if self.buf_dones[i]:
                 info["terminal_observation"] = obs
-                obs, self.reset_infos[i] = self.envs[i].reset()
+                obs, self.reset_infos[i] = self.native._reset_env(i)
             self._save_obs(i, obs)
         return self._obs_from_buf(), np.copy(self.buf_rews), np.copy(self.buf_dones), [dict(i) for i in self.buf_infos]
 
@@ -44,7 +54,25 @@ class BatchedVecEnv(DummyVecEnv):
         self.native.close()
 
 
+def _wrapper_names(env) -> list[str]:
+    names = []
+    while env is not getattr(env, "unwrapped", env):
+        names.append(type(env).__name__)
+        env = env.env
+    return names
+
+
 def to_sb3(native) -> BatchedVecEnv:
-    """An SB3 ``VecEnv`` over ``native`` (the result of ``gymnasium.make_vec(...,
-    vectorization_mode="vector_entry_point")``, wrappers allowed)."""
-    return BatchedVecEnv(getattr(native, "unwrapped", native))
+    """An SB3 ``VecEnv`` over ``native``, the unwrapped result of ``gymnasium.make_vec(...,
+    vectorization_mode="vector_entry_point")``.
+
+    Raises:
+        TypeError: ``native`` is wrapped in Gymnasium vector wrappers (they would be skipped: use
+            SB3's ``VecNormalize``/``VecMonitor``/... on the result), or is not a native vector env.
+    """
+    wrappers = _wrapper_names(native)
+    if wrappers:
+        raise TypeError(f"to_sb3: native must be an unwrapped evacgym native vector env, got it inside Gymnasium vector "
+                        f"wrapper(s) {wrappers} (SB3 steps the scenes itself and would skip them): pass "
+                        f"venv.unwrapped and wrap the result in SB3's VecNormalize/VecMonitor/... instead")
+    return BatchedVecEnv(native)

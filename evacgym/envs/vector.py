@@ -16,6 +16,14 @@ Semantics are Gymnasium's own vector envs':
   info).
 * ``info`` is a dict of arrays with a boolean ``_key`` mask per key, as ``SyncVectorEnv`` builds it
   (nested dicts are nested).
+* ``max_episode_steps`` is ``gymnasium.make``'s: an env is truncated after that many steps since its
+  reset (``truncated=True``, as ``TimeLimit`` does, also on a step that terminated), then autoreset as
+  above. ``gymnasium.make_vec`` passes the registered limit (``DoorControl-v*``: 240 steps, the
+  default 120 s at 0.5 s per step) unless given; ``None`` or ``-1``: no step limit.
+
+The concrete classes name :class:`gymnasium.vector.VectorEnv` among their direct bases, so that
+libraries that detect an env by its direct base classes (skrl's ``wrap_env``) see a Gymnasium
+vector env.
 
 For Stable-Baselines3, :func:`evacgym.envs.sb3_vec.to_sb3` turns one into an SB3 ``VecEnv``.
 """
@@ -52,9 +60,17 @@ class _NativeVectorEnv(VectorEnv):
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
     _env_class: type = None  # set by subclasses
 
-    def __init__(self, num_envs: int = 1, *, threads: int | None = None, **env_kwargs: Any) -> None:
+    def __init__(self, num_envs: int = 1, *, threads: int | None = None, max_episode_steps: int | None = None,
+                 **env_kwargs: Any) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if max_episode_steps is not None and (isinstance(max_episode_steps, bool)
+                                              or not isinstance(max_episode_steps, (int, np.integer))
+                                              or (max_episode_steps < 1 and max_episode_steps != -1)):
+            raise ValueError(f"max_episode_steps must be None, -1 (no limit) or an integer >= 1, "
+                             f"got {max_episode_steps!r}")
+        #: steps after which an env is truncated (``None``: none), as ``gymnasium.make``'s ``TimeLimit``
+        self.max_episode_steps = None if max_episode_steps in (None, -1) else int(max_episode_steps)
         if env_kwargs.get("render_mode") is not None:
             raise ValueError("render_mode is not supported by the native vector env; use vectorization_mode='sync'")
         if env_kwargs.get("parallel"):
@@ -69,6 +85,7 @@ class _NativeVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
+        self._elapsed = np.zeros(self.num_envs, dtype=np.int64)  # steps since each env's reset
         self._obs = create_empty_array(self.single_observation_space, self.num_envs)
         self._started = False
 
@@ -76,8 +93,8 @@ class _NativeVectorEnv(VectorEnv):
         super().reset(seed=None if seed is None or not isinstance(seed, (int, np.integer)) else int(seed))
         infos: dict[str, Any] = {}
         obs = []
-        for i, (env, s) in enumerate(zip(self.envs, _seeds(seed, self.num_envs))):
-            o, info = env.reset(seed=s, options=options)
+        for i, s in enumerate(_seeds(seed, self.num_envs)):
+            o, info = self._reset_env(i, seed=s, options=options)
             obs.append(o)
             infos = self._add_info(infos, info, i)
         self._autoreset[:] = False
@@ -91,14 +108,14 @@ class _NativeVectorEnv(VectorEnv):
         if len(acts) != self.num_envs:
             raise ValueError(f"actions must hold {self.num_envs} actions, got {len(acts)}")
         stepping = [i for i in range(self.num_envs) if not self._autoreset[i]]
-        results = dict(zip(stepping, self._step_many(stepping, [acts[i] for i in stepping])))
+        results = dict(zip(stepping, self._step_envs(stepping, [acts[i] for i in stepping])))
         obs, infos = [], {}
         rewards = np.zeros(self.num_envs, dtype=np.float64)
         terminated = np.zeros(self.num_envs, dtype=np.bool_)
         truncated = np.zeros(self.num_envs, dtype=np.bool_)
-        for i, env in enumerate(self.envs):
+        for i in range(self.num_envs):
             if self._autoreset[i]:
-                o, info = env.reset()
+                o, info = self._reset_env(i)
             else:
                 o, rewards[i], terminated[i], truncated[i], info = results[i]
             obs.append(o)
@@ -106,6 +123,23 @@ class _NativeVectorEnv(VectorEnv):
         self._autoreset = terminated | truncated
         return (concatenate(self.single_observation_space, obs, self._obs).copy(), rewards, terminated, truncated,
                 infos)
+
+    def _reset_env(self, i: int, *, seed: int | None = None, options: dict | None = None) -> tuple:
+        """Reset env ``i`` (and its step count); ``(obs, info)``."""
+        self._elapsed[i] = 0
+        return self.envs[i].reset(seed=seed, options=options)
+
+    def _step_envs(self, which: list[int], actions: list) -> list[tuple]:
+        """Step the envs ``which`` as one batch: their ``(obs, reward, terminated, truncated, info)``
+        with ``max_episode_steps`` applied (what the vector env and the SB3 adapter both call)."""
+        results = self._step_many(which, actions)
+        if self.max_episode_steps is None:
+            return results
+        out = []
+        for i, (obs, reward, terminated, truncated, info) in zip(which, results):
+            self._elapsed[i] += 1
+            out.append((obs, reward, terminated, bool(truncated or self._elapsed[i] >= self.max_episode_steps), info))
+        return out
 
     def _step_many(self, which: list[int], actions: list) -> list[tuple]:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -115,19 +149,23 @@ class _NativeVectorEnv(VectorEnv):
             env.close()
 
 
-class DoorControlVectorEnv(_NativeVectorEnv):
+# VectorEnv is named again among the direct bases (see the module doc: skrl's detection).
+class DoorControlVectorEnv(_NativeVectorEnv, VectorEnv):
     """``num_envs`` :class:`~evacgym.envs.door_control.DoorControlEnv` scenes in one batch.
 
     Args:
         num_envs: number of envs.
         threads: threads advancing the scenes (default numba's thread count, i.e. the cores).
+        max_episode_steps: steps after which an env is truncated (``None`` or ``-1``: the env's own
+            ``time_limit`` only); ``gymnasium.make_vec`` passes the registered 240.
         env_kwargs: the arguments of ``DoorControlEnv`` (``parallel`` and ``render_mode`` excepted).
     """
 
     _env_class = DoorControlEnv
 
-    def __init__(self, num_envs: int = 1, *, threads: int | None = None, **env_kwargs: Any) -> None:
-        super().__init__(num_envs, threads=threads, **env_kwargs)
+    def __init__(self, num_envs: int = 1, *, threads: int | None = None, max_episode_steps: int | None = None,
+                 **env_kwargs: Any) -> None:
+        super().__init__(num_envs, threads=threads, max_episode_steps=max_episode_steps, **env_kwargs)
         self._batch: Batch | None = None
 
     def _batch_of(self, sims: list) -> Batch:
@@ -165,13 +203,15 @@ class DoorControlVectorEnv(_NativeVectorEnv):
         super().close_extras(**kwargs)
 
 
-class VestibuleDesignVectorEnv(_NativeVectorEnv):
+class VestibuleDesignVectorEnv(_NativeVectorEnv, VectorEnv):
     """``num_envs`` :class:`~evacgym.envs.design.VestibuleDesignEnv` s whose evacuations (``k`` per
     env and step, plus the uncached no-vestibule references) run as one batch.
 
     Args:
         num_envs: number of envs.
         threads: threads running the evacuations (default numba's thread count).
+        max_episode_steps: steps after which an env is truncated (``None`` or ``-1``: none; an
+            episode is one step).
         env_kwargs: the arguments of ``VestibuleDesignEnv`` (``parallel`` and ``render_mode`` excepted).
     """
 

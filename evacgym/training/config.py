@@ -19,14 +19,84 @@ with the resolved integration step ``dt`` [s] (the env's default, the engine's
   ``evacgym.envs.pedestrians.parallel_env(**kwargs)`` with ``kwargs`` the section without ``id``.
 
 :func:`make_env` does either. :func:`resume_conflict` compares a saved config with a new one.
+
+Step limit: the Gymnasium envs are made with ``max_episode_steps`` = the env's own episode length
+(:func:`episode_steps`), so that the registered limit (240 steps for ``DoorControl-v*``) never cuts an
+episode before the env's own ``time_limit``; it is not part of ``config["env"]`` (the trainers and
+:func:`make_env` derive it from the env's arguments).
+
+Torch threads: every trainer calls :func:`setup_torch` first and records the result as
+``config["torch_threads"]``: the ``torch_threads`` argument, else the environment variable
+``EVACGYM_TORCH_THREADS``, else :data:`DEFAULT_TORCH_THREADS` (1). Torch's own default (one thread per
+core) makes the small SB3 networks' updates many times slower when the engine's numba threads or
+other processes share the cores (15× measured on a loaded 2-core machine).
 """
 
 from __future__ import annotations
 
 import json
+import math
+import os
 from typing import Any, Iterable, Mapping
 
-__all__ = ["env_section", "make_env", "env_kwargs_of", "resume_conflict", "PETTINGZOO_IDS"]
+__all__ = ["env_section", "make_env", "env_kwargs_of", "resume_conflict", "episode_steps", "setup_torch",
+           "torch_threads_from", "add_torch_threads_argument", "PETTINGZOO_IDS", "DEFAULT_TORCH_THREADS", "TORCH_THREADS_ENV"]
+
+#: torch's intra-op threads in the trainers when neither the argument nor the variable is given.
+DEFAULT_TORCH_THREADS = 1
+#: The environment variable that overrides :data:`DEFAULT_TORCH_THREADS`.
+TORCH_THREADS_ENV = "EVACGYM_TORCH_THREADS"
+#: Largest accepted thread count.
+MAX_TORCH_THREADS = 1024
+
+
+def torch_threads_from(torch_threads: int | None = None) -> int:
+    """The thread count :func:`setup_torch` sets: ``torch_threads`` if given, else the integer in
+    ``$EVACGYM_TORCH_THREADS`` if set and non-empty, else :data:`DEFAULT_TORCH_THREADS`."""
+    if torch_threads is None:
+        text = os.environ.get(TORCH_THREADS_ENV, "").strip()
+        if not text:
+            return DEFAULT_TORCH_THREADS
+        try:
+            torch_threads = int(text)
+        except ValueError:
+            raise ValueError(f"{TORCH_THREADS_ENV} must be an integer in [1, {MAX_TORCH_THREADS}], got {text!r}") from None
+        name = TORCH_THREADS_ENV
+    else:
+        name = "torch_threads"
+    if isinstance(torch_threads, bool) or not isinstance(torch_threads, int) or not 1 <= torch_threads <= MAX_TORCH_THREADS:
+        raise ValueError(f"{name} must be an integer in [1, {MAX_TORCH_THREADS}], got {torch_threads!r}")
+    return int(torch_threads)
+
+
+def setup_torch(torch_threads: int | None = None) -> int:
+    """Set torch's intra-op thread count for a trainer (:func:`torch_threads_from`); returns it."""
+    n = torch_threads_from(torch_threads)
+    import torch
+
+    torch.set_num_threads(n)
+    return n
+
+
+def add_torch_threads_argument(group: Any) -> None:
+    """``--torch-threads N`` on an argparse parser or group (default: :func:`torch_threads_from`)."""
+    group.add_argument("--torch-threads", type=int, default=None,
+                       help=f"torch intra-op threads (default ${TORCH_THREADS_ENV} if set, else {DEFAULT_TORCH_THREADS}: "
+                            "torch's one thread per core slows small-network updates when cores are shared)")
+
+
+def episode_steps(env: Any) -> int | None:
+    """The env's own episode length in steps, from its arguments: ``DoorControl`` the steps of its
+    ``time_limit`` (``ceil(ceil(time_limit / dt) / (control_interval / dt))``), ``VestibuleDesign`` 1;
+    ``None`` for another env."""
+    u = getattr(env, "unwrapped", env)
+    if all(hasattr(u, a) for a in ("time_limit", "control_interval", "dt")):
+        steps = math.ceil(u.time_limit / u.dt - 1e-9)
+        per = max(1, round(u.control_interval / u.dt))
+        return -(-steps // per)
+    if hasattr(u, "plan_step") and hasattr(u, "k"):  # VestibuleDesignEnv: one step per episode
+        return 1
+    return None
 
 #: Env ids that are PettingZoo environments (rebuilt with :func:`evacgym.envs.pedestrians.parallel_env`).
 PETTINGZOO_IDS = ("evacgym/Pedestrians-v0",)
@@ -61,7 +131,14 @@ def make_env(config: Mapping[str, Any]) -> Any:
 
     import evacgym  # noqa: F401 - registers the evacgym ids
 
-    return gymnasium.make(**config["env"])
+    env = gymnasium.make(**config["env"])
+    limit = getattr(env.spec, "max_episode_steps", None)
+    own = episode_steps(env)
+    if "max_episode_steps" not in config["env"] and limit is not None and own is not None and own > limit:
+        # the registered limit would cut the episode before the env's own time limit
+        env.close()
+        env = gymnasium.make(**config["env"], max_episode_steps=own)
+    return env
 
 
 def _canonical(v: Any) -> Any:

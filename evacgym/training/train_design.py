@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import env_section, resume_conflict
+from .config import add_torch_threads_argument, env_section, resume_conflict, setup_torch
 
 __all__ = ["train", "add_arguments", "run", "EVAL_SEED_BASE", "latest_checkpoint", "write_json",
            "HeldOutSeeds"]
@@ -165,11 +165,13 @@ def train(
     device: str = "cpu",
     verbose: int = 0,
     quiet: bool = False,
+    torch_threads: int | None = None,
 ) -> dict:
     """Train ``algo`` on ``VestibuleDesign-v0(**env_kwargs)`` for ``timesteps`` env steps in total
-    (each one design evaluated on ``k`` seeds); see the module doc for the output. Returns ``result.json``."""
+    (each one design evaluated on ``k`` seeds); see the module doc for the output. Returns ``result.json``.
+    ``torch_threads``: torch's threads (:func:`evacgym.training.config.setup_torch`: default
+    ``$EVACGYM_TORCH_THREADS`` or 1), recorded in ``config.json``."""
     import gymnasium as gym
-    import torch
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
     from stable_baselines3.common.env_util import make_vec_env
@@ -193,7 +195,7 @@ def train(
     h.update(hyper or {})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(1)
+    threads = setup_torch(torch_threads)
 
     probe = gym.make(ENV_ID, **env_kwargs).unwrapped  # validates the kwargs
     k, pool = probe.k, probe.seed_pool
@@ -208,7 +210,7 @@ def train(
     config = {"env": env_section(ENV_ID, env_kwargs), "algo": algo, "timesteps": timesteps,
               "n_envs": n_envs, "seed": seed, "hyper": h, "eval_freq": eval_freq, "eval_episodes": eval_episodes,
               "eval_seeds": eval_seeds, "train_seed_pool": pool, "checkpoint_every": checkpoint_every,
-              "subproc": subproc, "device": device, "versions": _versions(),
+              "subproc": subproc, "device": device, "torch_threads": threads, "versions": _versions(),
               "tensorboard": importlib.util.find_spec("tensorboard") is not None}
     ckdir = out / "checkpoints"
     prev = latest_checkpoint(ckdir, algo) if resume else None
@@ -316,6 +318,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--fresh", action="store_true", help="ignore existing checkpoints in --out")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--device", default="cpu")
+    add_torch_threads_argument(t)
     t.add_argument("--verbose", type=int, default=0)
 
 
@@ -337,7 +340,8 @@ def run(args: argparse.Namespace) -> int:
     res = train(args.out, env_kwargs_from(args), algo=args.algo, timesteps=args.timesteps, n_envs=args.n_envs,
                 seed=args.seed, hyper=_hyper(args.hyper), eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
                 checkpoint_every=args.checkpoint_every, subproc=args.subproc, resume=not args.fresh,
-                progress=not args.no_progress, device=args.device, verbose=args.verbose)
+                progress=not args.no_progress, device=args.device, verbose=args.verbose,
+                torch_threads=args.torch_threads)
     h = res["heldout"]
     resumed = f", resumed at {res['resumed_from_steps']}" if res["resumed_from_steps"] else ""
     print(f"{res['algo']}: {res['timesteps_run']} env steps and {res['simulations_run']} training simulations in this "

@@ -28,7 +28,7 @@ from pathlib import Path
 from ..agents.door_controllers import DOOR_EVAL_SEED_BASE as EVAL_SEED_BASE
 from ..agents.door_controllers import evaluate_controller, summarize
 from ..envs.door_control import REWARDS
-from .config import env_section, resume_conflict
+from .config import add_torch_threads_argument, env_section, episode_steps, resume_conflict, setup_torch
 from .train_design import HeldOutSeeds, _hyper, _json_default, _versions, latest_checkpoint, write_json
 
 __all__ = ["train", "add_arguments", "run", "EVAL_SEED_BASE", "env_kwargs_from", "ENV_ID"]
@@ -80,13 +80,17 @@ def train(
     device: str = "cpu",
     verbose: int = 0,
     quiet: bool = False,
+    torch_threads: int | None = None,
 ) -> dict:
     """Train PPO on ``DoorControl-v1(**env_kwargs)`` for ``timesteps`` control steps in total.
 
     ``env_kwargs`` without ``dt`` use the env's default step (recorded in ``config.json``'s ``env``
-    section, which ``gymnasium.make(**config["env"])`` rebuilds). Returns ``result.json``."""
+    section, which ``gymnasium.make(**config["env"])`` rebuilds). The envs are made with
+    ``max_episode_steps`` = the env's own episode length (so ``time_limit`` ends the episodes, not the
+    registered 240 steps). ``torch_threads``: torch's threads
+    (:func:`evacgym.training.config.setup_torch`: default ``$EVACGYM_TORCH_THREADS`` or 1), recorded
+    in ``config.json``. Returns ``result.json``."""
     import gymnasium as gym
-    import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
     from stable_baselines3.common.logger import configure
@@ -107,8 +111,9 @@ def train(
     h.update(hyper or {})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(1)
+    threads = setup_torch(torch_threads)
     probe = gym.make(ENV_ID, **env_kwargs)  # validates the kwargs
+    limit = episode_steps(probe)  # the env's own length: the registered step limit must not cut it
     # The env's defaults made explicit, so that config.json rebuilds this env whatever the id's defaults.
     env_kwargs = {**env_kwargs, "dt": probe.unwrapped.dt, "reward": probe.unwrapped.reward_kind}
     probe.close()
@@ -117,7 +122,7 @@ def train(
     config = {"env": env_section(ENV_ID, env_kwargs), "algo": "ppo", "timesteps": timesteps,
               "n_envs": n_envs, "seed": seed, "hyper": h, "eval_freq": eval_freq, "eval_episodes": eval_episodes,
               "eval_seeds": eval_seeds, "train_seeds": f"[0, {EVAL_SEED_BASE})", "checkpoint_every": checkpoint_every,
-              "subproc": subproc, "device": device, "versions": _versions(),
+              "subproc": subproc, "device": device, "torch_threads": threads, "versions": _versions(),
               "tensorboard": importlib.util.find_spec("tensorboard") is not None}
     ckdir = out / "checkpoints"
     prev = latest_checkpoint(ckdir, "ppo") if resume else None
@@ -134,13 +139,14 @@ def train(
 
     def make(i: int):
         def f():
-            return Monitor(_train_seeds_wrapper(gym.make(ENV_ID, **env_kwargs), seed + 7919 * i))
+            return Monitor(_train_seeds_wrapper(gym.make(ENV_ID, max_episode_steps=limit, **env_kwargs),
+                                                seed + 7919 * i))
         return f
 
     vec_cls = SubprocVecEnv if subproc and n_envs > 1 else DummyVecEnv
     venv = vec_cls([make(i) for i in range(n_envs)])
     venv.seed(seed)
-    eval_env = DummyVecEnv([lambda: Monitor(HeldOutSeeds(gym.make(ENV_ID, **env_kwargs),
+    eval_env = DummyVecEnv([lambda: Monitor(HeldOutSeeds(gym.make(ENV_ID, max_episode_steps=limit, **env_kwargs),
                                                          eval_seeds, k=1, option="sim_seed"))])
     if prev is not None:
         model = PPO.load(prev[0], env=venv, device=device)
@@ -235,6 +241,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--fresh", action="store_true", help="ignore existing checkpoints in --out")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--device", default="cpu")
+    add_torch_threads_argument(t)
     t.add_argument("--verbose", type=int, default=0)
 
 
@@ -246,7 +253,8 @@ def run(args: argparse.Namespace) -> int:
     res = train(args.out, env_kwargs_from(args), timesteps=args.timesteps, n_envs=args.n_envs, seed=args.seed,
                 hyper=_hyper(args.hyper), eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
                 checkpoint_every=args.checkpoint_every, subproc=args.subproc, resume=not args.fresh,
-                progress=not args.no_progress, device=args.device, verbose=args.verbose)
+                progress=not args.no_progress, device=args.device, verbose=args.verbose,
+                torch_threads=args.torch_threads)
 
     def f(v, spec=".3f"):
         return "n/a" if v is None else format(v, spec)

@@ -44,7 +44,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .config import env_section
+from .config import add_torch_threads_argument, env_section, setup_torch
 from .train_design import _versions, write_json
 
 __all__ = ["make_vec_env", "train", "evaluate", "compare", "add_arguments", "run", "EVAL_SEED_BASE", "ENV_ID",
@@ -298,6 +298,7 @@ def train(
     progress: bool = True,
     device: str = "cpu",
     verbose: int = 0,
+    torch_threads: int | None = None,
 ) -> dict:
     """Train parameter-shared PPO; write ``model.zip`` (and ``model_initial.zip``, the untrained
     policy), ``checkpoints/`` (SB3 checkpoints every ``checkpoint_every`` transitions and one at the
@@ -307,6 +308,8 @@ def train(
     ``timesteps`` counts pedestrian-transitions (slots × steps, dead slots included).
     ``init_sfm`` (continuous actions) starts the policy's mean at the engine's action (heading 0,
     full speed) with a small spread, so PPO improves on the baseline rather than a random walk.
+    ``torch_threads``: torch's threads (:func:`evacgym.training.config.setup_torch`: default
+    ``$EVACGYM_TORCH_THREADS`` or 1), recorded in ``config.json``.
     Returns the summary written to ``eval.json``.
     """
     import torch
@@ -327,7 +330,7 @@ def train(
     probe.close()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(1)
+    threads = setup_torch(torch_threads)
     venv = make_vec_env(n_envs=n_envs, seed=seed, **env_kwargs)
     continuous = env_kwargs.get("action_type", "continuous") == "continuous"
     policy_kwargs: dict = {"net_arch": dict(pi=[64, 64], vf=[64, 64])}
@@ -351,7 +354,8 @@ def train(
               "hyper": {"n_steps": n_steps, "batch_size": batch, "n_epochs": n_epochs, "learning_rate": learning_rate,
                         "gamma": gamma, "ent_coef": ent_coef, "init_sfm": init_sfm},
               "timesteps": timesteps, "n_envs": n_envs, "seed": seed, "slots": venv.num_envs,
-              "checkpoint_every": checkpoint_every, "eval_seeds": eval_seeds, "device": device, "versions": _versions()}
+              "checkpoint_every": checkpoint_every, "eval_seeds": eval_seeds, "device": device,
+              "torch_threads": threads, "versions": _versions()}
     write_json(out / "config.json", config)
     model.save(out / "model_initial")
     t0 = time.perf_counter()
@@ -413,6 +417,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--eval-seeds", type=int, default=5, help="held-out evaluation seeds (default 5; 0 = none)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--device", default="cpu")
+    add_torch_threads_argument(t)
     t.add_argument("--verbose", type=int, default=0)
 
 
@@ -426,7 +431,7 @@ def run(args: argparse.Namespace) -> int:
         n_steps=args.n_steps, batch_size=args.batch_size, n_epochs=args.n_epochs, learning_rate=args.lr,
         gamma=args.gamma, ent_coef=args.ent_coef, init_sfm=not args.no_init_sfm,
         checkpoint_every=args.checkpoint_every, eval_seeds=args.eval_seeds, progress=not args.no_progress,
-        device=args.device, verbose=args.verbose,
+        device=args.device, verbose=args.verbose, torch_threads=args.torch_threads,
     )
     print(f"model: {Path(args.out) / 'model.zip'}  ({summary['transitions']} transitions, "
           f"{summary['train_wall_s']:.1f} s, dead fraction {summary['dead_fraction']:.2f})")
