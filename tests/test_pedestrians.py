@@ -193,7 +193,7 @@ def test_agents_leave_exactly_when_they_evacuate():
                 assert info[a]["r_evac"] == e.evac_bonus and a not in e.agents
                 gone.add(a)
             else:
-                assert math.isnan(t) and a in e.agents and math.isnan(info[a]["t_evac"]) and info[a]["r_evac"] == 0
+                assert math.isnan(t) and a in e.agents and info[a]["t_evac"] == 0.0 and info[a]["r_evac"] == 0
             assert rew[a] == pytest.approx(info[a]["r_evac"] + info[a]["r_time"] + info[a]["r_overlap"])
             assert e.observation_space(a).contains(obs[a])
     assert gone == set(e.possible_agents) and e.sim.n_evacuated == 20

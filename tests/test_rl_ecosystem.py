@@ -3,8 +3,6 @@ wrappers, TorchRL's PettingZoo wrapper, skrl's env detection, and the trainers' 
 
 from __future__ import annotations
 
-import math
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -132,7 +130,7 @@ def test_pedestrian_info_keys_are_the_same_from_reset_to_the_end():
         for a, info in infos.items():
             assert tuple(info) == INFO_KEYS, (a, info)
     first = seen[0]["pedestrian_0"]
-    assert first["r_evac"] == first["r_time"] == first["r_overlap"] == 0.0 and math.isnan(first["t_evac"])
+    assert first["r_evac"] == first["r_time"] == first["r_overlap"] == first["t_evac"] == 0.0
 
 
 def test_torchrl_pettingzoo_wrapper_runs_a_rollout_through_departures():
@@ -151,9 +149,9 @@ def test_torchrl_pettingzoo_wrapper_runs_a_rollout_through_departures():
     assert mask[0].all() and not mask[-1].any()  # all four left, one by one, within the rollout
     assert bool(td["next", "done"][-1]) and not td["next", "done"][:-1].any()
     t_evac = td["next", "pedestrian", "info", "t_evac"]
-    assert torch.isnan(t_evac[0]).all()
+    assert (t_evac[0] == 0).all()
     departed = td["next", "pedestrian", "terminated"].squeeze(-1) & ~torch.cat([torch.zeros_like(mask[:1]), ~mask[:-1]])
-    assert (t_evac[departed] > 0).all() and int(departed.sum()) == 4
+    assert (t_evac[departed] > 0).all() and int(departed.sum()) == 4  # set on the step each one left
 
 
 # ------------------------------------------------------------------ 4. skrl detects the native env

@@ -143,10 +143,12 @@ class PedestrianEvacuationEnv(ParallelEnv):
       (default 1 per metre-second).
 
     ``infos[agent]`` holds the three terms (``r_evac``, ``r_time``, ``r_overlap``), ``overlap``
-    [m], ``stage`` and ``t_evac`` [s], its evacuation time (NaN until it left).
-    ``reward = r_evac + r_time + r_overlap``. Every info dict has these six keys (:data:`INFO_KEYS`),
-    from :meth:`reset` on (where the three terms are 0 and ``t_evac`` NaN) to the last step, so that
-    wrappers that fix their specs at reset (TorchRL's ``PettingZooWrapper``) see one key set.
+    [m], ``stage`` and ``t_evac`` [s], its evacuation time (0 until it left: evacuation times are
+    > 0; not NaN, so that infos compare equal across identical runs, as PettingZoo's seed test
+    checks). ``reward = r_evac + r_time + r_overlap``. Every info dict has these six keys
+    (:data:`INFO_KEYS`), from :meth:`reset` on (where the three terms and ``t_evac`` are 0) to the
+    last step, so that wrappers that fix their specs at reset (TorchRL's ``PettingZooWrapper``) see
+    one key set.
 
     ## Starting State
 
@@ -367,7 +369,7 @@ class PedestrianEvacuationEnv(ParallelEnv):
         obs = {a: obs_mat[i] for i, a in enumerate(self.agents)}
         stage = self._stage_by_id()
         infos = {a: {"r_evac": 0.0, "r_time": 0.0, "r_overlap": 0.0, "overlap": float(over[i]), "stage": int(stage[i]),
-                     "t_evac": math.nan} for i, a in enumerate(self.agents)}
+                     "t_evac": 0.0} for i, a in enumerate(self.agents)}
         if self.render_mode == "human":
             self.render()
         return obs, infos
@@ -416,7 +418,8 @@ class PedestrianEvacuationEnv(ParallelEnv):
             terms[a] = bool(left[k])
             truncs[a] = bool(truncate and not left[k])
             infos[a] = {"r_evac": float(r_evac[k]), "r_time": float(r_time[k]), "r_overlap": float(r_over[k]),
-                        "overlap": float(over[k]), "stage": int(stage[k]), "t_evac": float(t_ev[k])}  # NaN: inside
+                        "overlap": float(over[k]), "stage": int(stage[k]),
+                        "t_evac": float(t_ev[k]) if left[k] else 0.0}
         if truncate:
             self._alive[:] = False
         else:
