@@ -197,7 +197,7 @@ class DoorControlVectorEnv(_NativeVectorEnv, VectorEnv):
         return [env.end_step() for env in envs]
 
     def close_extras(self, **kwargs: Any) -> None:
-        if self._batch is not None:
+        if getattr(self, "_batch", None) is not None:  # absent when __init__ failed
             self._batch.close()
             self._batch = None
         super().close_extras(**kwargs)
