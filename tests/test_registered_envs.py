@@ -1,0 +1,38 @@
+"""Every registered evacgym id, as gymnax tests its registry: each makes with ``gym.make`` and
+passes Gymnasium's own ``check_env`` (unpatched), and its episode runs to the end on tiny settings."""
+
+from __future__ import annotations
+
+import contextlib
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import evacgym  # noqa: F401  (registers the envs)
+
+IDS = sorted(i for i in gym.envs.registration.registry if i.startswith("evacgym/"))
+TINY = {"n_agents": 12, "time_limit": 20.0}
+
+
+def test_the_registry_holds_the_documented_ids():
+    assert IDS == ["evacgym/Design-v0", "evacgym/DoorControl-v0", "evacgym/DoorControl-v1",
+                   "evacgym/VestibuleDesign-v0"]
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_every_registered_env_passes_the_checker_and_ends(env_id):
+    with pytest.warns(Warning) if env_id.endswith("DoorControl-v0") else contextlib.nullcontext():
+        env = gym.make(env_id, **TINY)  # DoorControl-v0 is deprecated in favour of v1 (a warning)
+    check_env(env.unwrapped, skip_render_check=True)
+    env.reset(seed=0)
+    for _ in range(10_000):
+        _, reward, term, trunc, _ = env.step(env.action_space.sample())
+        assert np.isfinite(reward)
+        if term or trunc:
+            break
+    else:
+        pytest.fail(f"{env_id}: no episode end in 10 000 steps")
+    env.close()
+
