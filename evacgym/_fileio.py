@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterator
 
 __all__ = ["current_umask", "file_mode", "atomic_path", "atomic_write_text", "atomic_write_json",
-           "check_writable", "is_read_only"]
+           "check_writable", "check_link", "is_read_only"]
 
 
 def is_read_only(path: str | os.PathLike) -> bool:
@@ -85,18 +85,45 @@ def atomic_write_json(path: str | os.PathLike, obj: Any, *, indent: int | None =
     return atomic_write_text(path, json.dumps(obj, indent=indent, default=default) + "\n")
 
 
-def check_writable(path: str | os.PathLike, what: str = "output") -> Path:
+def check_link(path: str | os.PathLike, what: str = "output") -> Path:
+    """Refuse (``ValueError``, one line) a ``path`` that is a symbolic link (dangling or not) to a
+    place outside the folder the path names: writing through it would put the file (a database,
+    a report) somewhere the user did not ask for. A link within that folder is accepted."""
+    p = Path(path)
+    if p.is_symlink():
+        folder = Path(os.path.realpath(p.parent if str(p.parent) else "."))
+        target = Path(os.path.realpath(p))
+        if folder != target.parent and folder not in target.parents:
+            raise ValueError(f"{what} {str(p)!r} is a link to {str(target)!r}, outside its folder {str(folder)!r}; "
+                             "refusing to write through it (remove the link or name the target)")
+    return p
+
+
+def check_writable(path: str | os.PathLike, what: str = "output", *, create: bool = True) -> Path:
     """Check that a file can be created or replaced at ``path`` (before a long run), creating
     missing parent folders; raise ``ValueError`` with a one-line reason otherwise.
 
     The check writes and removes a probe file in the target's folder, so it finds read-only
-    folders, folders in the way and full disks (where a 1-byte write already fails) alike.
+    folders, folders in the way and full disks (where a 1-byte write already fails) alike. A link
+    leaving the path's folder is refused (:func:`check_link`). ``create=False`` (a dry run)
+    creates nothing: missing folders are only checked to be creatable (the nearest existing one
+    is a writable folder) and no probe is written.
     """
     p = Path(path)
+    check_link(p, what)
     if p.is_dir():
         raise ValueError(f"{what} {str(p)!r} is a folder, not a file")
     if p.exists() and is_read_only(p):
         raise ValueError(f"{what} {str(p)!r} is not writable (read-only file)")
+    if not create:
+        up = Path(os.path.abspath(p)).parent
+        while not up.exists() and up != up.parent:
+            up = up.parent
+        if not up.is_dir():
+            raise ValueError(f"{what} {str(p)!r}: its folder cannot be created (a file is in the way)")
+        if not os.access(up, os.W_OK | os.X_OK):
+            raise ValueError(f"{what} {str(p)!r} is not writable: {str(up)!r} is a read-only folder")
+        return p
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):

@@ -36,7 +36,7 @@ import sqlite3
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-from .._fileio import atomic_path, check_writable, is_read_only
+from .._fileio import atomic_path, check_link, check_writable, is_read_only
 
 __all__ = ["ResultStore", "NotComparableError", "COLUMNS", "DETERMINISTIC_COLUMNS", "claim_task", "process_alive"]
 
@@ -142,6 +142,7 @@ class ResultStore:
                 self._con = sqlite3.connect(f"file:{self.path}?mode=ro", uri=True, timeout=60)
                 self._con.execute("SELECT COUNT(*) FROM runs").fetchone()
             else:
+                check_link(self.path, "store")  # SQLite would write through it, outside the named folder
                 if self.path.exists() and is_read_only(self.path):
                     raise ValueError(f"store {str(self.path)!r} is a read-only file")
                 if not self.path.exists():

@@ -182,17 +182,17 @@ def parse_values(name: str, spec: Any, *, integer: bool = False) -> list:
             items += parse_values(name, x, integer=integer) if isinstance(x, str) else [_num_or_int(name, x, integer)]
     else:
         items = [_num_or_int(name, spec, integer)]
-    out: list = []
+    conv: list = []
     for v in items:
         if integer:
             if not isinstance(v, int) and float(v) != int(v):
                 raise ValueError(f"{name}: expected integers, got {v!r}")
-            v = int(v)
+            conv.append(int(v))
         else:
-            v = float(v)
-        if v not in out:
-            out.append(v)
-    return out
+            conv.append(float(v))
+    # duplicates dropped in first-seen order: a dict, linear in the number of values (a list
+    # membership test here made a 100 000-value range take a minute before the plan-size check)
+    return list(dict.fromkeys(conv))
 
 
 #: Largest seed (rows store it as SQLite's signed 64-bit INTEGER).
@@ -230,6 +230,9 @@ def _parse_layouts(spec: Any) -> list[str]:
 
     if isinstance(spec, str):
         spec = [p.strip() for p in spec.split(",") if p.strip()]
+    elif not isinstance(spec, (list, tuple)) or not all(isinstance(s, str) for s in spec):
+        raise ValueError(f"layout must be a string or a list of strings (among {LAYOUT_KINDS}), "
+                         f"got {type(spec).__name__} {spec!r}")
     if not spec:
         raise ValueError("layout: no layouts given")
     out = []
@@ -301,19 +304,67 @@ def _typed_option(name: str, value: Any, annotation: str) -> Any:
     return value
 
 
+#: Scalar kinds an option's annotation must name for a sweep to set it (``stages``, a per-agent
+#: array, cannot be one value of a grid).
+_SCALAR_KINDS = {"bool", "int", "float", "str"}
+
+
+class _ReadingContent(dict):
+    """A reading's content as a task option: a plain dict to JSON, pickle and
+    :func:`evacgym.sfm.get_reading`, hashable (by its canonical JSON) like the task's other options."""
+
+    def __hash__(self) -> int:  # type: ignore[override]
+        return hash(json.dumps(self, sort_keys=True, separators=(",", ":")))
+
+
+def reading_option(value: Any) -> Any:
+    """The ``reading`` option as a task holds it: a name of :data:`evacgym.sfm.READINGS` stays the
+    name (the key of rows stored under it does not change); a reading JSON file or a mapping
+    becomes the reading's canonical content (a dict of every :class:`~evacgym.sfm.Reading` field),
+    so the task's key follows what the file says, not where it is, and an edited file gives new
+    runs. ``ValueError`` naming the option for anything else."""
+    from ..sfm.readings import READINGS, get_reading
+
+    if value is None or (isinstance(value, str) and value in READINGS):
+        return value
+    if not isinstance(value, (str, Mapping)):
+        raise ValueError(f"option reading must be a reading name ({', '.join(sorted(READINGS))}) or a reading "
+                         f"JSON file, got {type(value).__name__} {value!r}")
+    try:
+        r = get_reading(dict(value) if isinstance(value, Mapping) else value)
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"option reading: {exc}") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"option reading: cannot read {value!r}: {exc}") from None
+    return _ReadingContent(_canon(r.to_dict()))
+
+
 def check_options(options: Mapping[str, Any] | None) -> dict:
     """Validate engine options: names among :func:`engine_options`, values of the option's type
     (booleans strictly ``true``/``false``/``1``/``0``, finite numbers); returns a sorted plain dict.
-    The values' ranges are checked by :func:`preflight` (the engine's own checks)."""
+    A ``reading`` file becomes its content (:func:`reading_option`). The values' ranges are checked
+    by :func:`preflight` (the engine's own checks)."""
     if not options:
         return {}
+    if not isinstance(options, Mapping):
+        raise ValueError(f"options must be a table/object of engine options, got {type(options).__name__} "
+                         f"{options!r}")
     sim, par = _engine_option_names()
     types = _option_types()
     out = {}
     for k in sorted(options):
         if k not in sim and k not in par:
             raise ValueError(f"option {k!r} is not an engine option; known: {', '.join(sorted(sim | par))}")
-        out[k] = _canon(_typed_option(k, options[k], types.get(k, "")))
+        if k == "reading":
+            out[k] = reading_option(options[k])
+            continue
+        ann = types.get(k, "")
+        if not {x.strip() for x in ann.split("|")} & _SCALAR_KINDS:
+            settable = sorted(n for n, a in types.items()
+                              if n == "reading" or {x.strip() for x in a.split("|")} & _SCALAR_KINDS)
+            raise ValueError(f"option {k} ({ann}) cannot be set by a sweep (not one number, string or boolean); "
+                             f"settable: {', '.join(settable)}")
+        out[k] = _canon(_typed_option(k, options[k], ann))
     return out
 
 
@@ -327,7 +378,7 @@ def preflight(tasks: Sequence["Task"]) -> None:
     sim_opts, par_opts = _engine_option_names()
     seen: set = set()
     for t in tasks:
-        sig = (t.layout, t.d, t.w, t.v_d, t.dt, t.options)
+        sig = (t.layout, t.d, t.w, t.v_d, t.dt, t.options_json)
         if sig in seen:
             continue
         seen.add(sig)
@@ -515,7 +566,14 @@ _GRID_KEYS = {"layout", "layouts", "d", "w", "none_w", "v_d", "vd", "n", "n_agen
 
 def grid_from_mapping(m: Mapping[str, Any], defaults: Mapping[str, Any] | None = None) -> Grid:
     """Build a :class:`Grid` from a mapping (a sweep-file block over its file's defaults)."""
+    if not isinstance(m, Mapping):
+        raise ValueError(f"grid: each block must be a table/object, got {type(m).__name__} {m!r}")
     merged = dict(defaults or {})
+    for src in (merged, m):
+        o = src.get("options")
+        if o is not None and not isinstance(o, Mapping):
+            raise ValueError(f"options must be a table/object of engine options (KEY = VALUE), got "
+                             f"{type(o).__name__} {o!r}")
     opts = dict(merged.pop("options", None) or {})
     merged.update({k: v for k, v in m.items() if k != "options"})
     opts.update(m.get("options") or {})
@@ -577,13 +635,17 @@ class SweepSpec:
         if not isinstance(m, Mapping):
             raise ValueError("a sweep file must hold a table/object at the top level")
         blocks = m.get("grid")
+        store = m.get("store")
+        if store is not None and (not isinstance(store, str) or not store.strip()):
+            raise ValueError(f"store must be a file path (a non-empty string), got {type(store).__name__} {store!r}")
         defaults = {k: v for k, v in m.items() if k not in ("grid", "store")}
         if blocks is None:
             return cls([grid_from_mapping(defaults)])
         if isinstance(blocks, Mapping):
             blocks = [blocks]
         if not isinstance(blocks, list) or not blocks:
-            raise ValueError("grid: expected a list of tables")
+            raise ValueError(f"grid: expected a table or a non-empty list of tables, got {type(blocks).__name__} "
+                             f"{blocks!r}")
         return cls([grid_from_mapping(b, defaults) for b in blocks])
 
 
@@ -606,7 +668,12 @@ def load_spec(path: str | os.PathLike) -> tuple[SweepSpec, dict]:
         if isinstance(exc, ValueError) and "sweep file" in str(exc):
             raise
         raise ValueError(f"sweep file {p.name!r} could not be parsed: {exc}") from None
-    return SweepSpec.from_mapping(raw), raw
+    try:
+        return SweepSpec.from_mapping(raw), raw
+    except ValueError as exc:
+        raise ValueError(f"sweep file {p.name!r}: {exc}") from None
+    except (TypeError, AttributeError) as exc:  # a value of an unexpected type the checks above missed
+        raise ValueError(f"sweep file {p.name!r}: a value has the wrong type ({exc})") from None
 
 
 # ------------------------------------------------------------------------------- running tasks

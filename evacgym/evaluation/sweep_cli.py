@@ -17,7 +17,7 @@ import json
 import sys
 from pathlib import Path
 
-from .._fileio import check_writable, is_read_only
+from .._fileio import check_link, check_writable, is_read_only
 from .._cliargs import MAX_SEED, int_arg, real_arg
 from .sweep import MAX_TASKS
 
@@ -130,6 +130,7 @@ def _open_store(path: str, allow_mixed: bool):
     from .store import ResultStore
 
     p = Path(path)
+    check_link(p, "--store")
     if p.is_dir():
         raise ValueError(f"--store {path!r} is a folder, not a results store file")
     if p.is_file() and is_read_only(p):
@@ -137,6 +138,35 @@ def _open_store(path: str, allow_mixed: bool):
     if not p.exists():
         check_writable(p, "--store")
     return ResultStore(p, allow_mixed=allow_mixed)
+
+
+def _dry_run(tasks: list, store_path: str) -> int:
+    """``--dry-run``: list what would run; creates nothing (no store, no folder): an existing store
+    is only read, a missing one only checked to be creatable."""
+    from .store import ResultStore
+    from .sweep import preflight
+
+    p = Path(store_path)
+    check_link(p, "--store")
+    if p.is_dir():
+        raise ValueError(f"--store {store_path!r} is a folder, not a results store file")
+    if p.exists():
+        with ResultStore(p, readonly=True) as store:
+            done = store.done_keys()
+        where = f"already in {store_path}"
+    else:
+        check_writable(p, "--store", create=False)
+        done = set()
+        where = f"already in {store_path} (it does not exist yet; a run creates it)"
+    todo = [t for t in tasks if t.key not in done]
+    if todo:
+        preflight(todo)  # every option value, as a real run checks it first
+    print(f"{len(tasks)} tasks, {len(tasks) - len(todo)} {where}, {len(todo)} to run")
+    for t in todo[:20]:
+        print("  " + t.label() + f" dt={t.dt:g}")
+    if len(todo) > 20:
+        print(f"  ... {len(todo) - 20} more")
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -151,8 +181,10 @@ def run(args: argparse.Namespace) -> int:
     if args.export:
         if Path(args.export).suffix.lower() not in (".csv", ".parquet"):
             raise ValueError(f"--export must end in .csv or .parquet, got {args.export!r}")
-        check_writable(args.export, "--export")
+        check_writable(args.export, "--export", create=not args.dry_run)
     spec, store_path = build_spec(args)
+    if args.dry_run and spec is not None:
+        return _dry_run(spec.tasks(max_tasks=args.max_tasks), store_path)
     if spec is None:
         if not args.export:
             raise ValueError("nothing to do: give a grid (--layout/--w/... or --file) or --export")
@@ -169,16 +201,9 @@ def run(args: argparse.Namespace) -> int:
         todo = [t for t in tasks if t.key not in done]
         if todo:
             preflight(todo)  # every option value, before anything runs
-        if store.readonly and todo and not args.dry_run:
+        if store.readonly and todo:
             raise ValueError(f"--store {store_path!r} is a read-only file and {len(todo)} of the {len(tasks)} "
                              "tasks are not in it; make it writable or use another store")
-        if args.dry_run:
-            print(f"{len(tasks)} tasks, {len(tasks) - len(todo)} already in {store_path}, {len(todo)} to run")
-            for t in todo[:20]:
-                print("  " + t.label() + f" dt={t.dt:g}")
-            if len(todo) > 20:
-                print(f"  ... {len(todo) - 20} more")
-            return 0
         if not todo:
             from .sweep import SweepReport
 

@@ -1,0 +1,129 @@
+"""The study commands check every input before any simulation and lose no work (issue 20): output
+paths first, one-line usage errors naming the flag (exit 2), a dry run that creates nothing, sweep
+files of the wrong types, links that leave the output folder, and runs keyed by a reading's content."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from evacgym.cli import main
+
+
+@dataclass
+class Ran:
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def cli(args: list[str], cwd: Path | None = None) -> Ran:
+    """Run ``evacgym ARGS`` in this process and capture its output (argparse's exits included)."""
+    out, err = io.StringIO(), io.StringIO()
+    old = os.getcwd()
+    if cwd is not None:
+        os.chdir(cwd)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                rc = main(args)
+            except SystemExit as exc:
+                rc = exc.code
+    finally:
+        os.chdir(old)
+    return Ran(int(rc or 0), out.getvalue(), err.getvalue())
+
+
+def one_line_error(p: Ran, code: int, *words: str) -> str:
+    """The single stderr line of a failed command, checked for its exit code and ``words``."""
+    assert p.returncode == code, (p.returncode, p.stdout, p.stderr)
+    assert "Traceback" not in p.stderr, p.stderr
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip() and not ln.startswith("sweep:")]
+    assert len(lines) == 1, p.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+    return lines[0]
+
+
+SWEEP = ["sweep", "--n", "20", "--dt", "5e-4", "--time-limit", "2", "--no-progress", "--workers", "0",
+         "--table", "0"]
+
+
+def _no_runs(monkeypatch, *modules_and_names):
+    """Make the named compute functions fail loudly: a check that comes after them is too late."""
+    def boom(*a, **k):
+        raise AssertionError("a simulation started before the inputs were checked")
+    for mod, name in modules_and_names:
+        monkeypatch.setattr(mod, name, boom)
+
+
+# ------------------------------------------------------------------------ sweep: dry run (case 2)
+def test_sweep_dry_run_creates_no_store_and_no_folder(tmp_path):
+    p = cli([*SWEEP, "--store", "sub/s.sqlite", "--seeds", "2", "--export", "out/x.csv", "--dry-run"], cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert "2 to run" in p.stdout
+    assert sorted(os.listdir(tmp_path)) == []  # no store, no folders, no export
+
+
+def test_sweep_dry_run_still_refuses_an_uncreatable_store(tmp_path):
+    (tmp_path / "blocker").write_text("x")
+    one_line_error(cli([*SWEEP, "--store", "blocker/s.sqlite", "--dry-run"], cwd=tmp_path), 2, "--store", "in the way")
+
+
+# ----------------------------------------------------------------- sweep: huge ranges (case 3)
+def test_huge_sweep_ranges_hit_the_cap_not_a_quadratic_dedup(tmp_path):
+    # 99 999 vestibule widths x 99 999 door widths: the cap error must come, and come from the plan
+    # size (the value lists are deduplicated in linear time)
+    p = cli([*SWEEP, "--layout", "one-door", "--d", "1:99999", "--w", "1:99999", "--dry-run"], cwd=tmp_path)
+    one_line_error(p, 2, "cap of", "--max-tasks")
+
+
+def test_parse_values_drops_duplicates_in_first_seen_order():
+    from evacgym.evaluation.sweep import parse_values
+
+    assert parse_values("w", "4,2:4,2.0,6") == [4.0, 2.0, 3.0, 6.0]
+    assert parse_values("n", [5, "1:3", 5.0], integer=True) == [5, 1, 2, 3]
+
+
+# ------------------------------------------------------- sweep files of the wrong types (case 4)
+@pytest.mark.parametrize("content, words", [
+    ({"layout": 5}, ["layout", "string or a list of strings"]),
+    ({"layout": ["one-door", 3]}, ["layout", "string or a list of strings"]),
+    ({"options": "routing=centre"}, ["options", "table/object"]),
+    ({"options": [1, 2]}, ["options", "table/object"]),
+    ({"grid": 5}, ["grid", "table"]),
+    ({"grid": [5]}, ["grid", "table/object"]),
+    ({"grid": [{"layout": "none", "options": 3}]}, ["options", "table/object"]),
+    ({"store": 5}, ["store", "file path"]),
+    ({"store": ["a.sqlite"]}, ["store", "file path"]),
+])
+def test_sweep_file_of_wrong_types_is_one_line(tmp_path, content, words):
+    f = tmp_path / "sweep.json"
+    f.write_text(json.dumps({"n": 20, "dt": 5e-4, "time_limit": 2, **content}))
+    p = cli(["sweep", "--file", str(f), "--store", "s.sqlite", "--dry-run", "--workers", "0"], cwd=tmp_path)
+    line = one_line_error(p, 2, "sweep.json", *words)
+    assert "Traceback" not in line
+    assert not (tmp_path / "s.sqlite").exists()
+
+
+def test_sweep_toml_file_with_a_wrong_store_type(tmp_path):
+    f = tmp_path / "sweep.toml"
+    f.write_text("store = 5\nlayout = 'none'\nn = 20\n")
+    one_line_error(cli(["sweep", "--file", str(f), "--dry-run"], cwd=tmp_path), 2, "store", "file path")
+
+
+# ------------------------------------------------------------ sweep --option arrays (case 5)
+def test_sweep_option_that_takes_an_array_is_one_line(tmp_path):
+    p = cli([*SWEEP, "--store", "s.sqlite", "--option", "stages=[0,0]"], cwd=tmp_path)
+    one_line_error(p, 2, "--option", "stages", "cannot be set")
+    assert not (tmp_path / "s.sqlite").exists()
+
+
+def test_sweep_option_list_for_a_scalar_option_is_one_line(tmp_path):
+    one_line_error(cli([*SWEEP, "--store", "s.sqlite", "--option", "kappa_w=[1,2]"], cwd=tmp_path), 2, "kappa_w")
