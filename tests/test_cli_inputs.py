@@ -5,6 +5,7 @@ files of the wrong types, links that leave the output folder, and runs keyed by 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import json
 import os
@@ -127,3 +128,87 @@ def test_sweep_option_that_takes_an_array_is_one_line(tmp_path):
 
 def test_sweep_option_list_for_a_scalar_option_is_one_line(tmp_path):
     one_line_error(cli([*SWEEP, "--store", "s.sqlite", "--option", "kappa_w=[1,2]"], cwd=tmp_path), 2, "kappa_w")
+
+
+# ------------------------------------------------------------- links leaving the folder (case 9)
+def test_sweep_store_through_a_dangling_link_out_of_the_folder_is_refused(tmp_path):
+    work, elsewhere = tmp_path / "work", tmp_path / "elsewhere"
+    work.mkdir()
+    elsewhere.mkdir()
+    (work / "s.sqlite").symlink_to(elsewhere / "db.sqlite")  # dangling
+    for extra in ([], ["--dry-run"]):
+        one_line_error(cli([*SWEEP, "--store", "s.sqlite", *extra], cwd=work), 2, "--store", "link", "outside")
+    assert os.listdir(elsewhere) == []  # no database written through the link
+
+
+def test_links_within_the_folder_are_accepted_and_others_refused_everywhere(tmp_path):
+    from evacgym._fileio import check_link, check_writable
+    from evacgym.evaluation.store import ResultStore
+
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "in.sqlite").symlink_to(tmp_path / "sub" / "real.sqlite")
+    check_link(tmp_path / "in.sqlite")  # stays in the folder: fine
+    (tmp_path / "out.json").symlink_to(tmp_path.parent / "escaped.json")
+    with pytest.raises(ValueError, match="outside its folder"):
+        check_writable(tmp_path / "out.json", "--out")
+    with pytest.raises(ValueError, match="outside its folder"):
+        ResultStore(tmp_path / "out.json")
+    assert not (tmp_path.parent / "escaped.json").exists()
+
+
+# ------------------------------------------------ runs keyed by the reading's content (case 10)
+def _reading_file(path: Path, name: str, kappa_w_exit: float) -> None:
+    from evacgym.sfm.readings import READINGS
+
+    d = READINGS["spec"].replace(name=name, justification="test", kappa_w_exit=kappa_w_exit).to_dict()
+    path.write_text(json.dumps({"reading": d}))
+
+
+def test_sweep_rows_follow_the_reading_files_content_not_its_path(tmp_path):
+    from evacgym.evaluation.store import ResultStore
+
+    rf = tmp_path / "r.json"
+    _reading_file(rf, "first", 1.0)
+    args = [*SWEEP, "--store", "s.sqlite", "--seeds", "1", "--option", f"reading={rf}"]
+    assert cli(args, cwd=tmp_path).returncode == 0
+    _reading_file(rf, "second", 0.5)  # edited in place
+    p = cli(args, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert "0 already in the store, 1 run now" in p.stdout, p.stdout
+    with ResultStore(tmp_path / "s.sqlite", readonly=True) as s:
+        rows = s.rows()
+    assert len(rows) == 2
+    names = sorted(json.loads(r["options"])["reading"]["name"] for r in rows)
+    assert names == ["first", "second"]  # each row says which content it ran
+    assert cli(args, cwd=tmp_path).returncode == 0  # unchanged content: reused
+    with ResultStore(tmp_path / "s.sqlite", readonly=True) as s:
+        assert len(s) == 2
+
+
+def test_named_readings_keep_their_key_and_old_rows_are_found():
+    from evacgym.evaluation.sweep import Grid
+
+    t = Grid(layouts=["none"], options={"reading": "paper-literal"}).tasks()[0]
+    assert dict(t.options)["reading"] == "paper-literal"  # the name, as today's main stores it
+    blob = json.dumps(t.to_dict(), sort_keys=True, separators=(",", ":"))
+    import hashlib
+
+    assert t.key == hashlib.sha1(blob.encode()).hexdigest()[:20]
+    assert '"reading":"paper-literal"' in blob
+
+
+def test_reproduce_tasks_follow_the_reading_files_content(tmp_path):
+    from evacgym.evaluation import reproduce as R
+
+    rf = tmp_path / "r.json"
+    _reading_file(rf, "mine", 1.0)
+    plan = R.Plan(name="t", d=[4.0], w_one=[6.0], w_two=[8.0], v_d=[6.0], seeds=1, none_w=[4.0], none_vd=[6.0],
+                  seeds_large=0, n=20, reading=str(rf))
+    before = {t.key for t in R.plan_tasks(plan)}
+    assert before == {t.key for t in R.plan_tasks(plan)}  # same content, same keys
+    _reading_file(rf, "mine", 0.25)  # same name, other numbers
+    after = {t.key for t in R.plan_tasks(plan)}
+    assert before.isdisjoint(after)
+    moved = tmp_path / "moved.json"
+    rf.rename(moved)  # the same content elsewhere keeps its rows
+    assert {t.key for t in R.plan_tasks(dataclasses.replace(plan, reading=str(moved)))} == after
