@@ -10,10 +10,16 @@ import argparse
 import math
 from typing import Callable
 
-__all__ = ["MAX_SEED", "real_arg", "int_arg"]
+__all__ = ["MAX_SEED", "SAMPLE_INTERVAL", "real_arg", "int_arg", "step_arg", "check_step"]
 
 #: Largest seed a results store can hold (SQLite's signed 64-bit INTEGER).
 MAX_SEED = 2**63 - 1
+#: The measurements' sample interval [s] (``evacgym.sfm.simulate``'s default): a measured run's step
+#: must divide it.
+SAMPLE_INTERVAL = 0.5
+#: Largest step the engine accepts [s].
+MAX_STEP = 0.05
+_STEP_EXAMPLES = "1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 2.5e-3, 5e-3, 0.01"
 
 
 def real_arg(low: float, high: float, *, low_open: bool = False, high_open: bool = False,
@@ -49,4 +55,34 @@ def int_arg(low: int, high: int) -> Callable[[str], int]:
         return v
 
     parse.__name__ = "integer"
+    return parse
+
+
+def check_step(dt: float, flag: str = "--dt") -> float:
+    """``dt`` [s] if it is a step of a measured run: in ``(0, 0.05]`` and dividing the 0.5 s sample
+    interval; ``ValueError`` naming ``flag`` and the allowed values otherwise."""
+    allowed = (f"a step in (0, {MAX_STEP:g}] s that divides the {SAMPLE_INTERVAL:g} s sample interval "
+               f"(e.g. {_STEP_EXAMPLES})")
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or not 0 < dt <= MAX_STEP:
+        raise ValueError(f"{flag} must be {allowed}, got {dt!r}")
+    k = round(SAMPLE_INTERVAL / dt)
+    if k < 1 or abs(k * dt - SAMPLE_INTERVAL) > 1e-9 * SAMPLE_INTERVAL:
+        raise ValueError(f"{flag} must be {allowed}, got {dt:g}")
+    return float(dt)
+
+
+def step_arg() -> Callable[[str], float]:
+    """An argparse ``type``: a time step [s] of a measured run (see :func:`check_step`)."""
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a time step in (0, {MAX_STEP:g}] s, got {text!r}") from None
+        try:
+            return check_step(v, "it")
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc).replace("it must be", "must be", 1)) from None
+
+    parse.__name__ = "time step"
     return parse

@@ -212,3 +212,140 @@ def test_reproduce_tasks_follow_the_reading_files_content(tmp_path):
     moved = tmp_path / "moved.json"
     rf.rename(moved)  # the same content elsewhere keeps its rows
     assert {t.key for t in R.plan_tasks(dataclasses.replace(plan, reading=str(moved)))} == after
+
+
+# --------------------------------------------- output paths before any simulation (case 1)
+@pytest.fixture
+def blocked(tmp_path):
+    """A path whose folder cannot be created (a file is in the way): 'File exists' after the study."""
+    (tmp_path / "blocker").write_text("x")
+    return tmp_path / "blocker" / "out.json"
+
+
+def test_accuracy_checks_out_and_plot_before_any_run(monkeypatch, blocked, tmp_path):
+    from evacgym.evaluation import accuracy as A
+
+    _no_runs(monkeypatch, (A, "_ensemble_run"), (A, "_trajectory_run"), (A, "preflight"))
+    base = ["accuracy", "--seeds", "1", "--n", "4", "--traj-seeds", "0", "--layouts", "none"]
+    one_line_error(cli([*base, "--out", str(blocked), "--plot", ""]), 2, "--out", "in the way")
+    one_line_error(cli([*base, "--out", str(tmp_path / "a.json"), "--plot", str(tmp_path / "blocker" / "a.png")]),
+                   2, "--plot", "in the way")
+
+
+def test_bench_checks_out_before_any_run(monkeypatch, blocked):
+    from evacgym.evaluation import bench as B
+
+    _no_runs(monkeypatch, (B, "time_to_solution"), (B, "warm_state"), (B, "bench_size"))
+    one_line_error(cli(["bench", "--sizes", "20", "--threads", "1", "--out", str(blocked)]), 2, "--out", "in the way")
+
+
+def test_bench_skips_step_is_checked_before_any_run(monkeypatch, tmp_path):
+    from evacgym.evaluation import bench as B
+
+    _no_runs(monkeypatch, (B, "time_to_solution"), (B, "warm_state"), (B, "bench_size"))
+    p = cli(["bench", "--sizes", "20", "--threads", "1", "--skips", "--dt", "1.5e-3", "--out", str(tmp_path / "b.json")])
+    one_line_error(p, 2, "--dt", "divides the 0.5 s sample interval")
+
+
+def test_stress_checks_out_before_any_case(monkeypatch, blocked):
+    from evacgym.evaluation import stress as S
+
+    _no_runs(monkeypatch, (S, "_run_case"))
+    one_line_error(cli(["stress", "--quick", "--out", str(blocked)]), 2, "--out", "in the way")
+
+
+def test_batch_bench_checks_out_and_scene_before_any_run(monkeypatch, blocked, tmp_path):
+    from evacgym.evaluation import batch_bench as BB
+
+    _no_runs(monkeypatch, (BB, "bench"), (BB, "bench_door"), (BB, "bench_design"))
+    one_line_error(cli(["batch-bench", "--runs", "1", "--out", str(blocked)]), 2, "--out", "in the way")
+    one_line_error(cli(["batch-bench", "--vd", "-1", "--out", str(tmp_path / "b.json")]), 2, "--vd")
+    one_line_error(cli(["batch-bench", "--d", "nan", "--out", str(tmp_path / "b.json")]), 2, "--d")
+
+
+def test_compare_checks_door_options_before_the_design_part(monkeypatch, tmp_path):
+    from evacgym.evaluation import compare as C
+
+    _no_runs(monkeypatch, (C, "compare_designs"), (C, "compare_doors"))
+    base = ["compare", "--out", str(tmp_path / "c"), "--no-progress", "--workers", "0"]
+    one_line_error(cli([*base, "--door-layout", "three-door"]), 2, "--door-layout")
+    one_line_error(cli([*base, "--door-ppo", str(tmp_path / "none.zip")]), 2, "--door-ppo", "none.zip")
+    one_line_error(cli([*base, "--threshold-initial", "2"]), 2, "--threshold-initial")
+    one_line_error(cli([*base, "--door-vd", "-3"]), 2, "door options", "v_d")
+    (tmp_path / "blocker").write_text("x")
+    one_line_error(cli(["compare", "--out", str(tmp_path / "blocker" / "c")]), 2, "--out", "in the way")
+    assert not (tmp_path / "c" / "compare.json").exists()
+
+
+# --------------------------------------------------- --dt of compare and contextual (case 6)
+@pytest.mark.parametrize("command", ["compare", "contextual"])
+def test_compare_and_contextual_dt_must_divide_the_sample_interval(command, tmp_path):
+    p = cli([command, "--dt", "1.5e-3", "--out", str(tmp_path / "o")])
+    one_line_error(p, 2, "--dt", "divides the 0.5 s sample interval", "2.5e-3")
+    assert not (tmp_path / "o").exists()
+
+
+def test_valid_steps_parse():
+    from evacgym._cliargs import check_step, step_arg
+
+    assert [step_arg()(t) for t in ("1e-4", "2.5e-3", "0.05")] == [1e-4, 2.5e-3, 0.05]
+    for bad in (1.5e-3, 3e-4, 0.0, 0.06, float("nan")):
+        with pytest.raises(ValueError, match="--dt"):
+            check_step(bad)
+
+
+# --------------------------------------------------------- accuracy candidates (case 7)
+def test_accuracy_candidate_with_an_unknown_key_is_one_line(tmp_path):
+    p = cli(["accuracy", "--candidates", "split:1e-3:nosuch=1", "--out", str(tmp_path / "a.json")])
+    one_line_error(p, 2, "--candidates", "split:1e-3:nosuch=1", "'nosuch'", "skin", "far_every")
+
+
+def test_accuracy_candidate_keys_are_typed():
+    from evacgym.evaluation.accuracy import parse_candidates
+
+    assert parse_candidates("split:1e-3:skin=0.3")[0]["extra"] == {"skin": 0.3}
+    with pytest.raises(Exception, match="far_every must be an integer"):
+        parse_candidates("split:1e-3:far_every=1.5")
+    with pytest.raises(Exception, match="finite"):
+        parse_candidates("split:1e-3:skin=nan")
+
+
+def test_accuracy_candidate_values_are_checked_before_the_study(monkeypatch, tmp_path):
+    from evacgym.evaluation import accuracy as A
+
+    _no_runs(monkeypatch, (A, "_ensemble_run"), (A, "_trajectory_run"))
+    p = cli(["accuracy", "--candidates", "split:1e-3:skin=-1", "--seeds", "1", "--n", "4", "--traj-seeds", "0",
+             "--layouts", "none", "--out", str(tmp_path / "a.json"), "--plot", ""])
+    one_line_error(p, 2, "--candidates", "skin")
+    assert not (tmp_path / "a.json").exists()
+
+
+# ---------------------------------------------------------------- empty lists (case 8)
+@pytest.mark.parametrize("argv, flag", [
+    (["stress", "--integrators", ""], "--integrators"),
+    (["stress", "--integrators", " , "], "--integrators"),
+    (["stress", "--integrators", "euler"], "--integrators"),
+    (["bench", "--sizes", ""], "--sizes"),
+    (["bench", "--threads", ","], "--threads"),
+    (["accuracy", "--candidates", ""], "--candidates"),
+    (["accuracy", "--layouts", ""], "--layouts"),
+    (["accuracy", "--traj-dts", ""], "--traj-dts"),
+    (["compare", "--searchers", ""], "--searchers"),
+    (["compare", "--controllers", ""], "--controllers"),
+    (["compare", "--budgets", ""], "--budgets"),
+    (["compare", "--layout", ""], "--layout"),
+    (["compare", "--door-layout", ""], "--door-layout"),
+    (["contextual", "--methods", ""], "--methods"),
+    (["sweep", "--layout", "", "--dry-run"], "--layout"),
+    (["sweep", "--vd", "", "--dry-run"], "--vd"),
+    (["reproduce", "--d", ""], "d"),
+])
+def test_empty_comma_lists_are_usage_errors(argv, flag, monkeypatch, tmp_path):
+    from evacgym.evaluation import stress as S
+
+    _no_runs(monkeypatch, (S, "_run_case"))
+    if argv[0] in ("compare", "contextual", "reproduce"):
+        argv = [*argv, "--out", str(tmp_path / "o")]
+    if argv[0] in ("stress", "bench", "accuracy"):
+        argv = [*argv, "--out", str(tmp_path / "o.json")]
+    one_line_error(cli(argv, cwd=tmp_path), 2, flag)

@@ -75,6 +75,30 @@ def _number(text: str):
     return v
 
 
+#: Keywords of :func:`evacgym.sfm.simulate` the study sets itself (not a candidate's ``key=value``).
+_STUDY_SETS = {"scene", "seed", "params", "n_agents", "dt", "integrator", "time_limit", "measure", "reading",
+               "record", "positions", "velocities", "stages", "progress"}
+
+
+def candidate_keys() -> dict[str, str]:
+    """The ``key=value`` extras a candidate may give: numeric keywords of :func:`evacgym.sfm.simulate`
+    the study does not set itself, name -> ``"int"`` or ``"float"`` (``cut``/``cutoff`` aside)."""
+    import inspect
+
+    from ..sfm import simulate
+
+    out = {}
+    for name, p in inspect.signature(simulate).parameters.items():
+        kinds = {k.strip() for k in str(p.annotation).split("|")}
+        if name in _STUDY_SETS:
+            continue
+        if "float" in kinds:
+            out[name] = "float"
+        elif "int" in kinds:
+            out[name] = "int"
+    return out
+
+
 def parse_candidates(text: str) -> list[dict]:
     """``"split:1e-3,velocity_verlet:2e-4:cut=0.5,split:1e-3:mts=2"`` -> settings.
 
@@ -104,8 +128,16 @@ def parse_candidates(text: str) -> list[dict]:
                 raise argparse.ArgumentTypeError(f"candidate {item!r}: {k} must be a number, got {v!r}") from exc
             if k in ("cut", "cutoff"):
                 s["cutoff"] = bounded_float(0.0, 20.0)(v)
-            else:
-                extra[k] = val
+                continue
+            allowed = candidate_keys()
+            if k not in allowed:
+                raise argparse.ArgumentTypeError(
+                    f"candidate {item!r}: unknown key {k!r}; allowed: cut, {', '.join(sorted(allowed))}")
+            if not math.isfinite(val):
+                raise argparse.ArgumentTypeError(f"candidate {item!r}: {k} must be a finite number, got {v!r}")
+            if allowed[k] == "int" and not isinstance(val, int):
+                raise argparse.ArgumentTypeError(f"candidate {item!r}: {k} must be an integer, got {v!r}")
+            extra[k] = val
         if extra:
             s["extra"] = extra
         k_ = round(0.5 / dt)
@@ -421,8 +453,7 @@ def overall(settings: list[dict], per_layout: dict[str, list[dict]]) -> list[dic
 
 # ----------------------------------------------------------------------------- output
 def _atomic_json(path: str, data: dict) -> None:
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = f"{path}.tmp{os.getpid()}"
+    from .._fileio import atomic_write_json
 
     def clean(o):
         if isinstance(o, float) and not math.isfinite(o):
@@ -432,9 +463,7 @@ def _atomic_json(path: str, data: dict) -> None:
         if isinstance(o, (list, tuple)):
             return [clean(v) for v in o]
         return o
-    with open(tmp, "w") as f:
-        json.dump(clean(data), f, indent=1)
-    os.replace(tmp, path)
+    atomic_write_json(path, clean(data))
 
 
 def _plot(path: str, per_layout: dict[str, list[dict]], tolerance: float) -> None:
@@ -443,7 +472,6 @@ def _plot(path: str, per_layout: dict[str, list[dict]], tolerance: float) -> Non
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     lays = list(per_layout)
     fig, axes = plt.subplots(len(lays), len(METRICS), figsize=(3.6 * len(METRICS), 3.0 * len(lays)), squeeze=False)
     colours = {"velocity_verlet": "tab:blue", "split": "tab:orange"}
@@ -478,10 +506,9 @@ def _plot(path: str, per_layout: dict[str, list[dict]], tolerance: float) -> Non
     fig.suptitle(f"work–precision vs VV 1e-4 (dotted: its wall time; dashed: {tolerance:.0%}; o accurate on "
                  "that metric, x not; blue VV, orange split)", fontsize=9)
     fig.tight_layout()
-    tmp = f"{path}.tmp{os.getpid()}.png"
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    os.replace(tmp, path)
+    from .._fileio import atomic_savefig
+
+    atomic_savefig(fig, path, dpi=100)
 
 
 def _fmt(v, spec=".3g") -> str:
@@ -550,8 +577,32 @@ def markdown_tables(data: dict) -> str:
     return "\n".join(lines)
 
 
+def preflight(settings: list[dict], layouts: list[dict], base: dict) -> None:
+    """Check every setting's engine options in every layout with the engine's own input checks (one
+    step of two agents each), so a bad ``key=value`` fails before the study, not after hours."""
+    from ..sfm import SimulationError, simulate
+
+    _quiet()
+    for lay in layouts:
+        for st in settings:
+            try:
+                simulate(_layout(lay), seed=0, params=_params(base["vd"], st["cutoff"]), n_agents=2, dt=st["dt"],
+                         integrator=st["integrator"], time_limit=st["dt"], measure=(),
+                         **({"reading": base["reading"]} if base.get("reading") else {}), **st.get("extra", {}))
+            except SimulationError:
+                pass  # a physical outcome, reported by the study
+            except (ValueError, TypeError) as exc:
+                raise ValueError(f"--candidates {_label(st)} in {layout_key(lay)}: {exc}") from None
+
+
 def run(args: argparse.Namespace) -> int:
+    from .._fileio import check_writable
     from ..sfm import DEFAULT_DT, DEFAULT_INTEGRATOR
+
+    # outputs first: a study of hours must not end on an unwritable path
+    check_writable(args.out, "--out")
+    if args.plot:
+        check_writable(args.plot, "--plot")
 
     default = {"integrator": DEFAULT_INTEGRATOR, "dt": DEFAULT_DT, "cutoff": 1.0}
     candidates = [c for c in args.candidates if _key(c) != _key(REFERENCE)]
@@ -569,10 +620,17 @@ def run(args: argparse.Namespace) -> int:
 
         get_reading(args.reading)  # an unknown reading fails before any run
         base["reading"] = args.reading
+    if not args.skip_ensemble:
+        preflight(settings, args.layouts, base)
     previous = {}
     if args.resume and os.path.exists(args.out):
-        with open(args.out) as f:
-            previous = json.load(f)
+        try:
+            with open(args.out) as f:
+                previous = json.load(f)
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ValueError(f"--resume: cannot read {args.out}: {exc}") from None
+        if not isinstance(previous, dict):
+            raise ValueError(f"--resume: {args.out} is not an accuracy study's JSON")
         pc = previous.get("config", {})
         if any(pc.get(k) != v for k, v in base.items()):
             print(f"--resume: {args.out} has another configuration ({pc}); nothing reused")

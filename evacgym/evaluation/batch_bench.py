@@ -22,7 +22,8 @@ import argparse
 import os
 import time
 
-from .._fileio import atomic_write_json
+from .._cliargs import real_arg
+from .._fileio import atomic_write_json, check_writable
 
 
 def _positive_int(text: str) -> int:
@@ -39,9 +40,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--runs", type=_positive_int, default=64, help="evacuations (default 64)")
     p.add_argument("--n", type=_positive_int, default=200, help="agents per evacuation (default 200)")
     p.add_argument("--layout", choices=("none", "one-door", "two-door"), default="one-door")
-    p.add_argument("--d", type=float, default=4.0, help="vestibule width [agent diameters]")
-    p.add_argument("--w", type=float, default=6.0, help="vestibule door width [agent diameters]")
-    p.add_argument("--vd", type=float, default=6.0, help="desired speed [m/s]")
+    p.add_argument("--d", type=real_arg(0, 100, low_open=True), default=4.0, help="vestibule width [agent diameters]")
+    p.add_argument("--w", type=real_arg(0, 100, low_open=True), default=6.0,
+                   help="vestibule door width [agent diameters]")
+    p.add_argument("--vd", type=real_arg(0, 20, low_open=True, unit="m/s"), default=6.0, help="desired speed [m/s]")
     p.add_argument("--threads", type=_positive_int, default=2, help="threads of the parallel batch (default 2)")
     p.add_argument("--envs", type=_positive_int, default=8, help="envs of the vector-env benchmarks (default 8)")
     p.add_argument("--env-steps", type=_positive_int, default=20,
@@ -170,7 +172,14 @@ def bench_design(steps: int, n: int, threads: int, envs: int = 2) -> dict:
 
 
 def run(args) -> int:
+    from ..sfm import make_layout
+
+    check_writable(args.out, "--out")  # before the benchmarks, not after
     d = None if args.layout == "none" else args.d
+    try:
+        make_layout(args.layout, d, args.w)  # d and w against the layout's own limits
+    except ValueError as exc:
+        raise ValueError(f"--d/--w: {exc}") from None
     t = args.threads
     result: dict = {}
     ok = True

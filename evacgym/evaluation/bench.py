@@ -336,11 +336,9 @@ def bench_ours_open(args, kappa_t: float, n: int = 200) -> float:
 
 # ------------------------------------------------------------------------------ driver
 def _atomic_json(path: str, data) -> None:
-    os.makedirs(os.path.dirname(os.path.abspath(path)) or ".", exist_ok=True)
-    tmp = f"{path}.tmp{os.getpid()}"
-    with open(tmp, "w") as f:
-        json.dump(data, f, indent=1)
-    os.replace(tmp, path)
+    from .._fileio import atomic_write_json
+
+    atomic_write_json(path, data)
 
 
 REFERENCE_POINTS = {"lammps": {200: 110.0, 20000: 155.0}, "jupedsim_evacuation": 5500.0,
@@ -350,9 +348,14 @@ REFERENCE_POINTS = {"lammps": {200: 110.0, 20000: 155.0}, "jupedsim_evacuation":
 def run(args: argparse.Namespace) -> int:
     import numba
 
+    from .._fileio import check_writable
+    from .._cliargs import check_step
     from ..sfm.integrate import integrator_code
 
+    check_writable(args.out, "--out")  # before hours of timing, not after
     integrator_code(args.integrator)
+    if args.skips:  # the skip items run measured evacuations: their step must divide the sample interval
+        check_step(args.skip_dt or args.dt, "--skip-dt" if args.skip_dt else "--dt (with --skips)")
     maxt = numba.config.NUMBA_NUM_THREADS
     threads = args.threads or sorted({1, maxt})
     for t in threads:

@@ -59,6 +59,8 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
+from .._cliargs import step_arg
+
 __all__ = ["add_arguments", "run", "compare_designs", "compare_doors", "budgets_from_fractions"]
 
 #: Door-control comparison seeds start here (training uses [0, 1e6), its evaluation 1e6 + i).
@@ -622,7 +624,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="comma-separated layouts, each compared on its own (default one-door,two-door)")
     g.add_argument("--n-agents", type=int, default=200, help="agents (default 200, the paper's)")
     g.add_argument("--vd", type=float, default=6.0, help="desired speed [m/s] (6)")
-    g.add_argument("--dt", type=float, default=None, help="engine step [s] (default: the env's, the engine's DEFAULT_DT)")
+    g.add_argument("--dt", type=step_arg(), default=None,
+                   help="engine step [s], dividing the 0.5 s sample interval (default: the env's, the engine's DEFAULT_DT)")
     g.add_argument("--time-limit", type=float, default=60.0, help="simulated time limit per run [s] (60)")
     g.add_argument("--k", type=int, default=2, help="initial conditions per design evaluation (2)")
     g.add_argument("--seed-pool", type=int, default=10,
@@ -660,10 +663,77 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                     help="opening at the start: 'best-static' (default), 'open', or a number in [0, 1]")
 
 
+def _door_plan(args: argparse.Namespace) -> tuple[dict, dict]:
+    """The doors part's inputs, checked before anything runs: ``({layout: (env kwargs, models)},
+    threshold)``. Each layout's DoorControl-v1 is built once (its own checks, one-line errors
+    naming the value); the PPO models must exist and fit that env."""
+    from ..envs.door_control import DoorControlEnv
+    from ..training.train_door_control import env_kwargs_from
+
+    door_layouts = _parse_list("--door-layout", args.door_layout, LAYOUTS)
+    init = args.threshold_initial
+    if init not in ("best-static", "open"):
+        try:
+            f = float(init)
+        except ValueError:
+            f = math.nan
+        if not 0.0 <= f <= 1.0:
+            raise ValueError(f"--threshold-initial must be 'best-static', 'open' or a number in [0, 1], "
+                             f"got {init!r}")
+    threshold = {"target": args.rho_target, "band": args.rho_band, "step": args.threshold_step,
+                 "f_min": args.threshold_min, "initial": init}
+    plan = {}
+    for layout in door_layouts:
+        env_kwargs = {**env_kwargs_from(args, prefix="door-"), "layout": layout}
+        try:
+            env = DoorControlEnv(**env_kwargs)
+        except (ValueError, TypeError) as exc:
+            raise ValueError(f"door options ({layout}): {exc}") from None
+        full = {**env_kwargs, "dt": env.dt}
+        env.close()
+        models = [m.strip().replace("{layout}", layout) for m in (args.door_ppo or "").split(",") if m.strip()]
+        for m in models:
+            if not Path(m).is_file():
+                raise ValueError(f"--door-ppo: no model file {m}")
+            _check_ppo_config(m, full)
+        plan[layout] = (env_kwargs, models)
+    return plan, threshold
+
+
+def _check_ppo_config(model: str, env_kwargs: dict) -> None:
+    """``ValueError`` if the model's ``config.json`` (next to it) names another env configuration."""
+    from ..training.config import env_kwargs_of
+
+    cfg = Path(model).parent / "config.json"
+    if not cfg.exists():
+        return
+    try:
+        saved = json.loads(cfg.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"--door-ppo {model}: cannot read {cfg}: {exc}") from None
+    trained_env = env_kwargs_of(saved) if "env" in saved else saved.get("env_kwargs", {})
+    diff = {k: (trained_env.get(k), v) for k, v in env_kwargs.items() if trained_env.get(k) != v}
+    if diff:
+        raise ValueError(f"--door-ppo {model} was trained on another DoorControl-v1 configuration: "
+                         f"{diff} (trained, here)")
+
+
 def run(args: argparse.Namespace) -> int:
+    from .._fileio import check_writable
     from .executors import make_search_executor
 
     out = Path(args.out)
+    # every output path and both parts' options before any simulation: the design part may take hours
+    names = ["compare.json", "compare.md", "compare.png"] + (["summary.png"] if args.part != "doors" else [])
+    for name in names:
+        check_writable(out / name, "--out")
+    if args.store:
+        check_writable(args.store, "--store")
+    if args.part in ("all", "design"):
+        _parse_list("--layout", args.layout, LAYOUTS)
+        _parse_floats("--budgets", args.budgets)
+    if args.part in ("all", "doors"):
+        _door_plan(args)
     out.mkdir(parents=True, exist_ok=True)
     progress = not args.no_progress
     searchers = _parse_list("--searchers", args.searchers, SEARCHER_NAMES)
@@ -732,22 +802,9 @@ def _run(args, out, progress, searchers, controllers, config, result, md, execut
             result["design_summary"] = design_summary(result["design"])
             md.insert(2, _summary_markdown(result["design_summary"]))
     if args.part in ("all", "doors"):
-        door_layouts = _parse_list("--door-layout", args.door_layout, LAYOUTS)
-        if args.threshold_initial not in ("best-static", "open"):
-            try:
-                float(args.threshold_initial)
-            except ValueError:
-                raise ValueError(f"--threshold-initial must be 'best-static', 'open' or a number in [0, 1], "
-                                 f"got {args.threshold_initial!r}") from None
-        threshold = {"target": args.rho_target, "band": args.rho_band, "step": args.threshold_step,
-                     "f_min": args.threshold_min, "initial": args.threshold_initial}
+        door_plan, threshold = _door_plan(args)  # checked in run() already; the same values
         result["doors"] = {}
-        for layout in door_layouts:
-            env_kwargs = {**env_kwargs_from(args, prefix="door-"), "layout": layout}
-            models = [m.strip().replace("{layout}", layout) for m in (args.door_ppo or "").split(",") if m.strip()]
-            for m in models:
-                if not Path(m).exists():
-                    raise ValueError(f"--door-ppo: no model file {m}")
+        for layout, (env_kwargs, models) in door_plan.items():
             if progress:
                 print(f"== door controllers, {layout}", file=sys.stderr, flush=True)
             res = compare_doors(env_kwargs, controllers=controllers, seeds=args.door_seeds,

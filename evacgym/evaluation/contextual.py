@@ -44,7 +44,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .._cliargs import int_arg, real_arg
+from .._cliargs import int_arg, real_arg, step_arg
 
 __all__ = ["add_arguments", "run", "contextual_study", "test_contexts", "training_points", "bootstrap_regret",
            "TRAIN_SEED_BASE", "COARSE_D", "COARSE_W", "METHODS"]
@@ -496,8 +496,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--methods", default=",".join(METHODS), help=f"subset of {','.join(METHODS)} (run in this order)")
     p.add_argument("--reference-seeds", type=int_arg(1, 30), default=3, help="seeds of the reference grid (3)")
     p.add_argument("--reeval-seeds", type=int_arg(1, 1000), default=5, help="fresh seeds of the re-evaluation (5)")
-    p.add_argument("--dt", type=real_arg(0, 0.05, low_open=True, unit="s"), default=None,
-                   help="engine step [s] (default: the engine's)")
+    p.add_argument("--dt", type=step_arg(), default=None,
+                   help="engine step [s], dividing the 0.5 s sample interval (default: the engine's)")
     p.add_argument("--time-limit", type=real_arg(0, 1e5, low_open=True, unit="s"), default=100.0,
                    help="simulated time limit per run [s] (100)")
     p.add_argument("--seed", type=int_arg(0, 2**31 - 1), default=0, help="seed of contexts, training points, methods (0)")
@@ -523,7 +523,12 @@ def run(args: argparse.Namespace) -> int:
     if args.test_contexts > n_range[1] - n_range[0] + 1:
         raise ValueError(f"--test-contexts must be <= the number of agent counts in --n-range "
                          f"({n_range[1] - n_range[0] + 1}), got {args.test_contexts}")
+    from .._fileio import check_writable
+
     out = Path(args.out)
+    for name in ("contextual.json", "contextual.md", "contextual.png"):  # before any simulation
+        check_writable(out / name, "--out")
+    check_writable(args.store or (out / "runs.sqlite"), "--store")
     out.mkdir(parents=True, exist_ok=True)
     command = "evacgym contextual " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["contextual"] else None
     config = {"command": command, "args": {k: v for k, v in vars(args).items() if not k.startswith("_")}}

@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+from .._cliargs import step_arg
 from .._fileio import atomic_write_json, atomic_write_text
 
 __all__ = ["Plan", "PRESETS", "plan_tasks", "analyse", "write_report", "make_figures", "reproduce",
@@ -569,7 +570,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     o.add_argument("--seeds-large", dest="seeds_large", type=int, help="seeds per point at --n-large (0 skips it)")
     o.add_argument("--d-large", dest="d_large", help="vestibule widths at --n-large")
     o.add_argument("--w-large", dest="w_large", help="door widths at --n-large")
-    o.add_argument("--dt", type=float, help="time step [s] (default: the engine's default)")
+    o.add_argument("--dt", type=step_arg(), help="time step [s], dividing the 0.5 s sample interval "
+                                                 "(default: the engine's default)")
     o.add_argument("--reading", help="run under a named reading of the paper's unstated choices "
                                      "(evacgym.sfm.readings: spec, paper-literal, exit-slip, or a JSON file)")
     o.add_argument("--time-limit", dest="time_limit", type=float, help="simulated time limit [s] (default 300)")
@@ -625,7 +627,13 @@ def _command(args: argparse.Namespace) -> str:
 def run(args: argparse.Namespace) -> int:
     from .executors import make_executor
 
+    from .._fileio import check_link, check_writable
+
     plan = plan_from_args(args)
+    out = Path(args.out)
+    # the outputs before any run: the store (not through a link out of --out) and the report
+    check_link(out / "runs.sqlite", "store")
+    check_writable(out / ("estimate.json" if args.estimate is not None else "REPORT.md"), "--out")
     executor = make_executor(args.workers, args.scheduler)
     cmd = _command(args)
     if args.estimate is not None:

@@ -35,11 +35,26 @@ MAX_OVERLAP = 1.5 * RADIUS
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--integrators", default="velocity_verlet,split")
+    p.add_argument("--integrators", type=_integrators, default=["velocity_verlet", "split"],
+                   help="comma-separated integrators (default velocity_verlet,split)")
     p.add_argument("--duration", type=bounded_float(0.0, 600.0, lo_open=True), default=3.0,
                    help="simulated seconds per case, in (0, 600] (default 3)")
     p.add_argument("--quick", action="store_true", help="fewer, shorter cases (for tests)")
     p.add_argument("--out", default="results/stress.json")
+
+
+def _integrators(text: str) -> list[str]:
+    """argparse ``type``: a non-empty comma-separated list of known integrators (one-line error)."""
+    from ..sfm.integrate import INTEGRATORS
+
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list of integrators among {INTEGRATORS}, "
+                                         f"got {text!r}")
+    bad = [n for n in names if n not in INTEGRATORS]
+    if bad:
+        raise argparse.ArgumentTypeError(f"unknown integrator {bad[0]!r}; known: {', '.join(INTEGRATORS)}")
+    return list(dict.fromkeys(names))
 
 
 def _default_dt(integrator: str) -> float:
@@ -253,9 +268,13 @@ def cases(integrators: list[str], quick: bool) -> list[tuple]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .._fileio import atomic_write_json, check_writable
     from ..sfm.integrate import integrator_code
 
-    integrators = [s.strip() for s in args.integrators.split(",") if s.strip()]
+    check_writable(args.out, "--out")  # before the cases, not after
+    integrators = args.integrators if isinstance(args.integrators, list) else _integrators(args.integrators)
+    if not integrators:
+        raise ValueError("--integrators: no integrator given")
     for i in integrators:
         integrator_code(i)
     if not 0 < args.duration <= 600:
@@ -276,11 +295,7 @@ def run(args: argparse.Namespace) -> int:
     out = {"duration_s": duration, "max_overlap_bound_m": MAX_OVERLAP, "max_step_fraction_of_B": MAX_STEP_FRACTION,
            "max_step_bound_m": max_step_bound(), "cases": rows,
            "violations": sum(r["outcome"] == "VIOLATION" for r in rows), "all_pass": all(r["pass"] for r in rows)}
-    os.makedirs(os.path.dirname(os.path.abspath(args.out)) or ".", exist_ok=True)
-    tmp = f"{args.out}.tmp{os.getpid()}"
-    with open(tmp, "w") as f:
-        json.dump(out, f, indent=1)
-    os.replace(tmp, args.out)
+    atomic_write_json(args.out, out)
     print(f"{sum(r['pass'] for r in rows)}/{len(rows)} cases as expected, {out['violations']} silent violations; "
           f"wrote {args.out}")
     return 0 if out["all_pass"] else 1
