@@ -297,15 +297,17 @@ def test_valid_steps_parse():
 # --------------------------------------------------------- accuracy candidates (case 7)
 def test_accuracy_candidate_with_an_unknown_key_is_one_line(tmp_path):
     p = cli(["accuracy", "--candidates", "split:1e-3:nosuch=1", "--out", str(tmp_path / "a.json")])
-    one_line_error(p, 2, "--candidates", "split:1e-3:nosuch=1", "'nosuch'", "skin", "far_every")
+    one_line_error(p, 2, "--candidates", "split:0.001:nosuch=1", "unknown key 'nosuch'", "skin", "far_every")
 
 
 def test_accuracy_candidate_keys_are_typed():
-    from evacgym.evaluation.accuracy import parse_candidates
+    from evacgym.evaluation.accuracy import check_candidates, parse_candidates
 
-    assert parse_candidates("split:1e-3:skin=0.3")[0]["extra"] == {"skin": 0.3}
-    with pytest.raises(Exception, match="far_every must be an integer"):
-        parse_candidates("split:1e-3:far_every=1.5")
+    check_candidates(parse_candidates("split:1e-3:skin=0.3,split:1e-3:far_every=2"))
+    with pytest.raises(ValueError, match="far_every must be an integer"):
+        check_candidates(parse_candidates("split:1e-3:far_every=1.5"))
+    with pytest.raises(ValueError, match="unknown key 'mts'"):
+        check_candidates(parse_candidates("split:1e-3:mts=2"))
     with pytest.raises(Exception, match="finite"):
         parse_candidates("split:1e-3:skin=nan")
 

@@ -99,6 +99,26 @@ def candidate_keys() -> dict[str, str]:
     return out
 
 
+def _spec(s: dict) -> str:
+    """A setting as ``--candidates`` writes it (``split:0.001:cut=0.5:skin=0.3``)."""
+    cut = "" if s["cutoff"] == 1.0 else f":cut={s['cutoff']:g}"
+    return f"{s['integrator']}:{s['dt']:g}{cut}" + "".join(f":{k}={v}" for k, v in sorted(s.get("extra", {}).items()))
+
+
+def check_candidates(settings: list[dict]) -> None:
+    """``ValueError`` (one line, naming the candidate) for a ``key=value`` extra that
+    :func:`evacgym.sfm.simulate` does not take as a number (:func:`candidate_keys`), or an
+    integer option given a fraction. Checked when the study starts, before any run."""
+    allowed = candidate_keys()
+    for s in settings:
+        for k, v in s.get("extra", {}).items():
+            if k not in allowed:
+                raise ValueError(f"--candidates {_spec(s)}: unknown key {k!r}; allowed: cut, "
+                                 f"{', '.join(sorted(allowed))}")
+            if allowed[k] == "int" and not (isinstance(v, int) and not isinstance(v, bool)):
+                raise ValueError(f"--candidates {_spec(s)}: {k} must be an integer, got {v!r}")
+
+
 def parse_candidates(text: str) -> list[dict]:
     """``"split:1e-3,velocity_verlet:2e-4:cut=0.5,split:1e-3:mts=2"`` -> settings.
 
@@ -129,14 +149,8 @@ def parse_candidates(text: str) -> list[dict]:
             if k in ("cut", "cutoff"):
                 s["cutoff"] = bounded_float(0.0, 20.0)(v)
                 continue
-            allowed = candidate_keys()
-            if k not in allowed:
-                raise argparse.ArgumentTypeError(
-                    f"candidate {item!r}: unknown key {k!r}; allowed: cut, {', '.join(sorted(allowed))}")
             if not math.isfinite(val):
                 raise argparse.ArgumentTypeError(f"candidate {item!r}: {k} must be a finite number, got {v!r}")
-            if allowed[k] == "int" and not isinstance(val, int):
-                raise argparse.ArgumentTypeError(f"candidate {item!r}: {k} must be an integer, got {v!r}")
             extra[k] = val
         if extra:
             s["extra"] = extra
@@ -592,7 +606,7 @@ def preflight(settings: list[dict], layouts: list[dict], base: dict) -> None:
             except SimulationError:
                 pass  # a physical outcome, reported by the study
             except (ValueError, TypeError) as exc:
-                raise ValueError(f"--candidates {_label(st)} in {layout_key(lay)}: {exc}") from None
+                raise ValueError(f"--candidates {_spec(st)} in {layout_key(lay)}: {exc}") from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -620,6 +634,7 @@ def run(args: argparse.Namespace) -> int:
 
         get_reading(args.reading)  # an unknown reading fails before any run
         base["reading"] = args.reading
+    check_candidates(settings)
     if not args.skip_ensemble:
         preflight(settings, args.layouts, base)
     previous = {}

@@ -39,6 +39,7 @@ import inspect
 import json
 import math
 import os
+import re
 import socket
 import sys
 import time
@@ -545,9 +546,20 @@ class Grid:
                 try:
                     make_layout(lay, d, w)  # validates d and w (ValueError naming them)
                 except ValueError as exc:
+                    msg = str(exc)
+                    if not re.match(r"(d|w|door_width)\b", msg):  # e.g. a tiny d whose region is empty
+                        culprit = "w"
+                        if d is not None:
+                            try:  # w fine with the layout's default d: then d is at fault
+                                make_layout(lay, d0, w)
+                                culprit = "d"
+                            except ValueError:
+                                pass
+                        geo_s = f"w={w!r}" if d is None else f"d={d!r}, w={w!r}"
+                        msg = f"{culprit} ({lay} {geo_s}): {msg}"
                     if lay == "none" and self.none_w is not None:
-                        raise ValueError(f"none_w: {exc}") from None
-                    raise
+                        raise ValueError(f"none_w: {msg}") from None
+                    raise ValueError(msg) from None
                 geo.append((lay, d, w))
         out = []
         for lay, d, w in geo:
