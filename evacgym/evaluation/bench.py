@@ -19,7 +19,6 @@ evacuations; ``--peers`` times JuPedSim's SocialForceModel and PySocialForce whe
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import time

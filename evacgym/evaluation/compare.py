@@ -774,7 +774,6 @@ def _run(args, out, progress, searchers, controllers, config, result, md, execut
     from ..agents.design_problem import DesignProblem
     from ..envs.design import PAPER_W_GRID
     from .design_evaluator import DesignEvaluator
-    from ..training.train_door_control import env_kwargs_from
     from ..training.train_design import write_json
 
     if args.resolution < 0:

@@ -16,9 +16,7 @@ steps too large for the integrator.
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
 import time
 
 import numpy as np
