@@ -13,7 +13,7 @@ from ..agents._ci import mean_ci, t975  # one implementation (agents may not imp
 __all__ = ["t975", "mean_ci", "aggregate", "POINT_KEYS", "format_table", "iqm", "stratified_bootstrap_ci"]
 
 #: Columns that identify a grid point (rows that differ only in seed are averaged).
-POINT_KEYS = ("layout", "d", "w", "v_d", "n_agents", "dt", "time_limit", "options", "engine_version")
+POINT_KEYS = ("layout", "d", "w", "design", "v_d", "n_agents", "dt", "time_limit", "options", "engine_version")
 
 _MEASURES = {
     "J": "flow", "rho": "mean_inner_density", "overlap": "mean_overlap", "p_exit": "p_block_exit",
@@ -43,11 +43,30 @@ def aggregate(rows: Iterable[Mapping[str, Any]], by: Sequence[str] = POINT_KEYS)
             rec[f"{name}_sem"] = s["sem"]
             rec[f"{name}_ci"] = s["ci"]
             rec[f"{name}_n"] = s["n"]
+        kinds = sorted({k for r in ok if r.get("p_block") for k in _pblock(r)})
+        rec["p_block"] = {k: mean_ci(_pblock(r).get(k) for r in ok)["mean"] for k in kinds}  # per site kind
         rec["J_values"] = [float(r["flow"]) for r in fin]
         rec["rho_values"] = [r.get("mean_inner_density") for r in fin]
         out.append(rec)
     out.sort(key=lambda r: tuple((0, "") if r.get(k) is None else (1, r.get(k)) for k in by))
     return out
+
+
+def _pblock(row: Mapping[str, Any]) -> dict:
+    pb = row.get("p_block")
+    if isinstance(pb, str):
+        import json
+
+        pb = json.loads(pb)
+    return dict(pb or {})
+
+
+def _design_text(design: Any) -> str:
+    """A family's parameters beyond d and w, e.g. ``offset=0 radius=0.3``."""
+    import json
+
+    d = json.loads(design) if isinstance(design, str) else dict(design)
+    return " ".join(f"{k}={_f(v, 'g')}" for k, v in sorted(d.items()))
 
 
 def _f(v: Any, fmt: str = ".3g") -> str:
@@ -69,6 +88,7 @@ def format_table(points: Sequence[Mapping[str, Any]], limit: int = 60) -> str:
             f"{p['layout']:<9} {_f(p['d'], 'g'):>4} {_f(p['w'], 'g'):>5} {_f(p['v_d'], 'g'):>4} {p['n_agents']:>5} "
             f"{_f(p['dt'], 'g'):>7} {p['n_runs']:>4}  {j:>15} {_f(p['rho'], '.2f'):>6} {_f(p['overlap'], '.4f'):>8} "
             f"{_f(p['p_exit'], '.2f'):>6} {_f(p['p_vestibule'], '.2f'):>6} {_f(p['p_inside'], '.2f'):>6}"
+            + (f"  {_design_text(p.get('design'))}" if p.get("design") else "")
             + (f"  ({p['n_unfinished']} unfinished)" if p["n_unfinished"] else "")
             + (f"  ({p['n_error']} errors)" if p["n_error"] else ""))
     if len(points) > limit:

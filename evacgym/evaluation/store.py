@@ -51,6 +51,7 @@ COLUMNS: dict[str, str] = {
     "p_block_vestibule_door": "REAL", "p_block_inside_vestibule": "REAL", "steps": "INTEGER",
     "agent_steps": "INTEGER", "error": "TEXT", "summary": "TEXT",
     "validated": "INTEGER", "max_step_m": "REAL", "validation": "TEXT",
+    "design": "TEXT", "p_block": "TEXT",
     "wall_time_s": "REAL", "ns_per_agent_step": "REAL", "worker": "TEXT", "created_at": "TEXT",
 }
 
@@ -61,7 +62,7 @@ DETERMINISTIC_COLUMNS: tuple[str, ...] = tuple(
 
 _BOOL = ("finished", "validated")
 #: Columns added after schema 1: a store without them gains them (NULL in its old rows).
-_ADDED_COLUMNS = ("validated", "max_step_m", "validation")
+_ADDED_COLUMNS = ("validated", "max_step_m", "validation", "design", "p_block")
 
 _CLAIMS_TABLE = ("CREATE TABLE IF NOT EXISTS claims (key TEXT PRIMARY KEY, host TEXT NOT NULL, pid INTEGER NOT NULL, "
                  "at TEXT NOT NULL)")
@@ -167,6 +168,8 @@ class ResultStore:
                     with self._con:
                         for c in (c for c in _ADDED_COLUMNS if c in missing):
                             self._con.execute(f"ALTER TABLE runs ADD COLUMN {c} {COLUMNS[c]}")
+                        if "p_block" in missing:  # every site kind by name, from the summary an old row kept
+                            self._backfill_p_block()
                     missing = set()
                 if missing:
                     raise ValueError(f"store {str(self.path)!r} is not an evacgym results store (its runs table "
@@ -175,6 +178,13 @@ class ResultStore:
             raise ValueError(f"store {str(self.path)!r} cannot be used: {exc} (a corrupt file, or not an "
                              "evacgym results store)") from None
         self._con.row_factory = sqlite3.Row
+
+    def _backfill_p_block(self) -> None:
+        rows = self._con.execute("SELECT key, summary FROM runs WHERE summary IS NOT NULL").fetchall()
+        for key, summary in rows:
+            pb = json.loads(summary).get("p_block")
+            if pb is not None:
+                self._con.execute("UPDATE runs SET p_block = ? WHERE key = ?", (json.dumps(pb, sort_keys=True), key))
 
     # ----------------------------------------------------------------------------- context
     def close(self) -> None:

@@ -49,14 +49,31 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 __all__ = [
     "Task", "Grid", "SweepSpec", "SweepReport", "parse_values", "parse_seeds", "engine_default_dt",
-    "engine_version", "engine_source_hash", "run_task", "run_sweep", "load_spec", "LAYOUT_DEFAULTS",
+    "engine_version", "engine_source_hash", "run_task", "run_sweep", "load_spec",
     "engine_options", "check_options", "grid_from_mapping", "ROW_MEASUREMENTS", "preflight", "MAX_SEED",
     "MAX_TASKS",
 ]
 
-#: Default ``(d, w)`` per layout when the grid does not give them (the paper's optima; ``w`` = exit width for "none").
-LAYOUT_DEFAULTS: dict[str, tuple[float | None, float]] = {"none": (None, 4.0), "one-door": (4.0, 6.0),
-                                                           "two-door": (4.0, 8.0)}
+
+
+def _paper_defaults(layout: str) -> tuple[float | None, float] | None:
+    """Default ``(d, w)`` of one of the paper's families (its schema's defaults: the paper's optima,
+    ``w`` = exit width for the bare room), swept on the (d, w) path; ``None`` for any other family."""
+    from ..sfm.paper_families import PAPER_FAMILIES
+
+    for fam in PAPER_FAMILIES:
+        if fam.name == layout:
+            dv = fam.defaults()
+            return dv.get("d"), dv["w"]
+    return None
+
+
+def _is_bare(layout: str) -> bool:
+    """The paper's family without a vestibule (its ``w`` is the exit width, swept by ``none_w``)."""
+    from ..sfm.families import get_family
+
+    fam = get_family(layout)
+    return _paper_defaults(layout) is not None and "d" not in fam.param_names
 
 #: Arguments of :func:`evacgym.sfm.simulate` that a task sets itself (not free engine options).
 _RESERVED = {"scene", "seed", "params", "n_agents", "dt", "time_limit", "measure", "record", "positions",
@@ -65,7 +82,7 @@ _RESERVED = {"scene", "seed", "params", "n_agents", "dt", "time_limit", "measure
 #: Measured columns of a row (besides the task's own fields).
 ROW_MEASUREMENTS = ("status", "finished", "flow", "evacuated", "n_target", "t_e", "t_end", "mean_inner_density",
                     "mean_overlap", "p_block_exit", "p_block_vestibule_door", "p_block_inside_vestibule", "steps",
-                    "agent_steps", "error", "validated", "max_step_m", "validation")
+                    "agent_steps", "error", "validated", "max_step_m", "validation", "p_block")
 
 
 def engine_version() -> str:
@@ -227,8 +244,9 @@ def parse_seeds(spec: Any, seed_base: int = 0, *, max_count: int = 10**8) -> lis
 
 
 def _parse_layouts(spec: Any) -> list[str]:
-    from ..sfm import LAYOUT_KINDS
+    from ..sfm.families import family_names
 
+    LAYOUT_KINDS = family_names()  # every registered scene family
     if isinstance(spec, str):
         spec = [p.strip() for p in spec.split(",") if p.strip()]
     elif not isinstance(spec, (list, tuple)) or not all(isinstance(s, str) for s in spec):
@@ -389,7 +407,8 @@ def preflight(tasks: Sequence["Task"]) -> None:
         kw.pop("threads", None)
         try:
             params = SFMParams.paper(v_d=t.v_d, **pkw)
-            simulate(Scenario(layout=t.layout, d=t.d, w=t.w, v_d=t.v_d, n_agents=min(2, t.n_agents)), seed=t.seed,
+            simulate(Scenario(layout=t.layout, d=t.d, w=t.w, v_d=t.v_d, n_agents=min(2, t.n_agents),
+                              design=dict(t.design)), seed=t.seed,
                      params=params, dt=t.dt, time_limit=t.dt, **kw)
         except SimulationError:
             pass  # a physical outcome of the task itself, reported with its row
@@ -405,7 +424,7 @@ class Task:
 
     layout: str
     d: float | None
-    w: float
+    w: float | None
     v_d: float
     n_agents: int
     seed: int
@@ -413,21 +432,37 @@ class Task:
     time_limit: float
     options: tuple[tuple[str, Any], ...] = ()
     engine_version: str = field(default_factory=engine_version)
+    #: The scene family's parameters other than ``d`` and ``w``, sorted ``(name, value)`` pairs
+    #: (empty for the paper's families, whose tasks and keys are as before).
+    design: tuple[tuple[str, float], ...] = ()
 
     def to_dict(self) -> dict:
-        return {"layout": self.layout, "d": self.d, "w": self.w, "v_d": self.v_d, "n_agents": self.n_agents,
-                "seed": self.seed, "dt": self.dt, "time_limit": self.time_limit,
-                "options": dict(self.options), "engine_version": self.engine_version}
+        out = {"layout": self.layout, "d": self.d, "w": self.w, "v_d": self.v_d, "n_agents": self.n_agents,
+               "seed": self.seed, "dt": self.dt, "time_limit": self.time_limit,
+               "options": dict(self.options), "engine_version": self.engine_version}
+        if self.design:
+            out["design"] = dict(self.design)
+        return out
+
+    @property
+    def design_json(self) -> str | None:
+        """The ``design`` column: canonical JSON of :attr:`design`, ``None`` when empty."""
+        return json.dumps(dict(self.design), sort_keys=True, separators=(",", ":")) if self.design else None
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "Task":
         opts = d.get("options") or {}
         if isinstance(opts, str):
             opts = json.loads(opts)
-        return cls(layout=d["layout"], d=None if d.get("d") is None else float(d["d"]), w=float(d["w"]),
+        design = d.get("design") or {}
+        if isinstance(design, str):
+            design = json.loads(design)
+        return cls(layout=d["layout"], d=None if d.get("d") is None else float(d["d"]),
+                   w=None if d.get("w") is None else float(d["w"]),
                    v_d=float(d["v_d"]), n_agents=int(d["n_agents"]), seed=int(d["seed"]), dt=float(d["dt"]),
                    time_limit=float(d["time_limit"]), options=tuple(sorted(check_options(opts).items())),
-                   engine_version=str(d.get("engine_version") or engine_version()))
+                   engine_version=str(d.get("engine_version") or engine_version()),
+                   design=tuple(sorted((str(k), float(v)) for k, v in dict(design).items())))
 
     @property
     def options_json(self) -> str:
@@ -442,11 +477,13 @@ class Task:
     @property
     def point(self) -> tuple:
         """The grid point without the seed (rows with equal ``point`` are averaged together)."""
-        return (self.layout, self.d, self.w, self.v_d, self.n_agents, self.dt, self.time_limit, self.options_json)
+        return (self.layout, self.d, self.w, self.v_d, self.n_agents, self.dt, self.time_limit, self.options_json,
+                self.design_json)
 
     def label(self) -> str:
-        geo = f"w={self.w:g}" if self.d is None else f"d={self.d:g} w={self.w:g}"
-        return f"{self.layout} {geo} v_d={self.v_d:g} N={self.n_agents} seed={self.seed}"
+        parts = [f"{k}={v:g}" for k, v in (("d", self.d), ("w", self.w)) if v is not None]
+        parts += [f"{k}={v:g}" for k, v in self.design]
+        return f"{self.layout} {' '.join(parts)} v_d={self.v_d:g} N={self.n_agents} seed={self.seed}"
 
 
 @dataclass(frozen=True)
@@ -499,13 +536,45 @@ class Grid:
     time_limit: float = 300.0
     options: dict = field(default_factory=dict)
     none_w: list[float] | None = None
+    #: Values per scene-family parameter by name (``{"radius": [0.3, 0.5]}``); ``d`` and ``w`` may
+    #: be given here or as the fields above. A family's parameters not given take its defaults.
+    params: dict[str, list[float]] = field(default_factory=dict)
+
+    def _family_points(self, lay: str) -> list[dict[str, float]] | None:
+        """The designs of a family swept by schema parameter (``None``: the paper's (d, w) path)."""
+        from ..sfm.families import get_family
+
+        fam = get_family(lay)
+        if _paper_defaults(lay) is not None and not (set(self.params) - {"d", "w"}):
+            return None
+        axes = dict(self.params)
+        for k, v in (("d", self.d), ("w", self.w)):
+            if v is not None and k in fam.param_names:
+                axes.setdefault(k, v)
+        unknown = set(axes) - set(fam.param_names)
+        if unknown:
+            raise ValueError(f"params: family {lay!r} has no parameter(s) {sorted(unknown)}; "
+                             f"its parameters are {fam.param_names}")
+        points: list[dict[str, float]] = [{}]
+        try:
+            for p in fam.params:
+                vals = axes.get(p.name, [p.default])
+                points = [dict(pt, **{p.name: p.check(v)}) for pt in points for v in vals]
+        except ValueError as exc:
+            raise ValueError(f"params: {exc}") from None
+        return points
 
     def size(self) -> int:
         """The number of tasks :meth:`tasks` gives (computed without building them)."""
-        vest = [x for x in self.layouts if x != "none"]
+        vest = [x for x in self.layouts if not _is_bare(x)]
         n_geo = 0
         for lay in self.layouts:
-            if lay == "none":
+            if _paper_defaults(lay) is None or set(self.params) - {"d", "w"}:
+                n = 1
+                for vals in self.params.values():
+                    n *= len(vals)
+                n_geo += n * len(self.d or [0]) * len(self.w or [0])  # an upper bound
+            elif _is_bare(lay):
                 n_geo += len(self.none_w if self.none_w is not None else (self.w if (self.w and not vest) else [0]))
             else:
                 n_geo += len(self.d or [0]) * len(self.w or [0])
@@ -533,11 +602,23 @@ class Grid:
             raise ValueError(f"time_limit must be in (0, 1e5] s, got {self.time_limit!r}")
         opts = tuple(sorted(check_options(self.options).items()))
         version = engine_version()
-        geo: list[tuple[str, float | None, float]] = []
-        vest = [x for x in self.layouts if x != "none"]
+        geo: list[tuple[str, float | None, float | None, tuple]] = []
+        vest = [x for x in self.layouts if not _is_bare(x)]
         for lay in self.layouts:
-            d0, w0 = LAYOUT_DEFAULTS[lay]
-            if lay == "none":
+            points = self._family_points(lay)
+            if points is not None:  # a family swept by schema parameter
+                for pt in points:
+                    try:
+                        make_layout(lay, **pt)  # the builder's own checks (ValueError naming the parameter)
+                    except ValueError as exc:
+                        raise ValueError(f"params ({lay} {pt}): {exc}") from None
+                    rest = tuple(sorted((k, v) for k, v in pt.items() if k not in ("d", "w")))
+                    geo.append((lay, pt.get("d"), pt.get("w"), rest))
+                continue
+            d0, w0 = _paper_defaults(lay)
+            if "d" in self.params or "w" in self.params:
+                raise ValueError(f"--param d/w for {lay!r}: give them as --d / --w")
+            if _is_bare(lay):
                 ws = self.none_w if self.none_w is not None else (self.w if (self.w and not vest) else [w0])
                 pairs = [(None, w) for w in ws]
             else:
@@ -557,23 +638,24 @@ class Grid:
                                 pass
                         geo_s = f"w={w!r}" if d is None else f"d={d!r}, w={w!r}"
                         msg = f"{culprit} ({lay} {geo_s}): {msg}"
-                    if lay == "none" and self.none_w is not None:
+                    if _is_bare(lay) and self.none_w is not None:
                         raise ValueError(f"none_w: {msg}") from None
                     raise ValueError(msg) from None
-                geo.append((lay, d, w))
+                geo.append((lay, d, w, ()))
         out = []
-        for lay, d, w in geo:
+        for lay, d, w, rest in geo:
             for v in self.v_d:
                 for n in self.n_agents:
                     for dt in dts:
                         for s in self.seeds:
                             out.append(Task(layout=lay, d=d, w=w, v_d=v, n_agents=n, seed=s, dt=dt,
-                                            time_limit=self.time_limit, options=opts, engine_version=version))
+                                            time_limit=self.time_limit, options=opts, engine_version=version,
+                                            design=rest))
         return out
 
 
-_GRID_KEYS = {"layout", "layouts", "d", "w", "none_w", "v_d", "vd", "n", "n_agents", "seeds", "seed_base", "dt",
-              "time_limit", "options"}
+_GRID_KEYS = {"layout", "layouts", "family", "d", "w", "none_w", "params", "v_d", "vd", "n", "n_agents", "seeds",
+              "seed_base", "dt", "time_limit", "options"}
 
 
 def grid_from_mapping(m: Mapping[str, Any], defaults: Mapping[str, Any] | None = None) -> Grid:
@@ -599,7 +681,12 @@ def grid_from_mapping(m: Mapping[str, Any], defaults: Mapping[str, Any] | None =
                 return merged[n]
         return default
 
-    layouts = _parse_layouts(pick("layout", "layouts", default="none"))
+    layouts = _parse_layouts(pick("family", "layout", "layouts", default="none"))
+    raw_params = pick("params", default={})
+    if not isinstance(raw_params, Mapping):
+        raise ValueError(f"params must be a table/object of family parameters (NAME = VALUES), got "
+                         f"{type(raw_params).__name__} {raw_params!r}")
+    params = {str(k): parse_values(f"params.{k}", v) for k, v in raw_params.items()}
     d = pick("d")
     w = pick("w")
     none_w = pick("none_w")
@@ -619,6 +706,7 @@ def grid_from_mapping(m: Mapping[str, Any], defaults: Mapping[str, Any] | None =
         dt=parse_values("dt", dt) if dt is not None else None,
         time_limit=tl,
         options=opts,
+        params=params,
     )
 
 
@@ -746,7 +834,7 @@ def _task_inputs(t: Task) -> tuple:
     opts = dict(t.options)
     kw = {k: v for k, v in opts.items() if k in sim_opts}
     pkw = {k: v for k, v in opts.items() if k in par_opts}
-    scene = Scenario(layout=t.layout, d=t.d, w=t.w, v_d=t.v_d, n_agents=t.n_agents)
+    scene = Scenario(layout=t.layout, d=t.d, w=t.w, v_d=t.v_d, n_agents=t.n_agents, design=dict(t.design))
     return scene, SFMParams.paper(v_d=t.v_d, **pkw), kw
 
 
@@ -791,7 +879,7 @@ def _row(t: Task, res: Any, error_wall: float) -> dict:
     from ..sfm import SimulationError
 
     row: dict[str, Any] = {"key": t.key, **Task.to_dict(t), "options": t.options_json,
-                           "engine_source": engine_source_hash()}
+                           "engine_source": engine_source_hash(), "design": t.design_json}
     if isinstance(res, SimulationError):
         row.update(status="error", finished=False, flow=None, error=str(res), summary=None, validated=False,
                    validation=f"error: {res.kind}")
@@ -809,6 +897,7 @@ def _row(t: Task, res: Any, error_wall: float) -> dict:
         mean_inner_density=s["mean_inner_density"], mean_overlap=s["mean_overlap"],
         p_block_exit=pb.get("exit"), p_block_vestibule_door=pb.get("vestibule_door"),
         p_block_inside_vestibule=pb.get("inside_vestibule"), steps=int(s["steps"]),
+        p_block=json.dumps(pb, sort_keys=True),  # every site kind by name (a family may have others)
         agent_steps=int(s["agent_steps"]), error=None, validated=bool(s["validated"]),
         max_step_m=float(s["max_step_m"]), validation=str(s["validation"]),
         wall_time_s=float(s["wall_time_s"]), ns_per_agent_step=float(s["ns_per_agent_step"]),

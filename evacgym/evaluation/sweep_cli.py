@@ -21,13 +21,19 @@ from .._fileio import check_link, check_writable, is_read_only
 from .._cliargs import MAX_SEED, int_arg, real_arg
 from .sweep import MAX_TASKS
 
-_GRID_FLAGS = ("layout", "d", "w", "none_w", "vd", "n", "seeds", "seed_base", "dt", "time_limit", "option")
+_GRID_FLAGS = ("layout", "family", "param", "d", "w", "none_w", "vd", "n", "seeds", "seed_base", "dt", "time_limit",
+               "option")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("grid (or --file)")
     g.add_argument("--file", help="sweep file (.toml or .json) with the grid; see evacgym.evaluation.sweep")
     g.add_argument("--layout", help="layouts: none, one-door, two-door, comma-separated (default none)")
+    g.add_argument("--family", help="scene families by name, comma-separated (any registered family; same as "
+                                    "--layout, whose axes --param names)")
+    g.add_argument("--param", action="append", metavar="NAME=VALUES",
+                   help="a family parameter's values: list '0.3,0.5' or range 'lo:hi[:step]' (repeat per parameter; "
+                        "the others take the family's defaults)")
     g.add_argument("--d", help="vestibule widths [agent diameters]: list '2,4' or range '2:5[:step]' (default 4)")
     g.add_argument("--w", help="vestibule door widths [agent diameters] (exit width for layout none)")
     g.add_argument("--none-w", dest="none_w", help="exit widths for layout none when vestibule layouts share the grid "
@@ -99,9 +105,12 @@ def build_spec(args: argparse.Namespace):
 
     if not given:
         return None, store or "sweep.sqlite"
-    m = {"layout": args.layout, "d": args.d, "w": args.w, "none_w": args.none_w, "v_d": args.vd, "n": args.n,
+    if args.layout is not None and args.family is not None:
+        raise ValueError("give --layout or --family, not both (they name the same axis)")
+    m = {"layout": args.family if args.family is not None else args.layout, "d": args.d, "w": args.w,
+         "none_w": args.none_w, "v_d": args.vd, "n": args.n,
          "seeds": args.seeds, "seed_base": args.seed_base, "dt": args.dt, "time_limit": args.time_limit,
-         "options": _options(args.option)}
+         "options": _options(args.option), "params": _params(args.param)}
     try:
         spec = SweepSpec([grid_from_mapping({k: v for k, v in m.items() if v is not None})])
         spec.tasks(max_tasks=getattr(args, "max_tasks", None) or MAX_TASKS)  # the grid's own checks, by flag
@@ -110,8 +119,26 @@ def build_spec(args: argparse.Namespace):
     return spec, store or "sweep.sqlite"
 
 
+def _params(items: list[str] | None) -> dict[str, str] | None:
+    """``--param NAME=VALUES`` flags as ``{name: values}`` (values parsed by the grid)."""
+    if not items:
+        return None
+    out: dict[str, str] = {}
+    for it in items:
+        name, sep, values = it.partition("=")
+        name = name.strip()
+        if not sep or not name.isidentifier() or not values.strip():
+            raise ValueError(f"--param must be NAME=VALUES (e.g. radius=0.3:0.7:0.2), got {it!r}")
+        if name in out:
+            raise ValueError(f"--param {name} is given twice")
+        if name in ("d", "w"):
+            raise ValueError(f"--param {name}: give it as --{name}")
+        out[name] = values.strip()
+    return out
+
+
 #: Leading parameter name of a grid error -> the flag that sets it.
-_FLAG_OF = {"layout": "--layout", "d": "--d", "w": "--w", "door_width": "--w", "none_w": "--none-w",
+_FLAG_OF = {"layout": "--layout", "params": "--param", "--param": "--param", "d": "--d", "w": "--w", "door_width": "--w", "none_w": "--none-w",
             "v_d": "--vd", "n_agents": "--n", "seeds": "--seeds", "seed_base": "--seed-base", "dt": "--dt",
             "time_limit": "--time-limit"}
 
