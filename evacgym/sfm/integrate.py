@@ -49,7 +49,8 @@ import numba as nb
 
 from .crossing import cross_doors, remove_evacuated
 from .forces import desire, near_weight, pair_kernel, sliding_decay, wall_pass, wall_propagator
-from .routing import desired_direction
+from .floor_field import field_direction
+from .routing import FIELD_RULE, desired_direction
 from .state import FAULT_NONE, FAULT_NONFINITE, FAULT_OVERLAP, FAULT_SPEED, FAULT_WALL
 from .verlet_list import build_half_list, sort_by_cell
 
@@ -95,9 +96,15 @@ def agents_range(lo, hi, agents, control, geometry, scratch, settings, k_eval):
         a = ids[i]
         xi = x[i]
         yi = y[i]
-        ex, ey = desired_direction(xi, yi, agents.stage[i], agents.last_door[i], geometry.door_geo,
-                                   geometry.door_nrm, geometry.stage_doors, geometry.n_stages, rad[i],
-                                   settings.routing)
+        ex = 0.0
+        ey = 0.0
+        if settings.routing == FIELD_RULE and agents.stage[i] < geometry.n_stages:
+            ex, ey = field_direction(xi, yi, geometry.field_x0, geometry.field_y0, geometry.field_h,
+                                     geometry.field_ex, geometry.field_ey)
+        if ex == 0.0 and ey == 0.0:
+            ex, ey = desired_direction(xi, yi, agents.stage[i], agents.last_door[i], geometry.door_geo,
+                                       geometry.door_nrm, geometry.stage_doors, geometry.n_stages, rad[i],
+                                       settings.routing)
         if absolute[a]:
             dxe = hc[a]
             dye = hs[a]

@@ -10,6 +10,10 @@ Rules (``ROUTING_RULES``):
   the agent, clamped to stay ``R`` inside each jamb so the body fits; a door narrower than ``2R``
   is aimed at its centre.
 * ``"centre"``: the door centre.
+* ``"field"``: down the floor field (:mod:`evacgym.sfm.floor_field`): the negative gradient of the
+  walking distance to the nearest exit around the walls, for plans where the nearest door of a
+  stage is not the way out. Where the field has no direction (off its grid) the ``"nearest"`` rule
+  applies. The paper's scenes keep ``"nearest"`` by default.
 
 "Nearest door" is the door whose target point is closest.
 
@@ -27,13 +31,15 @@ import numba as nb
 
 import numpy as np
 
-__all__ = ["ROUTING_RULES", "routing_code", "desired_direction", "door_geometry", "stage_doors",
+__all__ = ["ROUTING_RULES", "FIELD_RULE", "routing_code", "desired_direction", "door_geometry", "stage_doors",
            "G_X0", "G_Y0", "G_SX", "G_SY", "G_UX", "G_UY", "G_LEN"]
 
 # Columns of the door geometry table.
 G_X0, G_Y0, G_SX, G_SY, G_UX, G_UY, G_LEN = range(7)
 
-ROUTING_RULES = ("nearest", "centre")
+ROUTING_RULES = ("nearest", "centre", "field")
+#: Code of the floor-field rule in the kernels.
+FIELD_RULE = 2
 
 
 def routing_code(rule: str) -> int:

@@ -694,7 +694,22 @@ class Simulation:
             wgrid = {"wall_x0": -1e9, "wall_y0": -1e9, "wall_inv": 1e-12, "wall_nx": 1, "wall_ny": 1}
         self._geometry = self._geometry._replace(walls=walls, wall_start=ws, wall_idx=wi, grid_wall_start=gs,
                                                  grid_wall_idx=gi, wall_group=grp, **wgrid)
+        if self.routing == "field":  # the walking distance follows the walls
+            self._build_field()
         self._forces()
+
+    def _build_field(self) -> None:
+        """The floor field of the current walls towards the exits (``routing="field"``)."""
+        from .floor_field import FIELD_SPACING, build_floor_field
+
+        geo = self._geometry
+        exits = geo.door_seg[geo.door_exit]
+        xmin, xmax, ymin, ymax = self.layout.bounds()
+        m = self.removal_distance + 1.0  # agents past an exit walk along its normal, off the field
+        ff = build_floor_field(walls=geo.walls, targets=exits, bounds=(xmin - m, xmax + m, ymin - m, ymax + m),
+                               spacing=FIELD_SPACING, clearance=self.params.radius)
+        self.floor_field = ff
+        self._geometry = geo._replace(field_ex=ff.ex, field_ey=ff.ey, field_x0=ff.ox, field_y0=ff.oy, field_h=ff.h)
 
     def set_door(self, index: int, segment: tuple[float, float, float, float]) -> None:
         """Move door ``index``'s line to ``segment = (x0, y0, x1, y1)`` [m] (e.g. the part of a

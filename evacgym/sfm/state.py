@@ -141,6 +141,13 @@ class Geometry(NamedTuple):
     stage_doors: np.ndarray  #: doors of each stage, :func:`.routing.stage_doors`
     n_stages: int
     wall_group: np.ndarray  #: (M,) group of each wall (``geometry.WALL_GROUPS``: 0 room, 1 exit, 2 panel)
+    #: The floor field's unit direction grids (``routing="field"``; 2 × 2 zeros otherwise) and
+    #: their origin and spacing [m] (:mod:`.floor_field`).
+    field_ex: np.ndarray = np.zeros((2, 2))
+    field_ey: np.ndarray = np.zeros((2, 2))
+    field_x0: float = 0.0
+    field_y0: float = 0.0
+    field_h: float = 1.0
 
 
 class Scratch(NamedTuple):
