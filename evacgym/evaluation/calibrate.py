@@ -88,9 +88,60 @@ UNDEFINED_OBSERVABLES: dict[str, tuple[str, ...]] = {
 }
 
 
+#: Run settings a scene may carry after ``@`` (``one-door:4:6@vd=3,n=600,tl=600``): key → (run field, range).
+SCENE_SETTINGS: dict[str, tuple[str, str]] = {"vd": ("v_d", "(0, 20] m/s"), "n": ("n_agents", "[1, 100000]"),
+                                              "tl": ("time_limit", "(0, 1e5] s")}
+
+
+def split_scene(text: str) -> tuple[str, dict[str, float | int]]:
+    """``"one-door:4:6@vd=3,n=600,tl=600"`` → ``("one-door:4:6", {"v_d": 3.0, "n_agents": 600,
+    "time_limit": 600.0})``: the scene and the run settings it fixes (the others are the
+    calibration's ``--vd``, ``--n``, ``--time-limit``). Without ``@`` the settings are ``{}``."""
+    base, sep, rest = str(text).strip().partition("@")
+    out: dict[str, float | int] = {}
+    if not sep:
+        return base, out
+    for item in rest.split(","):
+        key, eq, val = (x.strip() for x in item.partition("="))
+        if key not in SCENE_SETTINGS or not eq:
+            raise ValueError(f"scene {text!r}: after '@' give comma-separated settings vd=V_D, n=N, tl=TIME_LIMIT, "
+                             f"got {item.strip()!r}")
+        field, rng = SCENE_SETTINGS[key]
+        if field in out:
+            raise ValueError(f"scene {text!r}: setting {key} given twice")
+        try:
+            v = float(val)
+        except ValueError:
+            raise ValueError(f"scene {text!r}: {key} must be a number in {rng}, got {val!r}") from None
+        ok = {"v_d": 0 < v <= 20, "n_agents": v == int(v) and 1 <= v <= 100_000,
+              "time_limit": 0 < v <= 1e5}[field] if math.isfinite(v) else False
+        if not ok:
+            raise ValueError(f"scene {text!r}: {key} must be {'an integer ' if key == 'n' else ''}in {rng}, got {val!r}")
+        out[field] = int(v) if field == "n_agents" else v
+    return base, out
+
+
+def scene_with(text: str, **settings: float | int | None) -> str:
+    """``text`` with the settings (``v_d``, ``n_agents``, ``time_limit``; ``None``: not given) that it
+    does not fix itself appended after ``@``, in the order ``vd, n, tl``."""
+    base, have = split_scene(text)
+    fields = {f: k for k, (f, _) in SCENE_SETTINGS.items()}
+    unknown = set(settings) - set(fields)
+    if unknown:
+        raise ValueError(f"unknown scene setting(s) {sorted(unknown)}; known: {', '.join(fields)}")
+    merged = {**{k: v for k, v in settings.items() if v is not None}, **have}
+    if not merged:
+        return base
+    text = base + "@" + ",".join(f"{fields[f]}={merged[f]:g}" for f in fields if f in merged)
+    split_scene(text)  # checks the ranges
+    return text
+
+
 def parse_scene(text: str) -> tuple[str, float | None, float | None]:
-    """``"none"`` / ``"none:w"`` / ``"one-door:d:w"`` / ``"two-door:d:w"`` → ``(layout, d, w)``."""
-    parts = str(text).strip().split(":")
+    """``"none"`` / ``"none:w"`` / ``"one-door:d:w"`` / ``"two-door:d:w"`` → ``(layout, d, w)``; run
+    settings after ``@`` (:func:`split_scene`) are checked and left out."""
+    base, _ = split_scene(text)
+    parts = base.split(":")
     lay = parts[0]
     if lay not in ("none", "one-door", "two-door"):
         raise ValueError(f"scene must be 'none', 'one-door:d:w' or 'two-door:d:w', got {text!r}")
@@ -107,6 +158,12 @@ def parse_scene(text: str) -> tuple[str, float | None, float | None]:
     return lay, nums[0], nums[1]
 
 
+def scene_identity(text: str) -> tuple:
+    """What makes two scene names the same runs: the parsed scene and its own settings
+    (``none`` = ``none:4``, ``one-door:4:6`` = ``one-door:4.0:6``)."""
+    return parse_scene(text), tuple(sorted(split_scene(text)[1].items()))
+
+
 @dataclass(frozen=True)
 class Target:
     """One target: the mean of ``observable`` over seeds in ``scene`` should be ``value`` ± ``uncertainty``
@@ -118,6 +175,17 @@ class Target:
     uncertainty: float
     kind: str = "eq"
     note: str = ""
+    #: A name for reports (a target file's ``id``; empty: ``scene observable``).
+    id: str = ""
+
+    @property
+    def scenes(self) -> tuple[str, ...]:
+        """The scenes whose runs the target needs."""
+        return (self.scene,)
+
+    @property
+    def label(self) -> str:
+        return self.id or f"{self.scene} {self.observable}"
 
     def __post_init__(self) -> None:
         parse_scene(self.scene)
@@ -176,8 +244,11 @@ def _csv_number(where: str, column: str, text: str) -> float:
     return v
 
 
-def load_targets(spec: str) -> tuple[Target, ...]:
-    """``"paper"`` (:data:`PAPER_TARGETS`) or a CSV path, read strictly.
+def load_targets(spec: str) -> tuple:
+    """``"paper"`` (:data:`PAPER_TARGETS`), ``"paper-landscape"``
+    (:data:`evacgym.evaluation.targets.PAPER_LANDSCAPE`: value and shape targets), a ``.json`` or
+    ``.toml`` target file (:func:`evacgym.evaluation.targets.load_target_file`: value and shape
+    targets) or a CSV path of value targets, read strictly.
 
     The CSV (UTF-8, a byte-order mark allowed) has a header with the columns ``scene, observable,
     value, uncertainty`` and optionally ``kind`` (``eq``/``le``/``ge``, empty: ``eq``) and ``note``,
@@ -188,9 +259,14 @@ def load_targets(spec: str) -> tuple[Target, ...]:
     """
     if spec == "paper":
         return PAPER_TARGETS
+    if spec == "paper-landscape" or pathlib.Path(spec).suffix.lower() in (".json", ".toml"):
+        from .targets import PAPER_LANDSCAPE, load_target_file
+
+        return PAPER_LANDSCAPE if spec == "paper-landscape" else load_target_file(spec)
     path = pathlib.Path(spec)
     if not path.is_file():
-        raise ValueError(f"--targets must be 'paper' or a CSV file, got {spec!r}")
+        raise ValueError(f"--targets must be 'paper', 'paper-landscape', a .json/.toml target file or a CSV file, "
+                         f"got {spec!r}")
     name = path.name
     try:
         with path.open(newline="", encoding="utf-8-sig") as f:
@@ -249,7 +325,7 @@ def load_targets(spec: str) -> tuple[Target, ...]:
         except ValueError as exc:
             col = "observable" if "not defined" in str(exc) else "scene"
             raise ValueError(f"{where}, column {col}: {exc}") from None
-        k = (scene, t.observable)
+        k = (scene_identity(t.scene), t.observable)
         if k in seen:
             first, other = seen[k]
             if (other.value, other.uncertainty, other.kind) == (t.value, t.uncertainty, t.kind):
@@ -390,7 +466,7 @@ class Calibrator:
         self.runner = runner
         self.poll_s = float(poll_s)
         self.log = log
-        self.scenes = sorted({t.scene for t in self.targets})
+        self.scenes = sorted({s for t in self.targets for s in t.scenes})
         for name in (STORE_NAME, LOCK_NAME, CLAIMS_NAME, READINGS_DIR):
             check_inside(self.out, self.out / name)
         self.store_path = self.out / STORE_NAME
@@ -530,12 +606,17 @@ class Calibrator:
                 atomic_write_json(self.claims_path, claims, indent=None)
 
     # ------------------------------------------------------------------ runs
-    def _numerics(self) -> dict:
-        return {"n_agents": self.n_agents, "v_d": self.v_d, "time_limit": self.time_limit, "dt": self.dt,
-                "integrator": self.integrator}
+    def _numerics(self, scene: str | None = None) -> dict:
+        """The run settings of ``scene``: the calibration's, except those the scene fixes after ``@``."""
+        out = {"n_agents": self.n_agents, "v_d": self.v_d, "time_limit": self.time_limit, "dt": self.dt,
+               "integrator": self.integrator}
+        if scene is not None:
+            out.update(split_scene(scene)[1])
+        return out
 
     def _key(self, reading: Reading, scene: str, seed: int) -> str:
-        blob = _rkey({"o": reading.options(), "s": scene, "k": int(seed), **self._numerics()})
+        # the scene without its settings, and the effective settings: "none@vd=6" with --vd 6 is "none"
+        blob = _rkey({"o": reading.options(), "s": split_scene(scene)[0], "k": int(seed), **self._numerics(scene)})
         return hashlib.sha1(blob.encode()).hexdigest()[:20]
 
     def reading_file(self, reading: Reading) -> pathlib.Path:
@@ -560,8 +641,10 @@ class Calibrator:
         out = []
         for s, k in zip(scenes, seeds):
             lay, d, w = parse_scene(s)
-            out.append(Task(layout=lay, d=d, w=float(w), v_d=self.v_d, n_agents=self.n_agents, seed=int(k), dt=dt,
-                            time_limit=self.time_limit, options=tuple(sorted(opts.items())), engine_version=version))
+            num = self._numerics(s)
+            out.append(Task(layout=lay, d=d, w=float(w), v_d=float(num["v_d"]), n_agents=int(num["n_agents"]),
+                            seed=int(k), dt=dt, time_limit=float(num["time_limit"]),
+                            options=tuple(sorted(opts.items())), engine_version=version))
         return out
 
     def _executor(self) -> Any:
@@ -606,8 +689,8 @@ class Calibrator:
 
         def store(s: str, k: int, row: dict) -> None:
             key = self._key(reading, s, k)
-            self._append({"key": key, "scene": s, "seed": int(k), "options": reading.options(), **self._numerics(),
-                          **row})
+            self._append({"key": key, "scene": s, "seed": int(k), "options": reading.options(),
+                          **self._numerics(s), **row})
             self._release([key])
 
         waited = False
@@ -636,7 +719,9 @@ class Calibrator:
         return {s: [self.cache[self._key(reading, s, k)] for k in seeds] for s in self.scenes}
 
     def evaluate(self, reading: Reading, n_seeds: int) -> dict:
-        """Means, 95 % CIs, residuals and χ² of ``reading`` over seeds ``0..n_seeds-1``."""
+        """Means, 95 % CIs, residuals, shape-target scores and the objective of ``reading`` over seeds
+        ``0..n_seeds-1``: ``chi2`` = Σ value r² + Σ shape penalties
+        (:func:`evacgym.evaluation.targets.score_shape`)."""
         runs = self.runs(reading, list(range(n_seeds)))
         stats: dict[str, dict] = {}
         means: dict[tuple[str, str], float | None] = {}
@@ -648,14 +733,39 @@ class Calibrator:
                     means[(s, obs)] = st["mean"]
             stats[f"{s}|unfinished"] = {"n": sum(1 for r in rows if not r.get("finished"))}
         res = []
-        for t in self.targets:
+        values = [t for t in self.targets if isinstance(t, Target)]
+        for t in values:
             m = means.get((t.scene, t.observable))
             st = stats.get(f"{t.scene}|{t.observable}", {})
             res.append({"scene": t.scene, "observable": t.observable, "target": t.value, "kind": t.kind,
                         "uncertainty": t.uncertainty, "mean": m, "ci": st.get("ci"), "residual": t.residual(m),
                         "rel_error": None if m is None else (m - t.value) / t.value})
-        return {"reading": reading.to_dict(), "n_seeds": n_seeds, "chi2": objective(self.targets, means),
-                "targets": res, "stats": stats}
+        chi2_value = objective(values, means)
+        shape = []
+        if len(values) < len(self.targets):
+            from .targets import score_shape
+
+            def per_seed(scene: str, obs: str) -> list:
+                return [r.get(obs) for r in runs[scene]]
+
+            shape = [score_shape(t, per_seed) for t in self.targets if not isinstance(t, Target)]
+        penalty = float(sum(s["penalty"] for s in shape))
+        return {"reading": reading.to_dict(), "n_seeds": n_seeds, "chi2": chi2_value + penalty,
+                "chi2_value": chi2_value, "shape_penalty": penalty, "targets": res, "shape": shape,
+                "stats": stats}
+
+    def score(self, reading: Reading, n_seeds: int) -> list[dict]:
+        """The report: every target of ``reading`` on seeds ``0..n_seeds-1`` scored met / not met /
+        undecided / no data with its numbers (:mod:`evacgym.evaluation.targets`), in target order."""
+        from .targets import score_shape, score_value
+
+        runs = self.runs(reading, list(range(n_seeds)))
+
+        def per_seed(scene: str, obs: str) -> list:
+            return [r.get(obs) for r in runs[scene]]
+
+        return [score_value(t, per_seed(t.scene, t.observable)) if isinstance(t, Target) else score_shape(t, per_seed)
+                for t in self.targets]
 
     # ------------------------------------------------------------------ search
     def reading_of(self, values: dict, name: str) -> Reading:
