@@ -5,7 +5,14 @@ from a base reading (``--base``), lets the options named by ``--option`` vary, a
 
     χ² = Σ_targets r²,   r = (mean over seeds of the observable − target) / uncertainty
 
-(a one-sided target, ``kind = le`` or ``ge``, counts only when violated). Targets are the paper's
+(a one-sided target, ``kind = le`` or ``ge``, counts only when violated), plus, for *shape* targets
+(:mod:`evacgym.evaluation.targets`: an argmax over scenes, an order ``X(a) >= X(b) + margin``, a
+band ``|X(a) − X(b)| <= x``, scored met / not met / undecided from paired 95 % t intervals), a
+penalty ``(gap / uncertainty)²`` each. ``--targets paper-landscape`` is SPEC §6 and the paper's
+statements on the landscape as such targets; a ``.json``/``.toml`` file holds value and shape
+targets; ``--score-only`` scores one reading (``--reading``) and writes ``targets_report.json``
+and ``.md`` instead of searching. A scene may fix its own run settings after ``@``
+(``one-door:4:6@vd=3,n=600,tl=600``). Targets are the paper's
 (``--targets paper``, SPEC §6: J without vestibule and at the two optima, ρ and the exit blocking
 at the 1-door optimum) or a CSV file (UTF-8, a byte-order mark allowed) with the header columns
 ``scene, observable, value, uncertainty`` and optional ``kind`` (``eq``, ``le``, ``ge``) and ``note``,
@@ -399,7 +406,8 @@ def _rkey(options: dict) -> str:
 
 #: Files and folders a calibration writes in its output folder.
 STORE_NAME, LOCK_NAME, CLAIMS_NAME, READINGS_DIR = "runs.jsonl", ".calibrate.lock", "claims.json", "readings"
-OUTPUT_NAMES = ("calibration.json", "best_reading.json", "calibration.md", "calibration.png", "sensitivity.png")
+OUTPUT_NAMES = ("calibration.json", "best_reading.json", "calibration.md", "calibration.png", "sensitivity.png",
+                "targets_report.json", "targets_report.md")
 
 
 def check_inside(out: pathlib.Path, path: pathlib.Path) -> pathlib.Path:
@@ -854,7 +862,8 @@ class Calibrator:
 
 
 def _brief(ev: dict) -> dict:
-    out = {"chi2": ev["chi2"], "n_seeds": ev["n_seeds"]}
+    out = {"chi2": ev["chi2"], "n_seeds": ev["n_seeds"], "shape_penalty": ev.get("shape_penalty", 0.0),
+           "shape_met": sum(s["status"] == "met" for s in ev.get("shape", ()))}
     for t in ev["targets"]:
         out[f"{t['scene']}|{t['observable']}"] = {"mean": t["mean"], "ci": t["ci"]}
     return out
@@ -877,6 +886,17 @@ def _markdown(result: dict) -> str:
     for ev in result["final"]:
         cells = [_fmt(t["mean"], t["ci"]) for t in ev["targets"]]
         lines.append(f"| {ev['reading']['name']} | {ev['n_seeds']} | " + " | ".join(cells) + f" | {ev['chi2']:.2f} |")
+    if result.get("shape_targets"):
+        from .targets import numbers
+
+        names = [ev["reading"]["name"] for ev in result["final"]]
+        lines += ["", "## Shape targets (status, penalty; objective = value χ² + Σ penalties)", "",
+                  "| target | kind | " + " | ".join(names) + " | numbers (first reading) |",
+                  "|---" * (len(names) + 3) + "|"]
+        for i, st in enumerate(result["shape_targets"]):
+            cells = [f"{ev['shape'][i]['status']} ({ev['shape'][i]['penalty']:.2f})" for ev in result["final"]]
+            lines.append(f"| {st['id']} | {st['kind']} | " + " | ".join(cells) + " | "
+                         + numbers(result["final"][0]["shape"][i]).replace("|", "/") + " |")
     best = result["final"][0]["reading"]
     lines += ["", "Best reading: `" + json.dumps({k: best[k] for k in READING_OPTIONS}) + "`", ""]
     if result.get("sensitivity"):
@@ -910,7 +930,7 @@ def _plots(result: dict, out: pathlib.Path) -> None:
         atomic_savefig(fig, out / "calibration.png")
         plt.close(fig)
     sens = result.get("sensitivity") or []
-    if sens:
+    if sens and result["targets"]:
         tg = result["targets"]
         fig, axes = plt.subplots(1, len(tg), figsize=(3 * len(tg), 3.5), squeeze=False)
         labels = [f"{r['option']}={r['value']}" if r["value"] is not None else r["option"] for r in sens]
@@ -930,7 +950,13 @@ def _plots(result: dict, out: pathlib.Path) -> None:
 
 # ---------------------------------------------------------------------------------- CLI
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--targets", default="paper", help="'paper' (SPEC §6) or a CSV of scene,observable,value,uncertainty")
+    p.add_argument("--targets", default="paper",
+                   help="'paper' (SPEC §6 values), 'paper-landscape' (SPEC §6 and the paper's statements as value "
+                        "and shape targets), a .json/.toml target file, or a CSV of scene,observable,value,uncertainty")
+    p.add_argument("--score-only", action="store_true",
+                   help="no search: score --reading on --seeds seeds (from the run store in --out, simulating what "
+                        "is missing) and write targets_report.json/.md")
+    p.add_argument("--reading", default=None, help="with --score-only: the reading scored (default --base)")
     p.add_argument("--base", default="paper-literal", help="reading whose other options stay fixed")
     p.add_argument("--option", action="append", default=[], metavar="NAME=LO:HI|A,B",
                    help="an option to fit: a range (continuous) or values (categorical); repeatable")
@@ -1017,6 +1043,9 @@ def run(args: argparse.Namespace) -> int:
     _check_numerics(args)
     targets = load_targets(args.targets)
     base = get_reading(args.base)
+    if args.reading is not None and not args.score_only:
+        raise ValueError("--reading is the reading --score-only scores; to fit, give --base")
+    scored = get_reading(args.reading) if args.reading is not None else base
     Reading(name=args.name, justification="")  # --name usable as a reading name
     compare = []
     for name in [c.strip() for c in args.compare.split(",") if c.strip()]:
@@ -1051,6 +1080,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         cal = Calibrator(targets, base, space, out, n_agents=args.n, v_d=args.vd, time_limit=args.time_limit,
                          dt=args.dt, integrator=args.integrator, workers=args.workers, executor=executor)
+        if args.score_only:
+            _preflight(cal, [scored])
+            return _score_only(args, cal, scored, out, t0)
         _preflight(cal, [base] + compare)
         return _calibrate(args, cal, targets, base, space, extra, compare, out, t0)
     except RunFailure as exc:
@@ -1068,6 +1100,33 @@ def _preflight(cal: Calibrator, readings: Sequence[Reading]) -> None:
         return
     for r in readings:
         preflight(cal.tasks(r, cal.scenes, [0] * len(cal.scenes)))
+
+
+def _score_only(args: argparse.Namespace, cal: Calibrator, reading: Reading, out: pathlib.Path, t0: float) -> int:
+    """``--score-only``: the report of ``reading`` on ``--seeds`` seeds, printed and written."""
+    from .targets import STATUSES, format_report
+
+    records = cal.score(reading, args.seeds)
+    vals = [r for r in records if r["kind"] == "value"]
+    shape = [r for r in records if r["kind"] != "value"]
+    result = {"targets_spec": args.targets, "reading": reading.to_dict(), "n_seeds": args.seeds,
+              "settings": {"n_agents": args.n, "v_d": args.vd, "time_limit": args.time_limit, "dt": args.dt,
+                           "integrator": args.integrator},
+              "objective": float(sum(r["penalty"] for r in records)),
+              "chi2_value": float(sum(r["penalty"] for r in vals)),
+              "shape_penalty": float(sum(r["penalty"] for r in shape)),
+              "counts": {s: sum(r["status"] == s for r in records) for s in STATUSES},
+              "targets": records, "scenes": len(cal.scenes), "simulated": cal.simulated, "by_other": cal.by_other,
+              "sim_wall_s": cal.sim_wall_s, "wall_s": time.perf_counter() - t0}
+    md = (f"# Targets report\n\nTargets {args.targets}; reading `{reading.name}`; {args.seeds} seeds; "
+          f"{len(cal.scenes)} scenes; {cal.simulated} runs simulated in this call. Objective "
+          f"{result['objective']:.3g} (value χ² {result['chi2_value']:.3g} + shape {result['shape_penalty']:.3g}).\n\n"
+          + format_report(records))
+    atomic_write_text(out / "targets_report.json", json.dumps(result, indent=1, default=str))
+    atomic_write_text(out / "targets_report.md", md)
+    print(md)
+    print(f"wrote {out / 'targets_report.json'}, {out / 'targets_report.md'}")
+    return 0
 
 
 def _calibrate(args: argparse.Namespace, cal: Calibrator, targets: Sequence[Target], base: Reading,
@@ -1097,7 +1156,8 @@ def _calibrate(args: argparse.Namespace, cal: Calibrator, targets: Sequence[Targ
     for r in compare:
         final.append(cal.evaluate(r, args.final_seeds))
     sens = cal.sensitivity(best, args.sens_seeds, extra=extra) if args.sens_seeds and (space.names or extra.names) else []
-    result = {"targets_spec": args.targets, "targets": [t.__dict__ for t in targets], "base": base.name,
+    result = {"targets_spec": args.targets, "targets": [t.__dict__ for t in targets if isinstance(t, Target)],
+              "shape_targets": [t.to_dict() for t in targets if not isinstance(t, Target)], "base": base.name,
               "space": space.names, "sensitivity_extra": extra.names,
               "settings": {"n_agents": args.n, "v_d": args.vd, "time_limit": args.time_limit, "dt": args.dt,
                            "integrator": args.integrator, "seeds": args.seeds, "final_seeds": args.final_seeds,
