@@ -284,3 +284,17 @@ def test_score_only_bad_arguments_fail_before_any_run(tmp_path, capsys):
     assert "--reading" in capsys.readouterr().err
     assert main(["calibrate", "--targets", str(tmp_path / "no.json"), "--score-only", "--out", str(out)]) == 2
     assert not (out / "runs.jsonl").exists()
+
+
+def test_the_documented_example_loads(tmp_path):
+    """docs/fidelity.md §3's example target file is valid."""
+    import pathlib
+    import re
+
+    doc = (pathlib.Path(__file__).parent.parent / "docs" / "fidelity.md").read_text()
+    (block,) = re.findall(r"```json\n(.*?)```", doc, re.S)
+    p = tmp_path / "targets.json"
+    p.write_text(block)
+    tg = load_target_file(p)
+    assert [t.label for t in tg] == ["peak", "gain", "converges", "exit-bc"]
+    assert tg[0].accepted() == ["one-door:4:6@vd=6"]
