@@ -55,7 +55,7 @@ import pathlib
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
-from .calibrate import OBSERVABLES, UNDEFINED_OBSERVABLES, Target, parse_scene, scene_identity, scene_with, split_scene
+from .calibrate import OBSERVABLES, UNDEFINED_OBSERVABLES, Target, parse_scene, scene_identity, scene_with
 from .stats import mean_ci
 
 __all__ = ["ShapeTarget", "SHAPE_KINDS", "KINDS", "DEFAULT_UNCERTAINTY", "score_shape", "score_value", "penalty",
