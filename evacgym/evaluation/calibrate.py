@@ -5,7 +5,14 @@ from a base reading (``--base``), lets the options named by ``--option`` vary, a
 
     χ² = Σ_targets r²,   r = (mean over seeds of the observable − target) / uncertainty
 
-(a one-sided target, ``kind = le`` or ``ge``, counts only when violated). Targets are the paper's
+(a one-sided target, ``kind = le`` or ``ge``, counts only when violated), plus, for *shape* targets
+(:mod:`evacgym.evaluation.targets`: an argmax over scenes, an order ``X(a) >= X(b) + margin``, a
+band ``|X(a) − X(b)| <= x``, scored met / not met / undecided from paired 95 % t intervals), a
+penalty ``(gap / uncertainty)²`` each. ``--targets paper-landscape`` is SPEC §6 and the paper's
+statements on the landscape as such targets; a ``.json``/``.toml`` file holds value and shape
+targets; ``--score-only`` scores one reading (``--reading``) and writes ``targets_report.json``
+and ``.md`` instead of searching. A scene may fix its own run settings after ``@``
+(``one-door:4:6@vd=3,n=600,tl=600``). Targets are the paper's
 (``--targets paper``, SPEC §6: J without vestibule and at the two optima, ρ and the exit blocking
 at the 1-door optimum) or a CSV file (UTF-8, a byte-order mark allowed) with the header columns
 ``scene, observable, value, uncertainty`` and optional ``kind`` (``eq``, ``le``, ``ge``) and ``note``,
@@ -88,9 +95,60 @@ UNDEFINED_OBSERVABLES: dict[str, tuple[str, ...]] = {
 }
 
 
+#: Run settings a scene may carry after ``@`` (``one-door:4:6@vd=3,n=600,tl=600``): key → (run field, range).
+SCENE_SETTINGS: dict[str, tuple[str, str]] = {"vd": ("v_d", "(0, 20] m/s"), "n": ("n_agents", "[1, 100000]"),
+                                              "tl": ("time_limit", "(0, 1e5] s")}
+
+
+def split_scene(text: str) -> tuple[str, dict[str, float | int]]:
+    """``"one-door:4:6@vd=3,n=600,tl=600"`` → ``("one-door:4:6", {"v_d": 3.0, "n_agents": 600,
+    "time_limit": 600.0})``: the scene and the run settings it fixes (the others are the
+    calibration's ``--vd``, ``--n``, ``--time-limit``). Without ``@`` the settings are ``{}``."""
+    base, sep, rest = str(text).strip().partition("@")
+    out: dict[str, float | int] = {}
+    if not sep:
+        return base, out
+    for item in rest.split(","):
+        key, eq, val = (x.strip() for x in item.partition("="))
+        if key not in SCENE_SETTINGS or not eq:
+            raise ValueError(f"scene {text!r}: after '@' give comma-separated settings vd=V_D, n=N, tl=TIME_LIMIT, "
+                             f"got {item.strip()!r}")
+        field, rng = SCENE_SETTINGS[key]
+        if field in out:
+            raise ValueError(f"scene {text!r}: setting {key} given twice")
+        try:
+            v = float(val)
+        except ValueError:
+            raise ValueError(f"scene {text!r}: {key} must be a number in {rng}, got {val!r}") from None
+        ok = {"v_d": 0 < v <= 20, "n_agents": v == int(v) and 1 <= v <= 100_000,
+              "time_limit": 0 < v <= 1e5}[field] if math.isfinite(v) else False
+        if not ok:
+            raise ValueError(f"scene {text!r}: {key} must be {'an integer ' if key == 'n' else ''}in {rng}, got {val!r}")
+        out[field] = int(v) if field == "n_agents" else v
+    return base, out
+
+
+def scene_with(text: str, **settings: float | int | None) -> str:
+    """``text`` with the settings (``v_d``, ``n_agents``, ``time_limit``; ``None``: not given) that it
+    does not fix itself appended after ``@``, in the order ``vd, n, tl``."""
+    base, have = split_scene(text)
+    fields = {f: k for k, (f, _) in SCENE_SETTINGS.items()}
+    unknown = set(settings) - set(fields)
+    if unknown:
+        raise ValueError(f"unknown scene setting(s) {sorted(unknown)}; known: {', '.join(fields)}")
+    merged = {**{k: v for k, v in settings.items() if v is not None}, **have}
+    if not merged:
+        return base
+    text = base + "@" + ",".join(f"{fields[f]}={merged[f]:g}" for f in fields if f in merged)
+    split_scene(text)  # checks the ranges
+    return text
+
+
 def parse_scene(text: str) -> tuple[str, float | None, float | None]:
-    """``"none"`` / ``"none:w"`` / ``"one-door:d:w"`` / ``"two-door:d:w"`` → ``(layout, d, w)``."""
-    parts = str(text).strip().split(":")
+    """``"none"`` / ``"none:w"`` / ``"one-door:d:w"`` / ``"two-door:d:w"`` → ``(layout, d, w)``; run
+    settings after ``@`` (:func:`split_scene`) are checked and left out."""
+    base, _ = split_scene(text)
+    parts = base.split(":")
     lay = parts[0]
     if lay not in ("none", "one-door", "two-door"):
         raise ValueError(f"scene must be 'none', 'one-door:d:w' or 'two-door:d:w', got {text!r}")
@@ -107,6 +165,12 @@ def parse_scene(text: str) -> tuple[str, float | None, float | None]:
     return lay, nums[0], nums[1]
 
 
+def scene_identity(text: str) -> tuple:
+    """What makes two scene names the same runs: the parsed scene and its own settings
+    (``none`` = ``none:4``, ``one-door:4:6`` = ``one-door:4.0:6``)."""
+    return parse_scene(text), tuple(sorted(split_scene(text)[1].items()))
+
+
 @dataclass(frozen=True)
 class Target:
     """One target: the mean of ``observable`` over seeds in ``scene`` should be ``value`` ± ``uncertainty``
@@ -118,6 +182,17 @@ class Target:
     uncertainty: float
     kind: str = "eq"
     note: str = ""
+    #: A name for reports (a target file's ``id``; empty: ``scene observable``).
+    id: str = ""
+
+    @property
+    def scenes(self) -> tuple[str, ...]:
+        """The scenes whose runs the target needs."""
+        return (self.scene,)
+
+    @property
+    def label(self) -> str:
+        return self.id or f"{self.scene} {self.observable}"
 
     def __post_init__(self) -> None:
         parse_scene(self.scene)
@@ -176,8 +251,11 @@ def _csv_number(where: str, column: str, text: str) -> float:
     return v
 
 
-def load_targets(spec: str) -> tuple[Target, ...]:
-    """``"paper"`` (:data:`PAPER_TARGETS`) or a CSV path, read strictly.
+def load_targets(spec: str) -> tuple:
+    """``"paper"`` (:data:`PAPER_TARGETS`), ``"paper-landscape"``
+    (:data:`evacgym.evaluation.targets.PAPER_LANDSCAPE`: value and shape targets), a ``.json`` or
+    ``.toml`` target file (:func:`evacgym.evaluation.targets.load_target_file`: value and shape
+    targets) or a CSV path of value targets, read strictly.
 
     The CSV (UTF-8, a byte-order mark allowed) has a header with the columns ``scene, observable,
     value, uncertainty`` and optionally ``kind`` (``eq``/``le``/``ge``, empty: ``eq``) and ``note``,
@@ -188,9 +266,14 @@ def load_targets(spec: str) -> tuple[Target, ...]:
     """
     if spec == "paper":
         return PAPER_TARGETS
+    if spec == "paper-landscape" or pathlib.Path(spec).suffix.lower() in (".json", ".toml"):
+        from .targets import PAPER_LANDSCAPE, load_target_file
+
+        return PAPER_LANDSCAPE if spec == "paper-landscape" else load_target_file(spec)
     path = pathlib.Path(spec)
     if not path.is_file():
-        raise ValueError(f"--targets must be 'paper' or a CSV file, got {spec!r}")
+        raise ValueError(f"--targets must be 'paper', 'paper-landscape', a .json/.toml target file or a CSV file, "
+                         f"got {spec!r}")
     name = path.name
     try:
         with path.open(newline="", encoding="utf-8-sig") as f:
@@ -249,7 +332,7 @@ def load_targets(spec: str) -> tuple[Target, ...]:
         except ValueError as exc:
             col = "observable" if "not defined" in str(exc) else "scene"
             raise ValueError(f"{where}, column {col}: {exc}") from None
-        k = (scene, t.observable)
+        k = (scene_identity(t.scene), t.observable)
         if k in seen:
             first, other = seen[k]
             if (other.value, other.uncertainty, other.kind) == (t.value, t.uncertainty, t.kind):
@@ -323,7 +406,8 @@ def _rkey(options: dict) -> str:
 
 #: Files and folders a calibration writes in its output folder.
 STORE_NAME, LOCK_NAME, CLAIMS_NAME, READINGS_DIR = "runs.jsonl", ".calibrate.lock", "claims.json", "readings"
-OUTPUT_NAMES = ("calibration.json", "best_reading.json", "calibration.md", "calibration.png", "sensitivity.png")
+OUTPUT_NAMES = ("calibration.json", "best_reading.json", "calibration.md", "calibration.png", "sensitivity.png",
+                "targets_report.json", "targets_report.md")
 
 
 def check_inside(out: pathlib.Path, path: pathlib.Path) -> pathlib.Path:
@@ -390,7 +474,7 @@ class Calibrator:
         self.runner = runner
         self.poll_s = float(poll_s)
         self.log = log
-        self.scenes = sorted({t.scene for t in self.targets})
+        self.scenes = sorted({s for t in self.targets for s in t.scenes})
         for name in (STORE_NAME, LOCK_NAME, CLAIMS_NAME, READINGS_DIR):
             check_inside(self.out, self.out / name)
         self.store_path = self.out / STORE_NAME
@@ -530,12 +614,17 @@ class Calibrator:
                 atomic_write_json(self.claims_path, claims, indent=None)
 
     # ------------------------------------------------------------------ runs
-    def _numerics(self) -> dict:
-        return {"n_agents": self.n_agents, "v_d": self.v_d, "time_limit": self.time_limit, "dt": self.dt,
-                "integrator": self.integrator}
+    def _numerics(self, scene: str | None = None) -> dict:
+        """The run settings of ``scene``: the calibration's, except those the scene fixes after ``@``."""
+        out = {"n_agents": self.n_agents, "v_d": self.v_d, "time_limit": self.time_limit, "dt": self.dt,
+               "integrator": self.integrator}
+        if scene is not None:
+            out.update(split_scene(scene)[1])
+        return out
 
     def _key(self, reading: Reading, scene: str, seed: int) -> str:
-        blob = _rkey({"o": reading.options(), "s": scene, "k": int(seed), **self._numerics()})
+        # the scene without its settings, and the effective settings: "none@vd=6" with --vd 6 is "none"
+        blob = _rkey({"o": reading.options(), "s": split_scene(scene)[0], "k": int(seed), **self._numerics(scene)})
         return hashlib.sha1(blob.encode()).hexdigest()[:20]
 
     def reading_file(self, reading: Reading) -> pathlib.Path:
@@ -560,8 +649,10 @@ class Calibrator:
         out = []
         for s, k in zip(scenes, seeds):
             lay, d, w = parse_scene(s)
-            out.append(Task(layout=lay, d=d, w=float(w), v_d=self.v_d, n_agents=self.n_agents, seed=int(k), dt=dt,
-                            time_limit=self.time_limit, options=tuple(sorted(opts.items())), engine_version=version))
+            num = self._numerics(s)
+            out.append(Task(layout=lay, d=d, w=float(w), v_d=float(num["v_d"]), n_agents=int(num["n_agents"]),
+                            seed=int(k), dt=dt, time_limit=float(num["time_limit"]),
+                            options=tuple(sorted(opts.items())), engine_version=version))
         return out
 
     def _executor(self) -> Any:
@@ -606,8 +697,8 @@ class Calibrator:
 
         def store(s: str, k: int, row: dict) -> None:
             key = self._key(reading, s, k)
-            self._append({"key": key, "scene": s, "seed": int(k), "options": reading.options(), **self._numerics(),
-                          **row})
+            self._append({"key": key, "scene": s, "seed": int(k), "options": reading.options(),
+                          **self._numerics(s), **row})
             self._release([key])
 
         waited = False
@@ -636,7 +727,9 @@ class Calibrator:
         return {s: [self.cache[self._key(reading, s, k)] for k in seeds] for s in self.scenes}
 
     def evaluate(self, reading: Reading, n_seeds: int) -> dict:
-        """Means, 95 % CIs, residuals and χ² of ``reading`` over seeds ``0..n_seeds-1``."""
+        """Means, 95 % CIs, residuals, shape-target scores and the objective of ``reading`` over seeds
+        ``0..n_seeds-1``: ``chi2`` = Σ value r² + Σ shape penalties
+        (:func:`evacgym.evaluation.targets.score_shape`)."""
         runs = self.runs(reading, list(range(n_seeds)))
         stats: dict[str, dict] = {}
         means: dict[tuple[str, str], float | None] = {}
@@ -648,14 +741,39 @@ class Calibrator:
                     means[(s, obs)] = st["mean"]
             stats[f"{s}|unfinished"] = {"n": sum(1 for r in rows if not r.get("finished"))}
         res = []
-        for t in self.targets:
+        values = [t for t in self.targets if isinstance(t, Target)]
+        for t in values:
             m = means.get((t.scene, t.observable))
             st = stats.get(f"{t.scene}|{t.observable}", {})
             res.append({"scene": t.scene, "observable": t.observable, "target": t.value, "kind": t.kind,
                         "uncertainty": t.uncertainty, "mean": m, "ci": st.get("ci"), "residual": t.residual(m),
                         "rel_error": None if m is None else (m - t.value) / t.value})
-        return {"reading": reading.to_dict(), "n_seeds": n_seeds, "chi2": objective(self.targets, means),
-                "targets": res, "stats": stats}
+        chi2_value = objective(values, means)
+        shape = []
+        if len(values) < len(self.targets):
+            from .targets import score_shape
+
+            def per_seed(scene: str, obs: str) -> list:
+                return [r.get(obs) for r in runs[scene]]
+
+            shape = [score_shape(t, per_seed) for t in self.targets if not isinstance(t, Target)]
+        penalty = float(sum(s["penalty"] for s in shape))
+        return {"reading": reading.to_dict(), "n_seeds": n_seeds, "chi2": chi2_value + penalty,
+                "chi2_value": chi2_value, "shape_penalty": penalty, "targets": res, "shape": shape,
+                "stats": stats}
+
+    def score(self, reading: Reading, n_seeds: int) -> list[dict]:
+        """The report: every target of ``reading`` on seeds ``0..n_seeds-1`` scored met / not met /
+        undecided / no data with its numbers (:mod:`evacgym.evaluation.targets`), in target order."""
+        from .targets import score_shape, score_value
+
+        runs = self.runs(reading, list(range(n_seeds)))
+
+        def per_seed(scene: str, obs: str) -> list:
+            return [r.get(obs) for r in runs[scene]]
+
+        return [score_value(t, per_seed(t.scene, t.observable)) if isinstance(t, Target) else score_shape(t, per_seed)
+                for t in self.targets]
 
     # ------------------------------------------------------------------ search
     def reading_of(self, values: dict, name: str) -> Reading:
@@ -744,7 +862,8 @@ class Calibrator:
 
 
 def _brief(ev: dict) -> dict:
-    out = {"chi2": ev["chi2"], "n_seeds": ev["n_seeds"]}
+    out = {"chi2": ev["chi2"], "n_seeds": ev["n_seeds"], "shape_penalty": ev.get("shape_penalty", 0.0),
+           "shape_met": sum(s["status"] == "met" for s in ev.get("shape", ()))}
     for t in ev["targets"]:
         out[f"{t['scene']}|{t['observable']}"] = {"mean": t["mean"], "ci": t["ci"]}
     return out
@@ -767,6 +886,17 @@ def _markdown(result: dict) -> str:
     for ev in result["final"]:
         cells = [_fmt(t["mean"], t["ci"]) for t in ev["targets"]]
         lines.append(f"| {ev['reading']['name']} | {ev['n_seeds']} | " + " | ".join(cells) + f" | {ev['chi2']:.2f} |")
+    if result.get("shape_targets"):
+        from .targets import numbers
+
+        names = [ev["reading"]["name"] for ev in result["final"]]
+        lines += ["", "## Shape targets (status, penalty; objective = value χ² + Σ penalties)", "",
+                  "| target | kind | " + " | ".join(names) + " | numbers (first reading) |",
+                  "|---" * (len(names) + 3) + "|"]
+        for i, st in enumerate(result["shape_targets"]):
+            cells = [f"{ev['shape'][i]['status']} ({ev['shape'][i]['penalty']:.2f})" for ev in result["final"]]
+            lines.append(f"| {st['id']} | {st['kind']} | " + " | ".join(cells) + " | "
+                         + numbers(result["final"][0]["shape"][i]).replace("|", "/") + " |")
     best = result["final"][0]["reading"]
     lines += ["", "Best reading: `" + json.dumps({k: best[k] for k in READING_OPTIONS}) + "`", ""]
     if result.get("sensitivity"):
@@ -800,7 +930,7 @@ def _plots(result: dict, out: pathlib.Path) -> None:
         atomic_savefig(fig, out / "calibration.png")
         plt.close(fig)
     sens = result.get("sensitivity") or []
-    if sens:
+    if sens and result["targets"]:
         tg = result["targets"]
         fig, axes = plt.subplots(1, len(tg), figsize=(3 * len(tg), 3.5), squeeze=False)
         labels = [f"{r['option']}={r['value']}" if r["value"] is not None else r["option"] for r in sens]
@@ -820,7 +950,13 @@ def _plots(result: dict, out: pathlib.Path) -> None:
 
 # ---------------------------------------------------------------------------------- CLI
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--targets", default="paper", help="'paper' (SPEC §6) or a CSV of scene,observable,value,uncertainty")
+    p.add_argument("--targets", default="paper",
+                   help="'paper' (SPEC §6 values), 'paper-landscape' (SPEC §6 and the paper's statements as value "
+                        "and shape targets), a .json/.toml target file, or a CSV of scene,observable,value,uncertainty")
+    p.add_argument("--score-only", action="store_true",
+                   help="no search: score --reading on --seeds seeds (from the run store in --out, simulating what "
+                        "is missing) and write targets_report.json/.md")
+    p.add_argument("--reading", default=None, help="with --score-only: the reading scored (default --base)")
     p.add_argument("--base", default="paper-literal", help="reading whose other options stay fixed")
     p.add_argument("--option", action="append", default=[], metavar="NAME=LO:HI|A,B",
                    help="an option to fit: a range (continuous) or values (categorical); repeatable")
@@ -907,6 +1043,9 @@ def run(args: argparse.Namespace) -> int:
     _check_numerics(args)
     targets = load_targets(args.targets)
     base = get_reading(args.base)
+    if args.reading is not None and not args.score_only:
+        raise ValueError("--reading is the reading --score-only scores; to fit, give --base")
+    scored = get_reading(args.reading) if args.reading is not None else base
     Reading(name=args.name, justification="")  # --name usable as a reading name
     compare = []
     for name in [c.strip() for c in args.compare.split(",") if c.strip()]:
@@ -941,6 +1080,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         cal = Calibrator(targets, base, space, out, n_agents=args.n, v_d=args.vd, time_limit=args.time_limit,
                          dt=args.dt, integrator=args.integrator, workers=args.workers, executor=executor)
+        if args.score_only:
+            _preflight(cal, [scored])
+            return _score_only(args, cal, scored, out, t0)
         _preflight(cal, [base] + compare)
         return _calibrate(args, cal, targets, base, space, extra, compare, out, t0)
     except RunFailure as exc:
@@ -958,6 +1100,33 @@ def _preflight(cal: Calibrator, readings: Sequence[Reading]) -> None:
         return
     for r in readings:
         preflight(cal.tasks(r, cal.scenes, [0] * len(cal.scenes)))
+
+
+def _score_only(args: argparse.Namespace, cal: Calibrator, reading: Reading, out: pathlib.Path, t0: float) -> int:
+    """``--score-only``: the report of ``reading`` on ``--seeds`` seeds, printed and written."""
+    from .targets import STATUSES, format_report
+
+    records = cal.score(reading, args.seeds)
+    vals = [r for r in records if r["kind"] == "value"]
+    shape = [r for r in records if r["kind"] != "value"]
+    result = {"targets_spec": args.targets, "reading": reading.to_dict(), "n_seeds": args.seeds,
+              "settings": {"n_agents": args.n, "v_d": args.vd, "time_limit": args.time_limit, "dt": args.dt,
+                           "integrator": args.integrator},
+              "objective": float(sum(r["penalty"] for r in records)),
+              "chi2_value": float(sum(r["penalty"] for r in vals)),
+              "shape_penalty": float(sum(r["penalty"] for r in shape)),
+              "counts": {s: sum(r["status"] == s for r in records) for s in STATUSES},
+              "targets": records, "scenes": len(cal.scenes), "simulated": cal.simulated, "by_other": cal.by_other,
+              "sim_wall_s": cal.sim_wall_s, "wall_s": time.perf_counter() - t0}
+    md = (f"# Targets report\n\nTargets {args.targets}; reading `{reading.name}`; {args.seeds} seeds; "
+          f"{len(cal.scenes)} scenes; {cal.simulated} runs simulated in this call. Objective "
+          f"{result['objective']:.3g} (value χ² {result['chi2_value']:.3g} + shape {result['shape_penalty']:.3g}).\n\n"
+          + format_report(records))
+    atomic_write_text(out / "targets_report.json", json.dumps(result, indent=1, default=str))
+    atomic_write_text(out / "targets_report.md", md)
+    print(md)
+    print(f"wrote {out / 'targets_report.json'}, {out / 'targets_report.md'}")
+    return 0
 
 
 def _calibrate(args: argparse.Namespace, cal: Calibrator, targets: Sequence[Target], base: Reading,
@@ -987,7 +1156,8 @@ def _calibrate(args: argparse.Namespace, cal: Calibrator, targets: Sequence[Targ
     for r in compare:
         final.append(cal.evaluate(r, args.final_seeds))
     sens = cal.sensitivity(best, args.sens_seeds, extra=extra) if args.sens_seeds and (space.names or extra.names) else []
-    result = {"targets_spec": args.targets, "targets": [t.__dict__ for t in targets], "base": base.name,
+    result = {"targets_spec": args.targets, "targets": [t.__dict__ for t in targets if isinstance(t, Target)],
+              "shape_targets": [t.to_dict() for t in targets if not isinstance(t, Target)], "base": base.name,
               "space": space.names, "sensitivity_extra": extra.names,
               "settings": {"n_agents": args.n, "v_d": args.vd, "time_limit": args.time_limit, "dt": args.dt,
                            "integrator": args.integrator, "seeds": args.seeds, "final_seeds": args.final_seeds,
