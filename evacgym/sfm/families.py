@@ -119,6 +119,9 @@ class SceneFamily:
         sliding_doors: names of the doors whose leaves a door controller may move.
         reference: ``(family, values)`` of the scene designs are compared with, or ``None``.
         paper_optimum: the paper's best design where it reports one (``{name: value}``).
+        routing: the routing rule its scenes use by default (:data:`evacgym.sfm.routing.ROUTING_RULES`):
+            ``"nearest"`` (the paper's stage rule) or ``"field"`` (the floor field, for plans whose
+            way out is not the nearest door of a stage).
     """
 
     name: str
@@ -130,8 +133,13 @@ class SceneFamily:
     sliding_doors: tuple[str, ...] = ()
     reference: tuple[str, Mapping[str, float]] | None = None
     paper_optimum: Mapping[str, float] | None = field(default=None)
+    routing: str = "nearest"
 
     def __post_init__(self) -> None:
+        from .routing import ROUTING_RULES
+
+        if self.routing not in ROUTING_RULES:
+            raise ValueError(f"family {self.name!r}: routing must be one of {ROUTING_RULES}, got {self.routing!r}")
         if not isinstance(self.name, str) or not self.name or any(c.isspace() for c in self.name):
             raise ValueError(f"family name must be a non-empty string without spaces, got {self.name!r}")
         names = [p.name for p in self.params]
