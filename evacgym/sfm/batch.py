@@ -30,12 +30,13 @@ from typing import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
-from numba.core import config as _numba_config
+from numba.core import config as _numba_config  # the default thread count
 
 from .errors import SimulationError
 from .geometry import Layout
 from .integrate import advance
-from .simulate import EvacuationResult, Evacuation, Scenario, Simulation
+from .numerics import NUMERICS_FIELDS, Numerics, resolve_numerics
+from .simulate import EvacuationResult, Evacuation, Scenario, Simulation, _check_options
 from .state import FAULT_NONE
 
 __all__ = ["Batch", "advance_many", "simulate_many"]
@@ -89,23 +90,27 @@ class Batch:
     Args:
         sims: the scenes; each must be serial (``parallel=False``): the batch is parallel over scenes.
         threads: threads stepping scenes (default numba's thread count), in ``[1, NUMBA_NUM_THREADS]``.
+        numerics: a :class:`~evacgym.sfm.numerics.Numerics` (or dict of its fields) whose ``threads``
+            is the batch's (each scene keeps its own numerics; ``parallel`` must be False);
+            ``threads=`` that contradicts it is a ``ValueError``.
 
     A scene whose guard fails stops there: its :class:`SimulationError` is in ``errors[b]`` and it
     takes no further steps (until :meth:`replace`d).
     """
 
-    def __init__(self, sims: Sequence[Simulation], *, threads: int | None = None) -> None:
+    def __init__(self, sims: Sequence[Simulation], *, threads: int | None = None,
+                 numerics: Numerics | dict | None = None) -> None:
         sims = list(sims)
         if not sims:
             raise ValueError("sims must hold at least one Simulation")
         for b, s in enumerate(sims):
             self._check(b, s)
         _check_distinct(sims)
-        if threads is not None:
-            if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not (
-                    1 <= threads <= _numba_config.NUMBA_NUM_THREADS):
-                raise ValueError(f"threads must be in [1, {_numba_config.NUMBA_NUM_THREADS}], got {threads!r}")
-        self.threads = int(threads) if threads is not None else int(_numba_config.NUMBA_NUM_THREADS)
+        num = resolve_numerics(numerics, {} if threads is None else {"threads": threads}, "Batch")
+        if num.parallel:
+            raise ValueError("numerics.parallel must be False for a Batch (it runs each scene serially and parallel "
+                             "over scenes)")
+        self.threads = num.threads if num.threads is not None else int(_numba_config.NUMBA_NUM_THREADS)
         self._executor: ThreadPoolExecutor | None = None
         self.sims = sims
         self.errors: list[SimulationError | None] = [None] * len(sims)
@@ -222,6 +227,7 @@ def simulate_many(
     *,
     params: Sequence | None = None,
     threads: int | None = None,
+    numerics: Numerics | dict | None = None,
     errors: str = "raise",
     progress: bool = False,
     **kwargs,
@@ -233,7 +239,11 @@ def simulate_many(
         scenes: :class:`Scenario` or :class:`Layout` per run.
         seeds: seed per run (default ``0, 1, ...``).
         params: ``SFMParams`` per run (default: each scenario's own).
-        threads: numba threads for the batch.
+        threads: threads running the batch (default numba's thread count); the same as
+            ``numerics.threads``.
+        numerics: the numerical choices of every run (:class:`~evacgym.sfm.numerics.Numerics` or a
+            dict of its fields; ``parallel`` must be False); the historical keywords (``dt=``, ...)
+            in ``kwargs`` are folded into it, a contradiction is a ``ValueError``.
         errors: ``"raise"`` (re-raise the first failing run's :class:`SimulationError` after all
             runs ended) or ``"return"`` (that run's entry is its error).
         progress: a tqdm bar over finished runs.
@@ -256,13 +266,18 @@ def simulate_many(
         params = list(params)
         if len(params) != len(scenes):
             raise ValueError(f"params must have one entry per scene ({len(scenes)}), got {len(params)}")
-    if kwargs.get("parallel"):
+    _check_options("simulate_many", kwargs)
+    legacy = {k: kwargs.pop(k) for k in NUMERICS_FIELDS if k in kwargs}
+    if threads is not None:
+        legacy["threads"] = threads
+    num = resolve_numerics(numerics, legacy, "simulate_many")
+    if num.parallel:
         raise ValueError("parallel must be False in simulate_many (the batch is parallel over scenes)")
     if not scenes:
         return []
-    runs = [Evacuation(sc, seed=sd, params=None if params is None else params[b], **kwargs)
+    runs = [Evacuation(sc, seed=sd, params=None if params is None else params[b], numerics=num, **kwargs)
             for b, (sc, sd) in enumerate(zip(scenes, seeds))]
-    batch = Batch([r.sim for r in runs], threads=threads)
+    batch = Batch([r.sim for r in runs], numerics=num)
     try:
         return _run_all(runs, batch, errors, progress)
     finally:

@@ -23,6 +23,8 @@ from .layouts import LAYOUT_KINDS, make_layout
 from .measure import BLOCK_KINDS, blocking_cluster, overlaps, site_arrays
 from .neighbours import Grid, build_cells, make_grid, wall_cells
 from .verlet_list import list_capacity
+from .numerics import (ACCURATE_FAST, DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_SKIN, NUMERICS_FIELDS, PAPER_DT,
+                       WALL_LOOKUPS, Numerics, real_in, resolve_numerics)
 from .params import SFMParams
 from .readings import Reading, get_reading
 from .routing import door_geometry, routing_code, stage_doors
@@ -31,24 +33,11 @@ from .state import (FAULT_KINDS, FAULT_NONE, FAULT_NONFINITE, FAULT_OVERLAP, FAU
 
 __all__ = ["Scenario", "Simulation", "EvacuationResult", "simulate", "MEASUREMENTS", "Trajectory", "ACCURATE_FAST",
            "PAPER_DT", "DEFAULT_DT", "DEFAULT_INTEGRATOR", "Snapshot", "infer_stages", "WALL_LOOKUPS",
-           "Evacuation"]
+           "Evacuation", "Numerics", "simulate_options"]
 
 #: Measurements :func:`simulate` can take; each is computed only when asked for.
 MEASUREMENTS = ("density", "overlap", "blocking")
 
-#: Default reference step of the paper [s].
-PAPER_DT = 1e-4
-#: The fastest setting the work–precision study (docs/performance.md) found inside the 95 % CI of
-#: the paper's setup (velocity Verlet, dt = 1e-4) on J, inner density and overlap, with no failure
-#: over 30 seeds: ``simulate(scene, **ACCURATE_FAST)`` (≈ 10× fewer force evaluations).
-ACCURATE_FAST = {"integrator": "split", "dt": 1e-3}
-#: The engine's defaults: ``ACCURATE_FAST``, validated against the paper's setting on 30 seeds in
-#: each of the three layouts (README, "Accuracy"). Pass ``integrator="velocity_verlet",
-#: dt=PAPER_DT`` for the paper's own integrator and step.
-DEFAULT_DT = ACCURATE_FAST["dt"]
-DEFAULT_INTEGRATOR = ACCURATE_FAST["integrator"]
-#: Default Verlet-list skin [m] (see docs/performance.md).
-DEFAULT_SKIN = 0.2
 #: Side of the wall-lookup cells [m].
 WALL_CELL = 0.5
 
@@ -271,19 +260,8 @@ class Snapshot:
         return self.stages < self.n_stages
 
 
-#: How walls are found for the wall forces (``Simulation(wall_lookup=...)``).
-WALL_LOOKUPS = ("cells", "all")
-
-
-def _positive_real(name: str, value, low: float, high: float, *, low_open: bool = True) -> float:
-    """``value`` as a float if it is a real number in the range, else ``ValueError`` naming it."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    v = float(value)
-    ok = (v > low if low_open else v >= low) and v <= high
-    if not (math.isfinite(v) and ok):
-        raise ValueError(f"{name} must be in {'(' if low_open else '['}{low:g}, {high:g}], got {value!r}")
-    return v
+#: The historical name of :func:`evacgym.sfm.numerics.real_in` here (every range check of this module).
+_positive_real = real_in
 
 
 def infer_stages(layout: Layout, positions: np.ndarray) -> np.ndarray:
@@ -321,26 +299,22 @@ class Simulation:
             ``"zero"`` or ``"gaussian"`` (null mean, s.d. ``params.initial_sigma``).
         reading: a named reading of the paper's unstated choices (:mod:`evacgym.sfm.readings`),
             applied to ``params``, ``removal_distance`` and ``initial_speed``; ``None``: as given.
-        dt: time step [s], in ``(0, 0.05]``.
         routing: ``"nearest"`` or ``"centre"`` (see :mod:`evacgym.sfm.routing`).
         removal_distance: an evacuated agent is removed this far past the exit line [m];
             default the agent interaction range ``2R + social_cutoff``.
-        parallel: compute forces with numba threads (identical results, faster for large N).
-        integrator: ``"velocity_verlet"`` (the paper's) or ``"split"`` (exact friction and
-            desire relaxation, see :mod:`evacgym.sfm.integrate`); ``forces`` then holds only the
-            conservative force.
-        skin: Verlet-list skin [m], in ``[0, 2]``; the list is rebuilt when an agent moved more
-            than ``skin/2``; 0 rebuilds every step. Results do not depend on it (up to rounding).
-        reorder: sort slots by cell at each list rebuild (memory locality; slots move, ``ids``
-            stay); default on for ``N >= 5000``.
-        threads: numba threads for ``parallel`` (default: numba's setting).
-        wall_lookup: ``"cells"`` (each agent looks only at the walls listed for its 0.5 m cell)
-            or ``"all"`` (every wall, every agent; the same forces, for benchmarking the lookup).
-        far_every: multiple time stepping: the far part of the agent–agent social forces (surface
-            gaps beyond about ``far_gap``) is evaluated every ``far_every`` steps and applied as an
-            impulse (r-RESPA); 1 (default) evaluates every force every step. In ``[1, 64]``.
-        far_gap: surface gap [m] beyond which a pair's social force is all far (a smooth switch
-            over the 0.1 m below it), in ``(0.1, social_cutoff]``; used when ``far_every > 1``.
+        numerics: the numerical choices (:class:`~evacgym.sfm.numerics.Numerics`, or a dict of its
+            fields); default ``Numerics()`` (``split`` at ``dt = 1e-3`` s).
+        **numerics_options: the historical keywords, each a field of :class:`Numerics` (units,
+            ranges and defaults there): ``dt`` [s], ``integrator``, ``skin`` [m], ``far_every``,
+            ``far_gap`` [m], ``wall_lookup``, ``parallel``, ``threads``, ``reorder``. They are folded
+            into ``numerics``; one that contradicts a given ``numerics`` is a ``ValueError``, an
+            unknown name a ``TypeError``.
+
+    With ``integrator="split"`` ``forces`` holds only the conservative force. ``far_gap`` must be at
+    most ``params.social_cutoff`` when ``far_every > 1`` (unused, and clipped to it, otherwise).
+    The resolved choices are attributes: ``numerics``, and ``dt``, ``integrator``, ``skin``,
+    ``far_every``, ``far_gap``, ``wall_lookup``, ``parallel``, ``threads``, ``reorder`` (``reorder``
+    resolved for this ``N``, ``far_gap`` as used).
 
     The state lives in typed containers (:mod:`evacgym.sfm.state`); read it through
     :meth:`snapshot`, :meth:`active` and the read-only views ``x, y, vx, vy, ids, stage``.
@@ -357,19 +331,13 @@ class Simulation:
         velocities: np.ndarray | None = None,
         stages: np.ndarray | None = None,
         initial_speed: str | None = None,
-        dt: float = DEFAULT_DT,
         routing: str = "nearest",
         removal_distance: float | None = None,
-        parallel: bool = False,
-        integrator: str = DEFAULT_INTEGRATOR,
-        skin: float = DEFAULT_SKIN,
-        reorder: bool | None = None,
-        threads: int | None = None,
-        wall_lookup: str = "cells",
-        far_every: int = 1,
-        far_gap: float = 0.3,
         reading: "Reading | str | None" = None,
+        numerics: "Numerics | Mapping | None" = None,
+        **numerics_options,
     ) -> None:
+        num = resolve_numerics(numerics, numerics_options, "Simulation")
         if not isinstance(layout, Layout):
             raise TypeError(f"layout must be a Layout, got {type(layout).__name__}")
         self.layout = layout
@@ -389,7 +357,8 @@ class Simulation:
         if initial_speed is None:
             initial_speed = "uniform"
         p = self.params
-        self.dt = _positive_real("dt", dt, 0.0, 0.05)
+        self.numerics = num
+        self.dt = num.dt
         rule = routing_code(routing)
         self.routing = routing
         self.seed = seed
@@ -424,32 +393,26 @@ class Simulation:
         if removal_distance is None:
             removal_distance = p.agent_cutoff
         self.removal_distance = _positive_real("removal_distance", removal_distance, 0.0, 1e3, low_open=False)
-        self.parallel = bool(parallel)
-        if threads is not None:
-            if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not (
-                    1 <= threads <= _numba_config.NUMBA_NUM_THREADS):
-                raise ValueError(f"threads must be in [1, {_numba_config.NUMBA_NUM_THREADS}], got {threads!r}")
-            threads = int(threads)
-        self.threads = threads
-        mode = _int.integrator_code(integrator)
-        self.integrator = _int.INTEGRATORS[mode]
+        self.parallel = num.parallel
+        self.threads = num.threads
+        self.integrator = num.integrator
+        mode = _int.integrator_code(self.integrator)
         if p.coulomb_mu is not None and self.integrator != "velocity_verlet":
             raise ValueError(f"coulomb_mu (the Coulomb cap on sliding friction) needs integrator='velocity_verlet', "
                              f"got integrator={self.integrator!r}: the split integrator's exact friction decay "
                              "assumes friction linear in the sliding velocity")
-        self.skin = _positive_real("skin", skin, 0.0, 2.0, low_open=False)
-        self.reorder = bool(n >= 5000) if reorder is None else bool(reorder)
-        if wall_lookup not in WALL_LOOKUPS:
-            raise ValueError(f"wall_lookup must be one of {WALL_LOOKUPS}, got {wall_lookup!r}")
-        self.wall_lookup = wall_lookup
-        if isinstance(far_every, (bool, np.bool_)) or not isinstance(far_every, (int, np.integer)) or not (
-                1 <= far_every <= 64):
-            raise ValueError(f"far_every must be an integer in [1, 64], got {far_every!r}")
-        self.far_every = int(far_every)
-        if self.far_every == 1 and isinstance(far_gap, (int, float)) and far_gap > p.social_cutoff:
+        self.skin = num.skin
+        self.reorder = bool(n >= 5000) if num.reorder is None else num.reorder
+        self.wall_lookup = num.wall_lookup
+        self.far_every = num.far_every
+        far_gap = num.far_gap
+        if self.far_every == 1 and far_gap > p.social_cutoff:
             far_gap = p.social_cutoff  # unused without multiple time stepping: the default 0.3 m must not
             # refuse a social cutoff below it (runs that passed before are unchanged)
-        self.far_gap = _positive_real("far_gap", far_gap, 0.1, p.social_cutoff)
+        if far_gap > p.social_cutoff:  # the one numerics check that needs the parameters
+            raise ValueError(f"far_gap must be in (0.1, social_cutoff = {p.social_cutoff:g}] m with far_every > 1, "
+                             f"got {far_gap!r}")
+        self.far_gap = far_gap
         self.n_agents = n
         self.initial_positions = pos.copy()
         self.initial_velocities = vel.copy()
@@ -1094,28 +1057,16 @@ def simulate(
     seed: int | None = 0,
     params: SFMParams | None = None,
     n_agents: int | None = None,
-    dt: float = DEFAULT_DT,
+    numerics: "Numerics | Mapping | None" = None,
+    reading: "Reading | str | None" = None,
     time_limit: float = 300.0,
     evac_fraction: float = 0.9,
     sample_interval: float = 0.5,
     measure: Iterable[str] = MEASUREMENTS,
     record: bool = False,
-    positions: np.ndarray | None = None,
-    velocities: np.ndarray | None = None,
-    stages: np.ndarray | None = None,
-    initial_speed: str | None = None,
-    routing: str = "nearest",
-    removal_distance: float | None = None,
-    parallel: bool = False,
     blocking_band: float = 1.5,
     progress: bool = False,
-    integrator: str = DEFAULT_INTEGRATOR,
-    skin: float = DEFAULT_SKIN,
-    reorder: bool | None = None,
-    threads: int | None = None,
-    far_every: int = 1,
-    far_gap: float = 0.3,
-    reading: "Reading | str | None" = None,
+    **options,
 ) -> EvacuationResult:
     """Run one evacuation until ``evac_fraction`` of the agents left or ``time_limit`` [s].
 
@@ -1125,26 +1076,67 @@ def simulate(
         params: model parameters; default the paper's at the scenario's ``v_d`` (with a
             :class:`Scenario`, ``params.v_d`` must equal its ``v_d``).
         n_agents: overrides the scenario's ``n_agents`` (default 200 for a bare layout).
-        dt: time step [s] (default ``DEFAULT_DT`` = 1e-3 with the ``split`` integrator; the
-            paper's setting is ``integrator="velocity_verlet", dt=PAPER_DT``).
-        measure: which of ``MEASUREMENTS`` to take every ``sample_interval`` seconds.
-        record: keep positions and velocities at every sample (:class:`Trajectory`).
-        blocking_band: how far upstream of a site's line agents are candidates [m].
-        progress: show a tqdm bar over simulated time.
-        integrator, skin, reorder, threads, far_every, far_gap: numerics, see :class:`Simulation`.
+        numerics: the numerical choices (:class:`~evacgym.sfm.numerics.Numerics` or a dict of its
+            fields); default ``Numerics()``: the ``split`` integrator at ``DEFAULT_DT`` = 1e-3 s.
+            The paper's setting is ``Numerics.paper()`` (velocity Verlet, ``dt = PAPER_DT``).
         reading: a named reading of the paper's unstated choices (:mod:`evacgym.sfm.readings`:
             ``"spec"``, ``"paper-literal"``, ...), a :class:`~evacgym.sfm.readings.Reading` or a
             reading JSON path; ``None`` (default) leaves the options as given. With a
             :class:`Scenario` the reading's vestibule placement builds the layout.
-        Other arguments: see :class:`Simulation`.
+        time_limit: simulated time after which the run stops unfinished [s].
+        evac_fraction: fraction of the agents that must leave, in ``(0, 1]``.
+        sample_interval: time between measurements [s], a multiple of ``dt``.
+        measure: which of ``MEASUREMENTS`` to take every ``sample_interval`` seconds.
+        record: keep positions and velocities at every sample (:class:`Trajectory`).
+        blocking_band: how far upstream of a site's line agents are candidates [m].
+        progress: show a tqdm bar over simulated time.
+        **options: keywords of :class:`Simulation`: the modelling choices ``routing``,
+            ``removal_distance`` [m], ``initial_speed``, and the initial state ``positions`` [m],
+            ``velocities`` [m/s], ``stages``; and the historical numerics keywords ``dt`` [s],
+            ``integrator``, ``skin`` [m], ``far_every``, ``far_gap`` [m], ``wall_lookup``,
+            ``parallel``, ``threads``, ``reorder`` (fields of :class:`Numerics`, folded into
+            ``numerics``; a contradiction is a ``ValueError``). :func:`simulate_options` lists them
+            all with their types; an unknown name is a ``TypeError``.
 
     Returns:
         :class:`EvacuationResult`; when the time limit is hit, ``finished`` is False and ``flow`` None.
     """
+    _check_options("simulate", options)
+    numerics = resolve_numerics(numerics, {k: options.pop(k) for k in NUMERICS_FIELDS if k in options}, "simulate")
     run = Evacuation(scene, seed=seed, params=params, n_agents=n_agents, time_limit=time_limit,
                      evac_fraction=evac_fraction, sample_interval=sample_interval, measure=measure, record=record,
-                     blocking_band=blocking_band, positions=positions, velocities=velocities, stages=stages,
-                     initial_speed=initial_speed, dt=dt, routing=routing, removal_distance=removal_distance,
-                     parallel=parallel, integrator=integrator, skin=skin, reorder=reorder, threads=threads,
-                     far_every=far_every, far_gap=far_gap, reading=reading)
+                     blocking_band=blocking_band, numerics=numerics, reading=reading, **options)
     return run.run(progress)
+
+
+def _keywords(fn) -> dict[str, str]:
+    """Keyword parameter name -> annotation text of ``fn`` (no ``self``, positional-only or ``**``)."""
+    import inspect
+
+    kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    return {n: str(p.annotation) for n, p in inspect.signature(fn).parameters.items()
+            if p.kind in kinds and n not in ("self", "scene", "layout")}
+
+
+def simulate_options() -> dict[str, str]:
+    """Every keyword :func:`simulate` accepts -> its annotation text (``"float"``, ``"int | None"``,
+    ...): its own parameters, :class:`Simulation`'s (which it forwards) and the fields of
+    :class:`~evacgym.sfm.numerics.Numerics` by name (the flat form of ``numerics=``, which is left
+    out: a setting has one spelling). What a sweep may set as an engine option."""
+    from dataclasses import fields
+
+    out = {k: v for k, v in _keywords(simulate).items() if k != "numerics"}
+    for k, v in _keywords(Simulation.__init__).items():
+        out.setdefault(k, v)
+    out.pop("numerics", None)
+    for f in fields(Numerics):
+        out.setdefault(f.name, str(f.type))
+    return out
+
+
+def _check_options(where: str, options: Mapping) -> None:
+    """A one-line ``TypeError`` naming the keywords neither :class:`Simulation` nor :class:`Numerics` takes."""
+    unknown = sorted(set(options) - set(_keywords(Simulation.__init__)) - set(NUMERICS_FIELDS))
+    if unknown:
+        raise TypeError(f"{where}() got unknown keyword(s) {', '.join(map(repr, unknown))}; known: "
+                        f"{', '.join(sorted(simulate_options()))}")
