@@ -14,7 +14,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..sfm import DEFAULT_DT, DIAMETER, SceneFamily, Scenario, SFMParams, Simulation, get_family, simulate
+from ..sfm import DIAMETER, SceneFamily, Scenario, SFMParams, Simulation, get_family, simulate
+from ..sfm.numerics import Numerics, given_numerics
 from ..sfm.batch import simulate_many
 from . import _checks
 from .rewards import OVERLAP_FLOOR, design_reward, effective_flow
@@ -159,6 +160,7 @@ class DesignEnv(FrameRendering, gym.Env):
         render_mode: str | None = None,
         render_time: float = 7.0,
         reading=None,
+        numerics: "Numerics | dict | None" = None,
     ) -> None:
         from ..sfm.readings import get_reading
 
@@ -199,14 +201,16 @@ class DesignEnv(FrameRendering, gym.Env):
                              "(pass reference=None)")
         self.flow_weight = _checks.number("flow_weight", flow_weight, 0.0)
         self.overlap_weight = _checks.number("overlap_weight", overlap_weight, 0.0)
-        self.dt = DEFAULT_DT if dt is None else _checks.number("dt", dt, 0.0, 0.05, low_open=True)
-        self._dt_arg = dt
+        # the numerical choices: numerics= and the env's own dt / parallel / threads, one Numerics
+        self.numerics = given_numerics(numerics, type(self).__name__, dt=dt, parallel=bool(parallel) or None,
+                                       threads=threads)
+        self.dt = self.numerics.dt
         self.time_limit = _checks.number("time_limit", time_limit, 0.0, 1e5, low_open=True)
         self.evac_fraction = _checks.number("evac_fraction", evac_fraction, 0.0, 1.0, low_open=True)
         self.sfm_params = dict(sfm_params or {})
         SFMParams.paper(v_d=self.v_d, **self.sfm_params)  # validate now
-        self.parallel = bool(parallel)
-        self.threads = None if threads is None else _checks.integer("threads", threads, 1, 1024)
+        self.parallel = self.numerics.parallel
+        self.threads = self.numerics.threads
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
@@ -345,13 +349,14 @@ class DesignEnv(FrameRendering, gym.Env):
         return self._observation(), info
 
     def _run(self, scenario: Scenario, seed: int, record: bool = False):
-        kw = {} if self._dt_arg is None else {"dt": self.dt}
         return simulate(scenario, seed=seed, params=SFMParams.paper(v_d=scenario.v_d, **self.sfm_params),
                         time_limit=self.time_limit, evac_fraction=self.evac_fraction, record=record,
-                        parallel=self.parallel, reading=self.reading, **kw)
+                        reading=self.reading, numerics=self.numerics)
 
     def _reference_key(self, v_d: float, n: int, seed: int) -> tuple:
-        return (v_d, n, seed, self.dt, self.time_limit, self.evac_fraction, tuple(sorted(self.sfm_params.items())),
+        # every numerical choice that can change a result (thread counts and parallel forces cannot)
+        num = self.numerics.replace(threads=None, parallel=False)
+        return (v_d, n, seed, num, self.time_limit, self.evac_fraction, tuple(sorted(self.sfm_params.items())),
                 self.reading, self.reference_scene[0], tuple(sorted(self.reference_scene[1].items())))
 
     def _store_reference(self, v_d: float, n: int, seed: int, summary: dict) -> None:
@@ -413,15 +418,14 @@ class DesignEnv(FrameRendering, gym.Env):
     def run_plans(self, plans: Sequence[dict], threads: int | None = None) -> list[list]:
         """Run the jobs of several plans (of this env's settings) as one batch; results per plan."""
         jobs = [j for p in plans for j in p["jobs"]]
-        kw = {} if self._dt_arg is None else {"dt": self.dt}
+        num = self.numerics if threads is None else self.numerics.replace(threads=threads)
         common = dict(time_limit=self.time_limit, evac_fraction=self.evac_fraction,
-                      record=self.render_mode is not None, reading=self.reading, **kw)
+                      record=self.render_mode is not None, reading=self.reading, numerics=num)
         params = [SFMParams.paper(v_d=sc.v_d, **self.sfm_params) for sc, _ in jobs]
         if self.parallel:  # each run on all threads, one after another
-            flat = [simulate(sc, seed=sd, params=pa, parallel=True, **common) for (sc, sd), pa in zip(jobs, params)]
+            flat = [simulate(sc, seed=sd, params=pa, **common) for (sc, sd), pa in zip(jobs, params)]
         else:
-            flat = simulate_many([sc for sc, _ in jobs], [sd for _, sd in jobs], params=params, threads=threads,
-                                 **common)
+            flat = simulate_many([sc for sc, _ in jobs], [sd for _, sd in jobs], params=params, **common)
         out, k = [], 0
         for p in plans:
             out.append(flat[k:k + len(p["jobs"])])
@@ -635,6 +639,7 @@ class VestibuleDesignEnv(DesignEnv):
     | ``reading`` | str | None | a reading of the paper's unstated choices (``evacgym.sfm.readings``: ``"spec"``, ``"paper-literal"``, ... or a reading JSON path); None: the engine's options |
     | ``parallel`` | bool | False | numba-threaded forces |
     | ``threads`` | int | None | threads running the step's evacuations as one batch (default: numba's, all cores) |
+    | ``numerics`` | Numerics or dict | None | the engine's numerical choices (``evacgym.sfm.Numerics`` or a dict of its fields: ``integrator``, ``dt``, ``skin``, ``far_every``, ...); ``dt``, ``parallel`` and ``threads`` above are its fields too, and one that contradicts it is an error |
     | ``render_mode`` | str | None | ``"rgb_array"`` or ``"human"`` |
     | ``render_time`` | float | 7.0 | simulated time of the rendered snapshot [s] (the paper's Fig. 9) |
 

@@ -14,7 +14,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..sfm import DEFAULT_DT, DIAMETER, SFMParams, Simulation, make_layout
+from ..sfm import DIAMETER, SFMParams, Simulation, make_layout
+from ..sfm.numerics import Numerics, given_numerics
 from ..sfm.measure import BLOCK_KINDS
 from . import _checks
 from .render import FrameRendering
@@ -188,6 +189,7 @@ class DoorControlEnv(FrameRendering, gym.Env):
     | ``sfm_params`` | dict | None | overrides of ``SFMParams.paper()`` (e.g. ``{"kappa_w": 0}``) |
     | ``reading`` | str | None | a reading of the paper's unstated choices (``evacgym.sfm.readings``: ``"spec"``, ``"paper-literal"``, ... or a reading JSON path); None: the engine's options |
     | ``parallel`` | bool | False | numba-threaded forces (faster for large crowds) |
+    | ``numerics`` | Numerics or dict | None | the engine's numerical choices (``evacgym.sfm.Numerics`` or a dict of its fields: ``integrator``, ``dt``, ``skin``, ``far_every``, ...); ``dt`` and ``parallel`` above are its fields too, and one that contradicts it is an error |
     | ``render_mode`` | str | None | ``"rgb_array"`` or ``"human"`` |
 
     ## Vectorized environment
@@ -236,6 +238,7 @@ class DoorControlEnv(FrameRendering, gym.Env):
         render_mode: str | None = None,
         reading=None,
         design: dict | None = None,
+        numerics: "Numerics | dict | None" = None,
     ) -> None:
         from ..sfm.families import families, get_family
         from ..sfm.readings import get_reading
@@ -260,8 +263,9 @@ class DoorControlEnv(FrameRendering, gym.Env):
         self.v_d = _checks.number("v_d", v_d, 0.0, 20.0, low_open=True)
         self.n_agents = _checks.integer("n_agents", n_agents, 1, 1000)
         self.params = SFMParams.paper(v_d=self.v_d, **(sfm_params or {}))
-        self.dt = DEFAULT_DT if dt is None else _checks.number("dt", dt, 0.0, 0.05, low_open=True)
-        self._dt_arg = dt
+        # the numerical choices: numerics= and the env's own dt / parallel, one Numerics
+        self.numerics = given_numerics(numerics, "DoorControlEnv", dt=dt, parallel=bool(parallel) or None)
+        self.dt = self.numerics.dt
         self.control_interval = _checks.number("control_interval", control_interval, 0.0, 60.0, low_open=True)
         self.panel_speed = _checks.number("panel_speed", panel_speed, 0.0, 5.0, low_open=True)
         if panel_update is None:
@@ -292,7 +296,7 @@ class DoorControlEnv(FrameRendering, gym.Env):
                              f"leave them at 1 and 0, got evac_weight={evac_weight!r}, time_weight={time_weight!r}")
         self.front_depth = _checks.number("front_depth", front_depth, 0.0, 20.0, low_open=True)
         self.reroute_closed = bool(reroute_closed)
-        self.parallel = bool(parallel)
+        self.parallel = self.numerics.parallel
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
@@ -383,9 +387,8 @@ class DoorControlEnv(FrameRendering, gym.Env):
             sim_seed = int(self.np_random.integers(0, 2**31 - 1))
         sim_seed = _checks.integer("sim_seed", sim_seed, 0)
         openings = self._openings_arg("openings", options.get("openings", self.initial_opening))
-        kw = {} if self._dt_arg is None else {"dt": self.dt}
         self._sim = Simulation(self.layout, self.params, seed=sim_seed, n_agents=self.n_agents,
-                               parallel=self.parallel, reading=self.reading, **kw)
+                               reading=self.reading, numerics=self.numerics)
         self._openings = np.ones(self.n_doors)
         if not np.all(openings >= 1.0):
             self._apply(openings)

@@ -27,6 +27,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from ..sfm import DEFAULT_DT, LAYOUT_KINDS, ROUTING_RULES, Layout, SFMParams, Simulation, make_layout
+from ..sfm.numerics import Numerics, given_numerics
 from ..sfm.routing import routing_code
 from . import _checks
 from . import _pedestrian_obs as _obs
@@ -190,6 +191,7 @@ class PedestrianEvacuationEnv(ParallelEnv):
     | ``n_agents`` | int | 200 | pedestrians, in [1, 2000] |
     | ``dt`` | float | engine default | engine step [s]; by default the engine's, shrunk if needed so that ``control_dt`` is a whole number of steps |
     | ``control_dt`` | float | 0.1 | control interval [s], a multiple of ``dt`` |
+    | ``numerics`` | Numerics or dict | None | the engine's numerical choices (``evacgym.sfm.Numerics`` or a dict of its fields: ``integrator``, ``skin``, ...); its ``dt`` is the step when given (a Numerics always gives one), and ``dt`` above contradicting it is an error |
     | ``max_cycles`` | int | 3000 | control intervals before truncation |
     | ``evac_fraction`` | float | 1.0 | truncate once this fraction left, in (0, 1] |
     | ``action_type`` | str | ``"continuous"`` | ``"continuous"`` or ``"discrete"`` |
@@ -240,6 +242,7 @@ class PedestrianEvacuationEnv(ParallelEnv):
         routing: str = "nearest",
         params: SFMParams | None = None,
         render_mode: str | None = None,
+        numerics: "Numerics | dict | None" = None,
     ) -> None:
         if isinstance(layout, Layout):  # any engine geometry
             self.layout = layout
@@ -253,7 +256,11 @@ class PedestrianEvacuationEnv(ParallelEnv):
         self.params = params
         self.v_d = params.v_d
         self.n_agents = _int("n_agents", n_agents, 1, 2000)
-        self.dt = None if dt is None else _real("dt", dt, 0.0, 0.05)
+        # the numerical choices: numerics= and dt=, one Numerics; its step is the env's default
+        # (below) unless dt= or numerics (a Numerics, or a dict naming "dt") sets it
+        num = given_numerics(numerics, "PedestrianEvacuationEnv", dt=dt)
+        dt_given = dt is not None or isinstance(numerics, Numerics) or (isinstance(numerics, dict) and "dt" in numerics)
+        self.dt = num.dt if dt_given else None
         self.control_dt = _real("control_dt", control_dt, 0.0, 60.0)
         self.max_cycles = _int("max_cycles", max_cycles, 1, 10**9)
         self.evac_fraction = _real("evac_fraction", evac_fraction, 0.0, 1.0)
@@ -283,6 +290,7 @@ class PedestrianEvacuationEnv(ParallelEnv):
         if k < 1 or abs(k * self.dt - self.control_dt) > 1e-9 * self.control_dt:
             raise ValueError(f"control_dt ({control_dt} s) must be a positive multiple of dt ({self.dt} s)")
         self.substeps = int(k)
+        self.numerics = num.replace(dt=self.dt)
 
         self.possible_agents = [f"pedestrian_{i}" for i in range(self.n_agents)]
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
@@ -505,8 +513,8 @@ class PedestrianEvacuationEnv(ParallelEnv):
 
     # ------------------------------------------------------------------- internals
     def _make_sim(self, seed: int, *, n_agents: int) -> Simulation:
-        kw = {} if getattr(self, "dt", None) is None else {"dt": self.dt}
-        return Simulation(self.layout, self.params, seed=seed, n_agents=n_agents, routing=self.routing, **kw)
+        return Simulation(self.layout, self.params, seed=seed, n_agents=n_agents, routing=self.routing,
+                          numerics=self.numerics)
 
     def _stage_by_id(self) -> np.ndarray:
         st = np.full(self.n_agents, self.layout.n_stages, dtype=np.int64)

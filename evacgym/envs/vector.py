@@ -78,7 +78,14 @@ class _NativeVectorEnv(VectorEnv):
         env_kwargs.pop("render_mode", None)
         self.num_envs = int(num_envs)
         self.envs = [self._env_class(**env_kwargs) for _ in range(self.num_envs)]
-        self.threads = threads
+        num = self.envs[0].numerics
+        if num.parallel:
+            raise ValueError("numerics.parallel must be False in a native vector env (it is parallel over envs)")
+        if threads is not None and num.threads is not None and threads != num.threads:
+            raise ValueError(f"threads={threads!r} conflicts with numerics.threads={num.threads!r}; give threads in "
+                             "one place")
+        #: threads advancing the batch: ``threads=``, else the envs' ``numerics.threads`` (None: numba's)
+        self.threads = threads if threads is not None else num.threads
         self.render_mode = None
         self.single_observation_space = self.envs[0].observation_space
         self.single_action_space = self.envs[0].action_space
@@ -158,7 +165,8 @@ class DoorControlVectorEnv(_NativeVectorEnv, VectorEnv):
         threads: threads advancing the scenes (default numba's thread count, i.e. the cores).
         max_episode_steps: steps after which an env is truncated (``None`` or ``-1``: the env's own
             ``time_limit`` only); ``gymnasium.make_vec`` passes the registered 240.
-        env_kwargs: the arguments of ``DoorControlEnv`` (``parallel`` and ``render_mode`` excepted).
+        env_kwargs: the arguments of ``DoorControlEnv`` (``parallel`` and ``render_mode`` excepted;
+            ``numerics=`` is every env's, its ``threads`` the batch's when ``threads`` is not given).
     """
 
     _env_class = DoorControlEnv
@@ -212,7 +220,8 @@ class VestibuleDesignVectorEnv(_NativeVectorEnv, VectorEnv):
         threads: threads running the evacuations (default numba's thread count).
         max_episode_steps: steps after which an env is truncated (``None`` or ``-1``: none; an
             episode is one step).
-        env_kwargs: the arguments of ``VestibuleDesignEnv`` (``parallel`` and ``render_mode`` excepted).
+        env_kwargs: the arguments of ``VestibuleDesignEnv`` (``parallel`` and ``render_mode`` excepted;
+            ``numerics=`` is every env's, its ``threads`` the batch's when ``threads`` is not given).
     """
 
     _env_class = VestibuleDesignEnv

@@ -44,7 +44,7 @@ from numba.core import config as _numba_config
 
 from .integrate import INTEGRATORS, integrator_code
 
-__all__ = ["Numerics", "NUMERICS_FIELDS", "resolve_numerics", "PAPER_DT", "ACCURATE_FAST", "DEFAULT_DT",
+__all__ = ["Numerics", "NUMERICS_FIELDS", "resolve_numerics", "given_numerics", "PAPER_DT", "ACCURATE_FAST", "DEFAULT_DT",
            "DEFAULT_INTEGRATOR", "DEFAULT_SKIN", "WALL_LOOKUPS"]
 
 #: Default reference step of the paper [s].
@@ -215,3 +215,9 @@ def resolve_numerics(numerics: Numerics | Mapping[str, Any] | None, legacy: Mapp
                 raise ValueError(f"{where}(): {k}={legacy[k]!r} conflicts with numerics.{k}={a!r}; "
                                  f"give {k} in one place")
     return base
+
+
+def given_numerics(numerics: Numerics | Mapping[str, Any] | None, where: str, **given: Any) -> Numerics:
+    """:func:`resolve_numerics` for an API whose own numerics keywords default to ``None`` (an
+    environment's ``dt=None``, ``threads=None``): ``given`` holds them, ``None`` meaning "not given"."""
+    return resolve_numerics(numerics, {k: v for k, v in given.items() if v is not None}, where)

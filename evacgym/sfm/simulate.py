@@ -1135,8 +1135,9 @@ def simulate_options() -> dict[str, str]:
 
 
 def _check_options(where: str, options: Mapping) -> None:
-    """A one-line ``TypeError`` naming the keywords neither :class:`Simulation` nor :class:`Numerics` takes."""
-    unknown = sorted(set(options) - set(_keywords(Simulation.__init__)) - set(NUMERICS_FIELDS))
+    """A one-line ``TypeError`` naming the keywords that are not among :func:`simulate_options`."""
+    known = simulate_options()
+    unknown = sorted(set(options) - set(known))
     if unknown:
         raise TypeError(f"{where}() got unknown keyword(s) {', '.join(map(repr, unknown))}; known: "
-                        f"{', '.join(sorted(simulate_options()))}")
+                        f"{', '.join(sorted(known))}")
