@@ -87,6 +87,7 @@ def record_trajectory(
     time_limit: float = 300.0,
     evac_fraction: float = 0.9,
     params: Any = None,
+    numerics: Any = None,
     **sim_options: Any,
 ) -> RecordedTrajectory:
     """Run one evacuation and keep all active agents every ``1/fps`` s until ``evac_fraction`` left
@@ -95,13 +96,20 @@ def record_trajectory(
     Args:
         scene: a :class:`~evacgym.sfm.simulate.Scenario` or a :class:`Layout`.
         fps: frames per second; ``1 / fps`` must be a multiple of ``dt``.
-        dt: step [s] (default: :func:`~evacgym.sfm.simulate`'s default).
+        dt: step [s] (default: :func:`~evacgym.sfm.simulate`'s default); the same as ``numerics.dt``.
+        numerics: the numerical choices (:class:`~evacgym.sfm.numerics.Numerics` or a dict of its
+            fields); the historical keywords (``integrator=``, ...) in ``sim_options`` and ``dt``
+            are folded into it, a contradiction is a ``ValueError``.
         sim_options: further :class:`~evacgym.sfm.simulate.Simulation` arguments (``routing``, ...).
     """
-    from .simulate import DEFAULT_DT, Scenario, Simulation, scenario_params
+    from .numerics import NUMERICS_FIELDS, resolve_numerics
+    from .simulate import Scenario, Simulation, scenario_params
 
-    if dt is None:
-        dt = DEFAULT_DT
+    legacy = {k: sim_options.pop(k) for k in NUMERICS_FIELDS if k in sim_options}
+    if dt is not None:
+        legacy["dt"] = dt
+    numerics = resolve_numerics(numerics, legacy, "record_trajectory")
+    dt = numerics.dt
     if not (isinstance(fps, (int, float)) and 0 < fps <= 1000):
         raise ValueError(f"fps must be in (0, 1000], got {fps!r}")
     k = round(1.0 / (fps * dt))
@@ -116,7 +124,7 @@ def record_trajectory(
         layout, n_agents, meta = scene, sim_options.pop("n_agents", 200), {}
     else:
         raise TypeError(f"expected a Scenario or a Layout, got {type(scene).__name__}")
-    sim = Simulation(layout, params, seed=seed, n_agents=n_agents, dt=dt, **sim_options)
+    sim = Simulation(layout, params, seed=seed, n_agents=n_agents, numerics=numerics, **sim_options)
     n_target = max(1, math.ceil(evac_fraction * sim.n_agents - 1e-9))
     max_steps = int(math.ceil(time_limit / sim.dt - 1e-9))
     cols: list[tuple] = []
