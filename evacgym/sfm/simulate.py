@@ -12,7 +12,6 @@ from dataclasses import asdict, dataclass, field
 from typing import Iterable, Mapping
 
 import numpy as np
-from numba.core import config as _numba_config
 
 from . import integrate as _int
 from . import validation as _validation
