@@ -39,6 +39,7 @@ import inspect
 import json
 import math
 import os
+import re
 import socket
 import sys
 import time
@@ -48,14 +49,31 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 __all__ = [
     "Task", "Grid", "SweepSpec", "SweepReport", "parse_values", "parse_seeds", "engine_default_dt",
-    "engine_version", "engine_source_hash", "run_task", "run_sweep", "load_spec", "LAYOUT_DEFAULTS",
+    "engine_version", "engine_source_hash", "run_task", "run_sweep", "load_spec",
     "engine_options", "check_options", "grid_from_mapping", "ROW_MEASUREMENTS", "preflight", "MAX_SEED",
     "MAX_TASKS",
 ]
 
-#: Default ``(d, w)`` per layout when the grid does not give them (the paper's optima; ``w`` = exit width for "none").
-LAYOUT_DEFAULTS: dict[str, tuple[float | None, float]] = {"none": (None, 4.0), "one-door": (4.0, 6.0),
-                                                           "two-door": (4.0, 8.0)}
+
+
+def _paper_defaults(layout: str) -> tuple[float | None, float] | None:
+    """Default ``(d, w)`` of one of the paper's families (its schema's defaults: the paper's optima,
+    ``w`` = exit width for the bare room), swept on the (d, w) path; ``None`` for any other family."""
+    from ..sfm.paper_families import PAPER_FAMILIES
+
+    for fam in PAPER_FAMILIES:
+        if fam.name == layout:
+            dv = fam.defaults()
+            return dv.get("d"), dv["w"]
+    return None
+
+
+def _is_bare(layout: str) -> bool:
+    """The paper's family without a vestibule (its ``w`` is the exit width, swept by ``none_w``)."""
+    from ..sfm.families import get_family
+
+    fam = get_family(layout)
+    return _paper_defaults(layout) is not None and "d" not in fam.param_names
 
 #: Arguments of :func:`evacgym.sfm.simulate` that a task sets itself (not free engine options).
 _RESERVED = {"scene", "seed", "params", "n_agents", "dt", "time_limit", "measure", "record", "positions",
@@ -64,7 +82,7 @@ _RESERVED = {"scene", "seed", "params", "n_agents", "dt", "time_limit", "measure
 #: Measured columns of a row (besides the task's own fields).
 ROW_MEASUREMENTS = ("status", "finished", "flow", "evacuated", "n_target", "t_e", "t_end", "mean_inner_density",
                     "mean_overlap", "p_block_exit", "p_block_vestibule_door", "p_block_inside_vestibule", "steps",
-                    "agent_steps", "error", "validated", "max_step_m", "validation")
+                    "agent_steps", "error", "validated", "max_step_m", "validation", "p_block")
 
 
 def engine_version() -> str:
@@ -182,17 +200,17 @@ def parse_values(name: str, spec: Any, *, integer: bool = False) -> list:
             items += parse_values(name, x, integer=integer) if isinstance(x, str) else [_num_or_int(name, x, integer)]
     else:
         items = [_num_or_int(name, spec, integer)]
-    out: list = []
+    conv: list = []
     for v in items:
         if integer:
             if not isinstance(v, int) and float(v) != int(v):
                 raise ValueError(f"{name}: expected integers, got {v!r}")
-            v = int(v)
+            conv.append(int(v))
         else:
-            v = float(v)
-        if v not in out:
-            out.append(v)
-    return out
+            conv.append(float(v))
+    # duplicates dropped in first-seen order: a dict, linear in the number of values (a list
+    # membership test here made a 100 000-value range take a minute before the plan-size check)
+    return list(dict.fromkeys(conv))
 
 
 #: Largest seed (rows store it as SQLite's signed 64-bit INTEGER).
@@ -226,10 +244,14 @@ def parse_seeds(spec: Any, seed_base: int = 0, *, max_count: int = 10**8) -> lis
 
 
 def _parse_layouts(spec: Any) -> list[str]:
-    from ..sfm import LAYOUT_KINDS
+    from ..sfm.families import family_names
 
+    LAYOUT_KINDS = family_names()  # every registered scene family
     if isinstance(spec, str):
         spec = [p.strip() for p in spec.split(",") if p.strip()]
+    elif not isinstance(spec, (list, tuple)) or not all(isinstance(s, str) for s in spec):
+        raise ValueError(f"layout must be a string or a list of strings (among {LAYOUT_KINDS}), "
+                         f"got {type(spec).__name__} {spec!r}")
     if not spec:
         raise ValueError("layout: no layouts given")
     out = []
@@ -301,19 +323,67 @@ def _typed_option(name: str, value: Any, annotation: str) -> Any:
     return value
 
 
+#: Scalar kinds an option's annotation must name for a sweep to set it (``stages``, a per-agent
+#: array, cannot be one value of a grid).
+_SCALAR_KINDS = {"bool", "int", "float", "str"}
+
+
+class _ReadingContent(dict):
+    """A reading's content as a task option: a plain dict to JSON, pickle and
+    :func:`evacgym.sfm.get_reading`, hashable (by its canonical JSON) like the task's other options."""
+
+    def __hash__(self) -> int:  # type: ignore[override]
+        return hash(json.dumps(self, sort_keys=True, separators=(",", ":")))
+
+
+def reading_option(value: Any) -> Any:
+    """The ``reading`` option as a task holds it: a name of :data:`evacgym.sfm.READINGS` stays the
+    name (the key of rows stored under it does not change); a reading JSON file or a mapping
+    becomes the reading's canonical content (a dict of every :class:`~evacgym.sfm.Reading` field),
+    so the task's key follows what the file says, not where it is, and an edited file gives new
+    runs. ``ValueError`` naming the option for anything else."""
+    from ..sfm.readings import READINGS, get_reading
+
+    if value is None or (isinstance(value, str) and value in READINGS):
+        return value
+    if not isinstance(value, (str, Mapping)):
+        raise ValueError(f"option reading must be a reading name ({', '.join(sorted(READINGS))}) or a reading "
+                         f"JSON file, got {type(value).__name__} {value!r}")
+    try:
+        r = get_reading(dict(value) if isinstance(value, Mapping) else value)
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"option reading: {exc}") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"option reading: cannot read {value!r}: {exc}") from None
+    return _ReadingContent(_canon(r.to_dict()))
+
+
 def check_options(options: Mapping[str, Any] | None) -> dict:
     """Validate engine options: names among :func:`engine_options`, values of the option's type
     (booleans strictly ``true``/``false``/``1``/``0``, finite numbers); returns a sorted plain dict.
-    The values' ranges are checked by :func:`preflight` (the engine's own checks)."""
+    A ``reading`` file becomes its content (:func:`reading_option`). The values' ranges are checked
+    by :func:`preflight` (the engine's own checks)."""
     if not options:
         return {}
+    if not isinstance(options, Mapping):
+        raise ValueError(f"options must be a table/object of engine options, got {type(options).__name__} "
+                         f"{options!r}")
     sim, par = _engine_option_names()
     types = _option_types()
     out = {}
     for k in sorted(options):
         if k not in sim and k not in par:
             raise ValueError(f"option {k!r} is not an engine option; known: {', '.join(sorted(sim | par))}")
-        out[k] = _canon(_typed_option(k, options[k], types.get(k, "")))
+        if k == "reading":
+            out[k] = reading_option(options[k])
+            continue
+        ann = types.get(k, "")
+        if not {x.strip() for x in ann.split("|")} & _SCALAR_KINDS:
+            settable = sorted(n for n, a in types.items()
+                              if n == "reading" or {x.strip() for x in a.split("|")} & _SCALAR_KINDS)
+            raise ValueError(f"option {k} ({ann}) cannot be set by a sweep (not one number, string or boolean); "
+                             f"settable: {', '.join(settable)}")
+        out[k] = _canon(_typed_option(k, options[k], ann))
     return out
 
 
@@ -327,7 +397,7 @@ def preflight(tasks: Sequence["Task"]) -> None:
     sim_opts, par_opts = _engine_option_names()
     seen: set = set()
     for t in tasks:
-        sig = (t.layout, t.d, t.w, t.v_d, t.dt, t.options)
+        sig = (t.layout, t.d, t.w, t.v_d, t.dt, t.options_json)
         if sig in seen:
             continue
         seen.add(sig)
@@ -337,7 +407,8 @@ def preflight(tasks: Sequence["Task"]) -> None:
         kw.pop("threads", None)
         try:
             params = SFMParams.paper(v_d=t.v_d, **pkw)
-            simulate(Scenario(layout=t.layout, d=t.d, w=t.w, v_d=t.v_d, n_agents=min(2, t.n_agents)), seed=t.seed,
+            simulate(Scenario(layout=t.layout, d=t.d, w=t.w, v_d=t.v_d, n_agents=min(2, t.n_agents),
+                              design=dict(t.design)), seed=t.seed,
                      params=params, dt=t.dt, time_limit=t.dt, **kw)
         except SimulationError:
             pass  # a physical outcome of the task itself, reported with its row
@@ -353,7 +424,7 @@ class Task:
 
     layout: str
     d: float | None
-    w: float
+    w: float | None
     v_d: float
     n_agents: int
     seed: int
@@ -361,21 +432,37 @@ class Task:
     time_limit: float
     options: tuple[tuple[str, Any], ...] = ()
     engine_version: str = field(default_factory=engine_version)
+    #: The scene family's parameters other than ``d`` and ``w``, sorted ``(name, value)`` pairs
+    #: (empty for the paper's families, whose tasks and keys are as before).
+    design: tuple[tuple[str, float], ...] = ()
 
     def to_dict(self) -> dict:
-        return {"layout": self.layout, "d": self.d, "w": self.w, "v_d": self.v_d, "n_agents": self.n_agents,
-                "seed": self.seed, "dt": self.dt, "time_limit": self.time_limit,
-                "options": dict(self.options), "engine_version": self.engine_version}
+        out = {"layout": self.layout, "d": self.d, "w": self.w, "v_d": self.v_d, "n_agents": self.n_agents,
+               "seed": self.seed, "dt": self.dt, "time_limit": self.time_limit,
+               "options": dict(self.options), "engine_version": self.engine_version}
+        if self.design:
+            out["design"] = dict(self.design)
+        return out
+
+    @property
+    def design_json(self) -> str | None:
+        """The ``design`` column: canonical JSON of :attr:`design`, ``None`` when empty."""
+        return json.dumps(dict(self.design), sort_keys=True, separators=(",", ":")) if self.design else None
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "Task":
         opts = d.get("options") or {}
         if isinstance(opts, str):
             opts = json.loads(opts)
-        return cls(layout=d["layout"], d=None if d.get("d") is None else float(d["d"]), w=float(d["w"]),
+        design = d.get("design") or {}
+        if isinstance(design, str):
+            design = json.loads(design)
+        return cls(layout=d["layout"], d=None if d.get("d") is None else float(d["d"]),
+                   w=None if d.get("w") is None else float(d["w"]),
                    v_d=float(d["v_d"]), n_agents=int(d["n_agents"]), seed=int(d["seed"]), dt=float(d["dt"]),
                    time_limit=float(d["time_limit"]), options=tuple(sorted(check_options(opts).items())),
-                   engine_version=str(d.get("engine_version") or engine_version()))
+                   engine_version=str(d.get("engine_version") or engine_version()),
+                   design=tuple(sorted((str(k), float(v)) for k, v in dict(design).items())))
 
     @property
     def options_json(self) -> str:
@@ -390,11 +477,13 @@ class Task:
     @property
     def point(self) -> tuple:
         """The grid point without the seed (rows with equal ``point`` are averaged together)."""
-        return (self.layout, self.d, self.w, self.v_d, self.n_agents, self.dt, self.time_limit, self.options_json)
+        return (self.layout, self.d, self.w, self.v_d, self.n_agents, self.dt, self.time_limit, self.options_json,
+                self.design_json)
 
     def label(self) -> str:
-        geo = f"w={self.w:g}" if self.d is None else f"d={self.d:g} w={self.w:g}"
-        return f"{self.layout} {geo} v_d={self.v_d:g} N={self.n_agents} seed={self.seed}"
+        parts = [f"{k}={v:g}" for k, v in (("d", self.d), ("w", self.w)) if v is not None]
+        parts += [f"{k}={v:g}" for k, v in self.design]
+        return f"{self.layout} {' '.join(parts)} v_d={self.v_d:g} N={self.n_agents} seed={self.seed}"
 
 
 @dataclass(frozen=True)
@@ -447,13 +536,45 @@ class Grid:
     time_limit: float = 300.0
     options: dict = field(default_factory=dict)
     none_w: list[float] | None = None
+    #: Values per scene-family parameter by name (``{"radius": [0.3, 0.5]}``); ``d`` and ``w`` may
+    #: be given here or as the fields above. A family's parameters not given take its defaults.
+    params: dict[str, list[float]] = field(default_factory=dict)
+
+    def _family_points(self, lay: str) -> list[dict[str, float]] | None:
+        """The designs of a family swept by schema parameter (``None``: the paper's (d, w) path)."""
+        from ..sfm.families import get_family
+
+        fam = get_family(lay)
+        if _paper_defaults(lay) is not None and not (set(self.params) - {"d", "w"}):
+            return None
+        axes = dict(self.params)
+        for k, v in (("d", self.d), ("w", self.w)):
+            if v is not None and k in fam.param_names:
+                axes.setdefault(k, v)
+        unknown = set(axes) - set(fam.param_names)
+        if unknown:
+            raise ValueError(f"params: family {lay!r} has no parameter(s) {sorted(unknown)}; "
+                             f"its parameters are {fam.param_names}")
+        points: list[dict[str, float]] = [{}]
+        try:
+            for p in fam.params:
+                vals = axes.get(p.name, [p.default])
+                points = [dict(pt, **{p.name: p.check(v)}) for pt in points for v in vals]
+        except ValueError as exc:
+            raise ValueError(f"params: {exc}") from None
+        return points
 
     def size(self) -> int:
         """The number of tasks :meth:`tasks` gives (computed without building them)."""
-        vest = [x for x in self.layouts if x != "none"]
+        vest = [x for x in self.layouts if not _is_bare(x)]
         n_geo = 0
         for lay in self.layouts:
-            if lay == "none":
+            if _paper_defaults(lay) is None or set(self.params) - {"d", "w"}:
+                n = 1
+                for vals in self.params.values():
+                    n *= len(vals)
+                n_geo += n * len(self.d or [0]) * len(self.w or [0])  # an upper bound
+            elif _is_bare(lay):
                 n_geo += len(self.none_w if self.none_w is not None else (self.w if (self.w and not vest) else [0]))
             else:
                 n_geo += len(self.d or [0]) * len(self.w or [0])
@@ -481,11 +602,23 @@ class Grid:
             raise ValueError(f"time_limit must be in (0, 1e5] s, got {self.time_limit!r}")
         opts = tuple(sorted(check_options(self.options).items()))
         version = engine_version()
-        geo: list[tuple[str, float | None, float]] = []
-        vest = [x for x in self.layouts if x != "none"]
+        geo: list[tuple[str, float | None, float | None, tuple]] = []
+        vest = [x for x in self.layouts if not _is_bare(x)]
         for lay in self.layouts:
-            d0, w0 = LAYOUT_DEFAULTS[lay]
-            if lay == "none":
+            points = self._family_points(lay)
+            if points is not None:  # a family swept by schema parameter
+                for pt in points:
+                    try:
+                        make_layout(lay, **pt)  # the builder's own checks (ValueError naming the parameter)
+                    except ValueError as exc:
+                        raise ValueError(f"params ({lay} {pt}): {exc}") from None
+                    rest = tuple(sorted((k, v) for k, v in pt.items() if k not in ("d", "w")))
+                    geo.append((lay, pt.get("d"), pt.get("w"), rest))
+                continue
+            d0, w0 = _paper_defaults(lay)
+            if "d" in self.params or "w" in self.params:
+                raise ValueError(f"--param d/w for {lay!r}: give them as --d / --w")
+            if _is_bare(lay):
                 ws = self.none_w if self.none_w is not None else (self.w if (self.w and not vest) else [w0])
                 pairs = [(None, w) for w in ws]
             else:
@@ -494,28 +627,47 @@ class Grid:
                 try:
                     make_layout(lay, d, w)  # validates d and w (ValueError naming them)
                 except ValueError as exc:
-                    if lay == "none" and self.none_w is not None:
-                        raise ValueError(f"none_w: {exc}") from None
-                    raise
-                geo.append((lay, d, w))
+                    msg = str(exc)
+                    if not re.match(r"(d|w|door_width)\b", msg):  # e.g. a tiny d whose region is empty
+                        culprit = "w"
+                        if d is not None:
+                            try:  # w fine with the layout's default d: then d is at fault
+                                make_layout(lay, d0, w)
+                                culprit = "d"
+                            except ValueError:
+                                pass
+                        geo_s = f"w={w!r}" if d is None else f"d={d!r}, w={w!r}"
+                        msg = f"{culprit} ({lay} {geo_s}): {msg}"
+                    if _is_bare(lay) and self.none_w is not None:
+                        raise ValueError(f"none_w: {msg}") from None
+                    raise ValueError(msg) from None
+                geo.append((lay, d, w, ()))
         out = []
-        for lay, d, w in geo:
+        for lay, d, w, rest in geo:
             for v in self.v_d:
                 for n in self.n_agents:
                     for dt in dts:
                         for s in self.seeds:
                             out.append(Task(layout=lay, d=d, w=w, v_d=v, n_agents=n, seed=s, dt=dt,
-                                            time_limit=self.time_limit, options=opts, engine_version=version))
+                                            time_limit=self.time_limit, options=opts, engine_version=version,
+                                            design=rest))
         return out
 
 
-_GRID_KEYS = {"layout", "layouts", "d", "w", "none_w", "v_d", "vd", "n", "n_agents", "seeds", "seed_base", "dt",
-              "time_limit", "options"}
+_GRID_KEYS = {"layout", "layouts", "family", "d", "w", "none_w", "params", "v_d", "vd", "n", "n_agents", "seeds",
+              "seed_base", "dt", "time_limit", "options"}
 
 
 def grid_from_mapping(m: Mapping[str, Any], defaults: Mapping[str, Any] | None = None) -> Grid:
     """Build a :class:`Grid` from a mapping (a sweep-file block over its file's defaults)."""
+    if not isinstance(m, Mapping):
+        raise ValueError(f"grid: each block must be a table/object, got {type(m).__name__} {m!r}")
     merged = dict(defaults or {})
+    for src in (merged, m):
+        o = src.get("options")
+        if o is not None and not isinstance(o, Mapping):
+            raise ValueError(f"options must be a table/object of engine options (KEY = VALUE), got "
+                             f"{type(o).__name__} {o!r}")
     opts = dict(merged.pop("options", None) or {})
     merged.update({k: v for k, v in m.items() if k != "options"})
     opts.update(m.get("options") or {})
@@ -529,7 +681,12 @@ def grid_from_mapping(m: Mapping[str, Any], defaults: Mapping[str, Any] | None =
                 return merged[n]
         return default
 
-    layouts = _parse_layouts(pick("layout", "layouts", default="none"))
+    layouts = _parse_layouts(pick("family", "layout", "layouts", default="none"))
+    raw_params = pick("params", default={})
+    if not isinstance(raw_params, Mapping):
+        raise ValueError(f"params must be a table/object of family parameters (NAME = VALUES), got "
+                         f"{type(raw_params).__name__} {raw_params!r}")
+    params = {str(k): parse_values(f"params.{k}", v) for k, v in raw_params.items()}
     d = pick("d")
     w = pick("w")
     none_w = pick("none_w")
@@ -549,6 +706,7 @@ def grid_from_mapping(m: Mapping[str, Any], defaults: Mapping[str, Any] | None =
         dt=parse_values("dt", dt) if dt is not None else None,
         time_limit=tl,
         options=opts,
+        params=params,
     )
 
 
@@ -577,13 +735,17 @@ class SweepSpec:
         if not isinstance(m, Mapping):
             raise ValueError("a sweep file must hold a table/object at the top level")
         blocks = m.get("grid")
+        store = m.get("store")
+        if store is not None and (not isinstance(store, str) or not store.strip()):
+            raise ValueError(f"store must be a file path (a non-empty string), got {type(store).__name__} {store!r}")
         defaults = {k: v for k, v in m.items() if k not in ("grid", "store")}
         if blocks is None:
             return cls([grid_from_mapping(defaults)])
         if isinstance(blocks, Mapping):
             blocks = [blocks]
         if not isinstance(blocks, list) or not blocks:
-            raise ValueError("grid: expected a list of tables")
+            raise ValueError(f"grid: expected a table or a non-empty list of tables, got {type(blocks).__name__} "
+                             f"{blocks!r}")
         return cls([grid_from_mapping(b, defaults) for b in blocks])
 
 
@@ -606,7 +768,12 @@ def load_spec(path: str | os.PathLike) -> tuple[SweepSpec, dict]:
         if isinstance(exc, ValueError) and "sweep file" in str(exc):
             raise
         raise ValueError(f"sweep file {p.name!r} could not be parsed: {exc}") from None
-    return SweepSpec.from_mapping(raw), raw
+    try:
+        return SweepSpec.from_mapping(raw), raw
+    except ValueError as exc:
+        raise ValueError(f"sweep file {p.name!r}: {exc}") from None
+    except (TypeError, AttributeError) as exc:  # a value of an unexpected type the checks above missed
+        raise ValueError(f"sweep file {p.name!r}: a value has the wrong type ({exc})") from None
 
 
 # ------------------------------------------------------------------------------- running tasks
@@ -667,7 +834,7 @@ def _task_inputs(t: Task) -> tuple:
     opts = dict(t.options)
     kw = {k: v for k, v in opts.items() if k in sim_opts}
     pkw = {k: v for k, v in opts.items() if k in par_opts}
-    scene = Scenario(layout=t.layout, d=t.d, w=t.w, v_d=t.v_d, n_agents=t.n_agents)
+    scene = Scenario(layout=t.layout, d=t.d, w=t.w, v_d=t.v_d, n_agents=t.n_agents, design=dict(t.design))
     return scene, SFMParams.paper(v_d=t.v_d, **pkw), kw
 
 
@@ -712,7 +879,7 @@ def _row(t: Task, res: Any, error_wall: float) -> dict:
     from ..sfm import SimulationError
 
     row: dict[str, Any] = {"key": t.key, **Task.to_dict(t), "options": t.options_json,
-                           "engine_source": engine_source_hash()}
+                           "engine_source": engine_source_hash(), "design": t.design_json}
     if isinstance(res, SimulationError):
         row.update(status="error", finished=False, flow=None, error=str(res), summary=None, validated=False,
                    validation=f"error: {res.kind}")
@@ -730,6 +897,7 @@ def _row(t: Task, res: Any, error_wall: float) -> dict:
         mean_inner_density=s["mean_inner_density"], mean_overlap=s["mean_overlap"],
         p_block_exit=pb.get("exit"), p_block_vestibule_door=pb.get("vestibule_door"),
         p_block_inside_vestibule=pb.get("inside_vestibule"), steps=int(s["steps"]),
+        p_block=json.dumps(pb, sort_keys=True),  # every site kind by name (a family may have others)
         agent_steps=int(s["agent_steps"]), error=None, validated=bool(s["validated"]),
         max_step_m=float(s["max_step_m"]), validation=str(s["validation"]),
         wall_time_s=float(s["wall_time_s"]), ns_per_agent_step=float(s["ns_per_agent_step"]),

@@ -17,17 +17,23 @@ import json
 import sys
 from pathlib import Path
 
-from .._fileio import check_writable, is_read_only
+from .._fileio import check_link, check_writable, is_read_only
 from .._cliargs import MAX_SEED, int_arg, real_arg
 from .sweep import MAX_TASKS
 
-_GRID_FLAGS = ("layout", "d", "w", "none_w", "vd", "n", "seeds", "seed_base", "dt", "time_limit", "option")
+_GRID_FLAGS = ("layout", "family", "param", "d", "w", "none_w", "vd", "n", "seeds", "seed_base", "dt", "time_limit",
+               "option")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("grid (or --file)")
     g.add_argument("--file", help="sweep file (.toml or .json) with the grid; see evacgym.evaluation.sweep")
     g.add_argument("--layout", help="layouts: none, one-door, two-door, comma-separated (default none)")
+    g.add_argument("--family", help="scene families by name, comma-separated (any registered family; same as "
+                                    "--layout, whose axes --param names)")
+    g.add_argument("--param", action="append", metavar="NAME=VALUES",
+                   help="a family parameter's values: list '0.3,0.5' or range 'lo:hi[:step]' (repeat per parameter; "
+                        "the others take the family's defaults)")
     g.add_argument("--d", help="vestibule widths [agent diameters]: list '2,4' or range '2:5[:step]' (default 4)")
     g.add_argument("--w", help="vestibule door widths [agent diameters] (exit width for layout none)")
     g.add_argument("--none-w", dest="none_w", help="exit widths for layout none when vestibule layouts share the grid "
@@ -99,9 +105,12 @@ def build_spec(args: argparse.Namespace):
 
     if not given:
         return None, store or "sweep.sqlite"
-    m = {"layout": args.layout, "d": args.d, "w": args.w, "none_w": args.none_w, "v_d": args.vd, "n": args.n,
+    if args.layout is not None and args.family is not None:
+        raise ValueError("give --layout or --family, not both (they name the same axis)")
+    m = {"layout": args.family if args.family is not None else args.layout, "d": args.d, "w": args.w,
+         "none_w": args.none_w, "v_d": args.vd, "n": args.n,
          "seeds": args.seeds, "seed_base": args.seed_base, "dt": args.dt, "time_limit": args.time_limit,
-         "options": _options(args.option)}
+         "options": _options(args.option), "params": _params(args.param)}
     try:
         spec = SweepSpec([grid_from_mapping({k: v for k, v in m.items() if v is not None})])
         spec.tasks(max_tasks=getattr(args, "max_tasks", None) or MAX_TASKS)  # the grid's own checks, by flag
@@ -110,8 +119,26 @@ def build_spec(args: argparse.Namespace):
     return spec, store or "sweep.sqlite"
 
 
+def _params(items: list[str] | None) -> dict[str, str] | None:
+    """``--param NAME=VALUES`` flags as ``{name: values}`` (values parsed by the grid)."""
+    if not items:
+        return None
+    out: dict[str, str] = {}
+    for it in items:
+        name, sep, values = it.partition("=")
+        name = name.strip()
+        if not sep or not name.isidentifier() or not values.strip():
+            raise ValueError(f"--param must be NAME=VALUES (e.g. radius=0.3:0.7:0.2), got {it!r}")
+        if name in out:
+            raise ValueError(f"--param {name} is given twice")
+        if name in ("d", "w"):
+            raise ValueError(f"--param {name}: give it as --{name}")
+        out[name] = values.strip()
+    return out
+
+
 #: Leading parameter name of a grid error -> the flag that sets it.
-_FLAG_OF = {"layout": "--layout", "d": "--d", "w": "--w", "door_width": "--w", "none_w": "--none-w",
+_FLAG_OF = {"layout": "--layout", "params": "--param", "--param": "--param", "d": "--d", "w": "--w", "door_width": "--w", "none_w": "--none-w",
             "v_d": "--vd", "n_agents": "--n", "seeds": "--seeds", "seed_base": "--seed-base", "dt": "--dt",
             "time_limit": "--time-limit"}
 
@@ -130,6 +157,7 @@ def _open_store(path: str, allow_mixed: bool):
     from .store import ResultStore
 
     p = Path(path)
+    check_link(p, "--store")
     if p.is_dir():
         raise ValueError(f"--store {path!r} is a folder, not a results store file")
     if p.is_file() and is_read_only(p):
@@ -137,6 +165,35 @@ def _open_store(path: str, allow_mixed: bool):
     if not p.exists():
         check_writable(p, "--store")
     return ResultStore(p, allow_mixed=allow_mixed)
+
+
+def _dry_run(tasks: list, store_path: str) -> int:
+    """``--dry-run``: list what would run; creates nothing (no store, no folder): an existing store
+    is only read, a missing one only checked to be creatable."""
+    from .store import ResultStore
+    from .sweep import preflight
+
+    p = Path(store_path)
+    check_link(p, "--store")
+    if p.is_dir():
+        raise ValueError(f"--store {store_path!r} is a folder, not a results store file")
+    if p.exists():
+        with ResultStore(p, readonly=True) as store:
+            done = store.done_keys()
+        where = f"already in {store_path}"
+    else:
+        check_writable(p, "--store", create=False)
+        done = set()
+        where = f"already in {store_path} (it does not exist yet; a run creates it)"
+    todo = [t for t in tasks if t.key not in done]
+    if todo:
+        preflight(todo)  # every option value, as a real run checks it first
+    print(f"{len(tasks)} tasks, {len(tasks) - len(todo)} {where}, {len(todo)} to run")
+    for t in todo[:20]:
+        print("  " + t.label() + f" dt={t.dt:g}")
+    if len(todo) > 20:
+        print(f"  ... {len(todo) - 20} more")
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -151,8 +208,10 @@ def run(args: argparse.Namespace) -> int:
     if args.export:
         if Path(args.export).suffix.lower() not in (".csv", ".parquet"):
             raise ValueError(f"--export must end in .csv or .parquet, got {args.export!r}")
-        check_writable(args.export, "--export")
+        check_writable(args.export, "--export", create=not args.dry_run)
     spec, store_path = build_spec(args)
+    if args.dry_run and spec is not None:
+        return _dry_run(spec.tasks(max_tasks=args.max_tasks), store_path)
     if spec is None:
         if not args.export:
             raise ValueError("nothing to do: give a grid (--layout/--w/... or --file) or --export")
@@ -169,16 +228,9 @@ def run(args: argparse.Namespace) -> int:
         todo = [t for t in tasks if t.key not in done]
         if todo:
             preflight(todo)  # every option value, before anything runs
-        if store.readonly and todo and not args.dry_run:
+        if store.readonly and todo:
             raise ValueError(f"--store {store_path!r} is a read-only file and {len(todo)} of the {len(tasks)} "
                              "tasks are not in it; make it writable or use another store")
-        if args.dry_run:
-            print(f"{len(tasks)} tasks, {len(tasks) - len(todo)} already in {store_path}, {len(todo)} to run")
-            for t in todo[:20]:
-                print("  " + t.label() + f" dt={t.dt:g}")
-            if len(todo) > 20:
-                print(f"  ... {len(todo) - 20} more")
-            return 0
         if not todo:
             from .sweep import SweepReport
 
