@@ -35,7 +35,6 @@ runs the rest on an executor and stores each row as it arrives.
 from __future__ import annotations
 
 import hashlib
-import inspect
 import json
 import math
 import os
@@ -124,9 +123,9 @@ def _engine_option_names() -> tuple[set[str], set[str]]:
     """(simulate keyword options, SFMParams fields) a task may set through ``options``."""
     from dataclasses import fields
 
-    from ..sfm import SFMParams, simulate
+    from ..sfm import SFMParams, simulate_options
 
-    sim = {n for n in inspect.signature(simulate).parameters if n not in _RESERVED}
+    sim = {n for n in simulate_options() if n not in _RESERVED}
     par = {f.name for f in fields(SFMParams)} - {"v_d"}
     return sim, par
 
@@ -282,9 +281,9 @@ def _option_types() -> dict[str, str]:
     """Option name -> its annotation text (``"bool"``, ``"float | None"``, ...)."""
     from dataclasses import fields
 
-    from ..sfm import SFMParams, simulate
+    from ..sfm import SFMParams, simulate_options
 
-    out = {n: str(p.annotation) for n, p in inspect.signature(simulate).parameters.items() if n not in _RESERVED}
+    out = {n: t for n, t in simulate_options().items() if n not in _RESERVED}
     out.update({f.name: str(f.type) for f in fields(SFMParams) if f.name != "v_d"})
     return out
 
