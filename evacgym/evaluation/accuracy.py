@@ -83,13 +83,11 @@ _STUDY_SETS = {"scene", "seed", "params", "n_agents", "dt", "integrator", "time_
 def candidate_keys() -> dict[str, str]:
     """The ``key=value`` extras a candidate may give: numeric keywords of :func:`evacgym.sfm.simulate`
     the study does not set itself, name -> ``"int"`` or ``"float"`` (``cut``/``cutoff`` aside)."""
-    import inspect
-
-    from ..sfm import simulate
+    from ..sfm import simulate_options
 
     out = {}
-    for name, p in inspect.signature(simulate).parameters.items():
-        kinds = {k.strip() for k in str(p.annotation).split("|")}
+    for name, annotation in simulate_options().items():
+        kinds = {k.strip() for k in str(annotation).split("|")}
         if name in _STUDY_SETS:
             continue
         if "float" in kinds:

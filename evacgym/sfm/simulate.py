@@ -225,6 +225,14 @@ def scenario_params(scenario: Scenario | None, params: SFMParams | None) -> SFMP
     return params
 
 
+def _family_routing(layout: Layout) -> str:
+    """The routing rule of the registered family that built ``layout`` (``"nearest"`` otherwise)."""
+    from .families import _FAMILIES
+
+    fam = _FAMILIES.get(layout.name)
+    return fam.routing if fam is not None and layout.design else "nearest"
+
+
 def _as_layout(scene: Scenario | Layout) -> tuple[Layout, Scenario | None]:
     if isinstance(scene, Scenario):
         return scene.build_layout(), scene
@@ -298,7 +306,9 @@ class Simulation:
             ``"zero"`` or ``"gaussian"`` (null mean, s.d. ``params.initial_sigma``).
         reading: a named reading of the paper's unstated choices (:mod:`evacgym.sfm.readings`),
             applied to ``params``, ``removal_distance`` and ``initial_speed``; ``None``: as given.
-        routing: ``"nearest"`` or ``"centre"`` (see :mod:`evacgym.sfm.routing`).
+        routing: ``"nearest"``, ``"centre"`` or ``"field"`` (see :mod:`evacgym.sfm.routing`); default
+            the rule of the scene family the layout was built by (``SceneFamily.routing``), else
+            ``"nearest"``.
         removal_distance: an evacuated agent is removed this far past the exit line [m];
             default the agent interaction range ``2R + social_cutoff``.
         numerics: the numerical choices (:class:`~evacgym.sfm.numerics.Numerics`, or a dict of its
@@ -330,7 +340,7 @@ class Simulation:
         velocities: np.ndarray | None = None,
         stages: np.ndarray | None = None,
         initial_speed: str | None = None,
-        routing: str = "nearest",
+        routing: str | None = None,
         removal_distance: float | None = None,
         reading: "Reading | str | None" = None,
         numerics: "Numerics | Mapping | None" = None,
@@ -358,6 +368,8 @@ class Simulation:
         p = self.params
         self.numerics = num
         self.dt = num.dt
+        if routing is None:
+            routing = _family_routing(layout)
         rule = routing_code(routing)
         self.routing = routing
         self.seed = seed
