@@ -343,7 +343,7 @@ def screenshot(out: str | os.PathLike) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         page = Path(tmp) / "view.html"
         page.write_text(viewer.run_html(runs, title="one-door: vestibule door w = 6 vs 8 agent diameters"))
-        d = _driver(1180, 900)
+        d = _driver(1180, 1120)
         try:
             d.get(page.as_uri())
             d.find_element("id", "heat").click()
