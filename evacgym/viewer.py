@@ -144,6 +144,8 @@ def frames_of(source: Any, layout: Layout, *, fps: float | None = DEFAULT_FPS, r
     else:
         raise TypeError(f"a run must be an EvacuationResult (record=True), a RecordedTrajectory or Frames, "
                         f"got {type(source).__name__}")
+    if len(time) == 0:
+        raise ValueError("the run has no recorded frames (no agent was inside at any sample)")
     order = np.argsort(time, kind="stable")
     time, x, y = time[order], x[order], y[order]
     times, starts = np.unique(time, return_index=True)
@@ -199,9 +201,20 @@ def layout_data(layout: Layout) -> dict:
     }
 
 
+def _scalar(v: Any) -> Any:
+    """A JSON scalar: numpy numbers as Python ones, non-finite floats as None."""
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    return v if v is None or isinstance(v, str) else str(v)
+
+
 def _frames_data(fr: Frames) -> dict:
     done = np.sort(fr.t_evac[np.isfinite(fr.t_evac)])
-    summ = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in fr.summary.items()}
+    summ = {str(k): _scalar(v) for k, v in fr.summary.items()}
     return {
         "t": [_r(v) for v in fr.t],
         "n": [int(c) for c in fr.count],

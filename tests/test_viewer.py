@@ -124,6 +124,12 @@ def test_run_frames_hold_the_trajectory_rounded(result):
     assert run["summary"]["evacuated"] == result.evacuated
 
 
+def test_same_input_same_page(result, recorded):
+    lay = make_layout("one-door", 4, 6)
+    assert viewer.run_html([("a", lay, result), ("b", lay, recorded)]) == \
+        viewer.run_html([("a", lay, result), ("b", lay, recorded)])
+
+
 def test_fps_keeps_the_latest_sample_at_or_before_each_tick(result):
     lay = make_layout("one-door", 4, 6)
     data = viewer.extract_data(viewer.run_html([("run", lay, result)], fps=1))
@@ -159,10 +165,17 @@ def test_bad_input_is_one_line(result, call, match):
     assert "\n" not in str(exc.value)
 
 
-def test_a_result_without_trajectory_is_refused():
+def test_a_result_without_frames_is_refused(result):
+    import dataclasses
+
+    from evacgym.sfm.simulate import Trajectory
+
     r = simulate(Scenario(layout="one-door", d=4, w=6, n_agents=10), seed=0)
     with pytest.raises(ValueError, match="record=True"):
         viewer.run_html([("a", make_layout("one-door", 4, 6), r)])
+    empty = dataclasses.replace(result, trajectory=Trajectory(*(np.zeros(0) for _ in range(6))))
+    with pytest.raises(ValueError, match="no recorded frames"):
+        viewer.run_html([("a", make_layout("one-door", 4, 6), empty)])
 
 
 # ---------------------------------------------------------------------------------------- CLI
