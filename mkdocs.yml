@@ -15,6 +15,7 @@ nav:
       - Training on many seeds: training.md
       - RLlib: rllib.md
       - Scene families: families.md
+      - Viewing in a browser: view.md
       - Physics: physics.md
       - Fidelity: fidelity.md
       - Performance: performance.md

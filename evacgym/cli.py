@@ -27,6 +27,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "contextual": ("evacgym.evaluation.contextual", "benchmark a contextual design policy against per-crowd searches"),
     "calibrate": ("evacgym.evaluation.calibrate", "fit the paper's unstated choices (readings) to target observables"),
     "train": ("evacgym.training.cli", "train RL agents (design, door-control, pedestrians)"),
+    "view": ("evacgym.viewer", "write an HTML page of a plan and its evacuation"),
 }
 
 

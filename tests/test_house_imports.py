@@ -32,6 +32,7 @@ ALLOWED: dict[str, set[str]] = {
     "agents": {"agents", "envs", "sfm", "root", "util"},
     "training": {"training", "agents", "envs", "sfm", "root", "util"},
     "evaluation": {"evaluation", "training", "agents", "envs", "sfm", "root", "util"},
+    "viewer": {"viewer", "envs", "sfm", "root", "util"},
 }
 
 
