@@ -150,3 +150,15 @@ def test_a_package_entry_point_registers_a_family(tmp_path, monkeypatch):
         assert make_layout("ep-room", w=3).name == "ep-room"
     finally:
         unregister_family("ep-room")
+
+
+def test_pedestrians_run_over_a_registered_family(pillar):
+    from pettingzoo.test import parallel_api_test
+
+    from evacgym.envs.pedestrians import parallel_env
+
+    env = parallel_env(layout="pillar-test", design={"radius": 0.4}, n_agents=8, dt=2e-4, control_dt=0.1)
+    assert env.layout.design == {"distance": 2.5, "offset": 0.0, "radius": 0.4} and env.routing == "nearest"
+    parallel_api_test(env, num_cycles=20)
+    with pytest.raises(ValueError, match="layout"):
+        parallel_env(layout="no-such-family")

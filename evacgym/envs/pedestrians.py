@@ -185,8 +185,9 @@ class PedestrianEvacuationEnv(ParallelEnv):
 
     | Parameter | Type | Default | Description |
     | --- | --- | --- | --- |
-    | ``layout`` | str or Layout | ``"none"`` | ``"none"``, ``"one-door"``, ``"two-door"``, or any :class:`~evacgym.sfm.Layout` |
+    | ``layout`` | str or Layout | ``"none"`` | a registered scene family (the paper's ``"none"``, ``"one-door"``, ``"two-door"``, …) or any :class:`~evacgym.sfm.Layout` |
     | ``d``, ``w`` | float | layout's | vestibule width and door width in agent diameters (``make_layout``) |
+    | ``design`` | dict | None | the other parameters of a registered scene family (``layout`` names any family) |
     | ``v_d`` | float | 6.0 | desired speed [m/s], in (0, 50] |
     | ``n_agents`` | int | 200 | pedestrians, in [1, 2000] |
     | ``dt`` | float | engine default | engine step [s]; by default the engine's, shrunk if needed so that ``control_dt`` is a whole number of steps |
@@ -201,7 +202,7 @@ class PedestrianEvacuationEnv(ParallelEnv):
     | ``k_neighbours``, ``n_walls`` | int | 6, 4 | neighbours and wall segments observed |
     | ``sensing_radius`` | float | 5.0 | how far neighbours and walls are seen [m] |
     | ``evac_bonus``, ``time_penalty``, ``overlap_penalty`` | float | 1, 0.1, 1 | reward weights (≥ 0) |
-    | ``routing`` | str | ``"nearest"`` | the engine's routing rule |
+    | ``routing`` | str | the family's | the engine's routing rule (with ``"field"`` the desired direction follows the floor field; the observed target stays the stage's nearest door) |
     | ``params`` | SFMParams | paper's at ``v_d`` | full model parameters (overrides ``v_d``) |
     | ``render_mode`` | str | None | ``"rgb_array"`` (numpy picture) or ``"human"`` (matplotlib window) |
 
@@ -239,15 +240,20 @@ class PedestrianEvacuationEnv(ParallelEnv):
         evac_bonus: float = 1.0,
         time_penalty: float = 0.1,
         overlap_penalty: float = 1.0,
-        routing: str = "nearest",
+        routing: str | None = None,
         params: SFMParams | None = None,
         render_mode: str | None = None,
         numerics: "Numerics | dict | None" = None,
+        design: dict | None = None,
     ) -> None:
         if isinstance(layout, Layout):  # any engine geometry
+            if design:
+                raise ValueError("design applies to a scene family by name, not to a Layout")
             self.layout = layout
         else:
-            self.layout = make_layout(_choice("layout", layout, LAYOUT_KINDS), d, w)
+            from ..sfm.families import family_names
+
+            self.layout = make_layout(_choice("layout", layout, family_names()), d, w, **dict(design or {}))
         self.layout_kind = self.layout.name
         if params is None:
             params = SFMParams.paper(v_d=_real("v_d", v_d, 0.0, 50.0))
@@ -276,6 +282,10 @@ class PedestrianEvacuationEnv(ParallelEnv):
         self.evac_bonus = _real("evac_bonus", evac_bonus, 0.0, 1e6, low_open=False)
         self.time_penalty = _real("time_penalty", time_penalty, 0.0, 1e6, low_open=False)
         self.overlap_penalty = _real("overlap_penalty", overlap_penalty, 0.0, 1e6, low_open=False)
+        if routing is None:  # the scene family's rule (the paper's: "nearest")
+            from ..sfm.families import routing_of
+
+            routing = routing_of(self.layout)
         self.routing = _choice("routing", routing, ROUTING_RULES)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")

@@ -29,7 +29,7 @@ import numpy as np
 
 from .geometry import Layout
 
-__all__ = ["Param", "SceneFamily", "register_family", "get_family", "family_names", "unregister_family",
+__all__ = ["Param", "SceneFamily", "register_family", "get_family", "family_names", "unregister_family", "routing_of",
            "ENTRY_POINT_GROUP"]
 
 #: The package entry-point group scanned for families on the first lookup of an unknown name.
@@ -245,6 +245,13 @@ def get_family(name: str) -> SceneFamily:
         return _FAMILIES[name]
     except (KeyError, TypeError):
         raise ValueError(f"layout must be a registered scene family {family_names()}, got {name!r}") from None
+
+
+def routing_of(layout: Layout) -> str:
+    """The routing rule of the registered family that built ``layout`` (``"nearest"`` for a layout
+    made by hand or by an unregistered family)."""
+    fam = _FAMILIES.get(layout.name)
+    return fam.routing if fam is not None and layout.design else "nearest"
 
 
 def family_names() -> tuple[str, ...]:

@@ -225,14 +225,6 @@ def scenario_params(scenario: Scenario | None, params: SFMParams | None) -> SFMP
     return params
 
 
-def _family_routing(layout: Layout) -> str:
-    """The routing rule of the registered family that built ``layout`` (``"nearest"`` otherwise)."""
-    from .families import _FAMILIES
-
-    fam = _FAMILIES.get(layout.name)
-    return fam.routing if fam is not None and layout.design else "nearest"
-
-
 def _as_layout(scene: Scenario | Layout) -> tuple[Layout, Scenario | None]:
     if isinstance(scene, Scenario):
         return scene.build_layout(), scene
@@ -369,7 +361,9 @@ class Simulation:
         self.numerics = num
         self.dt = num.dt
         if routing is None:
-            routing = _family_routing(layout)
+            from .families import routing_of
+
+            routing = routing_of(layout)
         rule = routing_code(routing)
         self.routing = routing
         self.seed = seed
