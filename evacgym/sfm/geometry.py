@@ -17,7 +17,8 @@ import numpy as np
 
 from .params import is_real
 
-__all__ = ["WALL_GROUPS", "wall_group_code", "Segment", "Door", "Region", "BlockingSite", "Layout"]
+__all__ = ["WALL_GROUPS", "wall_group_code", "Segment", "Door", "Region", "PolygonArea", "SpawnAreas", "BlockingSite",
+           "Layout"]
 
 
 #: Wall groups, each with its own wall friction (``SFMParams.kappa_w``, ``kappa_w_exit``,
@@ -118,6 +119,124 @@ class Region:
     def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         return (x >= self.xmin) & (x <= self.xmax) & (y >= self.ymin) & (y <= self.ymax)
 
+    def vertices(self) -> tuple[tuple[float, float], ...]:
+        """The corners, counter-clockwise from ``(xmin, ymin)`` [m]."""
+        return ((self.xmin, self.ymin), (self.xmax, self.ymin), (self.xmax, self.ymax), (self.xmin, self.ymax))
+
+
+@dataclass(frozen=True)
+class PolygonArea(Region):
+    """A simple polygon (a spawn area of a floor plan); ``xmin..ymax`` is its bounding box [m].
+
+    Build it with :meth:`of`; ``points`` are the vertices, counter-clockwise, not repeated at the end.
+    """
+
+    points: tuple[tuple[float, float], ...] = ()
+
+    @classmethod
+    def of(cls, points) -> "PolygonArea":
+        pts = [(float(x), float(y)) for x, y in points]
+        if len(pts) > 1 and pts[0] == pts[-1]:
+            pts = pts[:-1]
+        if len(pts) < 3:
+            raise ValueError(f"a polygon area needs at least 3 vertices, got {len(pts)}")
+        if _shoelace(pts) < 0:
+            pts = pts[::-1]
+        xs, ys = [p[0] for p in pts], [p[1] for p in pts]
+        return cls(min(xs), max(xs), min(ys), max(ys), tuple(pts))
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if len(self.points) < 3 or not _shoelace(self.points) > 0:
+            raise ValueError(f"a polygon area needs >= 3 counter-clockwise vertices enclosing an area, got {self.points}")
+
+    @property
+    def area(self) -> float:
+        return _shoelace(self.points)
+
+    def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Whether the points lie inside the polygon (even–odd rule; the boundary may go either way)."""
+        x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+        inside = np.zeros(np.broadcast(x, y).shape, dtype=bool)
+        pts = self.points
+        for k in range(len(pts)):
+            (x0, y0), (x1, y1) = pts[k - 1], pts[k]
+            if y0 == y1:
+                continue
+            cross = (y0 > y) != (y1 > y)
+            xc = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
+            inside ^= cross & (x < xc)
+        return inside
+
+    def vertices(self) -> tuple[tuple[float, float], ...]:
+        return self.points
+
+    def edge_distance(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Distance [m] of the points to the polygon's boundary."""
+        x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+        best = np.full(np.broadcast(x, y).shape, np.inf)
+        pts = self.points
+        for k in range(len(pts)):
+            (x0, y0), (x1, y1) = pts[k - 1], pts[k]
+            sx, sy = x1 - x0, y1 - y0
+            t = np.clip(((x - x0) * sx + (y - y0) * sy) / (sx * sx + sy * sy), 0.0, 1.0)
+            best = np.minimum(best, np.hypot(x0 + t * sx - x, y0 + t * sy - y))
+        return best
+
+
+@dataclass(frozen=True)
+class SpawnAreas(Region):
+    """Several spawn areas (rooms of a floor plan), as one :class:`Region`: ``xmin..ymax`` is their
+    bounding box, so code that reads ``layout.spawn`` as a rectangle still gets one; placement
+    (:func:`evacgym.sfm.initial.random_positions`) and the layout checks use the ``parts``.
+
+    Agents are shared among the parts in proportion to ``weights`` (default: their areas) by the
+    largest remainder (:func:`evacgym.sfm.initial.split_agents`). Build it with :meth:`of`.
+    """
+
+    parts: tuple[Region, ...] = ()
+    weights: tuple[float, ...] = ()
+
+    @classmethod
+    def of(cls, parts, weights=None) -> "SpawnAreas":
+        parts = tuple(parts)
+        if not parts:
+            raise ValueError("spawn areas: at least one area is needed")
+        for i, p in enumerate(parts):
+            if not isinstance(p, Region) or isinstance(p, SpawnAreas):
+                raise ValueError(f"spawn areas[{i}] must be a Region or PolygonArea, got {p!r}")
+        w = tuple(float(p.area) for p in parts) if weights is None else tuple(float(v) for v in weights)
+        return cls(min(p.xmin for p in parts), max(p.xmax for p in parts), min(p.ymin for p in parts),
+                   max(p.ymax for p in parts), parts, w)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.parts:
+            raise ValueError("spawn areas: at least one area is needed")
+        if len(self.weights) != len(self.parts):
+            raise ValueError(f"spawn areas: {len(self.weights)} weights for {len(self.parts)} areas")
+        for i, v in enumerate(self.weights):
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"spawn areas[{i}]: weight must be a finite number >= 0, got {v!r}")
+        if not sum(self.weights) > 0:
+            raise ValueError("spawn areas: the weights must not all be 0")
+        for i, a in enumerate(self.parts):
+            for j in range(i):
+                b = self.parts[j]
+                if (type(a) is Region and type(b) is Region and min(a.xmax, b.xmax) > max(a.xmin, b.xmin)
+                        and min(a.ymax, b.ymax) > max(a.ymin, b.ymin)):
+                    raise ValueError(f"spawn areas[{i}] {_reg(a)} overlaps spawn areas[{j}] {_reg(b)}")
+
+    @property
+    def area(self) -> float:
+        return float(sum(p.area for p in self.parts))
+
+    def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        out = self.parts[0].contains(x, y)
+        for p in self.parts[1:]:
+            out = out | p.contains(x, y)
+        return out
+
 
 @dataclass(frozen=True)
 class BlockingSite:
@@ -153,7 +272,8 @@ class Layout:
         name: ``"none"``, ``"one-door"``, ``"two-door"`` or a user label.
         walls: wall segments (walls and panels act the same).
         doors: doors with their stages; the highest stage's doors must all be exits.
-        spawn: rectangle where agents start (centres at least ``R`` from its sides).
+        spawn: rectangle where agents start (centres at least ``R`` from its sides), or several areas
+            (:class:`SpawnAreas`, rectangles or :class:`PolygonArea` polygons) of a floor plan.
         regions: named measurement regions, e.g. ``"inner_vestibule"``.
         blocking_sites: where blocking clusters are detected.
         d, w: structural parameters in agent diameters (``None`` when not applicable).
@@ -208,19 +328,24 @@ class Layout:
         _check_finite(self)
         tol = 1e-9 * max(1.0, *(abs(v) for v in self.bounds()))
         _check_duplicate_walls(self.walls, tol)
-        sp = self.spawn
-        for i, wall in enumerate(self.walls):
-            if _crosses_interior(wall, sp, tol):
-                raise ValueError(f"walls[{i}] {_seg(wall)} crosses the interior of the spawn region "
-                                 f"{_reg(sp)}: agents must start inside the walls")
-        corners = ((sp.xmin, sp.ymin), (sp.xmax, sp.ymin), (sp.xmin, sp.ymax), (sp.xmax, sp.ymax))
+        multi = isinstance(self.spawn, SpawnAreas)
+        areas = [(f"spawn areas[{a}]" if multi else "spawn region", sp,
+                  ((sp.xmin, sp.ymin), (sp.xmax, sp.ymin), (sp.xmin, sp.ymax), (sp.xmax, sp.ymax))
+                  if type(sp) is Region else sp.vertices()) for a, sp in enumerate(self.spawns)]
+        for what, sp, _ in areas:
+            for i, wall in enumerate(self.walls):
+                if _crosses_area(wall, sp, tol):
+                    raise ValueError(f"walls[{i}] {_seg(wall)} crosses the interior of the {what} "
+                                     f"{_reg(sp)}: agents must start inside the walls")
         for k, door in enumerate(self.doors):
             if door.stage == 0:
-                c, ahead = max(((c, _ahead(door, c)) for c in corners), key=lambda t: t[1])
-                if ahead > tol:
-                    raise ValueError(f"doors[{k}] {door.name!r}: the spawn region {_reg(sp)} reaches {ahead:.3g} m "
-                                     f"past the door line along its normal {door.normal} (corner {c}); the normal "
-                                     "must point out of the region the door leaves, and agents may not start past it")
+                for what, sp, corners in areas:
+                    c, ahead = max(((c, _ahead(door, c)) for c in corners), key=lambda t: t[1])
+                    if ahead > tol:
+                        raise ValueError(f"doors[{k}] {door.name!r}: the {what} {_reg(sp)} reaches {ahead:.3g} m "
+                                         f"past the door line along its normal {door.normal} (corner {c}); the "
+                                         "normal must point out of the region the door leaves, and agents may not "
+                                         "start past it")
             else:
                 for j, entry in enumerate(self.doors):
                     if entry.stage != door.stage - 1:
@@ -229,13 +354,19 @@ class Layout:
                     ends = max(_ahead(door, (s.x0, s.y0)), _ahead(door, (s.x1, s.y1)))
                     if ends > tol or _ahead(door, entry.centre) > -tol:
                         raise ValueError(f"doors[{k}] {door.name!r}: normal {door.normal} points back into stage "
-                                         f"{door.stage}, towards doors[{j}] {entry.name!r} through which agents enter "
-                                         "it; a door's normal must point out of the region it leaves")
-            past = _past_between_jambs(door, sp, tol)
-            if past > tol:
-                raise ValueError(f"spawn region {_reg(sp)} lies past doors[{k}] {door.name!r} (up to {past:.3g} m "
-                                 "beyond its line, between its jambs): agents there would count as having crossed "
-                                 "it at t = 0")
+                                         f"{door.stage}, towards doors[{j}] {entry.name!r} through which agents "
+                                         "enter it; a door's normal must point out of the region it leaves")
+            for what, sp, _ in areas:
+                past = _past_between_jambs(door, sp, tol)
+                if past > tol:
+                    raise ValueError(f"{what} {_reg(sp)} lies past doors[{k}] {door.name!r} (up to {past:.3g} m "
+                                     "beyond its line, between its jambs): agents there would count as having "
+                                     "crossed it at t = 0")
+
+    @property
+    def spawns(self) -> tuple[Region, ...]:
+        """The spawn areas: ``spawn``'s parts for :class:`SpawnAreas`, else ``(spawn,)``."""
+        return self.spawn.parts if isinstance(self.spawn, SpawnAreas) else (self.spawn,)
 
     @property
     def n_stages(self) -> int:
@@ -305,6 +436,10 @@ def _check_finite(lay: Layout) -> None:
             raise ValueError(f"doors[{k}] {d.name!r}: segment coordinates must be finite [m], got {d.segment!r}")
     if not reg_ok(lay.spawn):
         raise ValueError(f"spawn must be a Region with finite bounds [m], got {lay.spawn!r}")
+    for a, part in enumerate(lay.spawns if isinstance(lay.spawn, SpawnAreas) else ()):
+        if not reg_ok(part) or not _finite(*(v for p in part.vertices() for v in p)):
+            raise ValueError(f"spawn areas[{a}] must be a Region or PolygonArea with finite coordinates [m], "
+                             f"got {part!r}")
     for name, r in lay.regions.items():
         if not reg_ok(r):
             raise ValueError(f"regions[{name!r}] must be a Region with finite bounds [m], got {r!r}")
@@ -359,6 +494,40 @@ def _crosses_interior(s: Segment, r: Region, tol: float) -> bool:
     return r.xmin + tol < mx < r.xmax - tol and r.ymin + tol < my < r.ymax - tol
 
 
+def _crosses_area(s: Segment, r: Region, tol: float) -> bool:
+    """Whether segment ``s`` has points inside the spawn area ``r`` (a rectangle or a polygon)
+    farther than ``tol`` from its boundary."""
+    if not isinstance(r, PolygonArea):
+        return _crosses_interior(s, r, tol)
+    if not _crosses_interior(s, Region(r.xmin, r.xmax, r.ymin, r.ymax), tol):
+        return False
+    # split s where it meets the polygon's edges; each piece is all inside or all outside
+    dx, dy = s.x1 - s.x0, s.y1 - s.y0
+    ts = [0.0, 1.0]
+    pts = r.points
+    for k in range(len(pts)):
+        (ax, ay), (bx, by) = pts[k - 1], pts[k]
+        ex, ey = bx - ax, by - ay
+        den = dx * ey - dy * ex
+        if den == 0.0:
+            continue
+        t = ((ax - s.x0) * ey - (ay - s.y0) * ex) / den
+        u = ((ax - s.x0) * dy - (ay - s.y0) * dx) / den
+        if 0.0 < t < 1.0 and -1e-12 <= u <= 1.0 + 1e-12:
+            ts.append(t)
+    ts.sort()
+    mid = np.array([0.5 * (a + b) for a, b in zip(ts[:-1], ts[1:]) if b - a > 1e-12])
+    if not len(mid):
+        return False
+    mx, my = s.x0 + mid * dx, s.y0 + mid * dy
+    return bool(np.any(r.contains(mx, my) & (r.edge_distance(mx, my) > tol)))
+
+
+def _shoelace(pts) -> float:
+    """Signed area [m²] of a polygon (positive counter-clockwise)."""
+    return 0.5 * sum(pts[k - 1][0] * pts[k][1] - pts[k][0] * pts[k - 1][1] for k in range(len(pts)))
+
+
 def _ahead(door: Door, p: tuple[float, float]) -> float:
     """Signed distance [m] of point ``p`` past the line of ``door`` (along its normal)."""
     s = door.segment
@@ -370,7 +539,7 @@ def _past_between_jambs(door: Door, r: Region, tol: float) -> float:
     (``-inf`` when no part of ``r`` lies between them)."""
     s = door.segment
     ux, uy = (s.x1 - s.x0) / door.width, (s.y1 - s.y0) / door.width
-    poly = [(r.xmin, r.ymin), (r.xmax, r.ymin), (r.xmax, r.ymax), (r.xmin, r.ymax)]
+    poly = list(r.vertices())
     # clip the rectangle to the slab tol < lateral < width - tol (Sutherland–Hodgman, two planes)
     for sign, bound in ((1.0, tol), (-1.0, -(door.width - tol))):
         def inside(p: tuple[float, float]) -> float:

@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 
-from .geometry import Region
+from .geometry import PolygonArea, Region, SpawnAreas
 
-__all__ = ["INITIAL_SPEEDS", "MAX_COVERAGE", "max_agents", "random_positions", "random_velocities"]
+__all__ = ["INITIAL_SPEEDS", "MAX_COVERAGE", "max_agents", "random_positions", "random_velocities", "split_agents"]
 
 #: ``"uniform"``: random direction, speed uniform in ``[0, v_d]`` (default); ``"zero"``: at rest;
 #: ``"gaussian"``: each component normal with null mean and s.d. ``sigma`` (the group's phrase in
@@ -26,9 +26,34 @@ def _usable(region: Region, radius: float) -> tuple[float, float, float, float]:
     return region.xmin + radius, region.xmax - radius, region.ymin + radius, region.ymax - radius
 
 
+def split_agents(n: int, weights) -> list[int]:
+    """``n`` agents shared among areas in proportion to ``weights`` (largest remainder, ties to the
+    first area): the counts sum to ``n``."""
+    w = np.asarray(weights, dtype=np.float64)
+    quota = n * w / w.sum()
+    counts = np.floor(quota).astype(np.int64)
+    rest = int(n - counts.sum())
+    if rest:
+        order = np.argsort(-(quota - counts), kind="stable")
+        counts[order[:rest]] += 1
+    return [int(c) for c in counts]
+
+
 def max_agents(region: Region, radius: float) -> int:
     """The largest number of agents of ``radius`` [m] that :func:`random_positions` places in
-    ``region``: a coverage of :data:`MAX_COVERAGE` (1 083 agents in the paper's 20 m × 20 m room)."""
+    ``region``: a coverage of :data:`MAX_COVERAGE` (1 083 agents in the paper's 20 m × 20 m room).
+    For :class:`~evacgym.sfm.geometry.SpawnAreas`, the largest ``n`` whose share
+    (:func:`split_agents`) fits every part."""
+    if isinstance(region, SpawnAreas):
+        caps = [max_agents(p, radius) for p in region.parts]
+        w = np.asarray(region.weights, dtype=np.float64)
+        live = w > 0
+        n = int(min(math.floor(c * w.sum() / wi) for c, wi in zip(caps, w) if wi > 0)) + len(caps)
+        while n > 0 and any(c > cap for c, cap, ok in zip(split_agents(n, w), caps, live) if ok):
+            n -= 1
+        return n
+    if isinstance(region, PolygonArea):
+        return int(MAX_COVERAGE * region.area / (math.pi * radius**2))
     xmin, xmax, ymin, ymax = _usable(region, radius)
     if xmax <= xmin or ymax <= ymin:
         return 0
@@ -39,7 +64,20 @@ def max_agents(region: Region, radius: float) -> int:
 def random_positions(rng: np.random.Generator, n: int, region: Region, radius: float,
                      max_tries: int = 2000) -> np.ndarray:
     """``(n, 2)`` uniformly random centres in ``region``, at least ``radius`` from its sides and
-    ``2 radius`` from each other (sequential rejection sampling with a grid) [m]."""
+    ``2 radius`` from each other (sequential rejection sampling with a grid) [m].
+
+    :class:`~evacgym.sfm.geometry.SpawnAreas`: each part gets its share (:func:`split_agents`),
+    placed part after part with the same generator; a :class:`~evacgym.sfm.geometry.PolygonArea`
+    keeps centres inside the polygon and at least ``radius`` from its edges."""
+    if isinstance(region, SpawnAreas):
+        cap = max_agents(region, radius)
+        if n > cap:
+            raise ValueError(f"n_agents={n} is more than the {cap} agents the {len(region.parts)} spawn areas "
+                             f"({region.area:.4g} m²) hold at random (coverage <= {MAX_COVERAGE})")
+        counts = split_agents(n, region.weights)
+        return np.concatenate([random_positions(rng, c, p, radius, max_tries) if c else np.empty((0, 2))
+                               for c, p in zip(counts, region.parts)])
+    polygon = region if isinstance(region, PolygonArea) else None
     xmin, xmax, ymin, ymax = _usable(region, radius)
     if xmax <= xmin or ymax <= ymin:
         raise ValueError("spawn region is smaller than one agent")
@@ -58,6 +96,8 @@ def random_positions(rng: np.random.Generator, n: int, region: Region, radius: f
         for _ in range(max_tries):
             px = rng.uniform(xmin, xmax)
             py = rng.uniform(ymin, ymax)
+            if polygon is not None and not (polygon.contains(px, py) and polygon.edge_distance(px, py) >= radius):
+                continue
             gx, gy = int(px // cell), int(py // cell)
             ok = True
             for ox in (-1, 0, 1):
@@ -77,20 +117,25 @@ def random_positions(rng: np.random.Generator, n: int, region: Region, radius: f
         else:
             # Near the cap a free spot is rare: place the rest on the free points of a fine lattice
             # (only runs that failed before reach this, so earlier results are unchanged).
-            _fill_from_lattice(rng, pos, i, (xmin, xmax, ymin, ymax), radius)
+            _fill_from_lattice(rng, pos, i, (xmin, xmax, ymin, ymax), radius, polygon)
             break
     return pos
 
 
 def _fill_from_lattice(rng: np.random.Generator, pos: np.ndarray, start: int,
-                       bounds: tuple[float, float, float, float], radius: float) -> None:
-    """Place agents ``start..`` at uniformly chosen free points of a lattice of spacing ``R/5``."""
+                       bounds: tuple[float, float, float, float], radius: float,
+                       polygon: PolygonArea | None = None) -> None:
+    """Place agents ``start..`` at uniformly chosen free points of a lattice of spacing ``R/5``
+    (inside ``polygon``, at least ``radius`` from its edges, when one is given)."""
     xmin, xmax, ymin, ymax = bounds
     h = radius / 5
     xs = np.linspace(xmin, xmax, max(2, int((xmax - xmin) / h) + 1))
     ys = np.linspace(ymin, ymax, max(2, int((ymax - ymin) / h) + 1))
     free = np.ones((len(xs), len(ys)), dtype=bool)
     reach = 2 * radius
+    if polygon is not None:
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        free &= polygon.contains(gx, gy) & (polygon.edge_distance(gx, gy) >= radius)
 
     def occupy(px: float, py: float) -> None:
         i0, i1 = np.searchsorted(xs, px - reach), np.searchsorted(xs, px + reach, side="right")
