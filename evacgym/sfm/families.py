@@ -232,6 +232,7 @@ def _load_entry_points() -> None:
 
 def _ensure_paper() -> None:
     from . import paper_families  # noqa: F401  (registers the paper's three on import)
+    from . import more_families  # noqa: F401  (then obstacle, free-vestibule, building)
 
 
 def get_family(name: str) -> SceneFamily:
