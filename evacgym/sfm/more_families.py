@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 import os
 
+from . import paper_families  # noqa: F401  (the paper's three come first in the registry)
 from .families import Param, SceneFamily, register_family
 from .geometry import BlockingSite, Door, Layout, Region, Segment, SpawnAreas
 from .layouts import EXIT_WIDTH, JAMB_WINDOW, ROOM_SIZE, no_vestibule
