@@ -785,6 +785,7 @@ def _check_crossings(segs: list, owner: list, n_fixed: int, interior) -> None:
                 continue
             if _seg_cross(segs[i], segs[j]):
                 _fail(f"{owner[i]} crosses {owner[j]} (walls may not cross: move it or narrow its parameter bounds)")
+    for i in movers:
         s = segs[i]
         if interior is not None and not interior.buffer(1e-9).covers(LineString([(s.x0, s.y0), (s.x1, s.y1)])):
             _fail(f"{owner[i]} lies (partly) outside the building's walls")
