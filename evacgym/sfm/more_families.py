@@ -211,9 +211,6 @@ def draw_family(family: SceneFamily | str, path: str | os.PathLike, values=None,
     lines = [f"{p.name} = {v[p.name]:g}  [{p.low:g}, {p.high:g}] {p.unit}" for p in fam.params]
     ax.text(1.02, 1.0, "design parameters\n" + "\n".join(lines), transform=ax.transAxes, va="top", fontsize=7,
             family="monospace", bbox=dict(boxstyle="round", fc="white", ec="0.7"))
-    for p in fam.params:
-        if p.doc:
-            pass
     xmin, xmax, ymin, ymax = lay.bounds()
     ax.set_xlim(xmin - 1.0, xmax + 1.0)
     ax.set_ylim(ymin - 1.0, ymax + 1.0)

@@ -26,7 +26,6 @@ Model notes:
 
 from __future__ import annotations
 
-import copy
 import itertools
 import json
 import math
