@@ -162,3 +162,20 @@ def test_pedestrians_run_over_a_registered_family(pillar):
     parallel_api_test(env, num_cycles=20)
     with pytest.raises(ValueError, match="layout"):
         parallel_env(layout="no-such-family")
+
+
+def test_door_control_and_design_over_the_new_families():
+    from evacgym.envs.door_control import DoorControlEnv
+
+    two = DoorControlEnv(layout="free-vestibule", design={"w2": 4.0, "offset2": 12.0, "offset": -6.0},
+                         n_agents=10, time_limit=5.0)
+    one = DoorControlEnv(layout="free-vestibule", n_agents=10, time_limit=5.0)
+    assert two.doors.names == ("vestibule", "vestibule_2") and one.doors.names == ("vestibule",)
+    assert two.action_space.shape == (2,) and one.action_space.shape == (1,)
+    two.reset(seed=0)
+    assert np.isfinite(two.step(np.ones(2, np.float32))[1])
+    env = gym.make("evacgym/Design-v0", family="building", reference=None, n_agents=30, time_limit=60.0)
+    assert env.action_space.shape[0] >= 6
+    env.reset(seed=0)
+    _, r, term, _, info = env.step(env.action_space.sample())
+    assert term and np.isfinite(r) and info["layout"] == "building"

@@ -55,10 +55,8 @@ class VestibuleDoors:
         self.layout = layout
         if names is None:  # every inner door of stage 0
             self.indices = tuple(k for k, d in enumerate(layout.doors) if d.stage == 0 and d.role != "exit")
-        else:  # the scene family's sliding doors, in layout order
-            missing = set(names) - {d.name for d in layout.doors}
-            if missing:
-                raise ValueError(f"layout {layout.name!r} has no door(s) {sorted(missing)} to control")
+        else:  # the scene family's sliding doors present in this design, in layout order (a design may
+            # leave one out, e.g. free-vestibule's second door at width 0)
             self.indices = tuple(k for k, d in enumerate(layout.doors) if d.name in names)
         if not self.indices:
             raise ValueError(f"layout {layout.name!r} has no vestibule doors to control")

@@ -150,7 +150,7 @@ FREE_VESTIBULE = SceneFamily(
     description="the 1-door vestibule with a movable door and an optional second door (5 numbers)",
     blocking_kinds=("exit", "vestibule_door"),
     density_region="inner_vestibule",
-    sliding_doors=("vestibule",),
+    sliding_doors=("vestibule", "vestibule_2"),  # the second only when w2 >= 1
     reference=("none", {"w": 4.0}),
 )
 
