@@ -1,7 +1,8 @@
 """The ``evacgym`` command.
 
 Each subcommand lives in the module that owns its work and provides
-``add_arguments(parser)`` and ``run(args) -> int``; this file only dispatches.
+``add_arguments(parser)`` and ``run(args) -> int``; this file only dispatches, and imports only the
+module of the subcommand it runs (``evacgym simulate`` loads no study).
 Bad arguments print a one-line error and exit with status 2 (argparse's usage errors, and any
 ``ValueError`` a subcommand raises while checking its inputs). A run that fails (the engine's
 :class:`~evacgym.sfm.SimulationError`, an unwritable or full output, a corrupt store) prints a
@@ -13,24 +14,23 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from typing import Iterable, Sequence
 
-#: subcommand -> (module, one-line help)
+#: subcommand -> (module, one-line help). The module provides ``add_arguments(parser)`` and
+#: ``run(args) -> int``; it is imported only when its subcommand is chosen (or its parser is built).
 COMMANDS: dict[str, tuple[str, str]] = {
-    "simulate": ("evacgym.evaluation.simulate_cli", "run one evacuation and print its measurements"),
-    "sweep": ("evacgym.evaluation.sweep_cli", "run a parameter sweep into a results store"),
-    "reproduce": ("evacgym.evaluation.reproduce", "reproduce the paper's figures and report"),
-    "bench": ("evacgym.evaluation.bench", "engine throughput benchmark"),
-    "batch-bench": ("evacgym.evaluation.batch_bench", "many evacuations as one batch vs one after another"),
-    "accuracy": ("evacgym.evaluation.accuracy", "work-precision study of integrators and steps"),
-    "stress": ("evacgym.evaluation.stress", "numerical stability stress tests"),
-    "compare": ("evacgym.evaluation.compare", "compare design searchers and door controllers"),
-    "contextual": ("evacgym.evaluation.contextual", "benchmark a contextual design policy against per-crowd searches"),
-    "calibrate": ("evacgym.evaluation.calibrate", "fit the paper's unstated choices (readings) to target observables"),
+    "simulate": ("evacgym.runs.simulate_cli", "run one evacuation and print its measurements"),
+    "sweep": ("evacgym.runs.sweep_cli", "run a parameter sweep into a results store"),
+    "reproduce": ("evacgym.studies.reproduce", "reproduce the paper's figures and report"),
+    "bench": ("evacgym.studies.verify.bench", "engine throughput benchmark"),
+    "batch-bench": ("evacgym.studies.verify.batch_bench", "many evacuations as one batch vs one after another"),
+    "accuracy": ("evacgym.studies.verify.accuracy", "work-precision study of integrators and steps"),
+    "stress": ("evacgym.studies.verify.stress", "numerical stability stress tests"),
+    "compare": ("evacgym.studies.compare", "compare design searchers and door controllers"),
+    "contextual": ("evacgym.studies.contextual", "benchmark a contextual design policy against per-crowd searches"),
+    "calibrate": ("evacgym.studies.calibrate", "fit the paper's unstated choices (readings) to target observables"),
     "train": ("evacgym.training.cli", "train RL agents (design, door-control, pedestrians)"),
 }
-
-
-from ._cliargs import MAX_SEED, int_arg, real_arg  # noqa: E402,F401  (argument types of the subcommands)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -38,27 +38,41 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(commands: Iterable[str] | None = None) -> argparse.ArgumentParser:
+    """The ``evacgym`` parser. Only the subcommands in ``commands`` (default: all) get their
+    arguments, which imports their modules; the others are listed with their one-line help."""
     parser = _Parser(prog="evacgym", description="Social-force evacuation engine, RL environments and studies.")
     from . import __version__
 
     parser.add_argument("--version", action="version", version=f"evacgym {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    chosen = set(COMMANDS) if commands is None else set(commands)
     for name, (module, help_) in COMMANDS.items():
+        if name not in chosen:
+            sub.add_parser(name, help=help_, description=help_)
+            continue
         try:
             mod = importlib.import_module(module)
         except ModuleNotFoundError as exc:
             if exc.name and exc.name.startswith("evacgym"):
                 continue  # command not built yet
             raise
-        p = sub.add_parser(name, help=help_, description=(mod.__doc__ or help_).strip().splitlines()[0])
+        doc = sys.modules[mod.run.__module__].__doc__ or mod.__doc__ or help_
+        p = sub.add_parser(name, help=help_, description=doc.strip().splitlines()[0])
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser
 
 
+def _command_of(argv: Sequence[str]) -> str | None:
+    """The subcommand named in ``argv`` (the first word that is not an option: the top-level
+    options take no value), or ``None``."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser([c] if (c := _command_of(argv)) in COMMANDS else [])
     args = parser.parse_args(argv)
     if not getattr(args, "_run", None):
         parser.print_help()

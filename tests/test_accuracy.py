@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from evacgym.cli import main
-from evacgym.evaluation import accuracy as acc
-from evacgym.evaluation.accuracy import _ci, metric_accurate, parse_candidates, summarise_ensemble
+from evacgym.studies.verify import accuracy as acc
+from evacgym.studies.verify.accuracy import _ci, metric_accurate, parse_candidates, summarise_ensemble
 
 
 def _tiny(tmp_path, *extra):

@@ -117,8 +117,8 @@ def test_batch_bench_cli_runs_and_writes_json(tmp_path):
 
 
 def test_batch_executor_rows_equal_the_serial_rows():
-    from evacgym.evaluation.executors import BatchExecutor, SerialExecutor
-    from evacgym.evaluation.sweep import Task
+    from evacgym.runs.executors import BatchExecutor, SerialExecutor
+    from evacgym.runs.sweep import Task
 
     tasks = [Task(layout="one-door", d=4.0, w=6.0, v_d=6.0, n_agents=30, seed=s, dt=1e-3, time_limit=8.0)
              for s in range(3)]

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from evacgym.evaluation import compare
+from evacgym.studies.compare import study as compare
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 PAGE = DOCS / "benchmark.md"

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from evacgym.cli import main
-from evacgym.evaluation.calibrate import (PAPER_TARGETS, Calibrator, SearchSpace, Target, load_targets, parse_option,
+from evacgym.studies.calibrate.study import (PAPER_TARGETS, Calibrator, SearchSpace, Target, load_targets, parse_option,
                                           parse_scene)
 from evacgym.sfm import Scenario, simulate
 from evacgym.sfm.readings import READINGS, Reading

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from evacgym.cli import main
-from evacgym.evaluation.calibrate import Calibrator, SearchSpace, Target, load_targets
+from evacgym.studies.calibrate.study import Calibrator, SearchSpace, Target, load_targets
 from evacgym.sfm.readings import READINGS
 
 HEADER = "scene,observable,value,uncertainty\n"
@@ -295,7 +295,7 @@ def test_an_unwritable_output_is_found_before_any_run(tmp_path, capsys):
 # ------------------------------------------------------------------------------- Dask
 def test_dask_runs_equal_local_runs(tmp_path):
     distributed = pytest.importorskip("dask.distributed")
-    from evacgym.evaluation.executors import DaskExecutor
+    from evacgym.runs.executors import DaskExecutor
 
     targets = [Target("none", "flow", 3.0, 0.5), Target("one-door:4:6", "mean_inner_density", 0.5, 0.1)]
     reading = READINGS["paper-literal"].replace(name="x", kappa_w_exit=0.5)

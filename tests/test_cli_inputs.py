@@ -86,7 +86,7 @@ def test_huge_sweep_ranges_hit_the_cap_not_a_quadratic_dedup(tmp_path):
 
 
 def test_parse_values_drops_duplicates_in_first_seen_order():
-    from evacgym.evaluation.sweep import parse_values
+    from evacgym.runs.sweep import parse_values
 
     assert parse_values("w", "4,2:4,2.0,6") == [4.0, 2.0, 3.0, 6.0]
     assert parse_values("n", [5, "1:3", 5.0], integer=True) == [5, 1, 2, 3]
@@ -143,7 +143,7 @@ def test_sweep_store_through_a_dangling_link_out_of_the_folder_is_refused(tmp_pa
 
 def test_links_within_the_folder_are_accepted_and_others_refused_everywhere(tmp_path):
     from evacgym._fileio import check_link, check_writable
-    from evacgym.evaluation.store import ResultStore
+    from evacgym.runs.store import ResultStore
 
     (tmp_path / "sub").mkdir()
     (tmp_path / "in.sqlite").symlink_to(tmp_path / "sub" / "real.sqlite")
@@ -165,7 +165,7 @@ def _reading_file(path: Path, name: str, kappa_w_exit: float) -> None:
 
 
 def test_sweep_rows_follow_the_reading_files_content_not_its_path(tmp_path):
-    from evacgym.evaluation.store import ResultStore
+    from evacgym.runs.store import ResultStore
 
     rf = tmp_path / "r.json"
     _reading_file(rf, "first", 1.0)
@@ -186,7 +186,7 @@ def test_sweep_rows_follow_the_reading_files_content_not_its_path(tmp_path):
 
 
 def test_named_readings_keep_their_key_and_old_rows_are_found():
-    from evacgym.evaluation.sweep import Grid
+    from evacgym.runs.sweep import Grid
 
     t = Grid(layouts=["none"], options={"reading": "paper-literal"}).tasks()[0]
     assert dict(t.options)["reading"] == "paper-literal"  # the name, as today's main stores it
@@ -198,7 +198,7 @@ def test_named_readings_keep_their_key_and_old_rows_are_found():
 
 
 def test_reproduce_tasks_follow_the_reading_files_content(tmp_path):
-    from evacgym.evaluation import reproduce as R
+    from evacgym.studies.reproduce import study as R
 
     rf = tmp_path / "r.json"
     _reading_file(rf, "mine", 1.0)
@@ -223,7 +223,7 @@ def blocked(tmp_path):
 
 
 def test_accuracy_checks_out_and_plot_before_any_run(monkeypatch, blocked, tmp_path):
-    from evacgym.evaluation import accuracy as A
+    from evacgym.studies.verify import accuracy as A
 
     _no_runs(monkeypatch, (A, "_ensemble_run"), (A, "_trajectory_run"), (A, "preflight"))
     base = ["accuracy", "--seeds", "1", "--n", "4", "--traj-seeds", "0", "--layouts", "none"]
@@ -233,14 +233,14 @@ def test_accuracy_checks_out_and_plot_before_any_run(monkeypatch, blocked, tmp_p
 
 
 def test_bench_checks_out_before_any_run(monkeypatch, blocked):
-    from evacgym.evaluation import bench as B
+    from evacgym.studies.verify import bench as B
 
     _no_runs(monkeypatch, (B, "time_to_solution"), (B, "warm_state"), (B, "bench_size"))
     one_line_error(cli(["bench", "--sizes", "20", "--threads", "1", "--out", str(blocked)]), 2, "--out", "in the way")
 
 
 def test_bench_skips_step_is_checked_before_any_run(monkeypatch, tmp_path):
-    from evacgym.evaluation import bench as B
+    from evacgym.studies.verify import bench as B
 
     _no_runs(monkeypatch, (B, "time_to_solution"), (B, "warm_state"), (B, "bench_size"))
     p = cli(["bench", "--sizes", "20", "--threads", "1", "--skips", "--dt", "1.5e-3", "--out", str(tmp_path / "b.json")])
@@ -248,14 +248,14 @@ def test_bench_skips_step_is_checked_before_any_run(monkeypatch, tmp_path):
 
 
 def test_stress_checks_out_before_any_case(monkeypatch, blocked):
-    from evacgym.evaluation import stress as S
+    from evacgym.studies.verify import stress as S
 
     _no_runs(monkeypatch, (S, "_run_case"))
     one_line_error(cli(["stress", "--quick", "--out", str(blocked)]), 2, "--out", "in the way")
 
 
 def test_batch_bench_checks_out_and_scene_before_any_run(monkeypatch, blocked, tmp_path):
-    from evacgym.evaluation import batch_bench as BB
+    from evacgym.studies.verify import batch_bench as BB
 
     _no_runs(monkeypatch, (BB, "bench"), (BB, "bench_door"), (BB, "bench_design"))
     one_line_error(cli(["batch-bench", "--runs", "1", "--out", str(blocked)]), 2, "--out", "in the way")
@@ -264,7 +264,7 @@ def test_batch_bench_checks_out_and_scene_before_any_run(monkeypatch, blocked, t
 
 
 def test_compare_checks_door_options_before_the_design_part(monkeypatch, tmp_path):
-    from evacgym.evaluation import compare as C
+    from evacgym.studies.compare import study as C
 
     _no_runs(monkeypatch, (C, "compare_designs"), (C, "compare_doors"))
     base = ["compare", "--out", str(tmp_path / "c"), "--no-progress", "--workers", "0"]
@@ -301,7 +301,7 @@ def test_accuracy_candidate_with_an_unknown_key_is_one_line(tmp_path):
 
 
 def test_accuracy_candidate_keys_are_typed():
-    from evacgym.evaluation.accuracy import check_candidates, parse_candidates
+    from evacgym.studies.verify.accuracy import check_candidates, parse_candidates
 
     check_candidates(parse_candidates("split:1e-3:skin=0.3,split:1e-3:far_every=2"))
     with pytest.raises(ValueError, match="far_every must be an integer"):
@@ -313,7 +313,7 @@ def test_accuracy_candidate_keys_are_typed():
 
 
 def test_accuracy_candidate_values_are_checked_before_the_study(monkeypatch, tmp_path):
-    from evacgym.evaluation import accuracy as A
+    from evacgym.studies.verify import accuracy as A
 
     _no_runs(monkeypatch, (A, "_ensemble_run"), (A, "_trajectory_run"))
     p = cli(["accuracy", "--candidates", "split:1e-3:skin=-1", "--seeds", "1", "--n", "4", "--traj-seeds", "0",
@@ -343,7 +343,7 @@ def test_accuracy_candidate_values_are_checked_before_the_study(monkeypatch, tmp
     (["reproduce", "--d", ""], "d"),
 ])
 def test_empty_comma_lists_are_usage_errors(argv, flag, monkeypatch, tmp_path):
-    from evacgym.evaluation import stress as S
+    from evacgym.studies.verify import stress as S
 
     _no_runs(monkeypatch, (S, "_run_case"))
     if argv[0] in ("compare", "contextual", "reproduce"):

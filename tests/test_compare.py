@@ -5,9 +5,9 @@ import json
 import pytest
 
 from evacgym.agents import DesignProblem
-from evacgym.evaluation.design_evaluator import DesignEvaluator
+from evacgym.agents.design_evaluator import DesignEvaluator
 from evacgym.cli import main
-from evacgym.evaluation import compare
+from evacgym.studies.compare import study as compare
 
 TINY = ["--layout", "one-door", "--n-agents", "20", "--dt", "5e-4", "--time-limit", "30", "--k", "1", "--seed-pool", "6",
         "--budgets", "0.1", "--searcher-seeds", "1", "--reeval-seeds", "2", "--reference-seeds", "1",
@@ -70,7 +70,7 @@ def test_budgets_and_errors(tmp_path):
 
 def test_two_level_ci():
     # one searcher seed: the ordinary t interval over the fresh seeds
-    from evacgym.evaluation.stats import mean_ci
+    from evacgym.runs.stats import mean_ci
 
     m, ci = compare.two_level_ci([[1.0, 2.0, 4.0]])
     ref = mean_ci([1.0, 2.0, 4.0])
@@ -130,7 +130,7 @@ def test_design_summary_scores_and_budget_to_ci():
 
 
 def test_iqm_and_stratified_bootstrap():
-    from evacgym.evaluation.stats import iqm, stratified_bootstrap_ci
+    from evacgym.runs.stats import iqm, stratified_bootstrap_ci
 
     assert iqm([1, 2, 3, 4, 100, 5, 6, 7]) == pytest.approx(4.5)        # the middle half: 3, 4, 5, 6
     m, lo, hi = stratified_bootstrap_ci([[1.0] * 5, [2.0] * 5], reps=100)
@@ -182,7 +182,7 @@ def test_compare_both_layouts_share_a_store_and_a_summary(tmp_path, capsys):
 def test_iqm_is_scipys_trim_mean():
     import numpy as np
 
-    from evacgym.evaluation.stats import iqm
+    from evacgym.runs.stats import iqm
 
     trim_mean = pytest.importorskip("scipy.stats").trim_mean   # the reference rliable uses
     rng = np.random.default_rng(0)

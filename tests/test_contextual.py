@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from evacgym.agents.contextual import SurrogatePolicy, normalise, poly_exponents
-from evacgym.evaluation.contextual import (TRAIN_SEED_BASE, bootstrap_regret, test_contexts as make_test_contexts,
+from evacgym.studies.contextual.study import (TRAIN_SEED_BASE, bootstrap_regret, test_contexts as make_test_contexts,
                                            training_points)
 
 VD, NR, DB, WB = (1.0, 6.0), (100, 300), (2.0, 5.0), (2.0, 14.0)
@@ -147,7 +147,7 @@ def test_cli_end_to_end_tiny_and_resume(tmp_path, capsys):
         assert -1 < m["regret"] < 1 and m["regret_ci"][0] <= m["regret_ci"][1]
         assert len(m["per_context"]) == 2
     # the per-context grid is a sub-grid of the reference's coarse grid (its runs come from the cache)
-    from evacgym.evaluation.contextual import COARSE_D, COARSE_W
+    from evacgym.studies.contextual.study import COARSE_D, COARSE_W
 
     assert all(p["design"][0] in COARSE_D and p["design"][1] in COARSE_W for p in res["methods"]["grid"]["per_context"])
     # the saved policy acts again without simulating, and gives the recorded designs

@@ -96,7 +96,7 @@ def run_block(b: Block, cwd: Path) -> str:
                 code = compile(b.code, b.name, "exec")
                 exec(code, {"__name__": "__main__", "__file__": str(cwd / "doc_block.py")})  # noqa: S102
             elif b.lang == "toml":
-                from evacgym.evaluation.sweep import SweepSpec
+                from evacgym.runs.sweep import SweepSpec
 
                 tasks = SweepSpec.from_mapping(tomllib.loads(b.code)).tasks()
                 assert tasks, "the sweep file gives no task"

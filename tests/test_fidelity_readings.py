@@ -85,7 +85,7 @@ def test_named_readings_are_documented():
 
 def test_reading_is_a_sweep_option_and_a_cli_flag(capsys):
     from evacgym.cli import main
-    from evacgym.evaluation.sweep import check_options, engine_options
+    from evacgym.runs.sweep import check_options, engine_options
 
     assert "reading" in engine_options()
     assert {"kappa_w_exit", "kappa_w_panel", "wall_ends", "coulomb_mu", "initial_sigma"} <= set(engine_options())

@@ -115,7 +115,7 @@ def test_the_import_walker_sees_lazy_and_relative_imports():
             "class C:\n    def f(self):\n        from ..evaluation.sweep import Task\n"
             "def g():\n    from . import sb3_design\n    import evacgym.training.cli\n")
     found = [t for _, t in _imports_of(text, "evacgym.agents.searchers", False)]
-    assert sorted(found) == ["evacgym.agents.sb3_design", "evacgym.evaluation.sweep", "evacgym.training.cli", "numpy"]
+    assert sorted(found) == ["evacgym.agents.sb3_design", "evacgym.runs.sweep", "evacgym.training.cli", "numpy"]
     assert [t for _, t in _imports_of("from .. import sfm\n", "evacgym.envs", True)] == ["evacgym.sfm"]
     assert _layer(found[0]) not in ALLOWED["agents"]
 
@@ -129,7 +129,7 @@ def test_agents_import_nothing_dynamically():
 
 def test_agents_confidence_interval_matches_evaluation_stats():
     from evacgym.agents._ci import mean_ci as agents_ci
-    from evacgym.evaluation.stats import mean_ci as eval_ci
+    from evacgym.runs.stats import mean_ci as eval_ci
 
     for values in ([1.0], [1.0, 2.0], [3.0, 1.0, 4.0, 1.0, 5.0], list(range(40)), [None, 2.0, float("nan"), 4.0]):
         assert agents_ci(values) == pytest.approx(eval_ci(values))

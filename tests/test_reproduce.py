@@ -9,7 +9,7 @@ import sqlite3
 import pytest
 
 from evacgym.cli import main
-from evacgym.evaluation.reproduce import PRESETS, figure_files, plan_tasks
+from evacgym.studies.reproduce.study import PRESETS, figure_files, plan_tasks
 
 TINY = ["--n", "20", "--n-large", "30", "--seeds", "2", "--seeds-large", "1", "--dt", "5e-4", "--time-limit", "30",
         "--time-limit-large", "40", "--d", "2,4", "--w", "4,8", "--none-w", "2,4", "--workers", "2", "--no-progress"]
@@ -92,7 +92,7 @@ def test_estimate_fraction_is_checked(tmp_path):
 def test_reproduce_reading_goes_into_every_task_and_the_report(tmp_path):
     import argparse
 
-    from evacgym.evaluation import reproduce as R
+    from evacgym.studies.reproduce import study as R
 
     p = argparse.ArgumentParser()
     R.add_arguments(p)

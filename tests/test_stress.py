@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from evacgym.cli import main
-from evacgym.evaluation.stress import check_physical, jammed_positions
+from evacgym.studies.verify.stress import check_physical, jammed_positions
 from evacgym.sfm import SFMParams, Simulation, SimulationError, make_layout
 
 

@@ -14,9 +14,9 @@ import time
 
 import pytest
 
-from evacgym.evaluation.executors import BatchExecutor, DaskExecutor, LocalExecutor, SerialExecutor, make_executor
-from evacgym.evaluation.store import NotComparableError, ResultStore, deterministic
-from evacgym.evaluation.sweep import (SweepSpec, Task, grid_from_mapping, load_spec, parse_seeds, parse_values,
+from evacgym.runs.executors import BatchExecutor, DaskExecutor, LocalExecutor, SerialExecutor, make_executor
+from evacgym.runs.store import NotComparableError, ResultStore, deterministic
+from evacgym.runs.sweep import (SweepSpec, Task, grid_from_mapping, load_spec, parse_seeds, parse_values,
                                       run_sweep, run_task)
 
 TINY = {"layout": "none,one-door", "w": "4,6", "n": 20, "seeds": 2, "dt": 5e-4, "time_limit": 20}
@@ -228,7 +228,7 @@ def test_killed_sweep_resumes_with_every_row_exactly_once(tmp_path):
 
 # ---------------------------------------------------------------------------- grid search
 def test_grid_search_returns_the_best_mean_flow_with_ci():
-    from evacgym.evaluation.grid_search import grid_search
+    from evacgym.runs.grid_search import grid_search
 
     res = grid_search("one-door", d=[4], w=[4, 6], n_agents=20, seeds=2, dt=5e-4, time_limit=20, workers=0)
     assert len(res.table) == 2 and res.n_seeds == 2
@@ -253,8 +253,8 @@ def test_run_task_row_has_every_measurement():
 def test_rows_carry_the_accuracy_guard_and_old_stores_gain_its_columns(tmp_path):
     import sqlite3 as _sq
 
-    from evacgym.evaluation.store import COLUMNS, ResultStore
-    from evacgym.evaluation.sweep import Task, run_task
+    from evacgym.runs.store import COLUMNS, ResultStore
+    from evacgym.runs.sweep import Task, run_task
 
     good = run_task(Task(layout="none", d=None, w=4.0, v_d=6.0, n_agents=10, seed=1, dt=1e-3, time_limit=2.0))
     coarse = run_task(Task(layout="none", d=None, w=4.0, v_d=6.0, n_agents=10, seed=1, dt=1e-2, time_limit=2.0))

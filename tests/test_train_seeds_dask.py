@@ -21,7 +21,7 @@ DOOR = ["--layout", "one-door", "--n-agents", "20", "--dt", "5e-4", "--time-limi
 @pytest.mark.parametrize("text,seeds", [("3", [0, 1, 2]), ("0:4", [0, 1, 2, 3, 4]), ("1,5,9", [1, 5, 9]),
                                         ("2:8:3", [2, 5, 8]), ("4,1:3,4", [4, 1, 2, 3]), ("7:7", [7])])
 def test_seeds_are_read_as_sweeps_read_them(text: str, seeds: list[int]) -> None:
-    from evacgym.evaluation.sweep import parse_seeds
+    from evacgym.runs.sweep import parse_seeds
 
     assert train_cli.parse_seeds(text) == seeds
     assert parse_seeds(text) == seeds  # the same reading as `evacgym sweep --seeds`

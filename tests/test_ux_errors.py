@@ -19,9 +19,9 @@ import pytest
 
 from evacgym import _fileio
 from evacgym.cli import main
-from evacgym.evaluation.store import ResultStore, claim_task
-from evacgym.evaluation.sweep import SweepSpec, grid_from_mapping, run_sweep
-from evacgym.evaluation.executors import SerialExecutor
+from evacgym.runs.store import ResultStore, claim_task
+from evacgym.runs.sweep import SweepSpec, grid_from_mapping, run_sweep
+from evacgym.runs.executors import SerialExecutor
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL = ["--n", "20", "--dt", "5e-4", "--time-limit", "5"]
@@ -164,7 +164,7 @@ def test_plan_cap_can_be_raised(tmp_path):
 
 
 def test_strict_boolean_options_are_accepted(tmp_path):
-    from evacgym.evaluation.sweep import check_options
+    from evacgym.runs.sweep import check_options
 
     assert check_options({"parallel": "true"}) == {"parallel": True}
     assert check_options({"parallel": 0}) == {"parallel": False}
@@ -238,7 +238,7 @@ def test_stale_claims_are_taken_over_and_live_ones_respected(tmp_path):
 
 
 def test_failed_task_releases_its_claim(tmp_path, monkeypatch):
-    import evacgym.evaluation.executors as ex
+    import evacgym.runs.executors as ex
 
     def boom(task):
         raise RuntimeError("worker broke")

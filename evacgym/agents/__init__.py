@@ -2,7 +2,7 @@
 
 Layering: this package imports :mod:`evacgym.sfm` and :mod:`evacgym.envs` only; running simulations
 in bulk (executors, stores, sweeps) is :mod:`evacgym.evaluation`'s job, so the searchers take their
-evaluator as an argument (:class:`evacgym.evaluation.design_evaluator.DesignEvaluator`).
+evaluator as an argument (:class:`evacgym.agents.design_evaluator.DesignEvaluator`).
 """
 from .sfm_policy import sfm_policy  # noqa: F401
 from .grid_search import GridSearchResult, best_point  # noqa: F401

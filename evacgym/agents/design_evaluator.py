@@ -2,9 +2,9 @@
 
 :class:`DesignEvaluator` is the *evaluator* of the design searchers (:mod:`evacgym.agents.searchers`):
 the simulations of a batch (the designs' runs and the no-vestibule reference runs of their seeds) run
-as :class:`~evacgym.evaluation.sweep.Task` s on an executor of :mod:`evacgym.evaluation.executors`
+as :class:`~evacgym.runs.sweep.Task` s on an executor of :mod:`evacgym.runs.executors`
 (this process, local processes or Dask), are cached by task key (optionally in a
-:class:`~evacgym.evaluation.store.ResultStore`, so a study resumes), and are turned into exactly the
+:class:`~evacgym.runs.store.ResultStore`, so a study resumes), and are turned into exactly the
 reward of :class:`~evacgym.envs.design.VestibuleDesignEnv` by
 :func:`evacgym.agents.design_problem.evaluation_from_rows` (tested equal).
 
@@ -17,10 +17,10 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
-from ..agents.design_problem import DesignProblem, Evaluation, evaluation_from_rows
-from .executors import SerialExecutor, TaskFailure
-from .store import ResultStore
-from .sweep import Task
+from .design_problem import DesignProblem, Evaluation, evaluation_from_rows
+from ..runs.executors import SerialExecutor, TaskFailure
+from ..runs.store import ResultStore
+from ..runs.sweep import Task
 
 __all__ = ["DesignEvaluator"]
 
@@ -30,9 +30,9 @@ class DesignEvaluator:
 
     Args:
         problem: the problem.
-        executor: any object with the executor interface of :mod:`evacgym.evaluation.executors`
+        executor: any object with the executor interface of :mod:`evacgym.runs.executors`
             (``run(tasks) -> iterator of (task, row | TaskFailure)``; default: this process).
-        store: optional :class:`~evacgym.evaluation.store.ResultStore` or path: rows already there are
+        store: optional :class:`~evacgym.runs.store.ResultStore` or path: rows already there are
             reused and new rows are written (a study resumes).
     """
 

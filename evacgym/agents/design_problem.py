@@ -7,7 +7,7 @@
   (:func:`evacgym.envs.rewards.design_reward`).
 
 Running the simulations (executors, caches, result stores) is :mod:`evacgym.evaluation`'s job
-(:class:`evacgym.evaluation.design_evaluator.DesignEvaluator`); this module only knows rows.
+(:class:`evacgym.agents.design_evaluator.DesignEvaluator`); this module only knows rows.
 """
 
 from __future__ import annotations
@@ -174,7 +174,7 @@ class Evaluation:
 
 class Evaluator(Protocol):
     """What the searchers' driver needs: any object evaluating ``(d, w, seeds)`` requests as one batch
-    (e.g. :class:`evacgym.evaluation.design_evaluator.DesignEvaluator`)."""
+    (e.g. :class:`evacgym.agents.design_evaluator.DesignEvaluator`)."""
 
     problem: DesignProblem
 
@@ -195,7 +195,7 @@ def evaluation_from_rows(problem: DesignProblem, d: float, w: float, seeds: Sequ
         problem: the problem (weights, ``time_limit``).
         d, w: the design [agent diameters].
         seeds: its initial conditions, one per row.
-        rows: the sweep rows (:func:`evacgym.evaluation.sweep.run_task`) of the design's runs, in the
+        rows: the sweep rows (:func:`evacgym.runs.sweep.run_task`) of the design's runs, in the
             order of ``seeds``: ``status`` (``"ok"`` or an error), ``finished``, ``flow`` [agents/s],
             ``evacuated``, ``mean_overlap`` [m], ``t_e`` [s], ``mean_inner_density`` [agents/m²].
         refs: the rows of the no-vestibule reference runs of the same seeds.

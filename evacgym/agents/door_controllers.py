@@ -38,7 +38,7 @@ import numpy as np
 
 from ..envs.door_control import DENSITY_SCALE, DoorControlEnv
 from ..sfm import SimulationError
-from ._ci import mean_ci
+from ..runs.stats import mean_ci
 
 __all__ = [
     "DoorController", "AlwaysOpen", "StaticOpening", "DensityThreshold", "PolicyController", "best_static",

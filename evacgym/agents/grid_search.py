@@ -1,7 +1,7 @@
 """Grid-search baseline for vestibule design: the paper's own method (SPEC §6) — its result and choice.
 
 :class:`GridSearchResult` and :func:`best_point` are pure (a table in, the optimum out);
-:func:`evacgym.evaluation.grid_search.grid_search`, which runs the simulations, runs every ``(d, w)`` of a grid over ``seeds`` initial conditions (through the
+:func:`evacgym.runs.grid_search.grid_search`, which runs the simulations, runs every ``(d, w)`` of a grid over ``seeds`` initial conditions (through the
 sweep machinery, so it runs on local processes or Dask and resumes from a store) and returns the
 ``(d, w)`` of highest mean flow ``J`` with its 95 % confidence interval, the points statistically
 indistinguishable from it, and the whole table.
@@ -22,14 +22,14 @@ __all__ = ["GridSearchResult", "best_point"]
 
 @dataclass
 class GridSearchResult:
-    """Outcome of :func:`evacgym.evaluation.grid_search.grid_search`.
+    """Outcome of :func:`evacgym.runs.grid_search.grid_search`.
 
     Attributes:
         layout, v_d, n_agents, dt: what was searched.
         best_d, best_w: the optimum (``best_d`` is ``None`` for layout ``"none"``, where ``w`` is the exit width).
         best_J: its mean flow [p/s]; ``ci_low``, ``ci_high``: the 95 % t interval; ``n_seeds``: runs behind it.
         contenders: ``(d, w)`` of the points whose 95 % interval overlaps the optimum's (including it).
-        table: one aggregated dict per grid point (see :func:`evacgym.evaluation.stats.aggregate`).
+        table: one aggregated dict per grid point (see :func:`evacgym.runs.stats.aggregate`).
     """
 
     layout: str

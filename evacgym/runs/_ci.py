@@ -1,6 +1,6 @@
 """Means with 95 % Student-t confidence intervals, for summaries of agents' episodes.
 
-The same numbers as :func:`evacgym.evaluation.stats.mean_ci` (kept here so that :mod:`evacgym.agents`
+The same numbers as :func:`evacgym.runs.stats.mean_ci` (kept here so that :mod:`evacgym.agents`
 imports nothing from :mod:`evacgym.evaluation`; ``tests/test_house_imports.py`` checks they agree).
 """
 

@@ -1,7 +1,7 @@
 """Executors that run sweep tasks: in this process, on local worker processes, or on Dask.
 
 Every executor has ``run(tasks) -> iterator of (task, outcome)`` yielding in completion order, where
-``outcome`` is the row of :func:`evacgym.evaluation.sweep.run_task` or a :class:`TaskFailure`. The row
+``outcome`` is the row of :func:`evacgym.runs.sweep.run_task` or a :class:`TaskFailure`. The row
 depends only on the task (its seed is part of it), so all executors give the same rows.
 
 * :class:`SerialExecutor` — in this process, one after the other (debugging, tiny sweeps).

@@ -45,11 +45,11 @@ def grid_search(
     Args:
         layout: ``"one-door"``, ``"two-door"`` (or ``"none"``: ``w`` is then the exit width, ``d`` unused).
         d, w: grid values in agent diameters (sequences, or strings such as ``"2:5"``, ``"2:12:1"``).
-        v_d, n_agents, seeds, seed_base, dt, time_limit, options: as in :class:`evacgym.evaluation.sweep.Grid`
+        v_d, n_agents, seeds, seed_base, dt, time_limit, options: as in :class:`evacgym.runs.sweep.Grid`
             (``dt`` default: the engine's default step; ``seeds`` an int count or a list).
-        store: a :class:`~evacgym.evaluation.store.ResultStore` or a path (resumes what is there);
+        store: a :class:`~evacgym.runs.store.ResultStore` or a path (resumes what is there);
             default a temporary store removed afterwards.
-        executor: an executor of :mod:`evacgym.evaluation.executors` (any object with its interface); otherwise ``scheduler``
+        executor: an executor of :mod:`evacgym.runs.executors` (any object with its interface); otherwise ``scheduler``
             (Dask address) or ``workers`` local processes (``0``: this process).
     """
     if layout not in ("none", "one-door", "two-door"):

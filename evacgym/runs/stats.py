@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any, Iterable, Mapping, Sequence
 
-from ..agents._ci import mean_ci, t975  # one implementation (agents may not import evaluation)
+from ._ci import mean_ci, t975
 
 __all__ = ["t975", "mean_ci", "aggregate", "POINT_KEYS", "format_table", "iqm", "stratified_bootstrap_ci"]
 

@@ -156,7 +156,7 @@ def _seed_kwargs(kwargs: dict, seed: int, out: Path) -> dict:
 
 def _connect(scheduler: str, n_workers: int) -> tuple[Any, list]:
     """A Dask client for ``scheduler`` and what to close after (mirrors
-    :class:`evacgym.evaluation.executors.DaskExecutor`, which this layer may not import)."""
+    :class:`evacgym.runs.executors.DaskExecutor`, which this layer may not import)."""
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError as exc:

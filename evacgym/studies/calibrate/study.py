@@ -66,10 +66,10 @@ import warnings
 from dataclasses import dataclass
 from typing import Any, Callable, Iterator, Sequence
 
-from .._fileio import atomic_savefig, atomic_write_json, atomic_write_text, check_writable
-from ..sfm.readings import CATEGORICAL_OPTIONS, CONTINUOUS_OPTIONS, READING_OPTIONS, Reading, get_reading
-from .stats import mean_ci
-from .store import process_alive
+from ..._fileio import atomic_savefig, atomic_write_json, atomic_write_text, check_writable
+from ...sfm.readings import CATEGORICAL_OPTIONS, CONTINUOUS_OPTIONS, READING_OPTIONS, Reading, get_reading
+from ...runs.stats import mean_ci
+from ...runs.store import process_alive
 
 __all__ = ["Target", "SearchSpace", "PAPER_TARGETS", "OBSERVABLES", "UNDEFINED_OBSERVABLES", "parse_scene",
            "load_targets", "parse_option", "Calibrator", "RunFailure", "check_inside", "add_arguments", "run",
@@ -129,7 +129,7 @@ class Target:
         if self.kind not in ("eq", "le", "ge"):
             raise ValueError(f"target kind must be 'eq', 'le' or 'ge', got {self.kind!r}")
         lay, d, w = parse_scene(self.scene)
-        from ..sfm import make_layout
+        from ...sfm import make_layout
 
         try:
             make_layout(lay, d, w)
@@ -550,7 +550,7 @@ class Calibrator:
 
     def tasks(self, reading: Reading, scenes: Sequence[str], seeds: Sequence[int]) -> list:
         """The sweep tasks (:class:`evacgym.evaluation.sweep.Task`) of ``reading`` on ``scenes[i]``, ``seeds[i]``."""
-        from .sweep import Task, engine_default_dt, engine_version
+        from ...runs.sweep import Task, engine_default_dt, engine_version
 
         opts = {"reading": str(self.reading_file(reading))}
         if self.integrator is not None:
@@ -566,7 +566,7 @@ class Calibrator:
 
     def _executor(self) -> Any:
         if self.executor is None:
-            from .executors import BatchExecutor
+            from ...runs.executors import BatchExecutor
 
             self.executor = BatchExecutor(threads=self.workers)
         return self.executor
@@ -585,7 +585,7 @@ class Calibrator:
             for (s, k), row in zip(need, rows):
                 store(s, k, row)
             return
-        from .executors import TaskFailure
+        from ...runs.executors import TaskFailure
 
         tasks = self.tasks(reading, [s for s, _ in need], [k for _, k in need])
         where = {t.key: sk for t, sk in zip(tasks, need)}
@@ -860,7 +860,7 @@ def _check_int(name: str, v: int, lo: int) -> int:
 
 def _check_numerics(args: argparse.Namespace) -> None:
     """The runs' settings in the engine's ranges (the sweep's limits)."""
-    from ..sfm.integrate import INTEGRATORS
+    from ...sfm.integrate import INTEGRATORS
 
     if not (math.isfinite(args.vd) and 0 < args.vd <= 20):
         raise ValueError(f"--vd must be in (0, 20] m/s, got {args.vd!r}")
@@ -935,7 +935,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     executor, close = None, (lambda: None)
     if args.scheduler:
-        from .executors import make_search_executor
+        from ...runs.executors import make_search_executor
 
         executor, close = make_search_executor(args.workers, args.scheduler)  # connects (or fails) here
     try:
@@ -952,7 +952,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _preflight(cal: Calibrator, readings: Sequence[Reading]) -> None:
     """The engine's own input checks on every scene and reading (one step, two agents each)."""
-    from .sweep import preflight
+    from ...runs.sweep import preflight
 
     if cal.runner is not None:
         return

@@ -23,7 +23,7 @@ The design each run recommends is then **re-evaluated on fresh initial condition
 ``REEVAL_SEED_BASE + i`` that no search has seen (asserted against every seed each run used, and
 against the reference grid's), all designs on the same fresh seeds (paired comparisons). The
 *reference optimum* is the full grid on ``--reference-seeds`` initial conditions (by mean ``J``,
-:func:`evacgym.evaluation.grid_search.grid_search`, and by mean reward), re-evaluated the same way.
+:func:`evacgym.runs.grid_search.grid_search`, and by mean reward), re-evaluated the same way.
 
 Intervals: a single design's re-evaluated ``J`` has a 95 % t interval over the fresh seeds; a
 searcher's row averages its searcher seeds and the fresh seeds, with an interval that adds the two
@@ -59,7 +59,7 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
-from .._cliargs import step_arg
+from ..._cliargs import step_arg
 
 __all__ = ["add_arguments", "run", "compare_designs", "compare_doors", "budgets_from_fractions"]
 
@@ -72,13 +72,13 @@ CONTROLLER_NAMES = ("always-open", "best-static", "density-threshold", "ppo")
 
 # ------------------------------------------------------------------------------------ helpers
 def _atomic_write(path: Path, text: str) -> None:
-    from .._fileio import atomic_write_text
+    from ..._fileio import atomic_write_text
 
     atomic_write_text(path, text)  # atomic, with the mode the umask implies (mkstemp alone gives 0600)
 
 
 def _ci(values) -> dict:
-    from .stats import mean_ci
+    from ...runs.stats import mean_ci
 
     return mean_ci(values)
 
@@ -101,7 +101,7 @@ def two_level_ci(values: Sequence[Sequence[float]]) -> tuple[float | None, float
     ``t(df) · sqrt(v_s + v_f)`` with Welch–Satterthwaite ``df``; with one searcher seed it is the
     ordinary interval over the fresh seeds.
     """
-    from .stats import t975
+    from ...runs.stats import t975
 
     import numpy as np
 
@@ -156,9 +156,9 @@ def compare_designs(problem, evaluator, *, searchers: Sequence[str], budgets: Se
                     reeval_seeds: int, reference_seeds: int, batch: int = 4, seed: int = 0,
                     progress: bool = True) -> dict:
     """Run the design comparison (see the module doc); returns a JSON-ready dict."""
-    from ..agents.searchers import REEVAL_SEED_BASE, make_searcher, run_searches
-    from .executors import SerialExecutor
-    from .grid_search import grid_search
+    from ...agents.searchers import REEVAL_SEED_BASE, make_searcher, run_searches
+    from ...runs.executors import SerialExecutor
+    from ...runs.grid_search import grid_search
 
     k = problem.k
     t0 = time.perf_counter()
@@ -370,7 +370,7 @@ def _plot(result: dict, path: Path) -> None:
     for row, (part, res) in zip(grid, parts):
         (_plot_design if part == "design" else _plot_doors)(res, row)
     fig.tight_layout()
-    from .._fileio import atomic_savefig
+    from ..._fileio import atomic_savefig
 
     atomic_savefig(fig, path)
 
@@ -461,9 +461,9 @@ def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, s
                   ppo_model: str | None = None, progress: bool = True, **where: Any) -> dict:
     """Door controllers on the same fresh seeds (see the module doc); returns a JSON-ready dict.
     ``where``: where episodes run (see :func:`evacgym.agents.door_controllers.evaluate_episodes`)."""
-    from ..agents.door_controllers import DOOR_EVAL_SEED_BASE, evaluate_episodes, paired_difference, summarize
-    from ..envs.door_control import DoorControlEnv
-    from ..training.config import env_kwargs_of
+    from ...agents.door_controllers import DOOR_EVAL_SEED_BASE, evaluate_episodes, paired_difference, summarize
+    from ...envs.door_control import DoorControlEnv
+    from ...training.config import env_kwargs_of
 
     t0 = time.perf_counter()
     env = DoorControlEnv(**env_kwargs)  # validates
@@ -611,7 +611,7 @@ def _doors_markdown(res: dict) -> str:
 
 # ------------------------------------------------------------------------------------- CLI
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from ..training.train_door_control import add_env_arguments
+    from ...training.train_door_control import add_env_arguments
 
     p.add_argument("--part", default="all", choices=["all", "design", "doors"], help="what to compare (default all)")
     p.add_argument("--out", default="runs/compare", help="output folder (default runs/compare)")
@@ -667,8 +667,8 @@ def _door_plan(args: argparse.Namespace) -> tuple[dict, dict]:
     """The doors part's inputs, checked before anything runs: ``({layout: (env kwargs, models)},
     threshold)``. Each layout's DoorControl-v1 is built once (its own checks, one-line errors
     naming the value); the PPO models must exist and fit that env."""
-    from ..envs.door_control import DoorControlEnv
-    from ..training.train_door_control import env_kwargs_from
+    from ...envs.door_control import DoorControlEnv
+    from ...training.train_door_control import env_kwargs_from
 
     door_layouts = _parse_list("--door-layout", args.door_layout, LAYOUTS)
     init = args.threshold_initial
@@ -702,7 +702,7 @@ def _door_plan(args: argparse.Namespace) -> tuple[dict, dict]:
 
 def _check_ppo_config(model: str, env_kwargs: dict) -> None:
     """``ValueError`` if the model's ``config.json`` (next to it) names another env configuration."""
-    from ..training.config import env_kwargs_of
+    from ...training.config import env_kwargs_of
 
     cfg = Path(model).parent / "config.json"
     if not cfg.exists():
@@ -719,8 +719,8 @@ def _check_ppo_config(model: str, env_kwargs: dict) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .._fileio import check_writable
-    from .executors import make_search_executor
+    from ..._fileio import check_writable
+    from ...runs.executors import make_search_executor
 
     out = Path(args.out)
     # every output path and both parts' options before any simulation: the design part may take hours
@@ -758,7 +758,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _where(executor) -> dict:
     """Run door episodes where the design simulations run (same pool or Dask client)."""
-    from .executors import DaskExecutor, PersistentLocalExecutor
+    from ...runs.executors import DaskExecutor, PersistentLocalExecutor
 
     if isinstance(executor, PersistentLocalExecutor):
         return {"pool": executor._get()}
@@ -771,10 +771,10 @@ LAYOUTS = ("one-door", "two-door")
 
 
 def _run(args, out, progress, searchers, controllers, config, result, md, executor) -> int:
-    from ..agents.design_problem import DesignProblem
-    from ..envs.design import PAPER_W_GRID
-    from .design_evaluator import DesignEvaluator
-    from ..training.train_design import write_json
+    from ...agents.design_problem import DesignProblem
+    from ...envs.design import PAPER_W_GRID
+    from ...agents.design_evaluator import DesignEvaluator
+    from ...training.train_design import write_json
 
     if args.resolution < 0:
         raise ValueError(f"--resolution must be 0 (continuous) or a number in (0, 12] agent diameters, "
@@ -833,7 +833,7 @@ def design_summary(by_layout: dict, reps: int = 2000) -> dict:
     * **score** of a run: its design's re-evaluated ``J`` over the grid optimum's (both on the same
       fresh seeds); **regret** ``1 − score``. Aggregates: the interquartile mean over all runs (searcher
       seeds × layouts) and the mean, each with a 95 % stratified-bootstrap interval (strata: layouts),
-      :func:`evacgym.evaluation.stats.stratified_bootstrap_ci`.
+      :func:`evacgym.runs.stats.stratified_bootstrap_ci`.
     * **within CI**: a run's re-evaluated ``J`` is at least the lower end of the grid optimum's 95 %
       interval. ``budget_to_ci``: per searcher and layout, the smallest budget from which on the
       searcher's mean re-evaluated ``J`` (over its seeds) stays within the optimum's interval
@@ -842,7 +842,7 @@ def design_summary(by_layout: dict, reps: int = 2000) -> dict:
     """
     import numpy as np
 
-    from .stats import stratified_bootstrap_ci
+    from ...runs.stats import stratified_bootstrap_ci
 
     layouts = list(by_layout)
     searchers = list(dict.fromkeys(n for res in by_layout.values() for n in res["searchers"]))
@@ -943,7 +943,7 @@ def _plot_summary(summ: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .._fileio import atomic_savefig
+    from ..._fileio import atomic_savefig
 
     colors = dict(zip(SEARCHER_NAMES, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
     fig, (a0, a1) = plt.subplots(1, 2, figsize=(12, 4.4))

@@ -44,7 +44,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .._cliargs import int_arg, real_arg, step_arg
+from ..._cliargs import int_arg, real_arg, step_arg
 
 __all__ = ["add_arguments", "run", "contextual_study", "test_contexts", "training_points", "bootstrap_regret",
            "TRAIN_SEED_BASE", "COARSE_D", "COARSE_W", "METHODS"]
@@ -146,7 +146,7 @@ class _Sims:
             self.bar.close()
 
     def task(self, v_d: float, n: int, d: float | None, w: float, seed: int, layout: str | None = None):
-        from .sweep import Task
+        from ...runs.sweep import Task
 
         return Task(layout=layout or self.layout, d=None if d is None else float(d), w=float(w), v_d=float(v_d),
                     n_agents=int(n), seed=int(seed), dt=self.dt, time_limit=self.time_limit, options=())
@@ -155,7 +155,7 @@ class _Sims:
         return self.task(v_d, n, None, 4.0, seed, layout="none")  # the exit door, DS = 4 D (as DesignEvaluator)
 
     def run(self, tasks: Sequence[Any]) -> list[dict]:
-        from .executors import TaskFailure
+        from ...runs.executors import TaskFailure
 
         todo: dict[str, Any] = {}
         for t in tasks:
@@ -181,14 +181,14 @@ class _Sims:
 
 class _ContextEvaluator:
     """The :class:`~evacgym.agents.design_problem.Evaluator` of one context's problem on :class:`_Sims`
-    (the same tasks and rewards as :class:`~evacgym.evaluation.design_evaluator.DesignEvaluator`)."""
+    (the same tasks and rewards as :class:`~evacgym.agents.design_evaluator.DesignEvaluator`)."""
 
     def __init__(self, problem, sims: _Sims) -> None:
         self.problem, self.sims = problem, sims
         self.reference_seeds: set[int] = set()
 
     def evaluate_many(self, requests):
-        from ..agents.design_problem import evaluation_from_rows
+        from ...agents.design_problem import evaluation_from_rows
 
         p, s = self.problem, self.sims
         tasks = []
@@ -206,7 +206,7 @@ class _ContextEvaluator:
 
 
 def _effective_flow(row: dict, time_limit: float) -> float:
-    from ..envs.rewards import effective_flow
+    from ...envs.rewards import effective_flow
 
     return float(effective_flow(row.get("flow"), bool(row.get("finished")), row.get("evacuated"), time_limit,
                                 ok=row.get("status") == "ok"))
@@ -220,10 +220,10 @@ def contextual_study(*, executor, store, layout: str = "one-door", vd_range=(1.0
                      on_update=None) -> dict:
     """Run the study (see the module doc); returns a JSON-ready dict. ``on_update(result)`` is called
     after the reference and after each method (the outputs are written there)."""
-    from ..agents.contextual import ContextualPPO, SurrogatePolicy
-    from ..agents.design_problem import REEVAL_SEED_BASE, DesignProblem
-    from ..agents.searchers import make_searcher, run_searches
-    from ..agents._ci import mean_ci
+    from ...agents.contextual import ContextualPPO, SurrogatePolicy
+    from ...agents.design_problem import REEVAL_SEED_BASE, DesignProblem
+    from ...agents.searchers import make_searcher, run_searches
+    from ...runs.stats import mean_ci
 
     t0 = time.perf_counter()
     base = DesignProblem(layout=layout, v_d=vd_range[0], n_agents=int(n_range[0]), k=1, seed_pool=reference_seeds,
@@ -433,7 +433,7 @@ def plot(res: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .._fileio import atomic_savefig
+    from ..._fileio import atomic_savefig
 
     names = [n for n in res["method_order"] if n in res.get("methods", {}) and "skipped" not in res["methods"][n]]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 4.4))
@@ -507,10 +507,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .._fileio import atomic_write_text
-    from ..training.train_design import write_json
-    from .executors import make_search_executor
-    from .store import ResultStore
+    from ..._fileio import atomic_write_text
+    from ...training.train_design import write_json
+    from ...runs.executors import make_search_executor
+    from ...runs.store import ResultStore
 
     vd_range = _range("--vd-range", args.vd_range, VD_LIMITS, False)
     n_range = _range("--n-range", args.n_range, N_LIMITS, True)
@@ -523,7 +523,7 @@ def run(args: argparse.Namespace) -> int:
     if args.test_contexts > n_range[1] - n_range[0] + 1:
         raise ValueError(f"--test-contexts must be <= the number of agent counts in --n-range "
                          f"({n_range[1] - n_range[0] + 1}), got {args.test_contexts}")
-    from .._fileio import check_writable
+    from ..._fileio import check_writable
 
     out = Path(args.out)
     for name in ("contextual.json", "contextual.md", "contextual.png"):  # before any simulation

@@ -1,6 +1,6 @@
 """The paper's figures (SPEC §6) from aggregated sweep points, as PNG files with 95 % error bars.
 
-Every function takes the output of :func:`evacgym.evaluation.stats.aggregate` (``points``; per-run
+Every function takes the output of :func:`evacgym.runs.stats.aggregate` (``points``; per-run
 ``rows`` where a figure shows single runs), draws what is there (a missing ``d`` or ``w`` just leaves
 a curve out and says so in the title) and writes one PNG. matplotlib is imported inside the
 functions (the ``plot`` extra) with the ``Agg`` backend.
@@ -15,7 +15,7 @@ from typing import Any, Iterable, Mapping, Sequence
 __all__ = ["select", "flow_vs_w", "fundamental_diagram", "blocking_vs_w", "overlap_vs_w", "flow_vs_door_width",
            "flow_vs_w_large", "loglog_fit", "FIGURE_FILES"]
 
-#: File names written by :func:`evacgym.evaluation.reproduce.make_figures` (v_d values inserted).
+#: File names written by :func:`evacgym.studies.reproduce.study.make_figures` (v_d values inserted).
 FIGURE_FILES = (
     "flow_vs_w_one-door_vd3.png", "flow_vs_w_one-door_vd6.png", "flow_vs_w_two-door_vd3.png",
     "flow_vs_w_two-door_vd6.png", "fundamental_one-door.png", "fundamental_two-door.png", "blocking_one-door.png",
@@ -86,7 +86,7 @@ def _legend(ax: Any, **kw: Any) -> None:
 
 
 def _save(fig: Any, path: Path) -> Path:
-    from .._fileio import atomic_path
+    from ..._fileio import atomic_path
 
     fig.tight_layout()
     with atomic_path(path, suffix=path.suffix) as tmp:  # whole figures only, with the umask's mode

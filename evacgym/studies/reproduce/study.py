@@ -24,8 +24,8 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from .._cliargs import step_arg
-from .._fileio import atomic_write_json, atomic_write_text
+from ..._cliargs import step_arg
+from ..._fileio import atomic_write_json, atomic_write_text
 
 __all__ = ["Plan", "PRESETS", "plan_tasks", "analyse", "write_report", "make_figures", "reproduce",
            "add_arguments", "run"]
@@ -88,7 +88,7 @@ def _validation_line(rows: Sequence[Mapping[str, Any]]) -> str:
 
 def _reading_lines(plan: Plan) -> list[str]:
     """The report's line naming the reading the runs used."""
-    from ..sfm.readings import get_reading
+    from ...sfm.readings import get_reading
 
     r = get_reading(plan.reading or "spec")
     return [f"- Reading `{r.name}`: {r.justification}"]
@@ -96,7 +96,7 @@ def _reading_lines(plan: Plan) -> list[str]:
 
 def plan_tasks(plan: Plan) -> list:
     """The sweep tasks of ``plan`` (duplicates removed)."""
-    from .sweep import Grid, SweepSpec
+    from ...runs.sweep import Grid, SweepSpec
 
     seeds = list(range(plan.seed_base, plan.seed_base + plan.seeds))
     seeds_l = list(range(plan.seed_base, plan.seed_base + plan.seeds_large))
@@ -136,7 +136,7 @@ def _near(points, value_key: str, target: float, **kw):
 def analyse(plan: Plan, points: list[dict], rows: list[dict]) -> dict:
     """Everything the report needs: SPEC §6 rows (quantity, paper, ours, agrees), grid-search optima
     and the no-vestibule log–log fit."""
-    from ..agents.grid_search import best_point
+    from ...agents.grid_search import best_point
     from .figures import loglog_fit, select
 
     vd, n = plan.main_vd, plan.n
@@ -376,7 +376,7 @@ def make_figures(plan: Plan, points: list[dict], rows: list[dict], out: Path) ->
 def write_report(plan: Plan, result: dict, points: list[dict], rows: list[dict], figures: Sequence[Path],
                  out: Path, *, command: str, wall_time_s: float, sweep_line: str) -> Path:
     """Write ``REPORT.md`` atomically; returns its path."""
-    from .sweep import engine_source_hash, engine_version
+    from ...runs.sweep import engine_source_hash, engine_version
 
     dts = sorted({r["dt"] for r in rows})
     ok = [r for r in rows if r["status"] == "ok"]
@@ -437,7 +437,7 @@ def write_report(plan: Plan, result: dict, points: list[dict], rows: list[dict],
     for p in figures:
         lines.append(f"![{p.stem}]({p.name})")
     lines += ["", "## All points (v_d, N, layout, d, w: mean J ± 95 % CI, ρ, overlap, blocking)", "", "```"]
-    from .stats import format_table
+    from ...runs.stats import format_table
 
     lines.append(format_table(points, limit=10_000))
     lines += ["```", ""]
@@ -458,9 +458,9 @@ def estimate_cost(plan: Plan, out: str | Path, fraction: float, *, executor: Any
     """
     import random
 
-    from .executors import LocalExecutor
-    from .store import ResultStore
-    from .sweep import run_sweep
+    from ...runs.executors import LocalExecutor
+    from ...runs.store import ResultStore
+    from ...runs.sweep import run_sweep
 
     if not (isinstance(fraction, (int, float)) and 0.0 < fraction <= 1.0):
         raise ValueError(f"estimate fraction must be in (0, 1], got {fraction!r}")
@@ -505,10 +505,10 @@ def reproduce(plan: Plan, out: str | Path, *, executor: Any = None, allow_mixed:
 
     Returns ``{"report": path, "figures": [paths], "result": analysis, "sweep": SweepReport}``.
     """
-    from .executors import LocalExecutor
-    from .stats import aggregate
-    from .store import ResultStore
-    from .sweep import SweepReport, run_sweep
+    from ...runs.executors import LocalExecutor
+    from ...runs.stats import aggregate
+    from ...runs.store import ResultStore
+    from ...runs.sweep import SweepReport, run_sweep
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -580,7 +580,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def plan_from_args(args: argparse.Namespace) -> Plan:
-    from .sweep import parse_values
+    from ...runs.sweep import parse_values
 
     plan = replace(PRESETS["full" if args.full else "quick"])
     lists = {"d": "d", "w_one": "w_one", "w_two": "w_two", "v_d": "vd", "none_w": "none_w", "none_vd": "none_vd",
@@ -593,7 +593,7 @@ def plan_from_args(args: argparse.Namespace) -> Plan:
         if v is not None:
             ch[field_] = parse_values(arg, v)
     if getattr(args, "reading", None) is not None:
-        from ..sfm.readings import get_reading
+        from ...sfm.readings import get_reading
 
         get_reading(args.reading)  # unknown names fail here, before any run
         ch["reading"] = args.reading
@@ -625,9 +625,9 @@ def _command(args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .executors import make_executor
+    from ...runs.executors import make_executor
 
-    from .._fileio import check_link, check_writable
+    from ..._fileio import check_link, check_writable
 
     plan = plan_from_args(args)
     out = Path(args.out)

@@ -85,7 +85,7 @@ def candidate_keys() -> dict[str, str]:
     the study does not set itself, name -> ``"int"`` or ``"float"`` (``cut``/``cutoff`` aside)."""
     import inspect
 
-    from ..sfm import simulate
+    from ...sfm import simulate
 
     out = {}
     for name, p in inspect.signature(simulate).parameters.items():
@@ -125,7 +125,7 @@ def parse_candidates(text: str) -> list[dict]:
     Each entry is ``integrator:dt`` [s] with optional ``cut=C`` (social cutoff [m], default 1) and
     further ``key=value`` pairs, passed to :func:`evacgym.sfm.simulate` as keyword arguments.
     """
-    from ..sfm.integrate import INTEGRATORS
+    from ...sfm.integrate import INTEGRATORS
 
     out = []
     for item in _names(text):
@@ -165,7 +165,7 @@ def parse_candidates(text: str) -> list[dict]:
 
 def parse_layouts(text: str) -> list[dict]:
     """``"none,one-door:4:6,two-door:4:8"`` -> ``[{"layout", "d", "w"}]`` (d, w in diameters)."""
-    from ..sfm import LAYOUT_KINDS
+    from ...sfm import LAYOUT_KINDS
 
     out = []
     for item in _names(text):
@@ -187,7 +187,7 @@ def parse_layouts(text: str) -> list[dict]:
 
 
 def layout_key(lay: dict) -> str:
-    from ..sfm import make_layout
+    from ...sfm import make_layout
 
     L = make_layout(lay["layout"], lay["d"], lay["w"])
     if lay["layout"] == "none":
@@ -235,27 +235,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 # ----------------------------------------------------------------------------- workers
 def _params(vd: float, cutoff: float):
-    from ..sfm import SFMParams
+    from ...sfm import SFMParams
 
     return SFMParams.paper(v_d=vd, social_cutoff=cutoff)
 
 
 def _layout(args_d: dict):
-    from ..sfm import make_layout
+    from ...sfm import make_layout
 
     return make_layout(args_d["layout"], args_d["d"], args_d["w"])
 
 
 def _quiet():
     """Suppress the engine's AccuracyWarning: the study runs unvalidated settings on purpose."""
-    from ..sfm.validation import AccuracyWarning
+    from ...sfm.validation import AccuracyWarning
 
     warnings.simplefilter("ignore", AccuracyWarning)
 
 
 def _ensemble_run(task: tuple) -> dict:
     cfg, setting, seed = task
-    from ..sfm import SimulationError, simulate
+    from ...sfm import SimulationError, simulate
 
     _quiet()
     p = _params(cfg["vd"], setting["cutoff"])
@@ -279,7 +279,7 @@ _STARTS: dict = {}
 
 def _start_state(cfg: dict, seed: int):
     """The reference run's state at ``t_start`` (positions, velocities, stage, ids)."""
-    from ..sfm import Simulation
+    from ...sfm import Simulation
 
     key = (json.dumps(cfg, sort_keys=True), seed)
     if key not in _STARTS:  # cached per process: every setting starts from the same state
@@ -292,7 +292,7 @@ def _start_state(cfg: dict, seed: int):
 
 def _trajectory_run(task: tuple) -> dict:
     cfg, setting, seed = task
-    from ..sfm import Simulation, SimulationError
+    from ...sfm import Simulation, SimulationError
 
     _quiet()
     start = _start_state(cfg, seed)
@@ -467,7 +467,7 @@ def overall(settings: list[dict], per_layout: dict[str, list[dict]]) -> list[dic
 
 # ----------------------------------------------------------------------------- output
 def _atomic_json(path: str, data: dict) -> None:
-    from .._fileio import atomic_write_json
+    from ..._fileio import atomic_write_json
 
     def clean(o):
         if isinstance(o, float) and not math.isfinite(o):
@@ -520,7 +520,7 @@ def _plot(path: str, per_layout: dict[str, list[dict]], tolerance: float) -> Non
     fig.suptitle(f"work–precision vs VV 1e-4 (dotted: its wall time; dashed: {tolerance:.0%}; o accurate on "
                  "that metric, x not; blue VV, orange split)", fontsize=9)
     fig.tight_layout()
-    from .._fileio import atomic_savefig
+    from ..._fileio import atomic_savefig
 
     atomic_savefig(fig, path, dpi=100)
 
@@ -594,7 +594,7 @@ def markdown_tables(data: dict) -> str:
 def preflight(settings: list[dict], layouts: list[dict], base: dict) -> None:
     """Check every setting's engine options in every layout with the engine's own input checks (one
     step of two agents each), so a bad ``key=value`` fails before the study, not after hours."""
-    from ..sfm import SimulationError, simulate
+    from ...sfm import SimulationError, simulate
 
     _quiet()
     for lay in layouts:
@@ -610,8 +610,8 @@ def preflight(settings: list[dict], layouts: list[dict], base: dict) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .._fileio import check_writable
-    from ..sfm import DEFAULT_DT, DEFAULT_INTEGRATOR
+    from ..._fileio import check_writable
+    from ...sfm import DEFAULT_DT, DEFAULT_INTEGRATOR
 
     # outputs first: a study of hours must not end on an unwritable path
     check_writable(args.out, "--out")
@@ -630,7 +630,7 @@ def run(args: argparse.Namespace) -> int:
     settings = [dict(REFERENCE)] + uniq
     base = {"vd": args.vd, "n": args.n, "time_limit": args.time_limit}
     if args.reading is not None:
-        from ..sfm.readings import get_reading
+        from ...sfm.readings import get_reading
 
         get_reading(args.reading)  # an unknown reading fails before any run
         base["reading"] = args.reading
@@ -726,7 +726,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"{r['label']:<16}{_fmt(r['wall_s_per_run']):>9}{_fmt(ref_wall / r['wall_s_per_run']):>9}"
                   f"{_fmt(r['max_step_m']):>9}  {'yes' if r['accurate'] else 'no ' + json.dumps(r['fails_in'])}")
         # the default must also pass the engine's per-run step check (else its every run says validated: false)
-        from ..sfm.validation import max_step_bound
+        from ...sfm.validation import max_step_bound
 
         for r in tot:
             r["step_check"] = bool(r["max_step_m"] <= max_step_bound())

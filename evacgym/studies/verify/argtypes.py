@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from typing import Callable, TypeVar
 
-from .._cliargs import int_arg, real_arg
+from ..._cliargs import int_arg, real_arg
 
 __all__ = ["bounded_float", "bounded_int", "bounded_floats", "bounded_ints"]
 

@@ -22,8 +22,8 @@ import argparse
 import os
 import time
 
-from .._cliargs import real_arg
-from .._fileio import atomic_write_json, check_writable
+from ..._cliargs import real_arg
+from ..._fileio import atomic_write_json, check_writable
 
 
 def _positive_int(text: str) -> int:
@@ -57,8 +57,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def bench(runs: int, n: int, layout: str, d: float | None, w: float | None, vd: float, threads: int) -> dict:
     """Wall times of the three ways (see the module docstring) and their ratios."""
-    from ..sfm import Scenario, simulate
-    from ..sfm.batch import simulate_many
+    from ...sfm import Scenario, simulate
+    from ...sfm.batch import simulate_many
 
     scene = Scenario(layout=layout, d=d, w=w, v_d=vd, n_agents=n)
     seeds = list(range(runs))
@@ -130,7 +130,7 @@ def bench_design(steps: int, n: int, threads: int, envs: int = 2) -> dict:
     import gymnasium as gym
 
     import evacgym  # noqa: F401
-    from ..envs import design as _design
+    from ...envs import design as _design
 
     kw = dict(n_agents=n)
     out = {"design_steps": steps, "n_agents": n, "envs": envs, "load_average_before": os.getloadavg()[0]}
@@ -172,7 +172,7 @@ def bench_design(steps: int, n: int, threads: int, envs: int = 2) -> dict:
 
 
 def run(args) -> int:
-    from ..sfm import make_layout
+    from ...sfm import make_layout
 
     check_writable(args.out, "--out")  # before the benchmarks, not after
     d = None if args.layout == "none" else args.d

@@ -58,14 +58,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _layout(n: int):
-    from ..sfm import make_layout
-    from ..sfm.scaled_layouts import scaled_one_door
+    from ...sfm import make_layout
+    from ...sfm.scaled_layouts import scaled_one_door
 
     return make_layout("one-door", 4, 6) if n == 200 else scaled_one_door(n)
 
 
 def _params(args, **over):
-    from ..sfm import SFMParams
+    from ...sfm import SFMParams
 
     kw = {}
     if args.cutoff is not None:
@@ -80,8 +80,8 @@ def warm_state(layout, params, n: int, warmup: float, seed: int = 0):
     """State after ``warmup`` s with the split integrator at dt = 2e-3 (a crowded start)."""
     import warnings
 
-    from ..sfm import Simulation
-    from ..sfm.validation import AccuracyWarning
+    from ...sfm import Simulation
+    from ...sfm.validation import AccuracyWarning
 
     with warnings.catch_warnings():  # a warm-up only: its accuracy does not matter
         warnings.simplefilter("ignore", AccuracyWarning)
@@ -95,7 +95,7 @@ def warm_state(layout, params, n: int, warmup: float, seed: int = 0):
 
 
 def make_sim(layout, params, state, **kw):
-    from ..sfm import Simulation
+    from ...sfm import Simulation
 
     pos, vel, stage = state
     return Simulation(layout, params, positions=pos, velocities=vel, stages=stage, **kw)
@@ -120,7 +120,7 @@ def time_steps(sim, steps: int, repeat: int) -> tuple[float, dict]:
 
 
 def bench_size(args, n: int, threads: int, state=None) -> dict:
-    from ..sfm.perf import phase_times
+    from ...sfm.perf import phase_times
 
     layout = _layout(n)
     params = _params(args)
@@ -154,8 +154,8 @@ def time_to_solution(n: int = 200, seed: int = 0, vd: float = 6.0) -> dict:
     this process (both kernels loaded first by a 0.5 s run, so neither pays the JIT load)."""
     import warnings
 
-    from ..sfm import DEFAULT_DT, DEFAULT_INTEGRATOR, MEASUREMENTS, PAPER_DT, Scenario, simulate
-    from ..sfm.validation import AccuracyWarning
+    from ...sfm import DEFAULT_DT, DEFAULT_INTEGRATOR, MEASUREMENTS, PAPER_DT, Scenario, simulate
+    from ...sfm.validation import AccuracyWarning
 
     settings = {"default": (DEFAULT_INTEGRATOR, DEFAULT_DT), "paper": ("velocity_verlet", PAPER_DT)}
     scene = Scenario(layout="one-door", d=4.0, w=6.0, v_d=vd, n_agents=n)
@@ -179,7 +179,7 @@ def time_to_solution(n: int = 200, seed: int = 0, vd: float = 6.0) -> dict:
 
 # ------------------------------------------------------------------------------ skip items
 def _evac(args, dt, **kw):
-    from ..sfm import Scenario, simulate
+    from ...sfm import Scenario, simulate
 
     integrator = kw.pop("integrator", args.integrator)
     measure = kw.pop("measure", ())
@@ -197,7 +197,7 @@ def _evac(args, dt, **kw):
 
 
 def bench_skips(args) -> list[dict]:
-    from ..sfm import Simulation, SFMParams, make_layout
+    from ...sfm import Simulation, SFMParams, make_layout
 
     dt = args.skip_dt or args.dt
     rows = []
@@ -232,7 +232,7 @@ def bench_skips(args) -> list[dict]:
         nb_, _ = time_steps(sb, steps, args.repeat)
         add(label, {"wall_s": na * 1e-9, "ns_per_agent_step": na}, {"wall_s": nb_ * 1e-9, "ns_per_agent_step": nb_}, what)
     # a scene without vestibule walls pays nothing for them: wall phase per layout
-    from ..sfm.perf import phase_times
+    from ...sfm.perf import phase_times
 
     per = {}
     for lay in ("none", "one-door"):
@@ -248,8 +248,8 @@ def bench_skips(args) -> list[dict]:
 
 # ------------------------------------------------------------------------------ peers
 def _peer_state(n: int, seed: int = 0):
-    from ..sfm import make_layout
-    from ..sfm.initial import random_positions
+    from ...sfm import make_layout
+    from ...sfm.initial import random_positions
 
     lay = make_layout("none")
     rng = np.random.default_rng(seed)
@@ -324,7 +324,7 @@ def bench_pysocialforce(n: int, steps: int) -> dict:
 
 def bench_ours_open(args, kappa_t: float, n: int = 200) -> float:
     """Ours in the peers' scene (bare room, all agents, no vestibule)."""
-    from ..sfm import make_layout
+    from ...sfm import make_layout
 
     lay = make_layout("none")
     p = _params(args, kappa_t=kappa_t, kappa_w=kappa_t)
@@ -335,7 +335,7 @@ def bench_ours_open(args, kappa_t: float, n: int = 200) -> float:
 
 # ------------------------------------------------------------------------------ driver
 def _atomic_json(path: str, data) -> None:
-    from .._fileio import atomic_write_json
+    from ..._fileio import atomic_write_json
 
     atomic_write_json(path, data)
 
@@ -347,9 +347,9 @@ REFERENCE_POINTS = {"lammps": {200: 110.0, 20000: 155.0}, "jupedsim_evacuation":
 def run(args: argparse.Namespace) -> int:
     import numba
 
-    from .._fileio import check_writable
-    from .._cliargs import check_step
-    from ..sfm.integrate import integrator_code
+    from ..._fileio import check_writable
+    from ..._cliargs import check_step
+    from ...sfm.integrate import integrator_code
 
     check_writable(args.out, "--out")  # before hours of timing, not after
     integrator_code(args.integrator)

@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from ..sfm.params import RADIUS
+from ...sfm.params import RADIUS
 from .argtypes import bounded_float
 
 #: Largest overlap of one pair ``R_ij − r_ij`` [m] counted as physical (1.5 agent radii: a centre
@@ -43,7 +43,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _integrators(text: str) -> list[str]:
     """argparse ``type``: a non-empty comma-separated list of known integrators (one-line error)."""
-    from ..sfm.integrate import INTEGRATORS
+    from ...sfm.integrate import INTEGRATORS
 
     names = [s.strip() for s in text.split(",") if s.strip()]
     if not names:
@@ -57,7 +57,7 @@ def _integrators(text: str) -> list[str]:
 
 def _default_dt(integrator: str) -> float:
     """The step of the ordinary cases: the paper's for velocity Verlet, the engine default otherwise [s]."""
-    from ..sfm import DEFAULT_DT, DEFAULT_INTEGRATOR, PAPER_DT
+    from ...sfm import DEFAULT_DT, DEFAULT_INTEGRATOR, PAPER_DT
 
     if integrator == "velocity_verlet":
         return PAPER_DT
@@ -112,8 +112,8 @@ def _run_case(name: str, expect: str, build, duration: float) -> dict:
     """``build()`` returns ``(sim, hook)``; ``hook(sim, t)`` may change the scene while running."""
     import warnings
 
-    from ..sfm import SimulationError
-    from ..sfm.validation import AccuracyWarning, check_run, max_step_bound
+    from ...sfm import SimulationError
+    from ...sfm.validation import AccuracyWarning, check_run, max_step_bound
 
     t0 = time.perf_counter()
     row = {"case": name, "expect": expect}
@@ -185,7 +185,7 @@ def jammed_positions(rng, density: float, box: tuple[float, float, float, float]
 
 def cases(integrators: list[str], quick: bool) -> list[tuple]:
     """``(name, expect, build)`` for every case."""
-    from ..sfm import Simulation, SFMParams, make_layout
+    from ...sfm import Simulation, SFMParams, make_layout
 
     out = []
     vds = [1.0, 6.0, 10.0] if quick else [1.0, 2.0, 4.0, 6.0, 8.0, 10.0]
@@ -266,8 +266,8 @@ def cases(integrators: list[str], quick: bool) -> list[tuple]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .._fileio import atomic_write_json, check_writable
-    from ..sfm.integrate import integrator_code
+    from ..._fileio import atomic_write_json, check_writable
+    from ...sfm.integrate import integrator_code
 
     check_writable(args.out, "--out")  # before the cases, not after
     integrators = args.integrators if isinstance(args.integrators, list) else _integrators(args.integrators)
@@ -288,7 +288,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"{name:<52}{expect:>9}{r['outcome'] + kind:>11}{'yes' if r['pass'] else 'NO':>6}"
               f"{(f'{ms:.3g}' if ms is not None else '-'):>9}{('yes' if r.get('validated') else 'no'):>6}  "
               f"{r['detail'][:90]}", flush=True)
-    from ..sfm.validation import MAX_STEP_FRACTION, max_step_bound
+    from ...sfm.validation import MAX_STEP_FRACTION, max_step_bound
 
     out = {"duration_s": duration, "max_overlap_bound_m": MAX_OVERLAP, "max_step_fraction_of_B": MAX_STEP_FRACTION,
            "max_step_bound_m": max_step_bound(), "cases": rows,
