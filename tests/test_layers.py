@@ -1,38 +1,40 @@
-"""Imports run one way: ``sfm ← envs ← agents ← training ← evaluation`` (``cli`` may import anything).
+"""Imports run one way: ``sfm ← runs ← envs ← agents ← training ← studies ← cli``.
 
 Every module of ``evacgym`` is parsed with ``ast`` and every import is checked, including imports
-inside functions, so a cycle cannot be hidden by a lazy import. The layers, strictest that the code
-allows:
+inside functions, so a cycle cannot be hidden by a lazy import. A layer may import itself and the
+layers below it:
 
-* ``sfm``: the engine, nothing else of evacgym (it knows nothing of Gymnasium);
-* ``envs``: ``sfm``;
-* ``agents``: ``sfm``, ``envs`` (executors, stores and evaluators are passed in as arguments);
-* ``training``: ``sfm``, ``envs``, ``agents``;
-* ``evaluation``: ``sfm``, ``envs``, ``agents``, ``training`` (``evacgym compare`` reuses the
-  trainers' env options and JSON writer; training never imports evaluation, so there is no cycle);
-* ``evacgym/__init__.py``, ``evacgym/cli.py``: anything (entry points are strings).
+* ``util`` (``evacgym/_fileio.py``, ``_cliargs.py``, ``_procs.py``): no other evacgym module;
+* ``sfm``: the engine (it knows nothing of Gymnasium, sweeps or stores);
+* ``runs``: many evacuations (sweep tasks, executors, the store, statistics, grid search);
+* ``envs``: the Gymnasium / PettingZoo envs;
+* ``agents``: searchers, controllers, policies, the design problem and its evaluator (on ``runs``);
+* ``training``: the trainers;
+* ``studies``: one package per study command (the paper's, the learning and the engine checks);
+* ``cli`` (``evacgym/cli.py``) and ``evacgym/__init__.py``: anything (entry points are strings).
 
 The package root (``import evacgym``, ``from .. import __version__``) is allowed from every layer
-but ``sfm``: it only registers the environments by name and holds the version.
+above ``sfm``: it only registers the environments by name and holds the version.
 """
 
 from __future__ import annotations
 
 import ast
+import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "evacgym"
 
+#: The layers, lowest first: each may import itself and those before it.
+ORDER = ("util", "sfm", "runs", "envs", "agents", "training", "studies", "cli")
 ALLOWED: dict[str, set[str]] = {
-    "util": {"util"},  # evacgym/_fileio.py, _cliargs.py, _procs.py: import no other evacgym module
-    "sfm": {"sfm", "util"},
-    "envs": {"envs", "sfm", "root", "util"},
-    "agents": {"agents", "envs", "sfm", "root", "util"},
-    "training": {"training", "agents", "envs", "sfm", "root", "util"},
-    "evaluation": {"evaluation", "training", "agents", "envs", "sfm", "root", "util"},
+    layer: set(ORDER[:i + 1]) | ({"root"} if i > ORDER.index("sfm") else set()) for i, layer in enumerate(ORDER)
 }
+UTIL = ("_fileio", "_cliargs", "_procs")
 
 
 def _module_name(path: Path) -> str:
@@ -83,9 +85,7 @@ def _layer(module: str) -> str | None:
         return "root"
     if parts[1] in ALLOWED:
         return parts[1]
-    if parts[1] in ("cli", "_register"):
-        return parts[1]
-    if parts[1] in ("_fileio", "_cliargs", "_procs"):
+    if parts[1] in UTIL:
         return "util"
     raise AssertionError(f"unknown evacgym module {module!r}: add it to a layer")
 
@@ -100,7 +100,7 @@ def test_every_module_is_in_a_layer():
 @pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(ROOT.parent)))
 def test_imports_follow_the_layers(path):
     src = _layer(_module_name(path))
-    if src in ("root", "cli"):
+    if src == "root":
         return
     bad = []
     for line, target in _imports(path):
@@ -112,7 +112,7 @@ def test_imports_follow_the_layers(path):
 
 def test_the_import_walker_sees_lazy_and_relative_imports():
     text = ("import numpy\n"
-            "class C:\n    def f(self):\n        from ..evaluation.sweep import Task\n"
+            "class C:\n    def f(self):\n        from ..studies.compare.study import run\n"
             "def g():\n    from . import sb3_design\n    import evacgym.training.cli\n")
     found = [t for _, t in _imports_of(text, "evacgym.agents.searchers", False)]
     assert sorted(found) == ["evacgym.agents.sb3_design", "evacgym.runs.sweep", "evacgym.training.cli", "numpy"]
@@ -127,9 +127,46 @@ def test_agents_import_nothing_dynamically():
         assert "import_module" not in text and "__import__" not in text, path.name
 
 
-def test_agents_confidence_interval_matches_evaluation_stats():
-    from evacgym.agents._ci import mean_ci as agents_ci
-    from evacgym.runs.stats import mean_ci as eval_ci
+def test_the_order_is_the_stated_rule():
+    assert ALLOWED["runs"] == {"util", "sfm", "runs", "root"}
+    assert ALLOWED["agents"] == {"util", "sfm", "runs", "envs", "agents", "root"}
+    assert "studies" not in ALLOWED["training"] and "agents" not in ALLOWED["runs"]
+    assert ALLOWED["sfm"] == {"util", "sfm"} and ALLOWED["util"] == {"util"}
 
-    for values in ([1.0], [1.0, 2.0], [3.0, 1.0, 4.0, 1.0, 5.0], list(range(40)), [None, 2.0, float("nan"), 4.0]):
-        assert agents_ci(values) == pytest.approx(eval_ci(values))
+
+def test_evaluation_is_gone():
+    """The old four-concern package is split into ``runs`` and ``studies``: no module may return there."""
+    assert not (ROOT / "evaluation").exists()
+    with pytest.raises(AssertionError, match="unknown evacgym module"):
+        _layer("evacgym.evaluation.sweep")
+
+
+def _modules_loaded_by(argv: list[str]) -> list[str]:
+    """The evacgym modules loaded by ``evacgym ARGV`` (run in a fresh interpreter)."""
+    code = ("import json, sys\nfrom evacgym.cli import main\ntry:\n    main(%r)\nexcept SystemExit:\n    pass\n"
+            "print(json.dumps(sorted(m for m in sys.modules if m.startswith('evacgym'))), file=sys.stderr)" % argv)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                         cwd=ROOT.parent)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stderr.strip().splitlines()[-1])
+
+
+def test_simulate_help_imports_no_study():
+    """``evacgym simulate --help`` builds only the simulate parser: no study, trainer or agent is imported."""
+    mods = _modules_loaded_by(["simulate", "--help"])
+    assert "evacgym.runs.simulate_cli" in mods
+    loaded = [m for m in mods if m.split(".")[1] in ("studies", "training", "agents", "envs")]
+    assert not loaded, f"evacgym simulate --help imported {loaded}"
+
+
+def test_top_level_help_imports_no_command():
+    mods = _modules_loaded_by(["--help"])
+    assert "evacgym.cli" in mods
+    loaded = [m for m in mods if m.split(".")[1] in ("runs", "studies", "training", "agents", "envs")]
+    assert not loaded, f"evacgym --help imported {loaded}"
+
+
+def test_cli_imports_its_commands_only_lazily():
+    """``evacgym/cli.py`` names its commands as strings: it imports no layer's module itself."""
+    found = {t for _, t in _imports(ROOT / "cli.py") if _layer(t) not in (None, "root")}
+    assert found <= {"evacgym.sfm.errors"}, found  # the error type, imported after parsing
