@@ -5,7 +5,7 @@ import json
 import pytest
 
 from evacgym.agents import DesignProblem
-from evacgym.agents.design_evaluator import DesignEvaluator
+from evacgym.agents.design_problem import DesignEvaluator
 from evacgym.cli import main
 from evacgym.studies.compare import study as compare
 

@@ -115,9 +115,11 @@ def test_the_import_walker_sees_lazy_and_relative_imports():
             "class C:\n    def f(self):\n        from ..studies.compare.study import run\n"
             "def g():\n    from . import sb3_design\n    import evacgym.training.cli\n")
     found = [t for _, t in _imports_of(text, "evacgym.agents.searchers", False)]
-    assert sorted(found) == ["evacgym.agents.sb3_design", "evacgym.runs.sweep", "evacgym.training.cli", "numpy"]
+    assert sorted(found) == ["evacgym.agents.sb3_design", "evacgym.studies.compare.study", "evacgym.training.cli",
+                             "numpy"]
     assert [t for _, t in _imports_of("from .. import sfm\n", "evacgym.envs", True)] == ["evacgym.sfm"]
-    assert _layer(found[0]) not in ALLOWED["agents"]
+    assert _layer("evacgym.studies.compare.study") not in ALLOWED["agents"]
+    assert _layer("evacgym.training.cli") not in ALLOWED["agents"]
 
 
 def test_agents_import_nothing_dynamically():

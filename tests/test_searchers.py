@@ -5,7 +5,7 @@ import pytest
 
 from evacgym.agents import (REEVAL_SEED_BASE, DesignProblem, GridSearcher, RandomSearcher, make_searcher, run_search,
                             run_searches, subgrid)
-from evacgym.agents.design_evaluator import DesignEvaluator
+from evacgym.agents.design_problem import DesignEvaluator
 
 TINY = dict(n_agents=20, dt=5e-4, time_limit=30.0, k=1, seed_pool=8)
 

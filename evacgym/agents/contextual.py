@@ -18,7 +18,7 @@ design for any context of its training box **without simulating** (``act(context
   the env's raw reward with ``overlap_weight = 0`` (``reference=None``: the flow ``J``), which
   costs one simulation per env step.
 
-This module imports nothing from :mod:`evacgym.evaluation`: simulations are the caller's.
+Simulations are the caller's (the study runs them through :class:`evacgym.runs.cache.CachedRuns`).
 """
 
 from __future__ import annotations

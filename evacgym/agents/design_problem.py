@@ -6,8 +6,17 @@
   its runs and of the no-vestibule reference runs of the same seeds, with exactly the env's reward
   (:func:`evacgym.envs.rewards.design_reward`).
 
-Running the simulations (executors, caches, result stores) is :mod:`evacgym.evaluation`'s job
-(:class:`evacgym.agents.design_evaluator.DesignEvaluator`); this module only knows rows.
+* :class:`DesignEvaluator` — the evaluator of the design searchers: it runs the simulations of a
+  batch (the designs' runs and the no-vestibule reference runs of their seeds) as
+  :class:`~evacgym.runs.sweep.Task` s on an executor of :mod:`evacgym.runs.executors` (this
+  process, local processes or Dask), cached by task key (:class:`~evacgym.runs.cache.CachedRuns`,
+  optionally in a :class:`~evacgym.runs.store.ResultStore`, so a study resumes), and turns them
+  into exactly the reward of :class:`~evacgym.envs.design.VestibuleDesignEnv` with
+  :func:`evaluation_from_rows` (tested equal).
+
+*Simulations spent* by a searcher: ``k`` per evaluation, counted whether or not the run was already
+in the cache (a cache only saves wall time); :attr:`DesignEvaluator.runs_executed` counts the runs
+actually simulated by this evaluator.
 """
 
 from __future__ import annotations
@@ -20,8 +29,11 @@ import numpy as np
 
 from ..envs.design import PAPER_D_GRID, PAPER_W_GRID, VestibuleDesignEnv, action_to_design, design_to_action
 from ..envs.rewards import design_reward, effective_flow
+from ..runs.cache import CachedRuns
+from ..runs.sweep import Task
 
-__all__ = ["DesignProblem", "Evaluation", "Evaluator", "evaluation_from_rows", "REEVAL_SEED_BASE", "Design"]
+__all__ = ["DesignProblem", "Evaluation", "Evaluator", "evaluation_from_rows", "DesignEvaluator", "REEVAL_SEED_BASE",
+           "Design"]
 
 #: Fresh initial conditions for re-evaluating chosen designs start here (never used in a search).
 REEVAL_SEED_BASE = 10_000_000
@@ -174,7 +186,7 @@ class Evaluation:
 
 class Evaluator(Protocol):
     """What the searchers' driver needs: any object evaluating ``(d, w, seeds)`` requests as one batch
-    (e.g. :class:`evacgym.agents.design_evaluator.DesignEvaluator`)."""
+    (e.g. :class:`DesignEvaluator`)."""
 
     problem: DesignProblem
 
@@ -234,3 +246,95 @@ def evaluation_from_rows(problem: DesignProblem, d: float, w: float, seeds: Sequ
         overlaps=overlaps, rewards=[float(x) for x in per_seed],
         t_e=[r.get("t_e") for r in rows], densities=[r.get("mean_inner_density") for r in rows],
     )
+
+
+# --------------------------------------------------------------------------------- evaluator
+class DesignEvaluator:
+    """Evaluate designs of a :class:`DesignProblem` with the env's reward, on an executor, with a cache.
+
+    Args:
+        problem: the problem.
+        executor: any object with the executor interface of :mod:`evacgym.runs.executors`
+            (``run(tasks) -> iterator of (task, row | TaskFailure)``; default: this process).
+        store: optional :class:`~evacgym.runs.store.ResultStore` or path: rows already there are
+            reused and new rows are written (a study resumes).
+        runs: a :class:`~evacgym.runs.cache.CachedRuns` to share with other evaluators (then
+            ``executor`` and ``store`` must be ``None``; closing this evaluator leaves it open).
+    """
+
+    def __init__(self, problem: DesignProblem, executor: Any = None, store: Any = None, *,
+                 runs: CachedRuns | None = None) -> None:
+        if runs is not None and (executor is not None or store is not None):
+            raise ValueError("runs: pass either a shared CachedRuns or an executor and store, not both")
+        self.problem = problem
+        self._own_runs = runs is None
+        self.runs = CachedRuns(executor, store) if runs is None else runs
+        #: simulations actually run by this evaluator (cache misses), and reference runs used.
+        self.runs_executed = 0
+        self.reference_seeds: set[int] = set()
+        opts = {} if problem.evac_fraction == 0.9 else {"evac_fraction": problem.evac_fraction}
+        self._options = tuple(sorted(opts.items()))
+
+    @property
+    def executor(self) -> Any:
+        return self.runs.executor
+
+    @property
+    def store(self) -> Any:
+        return self.runs.store
+
+    def close(self) -> None:
+        if self._own_runs:
+            self.runs.close()
+
+    def __enter__(self) -> "DesignEvaluator":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    # -- tasks
+    def task(self, layout: str, d: float | None, w: float, seed: int) -> Task:
+        """The sweep task of one run of this problem (``layout="none"``: the reference room)."""
+        p = self.problem
+        return Task(layout=layout, d=None if d is None else float(d), w=float(w), v_d=float(p.v_d),
+                    n_agents=int(p.n_agents), seed=int(seed), dt=float(p.dt), time_limit=float(p.time_limit),
+                    options=self._options)
+
+    def _reference_task(self, seed: int) -> Task:
+        return self.task("none", None, 4.0, seed)  # the exit door, DS = 4 D
+
+    def _run(self, tasks: Sequence[Task]) -> None:
+        before = self.runs.executed
+        # narrow doors (slow) last is fine; the sort is stable, so duplicates stay together
+        self.runs.run(sorted(tasks, key=lambda t: (t.layout == "none", -(t.w or 0.0))))
+        self.runs_executed += self.runs.executed - before
+
+    def row(self, layout: str, d: float | None, w: float, seed: int) -> dict:
+        """The row of one run (simulated now unless cached)."""
+        t = self.task(layout, d, w, seed)
+        self._run([t])
+        return self.runs.rows[t.key]
+
+    def evaluate_many(self, requests: Sequence[tuple[float, float, Sequence[int]]]) -> list[Evaluation]:
+        """Evaluate ``(d, w, seeds)`` requests; all their simulations run as one executor batch."""
+        p = self.problem
+        tasks = []
+        for d, w, seeds in requests:
+            if not seeds:
+                raise ValueError("seeds must be a non-empty sequence of integers >= 0")
+            tasks += [self.task(p.layout, d, w, s) for s in seeds]
+            tasks += [self._reference_task(s) for s in seeds]
+        self._run(tasks)
+        return [self._evaluation(float(d), float(w), [int(s) for s in seeds]) for d, w, seeds in requests]
+
+    def evaluate(self, d: float, w: float, seeds: Sequence[int]) -> Evaluation:
+        """One design on ``seeds`` (see :meth:`evaluate_many`)."""
+        return self.evaluate_many([(d, w, seeds)])[0]
+
+    def _evaluation(self, d: float, w: float, seeds: list[int]) -> Evaluation:
+        p = self.problem
+        rows = [self.runs.rows[self.task(p.layout, d, w, s).key] for s in seeds]
+        refs = [self.runs.rows[self._reference_task(s).key] for s in seeds]
+        self.reference_seeds.update(seeds)
+        return evaluation_from_rows(p, d, w, seeds, rows, refs)

@@ -9,7 +9,7 @@ deterministic; the torch and numpy global RNG states are private to each searche
 
 Each env step is one design decision (one-step episodes, a contextual bandit with a fixed
 context): the observation is the env's normalised context, the reward the env's reward
-(:class:`~evacgym.agents.design_evaluator.DesignEvaluator` computes it exactly as
+(:class:`~evacgym.agents.design_problem.DesignEvaluator` computes it exactly as
 :class:`~evacgym.envs.design.VestibuleDesignEnv` does), ``done`` after every step.
 The recommendation is the policy's deterministic action.
 

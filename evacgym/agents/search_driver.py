@@ -2,7 +2,7 @@
 
 :func:`run_searches` runs ``(searcher, budget)`` jobs in lockstep on one *evaluator* (any object with
 ``evaluate_many``, :class:`~evacgym.agents.design_problem.Evaluator`; e.g.
-:class:`evacgym.agents.design_evaluator.DesignEvaluator`), so all their simulations of a round go
+:class:`evacgym.agents.design_problem.DesignEvaluator`), so all their simulations of a round go
 out as one batch. Seeds: the initial conditions of each evaluation are drawn from
 ``range(seed_pool)`` with ``numpy.random.default_rng([searcher seed, 0xD5])``.
 """

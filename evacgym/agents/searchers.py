@@ -30,11 +30,11 @@ Searchers (:data:`SEARCHERS`):
 
 Evaluations come from any *evaluator* (an object with ``evaluate_many(requests)``, see
 :class:`~evacgym.agents.design_problem.Evaluator`), passed to the driver (:func:`run_searches`):
-:class:`evacgym.agents.design_evaluator.DesignEvaluator` runs the simulations of a batch on an
+:class:`evacgym.agents.design_problem.DesignEvaluator` runs the simulations of a batch on an
 executor (this process, local processes or Dask), caches them (optionally in a result store, so a
 study resumes) and turns them into exactly the reward of
 :class:`~evacgym.envs.design.VestibuleDesignEnv` (:func:`~evacgym.agents.design_problem.evaluation_from_rows`,
-tested equal). This package imports nothing from :mod:`evacgym.evaluation`.
+tested equal).
 
 Modules: :mod:`~evacgym.agents.design_problem` (problem, evaluations), :mod:`~evacgym.agents.searcher_base`
 (the ask/tell base), this module (the searchers and their registry), :mod:`~evacgym.agents.search_driver`

@@ -1,7 +1,8 @@
-"""Means with 95 % Student-t confidence intervals, for summaries of agents' episodes.
+"""Means with 95 % Student-t confidence intervals: the one Student-t table of evacgym.
 
-The same numbers as :func:`evacgym.runs.stats.mean_ci` (kept here so that :mod:`evacgym.agents`
-imports nothing from :mod:`evacgym.evaluation`; ``tests/test_house_imports.py`` checks they agree).
+Public through :mod:`evacgym.runs.stats` (``from evacgym.runs.stats import mean_ci, t975``); a
+separate module only so that ``stats.py`` is not rewritten while it is edited elsewhere (fold it in
+later). ``tests/test_layers.py`` checks :func:`t975` against ``scipy.stats.t.ppf(0.975, df)``.
 """
 
 from __future__ import annotations
@@ -22,8 +23,10 @@ def t975(df: int) -> float:
         return math.inf
     if df <= 30:
         return _T[df - 1]
-    z = 1.959964  # beyond 30: Cornish–Fisher, t ≈ z + (z³ + z) / (4 df) (error < 1e-3)
-    return z + (z ** 3 + z) / (4 * df)
+    # beyond 30: the Cornish–Fisher expansion to second order (error < 1e-4; the first-order term
+    # alone is 3e-3 off at df = 31)
+    z = 1.959964
+    return z + (z ** 3 + z) / (4 * df) + (5 * z ** 5 + 16 * z ** 3 + 3 * z) / (96 * df ** 2)
 
 
 def mean_ci(values: Iterable[float | None]) -> dict[str, float | int | None]:

@@ -773,7 +773,7 @@ LAYOUTS = ("one-door", "two-door")
 def _run(args, out, progress, searchers, controllers, config, result, md, executor) -> int:
     from ...agents.design_problem import DesignProblem
     from ...envs.design import PAPER_W_GRID
-    from ...agents.design_evaluator import DesignEvaluator
+    from ...agents.design_problem import DesignEvaluator
     from ...training.train_design import write_json
 
     if args.resolution < 0:

@@ -45,6 +45,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..._cliargs import int_arg, real_arg, step_arg
+from ...runs.cache import CachedRuns
+from ...runs.sweep import Task
 
 __all__ = ["add_arguments", "run", "contextual_study", "test_contexts", "training_points", "bootstrap_regret",
            "TRAIN_SEED_BASE", "COARSE_D", "COARSE_W", "METHODS"]
@@ -121,88 +123,45 @@ def bootstrap_regret(method_flows, optimum_flows, reps: int = 2000, seed: int = 
 
 
 # ------------------------------------------------------------------------------------ simulations
-class _Sims:
-    """Runs of any context through one executor, cached by task key in one result store."""
+class _Sims(CachedRuns):
+    """Runs of any context through one executor, cached by task key in one result store (shared by
+    the per-context :class:`~evacgym.agents.design_problem.DesignEvaluator` s), with a progress bar."""
 
     def __init__(self, executor, store, *, layout: str, dt: float, time_limit: float, progress: bool) -> None:
-        self.executor, self.store = executor, store
+        super().__init__(executor, store, on_batch=self._grow, on_row=self._advance)
         self.layout, self.dt, self.time_limit = layout, float(dt), float(time_limit)
-        self.rows: dict[str, dict] = {r["key"]: r for r in store.rows()}
-        self.executed = 0
         self.bar = None
         if progress:
             from tqdm.auto import tqdm
 
             self.bar = tqdm(desc="simulations", unit="sim", file=sys.stderr, dynamic_ncols=True)
 
+    def _grow(self, n: int) -> None:
+        if self.bar is not None:
+            self.bar.total = (self.bar.total or 0) + n
+            self.bar.refresh()
+
+    def _advance(self, row: dict) -> None:
+        if self.bar is not None:
+            self.bar.update(1)
+
     def phase(self, name: str) -> None:
         if self.bar is not None:
             self.bar.set_description(name)
-        else:
-            pass
 
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
+        super().close()
 
     def task(self, v_d: float, n: int, d: float | None, w: float, seed: int, layout: str | None = None):
-        from ...runs.sweep import Task
-
+        """The sweep task of one run at context ``(v_d, n)`` (the same task as the context's
+        :meth:`DesignEvaluator.task <evacgym.agents.design_problem.DesignEvaluator.task>`)."""
         return Task(layout=layout or self.layout, d=None if d is None else float(d), w=float(w), v_d=float(v_d),
                     n_agents=int(n), seed=int(seed), dt=self.dt, time_limit=self.time_limit, options=())
 
     def reference_task(self, v_d: float, n: int, seed: int):
         return self.task(v_d, n, None, 4.0, seed, layout="none")  # the exit door, DS = 4 D (as DesignEvaluator)
-
-    def run(self, tasks: Sequence[Any]) -> list[dict]:
-        from ...runs.executors import TaskFailure
-
-        todo: dict[str, Any] = {}
-        for t in tasks:
-            if t.key not in self.rows:
-                todo.setdefault(t.key, t)
-        if todo:
-            ts = list(todo.values())
-            self.store.check_tasks(ts)
-            if self.bar is not None:
-                self.bar.total = (self.bar.total or 0) + len(ts)
-                self.bar.refresh()
-            for task, outcome in self.executor.run(ts):
-                if isinstance(outcome, TaskFailure):
-                    raise RuntimeError(f"simulation {task.label()} failed after {outcome.attempts} attempt(s): "
-                                       f"{outcome.error}")
-                self.rows[task.key] = outcome
-                self.store.put(outcome)
-                self.executed += 1
-                if self.bar is not None:
-                    self.bar.update(1)
-        return [self.rows[t.key] for t in tasks]
-
-
-class _ContextEvaluator:
-    """The :class:`~evacgym.agents.design_problem.Evaluator` of one context's problem on :class:`_Sims`
-    (the same tasks and rewards as :class:`~evacgym.agents.design_evaluator.DesignEvaluator`)."""
-
-    def __init__(self, problem, sims: _Sims) -> None:
-        self.problem, self.sims = problem, sims
-        self.reference_seeds: set[int] = set()
-
-    def evaluate_many(self, requests):
-        from ...agents.design_problem import evaluation_from_rows
-
-        p, s = self.problem, self.sims
-        tasks = []
-        for d, w, seeds in requests:
-            tasks += [s.task(p.v_d, p.n_agents, d, w, x) for x in seeds]
-            tasks += [s.reference_task(p.v_d, p.n_agents, x) for x in seeds]
-        s.run(tasks)
-        out = []
-        for d, w, seeds in requests:
-            rows = [s.rows[s.task(p.v_d, p.n_agents, d, w, x).key] for x in seeds]
-            refs = [s.rows[s.reference_task(p.v_d, p.n_agents, x).key] for x in seeds]
-            self.reference_seeds.update(int(x) for x in seeds)
-            out.append(evaluation_from_rows(p, d, w, seeds, rows, refs))
-        return out
 
 
 def _effective_flow(row: dict, time_limit: float) -> float:
@@ -221,7 +180,7 @@ def contextual_study(*, executor, store, layout: str = "one-door", vd_range=(1.0
     """Run the study (see the module doc); returns a JSON-ready dict. ``on_update(result)`` is called
     after the reference and after each method (the outputs are written there)."""
     from ...agents.contextual import ContextualPPO, SurrogatePolicy
-    from ...agents.design_problem import REEVAL_SEED_BASE, DesignProblem
+    from ...agents.design_problem import REEVAL_SEED_BASE, DesignEvaluator, DesignProblem
     from ...agents.searchers import make_searcher, run_searches
     from ...runs.stats import mean_ci
 
@@ -243,7 +202,7 @@ def contextual_study(*, executor, store, layout: str = "one-door", vd_range=(1.0
     ref_seeds = list(range(reference_seeds))
     fresh = list(range(REEVAL_SEED_BASE, REEVAL_SEED_BASE + reeval_seeds))
     assert not set(fresh) & ({p[4] for p in train} | set(ref_seeds) | {TRAIN_SEED_BASE + i for i in range(budget)})
-    evaluators = {c: _ContextEvaluator(problem_of(c), sims) for c in contexts}
+    evaluators = {c: DesignEvaluator(problem_of(c), runs=sims) for c in contexts}
     result: dict[str, Any] = {
         "task": {"layout": layout, "vd_range": list(vd_range), "n_range": list(n_range), "objective": "J (overlap_weight = 0)",
                  "dt": base.dt, "time_limit": time_limit, "d_bounds": list(base.d_bounds), "w_bounds": list(base.w_bounds)},

@@ -136,7 +136,7 @@ def _near(points, value_key: str, target: float, **kw):
 def analyse(plan: Plan, points: list[dict], rows: list[dict]) -> dict:
     """Everything the report needs: SPEC §6 rows (quantity, paper, ours, agrees), grid-search optima
     and the no-vestibule log–log fit."""
-    from ...agents.grid_search import best_point
+    from ...runs.grid_search import best_point
     from .figures import loglog_fit, select
 
     vd, n = plan.main_vd, plan.n

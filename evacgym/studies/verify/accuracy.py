@@ -336,19 +336,10 @@ def _ci(values: np.ndarray) -> tuple[float, float]:
         return float(v[0]), math.inf
     from math import sqrt
 
-    t = _t975(len(v) - 1)
+    from ...runs.stats import t975
+
+    t = t975(len(v) - 1)
     return float(v.mean()), float(t * v.std(ddof=1) / sqrt(len(v)))
-
-
-def _t975(dof: int) -> float:
-    table = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262,
-             10: 2.228, 12: 2.179, 15: 2.131, 20: 2.086, 25: 2.060, 29: 2.045, 30: 2.042, 40: 2.021,
-             60: 2.000, 120: 1.980}
-    keys = sorted(table)
-    for k in keys:
-        if dof <= k:
-            return table[k]
-    return 1.96
 
 
 def _key(s: dict) -> str:
