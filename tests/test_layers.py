@@ -138,7 +138,7 @@ def test_the_order_is_the_stated_rule():
 
 def test_evaluation_is_gone():
     """The old four-concern package is split into ``runs`` and ``studies``: no module may return there."""
-    assert not (ROOT / "evaluation").exists()
+    assert not list((ROOT / "evaluation").glob("*.py"))  # (an old checkout may keep an empty folder)
     with pytest.raises(AssertionError, match="unknown evacgym module"):
         _layer("evacgym.evaluation.sweep")
 
@@ -157,14 +157,14 @@ def test_simulate_help_imports_no_study():
     """``evacgym simulate --help`` builds only the simulate parser: no study, trainer or agent is imported."""
     mods = _modules_loaded_by(["simulate", "--help"])
     assert "evacgym.runs.simulate_cli" in mods
-    loaded = [m for m in mods if m.split(".")[1] in ("studies", "training", "agents", "envs")]
+    loaded = [m for m in mods if m.partition(".")[2].split(".")[0] in ("studies", "training", "agents", "envs")]
     assert not loaded, f"evacgym simulate --help imported {loaded}"
 
 
 def test_top_level_help_imports_no_command():
     mods = _modules_loaded_by(["--help"])
     assert "evacgym.cli" in mods
-    loaded = [m for m in mods if m.split(".")[1] in ("runs", "studies", "training", "agents", "envs")]
+    loaded = [m for m in mods if m.partition(".")[2].split(".")[0] in ("runs", "studies", "training", "agents", "envs")]
     assert not loaded, f"evacgym --help imported {loaded}"
 
 
