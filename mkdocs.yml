@@ -31,10 +31,11 @@ nav:
       - Calibration (refined): fidelity/refine/calibration.md
   - API reference:
       - evacgym.sfm: api/sfm.md
+      - evacgym.runs: api/runs.md
       - evacgym.envs: api/envs.md
       - evacgym.agents: api/agents.md
       - evacgym.training: api/training.md
-      - evacgym.evaluation: api/evaluation.md
+      - evacgym.studies: api/studies.md
 # Broken links and anchors between the pages fail the strict build; pages outside the nav (new study
 # outputs) are only reported.
 validation:

@@ -1,5 +1,5 @@
 """The API reference (``docs/api/*.md``, built by mkdocstrings in ``mkdocs build --strict``) has a
-section for every public module of the five packages, and every page is in ``mkdocs.yml``'s nav.
+section for every public module of the six packages, and every page is in ``mkdocs.yml``'s nav.
 The build itself runs in ``.ci/run`` (mkdocs is the ``docs`` extra, not a test dependency)."""
 
 from __future__ import annotations
@@ -10,12 +10,19 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("sfm", "envs", "agents", "training", "evaluation")
+PACKAGES = ("sfm", "runs", "envs", "agents", "training", "studies")
 
 
 def public_modules(package: str) -> list[str]:
-    return sorted(f"evacgym.{package}.{p.stem}" for p in (ROOT / "evacgym" / package).glob("*.py")
-                  if not p.stem.startswith("_"))
+    """The public modules and subpackages under ``evacgym.<package>`` (at any depth), not the package."""
+    out = []
+    for p in (ROOT / "evacgym" / package).rglob("*.py"):
+        parts = list(p.relative_to(ROOT).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        if len(parts) > 2 and not any(x.startswith("_") for x in parts):
+            out.append(".".join(parts))
+    return sorted(out)
 
 
 def documented(text: str) -> set[str]:
