@@ -1,4 +1,4 @@
-"""The design problem of ``evacgym/VestibuleDesign-v0`` and its evaluations, without simulating.
+"""The design problem of ``evacgym/VestibuleDesign-v0``, its evaluations, and the evaluator that runs them.
 
 * :class:`DesignProblem` — the env arguments that matter for a design's reward;
 * :class:`Evaluation` — one design evaluated on some initial conditions (seeds);
