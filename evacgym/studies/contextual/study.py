@@ -128,7 +128,7 @@ class _Sims(CachedRuns):
     the per-context :class:`~evacgym.agents.design_problem.DesignEvaluator` s), with a progress bar."""
 
     def __init__(self, executor, store, *, layout: str, dt: float, time_limit: float, progress: bool) -> None:
-        super().__init__(executor, store, on_batch=self._grow, on_row=self._advance)
+        super().__init__(executor, store, on_batch=self._count_batch, on_row=self._advance)
         self.layout, self.dt, self.time_limit = layout, float(dt), float(time_limit)
         self.bar = None
         if progress:
@@ -136,7 +136,7 @@ class _Sims(CachedRuns):
 
             self.bar = tqdm(desc="simulations", unit="sim", file=sys.stderr, dynamic_ncols=True)
 
-    def _grow(self, n: int) -> None:
+    def _count_batch(self, n: int) -> None:
         if self.bar is not None:
             self.bar.total = (self.bar.total or 0) + n
             self.bar.refresh()
