@@ -15,6 +15,7 @@ nav:
       - Training on many seeds: training.md
       - RLlib: rllib.md
       - Scene families: families.md
+      - Floor plans from files: plans.md
       - Viewing in a browser: view.md
       - Physics: physics.md
       - Fidelity: fidelity.md
@@ -32,10 +33,11 @@ nav:
       - Calibration (refined): fidelity/refine/calibration.md
   - API reference:
       - evacgym.sfm: api/sfm.md
+      - evacgym.runs: api/runs.md
       - evacgym.envs: api/envs.md
       - evacgym.agents: api/agents.md
       - evacgym.training: api/training.md
-      - evacgym.evaluation: api/evaluation.md
+      - evacgym.studies: api/studies.md
 # Broken links and anchors between the pages fail the strict build; pages outside the nav (new study
 # outputs) are only reported.
 validation:

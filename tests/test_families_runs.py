@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 
 from evacgym.cli import main
-from evacgym.evaluation.store import DETERMINISTIC_COLUMNS, ResultStore
-from evacgym.evaluation.sweep import Grid, SweepSpec, Task, run_sweep
+from evacgym.runs.store import DETERMINISTIC_COLUMNS, ResultStore
+from evacgym.runs.sweep import Grid, SweepSpec, Task, run_sweep
 from evacgym.sfm import register_family
 from evacgym.sfm.families import unregister_family
 from pillar_family import PILLAR

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from evacgym.cli import main
-from evacgym.evaluation.calibrate import Calibrator, SearchSpace, Target, load_targets, split_scene
-from evacgym.evaluation.targets import (PAPER_LANDSCAPE, ShapeTarget, load_target_file, parse_target_doc, score_shape,
+from evacgym.studies.calibrate.study import Calibrator, SearchSpace, Target, load_targets, split_scene
+from evacgym.studies.calibrate.targets import (PAPER_LANDSCAPE, ShapeTarget, load_target_file, parse_target_doc, score_shape,
                                         score_value)
 from evacgym.sfm import make_layout
 from evacgym.sfm.readings import READINGS
@@ -233,7 +233,7 @@ def test_paper_landscape_loads_and_every_scene_is_valid():
         base, st = split_scene(s)
         assert "v_d" in st and "n_agents" in st  # independent of --vd and --n
         settings.add((st["v_d"], st["n_agents"]))
-        from evacgym.evaluation.calibrate import parse_scene
+        from evacgym.studies.calibrate.study import parse_scene
 
         make_layout(*parse_scene(s))
     assert settings == {(6.0, 200), (3.0, 200), (6.0, 600)}

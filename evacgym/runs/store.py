@@ -1,6 +1,6 @@
 """The results store: one SQLite row per evacuation run, written as runs finish.
 
-* One row per run, keyed by the task's hash (:attr:`evacgym.evaluation.sweep.Task.key`): the full
+* One row per run, keyed by the task's hash (:attr:`evacgym.runs.sweep.Task.key`): the full
   scenario (layout, d, w, v_d, N), seed, ``dt``, time limit, engine options, engine version and
   source hash, every measurement of :meth:`evacgym.sfm.EvacuationResult.summary` (also kept whole as
   JSON in ``summary``), wall time and the worker that ran it.
@@ -11,7 +11,7 @@
   that writes to it). Rows or sweeps with another version or ``dt`` raise
   :class:`NotComparableError` unless the store is opened with ``allow_mixed=True``, which marks it
   mixed for good (then readers should group by ``engine_version`` and ``dt``, as
-  :mod:`evacgym.evaluation.stats` does).
+  :mod:`evacgym.runs.stats` does).
 * Tasks that failed (worker deaths beyond the retry limit, crashes) go to a ``failures`` table, not
   to ``runs``; a later run of the sweep tries them again.
 * :meth:`ResultStore.export` writes CSV (stdlib) or Parquet (pandas + pyarrow), atomically, with

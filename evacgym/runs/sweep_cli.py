@@ -27,7 +27,7 @@ _GRID_FLAGS = ("layout", "family", "param", "d", "w", "none_w", "vd", "n", "seed
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("grid (or --file)")
-    g.add_argument("--file", help="sweep file (.toml or .json) with the grid; see evacgym.evaluation.sweep")
+    g.add_argument("--file", help="sweep file (.toml or .json) with the grid; see evacgym.runs.sweep")
     g.add_argument("--layout", help="layouts: none, one-door, two-door, comma-separated (default none)")
     g.add_argument("--family", help="scene families by name, comma-separated (any registered family; same as "
                                     "--layout, whose axes --param names)")
@@ -66,7 +66,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _options(items: list[str] | None) -> dict:
     """``--option KEY=VALUE`` items as a dict (values parsed as JSON where they are JSON, else kept
-    as strings), checked by :func:`~evacgym.evaluation.sweep.check_options` (names and types)."""
+    as strings), checked by :func:`~evacgym.runs.sweep.check_options` (names and types)."""
     from .sweep import check_options
 
     out = {}
@@ -91,7 +91,7 @@ def _options(items: list[str] | None) -> dict:
 
 
 def build_spec(args: argparse.Namespace):
-    """The :class:`~evacgym.evaluation.sweep.SweepSpec` and store path the arguments describe
+    """The :class:`~evacgym.runs.sweep.SweepSpec` and store path the arguments describe
     (``(None, store)`` when no grid is given)."""
     from .sweep import SweepSpec, grid_from_mapping, load_spec
 
@@ -198,7 +198,7 @@ def _dry_run(tasks: list, store_path: str) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Run (or plan, with ``--dry-run``) the sweep. Everything is checked before any task runs:
-    the grid and its size, every engine option (:func:`~evacgym.evaluation.sweep.preflight`), the
+    the grid and its size, every engine option (:func:`~evacgym.runs.sweep.preflight`), the
     store (a folder, a corrupt or read-only file) and the ``--export`` path."""
     from .executors import make_executor
     from .stats import aggregate, format_table

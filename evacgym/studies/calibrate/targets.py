@@ -1,6 +1,6 @@
 """Shape targets of ``evacgym calibrate``: statements that compare scenes, scored with confidence intervals.
 
-A *value* target (:class:`evacgym.evaluation.calibrate.Target`) asks for a number. A *shape* target
+A *value* target (:class:`evacgym.studies.calibrate.Target`) asks for a number. A *shape* target
 (:class:`ShapeTarget`) asks for a relation between scenes of the same observable ``X``:
 
 * ``order``: ``X(a) − X(b) >= margin`` (``margin`` signed, in the observable's unit: ``0`` "a is at
@@ -17,7 +17,7 @@ for every pair.
 Scoring (:func:`score_shape`, :func:`score_value`). Every scene is run on the same seeds
 ``0..k−1``, so differences are *paired*: ``D_k = X(a, seed k) − X(b, seed k)`` over the seeds where
 both are defined (a flow is undefined for a run that did not finish); ``[lo, hi]`` is the 95 %
-Student-t interval of the mean of ``D`` (:func:`evacgym.evaluation.stats.mean_ci`; unbounded with
+Student-t interval of the mean of ``D`` (:func:`evacgym.runs.stats.mean_ci`; unbounded with
 fewer than two pairs). A target is **met** when its interval says so, **not met** when its
 interval says the opposite, and **undecided** when the interval straddles the boundary
 (more seeds decide it); **no data** when some pair has no seed with both values.
@@ -55,8 +55,8 @@ import pathlib
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
-from .calibrate import OBSERVABLES, UNDEFINED_OBSERVABLES, Target, parse_scene, scene_identity, scene_with
-from .stats import mean_ci
+from ...runs.stats import mean_ci
+from .study import OBSERVABLES, UNDEFINED_OBSERVABLES, Target, parse_scene, scene_identity, scene_with
 
 __all__ = ["ShapeTarget", "SHAPE_KINDS", "KINDS", "DEFAULT_UNCERTAINTY", "score_shape", "score_value", "penalty",
            "load_target_file", "parse_target_doc", "PAPER_LANDSCAPE", "STATUSES", "format_report"]
@@ -86,7 +86,7 @@ def _checked_scene(scene: str, observable: str) -> str:
         raise ValueError(f"a scene must be a non-empty string such as 'one-door:4:6', got {scene!r}")
     try:
         lay, d, w = parse_scene(scene)
-        from ..sfm import make_layout
+        from ...sfm import make_layout
 
         make_layout(lay, d, w)
     except ValueError as exc:
@@ -103,7 +103,7 @@ class ShapeTarget:
     Attributes:
         id: a unique name (reports).
         kind: ``argmax``, ``order`` or ``band``.
-        observable: one of :data:`evacgym.evaluation.calibrate.OBSERVABLES`.
+        observable: one of :data:`evacgym.studies.calibrate.OBSERVABLES`.
         a, b: ``order``/``band``: the scenes (tuples; paired element by element, or one broadcast).
         scenes: ``argmax``: the set of scenes.
         winner: ``argmax``: the expected winner (one of ``scenes``).

@@ -28,7 +28,7 @@ Sweep files (TOML or JSON) hold top-level defaults and optional ``[[grid]]`` blo
     w = 4
 
 :func:`run_task` (module level, so workers can import it) runs one task and returns its row;
-:func:`run_sweep` skips the tasks a :class:`~evacgym.evaluation.store.ResultStore` already holds,
+:func:`run_sweep` skips the tasks a :class:`~evacgym.runs.store.ResultStore` already holds,
 runs the rest on an executor and stores each row as it arrives.
 """
 
@@ -954,9 +954,9 @@ def run_sweep(
 
     Args:
         tasks: the tasks (or a :class:`SweepSpec`).
-        store: a :class:`~evacgym.evaluation.store.ResultStore` (its comparability rule is checked
+        store: a :class:`~evacgym.runs.store.ResultStore` (its comparability rule is checked
             for all tasks before anything runs).
-        executor: from :mod:`evacgym.evaluation.executors` (default: local processes on all cores).
+        executor: from :mod:`evacgym.runs.executors` (default: local processes on all cores).
         progress: show a tqdm bar (runs done, rate, ETA), or a callback ``(done, total)``.
         on_row: called with each new row.
     """

@@ -6,7 +6,7 @@ from a base reading (``--base``), lets the options named by ``--option`` vary, a
     χ² = Σ_targets r²,   r = (mean over seeds of the observable − target) / uncertainty
 
 (a one-sided target, ``kind = le`` or ``ge``, counts only when violated), plus, for *shape* targets
-(:mod:`evacgym.evaluation.targets`: an argmax over scenes, an order ``X(a) >= X(b) + margin``, a
+(:mod:`evacgym.studies.calibrate.targets`: an argmax over scenes, an order ``X(a) >= X(b) + margin``, a
 band ``|X(a) − X(b)| <= x``, scored met / not met / undecided from paired 95 % t intervals), a
 penalty ``(gap / uncertainty)²`` each. ``--targets paper-landscape`` is SPEC §6 and the paper's
 statements on the landscape as such targets; a ``.json``/``.toml`` file holds value and shape
@@ -31,8 +31,8 @@ seed count. At the end the ``--top`` best trials and the ``--compare`` readings 
 ``--final-seeds`` seeds; their residuals and 95 % CIs are reported, and a one-factor-at-a-time
 sensitivity table varies each searched option of the best reading over its range (``--sens-seeds``).
 
-Simulations are sweep tasks (:class:`evacgym.evaluation.sweep.Task`, the reading passed as a JSON
-file in ``<out>/readings/``) run by an executor of :mod:`evacgym.evaluation.executors`: by default
+Simulations are sweep tasks (:class:`evacgym.runs.sweep.Task`, the reading passed as a JSON
+file in ``<out>/readings/``) run by an executor of :mod:`evacgym.runs.executors`: by default
 in this process as batches of :func:`evacgym.sfm.batch.simulate_many` on ``--workers`` threads;
 with ``--scheduler ADDRESS`` (or ``local``) on a Dask cluster, as ``evacgym sweep`` does (the
 workers must import evacgym and see ``--out``). A run depends only on its task, so both give the
@@ -73,10 +73,10 @@ import warnings
 from dataclasses import dataclass
 from typing import Any, Callable, Iterator, Sequence
 
-from .._fileio import atomic_savefig, atomic_write_json, atomic_write_text, check_writable
-from ..sfm.readings import CATEGORICAL_OPTIONS, CONTINUOUS_OPTIONS, READING_OPTIONS, Reading, get_reading
-from .stats import mean_ci
-from .store import process_alive
+from ..._fileio import atomic_savefig, atomic_write_json, atomic_write_text, check_writable
+from ...sfm.readings import CATEGORICAL_OPTIONS, CONTINUOUS_OPTIONS, READING_OPTIONS, Reading, get_reading
+from ...runs.stats import mean_ci
+from ...runs.store import process_alive
 
 __all__ = ["Target", "SearchSpace", "PAPER_TARGETS", "OBSERVABLES", "UNDEFINED_OBSERVABLES", "parse_scene",
            "load_targets", "parse_option", "Calibrator", "RunFailure", "check_inside", "add_arguments", "run",
@@ -204,7 +204,7 @@ class Target:
         if self.kind not in ("eq", "le", "ge"):
             raise ValueError(f"target kind must be 'eq', 'le' or 'ge', got {self.kind!r}")
         lay, d, w = parse_scene(self.scene)
-        from ..sfm import make_layout
+        from ...sfm import make_layout
 
         try:
             make_layout(lay, d, w)
@@ -253,8 +253,8 @@ def _csv_number(where: str, column: str, text: str) -> float:
 
 def load_targets(spec: str) -> tuple:
     """``"paper"`` (:data:`PAPER_TARGETS`), ``"paper-landscape"``
-    (:data:`evacgym.evaluation.targets.PAPER_LANDSCAPE`: value and shape targets), a ``.json`` or
-    ``.toml`` target file (:func:`evacgym.evaluation.targets.load_target_file`: value and shape
+    (:data:`evacgym.studies.calibrate.targets.PAPER_LANDSCAPE`: value and shape targets), a ``.json`` or
+    ``.toml`` target file (:func:`evacgym.studies.calibrate.targets.load_target_file`: value and shape
     targets) or a CSV path of value targets, read strictly.
 
     The CSV (UTF-8, a byte-order mark allowed) has a header with the columns ``scene, observable,
@@ -436,7 +436,7 @@ class Calibrator:
     the work through claims (``<out>/claims.json``, read and written under the same lock): a run is
     claimed before it is simulated and released once its line is stored; a run another live process
     (or another :class:`Calibrator`) holds is waited for, and a claim of a dead process is taken
-    over (:func:`evacgym.evaluation.store.process_alive`). Every run is therefore stored once.
+    over (:func:`evacgym.runs.store.process_alive`). Every run is therefore stored once.
 
     Args:
         targets: the targets.
@@ -445,9 +445,9 @@ class Calibrator:
         out: output directory (holds the run store ``runs.jsonl``).
         n_agents, v_d, time_limit, dt, integrator: the runs' settings (``time_limit``, ``dt`` in s).
         workers: threads of the in-process batch executor (when ``executor`` is not given).
-        executor: an executor of :mod:`evacgym.evaluation.executors` (e.g. a
-            :class:`~evacgym.evaluation.executors.DaskExecutor`); default
-            :class:`~evacgym.evaluation.executors.BatchExecutor` on ``workers`` threads. Runs are
+        executor: an executor of :mod:`evacgym.runs.executors` (e.g. a
+            :class:`~evacgym.runs.executors.DaskExecutor`); default
+            :class:`~evacgym.runs.executors.BatchExecutor` on ``workers`` threads. Runs are
             sweep tasks whose ``reading`` option is a JSON file in ``<out>/readings/`` (so remote
             workers must see ``out``); a run's result depends only on its task, so every executor
             gives the same results.
@@ -638,8 +638,8 @@ class Calibrator:
         return path.resolve()
 
     def tasks(self, reading: Reading, scenes: Sequence[str], seeds: Sequence[int]) -> list:
-        """The sweep tasks (:class:`evacgym.evaluation.sweep.Task`) of ``reading`` on ``scenes[i]``, ``seeds[i]``."""
-        from .sweep import Task, engine_default_dt, engine_version
+        """The sweep tasks (:class:`evacgym.runs.sweep.Task`) of ``reading`` on ``scenes[i]``, ``seeds[i]``."""
+        from ...runs.sweep import Task, engine_default_dt, engine_version
 
         opts = {"reading": str(self.reading_file(reading))}
         if self.integrator is not None:
@@ -657,7 +657,7 @@ class Calibrator:
 
     def _executor(self) -> Any:
         if self.executor is None:
-            from .executors import BatchExecutor
+            from ...runs.executors import BatchExecutor
 
             self.executor = BatchExecutor(threads=self.workers)
         return self.executor
@@ -676,7 +676,7 @@ class Calibrator:
             for (s, k), row in zip(need, rows):
                 store(s, k, row)
             return
-        from .executors import TaskFailure
+        from ...runs.executors import TaskFailure
 
         tasks = self.tasks(reading, [s for s, _ in need], [k for _, k in need])
         where = {t.key: sk for t, sk in zip(tasks, need)}
@@ -729,7 +729,7 @@ class Calibrator:
     def evaluate(self, reading: Reading, n_seeds: int) -> dict:
         """Means, 95 % CIs, residuals, shape-target scores and the objective of ``reading`` over seeds
         ``0..n_seeds-1``: ``chi2`` = Σ value r² + Σ shape penalties
-        (:func:`evacgym.evaluation.targets.score_shape`)."""
+        (:func:`evacgym.studies.calibrate.targets.score_shape`)."""
         runs = self.runs(reading, list(range(n_seeds)))
         stats: dict[str, dict] = {}
         means: dict[tuple[str, str], float | None] = {}
@@ -764,7 +764,7 @@ class Calibrator:
 
     def score(self, reading: Reading, n_seeds: int) -> list[dict]:
         """The report: every target of ``reading`` on seeds ``0..n_seeds-1`` scored met / not met /
-        undecided / no data with its numbers (:mod:`evacgym.evaluation.targets`), in target order."""
+        undecided / no data with its numbers (:mod:`evacgym.studies.calibrate.targets`), in target order."""
         from .targets import score_shape, score_value
 
         runs = self.runs(reading, list(range(n_seeds)))
@@ -996,7 +996,7 @@ def _check_int(name: str, v: int, lo: int) -> int:
 
 def _check_numerics(args: argparse.Namespace) -> None:
     """The runs' settings in the engine's ranges (the sweep's limits)."""
-    from ..sfm.integrate import INTEGRATORS
+    from ...sfm.integrate import INTEGRATORS
 
     if not (math.isfinite(args.vd) and 0 < args.vd <= 20):
         raise ValueError(f"--vd must be in (0, 20] m/s, got {args.vd!r}")
@@ -1074,7 +1074,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     executor, close = None, (lambda: None)
     if args.scheduler:
-        from .executors import make_search_executor
+        from ...runs.executors import make_search_executor
 
         executor, close = make_search_executor(args.workers, args.scheduler)  # connects (or fails) here
     try:
@@ -1094,7 +1094,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _preflight(cal: Calibrator, readings: Sequence[Reading]) -> None:
     """The engine's own input checks on every scene and reading (one step, two agents each)."""
-    from .sweep import preflight
+    from ...runs.sweep import preflight
 
     if cal.runner is not None:
         return
