@@ -238,7 +238,7 @@ def test_simulate_options_keep_every_old_keyword_with_its_type():
     assert set(OLD_SIMULATE_KEYWORDS) <= set(opts) and "numerics" not in opts
     for f in fields(Numerics):
         assert opts[f.name] == str(f.type)
-    assert opts["reorder"] == "bool | None" and opts["dt"] == "float" and opts["routing"] == "str"
+    assert opts["reorder"] == "bool | None" and opts["dt"] == "float" and opts["routing"] == "str | None"  # None: the family's rule
 
 
 # -------------------------------------------------------------------------- parameter counts
