@@ -1,3 +1,13 @@
+"""Shared fixtures. The suite mirrors the package (``tests/sfm``, ``tests/runs``, ``tests/envs``,
+``tests/agents``, ``tests/training``, ``tests/studies``) plus ``tests/contracts`` (layers, docs,
+errors, the CLI); helper modules (``engine_cases``, ``pillar_family``) and ``data/`` stay here, and
+this folder is put on ``sys.path`` so every test imports them by name."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
 import numpy as np
 import pytest
 

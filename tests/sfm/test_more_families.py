@@ -4,6 +4,7 @@ corner of their design box, they evacuate in a short run, and their figures are 
 from __future__ import annotations
 
 import itertools
+import pathlib
 
 import numpy as np
 import pytest
@@ -104,7 +105,7 @@ def test_building_plan_is_package_data():
     assert BUILDING_PLAN.endswith("data/building.toml")
     with open(BUILDING_PLAN, "rb") as fh:
         assert tomllib.load(fh)["name"] == "building"
-    text = open(__file__.replace("tests/test_more_families.py", "pyproject.toml")).read()
+    text = open(str(pathlib.Path(__file__).parents[2] / "pyproject.toml")).read()
     assert '"sfm/data/*.toml"' in text
 
 

@@ -7,7 +7,7 @@ import io
 import pathlib
 import re
 
-DOC = pathlib.Path(__file__).parents[1] / "docs" / "performance.md"
+DOC = pathlib.Path(__file__).parents[2] / "docs" / "performance.md"
 
 
 def test_adding_a_force_term_walkthrough_runs():

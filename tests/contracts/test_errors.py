@@ -23,7 +23,7 @@ from evacgym.runs.store import ResultStore, claim_task
 from evacgym.runs.sweep import SweepSpec, grid_from_mapping, run_sweep
 from evacgym.runs.executors import SerialExecutor
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SMALL = ["--n", "20", "--dt", "5e-4", "--time-limit", "5"]
 SWEEP = ["sweep", "--n", "20", "--dt", "5e-4", "--time-limit", "5", "--no-progress", "--workers", "0", "--table", "0"]
 

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1] / "evacgym"
+ROOT = Path(__file__).resolve().parents[2] / "evacgym"
 
 #: The layers, lowest first: each may import itself and those before it.
 ORDER = ("util", "sfm", "runs", "envs", "agents", "training", "studies", "cli")

@@ -291,7 +291,7 @@ def test_the_documented_example_loads(tmp_path):
     import pathlib
     import re
 
-    doc = (pathlib.Path(__file__).parent.parent / "docs" / "fidelity.md").read_text()
+    doc = (pathlib.Path(__file__).parents[2] / "docs" / "fidelity.md").read_text()
     (block,) = re.findall(r"```json\n(.*?)```", doc, re.S)
     p = tmp_path / "targets.json"
     p.write_text(block)

@@ -19,7 +19,7 @@ from evacgym.sfm import register_family
 from evacgym.sfm.families import unregister_family
 from pillar_family import PILLAR
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).parents[1] / "data"
 OLD_STORE = DATA / "store_main_0e2b29c.sqlite"
 OLD_COMPARE = DATA / "compare_main_0e2b29c.json"
 #: The command that wrote both fixtures on commit 0e2b29c (store: the sweep; JSON: compare).

@@ -11,7 +11,7 @@ import pytest
 
 import engine_cases as cases
 
-FIXTURE = np.load(pathlib.Path(__file__).parent / "data" / "engine_0_2.npz")
+FIXTURE = np.load(pathlib.Path(__file__).parents[1] / "data" / "engine_0_2.npz")
 
 
 @pytest.mark.parametrize("parallel", [False, True], ids=["serial", "parallel"])

@@ -113,7 +113,7 @@ def test_envs_accept_a_reading():
 def test_exit_slip_is_the_reading_of_the_documented_table():
     import pathlib
 
-    doc = json.loads((pathlib.Path(__file__).parent.parent / "docs" / "fidelity" / "refine" / "calibration.json").read_text())
+    doc = json.loads((pathlib.Path(__file__).parents[2] / "docs" / "fidelity" / "refine" / "calibration.json").read_text())
     runs = {e["reading"]["name"]: e["reading"] for e in doc["final"]}
     from evacgym.sfm.readings import READING_OPTIONS
 

@@ -8,7 +8,7 @@ import pytest
 
 from evacgym.studies.compare import study as compare
 
-DOCS = Path(__file__).resolve().parent.parent / "docs"
+DOCS = Path(__file__).resolve().parents[2] / "docs"
 PAGE = DOCS / "benchmark.md"
 
 
