@@ -24,7 +24,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-__all__ = ["is_real", "is_integer", "plain_real", "interval", "within", "real", "integer", "choice",
+__all__ = ["is_real", "is_integer", "plain_real", "interval", "int_range", "within", "real", "integer", "choice",
            "bounds", "parse_real"]
 
 
@@ -87,7 +87,8 @@ def real(name: str, value: Any, low: float = -math.inf, high: float = math.inf, 
     return v
 
 
-def _int_range(low: int, high: int | float) -> str:
+def int_range(low: int, high: int | float = math.inf) -> str:
+    """The integers ``low..high`` as text: ``in [1, 10]``, or ``>= 1`` without an upper end."""
     return f">= {low}" if math.isinf(high) else f"in [{low}, {high}]"
 
 
@@ -95,7 +96,7 @@ def integer(name: str, value: Any, low: int, high: int | float = math.inf) -> in
     """``value`` as an int if it is an integer (``int`` or a numpy integer; not a bool, not
     ``3.0``) in ``[low, high]``, else a one-line ``ValueError`` naming ``name`` and the range."""
     if not is_integer(value) or not low <= value <= high:
-        raise ValueError(f"{name} must be an integer {_int_range(low, high)}, got {value!r}")
+        raise ValueError(f"{name} must be an integer {int_range(low, high)}, got {value!r}")
     return int(value)
 
 

@@ -1,19 +1,22 @@
 """Argument types shared by the ``evacgym`` subcommands: bounded numbers with one-line errors.
 
 argparse turns the ``ArgumentTypeError`` these raise into a one-line usage error naming the flag
-(exit 2). A utility module (it imports no other evacgym module), so every layer may use it.
+(exit 2). A utility module (it imports only the other utility modules: the ranges and their text
+are :mod:`evacgym._checks`', the largest seed :mod:`evacgym._seeds`'), so every layer may use it.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import re
 from typing import Callable
+
+from ._checks import int_range, interval, within
+from ._seeds import MAX_SEED
 
 __all__ = ["MAX_SEED", "SAMPLE_INTERVAL", "real_arg", "int_arg", "step_arg", "check_step"]
 
-#: Largest seed a results store can hold (SQLite's signed 64-bit INTEGER).
-MAX_SEED = 2**63 - 1
 #: The measurements' sample interval [s] (``evacgym.sfm.simulate``'s default): a measured run's step
 #: must divide it.
 SAMPLE_INTERVAL = 0.5
@@ -26,15 +29,14 @@ def real_arg(low: float, high: float, *, low_open: bool = False, high_open: bool
              unit: str = "") -> Callable[[str], float]:
     """An argparse ``type``: a finite float in the interval (ends open as asked); argparse turns
     the ``ArgumentTypeError`` into a one-line usage error naming the flag (exit 2)."""
-    lo, hi = ("(" if low_open else "["), (")" if high_open else "]")
-    rng = f"{lo}{low:g}, {high:g}{hi}" + (f" {unit}" if unit else "")
+    rng = interval(low, high, low_open=low_open, high_open=high_open, unit=unit)
 
     def parse(text: str) -> float:
         try:
             v = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected a number in {rng}, got {text!r}") from None
-        if not math.isfinite(v) or (v <= low if low_open else v < low) or (v >= high if high_open else v > high):
+        if not math.isfinite(v) or not within(v, low, high, low_open=low_open, high_open=high_open):
             raise argparse.ArgumentTypeError(f"must be a number in {rng}, got {text!r}")
         return v
 
@@ -42,16 +44,18 @@ def real_arg(low: float, high: float, *, low_open: bool = False, high_open: bool
     return parse
 
 
-def int_arg(low: int, high: int) -> Callable[[str], int]:
-    """An argparse ``type``: an integer in ``[low, high]`` (decimal digits only)."""
+def int_arg(low: int, high: int | float = math.inf) -> Callable[[str], int]:
+    """An argparse ``type``: an integer in ``[low, high]`` (decimal digits with an optional sign;
+    no upper end by default)."""
+    rng = int_range(low, high)
 
     def parse(text: str) -> int:
         t = text.strip()
-        if not (t.lstrip("+-").isdigit()):
-            raise argparse.ArgumentTypeError(f"expected an integer in [{low}, {high}], got {text!r}")
+        if not re.fullmatch(r"[+-]?[0-9]+", t):
+            raise argparse.ArgumentTypeError(f"expected an integer {rng}, got {text!r}")
         v = int(t)
         if not low <= v <= high:
-            raise argparse.ArgumentTypeError(f"must be an integer in [{low}, {high}], got {text!r}")
+            raise argparse.ArgumentTypeError(f"must be an integer {rng}, got {text!r}")
         return v
 
     parse.__name__ = "integer"

@@ -34,7 +34,7 @@ ORDER = ("util", "sfm", "runs", "envs", "agents", "training", "studies", "cli")
 ALLOWED: dict[str, set[str]] = {
     layer: set(ORDER[:i + 1]) | ({"root"} if i > ORDER.index("sfm") else set()) for i, layer in enumerate(ORDER)
 }
-UTIL = ("_fileio", "_cliargs", "_procs")
+UTIL = ("_fileio", "_cliargs", "_procs", "_checks", "_seeds")
 #: Top-level modules that belong to a layer above their folder's: the HTML viewer is a command (it
 #: simulates and writes a page), so it sits with the studies.
 PLACED = {"viewer": "studies"}

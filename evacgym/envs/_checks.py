@@ -1,57 +1,31 @@
 """Argument checks shared by the Gymnasium environments: each raises a ``ValueError`` that names
-the parameter and its allowed range."""
+the parameter and its allowed range. The scalar checks are :mod:`evacgym._checks`' (one
+implementation for every layer); this module adds the array checks of actions and observations."""
 
 from __future__ import annotations
 
 import math
-from typing import Sequence
 
 import numpy as np
+
+from .. import _checks as _c
 
 __all__ = ["number", "integer", "bounds", "choice", "vector_action", "numeric_array"]
 
 
 def number(name: str, value, low: float = -math.inf, high: float = math.inf, *,
            low_open: bool = False, high_open: bool = False) -> float:
-    """``value`` as a float in ``[low, high]`` (ends open as asked), else ``ValueError``."""
-    lo = "(" if low_open else "["
-    hi = ")" if high_open else "]"
-    rng = f"{lo}{low:g}, {high:g}{hi}"
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number in {rng}, got {value!r}")
-    v = float(value)
-    ok = math.isfinite(v) or (math.isinf(v) and math.isinf(high) and v > 0 and not high_open)
-    ok = ok and (v > low if low_open else v >= low) and (v < high if high_open else v <= high)
-    if not ok:
-        raise ValueError(f"{name} must be a number in {rng}, got {value!r}")
-    return v
+    """``value`` as a float in ``[low, high]`` (ends open as asked), else ``ValueError``
+    (:func:`evacgym._checks.real`; ``+inf`` only where ``high`` is a closed infinite end)."""
+    return _c.real(name, value, low, high, low_open=low_open, high_open=high_open, what="number")
 
 
-def integer(name: str, value, low: int, high: int | float = math.inf) -> int:
-    """``value`` as an int in ``[low, high]``, else ``ValueError``."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
-        raise ValueError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
-    return int(value)
-
-
-def bounds(name: str, value, low: float, high: float, *, integral: bool = False) -> tuple[float, float]:
-    """A ``(lo, hi)`` pair with ``low <= lo <= hi <= high``, else ``ValueError``."""
-    try:
-        lo, hi = value
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a pair (low, high) within [{low:g}, {high:g}], got {value!r}") from None
-    f = integer if integral else number
-    lo = f(f"{name}[0]", lo, low, high)
-    hi = f(f"{name}[1]", hi, low, high)
-    if hi < lo:
-        raise ValueError(f"{name} must have low <= high, got {value!r}")
-    return lo, hi
-
-
-def choice(name: str, value, allowed: Sequence[str]) -> str:
-    if value not in allowed:
-        raise ValueError(f"{name} must be one of {tuple(allowed)}, got {value!r}")
-    return value
+#: ``value`` as an int in ``[low, high]``, else ``ValueError`` (:func:`evacgym._checks.integer`).
+integer = _c.integer
+#: A ``(lo, hi)`` pair with ``low <= lo <= hi <= high``, else ``ValueError`` (:func:`evacgym._checks.bounds`).
+bounds = _c.bounds
+#: ``value`` if it is one of ``allowed``, else ``ValueError`` (:func:`evacgym._checks.choice`).
+choice = _c.choice
 
 
 def show(value, limit: int = 80) -> str:

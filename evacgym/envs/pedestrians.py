@@ -26,6 +26,8 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
+from .. import _checks as _c
+from .._seeds import MAX_SEED
 from ..sfm import DEFAULT_DT, LAYOUT_KINDS, ROUTING_RULES, Layout, SFMParams, Simulation, make_layout
 from ..sfm.numerics import Numerics, given_numerics
 from ..sfm.routing import routing_code
@@ -35,33 +37,18 @@ from . import _pedestrian_obs as _obs
 __all__ = ["PedestrianEvacuationEnv", "parallel_env", "env", "ACTION_TYPES", "HEADING_MODES", "INFO_KEYS"]
 
 ACTION_TYPES = ("continuous", "discrete")
-#: Largest accepted seed (it is stored as a signed 64-bit integer in the results store).
-MAX_SEED = 2**63 - 1
 HEADING_MODES = ("relative", "absolute")
 #: The keys of every ``infos[agent]``, at reset and at every step (see the env's Rewards section).
 INFO_KEYS = ("r_evac", "r_time", "r_overlap", "overlap", "stage", "t_evac")
 
 
 def _real(name: str, value: Any, low: float, high: float, *, low_open: bool = True, high_open: bool = False) -> float:
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    v = float(value) if ok else math.nan
-    if not ok or not math.isfinite(v) or (v <= low if low_open else v < low) or (v >= high if high_open else v > high):
-        lb = "(" if low_open else "["
-        rb = ")" if high_open else "]"
-        raise ValueError(f"{name} must be a real number in {lb}{low}, {high}{rb}, got {value!r}")
-    return v
+    """A finite real number in ``(low, high]`` by default (:func:`evacgym._checks.real`)."""
+    return _c.real(name, value, low, high, low_open=low_open, high_open=high_open)
 
 
-def _int(name: str, value: Any, low: int, high: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
-        raise ValueError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
-    return int(value)
-
-
-def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> str:
-    if value not in allowed:
-        raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
-    return value
+_int = _c.integer
+_choice = _c.choice
 
 
 class PedestrianEvacuationEnv(ParallelEnv):

@@ -46,6 +46,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
+from .._checks import parse_real
+from .._seeds import MAX_SEED
+
 __all__ = [
     "Task", "Grid", "SweepSpec", "SweepReport", "parse_values", "parse_seeds", "engine_default_dt",
     "engine_version", "engine_source_hash", "run_task", "run_sweep", "load_spec",
@@ -140,15 +143,8 @@ def engine_options() -> list[str]:
 
 # ------------------------------------------------------------------------------------ parsing
 def _num(name: str, text: Any) -> float:
-    if isinstance(text, bool):
-        raise ValueError(f"{name}: expected a number, got {text!r}")
-    try:
-        v = float(text)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a number, got {text!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name}: expected a finite number, got {text!r}")
-    return v
+    """``text`` as a finite float, else ``ValueError`` ``{name}: expected a number ...``."""
+    return parse_real(name, text)
 
 
 def _num_or_int(name: str, text: Any, integer: bool) -> float | int:
@@ -212,8 +208,6 @@ def parse_values(name: str, spec: Any, *, integer: bool = False) -> list:
     return list(dict.fromkeys(conv))
 
 
-#: Largest seed (rows store it as SQLite's signed 64-bit INTEGER).
-MAX_SEED = 2**63 - 1
 #: Default cap on the number of tasks one sweep may plan (``max_tasks``; ``--max-tasks`` raises it).
 MAX_TASKS = 200_000
 

@@ -19,10 +19,9 @@ exit door is ``"exit"``, the inner wall with the vestibule door(s) is ``"panel"`
 
 from __future__ import annotations
 
-import math
-
+from .._checks import real
 from .geometry import BlockingSite, Door, Layout, Region, Segment
-from .params import DIAMETER, is_real
+from .params import DIAMETER
 
 __all__ = [
     "ROOM_SIZE",
@@ -54,11 +53,8 @@ _EAST = (1.0, 0.0)
 def _positive(name: str, value: float, high: float) -> float:
     """``value`` [agent diameters] as a float if it is a real number (numpy scalars included, bools
     not) in ``(0, high)``, else a one-line ``ValueError`` naming ``name``."""
-    if not is_real(value) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    if not 0 < value < high:
-        raise ValueError(f"{name} must be in (0, {high:.4g}) agent diameters, got {value!r}")
-    return float(value)
+    return real(name, value, 0.0, high, low_open=True, high_open=True, unit="agent diameters", fmt=".4g",
+                what="number")
 
 
 def _vertical_wall_with_openings(x: float, openings: list[tuple[float, float]], group: str) -> list[Segment]:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, fields, replace
 
-import numpy as np
+from .._checks import is_real, plain_real, real
 
 __all__ = ["SFMParams", "DIAMETER", "RADIUS"]
 
@@ -24,31 +24,10 @@ RADIUS: float = DIAMETER / 2
 SOCIAL_CUTOFF_MIN: float = 0.1
 
 
-def is_real(value: object) -> bool:
-    """Whether ``value`` is a real number: ``int``, ``float`` or a numpy integer/floating scalar,
-    not a bool (``np.bool_`` included) and not complex."""
-    return (not isinstance(value, (bool, np.bool_))
-            and isinstance(value, (int, float, np.integer, np.floating)))
-
-
-def plain_real(value: object) -> object:
-    """A numpy integer/floating scalar as the Python ``int``/``float`` of the same value; anything
-    else unchanged (so a stored field never holds a float32 that changes the arithmetic)."""
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.floating):
-        return float(value)
-    return value
-
-
 def _check(name: str, value: float, low: float, high: float = math.inf, *, low_open: bool = True) -> None:
-    """Raise ``ValueError`` naming ``name`` unless ``value`` is finite and in range."""
-    if not is_real(value) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite real number, got {value!r}")
-    above = value > low if low_open else value >= low
-    if not (above and value <= high):
-        rng = f"{'(' if low_open else '['}{low}, {high}{']' if high != math.inf else ')'}"
-        raise ValueError(f"{name} must be in {rng}, got {value!r}")
+    """Raise ``ValueError`` naming ``name`` unless ``value`` is a finite real number in the range
+    (:func:`evacgym._checks.real`; an infinite ``high`` is an open end)."""
+    real(name, value, low, high, low_open=low_open, high_open=math.isinf(high), fmt="")
 
 
 @dataclass(frozen=True, kw_only=True)

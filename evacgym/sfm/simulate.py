@@ -13,6 +13,7 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
+from .._checks import real
 from . import integrate as _int
 from . import validation as _validation
 from .errors import SimulationError
@@ -23,7 +24,7 @@ from .measure import BLOCK_KINDS, blocking_cluster, overlaps, site_arrays
 from .neighbours import Grid, build_cells, make_grid, wall_cells
 from .verlet_list import list_capacity
 from .numerics import (ACCURATE_FAST, DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_SKIN, NUMERICS_FIELDS, PAPER_DT,
-                       WALL_LOOKUPS, Numerics, real_in, resolve_numerics)
+                       WALL_LOOKUPS, Numerics, resolve_numerics)
 from .params import SFMParams
 from .readings import Reading, get_reading
 from .routing import door_geometry, routing_code, stage_doors
@@ -259,8 +260,10 @@ class Snapshot:
         return self.stages < self.n_stages
 
 
-#: The historical name of :func:`evacgym.sfm.numerics.real_in` here (every range check of this module).
-_positive_real = real_in
+def _positive_real(name: str, value: object, low: float, high: float, *, low_open: bool = True) -> float:
+    """``value`` as a float if it is a finite real number in ``(low, high]`` (``[low, high]`` with
+    ``low_open=False``), else a one-line ``ValueError`` (:func:`evacgym._checks.real`)."""
+    return real(name, value, low, high, low_open=low_open)
 
 
 def infer_stages(layout: Layout, positions: np.ndarray) -> np.ndarray:

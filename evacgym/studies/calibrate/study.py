@@ -73,6 +73,7 @@ import warnings
 from dataclasses import dataclass
 from typing import Any, Callable, Iterator, Sequence
 
+from ..._checks import integer
 from ..._fileio import atomic_savefig, atomic_write_json, atomic_write_text, check_writable
 from ...sfm.readings import CATEGORICAL_OPTIONS, CONTINUOUS_OPTIONS, READING_OPTIONS, Reading, get_reading
 from ...runs.stats import mean_ci
@@ -989,9 +990,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _check_int(name: str, v: int, lo: int) -> int:
-    if v < lo:
-        raise ValueError(f"{name} must be >= {lo}, got {v}")
-    return v
+    """``v`` if it is an integer >= ``lo``, else a one-line ``ValueError`` (:func:`evacgym._checks.integer`)."""
+    return integer(name, v, lo)
 
 
 def _check_numerics(args: argparse.Namespace) -> None:

@@ -45,14 +45,13 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..._cliargs import int_arg, real_arg, step_arg
+from ..._seeds import TRAIN_SEED_BASE
 from ...runs.cache import CachedRuns
 from ...runs.sweep import Task
 
 __all__ = ["add_arguments", "run", "contextual_study", "test_contexts", "training_points", "bootstrap_regret",
            "TRAIN_SEED_BASE", "COARSE_D", "COARSE_W", "METHODS"]
 
-#: Initial conditions of the training simulations (surrogate and PPO) start here.
-TRAIN_SEED_BASE = 1_000_000
 COARSE_D = (2.0, 3.0, 4.0, 5.0)
 COARSE_W = (2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0)
 METHODS = ("surrogate", "ppo", "grid", "cma", "tpe")

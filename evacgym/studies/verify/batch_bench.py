@@ -22,18 +22,12 @@ import argparse
 import os
 import time
 
-from ..._cliargs import real_arg
+from ..._cliargs import int_arg, real_arg
 from ..._fileio import atomic_write_json, check_writable
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from exc
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
-    return v
+#: An argparse ``type``: an integer >= 1 (:func:`evacgym._cliargs.int_arg`).
+_positive_int = int_arg(1)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
