@@ -8,7 +8,8 @@ are the ones the studies have always used (the same seeds, the same numbers).
 
 from __future__ import annotations
 
-__all__ = ["MAX_SEED", "EVAL_SEED_BASE", "DOOR_EVAL_SEED_BASE", "TRAIN_SEED_BASE", "REEVAL_SEED_BASE"]
+__all__ = ["MAX_SEED", "EVAL_SEED_BASE", "DOOR_EVAL_SEED_BASE", "TRAIN_SEED_BASE", "REEVAL_SEED_BASE",
+           "DOOR_COMPARE_SEED_BASE"]
 
 #: Largest seed: a results store holds seeds as SQLite's signed 64-bit INTEGER (``2**63 - 1``).
 MAX_SEED: int = 2**63 - 1
@@ -25,3 +26,7 @@ TRAIN_SEED_BASE: int = 1_000_000
 #: Re-evaluation seeds of a design search's winners (``REEVAL_SEED_BASE + i``): above every seed
 #: pool a search may draw from (``seed_pool < REEVAL_SEED_BASE``) and above the bases above.
 REEVAL_SEED_BASE: int = 10_000_000
+#: Door-control comparison episodes (``evacgym compare doors``): ``DOOR_COMPARE_SEED_BASE + i``,
+#: apart from door-control training (``[0, DOOR_EVAL_SEED_BASE)``) and its evaluation
+#: (``DOOR_EVAL_SEED_BASE + i``).
+DOOR_COMPARE_SEED_BASE: int = 2_000_000
