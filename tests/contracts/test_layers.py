@@ -4,7 +4,7 @@ Every module of ``evacgym`` is parsed with ``ast`` and every import is checked, 
 inside functions, so a cycle cannot be hidden by a lazy import. A layer may import itself and the
 layers below it:
 
-* ``util`` (``evacgym/_fileio.py``, ``_cliargs.py``, ``_procs.py``): no other evacgym module;
+* ``util`` (``evacgym/_fileio.py``, ``_cliargs.py``, ``_procs.py``, ``_checks.py``, ``_seeds.py``): no other evacgym module;
 * ``sfm``: the engine (it knows nothing of Gymnasium, sweeps or stores);
 * ``runs``: many evacuations (sweep tasks, executors, the store, statistics, grid search);
 * ``envs``: the Gymnasium / PettingZoo envs;

@@ -18,7 +18,7 @@ import pytest
 
 from evacgym import _checks, _seeds
 
-ROOT = Path(__file__).resolve().parents[1] / "evacgym"
+ROOT = Path(__file__).resolve().parents[2] / "evacgym"
 
 
 def _trees() -> list[tuple[str, ast.AST]]:
