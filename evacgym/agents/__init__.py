@@ -9,7 +9,7 @@ from .design_problem import (REEVAL_SEED_BASE, DesignEvaluator, DesignProblem, E
                              evaluation_from_rows)
 from .searcher_base import DesignSearcher  # noqa: F401
 from .searchers import (SEARCHERS, CMAESSearcher, GridSearcher, PPOSearcher, RandomSearcher,  # noqa: F401
-                        SACSearcher, TPESearcher, make_searcher, subgrid)
+                        SACSearcher, TPESearcher, make_searcher, subgrid, sublattice)
 from .search_driver import SearchRun, run_search, run_searches  # noqa: F401
 from .door_controllers import (AlwaysOpen, DensityThreshold, PolicyController, StaticOpening,  # noqa: F401
                                evaluate_controller)

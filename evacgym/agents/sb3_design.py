@@ -1,4 +1,5 @@
-"""Stable-Baselines3 PPO and SAC as design searchers (ask/tell) for ``VestibuleDesign-v0``.
+"""Stable-Baselines3 PPO and SAC as design searchers (ask/tell) for ``VestibuleDesign-v0`` and
+``Design-v0`` (any scene family: the action is the problem env's ``Box(-1, 1, (P,))``).
 
 SB3 owns its training loop (``model.learn``); to use it under the ask/tell interface of
 :mod:`evacgym.agents.searchers`, ``learn`` runs in a helper thread on a :class:`DesignBridgeVecEnv`:
@@ -79,7 +80,8 @@ def _bridge_class():
                 self.episodes += 1
                 infos.append({"terminal_observation": self._obs1.copy(), "TimeLimit.truncated": False,
                               "episode": {"r": float(rewards[i]), "l": 1, "t": 0.0},
-                              "d": designs[i][0], "w": designs[i][1]})
+                              "design": dict(zip(self.problem.names, designs[i])),
+                              **self.problem.values(designs[i])})
             return obs, rewards, np.ones(self.num_envs, dtype=bool), infos
 
         def close(self) -> None:

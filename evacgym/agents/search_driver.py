@@ -29,9 +29,10 @@ class SearchRun:
     seed: int
     budget: int
     spent: int = 0
-    #: per evaluation: spent (cumulative simulations after it), d, w, reward, flow, overlap, seeds
+    #: per evaluation: spent (cumulative simulations after it), d, w (or design: {parameter: value} for
+    #: a family other than the paper's), reward, flow, overlap, seeds
     history: list[dict] = field(default_factory=list)
-    #: checkpoint (simulations) -> recommended (d, w)
+    #: checkpoint (simulations) -> recommended design (schema order; ``(d, w)`` for the paper)
     recommendations: dict[int, Design] = field(default_factory=dict)
     seeds_seen: set[int] = field(default_factory=set)
     info: dict = field(default_factory=dict)
@@ -91,14 +92,15 @@ class _Driver:
         if not designs:
             self._finish()
             return []
-        return [(d, w, self.seeds()) for d, w in designs]
+        return [(*x, self.seeds()) for x in designs]
 
     def tell(self, requests, evaluations: list[Evaluation]) -> None:
-        self.s.tell([(d, w) for d, w, _ in requests], evaluations)
+        self.s.tell([tuple(r[:-1]) for r in requests], evaluations)
+        p = self.s.problem
         for ev in evaluations:
             self.run.spent += ev.simulations
             self.run.seeds_seen.update(ev.seeds)
-            self.run.history.append({"spent": self.run.spent, "d": ev.d, "w": ev.w, "reward": ev.reward,
+            self.run.history.append({"spent": self.run.spent, **p.design_fields(ev.design), "reward": ev.reward,
                                      "flow": ev.flow, "mean_overlap": ev.mean_overlap, "seeds": ev.seeds,
                                      "finished": ev.finished, "n_errors": ev.n_errors})
         if self.run.spent in self.cps and self.run.spent not in self.run.recommendations:

@@ -105,7 +105,7 @@ class DesignSearcher:
                     gen = [self._told[i] for i in range(len(self._gen))]
                     self._gen, self._told, self._dealt = [], {}, 0
                     self._update(gen)
-                nxt = [self.problem.clip(float(d), float(w)) for d, w in self._generation()]
+                nxt = [self.problem.clip(*(float(v) for v in x)) for x in self._generation()]
                 if not nxt:
                     self._done = True
                 self._gen, self._queue = list(nxt), list(nxt)
@@ -121,13 +121,15 @@ class DesignSearcher:
             raise ValueError(f"designs and evaluations must have the same length, got {len(designs)} and "
                              f"{len(evaluations)}")
         pending = self._pending
-        for (d, w), ev in zip(designs, evaluations):
+        def text(x) -> str:
+            return "(" + ", ".join(f"{float(v):g}" for v in x) + ")"
+
+        for x, ev in zip(designs, evaluations):
             if not pending:
-                raise ValueError(f"{self.name}: told design ({d:g}, {w:g}) that was not asked for")
+                raise ValueError(f"{self.name}: told design {text(x)} that was not asked for")
             i, want = pending.pop(0)
-            if abs(want[0] - d) > 1e-12 or abs(want[1] - w) > 1e-12:
-                raise ValueError(f"{self.name}: told design ({d:g}, {w:g}) but ({want[0]:g}, {want[1]:g}) "
-                                 "was asked for next")
+            if len(x) != len(want) or any(abs(a - float(b)) > 1e-12 for a, b in zip(want, x)):
+                raise ValueError(f"{self.name}: told design {text(x)} but {text(want)} was asked for next")
             self._told[i] = ev
             self.history.append(ev)
         self._pending = pending

@@ -1,12 +1,14 @@
 """Design searchers for ``evacgym/VestibuleDesign-v0``: one ask/tell interface, counted simulations.
 
-A *design* is the vestibule geometry ``(d, w)`` in agent diameters inside the env's box
-``d_bounds × w_bounds``. Every searcher has the same interface:
+A *design* is one value per parameter of the problem's scene family, a tuple in schema order
+(:data:`~evacgym.agents.design_problem.Design`) inside the problem's box: the vestibule geometry
+``(d, w)`` in agent diameters for the paper's ``VestibuleDesign-v0``, any number of parameters for
+another family (``Design-v0``). Every searcher has the same interface:
 
-* ``ask(n) -> list[(d, w)]``: up to ``n`` designs to evaluate next (``[]``: the searcher has nothing
+* ``ask(n) -> list[design]``: up to ``n`` designs to evaluate next (``[]``: the searcher has nothing
   more to propose, e.g. a finished grid);
 * ``tell(designs, evaluations)``: their :class:`Evaluation` (the env's reward and raw measurements);
-* ``recommend() -> (d, w)``: the design it would choose now.
+* ``recommend() -> design``: the design it would choose now.
 
 Searchers think in generations (a grid, a CMA-ES population, a batch of TPE trials, a rollout of
 ``n_envs`` env steps for the SB3 agents): ``ask`` deals the current generation out in pieces of any
@@ -16,12 +18,12 @@ the work (budget checkpoints, parallel batches) never changes what a searcher do
 Searchers (:data:`SEARCHERS`):
 
 ========== ===================================================================================
-``grid``    the paper's grid ``PAPER_D_GRID × PAPER_W_GRID`` (or an evenly spread sub-grid that
-            fits the budget); every design on the *same* initial conditions (common random
-            numbers, as in the paper); recommends the best mean reward. Not an anytime method:
-            a smaller budget means a coarser grid (:func:`subgrid`).
+``grid``    the problem's lattice, the paper's grid ``PAPER_D_GRID × PAPER_W_GRID`` (or an evenly
+            spread sub-lattice that fits the budget); every design on the *same* initial
+            conditions (common random numbers, as in the paper); recommends the best mean
+            reward. Not an anytime method: a smaller budget means a coarser grid (:func:`sublattice`).
 ``random``  uniform in the box; recommends the best evaluation seen.
-``cma``     CMA-ES (``cma``) on the normalised box ``[-1, 1]²`` with bounds; recommends the
+``cma``     CMA-ES (``cma``) on the normalised box ``[-1, 1]^P`` with bounds; recommends the
             distribution mean (``xfavorite``), which is less fooled by noise than the best sample.
 ``tpe``     Optuna's TPE (multivariate, constant liar for batches); recommends the best trial.
 ``ppo``,    Stable-Baselines3 agents trained on the env's observation, action space and reward
@@ -71,7 +73,7 @@ from .searcher_base import DesignSearcher, _private_rng
 __all__ = [
     "DesignProblem", "Evaluation", "Evaluator", "evaluation_from_rows", "DesignSearcher", "GridSearcher",
     "RandomSearcher", "CMAESSearcher", "TPESearcher", "PPOSearcher", "SACSearcher", "SearchRun", "run_search",
-    "run_searches", "make_searcher", "subgrid", "SEARCHERS", "REEVAL_SEED_BASE", "Design",
+    "run_searches", "make_searcher", "subgrid", "sublattice", "SEARCHERS", "REEVAL_SEED_BASE", "Design",
 ]
 
 
@@ -100,8 +102,53 @@ def subgrid(d_grid: Sequence[float], w_grid: Sequence[float], n_designs: int) ->
     return [(float(d_grid[i]), float(w_grid[j])) for i in _spread(a, nd) for j in _spread(b, nw)]
 
 
+def sublattice(lattices: Sequence[Sequence[float]], n_designs: int) -> list[Design]:
+    """An evenly spread sub-lattice of the product of ``lattices`` (one value list per parameter) with
+    at most ``n_designs`` points: ``a_i`` values of parameter ``i`` spread over its lattice, the
+    product of the ``a_i`` as large as fits and their shares ``a_i / len(lattice_i)`` as equal as
+    possible (first parameter major). Two parameters: exactly :func:`subgrid`."""
+    lats = [list(v) for v in lattices]
+    if not lats or any(not v for v in lats):
+        raise ValueError("lattices must be one non-empty value list per parameter")
+    if isinstance(n_designs, bool) or not isinstance(n_designs, (int, np.integer)) or n_designs < 1:
+        raise ValueError(f"n_designs must be an integer >= 1, got {n_designs!r}")
+    if len(lats) == 2:
+        return subgrid(lats[0], lats[1], int(n_designs))
+    sizes = [len(v) for v in lats]
+    if n_designs >= math.prod(sizes):
+        counts = sizes
+    else:
+        best = None
+
+        def walk(i: int, chosen: list[int], prod: int) -> None:
+            nonlocal best
+            if i == len(sizes) - 1:  # the last parameter takes as many values as fit
+                c = min(sizes[i], n_designs // prod)
+                if c < 1:
+                    return
+                cs = chosen + [c]
+                x = [math.log(a / n) for a, n in zip(cs, sizes)]
+                m = sum(x) / len(x)
+                score = (prod * c, -sum(abs(v - m) for v in x))
+                if best is None or score > best[0]:
+                    best = (score, cs)
+                return
+            for a in range(1, sizes[i] + 1):
+                if prod * a > n_designs:
+                    break
+                walk(i + 1, chosen + [a], prod * a)
+
+        walk(0, [], 1)
+        counts = best[1]
+    out: list[tuple[float, ...]] = [()]
+    for vals, c in zip(lats, counts):
+        out = [x + (float(vals[j]),) for x in out for j in _spread(c, len(vals))]
+    return out
+
+
 class GridSearcher(DesignSearcher):
-    """The paper's grid (or the sub-grid of ``n_designs`` points), all on the same seeds."""
+    """The problem's lattice (the paper's grid), or its evenly spread sub-lattice of ``n_designs``
+    points (:func:`sublattice`), all on the same seeds."""
 
     name = "grid"
     common_seeds = True
@@ -110,7 +157,7 @@ class GridSearcher(DesignSearcher):
     def __init__(self, problem: DesignProblem, seed: int = 0, batch: int = 4, n_designs: int | None = None) -> None:
         super().__init__(problem, seed, batch)
         n = len(problem.grid) if n_designs is None else int(n_designs)
-        self.designs = subgrid(problem.d_grid, problem.w_grid, n)
+        self.designs = sublattice(problem.lattices, n)
         self._given = False
 
     def _generation(self) -> list[Design]:
@@ -132,7 +179,8 @@ class GridSearcher(DesignSearcher):
 
 
 class RandomSearcher(DesignSearcher):
-    """Uniform random designs in the box (``numpy.random.default_rng(seed)``)."""
+    """Uniform random designs in the box (``numpy.random.default_rng(seed)``), on the lattice with a
+    ``resolution`` (the problem rounds them)."""
 
     name = "random"
 
@@ -141,7 +189,7 @@ class RandomSearcher(DesignSearcher):
         self._rng = np.random.default_rng([self.seed, 0xA11])
 
     def _generation(self) -> list[Design]:
-        a = self._rng.uniform(-1.0, 1.0, size=(self.batch, 2))
+        a = self._rng.uniform(-1.0, 1.0, size=(self.batch, self.problem.dim))
         return [self.problem.to_design(x) for x in a]
 
 
@@ -149,12 +197,15 @@ class CMAESSearcher(DesignSearcher):
     """CMA-ES (``cma``) on the normalised box with bound handling; maximises the reward.
 
     ``x0`` the box centre, ``sigma0`` 0.4 (of the half-width 1), population ``batch`` (default
-    ``4 + ⌊3 ln 2⌋ = 6``). Recommends the distribution mean ``xfavorite``.
+    ``4 + ⌊3 ln P⌋`` for ``P`` parameters, at least 4: 6 for the paper's ``(d, w)``). Recommends the
+    distribution mean ``xfavorite``.
     """
 
     name = "cma"
 
-    def __init__(self, problem: DesignProblem, seed: int = 0, batch: int = 6, sigma0: float = 0.4) -> None:
+    def __init__(self, problem: DesignProblem, seed: int = 0, batch: int | None = None, sigma0: float = 0.4) -> None:
+        if batch is None:
+            batch = 4 + int(math.floor(3 * math.log(max(problem.dim, 1))))
         super().__init__(problem, seed, batch)
         if batch < 2:
             raise ValueError(f"batch (the CMA-ES population) must be >= 2, got {batch!r}")
@@ -164,7 +215,7 @@ class CMAESSearcher(DesignSearcher):
 
         with _private_rng(self._rng_state):
             self.es = cma.CMAEvolutionStrategy(
-                [0.0, 0.0], sigma0,
+                [0.0] * problem.dim, sigma0,
                 {"bounds": [-1.0, 1.0], "popsize": self.batch, "seed": self.seed + 1, "verbose": -9,
                  "verb_log": 0, "verb_disp": 0, "tolfun": 0, "tolx": 1e-9, "tolfunhist": 0,
                  "tolstagnation": 10**9})
@@ -184,7 +235,8 @@ class CMAESSearcher(DesignSearcher):
 
 
 class TPESearcher(DesignSearcher):
-    """Optuna's TPE sampler (``seed``, multivariate, constant liar) on the normalised box.
+    """Optuna's TPE sampler (``seed``, multivariate, constant liar) on the normalised box, one float
+    distribution ``a0, a1, …`` per parameter in schema order.
 
     ``batch`` trials are asked at a time (parallel TPE); ``n_startup`` random trials first
     (default 8). Recommends the best trial.
@@ -202,15 +254,14 @@ class TPESearcher(DesignSearcher):
             sampler = optuna.samplers.TPESampler(seed=self.seed, n_startup_trials=int(n_startup), multivariate=True,
                                                  constant_liar=True)
         self.study = optuna.create_study(direction="maximize", sampler=sampler)
-        self._dist = {"a0": optuna.distributions.FloatDistribution(-1.0, 1.0),
-                      "a1": optuna.distributions.FloatDistribution(-1.0, 1.0)}
+        self._dist = {f"a{i}": optuna.distributions.FloatDistribution(-1.0, 1.0) for i in range(problem.dim)}
         self._trials: list[Any] = []
 
     def _generation(self) -> list[Design]:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             self._trials = [self.study.ask(self._dist) for _ in range(self.batch)]
-        return [self.problem.to_design([t.params["a0"], t.params["a1"]]) for t in self._trials]
+        return [self.problem.to_design([t.params[a] for a in self._dist]) for t in self._trials]
 
     def _update(self, evaluations: list[Evaluation]) -> None:
         for t, e in zip(self._trials, evaluations):
