@@ -4,6 +4,15 @@ Defaults are the paper's scene: ``N = 200``, ``v_d = 6`` m/s, the engine's valid
 layouts (``--layout one-door,two-door``, each compared on its own), the paper's grid
 ``d ∈ {2,…,5} × w ∈ {2,…,14}`` as reference on 10 seeds.
 
+**Any scene family** (``--family NAME``, the same option as ``--layout``): the design part runs on
+any registered family (:mod:`evacgym.sfm.families`) through ``Design-v0``: its designs are the
+family's parameters in schema order, the reference grid the product of their lattices
+(``--lattice NAME=VALUES`` sets one parameter's values; a parameter without a step has only its
+default otherwise), the reward paired against the family's reference scene (raw flow and overlap
+for a family without one). The JSON records the family (``problem.family``, ``params``, ``bounds``,
+``lattice``) and every design as ``{"design": {parameter: value}}``; the paper's vestibules are
+written as ever, ``d`` and ``w``. The door part takes families with sliding doors (``--door-layout``).
+
 **Designs** (``VestibuleDesign-v0``): every searcher of :mod:`evacgym.agents.searchers` (grid,
 random, CMA-ES, TPE, SB3 PPO and SAC) gets the same budgets of simulations, given as fractions
 of the full grid's (``len(d_grid) · len(w_grid) · k``; default 5/10/25/50/100 %), with
@@ -173,19 +182,25 @@ def compare_designs(problem, evaluator, *, searchers: Sequence[str], budgets: Se
         if progress:
             print(f"reference: full grid ({len(problem.grid)} designs) x {reference_seeds} seeds", file=sys.stderr,
                   flush=True)
-        evs = evaluator.evaluate_many([(d, w, ref_seeds) for d, w in problem.grid])
-        gs = grid_search(problem.layout, problem.d_grid, problem.w_grid, v_d=problem.v_d, n_agents=problem.n_agents,
-                         seeds=ref_seeds, dt=problem.dt, time_limit=problem.time_limit, store=evaluator.store,
-                         executor=SerialExecutor(), progress=False,
-                         options=dict(evaluator._options))
-        if gs.best_J is None:
+        evs = evaluator.evaluate_many([(*x, ref_seeds) for x in problem.grid])
+        if problem.paper:
+            gs = grid_search(problem.layout, problem.d_grid, problem.w_grid, v_d=problem.v_d,
+                             n_agents=problem.n_agents, seeds=ref_seeds, dt=problem.dt, time_limit=problem.time_limit,
+                             store=evaluator.store, executor=SerialExecutor(), progress=False,
+                             options=dict(evaluator._options))
+            best_J = None if gs.best_J is None else {
+                "d": gs.best_d, "w": gs.best_w, "J": gs.best_J, "ci": [gs.ci_low, gs.ci_high],
+                "contenders": gs.contenders}
+        else:
+            best_J = _lattice_optimum(problem, evs)
+        if best_J is None:
             raise ValueError("the reference grid has no design whose runs all finished; raise --time-limit")
         best_r = max(evs, key=lambda e: e.reward)
+        fields = problem.design_fields
         reference.update(
-            J_optimum={"d": gs.best_d, "w": gs.best_w, "J": gs.best_J, "ci": [gs.ci_low, gs.ci_high],
-                       "contenders": gs.contenders},
-            reward_optimum={"d": best_r.d, "w": best_r.w, "reward": best_r.reward, "J": best_r.flow},
-            table=[{"d": e.d, "w": e.w, "reward": e.reward, "J": e.flow, "overlap": e.mean_overlap,
+            J_optimum=best_J,
+            reward_optimum={**fields(best_r.design), "reward": best_r.reward, "J": best_r.flow},
+            table=[{**fields(e.design), "reward": e.reward, "J": e.flow, "overlap": e.mean_overlap,
                     "reward_ci": _ci(e.rewards)["ci"], "J_ci": _ci(e.flows)["ci"]} for e in evs])
     out["reference"] = reference
 
@@ -230,17 +245,17 @@ def compare_designs(problem, evaluator, *, searchers: Sequence[str], budgets: Se
     for r in runs:
         designs |= set(r.recommendations.values())
     if reference_seeds:
-        designs.add((reference["J_optimum"]["d"], reference["J_optimum"]["w"]))
-        designs.add((reference["reward_optimum"]["d"], reference["reward_optimum"]["w"]))
+        designs.add(_design_of(problem, reference["J_optimum"]))
+        designs.add(_design_of(problem, reference["reward_optimum"]))
     designs = sorted(designs)
     if progress:
         print(f"re-evaluating {len(designs)} designs on {len(fresh)} fresh seeds", file=sys.stderr, flush=True)
-    reev = dict(zip(designs, evaluator.evaluate_many([(d, w, fresh) for d, w in designs])))
-    ref_no_vest = next(iter(reev.values())) if reev else None
+    reev = dict(zip(designs, evaluator.evaluate_many([(*x, fresh) for x in designs])))
+    ref_no_vest = next(iter(reev.values())) if reev and problem.reference is not None else None
 
     def summary_of(e) -> dict:
         j, o, r = _ci(e.flows), _ci(e.overlaps), _ci(e.rewards)
-        return {"d": e.d, "w": e.w, "J": j["mean"], "J_ci": j["ci"], "overlap": o["mean"], "overlap_ci": o["ci"],
+        return {**problem.design_fields(e.design), "J": j["mean"], "J_ci": j["ci"], "overlap": o["mean"], "overlap_ci": o["ci"],
                 "reward": r["mean"], "reward_ci": r["ci"], "n_unfinished": sum(1 for x in e.t_e if x is None),
                 "n_errors": e.n_errors, "flows": e.flows}
 
@@ -249,10 +264,9 @@ def compare_designs(problem, evaluator, *, searchers: Sequence[str], budgets: Se
         out["reeval"]["no_vestibule"] = {"J": ref_no_vest.ref_flow, "overlap": ref_no_vest.ref_overlap}
     opt = None
     if reference_seeds:
-        opt = reev[(reference["J_optimum"]["d"], reference["J_optimum"]["w"])]
+        opt = reev[_design_of(problem, reference["J_optimum"])]
         reference["J_optimum"]["reeval"] = summary_of(opt)
-        reference["reward_optimum"]["reeval"] = summary_of(
-            reev[(reference["reward_optimum"]["d"], reference["reward_optimum"]["w"])])
+        reference["reward_optimum"]["reeval"] = summary_of(reev[_design_of(problem, reference["reward_optimum"])])
 
     # -- aggregate per searcher and budget
     rows = []
@@ -270,7 +284,8 @@ def compare_designs(problem, evaluator, *, searchers: Sequence[str], budgets: Se
                 dj = None
                 if opt is not None:
                     dj = sum(a - c for a, c in zip(e.flows, opt.flows)) / len(fresh)
-                per.append({"seed": s, "d": des[0], "w": des[1], "J": _ci(e.flows)["mean"], "J_ci": _ci(e.flows)["ci"],
+                per.append({"seed": s, **problem.design_fields(des), "J": _ci(e.flows)["mean"],
+                            "J_ci": _ci(e.flows)["ci"],
                             "overlap": _ci(e.overlaps)["mean"], "reward": _ci(e.rewards)["mean"],
                             "simulations": spent, "best_in_search_reward": best_in, "dJ_vs_optimum": dj})
                 per[-1]["_values"] = {"J": e.flows, "overlap": e.overlaps, "reward": e.rewards,
@@ -297,6 +312,42 @@ def compare_designs(problem, evaluator, *, searchers: Sequence[str], budgets: Se
     return out
 
 
+def _design_of(problem, rec: dict) -> tuple:
+    """The design tuple (schema order) of a JSON record written with ``problem.design_fields``."""
+    if "design" in rec:
+        return tuple(float(rec["design"][n]) for n in problem.names)
+    return (rec["d"], rec["w"])
+
+
+def _lattice_optimum(problem, evs) -> dict | None:
+    """The lattice design of highest mean flow among those whose runs all finished without an error,
+    with its 95 % t interval and the designs whose intervals reach it (as
+    :func:`evacgym.runs.grid_search.best_point` does for the paper's grid); ``None`` if none qualifies."""
+    table = []
+    for e in evs:
+        if e.finished and not e.n_errors:
+            c = _ci(e.flows)
+            table.append((e, c["mean"], c["ci"]))
+    if not table:
+        return None
+    best, J, ci = max(table, key=lambda t: t[1])
+    lo = J - (ci or 0.0)
+    contenders = []
+    for e, m, c in table:
+        if m + (c or 0.0) >= lo:
+            f = problem.design_fields(e.design)
+            contenders.append(f.get("design", [f.get("d"), f.get("w")]))
+    return {**problem.design_fields(best.design), "J": J,
+            "ci": [None, None] if ci is None else [J - ci, J + ci], "contenders": contenders}
+
+
+def _design_text(rec: dict, spec: str = "g") -> str:
+    """``(d, w)`` of a record, or ``(name=value, …)`` for a family other than the paper's."""
+    if "design" in rec:
+        return "(" + ", ".join(f"{k}={format(v, spec)}" for k, v in rec["design"].items()) + ")"
+    return f"({format(rec['d'], spec)}, {format(rec['w'], spec)})"
+
+
 def _recommendation_at(run, budget: int):
     """The run's recommendation at ``budget`` (the last checkpoint at or below it)."""
     if budget in run.recommendations:
@@ -307,13 +358,17 @@ def _recommendation_at(run, budget: int):
 
 def _design_markdown(res: dict) -> str:
     p = res["problem"]
+    paired = p.get("reference", "paired") is not None
+    reward = (f"{p['flow_weight']:g}·(J/J₀ − 1) − {p['overlap_weight']:g}·(O/O₀ − 1)" if paired else
+              f"{p['flow_weight']:g}·J − {p['overlap_weight']:g}·O/D")
     lines = [f"### Design searchers ({p['layout']}, N = {p['n_agents']}, v_d = {p['v_d']:g} m/s, dt = {p['dt']:g} s, "
-             f"k = {p['k']} initial condition(s) per evaluation, reward = {p['flow_weight']:g}·(J/J₀ − 1) − "
-             f"{p['overlap_weight']:g}·(O/O₀ − 1))", ""]
+             f"k = {p['k']} initial condition(s) per evaluation, reward = {reward})", ""]
+    sizes = [len(p["d_grid"]), len(p["w_grid"])] if "lattice" not in p else [len(v) for v in p["lattice"].values()]
+    dlabel = "(d, w)" if "params" not in p else "(" + ", ".join(p["params"]) + ")"
     ref = res["reference"]
     fresh = res["reeval"]["seeds"]
     nv = res["reeval"].get("no_vestibule")
-    lines.append(f"Full grid budget: {res['grid_budget']} simulations ({len(p['d_grid'])} × {len(p['w_grid'])} designs × k). "
+    lines.append(f"Full grid budget: {res['grid_budget']} simulations ({' × '.join(map(str, sizes))} designs × k). "
                  f"Re-evaluation on {len(fresh)} fresh initial conditions ({fresh[0]}…{fresh[-1]}), disjoint from "
                  f"every seed seen in the searches (asserted).")
     if nv:
@@ -322,26 +377,27 @@ def _design_markdown(res: dict) -> str:
     if "J_optimum" in ref:
         jo, ro = ref["J_optimum"], ref["reward_optimum"]
         lines += [
-            "| reference (full grid, %d seeds) | design (d, w) | in-sample | re-evaluated J [p/s] | overlap [m] | reward |"
-            % len(ref["seeds"]),
+            "| reference (full grid, %d seeds) | design %s | in-sample | re-evaluated J [p/s] | overlap [m] | reward |"
+            % (len(ref["seeds"]), dlabel),
             "|---|---|---|---|---|---|",
-            f"| grid optimum by J (grid_search) | ({jo['d']:g}, {jo['w']:g}) | J = {_fmt(jo['J'])}"
+            f"| grid optimum by J{' (grid_search)' if 'params' not in p else ''} | {_design_text(jo)} | "
+            f"J = {_fmt(jo['J'])}"
             + (f" [{jo['ci'][0]:.2f}, {jo['ci'][1]:.2f}]" if jo["ci"][0] is not None else "")
             + f" | {_fmt(jo['reeval']['J'], jo['reeval']['J_ci'])} | "
             f"{_fmt(jo['reeval']['overlap'], jo['reeval']['overlap_ci'], '.4f')} | "
             f"{_fmt(jo['reeval']['reward'], jo['reeval']['reward_ci'], '+.3f')} |",
-            f"| grid optimum by reward | ({ro['d']:g}, {ro['w']:g}) | reward = {ro['reward']:+.3f} | "
+            f"| grid optimum by reward | {_design_text(ro)} | reward = {ro['reward']:+.3f} | "
             f"{_fmt(ro['reeval']['J'], ro['reeval']['J_ci'])} | "
             f"{_fmt(ro['reeval']['overlap'], ro['reeval']['overlap_ci'], '.4f')} | "
             f"{_fmt(ro['reeval']['reward'], ro['reeval']['reward_ci'], '+.3f')} |", ""]
     n_seeds = res["searcher_seeds"]
     lines += [f"Searchers ({n_seeds} searcher seed(s) each; ± is the 95 % interval over searcher seeds and fresh "
               "seeds together; ΔJ is paired by fresh seed with the grid optimum by J):", "",
-              "| searcher | budget (sims) | designs found (d, w) per seed | re-evaluated J [p/s] | ΔJ vs grid optimum "
+              f"| searcher | budget (sims) | designs found {dlabel} per seed | re-evaluated J [p/s] | ΔJ vs grid optimum "
               "| overlap [m] | reward | best in-search reward |",
               "|---|---|---|---|---|---|---|---|"]
     for r in res["table"]:
-        des = "; ".join(f"({x['d']:.2f}, {x['w']:.2f})" for x in r["runs"])
+        des = "; ".join(_design_text(x, ".2f") for x in r["runs"])
         best_in = [x["best_in_search_reward"] for x in r["runs"] if x["best_in_search_reward"] is not None]
         lines.append(
             f"| {r['searcher']} | {r['simulations']} ({100 * r['fraction']:.0f} %) | {des} | {_fmt(r['J'], r['J_ci'])} | "
@@ -434,7 +490,7 @@ def _plot_design(res: dict, axes: Sequence[Any]) -> None:
     if "J_optimum" in ref:
         for ax, key, what in ((axes[1], "J", ref["J_optimum"]), (axes[2], "reward", ref["reward_optimum"])):
             m, ci = what["reeval"][key], what["reeval"][f"{key}_ci"] or 0.0
-            ax.axhline(m, color="k", lw=1, ls="--", label=f"grid optimum ({what['d']:g}, {what['w']:g})")
+            ax.axhline(m, color="k", lw=1, ls="--", label=f"grid optimum {_design_text(what)}")
             ax.axhspan(m - ci, m + ci, color="k", alpha=0.08)
         axes[0].axhline(ref["reward_optimum"]["reward"], color="k", lw=1, ls="--", label="full grid, in-sample")
     nv = res["reeval"].get("no_vestibule")
@@ -619,9 +675,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", default=None, help="Dask scheduler address, or 'local' for a LocalCluster")
     p.add_argument("--store", default=None, help="results store (default OUT/runs.sqlite); reruns resume from it")
     p.add_argument("--no-progress", action="store_true")
-    g = p.add_argument_group("design problem (VestibuleDesign-v0)")
-    g.add_argument("--layout", default="one-door,two-door",
-                   help="comma-separated layouts, each compared on its own (default one-door,two-door)")
+    g = p.add_argument_group("design problem (VestibuleDesign-v0, or Design-v0 for any other scene family)")
+    g.add_argument("--layout", "--family", dest="layout", default="one-door,two-door",
+                   help="comma-separated registered scene families, each compared on its own (default "
+                        "one-door,two-door); --family is the same option")
+    g.add_argument("--lattice", action="append", default=None, metavar="NAME=VALUES",
+                   help="the reference grid's values of one family parameter, e.g. radius=0.3,0.6 or "
+                        "offset=-1:1:0.5 (repeatable; default: the schema's lattice, the default value "
+                        "for a parameter without a step)")
     g.add_argument("--n-agents", type=int, default=200, help="agents (default 200, the paper's)")
     g.add_argument("--vd", type=float, default=6.0, help="desired speed [m/s] (6)")
     g.add_argument("--dt", type=step_arg(), default=None,
@@ -670,7 +731,7 @@ def _door_plan(args: argparse.Namespace) -> tuple[dict, dict]:
     from ...envs.door_control import DoorControlEnv
     from ...training.train_door_control import env_kwargs_from
 
-    door_layouts = _parse_list("--door-layout", args.door_layout, LAYOUTS)
+    door_layouts = _parse_list("--door-layout", args.door_layout, _door_families())
     init = args.threshold_initial
     if init not in ("best-static", "open"):
         try:
@@ -730,7 +791,7 @@ def run(args: argparse.Namespace) -> int:
     if args.store:
         check_writable(args.store, "--store")
     if args.part in ("all", "design"):
-        _parse_list("--layout", args.layout, LAYOUTS)
+        _lattices(args, _parse_list("--layout", args.layout, _design_families()))
         _parse_floats("--budgets", args.budgets)
     if args.part in ("all", "doors"):
         _door_plan(args)
@@ -744,7 +805,8 @@ def run(args: argparse.Namespace) -> int:
     if args.reference_seeds < 0:
         raise ValueError(f"--reference-seeds must be >= 0, got {args.reference_seeds}")
     config = {"command": "evacgym compare " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["compare"] else None,
-              "args": {k: v for k, v in vars(args).items() if not k.startswith("_")}}
+              "args": {k: v for k, v in vars(args).items() if not k.startswith("_")
+                       and not (k in _LATER_ARGS and v is None)}}
     result: dict[str, Any] = {"config": config}
     md = ["# evacgym compare", ""]
     if config["command"]:
@@ -767,7 +829,48 @@ def _where(executor) -> dict:
     return {"workers": 0}
 
 
+#: The paper's vestibules (the default layouts of both parts).
 LAYOUTS = ("one-door", "two-door")
+#: Options added after the paper's compare JSON fixture: recorded in ``config.args`` only when given,
+#: so that a compare of the paper's scene writes the JSON it always did.
+_LATER_ARGS = ("lattice",)
+
+
+def _design_families() -> tuple[str, ...]:
+    """The registered scene families with design parameters (what ``--layout``/``--family`` takes)."""
+    from ...sfm.families import families
+
+    return tuple(f.name for f in families() if f.params)
+
+
+def _door_families() -> tuple[str, ...]:
+    """The registered scene families with sliding doors (what ``--door-layout`` takes)."""
+    from ...sfm.families import families
+
+    return tuple(f.name for f in families() if f.sliding_doors)
+
+
+def _lattices(args: argparse.Namespace, layouts: Sequence[str]) -> dict[str, dict[str, list[float]]]:
+    """``--lattice NAME=VALUES`` per family: ``{family: {parameter: values}}`` (a family without the
+    parameter keeps its lattice; a parameter that no family has is an error)."""
+    from ...runs.sweep import parse_values
+    from ...sfm import get_family
+
+    given: dict[str, list[float]] = {}
+    for item in args.lattice or []:
+        name, sep, spec = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ValueError(f"--lattice must be NAME=VALUES, e.g. radius=0.3,0.6, got {item!r}")
+        given[name] = [float(v) for v in parse_values(f"--lattice {name}", spec)]
+    out = {}
+    for layout in layouts:
+        fam = get_family(layout)
+        out[layout] = {n: v for n, v in given.items() if n in fam.param_names}
+    unused = [n for n in given if not any(n in out[lay] for lay in layouts)]
+    if unused:
+        raise ValueError(f"--lattice: no family of --family {','.join(layouts)} has parameter(s) {unused}")
+    return out
 
 
 def _run(args, out, progress, searchers, controllers, config, result, md, executor) -> int:
@@ -780,13 +883,14 @@ def _run(args, out, progress, searchers, controllers, config, result, md, execut
         raise ValueError(f"--resolution must be 0 (continuous) or a number in (0, 12] agent diameters, "
                          f"got {args.resolution}")
     if args.part in ("all", "design"):
-        layouts = _parse_list("--layout", args.layout, LAYOUTS)
+        layouts = _parse_list("--layout", args.layout, _design_families())
+        lattices = _lattices(args, layouts)
         result["design"] = {}
         for layout in layouts:
             problem = DesignProblem(layout=layout, n_agents=args.n_agents, v_d=args.vd, dt=args.dt,
                                     time_limit=args.time_limit, k=args.k, seed_pool=args.seed_pool,
                                     overlap_weight=args.overlap_weight, flow_weight=args.flow_weight,
-                                    resolution=args.resolution or None)
+                                    resolution=args.resolution or None, lattice=lattices[layout] or None)
             budgets = budgets_from_fractions(_parse_floats("--budgets", args.budgets), problem.grid_budget, problem.k)
             if progress:
                 print(f"== design searchers, {layout}", file=sys.stderr, flush=True)
@@ -852,7 +956,9 @@ def design_summary(by_layout: dict, reps: int = 2000) -> dict:
         res = by_layout[layout]
         opt = res["reference"]["J_optimum"]["reeval"]
         lo = opt["J"] - (opt["J_ci"] or 0.0)
-        ref_sims = len(res["reference"]["seeds"]) * len(res["problem"]["d_grid"]) * len(res["problem"]["w_grid"])
+        pr = res["problem"]
+        sizes = [len(v) for v in pr["lattice"].values()] if "lattice" in pr else [len(pr["d_grid"]), len(pr["w_grid"])]
+        ref_sims = len(res["reference"]["seeds"]) * math.prod(sizes)
         for name in searchers:
             rows = sorted((r for r in res["table"] if r["searcher"] == name), key=lambda r: r["budget"])
             if not rows:
