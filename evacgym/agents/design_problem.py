@@ -37,7 +37,7 @@ __all__ = ["DesignProblem", "Evaluation", "Evaluator", "evaluation_from_rows", "
            "Design"]
 
 #: Fresh initial conditions for re-evaluating chosen designs start here (never used in a search).
-REEVAL_SEED_BASE = 10_000_000
+from .._seeds import REEVAL_SEED_BASE  # noqa: E402  (one place for seeds)
 
 #: A design: one value per parameter of the problem's family, in schema order (``(d, w)`` in agent
 #: diameters for the paper's vestibules).

@@ -46,7 +46,7 @@ __all__ = [
 ]
 
 #: Simulation seeds of door-control evaluations start here (training draws below it).
-DOOR_EVAL_SEED_BASE = 1_000_000
+from .._seeds import DOOR_EVAL_SEED_BASE  # noqa: E402  (one place for seeds)
 
 
 def _n_doors(env) -> int:

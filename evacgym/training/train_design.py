@@ -44,7 +44,7 @@ __all__ = ["train", "add_arguments", "run", "EVAL_SEED_BASE", "latest_checkpoint
            "HeldOutSeeds"]
 
 #: Held-out initial conditions for evaluation start here (training uses ``range(seed_pool)``).
-EVAL_SEED_BASE = 1_000_000
+from .._seeds import EVAL_SEED_BASE  # noqa: E402  (one place for seeds)
 
 ALGOS = ("ppo", "sac")
 

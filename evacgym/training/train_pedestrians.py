@@ -51,7 +51,7 @@ __all__ = ["make_vec_env", "train", "evaluate", "compare", "add_arguments", "run
            "CHECKPOINT_PREFIX"]
 
 #: Evaluation seeds start here; training seeds stay below it.
-EVAL_SEED_BASE = 1_000_000
+from .._seeds import EVAL_SEED_BASE  # noqa: E402  (one place for seeds)
 #: The PettingZoo id of the env (config.json's ``env.id``); rebuilt by ``evacgym.envs.pedestrians.parallel_env``.
 ENV_ID = "evacgym/Pedestrians-v0"
 #: Checkpoints are ``OUT/checkpoints/<CHECKPOINT_PREFIX>_<transitions>_steps.zip``.

@@ -56,13 +56,7 @@ def test_no_second_2_pow_63_in_code():
 
 #: Seed bases still defined in files another change owns (agents/, training/, studies/compare/):
 #: each must equal ``_seeds``' constant until it imports it. Remove an entry once that file imports.
-PENDING_SEED_BASES = {
-    ("evacgym/agents/door_controllers.py", "DOOR_EVAL_SEED_BASE"),
-    ("evacgym/agents/design_problem.py", "REEVAL_SEED_BASE"),
-    ("evacgym/training/train_pedestrians.py", "EVAL_SEED_BASE"),
-    ("evacgym/training/train_design.py", "EVAL_SEED_BASE"),
-    ("evacgym/studies/compare/study.py", "DOOR_COMPARE_SEED_BASE"),
-}
+PENDING_SEED_BASES: set[tuple[str, str]] = set()  # every base now comes from evacgym/_seeds.py
 
 
 def test_seed_bases_live_in_seeds():

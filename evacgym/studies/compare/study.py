@@ -73,7 +73,7 @@ from ..._cliargs import step_arg
 __all__ = ["add_arguments", "run", "compare_designs", "compare_doors", "budgets_from_fractions"]
 
 #: Door-control comparison seeds start here (training uses [0, 1e6), its evaluation 1e6 + i).
-DOOR_COMPARE_SEED_BASE = 2_000_000
+from ..._seeds import DOOR_COMPARE_SEED_BASE  # noqa: E402  (one place for seeds)
 
 SEARCHER_NAMES = ("grid", "random", "cma", "tpe", "ppo", "sac")
 CONTROLLER_NAMES = ("always-open", "best-static", "density-threshold", "ppo")
