@@ -8,6 +8,7 @@ controller moves sliding door leaves (:mod:`evacgym.envs._doors`).
 from __future__ import annotations
 
 import math
+from dataclasses import fields as dataclass_fields
 from typing import Any
 
 import gymnasium as gym
@@ -17,9 +18,11 @@ from gymnasium import spaces
 from ..sfm import DIAMETER, SFMParams, Simulation, make_layout
 from ..sfm.numerics import Numerics, given_numerics
 from ..sfm.measure import BLOCK_KINDS
+from ..sfm.paper_families import ONE_DOOR
 from . import _checks
 from .render import FrameRendering
 from ._doors import VestibuleDoors, approach, misplaced_agents
+from .config import Crowd, DoorMotion, Episode, EvacuatedReward, TimeReward, _merge, fold
 
 __all__ = ["DoorControlEnv", "DENSITY_SCALE", "FLOW_SCALE", "REWARDS"]
 
@@ -31,6 +34,33 @@ REWARDS = ("time", "evacuated")
 DENSITY_SCALE = 8.0
 #: The flow of the last interval is observed divided by this [agents/s] and clipped to 1.
 FLOW_SCALE = 20.0
+
+
+#: The option keywords of the rewards (folded into ``reward=``).
+_REWARD_OPTIONS = ("time_scale", "evac_weight", "overlap_weight", "time_weight")
+
+
+def _reward_of(reward, options: dict) -> "TimeReward | EvacuatedReward":
+    """The reward object of ``reward=`` (a name of :data:`REWARDS` or an object) with the reward
+    keywords of ``options`` (removed from it) folded in. A keyword of the other reward is accepted
+    at its default only (a training CLI passes every weight)."""
+    given = {k: options.pop(k) for k in _REWARD_OPTIONS if k in options}
+    if isinstance(reward, (TimeReward, EvacuatedReward)):
+        cls, obj = type(reward), reward
+    else:
+        kind = _checks.choice("reward", reward, REWARDS)
+        cls, obj = (TimeReward if kind == "time" else EvacuatedReward), None
+    own = {f.name for f in dataclass_fields(cls)}
+    foreign = {k: v for k, v in given.items() if k not in own}
+    defaults = {f.name: f.default for c in (TimeReward, EvacuatedReward) for f in dataclass_fields(c)}
+    wrong = sorted(k for k, v in foreign.items() if v != defaults[k])
+    if wrong:
+        keep = ", ".join(f"{k}={defaults[k]!r}" for k in wrong)
+        raise ValueError(f"{' and '.join(wrong)} apply to reward={'evacuated' if cls is TimeReward else 'time'!r} only; "
+                         f"with reward={cls.name!r} leave {keep}, got "
+                         + ", ".join(f"{k}={given[k]!r}" for k in wrong))
+    mine = {k: v for k, v in given.items() if k in own}
+    return _merge("DoorControlEnv", "reward", obj, cls, mine)
 
 
 def _multiple(name: str, value: float, dt: float) -> int:
@@ -169,28 +199,39 @@ class DoorControlEnv(FrameRendering, gym.Env):
     | ``d`` | float | 4 | vestibule width [agent diameters] |
     | ``w`` | float | 6 / 8 | total vestibule door width [agent diameters] (paper optimum per layout) |
     | ``design`` | dict | None | other parameters of the scene family (any registered family with sliding doors) |
-    | ``v_d`` | float | 6 | desired speed [m/s] |
-    | ``n_agents`` | int | 200 | agents in the room |
-    | ``dt`` | float | engine default | integration step [s] |
     | ``control_interval`` | float | 0.5 | simulated seconds per env step |
-    | ``panel_speed`` | float | 0.5 | speed of a leaf edge [m/s] |
-    | ``panel_update`` | float | auto | how often moving leaves are updated [s]; ``panel_speed·panel_update ≤ 0.05 m``; default ``min(0.1, 0.05 m / panel_speed, control_interval)`` in whole steps |
-    | ``time_limit`` | float | 120 | truncation time [s] |
-    | ``evac_fraction`` | float | 0.9 | fraction of agents whose exit terminates the episode |
     | ``action_type`` | str | ``"continuous"`` | ``"continuous"`` or ``"discrete"`` |
     | ``initial_opening`` | float or sequence | 1.0 | openings at reset, in ``[0, 1]`` |
-    | ``reward`` | str | ``"time"`` | ``"time"`` (evacuation time and overlap) or ``"evacuated"`` (see Rewards) |
-    | ``time_scale`` | float | 10.0 | seconds of evacuation per unit of return (``reward="time"``) [s] |
-    | ``evac_weight`` | float | 1.0 | reward per evacuated agent (``reward="evacuated"``) |
-    | ``overlap_weight`` | float | 5.0 | penalty per agent-diameter-second of mean overlap (``"time"``: in seconds of evacuation) |
-    | ``time_weight`` | float | 0.0 | penalty per second (``reward="evacuated"``) [1/s] |
-    | ``front_depth`` | float | 1.0 | depth of the region observed in front of each door [m] |
-    | ``reroute_closed`` | bool | True | pedestrians ignore fully closed doors while another is open |
-    | ``sfm_params`` | dict | None | overrides of ``SFMParams.paper()`` (e.g. ``{"kappa_w": 0}``) |
+    | ``reward`` | str or object | ``"time"`` | ``"time"`` / ``TimeReward(time_scale, overlap_weight)`` (evacuation time and overlap) or ``"evacuated"`` / ``EvacuatedReward(evac_weight, overlap_weight, time_weight)`` (see Rewards; ``evacgym.envs.config``) |
+    | ``crowd`` | Crowd or dict | None | ``Crowd(v_d, n_agents, sfm_params)``: the crowd (options ``v_d``, ``n_agents``, ``sfm_params`` below) |
+    | ``panels`` | DoorMotion or dict | None | ``DoorMotion(panel_speed, panel_update, front_depth, reroute_closed)``: the door leaves (options below) |
+    | ``episode`` | Episode or dict | None | ``Episode(time_limit, evac_fraction)``: when the episode ends (options below) |
     | ``reading`` | str | None | a reading of the paper's unstated choices (``evacgym.sfm.readings``: ``"spec"``, ``"paper-literal"``, ... or a reading JSON path); None: the engine's options |
-    | ``parallel`` | bool | False | numba-threaded forces (faster for large crowds) |
-    | ``numerics`` | Numerics or dict | None | the engine's numerical choices (``evacgym.sfm.Numerics`` or a dict of its fields: ``integrator``, ``dt``, ``skin``, ``far_every``, ...); ``dt`` and ``parallel`` above are its fields too, and one that contradicts it is an error |
+    | ``numerics`` | Numerics or dict | None | the engine's numerical choices (``evacgym.sfm.Numerics`` or a dict of its fields: ``integrator``, ``dt``, ``skin``, ``far_every``, ...); the options ``dt`` and ``parallel`` below are its fields too, and one that contradicts it is an error |
     | ``render_mode`` | str | None | ``"rgb_array"`` or ``"human"`` |
+
+    ``**options``: the flat keywords below, each folded into its group above (an unknown keyword
+    raises ``TypeError``; one that contradicts the group object given raises ``ValueError``):
+
+    | Option | Group | Type | Default | Description |
+    |--------|-------|------|---------|-------------|
+    | ``v_d`` | crowd | float | 6 | desired speed [m/s] |
+    | ``n_agents`` | crowd | int | 200 | agents in the room |
+    | ``sfm_params`` | crowd | dict | None | overrides of ``SFMParams.paper()`` (e.g. ``{"kappa_w": 0}``) |
+    | ``panel_speed`` | panels | float | 0.5 | speed of a leaf edge [m/s] |
+    | ``panel_update`` | panels | float | auto | how often moving leaves are updated [s]; ``panel_speed·panel_update ≤ 0.05 m``; default ``min(0.1, 0.05 m / panel_speed, control_interval)`` in whole steps |
+    | ``front_depth`` | panels | float | 1.0 | depth of the region observed in front of each door [m] |
+    | ``reroute_closed`` | panels | bool | True | pedestrians ignore fully closed doors while another is open |
+    | ``time_limit`` | episode | float | 120 | truncation time [s] |
+    | ``evac_fraction`` | episode | float | 0.9 | fraction of agents whose exit terminates the episode |
+    | ``time_scale`` | reward | float | 10.0 | seconds of evacuation per unit of return (``reward="time"``) [s] |
+    | ``evac_weight`` | reward | float | 1.0 | reward per evacuated agent (``reward="evacuated"``) |
+    | ``overlap_weight`` | reward | float | 5.0 | penalty per agent-diameter-second of mean overlap (``"time"``: in seconds of evacuation) |
+    | ``time_weight`` | reward | float | 0.0 | penalty per second (``reward="evacuated"``) [1/s] |
+    | ``dt`` | numerics | float | engine default | integration step [s] |
+    | ``parallel`` | numerics | bool | False | numba-threaded forces (faster for large crowds) |
+
+    A weight of the other reward is accepted at its default only.
 
     ## Vectorized environment
 
@@ -212,36 +253,42 @@ class DoorControlEnv(FrameRendering, gym.Env):
 
     def __init__(
         self,
-        layout: str = "one-door",
-        d: float = 4.0,
+        layout: str = ONE_DOOR.name,
+        d: float | None = 4.0,
         w: float | None = None,
-        v_d: float = 6.0,
-        n_agents: int = 200,
         *,
-        dt: float | None = None,
         control_interval: float = 0.5,
-        panel_speed: float = 0.5,
-        panel_update: float | None = None,
-        time_limit: float = 120.0,
-        evac_fraction: float = 0.9,
         action_type: str = "continuous",
         initial_opening: float | list[float] = 1.0,
-        reward: str = "time",
-        time_scale: float = 10.0,
-        evac_weight: float = 1.0,
-        overlap_weight: float = 5.0,
-        time_weight: float = 0.0,
-        front_depth: float = 1.0,
-        reroute_closed: bool = True,
-        sfm_params: dict | None = None,
-        parallel: bool = False,
-        render_mode: str | None = None,
-        reading=None,
+        reward: "str | TimeReward | EvacuatedReward" = "time",
+        crowd: "Crowd | dict | None" = None,
+        panels: "DoorMotion | dict | None" = None,
+        episode: "Episode | dict | None" = None,
         design: dict | None = None,
+        reading=None,
         numerics: "Numerics | dict | None" = None,
+        render_mode: str | None = None,
+        **options: Any,
     ) -> None:
         from ..sfm.families import families, get_family
         from ..sfm.readings import get_reading
+
+        self.reward_settings = _reward_of(reward, options)
+        num_options = {k: options.pop(k) for k in ("dt", "parallel") if k in options}
+        groups = fold("DoorControlEnv", options, {
+            "crowd": (crowd, Crowd, ("v_d", "n_agents", "sfm_params")),
+            "panels": (panels, DoorMotion, tuple(f.name for f in dataclass_fields(DoorMotion))),
+            "episode": (episode, Episode, ("time_limit", "evac_fraction")),
+        }, extra=(*_REWARD_OPTIONS, "dt", "parallel"))
+        #: the grouped settings (``crowd=``, ``panels=``, ``episode=``, ``reward=``), options folded in
+        crowd, doors, episode = groups["crowd"], groups["panels"], groups["episode"]
+        self.crowd, self.panels, self.episode = crowd, doors, episode
+        if crowd.params is not None:
+            raise ValueError("crowd.params applies to Pedestrians-v0 only; DoorControl takes crowd.sfm_params (a dict)")
+        v_d, n_agents, sfm_params = crowd.v_d, crowd.n_agents, crowd.sfm_params
+        panel_speed, panel_update = doors.panel_speed, doors.panel_update
+        front_depth, reroute_closed = doors.front_depth, doors.reroute_closed
+        time_limit, evac_fraction = episode.time_limit, episode.evac_fraction
 
         controllable = tuple(f.name for f in families() if f.sliding_doors)
         self.layout_kind = _checks.choice("layout", layout, controllable)
@@ -264,7 +311,8 @@ class DoorControlEnv(FrameRendering, gym.Env):
         self.n_agents = _checks.integer("n_agents", n_agents, 1, 1000)
         self.params = SFMParams.paper(v_d=self.v_d, **(sfm_params or {}))
         # the numerical choices: numerics= and the env's own dt / parallel, one Numerics
-        self.numerics = given_numerics(numerics, "DoorControlEnv", dt=dt, parallel=bool(parallel) or None)
+        self.numerics = given_numerics(numerics, "DoorControlEnv", dt=num_options.get("dt"),
+                                       parallel=bool(num_options.get("parallel")) or None)
         self.dt = self.numerics.dt
         self.control_interval = _checks.number("control_interval", control_interval, 0.0, 60.0, low_open=True)
         self.panel_speed = _checks.number("panel_speed", panel_speed, 0.0, 5.0, low_open=True)
@@ -286,14 +334,12 @@ class DoorControlEnv(FrameRendering, gym.Env):
         self.evac_fraction = _checks.number("evac_fraction", evac_fraction, 0.0, 1.0, low_open=True)
         self.n_target = max(1, math.ceil(self.evac_fraction * self.n_agents - 1e-9))
         self.action_type = _checks.choice("action_type", action_type, ("continuous", "discrete"))
-        self.reward_kind = _checks.choice("reward", reward, REWARDS)
-        self.time_scale = _checks.number("time_scale", time_scale, 0.0, 1e6, low_open=True)
-        self.evac_weight = _checks.number("evac_weight", evac_weight, 0.0)
-        self.overlap_weight = _checks.number("overlap_weight", overlap_weight, 0.0)
-        self.time_weight = _checks.number("time_weight", time_weight, 0.0)
-        if self.reward_kind == "time" and (self.evac_weight != 1.0 or self.time_weight != 0.0):
-            raise ValueError(f"evac_weight and time_weight apply to reward='evacuated' only; with reward='time' "
-                             f"leave them at 1 and 0, got evac_weight={evac_weight!r}, time_weight={time_weight!r}")
+        rw = self.reward_settings
+        self.reward_kind = rw.name
+        self.time_scale = _checks.number("time_scale", getattr(rw, "time_scale", 10.0), 0.0, 1e6, low_open=True)
+        self.evac_weight = _checks.number("evac_weight", getattr(rw, "evac_weight", 1.0), 0.0)
+        self.overlap_weight = _checks.number("overlap_weight", rw.overlap_weight, 0.0)
+        self.time_weight = _checks.number("time_weight", getattr(rw, "time_weight", 0.0), 0.0)
         self.front_depth = _checks.number("front_depth", front_depth, 0.0, 20.0, low_open=True)
         self.reroute_closed = bool(reroute_closed)
         self.parallel = self.numerics.parallel
