@@ -8,6 +8,7 @@ contextual bandit (the context is the crowd: desired speed and number of agents)
 from __future__ import annotations
 
 from collections import OrderedDict
+from dataclasses import fields as dataclass_fields
 from typing import Any, Mapping, Sequence
 
 import gymnasium as gym
@@ -17,7 +18,9 @@ from gymnasium import spaces
 from ..sfm import DIAMETER, SceneFamily, Scenario, SFMParams, Simulation, get_family, simulate
 from ..sfm.numerics import Numerics, given_numerics
 from ..sfm.batch import simulate_many
+from ..sfm.paper_families import ONE_DOOR, TWO_DOOR
 from . import _checks
+from .config import Crowd, CrowdContext, DesignReward, Episode, fold
 from .rewards import OVERLAP_FLOOR, design_reward, effective_flow
 from .render import FrameRendering
 
@@ -32,7 +35,7 @@ PAPER_D_GRID: tuple[float, ...] = (2.0, 3.0, 4.0, 5.0)
 #: the source we have; the text discusses ``w`` from 2 to beyond 10, so we use 2..14.
 PAPER_W_GRID: tuple[float, ...] = tuple(float(w) for w in range(2, 15))
 #: The paper's best designs at ``v_d = 6`` m/s, N = 200: ``(d, w)`` per layout.
-PAPER_OPTIMUM: dict[str, tuple[float, float]] = {"one-door": (4.0, 6.0), "two-door": (4.0, 8.0)}
+PAPER_OPTIMUM: dict[str, tuple[float, float]] = {ONE_DOOR.name: (4.0, 6.0), TWO_DOOR.name: (4.0, 8.0)}
 
 #: Measurements dropped from ``info`` because they are wall-clock timings (not reproducible).
 _TIMING_KEYS = ("wall_time_s", "ns_per_agent_step")
@@ -136,33 +139,43 @@ class DesignEnv(FrameRendering, gym.Env):
 
     def __init__(
         self,
-        family: str | SceneFamily = "one-door",
+        family: str | SceneFamily = ONE_DOOR.name,
         *,
         action_type: str = "continuous",
         bounds: Mapping[str, Sequence[float]] | None = None,
         lattice: Mapping[str, Sequence[float]] | None = None,
-        v_d: float = 6.0,
-        n_agents: int = 200,
-        context: dict | None = None,
-        v_d_bounds: Sequence[float] = (1.0, 6.0),
-        n_agents_bounds: Sequence[int] = (10, 600),
+        crowd: "CrowdContext | Crowd | dict | None" = None,
         k: int = 1,
         seed_pool: int | None = 30,
-        reference: str | None = "paired",
-        flow_weight: float = 1.0,
-        overlap_weight: float = 0.5,
-        dt: float | None = None,
-        time_limit: float = 120.0,
-        evac_fraction: float = 0.9,
-        sfm_params: dict | None = None,
-        parallel: bool = False,
-        threads: int | None = None,
-        render_mode: str | None = None,
-        render_time: float = 7.0,
+        reward: "DesignReward | dict | None" = None,
+        episode: "Episode | dict | None" = None,
         reading=None,
         numerics: "Numerics | dict | None" = None,
+        render_mode: str | None = None,
+        render_time: float = 7.0,
+        **options: Any,
     ) -> None:
         from ..sfm.readings import get_reading
+
+        where = type(self).__name__
+        num_options = {k_: options.pop(k_) for k_ in ("dt", "parallel", "threads") if k_ in options}
+        if isinstance(crowd, Crowd) and not isinstance(crowd, CrowdContext):  # a plain crowd: no draws
+            crowd = CrowdContext(**{f.name: getattr(crowd, f.name) for f in dataclass_fields(Crowd)})
+        groups = fold(where, options, {
+            "crowd": (crowd, CrowdContext, ("v_d", "n_agents", "sfm_params", "context", "v_d_bounds",
+                                            "n_agents_bounds")),
+            "reward": (reward, DesignReward, ("reference", "flow_weight", "overlap_weight")),
+            "episode": (episode, Episode, ("time_limit", "evac_fraction")),
+        }, extra=("dt", "parallel", "threads"))
+        #: the grouped settings (``crowd=``, ``reward=``, ``episode=``), options folded in
+        self.crowd, self.reward_settings, self.episode = groups["crowd"], groups["reward"], groups["episode"]
+        if self.crowd.params is not None:
+            raise ValueError(f"crowd.params applies to Pedestrians-v0 only; {where} takes crowd.sfm_params (a dict)")
+        v_d, n_agents, context = self.crowd.v_d, self.crowd.n_agents, self.crowd.context
+        v_d_bounds, n_agents_bounds, sfm_params = self.crowd.v_d_bounds, self.crowd.n_agents_bounds, self.crowd.sfm_params
+        reference = self.reward_settings.reference
+        flow_weight, overlap_weight = self.reward_settings.flow_weight, self.reward_settings.overlap_weight
+        time_limit, evac_fraction = self.episode.time_limit, self.episode.evac_fraction
 
         get_reading(reading)  # validate now: a name of evacgym.sfm.readings.READINGS, a Reading or a JSON path
         self.reading = reading
@@ -202,8 +215,9 @@ class DesignEnv(FrameRendering, gym.Env):
         self.flow_weight = _checks.number("flow_weight", flow_weight, 0.0)
         self.overlap_weight = _checks.number("overlap_weight", overlap_weight, 0.0)
         # the numerical choices: numerics= and the env's own dt / parallel / threads, one Numerics
-        self.numerics = given_numerics(numerics, type(self).__name__, dt=dt, parallel=bool(parallel) or None,
-                                       threads=threads)
+        self.numerics = given_numerics(numerics, where, dt=num_options.get("dt"),
+                                       parallel=bool(num_options.get("parallel")) or None,
+                                       threads=num_options.get("threads"))
         self.dt = self.numerics.dt
         self.time_limit = _checks.number("time_limit", time_limit, 0.0, 1e5, low_open=True)
         self.evac_fraction = _checks.number("evac_fraction", evac_fraction, 0.0, 1.0, low_open=True)
@@ -623,25 +637,34 @@ class VestibuleDesignEnv(DesignEnv):
     | ``action_type`` | str | ``"continuous"`` | ``"continuous"`` or ``"discrete"`` |
     | ``d_bounds``, ``w_bounds`` | (float, float) | (2, 5), (2, 14) | continuous design bounds [agent diameters] |
     | ``d_grid``, ``w_grid`` | sequence | paper grid | discrete designs |
-    | ``v_d`` | float | 6 | desired speed [m/s] (fixed context) |
-    | ``n_agents`` | int | 200 | agents (fixed context) |
-    | ``context`` | dict | None | per-episode draws of ``"v_d"`` / ``"n_agents"`` |
-    | ``v_d_bounds``, ``n_agents_bounds`` | pair | (1, 6), (10, 600) | normalisation of the observation |
+    | ``crowd`` | CrowdContext or dict | None | ``CrowdContext(v_d, n_agents, sfm_params, context, v_d_bounds, n_agents_bounds)`` (``evacgym.envs.config``; a ``Crowd`` too): the crowd and its per-episode draws (options below) |
     | ``k`` | int | 1 | evacuations (initial conditions) per step |
     | ``seed_pool`` | int or None | 30 | initial conditions are drawn from ``range(seed_pool)`` |
-    | ``reference`` | str or None | ``"paired"`` | normalise by the no-vestibule runs of the same seeds |
-    | ``flow_weight`` | float | 1.0 | weight of the flow term |
-    | ``overlap_weight`` | float | 0.5 | weight of the overlap penalty |
-    | ``dt`` | float | engine default | integration step [s] |
-    | ``time_limit`` | float | 120 | simulated time limit of each evacuation [s] |
-    | ``evac_fraction`` | float | 0.9 | fraction of the agents that must leave |
-    | ``sfm_params`` | dict | None | overrides of ``SFMParams.paper()`` |
+    | ``reward`` | DesignReward or dict | None | ``DesignReward(reference, flow_weight, overlap_weight)`` (options below) |
+    | ``episode`` | Episode or dict | None | ``Episode(time_limit, evac_fraction)``: when each evacuation ends (options below) |
     | ``reading`` | str | None | a reading of the paper's unstated choices (``evacgym.sfm.readings``: ``"spec"``, ``"paper-literal"``, ... or a reading JSON path); None: the engine's options |
-    | ``parallel`` | bool | False | numba-threaded forces |
-    | ``threads`` | int | None | threads running the step's evacuations as one batch (default: numba's, all cores) |
-    | ``numerics`` | Numerics or dict | None | the engine's numerical choices (``evacgym.sfm.Numerics`` or a dict of its fields: ``integrator``, ``dt``, ``skin``, ``far_every``, ...); ``dt``, ``parallel`` and ``threads`` above are its fields too, and one that contradicts it is an error |
+    | ``numerics`` | Numerics or dict | None | the engine's numerical choices (``evacgym.sfm.Numerics`` or a dict of its fields: ``integrator``, ``dt``, ``skin``, ``far_every``, ...); the options ``dt``, ``parallel`` and ``threads`` below are its fields too, and one that contradicts it is an error |
     | ``render_mode`` | str | None | ``"rgb_array"`` or ``"human"`` |
     | ``render_time`` | float | 7.0 | simulated time of the rendered snapshot [s] (the paper's Fig. 9) |
+
+    ``**options``: the flat keywords below, each folded into its group above (an unknown keyword
+    raises ``TypeError``; one that contradicts the group object given raises ``ValueError``):
+
+    | Option | Group | Type | Default | Description |
+    |--------|-------|------|---------|-------------|
+    | ``v_d`` | crowd | float | 6 | desired speed [m/s] (fixed context) |
+    | ``n_agents`` | crowd | int | 200 | agents (fixed context) |
+    | ``context`` | crowd | dict | None | per-episode draws of ``"v_d"`` / ``"n_agents"`` |
+    | ``v_d_bounds``, ``n_agents_bounds`` | crowd | pair | (1, 6), (10, 600) | normalisation of the observation |
+    | ``sfm_params`` | crowd | dict | None | overrides of ``SFMParams.paper()`` |
+    | ``reference`` | reward | str or None | ``"paired"`` | normalise by the no-vestibule runs of the same seeds |
+    | ``flow_weight`` | reward | float | 1.0 | weight of the flow term |
+    | ``overlap_weight`` | reward | float | 0.5 | weight of the overlap penalty |
+    | ``time_limit`` | episode | float | 120 | simulated time limit of each evacuation [s] |
+    | ``evac_fraction`` | episode | float | 0.9 | fraction of the agents that must leave |
+    | ``dt`` | numerics | float | engine default | integration step [s] |
+    | ``parallel`` | numerics | bool | False | numba-threaded forces |
+    | ``threads`` | numerics | int | None | threads running the step's evacuations as one batch (default: numba's, all cores) |
 
     ## Vectorized environment
 
@@ -657,7 +680,7 @@ class VestibuleDesignEnv(DesignEnv):
 
     def __init__(
         self,
-        layout: str = "one-door",
+        layout: str = ONE_DOOR.name,
         *,
         action_type: str = "continuous",
         d_bounds: Sequence[float] | None = None,
@@ -666,7 +689,7 @@ class VestibuleDesignEnv(DesignEnv):
         w_grid: Sequence[float] = PAPER_W_GRID,
         **common: Any,
     ) -> None:
-        self.layout_kind = _checks.choice("layout", layout, ("one-door", "two-door"))
+        self.layout_kind = _checks.choice("layout", layout, (ONE_DOOR.name, TWO_DOOR.name))
         family = get_family(layout)
         d_par, w_par = family.param("d"), family.param("w")
         d_max, w_max = d_par.limits[1], w_par.limits[1]
