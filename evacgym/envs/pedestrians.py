@@ -31,8 +31,10 @@ from .._seeds import MAX_SEED
 from ..sfm import DEFAULT_DT, LAYOUT_KINDS, ROUTING_RULES, Layout, SFMParams, Simulation, make_layout
 from ..sfm.numerics import Numerics, given_numerics
 from ..sfm.routing import routing_code
+from ..sfm.paper_families import BARE_ROOM
 from . import _checks
 from . import _pedestrian_obs as _obs
+from .config import Crowd, PedestrianEpisode, PedestrianReward, Sensing, Steering, fold
 
 __all__ = ["PedestrianEvacuationEnv", "parallel_env", "env", "ACTION_TYPES", "HEADING_MODES", "INFO_KEYS"]
 
@@ -175,23 +177,34 @@ class PedestrianEvacuationEnv(ParallelEnv):
     | ``layout`` | str or Layout | ``"none"`` | a registered scene family (the paper's ``"none"``, ``"one-door"``, ``"two-door"``, …) or any :class:`~evacgym.sfm.Layout` |
     | ``d``, ``w`` | float | layout's | vestibule width and door width in agent diameters (``make_layout``) |
     | ``design`` | dict | None | the other parameters of a registered scene family (``layout`` names any family) |
-    | ``v_d`` | float | 6.0 | desired speed [m/s], in (0, 50] |
-    | ``n_agents`` | int | 200 | pedestrians, in [1, 2000] |
-    | ``dt`` | float | engine default | engine step [s]; by default the engine's, shrunk if needed so that ``control_dt`` is a whole number of steps |
     | ``control_dt`` | float | 0.1 | control interval [s], a multiple of ``dt`` |
-    | ``numerics`` | Numerics or dict | None | the engine's numerical choices (``evacgym.sfm.Numerics`` or a dict of its fields: ``integrator``, ``skin``, ...); its ``dt`` is the step when given (a Numerics always gives one), and ``dt`` above contradicting it is an error |
-    | ``max_cycles`` | int | 3000 | control intervals before truncation |
-    | ``evac_fraction`` | float | 1.0 | truncate once this fraction left, in (0, 1] |
     | ``action_type`` | str | ``"continuous"`` | ``"continuous"`` or ``"discrete"`` |
-    | ``heading`` | str | ``"relative"`` | ``"relative"`` (to ``ê_d``, route-frame observations) or ``"absolute"`` |
-    | ``max_turn`` | float | π/2 | largest relative heading [rad], in (0, π] |
-    | ``n_headings`` | int | 7 | discrete headings (odd when relative) |
-    | ``k_neighbours``, ``n_walls`` | int | 6, 4 | neighbours and wall segments observed |
-    | ``sensing_radius`` | float | 5.0 | how far neighbours and walls are seen [m] |
-    | ``evac_bonus``, ``time_penalty``, ``overlap_penalty`` | float | 1, 0.1, 1 | reward weights (≥ 0) |
-    | ``routing`` | str | the family's | the engine's routing rule (with ``"field"`` the desired direction follows the floor field; the observed target stays the stage's nearest door) |
-    | ``params`` | SFMParams | paper's at ``v_d`` | full model parameters (overrides ``v_d``) |
+    | ``crowd`` | Crowd or dict | None | ``Crowd(v_d, n_agents, params=...)`` (``evacgym.envs.config``): the crowd (options below) |
+    | ``steering`` | Steering or dict | None | ``Steering(routing, heading, max_turn, n_headings)``: how an action becomes a heading (options below) |
+    | ``sensing`` | Sensing or dict | None | ``Sensing(k_neighbours, n_walls, sensing_radius)``: what an agent observes (options below) |
+    | ``reward`` | PedestrianReward or dict | None | ``PedestrianReward(evac_bonus, time_penalty, overlap_penalty)`` (options below) |
+    | ``episode`` | PedestrianEpisode or dict | None | ``PedestrianEpisode(max_cycles, evac_fraction)``: truncation (options below) |
+    | ``numerics`` | Numerics or dict | None | the engine's numerical choices (``evacgym.sfm.Numerics`` or a dict of its fields: ``integrator``, ``skin``, ...); its ``dt`` is the step when given (a Numerics always gives one), and the option ``dt`` contradicting it is an error |
     | ``render_mode`` | str | None | ``"rgb_array"`` (numpy picture) or ``"human"`` (matplotlib window) |
+
+    ``**options``: the flat keywords below, each folded into its group above (an unknown keyword
+    raises ``TypeError``; one that contradicts the group object given raises ``ValueError``):
+
+    | Option | Group | Type | Default | Description |
+    | --- | --- | --- | --- | --- |
+    | ``v_d`` | crowd | float | 6.0 | desired speed [m/s], in (0, 50] |
+    | ``n_agents`` | crowd | int | 200 | pedestrians, in [1, 2000] |
+    | ``params`` | crowd | SFMParams | paper's at ``v_d`` | full model parameters (overrides ``v_d``) |
+    | ``routing`` | steering | str | the family's | the engine's routing rule (with ``"field"`` the desired direction follows the floor field; the observed target stays the stage's nearest door) |
+    | ``heading`` | steering | str | ``"relative"`` | ``"relative"`` (to ``ê_d``, route-frame observations) or ``"absolute"`` |
+    | ``max_turn`` | steering | float | π/2 | largest relative heading [rad], in (0, π] |
+    | ``n_headings`` | steering | int | 7 | discrete headings (odd when relative) |
+    | ``k_neighbours``, ``n_walls`` | sensing | int | 6, 4 | neighbours and wall segments observed |
+    | ``sensing_radius`` | sensing | float | 5.0 | how far neighbours and walls are seen [m] |
+    | ``evac_bonus``, ``time_penalty``, ``overlap_penalty`` | reward | float | 1, 0.1, 1 | reward weights (≥ 0) |
+    | ``max_cycles`` | episode | int | 3000 | control intervals before truncation |
+    | ``evac_fraction`` | episode | float | 1.0 | truncate once this fraction left, in (0, 1] |
+    | ``dt`` | numerics | float | engine default | engine step [s]; by default the engine's, shrunk if needed so that ``control_dt`` is a whole number of steps |
 
     ## Version History
 
@@ -207,32 +220,44 @@ class PedestrianEvacuationEnv(ParallelEnv):
 
     def __init__(
         self,
-        layout: str | Layout = "none",
+        layout: str | Layout = BARE_ROOM.name,
         d: float | None = None,
         w: float | None = None,
-        v_d: float = 6.0,
-        n_agents: int = 200,
         *,
-        dt: float | None = None,
         control_dt: float = 0.1,
-        max_cycles: int = 3000,
-        evac_fraction: float = 1.0,
         action_type: str = "continuous",
-        heading: str = "relative",
-        max_turn: float = math.pi / 2,
-        n_headings: int = 7,
-        k_neighbours: int = 6,
-        n_walls: int = 4,
-        sensing_radius: float = 5.0,
-        evac_bonus: float = 1.0,
-        time_penalty: float = 0.1,
-        overlap_penalty: float = 1.0,
-        routing: str | None = None,
-        params: SFMParams | None = None,
-        render_mode: str | None = None,
+        crowd: "Crowd | dict | None" = None,
+        steering: "Steering | dict | None" = None,
+        sensing: "Sensing | dict | None" = None,
+        reward: "PedestrianReward | dict | None" = None,
+        episode: "PedestrianEpisode | dict | None" = None,
         numerics: "Numerics | dict | None" = None,
         design: dict | None = None,
+        render_mode: str | None = None,
+        **options: Any,
     ) -> None:
+        dt = options.pop("dt", None)
+        groups = fold("PedestrianEvacuationEnv", options, {
+            "crowd": (crowd, Crowd, ("v_d", "n_agents", "params")),
+            "steering": (steering, Steering, ("routing", "heading", "max_turn", "n_headings")),
+            "sensing": (sensing, Sensing, ("k_neighbours", "n_walls", "sensing_radius")),
+            "reward": (reward, PedestrianReward, ("evac_bonus", "time_penalty", "overlap_penalty")),
+            "episode": (episode, PedestrianEpisode, ("max_cycles", "evac_fraction")),
+        }, extra=("dt",))
+        #: the grouped settings (``crowd=``, ``steering=``, ``sensing=``, ``reward=``, ``episode=``), options folded in
+        self.crowd, self.steering, self.sensing = groups["crowd"], groups["steering"], groups["sensing"]
+        self.reward_settings, self.episode = groups["reward"], groups["episode"]
+        if self.crowd.sfm_params is not None:
+            raise ValueError("crowd.sfm_params applies to DoorControl and Design; Pedestrians-v0 takes crowd.params "
+                             "(an SFMParams)")
+        v_d, n_agents, params = self.crowd.v_d, self.crowd.n_agents, self.crowd.params
+        routing, heading = self.steering.routing, self.steering.heading
+        max_turn, n_headings = self.steering.max_turn, self.steering.n_headings
+        k_neighbours, n_walls, sensing_radius = self.sensing.k_neighbours, self.sensing.n_walls, self.sensing.sensing_radius
+        evac_bonus, time_penalty = self.reward_settings.evac_bonus, self.reward_settings.time_penalty
+        overlap_penalty = self.reward_settings.overlap_penalty
+        max_cycles, evac_fraction = self.episode.max_cycles, self.episode.evac_fraction
+
         if isinstance(layout, Layout):  # any engine geometry
             if design:
                 raise ValueError("design applies to a scene family by name, not to a Layout")
