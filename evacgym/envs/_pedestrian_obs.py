@@ -27,6 +27,7 @@ The neighbour search is brute force over the active slots, ``O(N²)`` per call: 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -34,7 +35,8 @@ import numpy as np
 from ..sfm.forces import closest_on_segment
 from ..sfm.routing import door_target
 
-__all__ = ["obs_layout", "obs_bounds", "build_observations", "route_targets", "rasterise"]
+__all__ = ["obs_layout", "obs_bounds", "build_observations", "route_targets", "rasterise", "ObsAgents", "ObsSizes",
+           "ObsScales"]
 
 #: Scale of the target vector [m] (the room is 20 m across).
 TARGET_SCALE = 10.0
@@ -134,18 +136,53 @@ def _clip(v, lo, hi):
     return min(hi, max(lo, v))
 
 
+class ObsAgents(NamedTuple):
+    """The active slots observed (``Simulation.active()``), each ``(n,)``; ``overlap`` is ``o_i`` [m]."""
+
+    x: np.ndarray
+    y: np.ndarray
+    vx: np.ndarray
+    vy: np.ndarray
+    stage: np.ndarray
+    overlap: np.ndarray
+
+
+class ObsSizes(NamedTuple):
+    """Integer settings: the layout's stages, neighbours and walls observed, and the frame
+    (1 = route frame, ``ê_d`` along +x; 0 = room axes)."""
+
+    n_stages: int
+    k_nb: int
+    n_wall_obs: int
+    frame: int
+
+
+class ObsScales(NamedTuple):
+    """Scales and bounds: sensing radius [m], desired speed [m/s], agent radius [m], and the
+    velocity, target and overlap bounds of the observation box."""
+
+    r_sense: float
+    v_d: float
+    radius: float
+    v_bound: float
+    target_bound: float
+    overlap_bound: float
+
+
 @nb.njit(cache=True)
-def build_observations(x, y, vx, vy, stage, overlap, route, n_stages, walls, k_nb, n_wall_obs,
-                       r_sense, v_d, radius, frame, v_bound, target_bound, overlap_bound, out):
+def build_observations(agents, route, walls, sizes, scales, out):
     """Fill ``out (n, 6 + 5 k_nb + 3 n_wall_obs)`` (float32) with the observation of every slot.
 
     Args:
-        x, y, vx, vy, stage: active slots (``Simulation.active()``), ``(n,)``.
-        overlap: ``o_i`` per slot [m], ``(n,)``.
+        agents: :class:`ObsAgents` (``x, y, vx, vy, stage, overlap``), each ``(n,)``.
         route: ``(n, 4)`` from :func:`route_targets`.
         walls: ``(M, 4)`` wall segments [m].
-        frame: 1 = route frame (``ê_d`` along +x), 0 = room axes.
+        sizes: :class:`ObsSizes` (``n_stages, k_nb, n_wall_obs, frame``).
+        scales: :class:`ObsScales` (``r_sense, v_d, radius, v_bound, target_bound, overlap_bound``).
     """
+    x, y, vx, vy, stage, overlap = agents
+    n_stages, k_nb, n_wall_obs, frame = sizes
+    r_sense, v_d, radius, v_bound, target_bound, overlap_bound = scales
     n = x.shape[0]
     n_walls = walls.shape[0]
     rs2 = r_sense * r_sense

@@ -560,10 +560,12 @@ class PedestrianEvacuationEnv(ParallelEnv):
         _obs.route_targets(a["x"], a["y"], a["stage"], sim.door_segments, self._door_nrm, self._door_stage,
                            self.layout.n_stages, self.params.radius, self._rule, route)
         out = np.empty((n, self.obs_dim), dtype=np.float32)
-        _obs.build_observations(a["x"], a["y"], a["vx"], a["vy"], a["stage"], over_slot, route, self.layout.n_stages,
-                                sim.walls, self.k_neighbours, self.n_walls, self.sensing_radius, self.v_d,
-                                self.params.radius, 1 if self.heading == "relative" else 0, self.v_bound,
-                                self.target_bound, self.overlap_bound, out)
+        agents = _obs.ObsAgents(a["x"], a["y"], a["vx"], a["vy"], a["stage"], over_slot)
+        sizes = _obs.ObsSizes(int(self.layout.n_stages), self.k_neighbours, self.n_walls,
+                              1 if self.heading == "relative" else 0)
+        scales = _obs.ObsScales(float(self.sensing_radius), float(self.v_d), float(self.params.radius),
+                                float(self.v_bound), float(self.target_bound), float(self.overlap_bound))
+        _obs.build_observations(agents, route, sim.walls, sizes, scales, out)
         obs = np.zeros((self.n_agents, self.obs_dim), dtype=np.float32)
         obs[a["id"]] = out
         over = np.zeros(self.n_agents)
