@@ -606,7 +606,9 @@ def run_html(runs: Sequence[tuple[str, Layout, Any]], *, fps: float | None = DEF
 # ---------------------------------------------------------------------------------------- CLI
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The ``evacgym view`` flags."""
-    p.add_argument("--family", default="one-door", help="scene family by name (default one-door)")
+    from .sfm.paper_families import ONE_DOOR
+
+    p.add_argument("--family", default=ONE_DOOR.name, help="scene family by name (default one-door)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="a family parameter (repeat; the others take the family's defaults)")
     p.add_argument("--compare-param", dest="compare_param", action="append", default=[], metavar="NAME=VALUE",

@@ -117,13 +117,14 @@ class DesignProblem:
 
     def __post_init__(self) -> None:
         from ..sfm import get_family
+        from ..sfm.paper_families import ONE_DOOR
 
         set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731 - frozen
         if self.family is not None and self.layout is not None and self.family != self.layout:
             raise ValueError(f"family and layout name the same thing; got family={self.family!r}, "
                              f"layout={self.layout!r}")
         try:
-            fam = get_family(self.family or self.layout or "one-door")
+            fam = get_family(self.family or self.layout or ONE_DOOR.name)
         except ValueError as exc:
             raise ValueError(f"family: {exc}") from None
         if not fam.params:

@@ -115,12 +115,15 @@ def grid_search(
         executor: an executor of :mod:`evacgym.runs.executors` (any object with its interface); otherwise ``scheduler``
             (Dask address) or ``workers`` local processes (``0``: this process).
     """
-    if layout not in ("none", "one-door", "two-door"):
-        raise ValueError(f"layout must be one of ('none', 'one-door', 'two-door'), got {layout!r}")
+    from ..sfm.paper_families import BARE_ROOM, PAPER_FAMILIES
+
+    paper = tuple(f.name for f in PAPER_FAMILIES)
+    if layout not in paper:
+        raise ValueError(f"layout must be one of {paper}, got {layout!r}")
     m = {"layout": layout, "w": list(w) if not isinstance(w, str) else w, "v_d": v_d, "n": n_agents,
          "seeds": list(seeds) if not isinstance(seeds, (int, str)) else seeds, "seed_base": seed_base,
          "time_limit": time_limit, "options": dict(options or {})}
-    if layout != "none":
+    if layout != BARE_ROOM.name:
         m["d"] = list(d) if not isinstance(d, str) else d
     else:
         m["none_w"] = m["w"]

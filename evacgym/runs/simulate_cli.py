@@ -23,11 +23,12 @@ from .._cliargs import MAX_SEED, int_arg, real_arg
 from ..sfm import LAYOUT_KINDS, ROUTING_RULES, Scenario, SFMParams, make_layout, simulate
 from ..sfm.initial import max_agents
 from ..sfm.integrate import INTEGRATORS
+from ..sfm.paper_families import BARE_ROOM
 from ..sfm.simulate import DEFAULT_DT, DEFAULT_INTEGRATOR
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--layout", choices=LAYOUT_KINDS, default="none", help="scene (default: none)")
+    p.add_argument("--layout", choices=LAYOUT_KINDS, default=BARE_ROOM.name, help="scene (default: none)")
     p.add_argument("--d", type=real_arg(0, 1e3, low_open=True), default=None, help="vestibule width, agent diameters (default 4)")
     p.add_argument("--w", type=real_arg(0, 1e3, low_open=True), default=None,
                    help="vestibule door width, agent diameters (default 6 one-door, 8 two-door; exit width for none, 4)")

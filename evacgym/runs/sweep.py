@@ -674,7 +674,9 @@ def grid_from_mapping(m: Mapping[str, Any], defaults: Mapping[str, Any] | None =
                 return merged[n]
         return default
 
-    layouts = _parse_layouts(pick("family", "layout", "layouts", default="none"))
+    from ..sfm.paper_families import BARE_ROOM
+
+    layouts = _parse_layouts(pick("family", "layout", "layouts", default=BARE_ROOM.name))
     raw_params = pick("params", default={})
     if not isinstance(raw_params, Mapping):
         raise ValueError(f"params must be a table/object of family parameters (NAME = VALUES), got "

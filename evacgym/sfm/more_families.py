@@ -88,7 +88,7 @@ OBSTACLE = SceneFamily(
     description="the bare room with a round pillar in front of the exit (distance, offset, radius)",
     blocking_kinds=("exit",),
     density_region="front",
-    reference=("none", {"w": 4.0}),
+    reference=(paper_families.BARE_ROOM.name, {"w": 4.0}),
 )
 
 
@@ -151,7 +151,7 @@ FREE_VESTIBULE = SceneFamily(
     blocking_kinds=("exit", "vestibule_door"),
     density_region="inner_vestibule",
     sliding_doors=("vestibule", "vestibule_2"),  # the second only when w2 >= 1
-    reference=("none", {"w": 4.0}),
+    reference=(paper_families.BARE_ROOM.name, {"w": 4.0}),
 )
 
 

@@ -25,6 +25,7 @@ from .neighbours import Grid, build_cells, make_grid, wall_cells
 from .verlet_list import list_capacity
 from .numerics import (ACCURATE_FAST, DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_SKIN, NUMERICS_FIELDS, PAPER_DT,
                        WALL_LOOKUPS, Numerics, resolve_numerics)
+from .paper_families import BARE_ROOM
 from .params import SFMParams
 from .readings import Reading, get_reading
 from .routing import door_geometry, routing_code, stage_doors
@@ -57,7 +58,7 @@ class Scenario:
             they make :meth:`values`. Stored as sorted ``(name, value)`` pairs, so a Scenario hashes.
     """
 
-    layout: str = "none"
+    layout: str = BARE_ROOM.name
     d: float | None = None
     w: float | None = None
     v_d: float = 6.0

@@ -281,7 +281,9 @@ def train(
 # ------------------------------------------------------------------------------------- CLI
 def add_env_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("environment (VestibuleDesign-v0)")
-    g.add_argument("--layout", default="one-door", choices=["one-door", "two-door"])
+    from ..sfm.paper_families import ONE_DOOR, TWO_DOOR
+
+    g.add_argument("--layout", default=ONE_DOOR.name, choices=[ONE_DOOR.name, TWO_DOOR.name])
     g.add_argument("--n-agents", type=int, default=60, help="agents (default 60; the paper: 200)")
     g.add_argument("--vd", type=float, default=6.0, help="desired speed [m/s] (default 6)")
     g.add_argument("--dt", type=float, default=None, help="engine step [s] (default: the env's, the engine's DEFAULT_DT)")

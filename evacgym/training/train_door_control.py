@@ -190,12 +190,14 @@ def train(
 # ------------------------------------------------------------------------------------- CLI
 def add_env_arguments(p: argparse.ArgumentParser, prefix: str = "", layouts: bool = False) -> None:
     """The env's options; ``layouts=True``: ``--{prefix}layout`` is a comma-separated list (default both)."""
+    from ..sfm.paper_families import ONE_DOOR, TWO_DOOR
+
     g = p.add_argument_group("environment (DoorControl-v1)")
     if layouts:
-        g.add_argument(f"--{prefix}layout", default="one-door,two-door",
+        g.add_argument(f"--{prefix}layout", default=f"{ONE_DOOR.name},{TWO_DOOR.name}",
                        help="comma-separated layouts, each compared on its own (default one-door,two-door)")
     else:
-        g.add_argument(f"--{prefix}layout", default="one-door", choices=["one-door", "two-door"])
+        g.add_argument(f"--{prefix}layout", default=ONE_DOOR.name, choices=[ONE_DOOR.name, TWO_DOOR.name])
     g.add_argument(f"--{prefix}d", type=float, default=4.0, help="vestibule width [agent diameters] (4)")
     g.add_argument(f"--{prefix}w", type=float, default=14.0, help="door width when fully open [agent diameters] (14)")
     g.add_argument(f"--{prefix}n-agents", type=int, default=200, help="agents (default 200, the env's and the paper's)")

@@ -385,7 +385,9 @@ def train(
 # ------------------------------------------------------------------------------------- CLI
 def add_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("scene")
-    g.add_argument("--layout", default="none", choices=["none", "one-door", "two-door"])
+    from ..sfm.paper_families import BARE_ROOM, PAPER_FAMILIES
+
+    g.add_argument("--layout", default=BARE_ROOM.name, choices=[f.name for f in PAPER_FAMILIES])
     g.add_argument("--d", type=float, default=None, help="vestibule width [agent diameters]")
     g.add_argument("--w", type=float, default=None, help="vestibule door width [agent diameters]")
     g.add_argument("--vd", type=float, default=6.0, help="desired speed [m/s] (default 6)")
