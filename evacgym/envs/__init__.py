@@ -4,7 +4,12 @@
   closed vestibule's geometry ``(d, w)``, one evacuation per step;
 * ``evacgym/DoorControl-v1`` — :class:`~evacgym.envs.door_control.DoorControlEnv`: slide the
   vestibule doors open and shut every 0.5 s of an evacuation;
-* :mod:`evacgym.envs.render` — frames coloured by overlap, a window, GIF/MP4 saving.
+* :mod:`evacgym.envs.render` — frames coloured by overlap, a window, GIF/MP4 saving;
+* the grouped settings the environments take (``reward=``, ``crowd=``, ``episode=``, ...):
+  :class:`Crowd`, :class:`CrowdContext`, :class:`Episode`, :class:`TimeReward`,
+  :class:`EvacuatedReward`, :class:`DesignReward`, :class:`DoorMotion`, :class:`PedestrianReward`,
+  :class:`PedestrianEpisode`, :class:`Steering`, :class:`Sensing` (small frozen dataclasses; every
+  field is also a flat keyword option of the envs that use it).
 
 Names are resolved lazily, so importing this package loads neither the engine's numba kernels
 nor matplotlib.
@@ -23,6 +28,9 @@ _LAZY = {
     "save_video": "evacgym.envs.render",
     "record_episode": "evacgym.envs.render",
     "SceneRenderer": "evacgym.envs.render",
+    **{name: "evacgym.envs._config" for name in (
+        "Crowd", "CrowdContext", "Episode", "TimeReward", "EvacuatedReward", "DesignReward", "DoorMotion",
+        "PedestrianReward", "PedestrianEpisode", "Steering", "Sensing")},
 }
 
 __all__ = sorted(_LAZY)

@@ -20,7 +20,7 @@ from ..sfm.numerics import Numerics, given_numerics
 from ..sfm.batch import simulate_many
 from ..sfm.paper_families import ONE_DOOR, TWO_DOOR
 from . import _checks
-from .config import Crowd, CrowdContext, DesignReward, Episode, fold
+from ._config import Crowd, CrowdContext, DesignReward, Episode, fold
 from .rewards import OVERLAP_FLOOR, design_reward, effective_flow
 from .render import FrameRendering
 
@@ -637,7 +637,7 @@ class VestibuleDesignEnv(DesignEnv):
     | ``action_type`` | str | ``"continuous"`` | ``"continuous"`` or ``"discrete"`` |
     | ``d_bounds``, ``w_bounds`` | (float, float) | (2, 5), (2, 14) | continuous design bounds [agent diameters] |
     | ``d_grid``, ``w_grid`` | sequence | paper grid | discrete designs |
-    | ``crowd`` | CrowdContext or dict | None | ``CrowdContext(v_d, n_agents, sfm_params, context, v_d_bounds, n_agents_bounds)`` (``evacgym.envs.config``; a ``Crowd`` too): the crowd and its per-episode draws (options below) |
+    | ``crowd`` | CrowdContext or dict | None | ``CrowdContext(v_d, n_agents, sfm_params, context, v_d_bounds, n_agents_bounds)`` (``evacgym.envs``; a ``Crowd`` too): the crowd and its per-episode draws (options below) |
     | ``k`` | int | 1 | evacuations (initial conditions) per step |
     | ``seed_pool`` | int or None | 30 | initial conditions are drawn from ``range(seed_pool)`` |
     | ``reward`` | DesignReward or dict | None | ``DesignReward(reference, flow_weight, overlap_weight)`` (options below) |

@@ -22,7 +22,7 @@ from ..sfm.paper_families import ONE_DOOR
 from . import _checks
 from .render import FrameRendering
 from ._doors import VestibuleDoors, approach, misplaced_agents
-from .config import Crowd, DoorMotion, Episode, EvacuatedReward, TimeReward, _merge, fold
+from ._config import Crowd, DoorMotion, Episode, EvacuatedReward, TimeReward, _merge, fold
 
 __all__ = ["DoorControlEnv", "DENSITY_SCALE", "FLOW_SCALE", "REWARDS"]
 
@@ -202,7 +202,7 @@ class DoorControlEnv(FrameRendering, gym.Env):
     | ``control_interval`` | float | 0.5 | simulated seconds per env step |
     | ``action_type`` | str | ``"continuous"`` | ``"continuous"`` or ``"discrete"`` |
     | ``initial_opening`` | float or sequence | 1.0 | openings at reset, in ``[0, 1]`` |
-    | ``reward`` | str or object | ``"time"`` | ``"time"`` / ``TimeReward(time_scale, overlap_weight)`` (evacuation time and overlap) or ``"evacuated"`` / ``EvacuatedReward(evac_weight, overlap_weight, time_weight)`` (see Rewards; ``evacgym.envs.config``) |
+    | ``reward`` | str or object | ``"time"`` | ``"time"`` / ``TimeReward(time_scale, overlap_weight)`` (evacuation time and overlap) or ``"evacuated"`` / ``EvacuatedReward(evac_weight, overlap_weight, time_weight)`` (see Rewards; ``evacgym.envs``) |
     | ``crowd`` | Crowd or dict | None | ``Crowd(v_d, n_agents, sfm_params)``: the crowd (options ``v_d``, ``n_agents``, ``sfm_params`` below) |
     | ``panels`` | DoorMotion or dict | None | ``DoorMotion(panel_speed, panel_update, front_depth, reroute_closed)``: the door leaves (options below) |
     | ``episode`` | Episode or dict | None | ``Episode(time_limit, evac_fraction)``: when the episode ends (options below) |

@@ -34,7 +34,7 @@ from ..sfm.routing import routing_code
 from ..sfm.paper_families import BARE_ROOM
 from . import _checks
 from . import _pedestrian_obs as _obs
-from .config import Crowd, PedestrianEpisode, PedestrianReward, Sensing, Steering, fold
+from ._config import Crowd, PedestrianEpisode, PedestrianReward, Sensing, Steering, fold
 
 __all__ = ["PedestrianEvacuationEnv", "parallel_env", "env", "ACTION_TYPES", "HEADING_MODES", "INFO_KEYS"]
 
@@ -179,7 +179,7 @@ class PedestrianEvacuationEnv(ParallelEnv):
     | ``design`` | dict | None | the other parameters of a registered scene family (``layout`` names any family) |
     | ``control_dt`` | float | 0.1 | control interval [s], a multiple of ``dt`` |
     | ``action_type`` | str | ``"continuous"`` | ``"continuous"`` or ``"discrete"`` |
-    | ``crowd`` | Crowd or dict | None | ``Crowd(v_d, n_agents, params=...)`` (``evacgym.envs.config``): the crowd (options below) |
+    | ``crowd`` | Crowd or dict | None | ``Crowd(v_d, n_agents, params=...)`` (``evacgym.envs``): the crowd (options below) |
     | ``steering`` | Steering or dict | None | ``Steering(routing, heading, max_turn, n_headings)``: how an action becomes a heading (options below) |
     | ``sensing`` | Sensing or dict | None | ``Sensing(k_neighbours, n_walls, sensing_radius)``: what an agent observes (options below) |
     | ``reward`` | PedestrianReward or dict | None | ``PedestrianReward(evac_bonus, time_penalty, overlap_penalty)`` (options below) |

@@ -1,4 +1,5 @@
-"""Small frozen settings objects of the environments, and the folding of keyword options into them.
+"""Small frozen settings objects of the environments (exported by :mod:`evacgym.envs`), and the
+folding of keyword options into them.
 
 An environment takes a few grouped settings (``reward=``, ``crowd=``, ``episode=``, ...) instead of
 a long flat list of keywords, as Jumanji's environments take a ``reward_fn``. Every flat keyword of
@@ -15,7 +16,7 @@ the keyword, e.g. ``n_agents``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 from typing import Any, Mapping, Sequence
 
 __all__ = ["Crowd", "CrowdContext", "Episode", "TimeReward", "EvacuatedReward", "DesignReward", "DoorMotion",
@@ -184,8 +185,3 @@ def fold(where: str, options: Mapping[str, Any], groups: Mapping[str, tuple[Any,
     for g, (given, cls, kws) in groups.items():
         out[g] = _merge(where, g, given, cls, {k: options[k] for k in kws if k in options})
     return out
-
-
-def with_fields(obj: Any, **changes: Any) -> Any:
-    """A copy of a settings object with ``changes``."""
-    return replace(obj, **changes)
