@@ -157,7 +157,7 @@ def _merge(where: str, group: str, given: Any, cls: type, values: Mapping[str, A
                 raise ValueError(f"{where}(): {k}={v!r} conflicts with {group}[{k!r}]={given[k]!r}; give {k} in one place")
         return cls(**{**given, **values})
     if not isinstance(given, cls):
-        raise TypeError(f"{where}(): {group} must be a {cls.__name__}, a dict of its fields or None, "
+        raise TypeError(f"{where}(): {group} must be {cls.__name__}(...), a dict of its fields or None, "
                         f"got {type(given).__name__}")
     for k, v in values.items():
         if getattr(given, k) != v:
