@@ -35,6 +35,7 @@ other processes share the cores (15× measured on a loaded 2-core machine).
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass, fields
 import math
 import os
 from typing import Any, Iterable, Mapping
@@ -155,3 +156,48 @@ def resume_conflict(old: Mapping[str, Any], new: Mapping[str, Any], keys: Iterab
         if _canonical(old.get(key)) != _canonical(new.get(key)):
             return key
     return None
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """How a training runs (not what it learns): the trainers' ``run=`` group.
+
+    Attributes:
+        progress: SB3's progress bar.
+        device: torch device (``"cpu"``).
+        verbose: SB3's verbosity (0: quiet).
+        quiet: no summary lines from the trainer.
+        torch_threads: torch's threads (:func:`setup_torch`: default ``$EVACGYM_TORCH_THREADS`` or 1).
+        subproc: ``SubprocVecEnv`` instead of ``DummyVecEnv`` (the design and door trainers).
+        resume: continue from the latest checkpoint in ``out`` (the design and door trainers).
+    """
+
+    progress: bool = True
+    device: str = "cpu"
+    verbose: int = 0
+    quiet: bool = False
+    torch_threads: int | None = None
+    subproc: bool = False
+    resume: bool = True
+
+    @classmethod
+    def resolve(cls, run: "RunSettings | None", options: Mapping[str, Any], where: str,
+                allowed: Iterable[str] = ()) -> tuple["RunSettings", dict]:
+        """``run`` with the flat keywords of ``options`` folded in (a keyword that contradicts a given
+        ``run`` is a one-line ``ValueError``), and the options left for ``allowed`` other groups.
+        Any other keyword is a one-line ``TypeError`` naming it."""
+        names = {f.name for f in fields(cls)}
+        flat = {k: v for k, v in options.items() if k in names}
+        rest = {k: v for k, v in options.items() if k not in names}
+        unknown = sorted(set(rest) - set(allowed))
+        if unknown:
+            raise TypeError(f"{where}() got unknown keyword(s) {', '.join(map(repr, unknown))}; its run options "
+                            f"are {', '.join(sorted(names))}" + (f" and {', '.join(sorted(allowed))}" if allowed else ""))
+        if run is None:
+            return cls(**flat), rest
+        if not isinstance(run, cls):
+            raise ValueError(f"run must be a RunSettings, got {type(run).__name__}")
+        for k, v in flat.items():
+            if getattr(run, k) != v:
+                raise ValueError(f"{where}(): {k}={v!r} conflicts with run.{k}={getattr(run, k)!r}; give it in one place")
+        return run, rest

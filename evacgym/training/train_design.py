@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import add_torch_threads_argument, env_section, resume_conflict, setup_torch
+from .config import RunSettings, add_torch_threads_argument, env_section, resume_conflict, setup_torch
 
 __all__ = ["train", "add_arguments", "run", "EVAL_SEED_BASE", "latest_checkpoint", "write_json",
            "HeldOutSeeds"]
@@ -159,18 +159,15 @@ def train(
     eval_freq: int = 50,
     eval_episodes: int = 3,
     checkpoint_every: int = 50,
-    subproc: bool = False,
-    resume: bool = True,
-    progress: bool = True,
-    device: str = "cpu",
-    verbose: int = 0,
-    quiet: bool = False,
-    torch_threads: int | None = None,
+    run: RunSettings | None = None,
+    **options: Any,
 ) -> dict:
     """Train ``algo`` on ``VestibuleDesign-v0(**env_kwargs)`` for ``timesteps`` env steps in total
     (each one design evaluated on ``k`` seeds); see the module doc for the output. Returns ``result.json``.
-    ``torch_threads``: torch's threads (:func:`evacgym.training.config.setup_torch`: default
-    ``$EVACGYM_TORCH_THREADS`` or 1), recorded in ``config.json``."""
+    ``run``: how it runs (:class:`evacgym.training.config.RunSettings`: ``progress``, ``device``,
+    ``verbose``, ``quiet``, ``torch_threads``, ``subproc``, ``resume``), or those as flat keywords
+    (``**options``). ``torch_threads``: torch's threads (:func:`evacgym.training.config.setup_torch`:
+    default ``$EVACGYM_TORCH_THREADS`` or 1), recorded in ``config.json``."""
     import gymnasium as gym
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
@@ -181,6 +178,8 @@ def train(
 
     import evacgym  # noqa: F401 - registers the envs
 
+    rs, _ = RunSettings.resolve(run, options, "train_design.train")
+    subproc, resume, progress, device, verbose, quiet = rs.subproc, rs.resume, rs.progress, rs.device, rs.verbose, rs.quiet
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
     for name, v, lo in (("timesteps", timesteps, 1), ("n_envs", n_envs, 1), ("eval_freq", eval_freq, 0),
@@ -195,7 +194,7 @@ def train(
     h.update(hyper or {})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    threads = setup_torch(torch_threads)
+    threads = setup_torch(rs.torch_threads)
 
     probe = gym.make(ENV_ID, **env_kwargs).unwrapped  # validates the kwargs
     k, pool = probe.k, probe.seed_pool

@@ -17,6 +17,8 @@ torch and stable-baselines3 are imported inside functions only.
 
 from __future__ import annotations
 
+from typing import Any
+
 import argparse
 import importlib.util
 import json
@@ -28,7 +30,7 @@ from pathlib import Path
 from ..agents.door_controllers import DOOR_EVAL_SEED_BASE as EVAL_SEED_BASE
 from ..agents.door_controllers import evaluate_controller, summarize
 from ..envs.door_control import REWARDS
-from .config import add_torch_threads_argument, env_section, episode_steps, resume_conflict, setup_torch
+from .config import RunSettings, add_torch_threads_argument, env_section, episode_steps, resume_conflict, setup_torch
 from .train_design import HeldOutSeeds, _hyper, _json_default, _versions, latest_checkpoint, write_json
 
 __all__ = ["train", "add_arguments", "run", "EVAL_SEED_BASE", "env_kwargs_from", "ENV_ID"]
@@ -74,20 +76,16 @@ def train(
     eval_freq: int = 512,
     eval_episodes: int = 3,
     checkpoint_every: int = 512,
-    subproc: bool = False,
-    resume: bool = True,
-    progress: bool = True,
-    device: str = "cpu",
-    verbose: int = 0,
-    quiet: bool = False,
-    torch_threads: int | None = None,
+    run: RunSettings | None = None,
+    **options: Any,
 ) -> dict:
     """Train PPO on ``DoorControl-v1(**env_kwargs)`` for ``timesteps`` control steps in total.
 
     ``env_kwargs`` without ``dt`` use the env's default step (recorded in ``config.json``'s ``env``
     section, which ``gymnasium.make(**config["env"])`` rebuilds). The envs are made with
     ``max_episode_steps`` = the env's own episode length (so ``time_limit`` ends the episodes, not the
-    registered 240 steps). ``torch_threads``: torch's threads
+    registered 240 steps). ``run``: how it runs (:class:`evacgym.training.config.RunSettings`), or its
+    fields as flat keywords (``**options``). ``torch_threads``: torch's threads
     (:func:`evacgym.training.config.setup_torch`: default ``$EVACGYM_TORCH_THREADS`` or 1), recorded
     in ``config.json``. Returns ``result.json``."""
     import gymnasium as gym
@@ -110,8 +108,10 @@ def train(
         raise ValueError(f"unknown PPO hyper-parameters {sorted(unknown)}; known: {sorted(h)}")
     h.update(hyper or {})
     out = Path(out)
+    rs, _ = RunSettings.resolve(run, options, "train_door_control.train")
+    subproc, resume, progress, device, verbose, quiet = rs.subproc, rs.resume, rs.progress, rs.device, rs.verbose, rs.quiet
     out.mkdir(parents=True, exist_ok=True)
-    threads = setup_torch(torch_threads)
+    threads = setup_torch(rs.torch_threads)
     probe = gym.make(ENV_ID, **env_kwargs)  # validates the kwargs
     limit = episode_steps(probe)  # the env's own length: the registered step limit must not cut it
     # The env's defaults made explicit, so that config.json rebuilds this env whatever the id's defaults.

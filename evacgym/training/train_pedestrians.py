@@ -44,7 +44,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .config import add_torch_threads_argument, env_section, setup_torch
+from .config import RunSettings, add_torch_threads_argument, env_section, setup_torch
 from .train_design import _versions, write_json
 
 __all__ = ["make_vec_env", "train", "evaluate", "compare", "add_arguments", "run", "EVAL_SEED_BASE", "ENV_ID",
@@ -295,10 +295,8 @@ def train(
     init_sfm: bool = True,
     checkpoint_every: int = 5_000,
     eval_seeds: int = 5,
-    progress: bool = True,
-    device: str = "cpu",
-    verbose: int = 0,
-    torch_threads: int | None = None,
+    run: RunSettings | None = None,
+    **options: Any,
 ) -> dict:
     """Train parameter-shared PPO; write ``model.zip`` (and ``model_initial.zip``, the untrained
     policy), ``checkpoints/`` (SB3 checkpoints every ``checkpoint_every`` transitions and one at the
@@ -308,10 +306,16 @@ def train(
     ``timesteps`` counts pedestrian-transitions (slots × steps, dead slots included).
     ``init_sfm`` (continuous actions) starts the policy's mean at the engine's action (heading 0,
     full speed) with a small spread, so PPO improves on the baseline rather than a random walk.
+    ``run``: how it runs (:class:`evacgym.training.config.RunSettings`: ``progress``, ``device``,
+    ``verbose``, ``torch_threads``), or those as flat keywords (``**options``).
     ``torch_threads``: torch's threads (:func:`evacgym.training.config.setup_torch`: default
     ``$EVACGYM_TORCH_THREADS`` or 1), recorded in ``config.json``.
     Returns the summary written to ``eval.json``.
     """
+    rs, _ = RunSettings.resolve(run, options, "train_pedestrians.train")
+    if rs.subproc or not rs.resume or rs.quiet:
+        raise ValueError("train_pedestrians.train: subproc, resume=False and quiet do not apply to this trainer")
+    progress, device, verbose = rs.progress, rs.device, rs.verbose
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CheckpointCallback
@@ -330,7 +334,7 @@ def train(
     probe.close()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    threads = setup_torch(torch_threads)
+    threads = setup_torch(rs.torch_threads)
     venv = make_vec_env(n_envs=n_envs, seed=seed, **env_kwargs)
     continuous = env_kwargs.get("action_type", "continuous") == "continuous"
     policy_kwargs: dict = {"net_arch": dict(pi=[64, 64], vf=[64, 64])}

@@ -20,10 +20,8 @@ MAX_PARAMS = 15
 #: its function is fixed). Each belongs to a module being reworked elsewhere or whose callers pass
 #: every option by keyword (the trainers' ``train`` functions take the CLI's options one by one).
 ALLOWED: dict[str, int] = {
-    "training/train_pedestrians.py:train": 18,  # owned elsewhere for now (issue 21)
+    "training/train_pedestrians.py:train": 16,  # its six PPO hyper-parameters could join a hyper= dict
     "studies/contextual/study.py:contextual_study": 18,  # owned elsewhere for now (issue 21)
-    "training/train_design.py:train": 17,  # a TrainConfig would group the PPO/SAC loop settings
-    "training/train_door_control.py:train": 16,  # likewise
     "runs/grid_search.py:grid_search": 16,  # workers / scheduler / allow_mixed could join executor=/store=
 }
 
