@@ -51,7 +51,12 @@ one per training seed, pooled in one more row with the two-level interval), all 
 nor its held-out evaluation seeds, 1 000 000 on; asserted): ``J``, time to 90 %, mean overlap, with 95 %
 intervals, and ``ΔJ`` paired against the best static design.
 
-Output (``--out``, each file written atomically): ``compare.json`` (everything; ``design`` and
+Layout of the package: :mod:`~evacgym.studies.compare.config` (:class:`Config`, every setting),
+this module (:func:`run`, the computation, writing nothing but the results store),
+:mod:`~evacgym.studies.compare.report` (:func:`~evacgym.studies.compare.report.write`, the files) and
+:mod:`~evacgym.studies.compare.cli` (the command).
+
+Output (``--out``, each file written atomically by the report): ``compare.json`` (everything; ``design`` and
 ``doors`` keyed by layout), ``compare.md`` (tables), ``compare.png`` (per layout: designs: best-found
 reward in the search, re-evaluated ``J`` and reward against simulations spent; doors: ``J``, time to
 90 % and overlap per controller), ``summary.png`` (the IQM score and the share of runs within the
@@ -60,7 +65,6 @@ optimum's interval against the budget), and ``runs.sqlite`` (every simulation; a
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -68,36 +72,89 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
-from ..._cliargs import step_arg
+from ..._seeds import DOOR_COMPARE_SEED_BASE  # door-control comparison seeds (one place for seeds)
+from .config import CONTROLLER_NAMES, LAYOUTS, SEARCHER_NAMES, Config
 
-__all__ = ["add_arguments", "run", "compare_designs", "compare_doors", "budgets_from_fractions"]
+__all__ = ["run", "Config", "compare_designs", "compare_doors", "budgets_from_fractions", "two_level_ci",
+           "design_summary", "SEARCHER_NAMES", "CONTROLLER_NAMES", "LAYOUTS"]
 
-#: Door-control comparison seeds start here (training uses [0, 1e6), its evaluation 1e6 + i).
-from ..._seeds import DOOR_COMPARE_SEED_BASE  # noqa: E402  (one place for seeds)
+#: Names that moved to :mod:`evacgym.studies.compare.report` (still importable from here).
+_REPORT_NAMES = ("_fmt", "_design_text", "_design_markdown", "_doors_markdown", "_summary_markdown", "_plot",
+                 "_plot_design", "_plot_doors", "_plot_summary")
 
-SEARCHER_NAMES = ("grid", "random", "cma", "tpe", "ppo", "sac")
-CONTROLLER_NAMES = ("always-open", "best-static", "density-threshold", "ppo")
+
+def __getattr__(name: str):
+    if name in _REPORT_NAMES:
+        from . import report
+
+        return getattr(report, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+# ------------------------------------------------------------------------------------- the study
+def run(config: Config, executor=None, *, store=None, progress: bool | None = None) -> dict[str, Any]:
+    """Run the study of ``config`` (see the module doc) and return its JSON-ready result:
+    ``{"config": config.record(), "design": {layout: ...}, "design_summary": ..., "doors": {layout: ...}}``
+    (each part only when ``config.part`` asks for it; the summary only with reference seeds).
+
+    ``executor``: where the design simulations run (default: ``config.workers`` / ``config.scheduler``,
+    closed at the end); door episodes run in the same pool or Dask client. ``store``: the results
+    store (a path; default ``config.store`` or ``OUT/runs.sqlite``), the only file this writes.
+    ``progress``: bars and phase lines on stderr (default: not ``config.no_progress``).
+    """
+    from ...agents.design_problem import DesignEvaluator, DesignProblem
+    from ...envs.design import PAPER_W_GRID
+    from ...runs.executors import make_search_executor
+
+    progress = not config.no_progress if progress is None else bool(progress)
+    if store is None:
+        store = Path(config.store) if config.store else Path(config.out) / "runs.sqlite"
+    if isinstance(store, (str, Path)):
+        Path(store).parent.mkdir(parents=True, exist_ok=True)
+    close_executor = None
+    if executor is None:
+        executor, close_executor = make_search_executor(config.workers, config.scheduler)
+    result: dict[str, Any] = {"config": config.record()}
+    try:
+        if config.part in ("all", "design"):
+            lattices = config.lattices
+            result["design"] = {}
+            for layout in config.layouts:
+                problem = DesignProblem(layout=layout, n_agents=config.n_agents, v_d=config.vd, dt=config.dt,
+                                        time_limit=config.time_limit, k=config.k, seed_pool=config.seed_pool,
+                                        overlap_weight=config.overlap_weight, flow_weight=config.flow_weight,
+                                        resolution=config.resolution or None, lattice=lattices[layout] or None)
+                budgets = budgets_from_fractions(config.budget_fractions, problem.grid_budget, problem.k)
+                if progress:
+                    print(f"== design searchers, {layout}", file=sys.stderr, flush=True)
+                with DesignEvaluator(problem, executor, store=store) as ev:
+                    result["design"][layout] = compare_designs(
+                        problem, ev, searchers=config.searcher_list, budgets=budgets,
+                        searcher_seeds=config.searcher_seeds, reeval_seeds=config.reeval_seeds,
+                        reference_seeds=config.reference_seeds, batch=config.batch, seed=config.seed,
+                        progress=progress)
+            if config.reference_seeds:
+                result["design_summary"] = design_summary(result["design"])
+        if config.part in ("all", "doors"):
+            result["doors"] = {}
+            for layout, (env_kwargs, models) in config.door_plan.items():
+                if progress:
+                    print(f"== door controllers, {layout}", file=sys.stderr, flush=True)
+                result["doors"][layout] = compare_doors(
+                    env_kwargs, controllers=config.controller_list, seeds=config.door_seeds,
+                    select_seeds=config.door_select_seeds, w_grid=PAPER_W_GRID, best_static_w=config.best_static_w,
+                    threshold=config.threshold, ppo_model=models or None, progress=progress, **_where(executor))
+    finally:
+        if close_executor is not None:
+            close_executor()
+    return result
 
 
 # ------------------------------------------------------------------------------------ helpers
-def _atomic_write(path: Path, text: str) -> None:
-    from ..._fileio import atomic_write_text
-
-    atomic_write_text(path, text)  # atomic, with the mode the umask implies (mkstemp alone gives 0600)
-
-
 def _ci(values) -> dict:
     from ...runs.stats import mean_ci
 
     return mean_ci(values)
-
-
-def _fmt(m, ci=None, spec=".2f") -> str:
-    if m is None:
-        return "–"
-    if ci is None or (isinstance(ci, float) and not math.isfinite(ci)):
-        return format(m, spec)
-    return f"{format(m, spec)} ± {format(ci, spec.replace('+', ''))}"
 
 
 def two_level_ci(values: Sequence[Sequence[float]]) -> tuple[float | None, float | None]:
@@ -140,24 +197,6 @@ def budgets_from_fractions(fractions: Sequence[float], grid_budget: int, k: int)
         if b not in out:
             out.append(b)
     return sorted(out)
-
-
-def _parse_list(name: str, text: str, allowed: Sequence[str]) -> list[str]:
-    items = [x.strip() for x in text.split(",") if x.strip()]
-    bad = [x for x in items if x not in allowed]
-    if not items or bad:
-        raise ValueError(f"{name} must be a comma-separated subset of {', '.join(allowed)}, got {text!r}")
-    return items
-
-
-def _parse_floats(name: str, text: str) -> list[float]:
-    try:
-        vals = [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise ValueError(f"{name} must be comma-separated numbers, got {text!r}") from None
-    if not vals:
-        raise ValueError(f"{name} must not be empty")
-    return vals
 
 
 # ------------------------------------------------------------------------------------ designs
@@ -341,174 +380,12 @@ def _lattice_optimum(problem, evs) -> dict | None:
             "ci": [None, None] if ci is None else [J - ci, J + ci], "contenders": contenders}
 
 
-def _design_text(rec: dict, spec: str = "g") -> str:
-    """``(d, w)`` of a record, or ``(name=value, …)`` for a family other than the paper's."""
-    if "design" in rec:
-        return "(" + ", ".join(f"{k}={format(v, spec)}" for k, v in rec["design"].items()) + ")"
-    return f"({format(rec['d'], spec)}, {format(rec['w'], spec)})"
-
-
 def _recommendation_at(run, budget: int):
     """The run's recommendation at ``budget`` (the last checkpoint at or below it)."""
     if budget in run.recommendations:
         return run.recommendations[budget]
     below = [c for c in run.recommendations if c <= budget]
     return run.recommendations[max(below)] if below else run.design
-
-
-def _design_markdown(res: dict) -> str:
-    p = res["problem"]
-    paired = p.get("reference", "paired") is not None
-    reward = (f"{p['flow_weight']:g}·(J/J₀ − 1) − {p['overlap_weight']:g}·(O/O₀ − 1)" if paired else
-              f"{p['flow_weight']:g}·J − {p['overlap_weight']:g}·O/D")
-    lines = [f"### Design searchers ({p['layout']}, N = {p['n_agents']}, v_d = {p['v_d']:g} m/s, dt = {p['dt']:g} s, "
-             f"k = {p['k']} initial condition(s) per evaluation, reward = {reward})", ""]
-    sizes = [len(p["d_grid"]), len(p["w_grid"])] if "lattice" not in p else [len(v) for v in p["lattice"].values()]
-    dlabel = "(d, w)" if "params" not in p else "(" + ", ".join(p["params"]) + ")"
-    ref = res["reference"]
-    fresh = res["reeval"]["seeds"]
-    nv = res["reeval"].get("no_vestibule")
-    lines.append(f"Full grid budget: {res['grid_budget']} simulations ({' × '.join(map(str, sizes))} designs × k). "
-                 f"Re-evaluation on {len(fresh)} fresh initial conditions ({fresh[0]}…{fresh[-1]}), disjoint from "
-                 f"every seed seen in the searches (asserted).")
-    if nv:
-        lines.append(f"No vestibule on the fresh seeds: J₀ = {nv['J']:.2f} p/s, overlap {nv['overlap']:.4f} m.")
-    lines.append("")
-    if "J_optimum" in ref:
-        jo, ro = ref["J_optimum"], ref["reward_optimum"]
-        lines += [
-            "| reference (full grid, %d seeds) | design %s | in-sample | re-evaluated J [p/s] | overlap [m] | reward |"
-            % (len(ref["seeds"]), dlabel),
-            "|---|---|---|---|---|---|",
-            f"| grid optimum by J{' (grid_search)' if 'params' not in p else ''} | {_design_text(jo)} | "
-            f"J = {_fmt(jo['J'])}"
-            + (f" [{jo['ci'][0]:.2f}, {jo['ci'][1]:.2f}]" if jo["ci"][0] is not None else "")
-            + f" | {_fmt(jo['reeval']['J'], jo['reeval']['J_ci'])} | "
-            f"{_fmt(jo['reeval']['overlap'], jo['reeval']['overlap_ci'], '.4f')} | "
-            f"{_fmt(jo['reeval']['reward'], jo['reeval']['reward_ci'], '+.3f')} |",
-            f"| grid optimum by reward | {_design_text(ro)} | reward = {ro['reward']:+.3f} | "
-            f"{_fmt(ro['reeval']['J'], ro['reeval']['J_ci'])} | "
-            f"{_fmt(ro['reeval']['overlap'], ro['reeval']['overlap_ci'], '.4f')} | "
-            f"{_fmt(ro['reeval']['reward'], ro['reeval']['reward_ci'], '+.3f')} |", ""]
-    n_seeds = res["searcher_seeds"]
-    lines += [f"Searchers ({n_seeds} searcher seed(s) each; ± is the 95 % interval over searcher seeds and fresh "
-              "seeds together; ΔJ is paired by fresh seed with the grid optimum by J):", "",
-              f"| searcher | budget (sims) | designs found {dlabel} per seed | re-evaluated J [p/s] | ΔJ vs grid optimum "
-              "| overlap [m] | reward | best in-search reward |",
-              "|---|---|---|---|---|---|---|---|"]
-    for r in res["table"]:
-        des = "; ".join(_design_text(x, ".2f") for x in r["runs"])
-        best_in = [x["best_in_search_reward"] for x in r["runs"] if x["best_in_search_reward"] is not None]
-        lines.append(
-            f"| {r['searcher']} | {r['simulations']} ({100 * r['fraction']:.0f} %) | {des} | {_fmt(r['J'], r['J_ci'])} | "
-            f"{_fmt(r['dJ'], r['dJ_ci'], '+.2f')} | {_fmt(r['overlap'], r['overlap_ci'], '.4f')} | "
-            f"{_fmt(r['reward'], r['reward_ci'], '+.3f')} | "
-            f"{_fmt(sum(best_in) / len(best_in), None, '+.3f') if best_in else '–'} |")
-    lines.append("")
-    lines.append(f"Simulations run: {res['simulations_executed']} (cache misses; each searcher is charged for every "
-                 f"simulation it asked for), plus {res['reference_runs']} no-vestibule reference runs; "
-                 f"{res['wall_s']:.0f} s.")
-    return "\n".join(lines) + "\n"
-
-
-def _plot(result: dict, path: Path) -> None:
-    """Write ``compare.png``: a row of three panels for the designs and/or one for the door controllers
-    (whichever parts ``result`` holds), atomically."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    parts = [(k, res) for k in ("design", "doors") if k in result for res in result[k].values()]
-    if not parts:
-        raise ValueError("nothing to plot: the result has neither a design nor a doors part")
-    fig, grid = plt.subplots(len(parts), 3, figsize=(15, 4.4 * len(parts)), squeeze=False)
-    for row, (part, res) in zip(grid, parts):
-        (_plot_design if part == "design" else _plot_doors)(res, row)
-    fig.tight_layout()
-    from ..._fileio import atomic_savefig
-
-    atomic_savefig(fig, path)
-
-
-def _plot_doors(res: dict, axes: Sequence[Any]) -> None:
-    """Door controllers on the fresh seeds: J [p/s], time to 90 % [s] and mean overlap [m], 95 % intervals."""
-    import numpy as np
-
-    rows = res["table"]
-    names = [r["controller"] for r in rows]
-    x = np.arange(len(rows))
-    for ax, key, title in ((axes[0], "J", "flow J [p/s]"), (axes[1], "t_e", "time to 90 % [s]"),
-                           (axes[2], "overlap", "mean overlap [m]")):
-        y = [np.nan if r[key] is None else r[key] for r in rows]
-        e = [r[f"{key}_ci"] or 0.0 for r in rows]
-        ax.bar(x, y, yerr=e, capsize=4, color="tab:blue", alpha=0.75)
-        ax.set_xticks(x, names, rotation=15)
-        ax.set_title(title)
-        ax.grid(alpha=0.3, axis="y")
-    e = res["env"]
-    axes[1].set_xlabel(f"door control ({e['layout']}, d = {e['d']:g}, w = {e['w']:g}, N = {e['n_agents']}), "
-                       f"{len(res['seeds'])} fresh seeds; best static w* = {res['best_static_w']}")
-
-
-def _plot_design(res: dict, axes: Sequence[Any]) -> None:
-    """Searchers: best in-search reward, re-evaluated J and reward against simulations spent."""
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    colors = dict(zip(SEARCHER_NAMES, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
-    budgets = res["budgets"]
-    for name in res["searchers"]:
-        c = colors.get(name)
-        runs = [r for r in res["runs"] if r["searcher"] == name]
-        if name == "grid":
-            xs, ys = [], []
-            for b in budgets:
-                vals = [max(h["reward"] for h in r["history"]) for r in runs if r["budget"] == b and r["history"]]
-                if vals:
-                    xs.append(b)
-                    ys.append(float(np.mean(vals)))
-            axes[0].plot(xs, ys, "s--", color=c, label=name)
-        else:
-            grid = np.arange(1, max(budgets) + 1)
-            curves = []
-            for r in runs:
-                sp = np.array([h["spent"] for h in r["history"]])
-                best = np.maximum.accumulate(np.array([h["reward"] for h in r["history"]]))
-                idx = np.searchsorted(sp, grid, side="right") - 1
-                curves.append(np.where(idx >= 0, best[np.clip(idx, 0, None)], np.nan))
-            if curves:
-                axes[0].plot(grid, np.nanmean(np.array(curves), axis=0), color=c, label=name)
-        rows = [r for r in res["table"] if r["searcher"] == name]
-        jitter = 1.0 + 0.015 * (SEARCHER_NAMES.index(name) - 2.5) if name in SEARCHER_NAMES else 1.0
-        for ax, key in ((axes[1], "J"), (axes[2], "reward")):
-            x = [r["simulations"] * jitter for r in rows]
-            y = [r[key] for r in rows]
-            e = [r[f"{key}_ci"] or 0.0 for r in rows]
-            ax.errorbar(x, y, yerr=e, marker="o", capsize=3, color=c, label=name)
-    ref = res["reference"]
-    if "J_optimum" in ref:
-        for ax, key, what in ((axes[1], "J", ref["J_optimum"]), (axes[2], "reward", ref["reward_optimum"])):
-            m, ci = what["reeval"][key], what["reeval"][f"{key}_ci"] or 0.0
-            ax.axhline(m, color="k", lw=1, ls="--", label=f"grid optimum {_design_text(what)}")
-            ax.axhspan(m - ci, m + ci, color="k", alpha=0.08)
-        axes[0].axhline(ref["reward_optimum"]["reward"], color="k", lw=1, ls="--", label="full grid, in-sample")
-    nv = res["reeval"].get("no_vestibule")
-    if nv:
-        axes[1].axhline(nv["J"], color="grey", lw=1, ls=":", label="no vestibule")
-    axes[0].set_title("best reward found in the search (in-sample)")
-    axes[1].set_title("re-evaluated J of the chosen design [p/s]")
-    axes[2].set_title("re-evaluated reward of the chosen design")
-    for ax in axes:
-        ax.set_xlabel("simulations spent")
-        ax.set_xscale("log")
-        ax.grid(alpha=0.3)
-    axes[0].set_ylabel("reward")
-    axes[1].legend(fontsize=7, loc="lower right")
-    p = res["problem"]
-    axes[1].set_xlabel(f"simulations spent — {p['layout']}, N = {p['n_agents']}, v_d = {p['v_d']:g} m/s, "
-                       f"k = {p['k']}, {res['searcher_seeds']} searcher seed(s), "
-                       f"{len(res['reeval']['seeds'])} fresh seeds")
 
 
 # -------------------------------------------------------------------------------------- doors
@@ -641,183 +518,6 @@ def _pooled_row(name: str, per_model: Sequence[Sequence[dict]], base: Sequence[d
     return row
 
 
-def _doors_markdown(res: dict) -> str:
-    e = res["env"]
-    lines = [f"### Door control ({e['layout']}, d = {e['d']:g}, doors up to w = {e['w']:g}, N = {e['n_agents']}, "
-             f"v_d = {e['v_d']:g} m/s, dt = {e['dt']:g} s)", "",
-             f"{len(res['seeds'])} fresh seeds ({res['seeds'][0]}…{res['seeds'][-1]}); best static door width "
-             f"w* = {res['best_static_w']:g}"
-             + (f" (chosen on {len(res['best_static_selection']['seeds'])} selection seeds)"
-                if "best_static_selection" in res else " (given)") + ". ± are 95 % t intervals; Δ are paired by seed "
-             "against the best static design.", "",
-             "| controller | J [p/s] | time to 90 % [s] | mean overlap [m] | mean opening | ΔJ vs best static | "
-             "Δt₉₀ vs best static | unfinished |",
-             "|---|---|---|---|---|---|---|---|"]
-    for r in res["table"]:
-        dj = r.get("dJ_vs_best_static")
-        dt = r.get("dt_e_vs_best_static")
-        lines.append(f"| {r['controller']} | {_fmt(r['J'], r['J_ci'])} | {_fmt(r['t_e'], r['t_e_ci'])} | "
-                     f"{_fmt(r['overlap'], r['overlap_ci'], '.4f')} | {_fmt(r['opening'], None)} | "
-                     f"{_fmt(dj['mean'], dj['ci'], '+.2f') if dj else '–'} | "
-                     f"{_fmt(dt['mean'], dt['ci'], '+.2f') if dt else '–'} | {r['n_unfinished']} |")
-    lines.append("")
-    lines.append(f"{res['wall_s']:.0f} s.")
-    return "\n".join(lines) + "\n"
-
-
-# ------------------------------------------------------------------------------------- CLI
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    from ...training.train_door_control import add_env_arguments
-
-    p.add_argument("--part", default="all", choices=["all", "design", "doors"], help="what to compare (default all)")
-    p.add_argument("--out", default="runs/compare", help="output folder (default runs/compare)")
-    p.add_argument("--workers", type=int, default=None, help="local worker processes (default or 0: this process, each generation one batch on all cores)")
-    p.add_argument("--scheduler", default=None, help="Dask scheduler address, or 'local' for a LocalCluster")
-    p.add_argument("--store", default=None, help="results store (default OUT/runs.sqlite); reruns resume from it")
-    p.add_argument("--no-progress", action="store_true")
-    g = p.add_argument_group("design problem (VestibuleDesign-v0, or Design-v0 for any other scene family)")
-    g.add_argument("--layout", "--family", dest="layout", default="one-door,two-door",
-                   help="comma-separated registered scene families, each compared on its own (default "
-                        "one-door,two-door); --family is the same option")
-    g.add_argument("--lattice", action="append", default=None, metavar="NAME=VALUES",
-                   help="the reference grid's values of one family parameter, e.g. radius=0.3,0.6 or "
-                        "offset=-1:1:0.5 (repeatable; default: the schema's lattice, the default value "
-                        "for a parameter without a step)")
-    g.add_argument("--n-agents", type=int, default=200, help="agents (default 200, the paper's)")
-    g.add_argument("--vd", type=float, default=6.0, help="desired speed [m/s] (6)")
-    g.add_argument("--dt", type=step_arg(), default=None,
-                   help="engine step [s], dividing the 0.5 s sample interval (default: the env's, the engine's DEFAULT_DT)")
-    g.add_argument("--time-limit", type=float, default=60.0, help="simulated time limit per run [s] (60)")
-    g.add_argument("--k", type=int, default=2, help="initial conditions per design evaluation (2)")
-    g.add_argument("--seed-pool", type=int, default=10,
-                   help="search initial conditions: range(seed_pool) (10, the reference grid's seeds)")
-    g.add_argument("--resolution", type=float, default=1.0,
-                   help="design lattice [agent diameters]: 1 (default) rounds designs to whole diameters, the "
-                        "paper's design space, so every search evaluation is a stored reference-grid run; "
-                        "0 searches the continuous box")
-    g.add_argument("--overlap-weight", type=float, default=0.5, help="reward weight of the overlap penalty (0.5)")
-    g.add_argument("--flow-weight", type=float, default=1.0, help="reward weight of the flow gain (1)")
-    s = p.add_argument_group("searchers")
-    s.add_argument("--searchers", default=",".join(SEARCHER_NAMES), help=f"subset of {','.join(SEARCHER_NAMES)}")
-    s.add_argument("--budgets", default="0.05,0.1,0.25,0.5,1",
-                   help="fractions of the full grid's simulations (0.05,0.1,0.25,0.5,1)")
-    s.add_argument("--searcher-seeds", type=int, default=3, help="seeds per searcher (3)")
-    s.add_argument("--seed", type=int, default=0, help="first searcher seed (0)")
-    s.add_argument("--batch", type=int, default=4, help="designs per generation (random, TPE, PPO/SAC envs; 4)")
-    s.add_argument("--reeval-seeds", type=int, default=10, help="fresh initial conditions for re-evaluation (10)")
-    s.add_argument("--reference-seeds", type=int, default=10,
-                   help="initial conditions of the reference full grid (10; 0 = no reference)")
-    add_env_arguments(p, prefix="door-", layouts=True)
-    dg = p.add_argument_group("door controllers")
-    dg.add_argument("--controllers", default=",".join(CONTROLLER_NAMES), help=f"subset of {','.join(CONTROLLER_NAMES)}")
-    dg.add_argument("--door-seeds", type=int, default=10, help="fresh evaluation seeds (10)")
-    dg.add_argument("--door-select-seeds", type=int, default=5, help="seeds that choose the best static opening (5)")
-    dg.add_argument("--best-static-w", type=float, default=None, help="skip the selection: best static door width")
-    dg.add_argument("--door-ppo", default=None,
-                    help="comma-separated model.zip files from 'evacgym train door-control' (same env options), "
-                         "one per training seed; '{layout}' in a path is replaced by each door layout")
-    dg.add_argument("--rho-target", type=float, default=2.5, help="density-threshold target [agents/m²] (2.5)")
-    dg.add_argument("--rho-band", type=float, default=0.5, help="half-width of its dead band (0.5)")
-    dg.add_argument("--threshold-step", type=float, default=0.25, help="opening change per decision (0.25)")
-    dg.add_argument("--threshold-min", type=float, default=0.2, help="smallest opening (0.2)")
-    dg.add_argument("--threshold-initial", default="best-static",
-                    help="opening at the start: 'best-static' (default), 'open', or a number in [0, 1]")
-
-
-def _door_plan(args: argparse.Namespace) -> tuple[dict, dict]:
-    """The doors part's inputs, checked before anything runs: ``({layout: (env kwargs, models)},
-    threshold)``. Each layout's DoorControl-v1 is built once (its own checks, one-line errors
-    naming the value); the PPO models must exist and fit that env."""
-    from ...envs.door_control import DoorControlEnv
-    from ...training.train_door_control import env_kwargs_from
-
-    door_layouts = _parse_list("--door-layout", args.door_layout, _door_families())
-    init = args.threshold_initial
-    if init not in ("best-static", "open"):
-        try:
-            f = float(init)
-        except ValueError:
-            f = math.nan
-        if not 0.0 <= f <= 1.0:
-            raise ValueError(f"--threshold-initial must be 'best-static', 'open' or a number in [0, 1], "
-                             f"got {init!r}")
-    threshold = {"target": args.rho_target, "band": args.rho_band, "step": args.threshold_step,
-                 "f_min": args.threshold_min, "initial": init}
-    plan = {}
-    for layout in door_layouts:
-        env_kwargs = {**env_kwargs_from(args, prefix="door-"), "layout": layout}
-        try:
-            env = DoorControlEnv(**env_kwargs)
-        except (ValueError, TypeError) as exc:
-            raise ValueError(f"door options ({layout}): {exc}") from None
-        full = {**env_kwargs, "dt": env.dt}
-        env.close()
-        models = [m.strip().replace("{layout}", layout) for m in (args.door_ppo or "").split(",") if m.strip()]
-        for m in models:
-            if not Path(m).is_file():
-                raise ValueError(f"--door-ppo: no model file {m}")
-            _check_ppo_config(m, full)
-        plan[layout] = (env_kwargs, models)
-    return plan, threshold
-
-
-def _check_ppo_config(model: str, env_kwargs: dict) -> None:
-    """``ValueError`` if the model's ``config.json`` (next to it) names another env configuration."""
-    from ...training.config import env_kwargs_of
-
-    cfg = Path(model).parent / "config.json"
-    if not cfg.exists():
-        return
-    try:
-        saved = json.loads(cfg.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ValueError(f"--door-ppo {model}: cannot read {cfg}: {exc}") from None
-    trained_env = env_kwargs_of(saved) if "env" in saved else saved.get("env_kwargs", {})
-    diff = {k: (trained_env.get(k), v) for k, v in env_kwargs.items() if trained_env.get(k) != v}
-    if diff:
-        raise ValueError(f"--door-ppo {model} was trained on another DoorControl-v1 configuration: "
-                         f"{diff} (trained, here)")
-
-
-def run(args: argparse.Namespace) -> int:
-    from ..._fileio import check_writable
-    from ...runs.executors import make_search_executor
-
-    out = Path(args.out)
-    # every output path and both parts' options before any simulation: the design part may take hours
-    names = ["compare.json", "compare.md", "compare.png"] + (["summary.png"] if args.part != "doors" else [])
-    for name in names:
-        check_writable(out / name, "--out")
-    if args.store:
-        check_writable(args.store, "--store")
-    if args.part in ("all", "design"):
-        _lattices(args, _parse_list("--layout", args.layout, _design_families()))
-        _parse_floats("--budgets", args.budgets)
-    if args.part in ("all", "doors"):
-        _door_plan(args)
-    out.mkdir(parents=True, exist_ok=True)
-    progress = not args.no_progress
-    searchers = _parse_list("--searchers", args.searchers, SEARCHER_NAMES)
-    controllers = _parse_list("--controllers", args.controllers, CONTROLLER_NAMES)
-    for name in ("searcher_seeds", "reeval_seeds", "door_seeds", "door_select_seeds", "batch"):
-        if getattr(args, name) < 1:
-            raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
-    if args.reference_seeds < 0:
-        raise ValueError(f"--reference-seeds must be >= 0, got {args.reference_seeds}")
-    config = {"command": "evacgym compare " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["compare"] else None,
-              "args": {k: v for k, v in vars(args).items() if not k.startswith("_")
-                       and not (k in _LATER_ARGS and v is None)}}
-    result: dict[str, Any] = {"config": config}
-    md = ["# evacgym compare", ""]
-    if config["command"]:
-        md += [f"`{config['command']}`", ""]
-    executor, close_executor = make_search_executor(args.workers, args.scheduler)
-    try:
-        return _run(args, out, progress, searchers, controllers, config, result, md, executor)
-    finally:
-        close_executor()
-
-
 def _where(executor) -> dict:
     """Run door episodes where the design simulations run (same pool or Dask client)."""
     from ...runs.executors import DaskExecutor, PersistentLocalExecutor
@@ -827,106 +527,6 @@ def _where(executor) -> dict:
     if isinstance(executor, DaskExecutor):
         return {"client": executor.client}
     return {"workers": 0}
-
-
-#: The paper's vestibules (the default layouts of both parts).
-LAYOUTS = ("one-door", "two-door")
-#: Options added after the paper's compare JSON fixture: recorded in ``config.args`` only when given,
-#: so that a compare of the paper's scene writes the JSON it always did.
-_LATER_ARGS = ("lattice",)
-
-
-def _design_families() -> tuple[str, ...]:
-    """The registered scene families with design parameters (what ``--layout``/``--family`` takes)."""
-    from ...sfm.families import families
-
-    return tuple(f.name for f in families() if f.params)
-
-
-def _door_families() -> tuple[str, ...]:
-    """The registered scene families with sliding doors (what ``--door-layout`` takes)."""
-    from ...sfm.families import families
-
-    return tuple(f.name for f in families() if f.sliding_doors)
-
-
-def _lattices(args: argparse.Namespace, layouts: Sequence[str]) -> dict[str, dict[str, list[float]]]:
-    """``--lattice NAME=VALUES`` per family: ``{family: {parameter: values}}`` (a family without the
-    parameter keeps its lattice; a parameter that no family has is an error)."""
-    from ...runs.sweep import parse_values
-    from ...sfm import get_family
-
-    given: dict[str, list[float]] = {}
-    for item in args.lattice or []:
-        name, sep, spec = item.partition("=")
-        name = name.strip()
-        if not sep or not name:
-            raise ValueError(f"--lattice must be NAME=VALUES, e.g. radius=0.3,0.6, got {item!r}")
-        given[name] = [float(v) for v in parse_values(f"--lattice {name}", spec)]
-    out = {}
-    for layout in layouts:
-        fam = get_family(layout)
-        out[layout] = {n: v for n, v in given.items() if n in fam.param_names}
-    unused = [n for n in given if not any(n in out[lay] for lay in layouts)]
-    if unused:
-        raise ValueError(f"--lattice: no family of --family {','.join(layouts)} has parameter(s) {unused}")
-    return out
-
-
-def _run(args, out, progress, searchers, controllers, config, result, md, executor) -> int:
-    from ...agents.design_problem import DesignProblem
-    from ...envs.design import PAPER_W_GRID
-    from ...agents.design_problem import DesignEvaluator
-    from ...training.train_design import write_json
-
-    if args.resolution < 0:
-        raise ValueError(f"--resolution must be 0 (continuous) or a number in (0, 12] agent diameters, "
-                         f"got {args.resolution}")
-    if args.part in ("all", "design"):
-        layouts = _parse_list("--layout", args.layout, _design_families())
-        lattices = _lattices(args, layouts)
-        result["design"] = {}
-        for layout in layouts:
-            problem = DesignProblem(layout=layout, n_agents=args.n_agents, v_d=args.vd, dt=args.dt,
-                                    time_limit=args.time_limit, k=args.k, seed_pool=args.seed_pool,
-                                    overlap_weight=args.overlap_weight, flow_weight=args.flow_weight,
-                                    resolution=args.resolution or None, lattice=lattices[layout] or None)
-            budgets = budgets_from_fractions(_parse_floats("--budgets", args.budgets), problem.grid_budget, problem.k)
-            if progress:
-                print(f"== design searchers, {layout}", file=sys.stderr, flush=True)
-            with DesignEvaluator(problem, executor, store=args.store or (out / "runs.sqlite")) as ev:
-                res = compare_designs(problem, ev, searchers=searchers, budgets=budgets,
-                                      searcher_seeds=args.searcher_seeds, reeval_seeds=args.reeval_seeds,
-                                      reference_seeds=args.reference_seeds, batch=args.batch, seed=args.seed,
-                                      progress=progress)
-            result["design"][layout] = res
-            md.append(_design_markdown(res))
-        if args.reference_seeds:
-            result["design_summary"] = design_summary(result["design"])
-            md.insert(2, _summary_markdown(result["design_summary"]))
-    if args.part in ("all", "doors"):
-        door_plan, threshold = _door_plan(args)  # checked in run() already; the same values
-        result["doors"] = {}
-        for layout, (env_kwargs, models) in door_plan.items():
-            if progress:
-                print(f"== door controllers, {layout}", file=sys.stderr, flush=True)
-            res = compare_doors(env_kwargs, controllers=controllers, seeds=args.door_seeds,
-                                select_seeds=args.door_select_seeds, w_grid=PAPER_W_GRID,
-                                best_static_w=args.best_static_w, threshold=threshold, ppo_model=models or None,
-                                progress=progress, **_where(executor))
-            result["doors"][layout] = res
-            md.append(_doors_markdown(res))
-    write_json(out / "compare.json", result)
-    _plot(result, out / "compare.png")
-    written = [out / "compare.md", out / "compare.json", out / "compare.png"]
-    if "design_summary" in result:
-        _plot_summary(result["design_summary"], out / "summary.png")
-        written.append(out / "summary.png")
-    text = "\n".join(md)
-    _atomic_write(out / "compare.md", text)
-    print(text)
-    print("written: " + ", ".join(str(x) for x in written))
-    return 0
 
 
 # ------------------------------------------------------------------------------- summaries
@@ -1007,75 +607,3 @@ def design_summary(by_layout: dict, reps: int = 2000) -> dict:
     return {"layouts": layouts, "searchers": searchers, "fractions": fractions, "budget_to_ci": ci_rows,
             "curves": curves, "bootstrap_reps": reps}
 
-
-def _summary_markdown(summ: dict) -> str:
-    lines = ["## Summary across layouts", "",
-             "Score of a run: its design's re-evaluated J over the grid optimum's, on the same fresh seeds (1 = the "
-             "optimum). IQM: interquartile mean over every run (searcher seeds × layouts); [ ] are 95 % "
-             "stratified-bootstrap intervals (strata: layouts), as `rliable` computes them. Within CI: share of "
-             "runs whose re-evaluated J reaches the lower end of the grid optimum's 95 % interval.", "",
-             "| searcher | budget (fraction of the grid) | runs | score IQM | score mean | within CI |",
-             "|---|---|---|---|---|---|"]
-    for c in summ["curves"]:
-        lines.append(f"| {c['searcher']} | {100 * c['fraction']:.0f} % | {c['n_runs']} | "
-                     f"{c['score_iqm']:.3f} [{c['score_iqm_ci'][0]:.3f}, {c['score_iqm_ci'][1]:.3f}] | "
-                     f"{c['score_mean']:.3f} [{c['score_mean_ci'][0]:.3f}, {c['score_mean_ci'][1]:.3f}] | "
-                     f"{100 * c['within_ci']:.0f} % |")
-    lines += ["", "Budget from which on the searcher's mean re-evaluated J stays within the grid optimum's 95 % "
-              "interval (all seeds: every searcher seed's does), as simulations and as a fraction of the full "
-              "grid's simulations (52 · k) and of the reference grid's (52 · reference seeds); – : not within "
-              "the largest budget.", "",
-              "| searcher | layout | optimum J (CI low) | budget, mean | fraction of grid | fraction of reference | "
-              "budget, all seeds | fraction of grid |",
-              "|---|---|---|---|---|---|---|---|"]
-
-    def pct(v):
-        return "–" if v is None else f"{100 * v:.0f} %"
-
-    for r in summ["budget_to_ci"]:
-        lines.append(f"| {r['searcher']} | {r['layout']} | {r['optimum_J']:.2f} ({r['optimum_ci_low']:.2f}) | "
-                     f"{r['budget_to_ci'] if r['budget_to_ci'] is not None else '–'} | "
-                     f"{pct(r['budget_to_ci_fraction'])} | {pct(r['budget_to_ci_fraction_of_reference'])} | "
-                     f"{r['budget_to_ci_all'] if r['budget_to_ci_all'] is not None else '–'} | "
-                     f"{pct(r['budget_to_ci_all_fraction'])} |")
-    return "\n".join(lines) + "\n"
-
-
-def _plot_summary(summ: dict, path: Path) -> None:
-    """``summary.png``: IQM score (with its bootstrap band) and the share of runs within the optimum's
-    interval, against the budget as a fraction of the full grid's simulations, per searcher."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from ..._fileio import atomic_savefig
-
-    colors = dict(zip(SEARCHER_NAMES, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
-    fig, (a0, a1) = plt.subplots(1, 2, figsize=(12, 4.4))
-    for name in summ["searchers"]:
-        cs = [c for c in summ["curves"] if c["searcher"] == name]
-        if not cs:
-            continue
-        x = [c["fraction"] for c in cs]
-        a0.plot(x, [c["score_iqm"] for c in cs], "o-", color=colors.get(name), label=name)
-        a0.fill_between(x, [c["score_iqm_ci"][0] for c in cs], [c["score_iqm_ci"][1] for c in cs],
-                        color=colors.get(name), alpha=0.15)
-        a1.plot(x, [c["within_ci"] for c in cs], "o-", color=colors.get(name), label=name)
-    a0.axhline(1.0, color="k", lw=1, ls="--", label="grid optimum")
-    a0.set_ylabel("re-evaluated J / grid optimum's J (IQM, 95 % CI)")
-    a1.set_ylabel("runs within the optimum's 95 % interval")
-    a1.set_ylim(-0.03, 1.03)
-    for ax in (a0, a1):
-        ax.set_xscale("log")
-        ax.set_xlabel(f"simulations, fraction of the full grid's ({', '.join(summ['layouts'])})")
-        ax.grid(alpha=0.3)
-    a0.legend(fontsize=8)
-    fig.tight_layout()
-    atomic_savefig(fig, path)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_arguments(parser)
-    sys.exit(run(parser.parse_args()))

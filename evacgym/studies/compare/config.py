@@ -1,0 +1,302 @@
+"""Every setting of ``evacgym compare`` in one frozen :class:`Config` (field = flag, defaults = the CLI's).
+
+A field holds what the flag takes: the comma-separated lists (``layout``, ``searchers``, ``budgets``,
+``controllers``, ``door_layout``, ``door_ppo``) are strings as on the command line (a sequence of
+items works too), so that the JSON's ``config.args`` records what was asked for. ``Config(...)``
+checks every field, and builds each door layout's ``DoorControl-v1`` once (its own checks), before
+anything runs; an error is one line naming the flag.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from ..._checks import choice, integer, real
+from ..._cliargs import check_step
+from ...sfm.paper_families import ONE_DOOR, TWO_DOOR
+
+__all__ = ["Config", "SEARCHER_NAMES", "CONTROLLER_NAMES", "LAYOUTS", "PARTS"]
+
+SEARCHER_NAMES = ("grid", "random", "cma", "tpe", "ppo", "sac")
+CONTROLLER_NAMES = ("always-open", "best-static", "density-threshold", "ppo")
+#: The paper's vestibules (the default layouts of both parts).
+LAYOUTS = (ONE_DOOR.name, TWO_DOOR.name)
+PARTS = ("all", "design", "doors")
+#: Options added after the paper's compare JSON fixture: recorded in ``config.args`` only when given,
+#: so that a compare of the paper's scene writes the JSON it always did.
+_LATER_ARGS = ("lattice",)
+_NOT_SETTINGS = ("command_line",)
+
+
+def _text(value: Any) -> str:
+    """A comma-separated flag value: the string itself, or the items of a sequence joined by commas."""
+    return value if isinstance(value, str) else ",".join(str(x) for x in value)
+
+
+def parse_list(name: str, text: Any, allowed: Sequence[str]) -> list[str]:
+    """The items of a comma-separated subset of ``allowed`` (``ValueError`` naming ``name`` otherwise)."""
+    text = _text(text)
+    items = [x.strip() for x in text.split(",") if x.strip()]
+    bad = [x for x in items if x not in allowed]
+    if not items or bad:
+        raise ValueError(f"{name} must be a comma-separated subset of {', '.join(allowed)}, got {text!r}")
+    return items
+
+
+def parse_floats(name: str, text: Any) -> list[float]:
+    """The numbers of a comma-separated list (``ValueError`` naming ``name`` otherwise)."""
+    text = _text(text)
+    try:
+        vals = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise ValueError(f"{name} must be comma-separated numbers, got {text!r}") from None
+    if not vals:
+        raise ValueError(f"{name} must not be empty")
+    return vals
+
+
+def design_families() -> tuple[str, ...]:
+    """The registered scene families with design parameters (what ``--layout``/``--family`` takes)."""
+    from ...sfm.families import families
+
+    return tuple(f.name for f in families() if f.params)
+
+
+def door_families() -> tuple[str, ...]:
+    """The registered scene families with sliding doors (what ``--door-layout`` takes)."""
+    from ...sfm.families import families
+
+    return tuple(f.name for f in families() if f.sliding_doors)
+
+
+def parse_lattices(items: Sequence[str] | None, layouts: Sequence[str]) -> dict[str, dict[str, list[float]]]:
+    """``--lattice NAME=VALUES`` per family: ``{family: {parameter: values}}`` (a family without the
+    parameter keeps its lattice; a parameter that no family has is an error)."""
+    from ...runs.sweep import parse_values
+    from ...sfm import get_family
+
+    given: dict[str, list[float]] = {}
+    for item in items or []:
+        name, sep, spec = str(item).partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ValueError(f"--lattice must be NAME=VALUES, e.g. radius=0.3,0.6, got {item!r}")
+        given[name] = [float(v) for v in parse_values(f"--lattice {name}", spec)]
+    out = {}
+    for layout in layouts:
+        fam = get_family(layout)
+        out[layout] = {n: v for n, v in given.items() if n in fam.param_names}
+    unused = [n for n in given if not any(n in out[lay] for lay in layouts)]
+    if unused:
+        raise ValueError(f"--lattice: no family of --family {','.join(layouts)} has parameter(s) {unused}")
+    return out
+
+
+def check_ppo_config(model: str, env_kwargs: Mapping[str, Any]) -> None:
+    """``ValueError`` if the model's ``config.json`` (next to it) names another env configuration."""
+    from ...training.config import env_kwargs_of
+
+    cfg = Path(model).parent / "config.json"
+    if not cfg.exists():
+        return
+    try:
+        saved = json.loads(cfg.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"--door-ppo {model}: cannot read {cfg}: {exc}") from None
+    trained_env = env_kwargs_of(saved) if "env" in saved else saved.get("env_kwargs", {})
+    diff = {k: (trained_env.get(k), v) for k, v in env_kwargs.items() if trained_env.get(k) != v}
+    if diff:
+        raise ValueError(f"--door-ppo {model} was trained on another DoorControl-v1 configuration: "
+                         f"{diff} (trained, here)")
+
+
+@dataclass(frozen=True)
+class Config:
+    """The settings of ``evacgym compare`` (see :mod:`evacgym.studies.compare.study`); each field is
+    the flag of the same name (``door_d`` is ``--door-d``). Units: ``vd``/``door_vd`` m/s, ``dt``,
+    ``time_limit`` s, ``resolution`` agent diameters, door widths agent diameters."""
+
+    part: str = "all"
+    out: str = "runs/compare"
+    workers: int | None = None
+    scheduler: str | None = None
+    store: str | None = None
+    no_progress: bool = False
+    # design problem
+    layout: str = ",".join(LAYOUTS)
+    lattice: tuple[str, ...] | None = None
+    n_agents: int = 200
+    vd: float = 6.0
+    dt: float | None = None
+    time_limit: float = 60.0
+    k: int = 2
+    seed_pool: int = 10
+    resolution: float = 1.0
+    overlap_weight: float = 0.5
+    flow_weight: float = 1.0
+    # searchers
+    searchers: str = ",".join(SEARCHER_NAMES)
+    budgets: str = "0.05,0.1,0.25,0.5,1"
+    searcher_seeds: int = 3
+    seed: int = 0
+    batch: int = 4
+    reeval_seeds: int = 10
+    reference_seeds: int = 10
+    # door env (DoorControl-v1; the options of evacgym.training.train_door_control.add_env_arguments)
+    door_layout: str = ",".join(LAYOUTS)
+    door_d: float = 4.0
+    door_w: float = 14.0
+    door_n_agents: int = 200
+    door_vd: float = 6.0
+    door_dt: float | None = None
+    door_time_limit: float = 60.0
+    door_action_type: str = "continuous"
+    door_reward: str = "time"
+    door_time_scale: float = 10.0
+    door_overlap_weight: float = 5.0
+    door_time_weight: float = 0.0
+    # door controllers
+    controllers: str = ",".join(CONTROLLER_NAMES)
+    door_seeds: int = 10
+    door_select_seeds: int = 5
+    best_static_w: float | None = None
+    door_ppo: str | None = None
+    rho_target: float = 2.5
+    rho_band: float = 0.5
+    threshold_step: float = 0.25
+    threshold_min: float = 0.2
+    threshold_initial: str = "best-static"
+    #: The shell command recorded in the JSON and the markdown (not a setting).
+    command_line: str | None = None
+    _door_plan: dict = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_args(cls, args: argparse.Namespace, command_line: str | None = None) -> "Config":
+        """The config of parsed ``evacgym compare`` arguments (see :func:`evacgym.studies.compare.cli.add_arguments`)."""
+        given = vars(args)
+        kw = {f.name: given[f.name] for f in dataclasses.fields(cls) if f.init and f.name in given}
+        if kw.get("lattice") is not None:
+            kw["lattice"] = tuple(kw["lattice"])
+        return cls(**kw, command_line=command_line)
+
+    def __post_init__(self) -> None:
+        choice("--part", self.part, PARTS)
+        if self.dt is not None:
+            check_step(self.dt, "--dt")
+        for name, low in (("n_agents", 1), ("k", 1), ("seed_pool", 1), ("seed", 0)):
+            integer(_flag(name), getattr(self, name), low)
+        for name in ("vd", "time_limit"):
+            real(_flag(name), getattr(self, name), 0, math.inf, low_open=True, high_open=True)
+        if self.part in ("all", "design"):
+            parse_lattices(self.lattice, self.layouts)
+            parse_floats("--budgets", self.budgets)
+        if self.part in ("all", "doors"):
+            object.__setattr__(self, "_door_plan", self._make_door_plan())
+        parse_list("--searchers", self.searchers, SEARCHER_NAMES)
+        parse_list("--controllers", self.controllers, CONTROLLER_NAMES)
+        for name in ("searcher_seeds", "reeval_seeds", "door_seeds", "door_select_seeds", "batch"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{_flag(name)} must be >= 1, got {value}")
+        if isinstance(self.reference_seeds, bool) or not isinstance(self.reference_seeds, int) \
+                or self.reference_seeds < 0:
+            raise ValueError(f"--reference-seeds must be >= 0, got {self.reference_seeds}")
+        if not (isinstance(self.resolution, (int, float)) and self.resolution >= 0):
+            raise ValueError(f"--resolution must be 0 (continuous) or a number in (0, 12] agent diameters, "
+                             f"got {self.resolution}")
+
+    # ------------------------------------------------------------------ parsed views
+    @property
+    def layouts(self) -> list[str]:
+        """The design part's scene families (``--layout``)."""
+        return parse_list("--layout", self.layout, design_families())
+
+    @property
+    def lattices(self) -> dict[str, dict[str, list[float]]]:
+        """``{family: {parameter: values}}`` of ``--lattice``."""
+        return parse_lattices(self.lattice, self.layouts)
+
+    @property
+    def budget_fractions(self) -> list[float]:
+        """``--budgets``: fractions of the full grid's simulations."""
+        return parse_floats("--budgets", self.budgets)
+
+    @property
+    def searcher_list(self) -> list[str]:
+        return parse_list("--searchers", self.searchers, SEARCHER_NAMES)
+
+    @property
+    def controller_list(self) -> list[str]:
+        return parse_list("--controllers", self.controllers, CONTROLLER_NAMES)
+
+    @property
+    def threshold(self) -> dict[str, Any]:
+        """The density-threshold controller's settings."""
+        return {"target": self.rho_target, "band": self.rho_band, "step": self.threshold_step,
+                "f_min": self.threshold_min, "initial": self.threshold_initial}
+
+    @property
+    def door_plan(self) -> dict[str, tuple[dict, list[str]]]:
+        """``{door layout: (DoorControl-v1 kwargs, PPO model files)}``, checked at construction."""
+        return self._door_plan if self._door_plan is not None else self._make_door_plan()
+
+    def settings(self) -> dict[str, Any]:
+        """Every setting by field name (not ``command_line``)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                if f.init and f.name not in _NOT_SETTINGS}
+
+    def record(self) -> dict[str, Any]:
+        """The JSON's ``config``: the command line and the settings (``lattice`` only when given)."""
+        args = {"command": "compare"}
+        for k, v in self.settings().items():
+            if k in _LATER_ARGS and v is None:
+                continue
+            args[k] = list(v) if isinstance(v, tuple) else v
+        return {"command": self.command_line, "args": args}
+
+    # ------------------------------------------------------------------ doors
+    def _make_door_plan(self) -> dict[str, tuple[dict, list[str]]]:
+        """Each door layout's DoorControl-v1 built once (its own checks, one-line errors naming the
+        value); the PPO models must exist and fit that env."""
+        from ...envs.door_control import DoorControlEnv
+        from ...training.train_door_control import env_kwargs_from
+
+        door_layouts = parse_list("--door-layout", self.door_layout, door_families())
+        init = self.threshold_initial
+        if init not in ("best-static", "open"):
+            try:
+                f = float(init)
+            except (TypeError, ValueError):
+                f = math.nan
+            if not 0.0 <= f <= 1.0:
+                raise ValueError(f"--threshold-initial must be 'best-static', 'open' or a number in [0, 1], "
+                                 f"got {init!r}")
+        ns = argparse.Namespace(**self.settings())
+        plan = {}
+        for layout in door_layouts:
+            env_kwargs = {**env_kwargs_from(ns, prefix="door-"), "layout": layout}
+            try:
+                env = DoorControlEnv(**env_kwargs)
+            except (ValueError, TypeError) as exc:
+                raise ValueError(f"door options ({layout}): {exc}") from None
+            full = {**env_kwargs, "dt": env.dt}
+            env.close()
+            models = [m.strip().replace("{layout}", layout) for m in _text(self.door_ppo or "").split(",")
+                      if m.strip()]
+            for m in models:
+                if not Path(m).is_file():
+                    raise ValueError(f"--door-ppo: no model file {m}")
+                check_ppo_config(m, full)
+            plan[layout] = (env_kwargs, models)
+        return plan
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
