@@ -27,36 +27,93 @@ optimum's fresh-seed mean flow), its mean over the test contexts with a bootstra
 (resampling test contexts, and fresh seeds within each context, paired; percentile interval), the
 fraction of contexts within 5 %, the simulations spent in training and at test time.
 
-Outputs (``--out``, each written atomically after every method, so an interrupted study leaves
+Layout of the package: :mod:`~evacgym.studies.contextual.config` (:class:`Config`, every setting),
+this module (:func:`run`, the computation, writing nothing but the results store),
+:mod:`~evacgym.studies.contextual.report` (:func:`~evacgym.studies.contextual.report.write`, the
+files) and :mod:`~evacgym.studies.contextual.cli` (the command).
+
+Outputs (``--out``, each written atomically by the report after every method, so an interrupted study leaves
 the methods done so far): ``contextual.json``, ``contextual.md``, ``contextual.png``; every run
 is in ``OUT/runs.sqlite`` (a rerun resumes from it); the trained surrogate is in
 ``contextual.json`` (``methods.surrogate.policy``, :meth:`SurrogatePolicy.from_dict`).
 """
-
 from __future__ import annotations
 
-import argparse
-import math
 import sys
 import time
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..._cliargs import int_arg, real_arg, step_arg
 from ..._seeds import TRAIN_SEED_BASE
 from ...runs.cache import CachedRuns
 from ...runs.sweep import Task
+from ...sfm.paper_families import BARE_ROOM, ONE_DOOR
+from .config import METHODS, N_LIMITS, VD_LIMITS, Config
 
-__all__ = ["add_arguments", "run", "contextual_study", "test_contexts", "training_points", "bootstrap_regret",
-           "TRAIN_SEED_BASE", "COARSE_D", "COARSE_W", "METHODS"]
+__all__ = ["run", "Config", "contextual_study", "test_contexts", "training_points", "bootstrap_regret",
+           "TRAIN_SEED_BASE", "COARSE_D", "COARSE_W", "METHODS", "VD_LIMITS", "N_LIMITS"]
 
 COARSE_D = (2.0, 3.0, 4.0, 5.0)
 COARSE_W = (2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0)
-METHODS = ("surrogate", "ppo", "grid", "cma", "tpe")
-VD_LIMITS = (1.0, 6.0)   # the env's v_d_bounds
-N_LIMITS = (10, 600)     # the env's n_agents_bounds
+
+
+def __getattr__(name: str):
+    if name in ("markdown", "plot"):  # moved to the report
+        from . import report
+
+        return getattr(report, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+# ------------------------------------------------------------------------------------- the study
+def run(config: Config, executor=None, *, store=None, progress: bool | None = None,
+        on_update: Callable[[dict], None] | None = None) -> dict[str, Any]:
+    """Run the study of ``config`` (see the module doc) and return its JSON-ready result (the dict
+    of :func:`contextual_study` with ``config``: ``config.record()``).
+
+    ``executor``: where the simulations run (default: ``config.workers`` / ``config.scheduler``, closed
+    at the end). ``store``: a :class:`~evacgym.runs.store.ResultStore` or its path (default
+    ``config.store`` or ``OUT/runs.sqlite``), the only file this writes. ``on_update(result)``: called
+    with the result so far after the reference and after each method (the CLI writes the outputs
+    there). ``progress``: bars and phase lines on stderr (default: not ``config.no_progress``).
+    """
+    from ...runs.executors import make_search_executor
+    from ...runs.store import ResultStore
+
+    progress = not config.no_progress if progress is None else bool(progress)
+    record = config.record()
+    if store is None:
+        store = Path(config.store) if config.store else Path(config.out) / "runs.sqlite"
+
+    def update(res: dict) -> None:
+        if on_update is not None:
+            on_update(dict(res, config=record))
+
+    close_executor = None
+    if executor is None:
+        executor, close_executor = make_search_executor(config.workers, config.scheduler)
+    try:
+        if isinstance(store, (str, Path)):
+            Path(store).parent.mkdir(parents=True, exist_ok=True)
+            with ResultStore(store) as opened:
+                res = _study_of(config, executor, opened, progress, update)
+        else:
+            res = _study_of(config, executor, store, progress, update)
+    finally:
+        if close_executor is not None:
+            close_executor()
+    return dict(res, config=record)
+
+
+def _study_of(config: Config, executor, store, progress: bool, update) -> dict:
+    return contextual_study(executor=executor, store=store, layout=config.layout, vd_range=config.vd_range_values,
+                            n_range=config.n_range_values, n_test=config.test_contexts, budget=config.budget,
+                            methods=config.method_list, reference_seeds=config.reference_seeds,
+                            reeval_seeds=config.reeval_seeds, dt=config.dt, time_limit=config.time_limit,
+                            seed=config.seed, bootstrap=config.bootstrap, ppo_envs=config.ppo_envs,
+                            batch=config.batch, progress=progress, on_update=update)
 
 
 # ------------------------------------------------------------------------------------ contexts
@@ -160,7 +217,7 @@ class _Sims(CachedRuns):
                     n_agents=int(n), seed=int(seed), dt=self.dt, time_limit=self.time_limit, options=())
 
     def reference_task(self, v_d: float, n: int, seed: int):
-        return self.task(v_d, n, None, 4.0, seed, layout="none")  # the exit door, DS = 4 D (as DesignEvaluator)
+        return self.task(v_d, n, None, 4.0, seed, layout=BARE_ROOM.name)  # the exit door, DS = 4 D (as DesignEvaluator)
 
 
 def _effective_flow(row: dict, time_limit: float) -> float:
@@ -171,7 +228,7 @@ def _effective_flow(row: dict, time_limit: float) -> float:
 
 
 # ------------------------------------------------------------------------------------ the study
-def contextual_study(*, executor, store, layout: str = "one-door", vd_range=(1.0, 6.0), n_range=(100, 600),
+def contextual_study(*, executor, store, layout: str = ONE_DOOR.name, vd_range=(1.0, 6.0), n_range=(100, 600),
                      n_test: int = 6, budget: int = 240, methods: Sequence[str] = METHODS, reference_seeds: int = 3,
                      reeval_seeds: int = 5, dt: float | None = None, time_limit: float = 100.0, seed: int = 0,
                      bootstrap: int = 2000, ppo_envs: int = 4, batch: int = 4, progress: bool = True,
@@ -320,7 +377,7 @@ def contextual_study(*, executor, store, layout: str = "one-door", vd_range=(1.0
     sims.close()
     walls = {}
     for r in sims.rows.values():
-        if r.get("wall_time_s") is not None and r.get("layout") != "none":
+        if r.get("wall_time_s") is not None and r.get("layout") != BARE_ROOM.name:
             walls.setdefault(int(r["n_agents"]) // 50 * 50, []).append(float(r["wall_time_s"]))
     result["run_wall_s_by_n"] = {f"{k}-{k + 49}": {"runs": len(v), "median": float(np.median(v)),
                                                    "max": float(np.max(v))} for k, v in sorted(walls.items())}
@@ -329,187 +386,3 @@ def contextual_study(*, executor, store, layout: str = "one-door", vd_range=(1.0
     result["simulations_total"] = len({k for k in sims.rows})
     return result
 
-
-# ------------------------------------------------------------------------------------ outputs
-def _pct(x) -> str:
-    return "–" if x is None else f"{100 * x:+.1f} %"
-
-
-def markdown(res: dict) -> str:
-    t = res["task"]
-    lines = ["## Contextual design benchmark", "",
-             f"Layout {t['layout']}, contexts v_d ∈ [{t['vd_range'][0]:g}, {t['vd_range'][1]:g}] m/s × "
-             f"N ∈ [{t['n_range'][0]:g}, {t['n_range'][1]:g}], objective J (overlap weight 0), dt = {t['dt']:g} s, "
-             f"time limit {t['time_limit']:g} s. Budget S = {res['budget']} simulations per method "
-             f"({res['per_context_budget']} per test context for the per-context searches). "
-             f"{res['n_test']} held-out test contexts; reference = coarse grid {len(res['coarse_grid']['d'])} × "
-             f"{len(res['coarse_grid']['w'])} on {len(res['reference_seeds'])} seeds; every chosen design re-evaluated "
-             f"on {len(res['fresh_seeds'])} fresh seeds ({res['fresh_seeds'][0]}…), paired.", ""]
-    if res.get("methods"):
-        lines += ["| method | mean regret [95 % CI] | contexts within 5 % | mean overlap [m] | training sims | "
-                  "test-time sims |", "|---|---|---|---|---|---|"]
-        for name in res["method_order"]:
-            m = res["methods"].get(name)
-            if m is None:
-                lines.append(f"| {name} | not run | | | | |")
-                continue
-            if "skipped" in m:
-                lines.append(f"| {name} | skipped: {m['skipped']} | | | | |")
-                continue
-            lo, hi = m["regret_ci"]
-            n_in = round(m["within_5pct"] * res["n_test"])
-            lines.append(f"| {name} | {_pct(m['regret'])} [{_pct(lo)}, {_pct(hi)}] | {n_in}/{res['n_test']} | "
-                         f"{m['overlap']:.4f} | {m['train_simulations']} | {m['test_simulations']} |")
-        lines.append("")
-    lines += ["Per test context (fresh-seed mean J [p/s]; regret relative to the grid optimum's J*):", ""]
-    names = [n for n in res["method_order"] if n in res["methods"] and "skipped" not in res["methods"][n]]
-    head = "| " + " | ".join(["v_d [m/s]", "N", "J0 (no vestibule)", "grid optimum (d, w): J*"]
-                             + [f"{n}: (d, w) J, regret" for n in names]) + " |"
-    lines += [head, "|" + "---|" * (4 + len(names))]
-    for i, r in enumerate(res["reference"]):
-        f = r.get("fresh", {})
-        cells = [f"{r['context'][0]:g}", f"{r['context'][1]}", f"{f.get('J0', float('nan')):.2f}",
-                 f"({r['optimum'][0]:g}, {r['optimum'][1]:g}): {f.get('J', float('nan')):.2f}"]
-        for n in names:
-            p = res["methods"][n]["per_context"][i]
-            cells.append(f"({p['design'][0]:.2f}, {p['design'][1]:.2f}) {p['J']:.2f}, {_pct(p['regret'])}")
-        lines.append("| " + " | ".join(cells) + " |")
-    lines.append("")
-    if "run_wall_s_by_n" in res:
-        lines += ["Wall time per run (vestibule runs, this machine): " + "; ".join(
-            f"N {k}: median {v['median']:.1f} s, max {v['max']:.1f} s ({v['runs']} runs)"
-            for k, v in res["run_wall_s_by_n"].items()), ""]
-    lines.append(f"Simulations executed by this invocation: {res.get('simulations_executed')} "
-                 f"(cache misses); wall {res.get('wall_s', 0):.0f} s.")
-    return "\n".join(lines) + "\n"
-
-
-def plot(res: dict, path: Path) -> None:
-    """``contextual.png``: mean regret ± bootstrap CI per method, and regret per test context."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from ..._fileio import atomic_savefig
-
-    names = [n for n in res["method_order"] if n in res.get("methods", {}) and "skipped" not in res["methods"][n]]
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 4.4))
-    for i, n in enumerate(names):
-        m = res["methods"][n]
-        lo, hi = m["regret_ci"]
-        a1.errorbar([i], [100 * m["regret"]], yerr=[[100 * (m["regret"] - lo)], [100 * (hi - m["regret"])]],
-                    fmt="o", capsize=5)
-    a1.axhline(5, ls="--", c="grey", lw=0.8)
-    a1.axhline(0, c="k", lw=0.5)
-    a1.set_xticks(range(len(names)), names)
-    a1.set_ylabel("mean relative regret [% of J*]")
-    a1.set_title(f"S = {res['budget']} simulations per method; bootstrap 95 % CI")
-    labels = [f"{r['context'][0]:g} m/s\nN={r['context'][1]}" for r in res["reference"]]
-    width = 0.8 / max(1, len(names))
-    for i, n in enumerate(names):
-        per = [100 * p["regret"] for p in res["methods"][n]["per_context"]]
-        a2.bar(np.arange(len(per)) + (i - (len(names) - 1) / 2) * width, per, width, label=n)
-    a2.axhline(5, ls="--", c="grey", lw=0.8)
-    a2.axhline(0, c="k", lw=0.5)
-    a2.set_xticks(range(len(labels)), labels, fontsize=8)
-    a2.set_ylabel("regret per test context [%]")
-    if names:
-        a2.legend(fontsize=8)
-    a2.set_title("per held-out context (fresh seeds)")
-    fig.tight_layout()
-    atomic_savefig(fig, path)
-
-
-# ------------------------------------------------------------------------------------ CLI
-def _range(flag: str, text: str, limits, integral: bool):
-    lo_l, hi_l = limits
-    what = "integers" if integral else "numbers"
-    msg = f"{flag} must be two {what} LOW,HIGH with {lo_l:g} <= LOW < HIGH <= {hi_l:g}, got {text!r}"
-    parts = [x.strip() for x in str(text).split(",")]
-    if len(parts) != 2:
-        raise ValueError(msg)
-    try:
-        vals = [int(x) if integral else float(x) for x in parts]
-    except ValueError:
-        raise ValueError(msg) from None
-    if not all(math.isfinite(v) for v in vals) or not (lo_l <= vals[0] < vals[1] <= hi_l):
-        raise ValueError(msg)
-    return tuple(vals)
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", default="runs/contextual", help="output folder (default runs/contextual)")
-    p.add_argument("--workers", type=int_arg(0, 1024), default=2,
-                   help="local worker processes (default 2; 0: this process, batches on all cores)")
-    p.add_argument("--scheduler", default=None, help="Dask scheduler address, or 'local' for a LocalCluster")
-    p.add_argument("--store", default=None, help="results store (default OUT/runs.sqlite); reruns resume from it")
-    p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--layout", default="one-door", choices=["one-door", "two-door"])
-    p.add_argument("--vd-range", default="1,6", help="context box of the desired speed [m/s], LOW,HIGH within [1, 6] (1,6)")
-    p.add_argument("--n-range", default="100,600", help="context box of the number of agents, LOW,HIGH within [10, 600] (100,600)")
-    p.add_argument("--test-contexts", type=int_arg(1, 100), default=6, help="held-out test contexts (6)")
-    p.add_argument("--budget", type=int_arg(1, 100_000), default=240,
-                   help="simulations per method S (240); per-context searches get S // test-contexts each")
-    p.add_argument("--methods", default=",".join(METHODS), help=f"subset of {','.join(METHODS)} (run in this order)")
-    p.add_argument("--reference-seeds", type=int_arg(1, 30), default=3, help="seeds of the reference grid (3)")
-    p.add_argument("--reeval-seeds", type=int_arg(1, 1000), default=5, help="fresh seeds of the re-evaluation (5)")
-    p.add_argument("--dt", type=step_arg(), default=None,
-                   help="engine step [s], dividing the 0.5 s sample interval (default: the engine's)")
-    p.add_argument("--time-limit", type=real_arg(0, 1e5, low_open=True, unit="s"), default=100.0,
-                   help="simulated time limit per run [s] (100)")
-    p.add_argument("--seed", type=int_arg(0, 2**31 - 1), default=0, help="seed of contexts, training points, methods (0)")
-    p.add_argument("--bootstrap", type=int_arg(100, 1_000_000), default=2000, help="bootstrap replicates (2000)")
-    p.add_argument("--ppo-envs", type=int_arg(1, 64), default=4, help="PPO episodes per rollout step (4)")
-    p.add_argument("--batch", type=int_arg(1, 64), default=4, help="TPE trials per batch (4)")
-
-
-def run(args: argparse.Namespace) -> int:
-    from ..._fileio import atomic_write_text
-    from ...training.train_design import write_json
-    from ...runs.executors import make_search_executor
-    from ...runs.store import ResultStore
-
-    vd_range = _range("--vd-range", args.vd_range, VD_LIMITS, False)
-    n_range = _range("--n-range", args.n_range, N_LIMITS, True)
-    methods = [x.strip() for x in args.methods.split(",") if x.strip()]
-    if not methods or any(m not in METHODS for m in methods) or len(set(methods)) != len(methods):
-        raise ValueError(f"--methods must be a comma-separated subset of {','.join(METHODS)}, got {args.methods!r}")
-    if args.budget < max(args.test_contexts, 3):
-        raise ValueError(f"--budget must be >= max(--test-contexts, 3) = {max(args.test_contexts, 3)} "
-                         f"(each per-context search needs >= 1 simulation, the surrogate >= 3), got {args.budget}")
-    if args.test_contexts > n_range[1] - n_range[0] + 1:
-        raise ValueError(f"--test-contexts must be <= the number of agent counts in --n-range "
-                         f"({n_range[1] - n_range[0] + 1}), got {args.test_contexts}")
-    from ..._fileio import check_writable
-
-    out = Path(args.out)
-    for name in ("contextual.json", "contextual.md", "contextual.png"):  # before any simulation
-        check_writable(out / name, "--out")
-    check_writable(args.store or (out / "runs.sqlite"), "--store")
-    out.mkdir(parents=True, exist_ok=True)
-    command = "evacgym contextual " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["contextual"] else None
-    config = {"command": command, "args": {k: v for k, v in vars(args).items() if not k.startswith("_")}}
-
-    def write(res: dict) -> None:
-        res = dict(res, config=config)
-        write_json(out / "contextual.json", res)
-        atomic_write_text(out / "contextual.md", "# evacgym contextual\n\n" + (f"`{command}`\n\n" if command else "")
-                          + markdown(res))
-        plot(res, out / "contextual.png")
-
-    executor, close_executor = make_search_executor(args.workers, args.scheduler)
-    try:
-        with ResultStore(args.store or (out / "runs.sqlite")) as store:
-            res = contextual_study(executor=executor, store=store, layout=args.layout, vd_range=vd_range,
-                                   n_range=n_range, n_test=args.test_contexts, budget=args.budget, methods=methods,
-                                   reference_seeds=args.reference_seeds, reeval_seeds=args.reeval_seeds, dt=args.dt,
-                                   time_limit=args.time_limit, seed=args.seed, bootstrap=args.bootstrap,
-                                   ppo_envs=args.ppo_envs, batch=args.batch, progress=not args.no_progress,
-                                   on_update=write)
-    finally:
-        close_executor()
-    write(res)
-    print(markdown(res))
-    print(f"written: {out / 'contextual.md'}, {out / 'contextual.json'}, {out / 'contextual.png'}")
-    return 0
