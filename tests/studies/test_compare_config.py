@@ -49,6 +49,8 @@ def test_config_defaults_are_the_cli_defaults(add_arguments, cls):
     ("batch", 0, "--batch"),
     ("reference_seeds", -1, "--reference-seeds"),
     ("resolution", -1.0, "--resolution"),
+    ("resolution", 13.0, "--resolution"),
+    ("workers", -2, "--workers"),
     ("threshold_initial", "2", "--threshold-initial"),
     ("dt", 1.5e-3, "--dt"),
     ("k", 0, "--k"),

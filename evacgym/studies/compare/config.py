@@ -188,6 +188,8 @@ class Config:
 
     def __post_init__(self) -> None:
         choice("--part", self.part, PARTS)
+        if self.workers is not None:
+            integer("--workers", self.workers, 0)
         if self.dt is not None:
             check_step(self.dt, "--dt")
         for name, low in (("n_agents", 1), ("k", 1), ("seed_pool", 1), ("seed", 0)):
@@ -208,7 +210,8 @@ class Config:
         if isinstance(self.reference_seeds, bool) or not isinstance(self.reference_seeds, int) \
                 or self.reference_seeds < 0:
             raise ValueError(f"--reference-seeds must be >= 0, got {self.reference_seeds}")
-        if not (isinstance(self.resolution, (int, float)) and self.resolution >= 0):
+        r = self.resolution
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not (r == 0 or 0 < r <= 12):
             raise ValueError(f"--resolution must be 0 (continuous) or a number in (0, 12] agent diameters, "
                              f"got {self.resolution}")
 
