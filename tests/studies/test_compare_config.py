@@ -141,3 +141,13 @@ def test_contextual_run_reports_each_update_and_writes_nothing(tmp_path):
     assert sorted(p.name for p in written) == sorted(ctx_report.OUTPUT_NAMES)
     assert json.loads((tmp_path / "out" / "contextual.json").read_text())["methods"].keys() == {"surrogate", "grid"}
     assert "| surrogate |" in (tmp_path / "out" / "contextual.md").read_text()
+
+
+@pytest.mark.parametrize("main_of,argv,flag", [(compare_cli.main, ["--batch", "0"], "--batch"),
+                                               (ctx_cli.main, ["--methods", "x"], "--methods")])
+def test_standalone_main_reports_bad_input_in_one_line(main_of, argv, flag, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main_of([*argv, "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and flag in err and err.count("\n") == 1
+    assert not (tmp_path / "o" / "runs.sqlite").exists()

@@ -99,11 +99,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m evacgym.studies.compare.cli``: the command without the ``evacgym`` dispatcher."""
+    """``python -m evacgym.studies.compare``: the command without the ``evacgym`` dispatcher."""
     parser = argparse.ArgumentParser(prog="evacgym compare", description=(study.__doc__ or "").splitlines()[0])
     add_arguments(parser)
-    return run(parser.parse_args(argv))
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    args = parser.parse_args(argv)
+    try:
+        return run(args)
+    except ValueError as exc:  # bad input: one line, as the evacgym dispatcher prints it
+        parser.exit(2, f"{parser.prog}: error: {exc}\n")

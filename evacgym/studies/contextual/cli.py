@@ -66,11 +66,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m evacgym.studies.contextual.cli``: the command without the ``evacgym`` dispatcher."""
+    """``python -m evacgym.studies.contextual``: the command without the ``evacgym`` dispatcher."""
     parser = argparse.ArgumentParser(prog="evacgym contextual", description=(study.__doc__ or "").splitlines()[0])
     add_arguments(parser)
-    return run(parser.parse_args(argv))
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    args = parser.parse_args(argv)
+    try:
+        return run(args)
+    except ValueError as exc:  # bad input: one line, as the evacgym dispatcher prints it
+        parser.exit(2, f"{parser.prog}: error: {exc}\n")
