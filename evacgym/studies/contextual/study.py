@@ -32,11 +32,12 @@ this module (:func:`run`, the computation, writing nothing but the results store
 :mod:`~evacgym.studies.contextual.report` (:func:`~evacgym.studies.contextual.report.write`, the
 files) and :mod:`~evacgym.studies.contextual.cli` (the command).
 
-Outputs (``--out``, each written atomically by the report after every method, so an interrupted study leaves
-the methods done so far): ``contextual.json``, ``contextual.md``, ``contextual.png``; every run
-is in ``OUT/runs.sqlite`` (a rerun resumes from it); the trained surrogate is in
+Outputs (``--out``, each written atomically by the report after every method, so an interrupted
+study leaves the methods done so far): ``contextual.json``, ``contextual.md``, ``contextual.png``;
+every run is in ``OUT/runs.sqlite`` (a rerun resumes from it); the trained surrogate is in
 ``contextual.json`` (``methods.surrogate.policy``, :meth:`SurrogatePolicy.from_dict`).
 """
+
 from __future__ import annotations
 
 import sys
