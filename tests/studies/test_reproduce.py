@@ -95,7 +95,9 @@ def test_reproduce_reading_goes_into_every_task_and_the_report(tmp_path):
     from evacgym.studies.reproduce import study as R
 
     p = argparse.ArgumentParser()
-    R.add_arguments(p)
+    from evacgym.studies.reproduce import add_arguments
+
+    add_arguments(p)
     args = p.parse_args(["--out", str(tmp_path), "--reading", "paper-literal", "--seeds", "1"])
     plan = R.plan_from_args(args)
     tasks = R.plan_tasks(plan)

@@ -1,6 +1,8 @@
 """``evacgym reproduce``: run the sweeps the paper needs, then write its figures and REPORT.md.
 
-The study is :mod:`evacgym.studies.reproduce.study` (figures:
-:mod:`evacgym.studies.reproduce.figures`); this package exposes its CLI glue.
+:mod:`~evacgym.studies.reproduce.config` (``Config``, ``Plan``), :mod:`~evacgym.studies.reproduce.study`
+(``run(config, executor) -> Result``), :mod:`~evacgym.studies.reproduce.analysis` (the SPEC §6 checks),
+:mod:`~evacgym.studies.reproduce.report` and :mod:`~evacgym.studies.reproduce.figures` (``write``:
+figures, REPORT.md) and :mod:`~evacgym.studies.reproduce.cli` (the command line, exposed here).
 """
-from .study import add_arguments, run  # noqa: F401
+from .cli import add_arguments, run  # noqa: F401

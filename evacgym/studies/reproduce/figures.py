@@ -86,13 +86,23 @@ def _legend(ax: Any, **kw: Any) -> None:
 
 
 def _save(fig: Any, path: Path) -> Path:
-    from ..._fileio import atomic_path
+    from ..._fileio import atomic_savefig
 
     fig.tight_layout()
-    with atomic_path(path, suffix=path.suffix) as tmp:  # whole figures only, with the umask's mode
-        fig.savefig(tmp, dpi=110)
-    _plt().close(fig)
+    atomic_savefig(fig, path, dpi=110)  # whole figures only, with the umask's mode
     return path
+
+
+def _layouts() -> tuple[str, str, str]:
+    """The registry names of the bare room, the 1-door and the 2-doors vestibule."""
+    from ...sfm.paper_families import BARE_ROOM, ONE_DOOR, TWO_DOOR
+
+    return BARE_ROOM.name, ONE_DOOR.name, TWO_DOOR.name
+
+
+def _bare_room_base(points: Sequence[Mapping[str, Any]], v_d: float, n_agents: int) -> Mapping[str, Any] | None:
+    """The no-vestibule point with the paper's reference exit (w = 4) at ``v_d`` and ``n_agents``."""
+    return next(iter(select(points, layout=_layouts()[0], w=4.0, v_d=v_d, n_agents=n_agents)), None)
 
 
 def flow_vs_w(points: Sequence[Mapping[str, Any]], layout: str, v_d: float, n_agents: int, path: Path) -> Path:
@@ -100,10 +110,10 @@ def flow_vs_w(points: Sequence[Mapping[str, Any]], layout: str, v_d: float, n_ag
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.2, 4))
     ps = select(points, layout=layout, v_d=v_d, n_agents=n_agents)
-    base = next(iter(select(points, layout="none", w=4.0, v_d=v_d, n_agents=n_agents)), None)
+    base = _bare_room_base(points, v_d, n_agents)
     _curves(ax, ps, "J")
     _baseline(ax, base)
-    ax.set_xlabel("w [agent diameters]" + (" (total)" if layout == "two-door" else ""))
+    ax.set_xlabel("w [agent diameters]" + (" (total)" if layout == _layouts()[2] else ""))
     ax.set_ylabel("J [p/s]")
     ax.set_title(f"{layout} vestibule, v_d = {v_d:g} m/s, N = {n_agents}\n{_seeds_note(ps)}", fontsize=9)
     _legend(ax, fontsize=8)
@@ -120,7 +130,7 @@ def fundamental_diagram(points: Sequence[Mapping[str, Any]], rows: Sequence[Mapp
     ncol = min(2, len(ds))
     nrow = math.ceil(len(ds) / ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(5.2 * ncol, 4 * nrow), squeeze=False)
-    base = next(iter(select(points, layout="none", w=4.0, v_d=v_d, n_agents=n_agents)), None)
+    base = _bare_room_base(points, v_d, n_agents)
     for ax, d in zip(axes.flat, ds):
         rs = [r for r in rows if r["layout"] == layout and _eq(r["d"], d) and _eq(r["v_d"], v_d)
               and r["n_agents"] == n_agents and r.get("flow") is not None and r.get("mean_inner_density") is not None]
@@ -177,8 +187,8 @@ def overlap_vs_w(points: Sequence[Mapping[str, Any]], v_d: float, n_agents: int,
     """Mean overlap vs w per d, 1-door and 2-doors, no-vestibule dashed (paper Fig. 10)."""
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(10.4, 4), sharey=True)
-    base = next(iter(select(points, layout="none", w=4.0, v_d=v_d, n_agents=n_agents)), None)
-    for ax, layout in zip(axes, ("one-door", "two-door")):
+    base = _bare_room_base(points, v_d, n_agents)
+    for ax, layout in zip(axes, _layouts()[1:]):
         ps = select(points, layout=layout, v_d=v_d, n_agents=n_agents)
         _curves(ax, ps, "overlap")
         _baseline(ax, base, "overlap")
@@ -216,7 +226,7 @@ def flow_vs_door_width(points: Sequence[Mapping[str, Any]], n_agents: int, fit_v
     log–log fit (b, inset) (paper Fig. 11). Returns the path and the fit ``(m, b, se)``."""
     plt = _plt()
     fig, (a, b) = plt.subplots(1, 2, figsize=(10.4, 4))
-    ps = select(points, layout="none", n_agents=n_agents)
+    ps = select(points, layout=_layouts()[0], n_agents=n_agents)
     _curves(a, ps, "J", by="v_d", label="v_d = {v:g} m/s")
     a.set_xlabel("exit width w [agent diameters]")
     a.set_ylabel("J [p/s]")
@@ -249,8 +259,8 @@ def flow_vs_w_large(points: Sequence[Mapping[str, Any]], n_agents: int, v_d: flo
     """J vs w per d at a larger crowd (paper Fig. 12, N = 600), 1-door and 2-doors."""
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(10.4, 4), sharey=True)
-    base = next(iter(select(points, layout="none", w=4.0, v_d=v_d, n_agents=n_agents)), None)
-    for ax, layout in zip(axes, ("one-door", "two-door")):
+    base = _bare_room_base(points, v_d, n_agents)
+    for ax, layout in zip(axes, _layouts()[1:]):
         ps = select(points, layout=layout, v_d=v_d, n_agents=n_agents)
         _curves(ax, ps, "J")
         _baseline(ax, base)
