@@ -11,6 +11,11 @@ must never happen. A case whose state stays physical but whose largest one-step 
 Every row also says whether its setting is in the validated table (``validated``, ``validation``). Cases: desired speeds 1–10 m/s; near-jamming initial density (≥ 5 agents/m²,
 overlapping); agents driven into a corner and a door jamb; a door panel closing onto agents; time
 steps too large for the integrator.
+
+The module is split as every study is: :class:`Config` (the command's options, checked),
+:func:`run_study` (the cases, nothing written) returning a :class:`Result`, :func:`write` (the JSON)
+and the CLI glue :func:`add_arguments` / :func:`run` (``run`` is :mod:`evacgym.cli`'s entry point,
+so the study function is ``run_study``).
 """
 
 from __future__ import annotations
@@ -18,11 +23,18 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 
+from ...sfm.paper_families import ONE_DOOR
 from ...sfm.params import RADIUS
 from .argtypes import bounded_float
+
+__all__ = ["MAX_OVERLAP", "EXPECT", "Config", "Result", "check_physical", "max_pair_overlap", "jammed_positions",
+           "cases", "run_study", "write", "add_arguments", "run"]
 
 #: Largest overlap of one pair ``R_ij − r_ij`` [m] counted as physical (1.5 agent radii: a centre
 #: inside the inner half of the other body means bodies passing through each other). The engine
@@ -32,13 +44,81 @@ from .argtypes import bounded_float
 MAX_OVERLAP = 1.5 * RADIUS
 
 
+#: Longest simulated time per case [s] (``--duration``).
+MAX_DURATION = 600.0
+
+
+@dataclass(frozen=True)
+class Config:
+    """One ``evacgym stress`` invocation: the integrators to stress, the simulated time per case
+    [s] (``quick`` runs fewer cases and at most 1 s each) and the JSON file written."""
+
+    integrators: tuple[str, ...] = ("velocity_verlet", "split")
+    duration: float = 3.0
+    quick: bool = False
+    out: Path = Path("results/stress.json")
+
+    def __post_init__(self) -> None:
+        from ...sfm.integrate import INTEGRATORS
+
+        names = (self.integrators.split(",") if isinstance(self.integrators, str) else list(self.integrators))
+        names = [str(n).strip() for n in names if str(n).strip()]
+        if not names:
+            raise ValueError(f"--integrators: no integrator given (among {', '.join(INTEGRATORS)})")
+        bad = [n for n in names if n not in INTEGRATORS]
+        if bad:
+            raise ValueError(f"--integrators: unknown integrator {bad[0]!r}; known: {', '.join(INTEGRATORS)}")
+        object.__setattr__(self, "integrators", tuple(dict.fromkeys(names)))
+        d = self.duration
+        if isinstance(d, bool) or not isinstance(d, (int, float)) or not 0 < d <= MAX_DURATION:
+            raise ValueError(f"--duration must be in (0, {MAX_DURATION:g}] s, got {d}")
+        if str(self.out) == "":
+            raise ValueError("--out must name a file, got ''")
+        object.__setattr__(self, "out", Path(self.out))
+
+    @property
+    def case_duration(self) -> float:
+        """The simulated time of each case [s]: ``duration``, at most 1 s with ``quick``."""
+        return min(self.duration, 1.0) if self.quick else self.duration
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> "Config":
+        """The config of parsed ``evacgym stress`` arguments; one-line ``ValueError`` naming the flag."""
+        integrators = args.integrators if isinstance(args.integrators, list) else _integrators(args.integrators)
+        return cls(integrators=tuple(integrators), duration=args.duration, quick=bool(args.quick), out=Path(args.out))
+
+
+@dataclass
+class Result:
+    """The cases' rows (one dict per case, see :func:`_run_case`) and the bounds they were judged by."""
+
+    duration_s: float
+    rows: list[dict] = field(default_factory=list)
+
+    @property
+    def violations(self) -> int:
+        return sum(r["outcome"] == "VIOLATION" for r in self.rows)
+
+    @property
+    def all_pass(self) -> bool:
+        return all(r["pass"] for r in self.rows)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The content of the JSON file (``stress.json``)."""
+        from ...sfm.validation import MAX_STEP_FRACTION, max_step_bound
+
+        return {"duration_s": self.duration_s, "max_overlap_bound_m": MAX_OVERLAP,
+                "max_step_fraction_of_B": MAX_STEP_FRACTION, "max_step_bound_m": max_step_bound(),
+                "cases": self.rows, "violations": self.violations, "all_pass": self.all_pass}
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--integrators", type=_integrators, default=["velocity_verlet", "split"],
+    p.add_argument("--integrators", type=_integrators, default=list(Config.integrators),
                    help="comma-separated integrators (default velocity_verlet,split)")
-    p.add_argument("--duration", type=bounded_float(0.0, 600.0, lo_open=True), default=3.0,
+    p.add_argument("--duration", type=bounded_float(0.0, MAX_DURATION, lo_open=True), default=Config.duration,
                    help="simulated seconds per case, in (0, 600] (default 3)")
     p.add_argument("--quick", action="store_true", help="fewer, shorter cases (for tests)")
-    p.add_argument("--out", default="results/stress.json")
+    p.add_argument("--out", default=str(Config.out))
 
 
 def _integrators(text: str) -> list[str]:
@@ -196,20 +276,20 @@ def cases(integrators: list[str], quick: bool) -> list[tuple]:
             # above the paper's range (v_d ≤ 6) crowds press pairs past the overlap guard: either
             out.append((f"v_d = {vd:g} m/s, one-door, {integ} dt {dt:g}", "physical" if vd <= 6 else "either",
                         lambda vd=vd, integ=integ, dt=dt: (Simulation(
-                            make_layout("one-door"), SFMParams.paper(v_d=vd), seed=1, n_agents=n_crowd, dt=dt,
+                            make_layout(ONE_DOOR.name), SFMParams.paper(v_d=vd), seed=1, n_agents=n_crowd, dt=dt,
                             integrator=integ), None)))
         for dens in ([5.5] if quick else [5.0, 6.0]):
             def build(dens=dens, integ=integ, dt=dt):
                 rng = np.random.default_rng(3)
                 pos = jammed_positions(rng, dens, (15.0, 20.0, 7.0, 13.0) if not quick else (17.0, 20.0, 8.0, 12.0))
-                return Simulation(make_layout("one-door"), SFMParams.paper(v_d=6.0), positions=pos,
+                return Simulation(make_layout(ONE_DOOR.name), SFMParams.paper(v_d=6.0), positions=pos,
                                   velocities=np.zeros_like(pos), dt=dt, integrator=integ), None
             out.append((f"near jamming {dens:g} /m^2 with overlaps, {integ}", "physical", build))
 
         def corner(integ=integ, dt=dt):
             rng = np.random.default_rng(4)
             pos = jammed_positions(rng, 4.0, (0.0, 2.5, 0.0, 2.5))
-            sim = Simulation(make_layout("one-door"), SFMParams.paper(v_d=6.0), positions=pos,
+            sim = Simulation(make_layout(ONE_DOOR.name), SFMParams.paper(v_d=6.0), positions=pos,
                              velocities=np.zeros_like(pos), dt=dt, integrator=integ)
             sim.set_desire(heading=np.full(len(pos), -3 * math.pi / 4), absolute=True)  # into (0, 0)
             return sim, None
@@ -217,7 +297,7 @@ def cases(integrators: list[str], quick: bool) -> list[tuple]:
 
         def jamb(integ=integ, dt=dt):
             rng = np.random.default_rng(5)
-            lay = make_layout("one-door", 4, 6)
+            lay = make_layout(ONE_DOOR.name, 4, 6)
             pos = jammed_positions(rng, 4.0, (17.5, 20.0, 11.0, 14.0))
             sim = Simulation(lay, SFMParams.paper(v_d=6.0), positions=pos, velocities=np.zeros_like(pos), dt=dt,
                              integrator=integ)
@@ -229,7 +309,7 @@ def cases(integrators: list[str], quick: bool) -> list[tuple]:
         out.append((f"pushed into a door jamb (v 9 m/s), {integ}", "physical", jamb))
 
         def closing(integ=integ, dt=dt):
-            lay = make_layout("one-door", 4, 6)
+            lay = make_layout(ONE_DOOR.name, 4, 6)
             sim = Simulation(lay, SFMParams.paper(v_d=6.0), seed=2, n_agents=n_crowd, dt=dt, integrator=integ)
             base = sim.walls.copy()
             lo, hi = 10.0 - 3 * 0.46, 10.0 + 3 * 0.46
@@ -259,41 +339,54 @@ def cases(integrators: list[str], quick: bool) -> list[tuple]:
             # 5e-3 and above must never be filed as physical
             expect = "either" if dt <= 2e-3 else "rejected"
             out.append((f"dt = {dt:g} too large, {integ}", expect,
-                        lambda dt=dt, integ=integ: (Simulation(make_layout("one-door"), SFMParams.paper(v_d=6.0),
+                        lambda dt=dt, integ=integ: (Simulation(make_layout(ONE_DOOR.name), SFMParams.paper(v_d=6.0),
                                                                seed=1, n_agents=n_crowd, dt=dt, integrator=integ),
                                                     None)))
     return out
 
 
-def run(args: argparse.Namespace) -> int:
-    from ..._fileio import atomic_write_json, check_writable
+def run_study(config: Config, executor: Any = None, *,
+              on_case: Callable[[dict], None] | None = None) -> Result:
+    """Run every case of ``config`` in this process (``executor`` is not used: the cases step one
+    simulation each and check it between chunks) and return their rows; writes nothing.
+    ``on_case(row)`` is called after each case (the CLI prints it)."""
     from ...sfm.integrate import integrator_code
 
-    check_writable(args.out, "--out")  # before the cases, not after
-    integrators = args.integrators if isinstance(args.integrators, list) else _integrators(args.integrators)
-    if not integrators:
-        raise ValueError("--integrators: no integrator given")
-    for i in integrators:
+    for i in config.integrators:
         integrator_code(i)
-    if not 0 < args.duration <= 600:
-        raise ValueError(f"--duration must be in (0, 600] s, got {args.duration}")
-    duration = min(args.duration, 1.0) if args.quick else args.duration
+    duration = config.case_duration
     rows = []
-    print(f"{'case':<52}{'expect':>9}{'outcome':>11}{'pass':>6}{'max step':>9}{'valid':>6}  detail")
-    for name, expect, build in cases(integrators, args.quick):
+    for name, expect, build in cases(list(config.integrators), config.quick):
         r = _run_case(name, expect, build, duration)
         rows.append(r)
-        kind = f"({r.get('kind')})" if r["outcome"] == "error" else ""
-        ms = r.get("max_step_m")
-        print(f"{name:<52}{expect:>9}{r['outcome'] + kind:>11}{'yes' if r['pass'] else 'NO':>6}"
-              f"{(f'{ms:.3g}' if ms is not None else '-'):>9}{('yes' if r.get('validated') else 'no'):>6}  "
-              f"{r['detail'][:90]}", flush=True)
-    from ...sfm.validation import MAX_STEP_FRACTION, max_step_bound
+        if on_case is not None:
+            on_case(r)
+    return Result(duration_s=duration, rows=rows)
 
-    out = {"duration_s": duration, "max_overlap_bound_m": MAX_OVERLAP, "max_step_fraction_of_B": MAX_STEP_FRACTION,
-           "max_step_bound_m": max_step_bound(), "cases": rows,
-           "violations": sum(r["outcome"] == "VIOLATION" for r in rows), "all_pass": all(r["pass"] for r in rows)}
-    atomic_write_json(args.out, out)
-    print(f"{sum(r['pass'] for r in rows)}/{len(rows)} cases as expected, {out['violations']} silent violations; "
-          f"wrote {args.out}")
-    return 0 if out["all_pass"] else 1
+
+def write(result: Result, out: str | Path) -> Path:
+    """Write ``result`` as JSON to ``out`` atomically; returns the path."""
+    from ..._fileio import atomic_write_json
+
+    return atomic_write_json(out, result.to_dict())
+
+
+def _print_case(r: dict) -> None:
+    kind = f"({r.get('kind')})" if r["outcome"] == "error" else ""
+    ms = r.get("max_step_m")
+    print(f"{r['case']:<52}{r['expect']:>9}{r['outcome'] + kind:>11}{'yes' if r['pass'] else 'NO':>6}"
+          f"{(f'{ms:.3g}' if ms is not None else '-'):>9}{('yes' if r.get('validated') else 'no'):>6}  "
+          f"{r['detail'][:90]}", flush=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..._fileio import check_writable
+
+    config = Config.from_args(args)
+    check_writable(config.out, "--out")  # before the cases, not after
+    print(f"{'case':<52}{'expect':>9}{'outcome':>11}{'pass':>6}{'max step':>9}{'valid':>6}  detail")
+    result = run_study(config, on_case=_print_case)
+    write(result, args.out)
+    print(f"{sum(r['pass'] for r in result.rows)}/{len(result.rows)} cases as expected, {result.violations} silent "
+          f"violations; wrote {args.out}")
+    return 0 if result.all_pass else 1
