@@ -28,20 +28,31 @@ candidate; the study reports the fastest accurate setting and whether it is the 
 
 Output: tables, JSON (``--out``) and a figure (``--plot``): per layout, wall time per run vs the
 relative error of each metric.
+
+The module is split as every study is: :class:`Config` (the options, checked; defaults = the CLI's),
+:func:`run_study` (the runs and their summaries; it writes nothing but the checkpoints it hands to
+its ``checkpoint`` callback) returning a :class:`Result`, :func:`write` (JSON and figure) and the CLI
+glue :func:`add_arguments` / :func:`run` (``run`` is :mod:`evacgym.cli`'s entry point, so the study
+function is ``run_study``).
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
 import time
 import warnings
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 
+from ..._checks import integer, real
 from .argtypes import bounded_float, bounded_floats, bounded_int
 
 METRICS = ("flow", "mean_inner_density", "mean_overlap", "p_block_exit")
@@ -164,6 +175,7 @@ def parse_candidates(text: str) -> list[dict]:
 def parse_layouts(text: str) -> list[dict]:
     """``"none,one-door:4:6,two-door:4:8"`` -> ``[{"layout", "d", "w"}]`` (d, w in diameters)."""
     from ...sfm import LAYOUT_KINDS
+    from ...sfm.paper_families import BARE_ROOM
 
     out = []
     for item in _names(text):
@@ -171,10 +183,10 @@ def parse_layouts(text: str) -> list[dict]:
         if parts[0] not in LAYOUT_KINDS:
             raise argparse.ArgumentTypeError(f"layout {item!r}: must start with one of {LAYOUT_KINDS}")
         vals = [bounded_float(0.0, 100.0, lo_open=True)(v) for v in parts[1:]]
-        if parts[0] == "none":
+        if parts[0] == BARE_ROOM.name:
             if len(vals) > 1:
-                raise argparse.ArgumentTypeError(f"layout {item!r}: none takes at most the exit width")
-            out.append({"layout": "none", "d": None, "w": vals[0] if vals else None})
+                raise argparse.ArgumentTypeError(f"layout {item!r}: {BARE_ROOM.name} takes at most the exit width")
+            out.append({"layout": BARE_ROOM.name, "d": None, "w": vals[0] if vals else None})
         else:
             if len(vals) not in (0, 2):
                 raise argparse.ArgumentTypeError(f"layout {item!r}: expected {parts[0]}:d:w")
@@ -186,10 +198,11 @@ def parse_layouts(text: str) -> list[dict]:
 
 def layout_key(lay: dict) -> str:
     from ...sfm import make_layout
+    from ...sfm.paper_families import BARE_ROOM
 
     L = make_layout(lay["layout"], lay["d"], lay["w"])
-    if lay["layout"] == "none":
-        return f"none w={L.w:g}"
+    if lay["layout"] == BARE_ROOM.name:
+        return f"{BARE_ROOM.name} w={L.w:g}"
     return f"{lay['layout']} d={L.d:g} w={L.w:g}"
 
 
@@ -526,18 +539,25 @@ def _cell(d) -> str:
     return f"{_fmt(d['paired_diff'], '+.3g')}±{_fmt(d['paired_diff_ci95'], '.2g')}{'' if d['accurate'] else '*'}"
 
 
-def print_layout_table(lk: str, rows: list[dict]) -> None:
+def layout_table_lines(lk: str, rows: list[dict]) -> list[str]:
+    """The plain-text table of one layout's summary rows (reference first)."""
     ref = rows[0]
-    print(f"\n{lk}: reference {ref['label']}: " + ", ".join(
+    lines = [f"\n{lk}: reference {ref['label']}: " + ", ".join(
         f"{METRIC_LABELS[m]} {_fmt(ref[m]['ref_mean'])}±{_fmt(ref[m]['ref_ci95'], '.2g')}"
-        for m in METRICS if isinstance(ref.get(m), dict)))
-    print(f"{'setting':<16}{'fail':>5}{'wall/run':>9}{'Mag-st':>8}{'max step':>9}  "
-          + "".join(f"{'Δ' + METRIC_LABELS[m]:>22}" for m in METRICS) + "  accurate")
+        for m in METRICS if isinstance(ref.get(m), dict)),
+        f"{'setting':<16}{'fail':>5}{'wall/run':>9}{'Mag-st':>8}{'max step':>9}  "
+        + "".join(f"{'Δ' + METRIC_LABELS[m]:>22}" for m in METRICS) + "  accurate"]
     for r in rows:
-        print(f"{r['label']:<16}{r['failures']:>5}{_fmt(r['wall_s_per_run_ok']):>9}"
-              f"{_fmt(r['agent_steps_per_run'] / 1e6):>8}{_fmt(r['max_step_m']):>9}  "
-              + "".join(f"{_cell(r.get(m)):>22}" for m in METRICS)
-              + f"  {'yes' if r['accurate'] else 'no (' + ', '.join(r['fails_on']) + ')'}", flush=True)
+        lines.append(f"{r['label']:<16}{r['failures']:>5}{_fmt(r['wall_s_per_run_ok']):>9}"
+                     f"{_fmt(r['agent_steps_per_run'] / 1e6):>8}{_fmt(r['max_step_m']):>9}  "
+                     + "".join(f"{_cell(r.get(m)):>22}" for m in METRICS)
+                     + f"  {'yes' if r['accurate'] else 'no (' + ', '.join(r['fails_on']) + ')'}")
+    return lines
+
+
+def print_layout_table(lk: str, rows: list[dict]) -> None:
+    for line in layout_table_lines(lk, rows):
+        print(line, flush=True)
 
 
 def markdown_tables(data: dict) -> str:
@@ -598,173 +618,350 @@ def preflight(settings: list[dict], layouts: list[dict], base: dict) -> None:
                 raise ValueError(f"--candidates {_spec(st)} in {layout_key(lay)}: {exc}") from None
 
 
-def run(args: argparse.Namespace) -> int:
-    from ..._fileio import check_writable
-    from ...sfm import DEFAULT_DT, DEFAULT_INTEGRATOR
+# ----------------------------------------------------------------------------- the study
+def _default_candidates() -> tuple[dict, ...]:
+    return tuple(parse_candidates(DEFAULT_CANDIDATES))
 
-    # outputs first: a study of hours must not end on an unwritable path
-    check_writable(args.out, "--out")
-    if args.plot:
-        check_writable(args.plot, "--plot")
 
-    default = {"integrator": DEFAULT_INTEGRATOR, "dt": DEFAULT_DT, "cutoff": 1.0}
-    candidates = [c for c in args.candidates if _key(c) != _key(REFERENCE)]
-    if _key(default) not in {_key(c) for c in candidates} and _key(default) != _key(REFERENCE):
-        candidates.insert(0, default)
-    seen, uniq = set(), []
-    for c in candidates:
-        if _key(c) not in seen:
-            seen.add(_key(c))
-            uniq.append(c)
-    settings = [dict(REFERENCE)] + uniq
-    base = {"vd": args.vd, "n": args.n, "time_limit": args.time_limit}
-    if args.reading is not None:
-        from ...sfm.readings import get_reading
+def _default_layouts() -> tuple[dict, ...]:
+    return tuple(parse_layouts(DEFAULT_LAYOUTS))
 
-        get_reading(args.reading)  # an unknown reading fails before any run
-        base["reading"] = args.reading
-    check_candidates(settings)
-    if not args.skip_ensemble:
-        preflight(settings, args.layouts, base)
-    previous = {}
-    if args.resume and os.path.exists(args.out):
-        try:
-            with open(args.out) as f:
-                previous = json.load(f)
-        except (OSError, json.JSONDecodeError) as exc:
-            raise ValueError(f"--resume: cannot read {args.out}: {exc}") from None
-        if not isinstance(previous, dict):
-            raise ValueError(f"--resume: {args.out} is not an accuracy study's JSON")
-        pc = previous.get("config", {})
-        if any(pc.get(k) != v for k, v in base.items()):
-            print(f"--resume: {args.out} has another configuration ({pc}); nothing reused")
-            previous = {}
-    out = {"config": {**base, "seeds": args.seeds, "tolerance": args.tolerance,
-                      "layouts": [layout_key(lay) for lay in args.layouts]},
-           "reference": REFERENCE, "default": default, "candidates": [_key(c) for c in uniq],
+
+def _default_traj_layout() -> dict:
+    return parse_layouts("one-door:4:6")[0]
+
+
+@dataclass(frozen=True)
+class Config:
+    """One ``evacgym accuracy`` invocation (defaults = the CLI's; see the module docstring).
+
+    ``candidates`` and ``layouts`` are parsed settings (:func:`parse_candidates`,
+    :func:`parse_layouts`); ``vd`` [m/s], ``n`` agents, ``seeds`` paired seeds per layout,
+    ``tolerance`` a fraction of the reference mean; the trajectory study starts ``traj_seeds``
+    states of ``traj_layout`` at ``t_start`` [s] and integrates ``horizon`` [s] at each of
+    ``traj_dts`` [s] against velocity Verlet at ``traj_ref_dt`` [s]; ``time_limit`` [s] per run;
+    ``workers`` processes; ``out`` the JSON, ``plot`` the PNG (``None``: no figure).
+    """
+
+    candidates: tuple[dict, ...] = field(default_factory=_default_candidates)
+    layouts: tuple[dict, ...] = field(default_factory=_default_layouts)
+    vd: float = 6.0
+    n: int = 200
+    seeds: int = 30
+    tolerance: float = 0.02
+    traj_layout: dict = field(default_factory=_default_traj_layout)
+    traj_dts: tuple[float, ...] = (1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3)
+    traj_ref_dt: float = 1e-5
+    t_start: float = 5.0
+    horizon: float = 1.0
+    traj_seeds: int = 3
+    time_limit: float = 200.0
+    workers: int = 1
+    skip_ensemble: bool = False
+    reading: str | None = None
+    resume: bool = False
+    out: Path = Path("results/accuracy.json")
+    plot: Path | None = Path("results/accuracy.png")
+
+    def __post_init__(self) -> None:
+        set_ = functools.partial(object.__setattr__, self)
+        set_("candidates", tuple(self.candidates))
+        set_("layouts", tuple(self.layouts))
+        set_("traj_dts", tuple(self.traj_dts))
+        if not self.candidates:
+            raise ValueError("--candidates: empty candidate list")
+        if not self.layouts:
+            raise ValueError("--layouts: empty layout list")
+        if not self.traj_dts:
+            raise ValueError("--traj-dts: empty list")
+        real("--vd", self.vd, 0.0, 20.0, low_open=True, unit="m/s")
+        integer("--n", self.n, 2, 100000)
+        integer("--seeds", self.seeds, 1, 10000)
+        real("--tolerance", self.tolerance, 0.0, 1.0)
+        for dt in self.traj_dts:
+            real("--traj-dts", dt, 0.0, 0.05, low_open=True, unit="s")
+        real("--traj-ref-dt", self.traj_ref_dt, 0.0, 0.05, low_open=True, unit="s")
+        real("--t-start", self.t_start, 0.0, 1e4, unit="s")
+        real("--horizon", self.horizon, 0.0, 1e3, low_open=True, unit="s")
+        integer("--traj-seeds", self.traj_seeds, 0, 1000)
+        real("--time-limit", self.time_limit, 0.0, 1e5, low_open=True, unit="s")
+        integer("--workers", self.workers, 1, 64)
+        if self.reading is not None:
+            from ...sfm.readings import get_reading
+
+            get_reading(self.reading)  # an unknown reading fails before any run
+        if str(self.out) == "":
+            raise ValueError("--out must name a file, got ''")
+        set_("out", Path(self.out))
+        set_("plot", Path(self.plot) if self.plot else None)
+        check_candidates(self.settings)
+
+    @property
+    def default(self) -> dict:
+        """The engine's default setting (always a candidate)."""
+        from ...sfm import DEFAULT_DT, DEFAULT_INTEGRATOR
+
+        return {"integrator": DEFAULT_INTEGRATOR, "dt": DEFAULT_DT, "cutoff": 1.0}
+
+    @property
+    def unique_candidates(self) -> list[dict]:
+        """The candidates without the reference and duplicates, the engine default first if missing."""
+        candidates = [dict(c) for c in self.candidates if _key(c) != _key(REFERENCE)]
+        default = self.default
+        if _key(default) not in {_key(c) for c in candidates} and _key(default) != _key(REFERENCE):
+            candidates.insert(0, default)
+        seen, uniq = set(), []
+        for c in candidates:
+            if _key(c) not in seen:
+                seen.add(_key(c))
+                uniq.append(c)
+        return uniq
+
+    @property
+    def settings(self) -> list[dict]:
+        """The reference, then :attr:`unique_candidates`."""
+        return [dict(REFERENCE)] + self.unique_candidates
+
+    @property
+    def base(self) -> dict:
+        """What every run shares (and ``--resume`` compares): v_d, N, time limit, reading."""
+        base = {"vd": self.vd, "n": self.n, "time_limit": self.time_limit}
+        if self.reading is not None:
+            base["reading"] = self.reading
+        return base
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> "Config":
+        """The config of parsed ``evacgym accuracy`` arguments; one-line ``ValueError`` naming the flag."""
+        return cls(candidates=tuple(args.candidates), layouts=tuple(args.layouts), vd=args.vd, n=args.n,
+                   seeds=args.seeds, tolerance=args.tolerance, traj_layout=args.traj_layout[0],
+                   traj_dts=tuple(args.traj_dts), traj_ref_dt=args.traj_ref_dt, t_start=args.t_start,
+                   horizon=args.horizon, traj_seeds=args.traj_seeds, time_limit=args.time_limit,
+                   workers=args.workers, skip_ensemble=bool(args.skip_ensemble), reading=args.reading,
+                   resume=bool(args.resume), out=Path(args.out), plot=Path(args.plot) if args.plot else None)
+
+
+@dataclass
+class Result:
+    """The study's JSON content (``data``: config, runs, summaries, the fastest accurate setting,
+    the trajectory study) and the per-layout summaries the figure shows (``per_layout``; empty
+    without an ensemble). ``stopped`` is true when no seed was complete in every setting and layout
+    (the study then stops before the trajectory part)."""
+
+    data: dict
+    per_layout: dict[str, list[dict]] = field(default_factory=dict)
+    stopped: bool = False
+
+
+def _load_previous(config: Config, log: Callable[[str], None]) -> dict:
+    """The JSON of an earlier run to resume (empty when ``--resume`` is off, the file is missing or
+    its configuration differs)."""
+    path = str(config.out)
+    if not (config.resume and os.path.exists(path)):
+        return {}
+    try:
+        with open(path) as f:
+            previous = json.load(f)
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"--resume: cannot read {path}: {exc}") from None
+    if not isinstance(previous, dict):
+        raise ValueError(f"--resume: {path} is not an accuracy study's JSON")
+    pc = previous.get("config", {})
+    if any(pc.get(k) != v for k, v in config.base.items()):
+        log(f"--resume: {path} has another configuration ({pc}); nothing reused")
+        return {}
+    return previous
+
+
+def _ensemble(config: Config, settings: list[dict], previous: dict, out: dict,
+              checkpoint: Callable[[dict], None], log: Callable[[str], None]) -> dict[str, list[dict]] | None:
+    """(a) The ensembles, seed-major (seed 0 of every setting and layout, then seed 1, ...),
+    checkpointed every ~30 s: a study stopped at any point leaves complete paired data for its
+    first seeds, and ``--resume`` continues it run by run. Fills ``out``; returns the per-layout
+    summaries, or ``None`` when no seed is complete."""
+    base = config.base
+    layouts = list(config.layouts)
+    lkeys = [layout_key(lay) for lay in layouts]
+    cfgs = {lk: {**lay, **base} for lk, lay in zip(lkeys, layouts)}
+    runs: dict[str, dict[str, list]] = {lk: {k: list(v) for k, v in previous.get("ensemble_runs", {}).get(lk, {}).items()}
+                                        for lk in lkeys}
+    out["ensemble_runs"] = runs
+    have = {(lk, k, r["seed"]) for lk in lkeys for k, rs in runs[lk].items() for r in rs}
+    todo = [(lk, st, seed) for seed in range(config.seeds) for st in settings for lk in lkeys
+            if (lk, _key(st), seed) not in have]
+    t0 = time.perf_counter()
+    last = [time.perf_counter()]
+    done = [0]
+
+    def keep(lk: str, st: dict, r: dict) -> None:
+        runs[lk].setdefault(_key(st), []).append(r)
+        runs[lk][_key(st)].sort(key=lambda q: q["seed"])
+        done[0] += 1
+        if time.perf_counter() - last[0] > 30 or done[0] == len(todo):
+            last[0] = time.perf_counter()
+            checkpoint(out)
+            log(f"  {done[0]}/{len(todo)} runs ({time.perf_counter() - t0:.0f} s, up to seed {r['seed']}, "
+                f"load {os.getloadavg()[0]:.1f})")
+
+    if todo:
+        log(f"{len(todo)} runs to do ({len(have)} reused)")
+    if config.workers <= 1:
+        for lk, st, seed in todo:
+            keep(lk, st, _ensemble_run((cfgs[lk], st, seed)))
+    elif todo:
+        import multiprocessing as mp
+        from concurrent.futures import as_completed
+
+        with ProcessPoolExecutor(config.workers, mp_context=mp.get_context("fork")) as ex:
+            futs = {ex.submit(_ensemble_run, (cfgs[lk], st, seed)): (lk, st) for lk, st, seed in todo}
+            for f in as_completed(futs):
+                keep(*futs[f], f.result())
+    have = {(lk, k, r["seed"]) for lk in lkeys for k, rs in runs[lk].items() for r in rs}
+    complete = [sd for sd in range(config.seeds) if all((lk, _key(st), sd) in have for lk in lkeys for st in settings)]
+    out["seeds_complete"] = len(complete)
+    if len(complete) < config.seeds:
+        log(f"PARTIAL: {len(complete)} of {config.seeds} seeds complete in every setting and layout; "
+            "the tables use those (rerun with --resume to finish)")
+    if not complete:
+        log("no seed complete yet")
+        return None
+    cset = set(complete)
+    runs_c = {lk: {k: [r for r in rs if r["seed"] in cset] for k, rs in runs[lk].items()} for lk in lkeys}
+    per_layout = {lk: summarise_ensemble(settings, runs_c[lk], _key(REFERENCE), config.tolerance) for lk in lkeys}
+    out["ensemble"] = per_layout
+    tot = overall(settings, per_layout)
+    out["overall"] = tot
+    log(f"\nensemble: {len(complete)} paired seeds per layout, v_d = {config.vd:g}, N = {config.n}; paired difference "
+        f"to VV 1e-4 ± 95 % CI (* = not accurate: CI excludes 0 and exceeds {config.tolerance:.0%} of the "
+        f"reference); Mag-st = million agent-steps per run; max step = largest one-step displacement [m]")
+    for lk in lkeys:
+        for line in layout_table_lines(lk, per_layout[lk]):
+            log(line)
+    ref_wall = tot[0]["wall_s_per_run"]
+    log(f"\n{'setting':<16}{'wall/run':>9}{'speed-up':>9}{'max step':>9}  accurate in every layout")
+    for r in tot:
+        log(f"{r['label']:<16}{_fmt(r['wall_s_per_run']):>9}{_fmt(ref_wall / r['wall_s_per_run']):>9}"
+            f"{_fmt(r['max_step_m']):>9}  {'yes' if r['accurate'] else 'no ' + json.dumps(r['fails_in'])}")
+    # the default must also pass the engine's per-run step check (else its every run says validated: false)
+    from ...sfm.validation import max_step_bound
+
+    for r in tot:
+        r["step_check"] = bool(r["max_step_m"] <= max_step_bound())
+    good = [r for r in tot if r["accurate"] and r["step_check"] and np.isfinite(r["wall_s_per_run"])]
+    default = config.default
+    if good:
+        best = min(good, key=lambda r: r["wall_s_per_run"])
+        out["fastest_accurate"] = {k: best[k] for k in ("integrator", "dt", "cutoff", "key", "wall_s_per_run",
+                                                        "agent_steps_per_run", "max_step_m")}
+        out["default_is_fastest_accurate"] = best["key"] == _key(default)
+        log(f"fastest accurate setting: {best['label']} ({_fmt(best['wall_s_per_run'])} s per run, "
+            f"{_fmt(ref_wall / best['wall_s_per_run'])}x the reference); engine default "
+            f"{_label(default)} is {'the fastest accurate' if out['default_is_fastest_accurate'] else 'NOT the fastest accurate'}")
+    else:
+        out["fastest_accurate"] = None
+        out["default_is_fastest_accurate"] = False
+        log("no candidate is accurate in every layout")
+    return per_layout
+
+
+def _trajectories(config: Config, settings: list[dict], previous: dict, log: Callable[[str], None]) -> dict:
+    """(b) The trajectory study: ``{"config": ..., "rows": [...]}`` (reused from ``previous`` when
+    its configuration is the same)."""
+    tcfg = {**config.traj_layout, **config.base, "t_start": config.t_start, "horizon": config.horizon}
+    tref = {"integrator": "velocity_verlet", "dt": config.traj_ref_dt, "cutoff": REFERENCE["cutoff"]}
+    pairs = sorted({(s["integrator"], s["cutoff"]) for s in settings if not s.get("extra")})
+    tsettings = [tref] + [{"integrator": i, "dt": dt, "cutoff": c} for i, c in pairs for dt in config.traj_dts
+                          if _key({"integrator": i, "dt": dt, "cutoff": c}) != _key(tref)]
+    prev_t = previous.get("trajectory_study") or {}
+    t0 = time.perf_counter()
+    if prev_t.get("config") == {**tcfg, "seeds": config.traj_seeds} and prev_t.get("rows"):
+        traj = prev_t["rows"]
+        log(f"(b) trajectory study reused from {config.out}")
+    else:
+        tasks = [(tcfg, s, seed) for s in tsettings for seed in range(config.traj_seeds)]
+        res = _map(_trajectory_run, tasks, config.workers)
+        truns: dict[str, list] = {}
+        for (_, s, _), r in zip(tasks, res):
+            truns.setdefault(_key(s), []).append(r)
+        traj = summarise_trajectories(tsettings[1:], truns, _key(tref))
+    log(f"\n(b) trajectory error after {config.horizon:g} s from {config.traj_seeds} dense states at t = "
+        f"{config.t_start:g} s ({layout_key(config.traj_layout)}) vs velocity Verlet dt = {config.traj_ref_dt:g} "
+        f"({time.perf_counter() - t0:.0f} s)")
+    log(f"{'integrator':<16}{'cutoff':>7}{'dt':>9}{'RMS err [m]':>13}{'fail':>6}{'wall [s]':>10}")
+    for r in traj:
+        log(f"{r['integrator']:<16}{r['cutoff']:>7g}{r['dt']:>9g}{_fmt(r['rms_position_error_m']):>13}"
+            f"{r['failures']:>6}{_fmt(r['wall_s']):>10}")
+    return {"config": {**tcfg, "seeds": config.traj_seeds}, "rows": traj}
+
+
+def _print(line: str) -> None:
+    print(line, flush=True)
+
+
+def run_study(config: Config, executor: Any = None, *, checkpoint: Callable[[dict], None] | None = None,
+              log: Callable[[str], None] | None = _print) -> Result:
+    """Run the work–precision study of ``config`` and return its :class:`Result`.
+
+    The runs go to ``config.workers`` forked processes (``executor`` is not used: each task is a
+    plain :func:`evacgym.sfm.simulate` call, not a sweep task). Nothing is written here:
+    ``checkpoint(data)`` is called with the JSON content so far every ~30 s of the ensemble and at
+    its end (the CLI writes it to ``--out`` so that ``--resume`` can continue a stopped study);
+    ``log(line)`` receives the progress lines and tables (default: printed; ``None``: silent).
+    """
+    log = log or (lambda line: None)
+    checkpoint = checkpoint or (lambda data: None)
+    settings = config.settings
+    if not config.skip_ensemble:
+        preflight(settings, list(config.layouts), config.base)
+    previous = _load_previous(config, log)
+    uniq = config.unique_candidates
+    out = {"config": {**config.base, "seeds": config.seeds, "tolerance": config.tolerance,
+                      "layouts": [layout_key(lay) for lay in config.layouts]},
+           "reference": REFERENCE, "default": config.default, "candidates": [_key(c) for c in uniq],
            "machine": os.uname().nodename, "cpus": os.cpu_count(), "load_avg_start": os.getloadavg(),
            "criterion": f"no failure, and for every metric the paired difference's 95 % CI contains 0 or lies "
-                        f"within {args.tolerance:.0%} of the reference mean, in every layout"}
-
-    # (a) ensembles, seed-major (seed 0 of every setting and layout, then seed 1, ...), saved every
-    # ~30 s: a study stopped at any point leaves complete paired data for its first seeds, and
-    # --resume continues it run by run
+                        f"within {config.tolerance:.0%} of the reference mean, in every layout"}
     per_layout: dict[str, list[dict]] = {}
-    if not args.skip_ensemble:
-        lkeys = [layout_key(lay) for lay in args.layouts]
-        cfgs = {lk: {**lay, **base} for lk, lay in zip(lkeys, args.layouts)}
-        runs: dict[str, dict[str, list]] = {lk: {k: list(v) for k, v in previous.get("ensemble_runs", {}).get(lk, {}).items()}
-                                            for lk in lkeys}
-        out["ensemble_runs"] = runs
-        have = {(lk, k, r["seed"]) for lk in lkeys for k, rs in runs[lk].items() for r in rs}
-        todo = [(lk, st, seed) for seed in range(args.seeds) for st in settings for lk in lkeys
-                if (lk, _key(st), seed) not in have]
-        t0 = time.perf_counter()
-        last = [time.perf_counter()]
-        done = [0]
-
-        def keep(lk: str, st: dict, r: dict) -> None:
-            runs[lk].setdefault(_key(st), []).append(r)
-            runs[lk][_key(st)].sort(key=lambda q: q["seed"])
-            done[0] += 1
-            if time.perf_counter() - last[0] > 30 or done[0] == len(todo):
-                last[0] = time.perf_counter()
-                _atomic_json(args.out, out)
-                print(f"  {done[0]}/{len(todo)} runs ({time.perf_counter() - t0:.0f} s, up to seed {r['seed']}, "
-                      f"load {os.getloadavg()[0]:.1f})", flush=True)
-
-        if todo:
-            print(f"{len(todo)} runs to do ({len(have)} reused)", flush=True)
-        if args.workers <= 1:
-            for lk, st, seed in todo:
-                keep(lk, st, _ensemble_run((cfgs[lk], st, seed)))
-        elif todo:
-            import multiprocessing as mp
-            from concurrent.futures import as_completed
-
-            with ProcessPoolExecutor(args.workers, mp_context=mp.get_context("fork")) as ex:
-                futs = {ex.submit(_ensemble_run, (cfgs[lk], st, seed)): (lk, st) for lk, st, seed in todo}
-                for f in as_completed(futs):
-                    keep(*futs[f], f.result())
-        have = {(lk, k, r["seed"]) for lk in lkeys for k, rs in runs[lk].items() for r in rs}
-        complete = [sd for sd in range(args.seeds) if all((lk, _key(st), sd) in have for lk in lkeys for st in settings)]
-        out["seeds_complete"] = len(complete)
-        if len(complete) < args.seeds:
-            print(f"PARTIAL: {len(complete)} of {args.seeds} seeds complete in every setting and layout; "
-                  "the tables use those (rerun with --resume to finish)")
-        cset = set(complete)
-        runs_c = {lk: {k: [r for r in rs if r["seed"] in cset] for k, rs in runs[lk].items()} for lk in lkeys}
-        for lk in lkeys:
-            if complete:
-                per_layout[lk] = summarise_ensemble(settings, runs_c[lk], _key(REFERENCE), args.tolerance)
-        if not complete:
-            print("no seed complete yet")
-            _atomic_json(args.out, out)
-            return 0
-        out["ensemble"] = per_layout
-        tot = overall(settings, per_layout)
-        out["overall"] = tot
-        print(f"\nensemble: {len(complete)} paired seeds per layout, v_d = {args.vd:g}, N = {args.n}; paired difference "
-              f"to VV 1e-4 ± 95 % CI (* = not accurate: CI excludes 0 and exceeds {args.tolerance:.0%} of the "
-              f"reference); Mag-st = million agent-steps per run; max step = largest one-step displacement [m]")
-        for lk in lkeys:
-            print_layout_table(lk, per_layout[lk])
-        ref_wall = tot[0]["wall_s_per_run"]
-        print(f"\n{'setting':<16}{'wall/run':>9}{'speed-up':>9}{'max step':>9}  accurate in every layout")
-        for r in tot:
-            print(f"{r['label']:<16}{_fmt(r['wall_s_per_run']):>9}{_fmt(ref_wall / r['wall_s_per_run']):>9}"
-                  f"{_fmt(r['max_step_m']):>9}  {'yes' if r['accurate'] else 'no ' + json.dumps(r['fails_in'])}")
-        # the default must also pass the engine's per-run step check (else its every run says validated: false)
-        from ...sfm.validation import max_step_bound
-
-        for r in tot:
-            r["step_check"] = bool(r["max_step_m"] <= max_step_bound())
-        good = [r for r in tot if r["accurate"] and r["step_check"] and np.isfinite(r["wall_s_per_run"])]
-        if good:
-            best = min(good, key=lambda r: r["wall_s_per_run"])
-            out["fastest_accurate"] = {k: best[k] for k in ("integrator", "dt", "cutoff", "key", "wall_s_per_run",
-                                                            "agent_steps_per_run", "max_step_m")}
-            out["default_is_fastest_accurate"] = best["key"] == _key(default)
-            print(f"fastest accurate setting: {best['label']} ({_fmt(best['wall_s_per_run'])} s per run, "
-                  f"{_fmt(ref_wall / best['wall_s_per_run'])}x the reference); engine default "
-                  f"{_label(default)} is {'the fastest accurate' if out['default_is_fastest_accurate'] else 'NOT the fastest accurate'}")
-        else:
-            out["fastest_accurate"] = None
-            out["default_is_fastest_accurate"] = False
-            print("no candidate is accurate in every layout")
-        _atomic_json(args.out, out)
-
-    # (b) trajectories
-    if args.traj_seeds > 0:
-        tcfg = {**args.traj_layout[0], **base, "t_start": args.t_start, "horizon": args.horizon}
-        tref = {"integrator": "velocity_verlet", "dt": args.traj_ref_dt, "cutoff": REFERENCE["cutoff"]}
-        pairs = sorted({(s["integrator"], s["cutoff"]) for s in settings if not s.get("extra")})
-        tsettings = [tref] + [{"integrator": i, "dt": dt, "cutoff": c} for i, c in pairs for dt in args.traj_dts
-                              if _key({"integrator": i, "dt": dt, "cutoff": c}) != _key(tref)]
-        prev_t = previous.get("trajectory_study") or {}
-        t0 = time.perf_counter()
-        if prev_t.get("config") == {**tcfg, "seeds": args.traj_seeds} and prev_t.get("rows"):
-            traj = prev_t["rows"]
-            print("(b) trajectory study reused from", args.out)
-        else:
-            tasks = [(tcfg, s, seed) for s in tsettings for seed in range(args.traj_seeds)]
-            res = _map(_trajectory_run, tasks, args.workers)
-            truns: dict[str, list] = {}
-            for (_, s, _), r in zip(tasks, res):
-                truns.setdefault(_key(s), []).append(r)
-            traj = summarise_trajectories(tsettings[1:], truns, _key(tref))
-        out["trajectory_study"] = {"config": {**tcfg, "seeds": args.traj_seeds}, "rows": traj}
-        print(f"\n(b) trajectory error after {args.horizon:g} s from {args.traj_seeds} dense states at t = "
-              f"{args.t_start:g} s ({layout_key(args.traj_layout[0])}) vs velocity Verlet dt = {args.traj_ref_dt:g} "
-              f"({time.perf_counter() - t0:.0f} s)")
-        print(f"{'integrator':<16}{'cutoff':>7}{'dt':>9}{'RMS err [m]':>13}{'fail':>6}{'wall [s]':>10}")
-        for r in traj:
-            print(f"{r['integrator']:<16}{r['cutoff']:>7g}{r['dt']:>9g}{_fmt(r['rms_position_error_m']):>13}"
-                  f"{r['failures']:>6}{_fmt(r['wall_s']):>10}", flush=True)
+    if not config.skip_ensemble:
+        got = _ensemble(config, settings, previous, out, checkpoint, log)
+        if got is None:
+            return Result(out, {}, stopped=True)
+        per_layout = got
+        checkpoint(out)
+    if config.traj_seeds > 0:
+        out["trajectory_study"] = _trajectories(config, settings, previous, log)
     out["load_avg_end"] = os.getloadavg()
-    _atomic_json(args.out, out)
+    return Result(out, per_layout)
+
+
+def write(result: Result, out: str | Path, plot: str | Path | None = None, *, tolerance: float | None = None) -> list[Path]:
+    """Write ``result``'s JSON to ``out`` and, when there are ensemble summaries and ``plot`` is
+    given, the work–precision figure (dashed line at ``tolerance``, default the study's); every
+    file atomically. Returns the paths written."""
+    _atomic_json(str(out), result.data)
+    paths = [Path(out)]
+    if plot and result.per_layout:
+        tol = result.data["config"]["tolerance"] if tolerance is None else tolerance
+        _plot(str(plot), result.per_layout, tol)
+        paths.append(Path(plot))
+    return paths
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..._fileio import check_writable
+
+    config = Config.from_args(args)
+    # outputs first: a study of hours must not end on an unwritable path
+    check_writable(config.out, "--out")
+    if config.plot:
+        check_writable(config.plot, "--plot")
+    result = run_study(config, checkpoint=lambda data: _atomic_json(str(config.out), data))
+    if result.stopped:
+        _atomic_json(str(config.out), result.data)
+        return 0
+    _atomic_json(str(config.out), result.data)
     print(f"wrote {args.out}")
-    if args.plot and per_layout:
-        _plot(args.plot, per_layout, args.tolerance)
+    if config.plot and result.per_layout:
+        _plot(str(config.plot), result.per_layout, config.tolerance)
         print(f"wrote {args.plot}")
     return 0
