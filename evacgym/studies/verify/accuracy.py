@@ -956,12 +956,9 @@ def run(args: argparse.Namespace) -> int:
     if config.plot:
         check_writable(config.plot, "--plot")
     result = run_study(config, checkpoint=lambda data: _atomic_json(str(config.out), data))
-    if result.stopped:
-        _atomic_json(str(config.out), result.data)
-        return 0
-    _atomic_json(str(config.out), result.data)
-    print(f"wrote {args.out}")
-    if config.plot and result.per_layout:
-        _plot(str(config.plot), result.per_layout, config.tolerance)
-        print(f"wrote {args.plot}")
+    paths = write(result, config.out, config.plot)
+    if not result.stopped:
+        print(f"wrote {args.out}")
+        if len(paths) > 1:
+            print(f"wrote {args.plot}")
     return 0
