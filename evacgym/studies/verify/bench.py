@@ -14,6 +14,12 @@ integrator), then ``--steps`` steps are timed ``--repeat`` times with the benchm
 routing + desire, integration and bookkeeping) are timed separately on the same state inside
 numba. ``--skips`` times the "skip what a scene does not need" items on full N = 200
 evacuations; ``--peers`` times JuPedSim's SocialForceModel and PySocialForce when installed.
+
+The module is split as every study is: :class:`Config` (the options, checked; defaults = the CLI's;
+the timing helpers read their settings from it by attribute, as from the parsed arguments),
+:func:`run_study` (the timings; nothing written but the checkpoints handed to its callback)
+returning a :class:`Result`, :func:`write` (the JSON) and the CLI glue :func:`add_arguments` /
+:func:`run` (``run`` is :mod:`evacgym.cli`'s entry point, so the study function is ``run_study``).
 """
 
 from __future__ import annotations
@@ -22,10 +28,21 @@ import argparse
 import math
 import os
 import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 
+from ..._checks import integer, real
 from .argtypes import bounded_float, bounded_int, bounded_ints
+
+
+def _families() -> tuple[str, str]:
+    """The registry names of the bare room and the 1-door vestibule (the engine loads on import)."""
+    from ...sfm.paper_families import BARE_ROOM, ONE_DOOR
+
+    return BARE_ROOM.name, ONE_DOOR.name
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -61,7 +78,7 @@ def _layout(n: int):
     from ...sfm import make_layout
     from ...sfm.scaled_layouts import scaled_one_door
 
-    return make_layout("one-door", 4, 6) if n == 200 else scaled_one_door(n)
+    return make_layout(_families()[1], 4, 6) if n == 200 else scaled_one_door(n)
 
 
 def _params(args, **over):
@@ -158,8 +175,9 @@ def time_to_solution(n: int = 200, seed: int = 0, vd: float = 6.0) -> dict:
     from ...sfm.validation import AccuracyWarning
 
     settings = {"default": (DEFAULT_INTEGRATOR, DEFAULT_DT), "paper": ("velocity_verlet", PAPER_DT)}
-    scene = Scenario(layout="one-door", d=4.0, w=6.0, v_d=vd, n_agents=n)
-    out: dict = {"scene": "one-door d=4 w=6", "n": n, "v_d": vd, "seed": seed, "measure": list(MEASUREMENTS),
+    one = _families()[1]
+    scene = Scenario(layout=one, d=4.0, w=6.0, v_d=vd, n_agents=n)
+    out: dict = {"scene": f"{one} d=4 w=6", "n": n, "v_d": vd, "seed": seed, "measure": list(MEASUREMENTS),
                  "load_avg": os.getloadavg()}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", AccuracyWarning)
@@ -184,7 +202,7 @@ def _evac(args, dt, **kw):
     integrator = kw.pop("integrator", args.integrator)
     measure = kw.pop("measure", ())
     params = kw.pop("params", _params(args))
-    layout = kw.pop("layout", "one-door")
+    layout = kw.pop("layout", _families()[1])
     best = math.inf
     res = None
     for _ in range(max(1, args.repeat)):
@@ -217,7 +235,8 @@ def bench_skips(args) -> list[dict]:
     add("social cutoff 0.5 m (vs 1 m)", _evac(args, dt, params=cut_near), _evac(args, dt, params=cut_far),
         "surface-gap cutoff 0.5 m vs 1 m")
     # neighbour list vs rebuilding every step; walls by cell vs all walls: on a crowded state
-    layout = make_layout("one-door", 4, 6)
+    none, one = _families()
+    layout = make_layout(one, 4, 6)
     state = warm_state(layout, _params(args), 200, args.warmup)
     steps = args.steps or max(20, int(0.5 / args.dt))
     for label, kw_a, kw_b, hook, what in (
@@ -235,14 +254,14 @@ def bench_skips(args) -> list[dict]:
     from ...sfm.perf import phase_times
 
     per = {}
-    for lay in ("none", "one-door"):
+    for lay in (none, one):
         L = make_layout(lay)
         st = warm_state(L, _params(args), 200, args.warmup)
         s = make_sim(L, _params(args), st, dt=args.dt, integrator=args.integrator)
         per[lay] = 1e9 * phase_times(s, 0.1)["agents"] / max(s.n_active, 1)
     rows.append({"item": "no vestibule: no vestibule walls", "what": "walls+routing+desire phase [ns/agent-step]",
-                 "with": {"ns_per_agent_step": per["none"]}, "without": {"ns_per_agent_step": per["one-door"]},
-                 "speedup": per["one-door"] / per["none"] if per["none"] else math.nan})
+                 "with": {"ns_per_agent_step": per[none]}, "without": {"ns_per_agent_step": per[one]},
+                 "speedup": per[one] / per[none] if per[none] else math.nan})
     return rows
 
 
@@ -251,7 +270,7 @@ def _peer_state(n: int, seed: int = 0):
     from ...sfm import make_layout
     from ...sfm.initial import random_positions
 
-    lay = make_layout("none")
+    lay = make_layout(_families()[0])
     rng = np.random.default_rng(seed)
     return lay, random_positions(rng, n, lay.spawn, 0.23)
 
@@ -326,7 +345,7 @@ def bench_ours_open(args, kappa_t: float, n: int = 200) -> float:
     """Ours in the peers' scene (bare room, all agents, no vestibule)."""
     from ...sfm import make_layout
 
-    lay = make_layout("none")
+    lay = make_layout(_families()[0])
     p = _params(args, kappa_t=kappa_t, kappa_w=kappa_t)
     sim = make_sim(lay, p, warm_state(lay, p, n, 0.0), dt=args.dt, integrator=args.integrator)
     ns, _ = time_steps(sim, 2000, args.repeat)
@@ -344,84 +363,196 @@ REFERENCE_POINTS = {"lammps": {200: 110.0, 20000: 155.0}, "jupedsim_evacuation":
                     "pysocialforce": 127000.0}
 
 
-def run(args: argparse.Namespace) -> int:
-    import numba
+@dataclass(frozen=True)
+class Config:
+    """One ``evacgym bench`` invocation (defaults = the CLI's): agent counts ``sizes``, ``threads``
+    (``None``: 1 and all), the benchmarked ``integrator`` and step ``dt`` [s], social ``cutoff`` [m],
+    Verlet ``skin`` [m], ``vd`` [m/s], agent friction ``kappa_t`` [kg/(m s)] (``None``: the
+    paper's / the engine's), timed ``steps`` per repeat (``None``: ~2e6/N), ``repeat`` windows,
+    ``warmup`` [s] of simulated time, the skip items (``skips``, at ``skip_dt`` [s]), the headline
+    (``time_to_solution`` with ``tts_n`` agents, seed ``tts_seed``), ``peers`` and the JSON ``out``."""
 
-    from ..._fileio import check_writable
-    from ..._cliargs import check_step
-    from ...sfm.integrate import integrator_code
+    sizes: tuple[int, ...] = (200, 1000, 5000, 20000)
+    threads: tuple[int, ...] | None = None
+    integrator: str = "velocity_verlet"
+    dt: float = 1e-4
+    cutoff: float | None = None
+    skin: float | None = None
+    vd: float = 6.0
+    kappa_t: float | None = None
+    steps: int | None = None
+    repeat: int = 3
+    warmup: float = 4.0
+    skips: bool = False
+    skip_dt: float | None = None
+    time_to_solution: bool = True
+    tts_n: int = 200
+    tts_seed: int = 0
+    peers: bool = False
+    out: Path = Path("results/bench.json")
 
-    check_writable(args.out, "--out")  # before hours of timing, not after
-    integrator_code(args.integrator)
-    if args.skips:  # the skip items run measured evacuations: their step must divide the sample interval
-        check_step(args.skip_dt or args.dt, "--skip-dt" if args.skip_dt else "--dt (with --skips)")
-    maxt = numba.config.NUMBA_NUM_THREADS
-    threads = args.threads or sorted({1, maxt})
-    for t in threads:
-        if not 1 <= t <= maxt:
-            raise ValueError(f"--threads entries must be in [1, {maxt}], got {t}")
+    def __post_init__(self) -> None:
+        import numba
+
+        from ..._cliargs import check_step
+        from ...sfm.integrate import INTEGRATORS, integrator_code
+
+        object.__setattr__(self, "sizes", tuple(self.sizes))
+        if not self.sizes:
+            raise ValueError("--sizes: no size given")
+        for n in self.sizes:
+            integer("--sizes", n, 2, 200000)
+        try:
+            integrator_code(self.integrator)
+        except ValueError:
+            raise ValueError(f"--integrator must be one of {INTEGRATORS}, got {self.integrator!r}") from None
+        real("--dt", self.dt, 0.0, 0.05, low_open=True, unit="s")
+        if self.cutoff is not None:
+            real("--cutoff", self.cutoff, 0.0, 20.0, unit="m")
+        if self.skin is not None:
+            real("--skin", self.skin, 0.0, 2.0, unit="m")
+        real("--vd", self.vd, 0.0, 20.0, low_open=True, unit="m/s")
+        if self.kappa_t is not None:
+            real("--kappa-t", self.kappa_t, 0.0, 1e9)
+        if self.steps is not None:
+            integer("--steps", self.steps, 1, 10**9)
+        integer("--repeat", self.repeat, 1, 1000)
+        real("--warmup", self.warmup, 0.0, 1e3, unit="s")
+        if self.skip_dt is not None:
+            real("--skip-dt", self.skip_dt, 0.0, 0.05, low_open=True, unit="s")
+        if self.skips:  # the skip items run measured evacuations: their step must divide the sample interval
+            check_step(self.skip_dt or self.dt, "--skip-dt" if self.skip_dt else "--dt (with --skips)")
+        integer("--tts-n", self.tts_n, 2, 100000)
+        integer("--tts-seed", self.tts_seed, 0, 2**31 - 1)
+        maxt = numba.config.NUMBA_NUM_THREADS
+        if self.threads is not None:
+            object.__setattr__(self, "threads", tuple(self.threads))
+            if not self.threads:
+                raise ValueError("--threads: no thread count given")
+        for t in self.thread_counts:
+            if not 1 <= t <= maxt:
+                raise ValueError(f"--threads entries must be in [1, {maxt}], got {t}")
+        if str(self.out) == "":
+            raise ValueError("--out must name a file, got ''")
+        object.__setattr__(self, "out", Path(self.out))
+
+    @property
+    def thread_counts(self) -> list[int]:
+        """The thread counts timed: ``threads``, or 1 and all numba threads."""
+        import numba
+
+        return list(self.threads) if self.threads else sorted({1, numba.config.NUMBA_NUM_THREADS})
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> "Config":
+        """The config of parsed ``evacgym bench`` arguments; one-line ``ValueError`` naming the flag."""
+        return cls(sizes=tuple(args.sizes), threads=tuple(args.threads) if args.threads else None,
+                   integrator=args.integrator, dt=args.dt, cutoff=args.cutoff, skin=args.skin, vd=args.vd,
+                   kappa_t=args.kappa_t, steps=args.steps, repeat=args.repeat, warmup=args.warmup,
+                   skips=bool(args.skips), skip_dt=args.skip_dt, time_to_solution=bool(args.time_to_solution),
+                   tts_n=args.tts_n, tts_seed=args.tts_seed, peers=bool(args.peers), out=Path(args.out))
+
+
+@dataclass
+class Result:
+    """The benchmark's JSON content: machine, load, the headline (``time_to_solution``), the
+    setting, one row per (size, threads) in ``sizes``, and ``skips`` / ``peers`` when asked."""
+
+    data: dict = field(default_factory=dict)
+
+
+def _print(line: str) -> None:
+    print(line, flush=True)
+
+
+def run_study(config: Config, executor: Any = None, *, checkpoint: Callable[[dict], None] | None = None,
+              log: Callable[[str], None] | None = _print) -> Result:
+    """Time what ``config`` asks in this process (``executor`` is not used: timings need the
+    whole machine to one simulation at a time) and return the :class:`Result`. Nothing is written:
+    ``checkpoint(data)`` is called after every part (the CLI writes it, so a stopped benchmark keeps
+    what it measured); ``log(line)`` gets the tables (default: printed; ``None``: silent)."""
+    log = log or (lambda line: None)
+    checkpoint = checkpoint or (lambda data: None)
+    threads = config.thread_counts
     out: dict = {"machine": os.uname().nodename, "cpus": os.cpu_count(), "load_avg_start": os.getloadavg()}
-    if args.time_to_solution:
-        tts = time_to_solution(args.tts_n, args.tts_seed, args.vd)
+    if config.time_to_solution:
+        tts = time_to_solution(config.tts_n, config.tts_seed, config.vd)
         out["time_to_solution"] = tts
         d, p = tts["default"], tts["paper"]
-        print(f"time to solution: one N = {tts['n']} evacuation ({tts['scene']}, v_d = {args.vd:g}, to 90 %, with "
-              f"the paper's measurements), load average {tts['load_avg'][0]:.2f}:")
+        log(f"time to solution: one N = {tts['n']} evacuation ({tts['scene']}, v_d = {config.vd:g}, to 90 %, with "
+            f"the paper's measurements), load average {tts['load_avg'][0]:.2f}:")
         for name, r in (("default", d), ("paper", p)):
-            print(f"  {name:<8}{r['integrator']} dt = {r['dt']:g}: {r['wall_s']:.3f} s ({r['agent_steps'] / 1e6:.2f} M "
-                  f"agent-steps, {r['ns_per_agent_step']:.0f} ns each, J = {r['flow'] or float('nan'):.2f} p/s, "
-                  f"validated {r['validated']})")
-        print(f"  ratio paper / default: {tts['speedup']:.2f}x\n", flush=True)
-        _atomic_json(args.out, out)
-    out.update({"setting": {"integrator": args.integrator, "dt": args.dt, "cutoff": _params(args).social_cutoff,
-                       "skin": args.skin, "vd": args.vd}, "sizes": []})
-    print(f"evacgym bench: {args.integrator}, dt = {args.dt:g} s, cutoff {_params(args).social_cutoff:g} m, "
-          f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs (minimum of {args.repeat} repeats)")
-    print(f"{'N':>6}{'thr':>4}{'active':>7}{'ns/ag-st':>10}{'nlist':>7}{'pairs':>7}{'walls':>7}{'diss':>6}"
-          f"{'integ':>7}{'pairs/ag':>9}{'B/agent':>9}{'x1thr':>7}")
-    for n in args.sizes:
+            log(f"  {name:<8}{r['integrator']} dt = {r['dt']:g}: {r['wall_s']:.3f} s ({r['agent_steps'] / 1e6:.2f} M "
+                f"agent-steps, {r['ns_per_agent_step']:.0f} ns each, J = {r['flow'] or float('nan'):.2f} p/s, "
+                f"validated {r['validated']})")
+        log(f"  ratio paper / default: {tts['speedup']:.2f}x\n")
+        checkpoint(out)
+    out.update({"setting": {"integrator": config.integrator, "dt": config.dt,
+                            "cutoff": _params(config).social_cutoff, "skin": config.skin, "vd": config.vd},
+                "sizes": []})
+    log(f"evacgym bench: {config.integrator}, dt = {config.dt:g} s, cutoff {_params(config).social_cutoff:g} m, "
+        f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs (minimum of {config.repeat} repeats)")
+    log(f"{'N':>6}{'thr':>4}{'active':>7}{'ns/ag-st':>10}{'nlist':>7}{'pairs':>7}{'walls':>7}{'diss':>6}"
+        f"{'integ':>7}{'pairs/ag':>9}{'B/agent':>9}{'x1thr':>7}")
+    for n in config.sizes:
         layout = _layout(n)
-        state = warm_state(layout, _params(args), n, args.warmup)
+        state = warm_state(layout, _params(config), n, config.warmup)
         one = None
         for t in threads:
-            r = bench_size(args, n, t, state)
+            r = bench_size(config, n, t, state)
             if t == 1:
                 one = r["ns_per_agent_step"]
             r["speedup_vs_1_thread"] = one / r["ns_per_agent_step"] if one else None
             out["sizes"].append(r)
             ph = r["phases_ns"]
-            print(f"{n:>6}{t:>4}{r['n_active']:>7}{r['ns_per_agent_step']:>10.1f}{ph['neighbour_list']:>7.1f}"
-                  f"{ph['agent_forces']:>7.1f}{ph['walls_routing_desire']:>7.1f}{ph['dissipative_step']:>6.1f}"
-                  f"{ph['integration_other']:>7.1f}{r['pairs_per_agent']:>9.1f}{r['memory_bytes_per_agent']:>9.0f}"
-                  f"{(r['speedup_vs_1_thread'] or 0):>7.2f}", flush=True)
-            _atomic_json(args.out, out)
+            log(f"{n:>6}{t:>4}{r['n_active']:>7}{r['ns_per_agent_step']:>10.1f}{ph['neighbour_list']:>7.1f}"
+                f"{ph['agent_forces']:>7.1f}{ph['walls_routing_desire']:>7.1f}{ph['dissipative_step']:>6.1f}"
+                f"{ph['integration_other']:>7.1f}{r['pairs_per_agent']:>9.1f}{r['memory_bytes_per_agent']:>9.0f}"
+                f"{(r['speedup_vs_1_thread'] or 0):>7.2f}")
+            checkpoint(out)
     for r in out["sizes"]:
         if r["threads"] == 1 and r["n"] in REFERENCE_POINTS["lammps"]:
             r["vs_lammps"] = REFERENCE_POINTS["lammps"][r["n"]] / r["ns_per_agent_step"]
-    if args.skips:
-        print("\nskip items (N = 200, one-door d=4 w=6, seed 0):")
-        rows = bench_skips(args)
+    if config.skips:
+        log(f"\nskip items (N = 200, {_families()[1]} d=4 w=6, seed 0):")
+        rows = bench_skips(config)
         out["skips"] = rows
         for r in rows:
-            print(f"  {r['item']:<48} {r['speedup']:>6.2f}x   ({r['what']}; "
-                  f"{r['with'].get('wall_s', r['with'].get('ns_per_agent_step')):.4g} vs "
-                  f"{r['without'].get('wall_s', r['without'].get('ns_per_agent_step')):.4g})")
-        _atomic_json(args.out, out)
-    if args.peers:
-        print("\npeers (bare 20 m room, N = 200, v_d = %g):" % args.vd)
-        peers = [bench_jupedsim(200, 500, 1e-3, args.vd), bench_pysocialforce(200, 5)]
-        ours0 = bench_ours_open(args, 0.0)
-        ours = bench_ours_open(args, 3.05e5)
+            log(f"  {r['item']:<48} {r['speedup']:>6.2f}x   ({r['what']}; "
+                f"{r['with'].get('wall_s', r['with'].get('ns_per_agent_step')):.4g} vs "
+                f"{r['without'].get('wall_s', r['without'].get('ns_per_agent_step')):.4g})")
+        checkpoint(out)
+    if config.peers:
+        log("\npeers (bare 20 m room, N = 200, v_d = %g):" % config.vd)
+        peers = [bench_jupedsim(200, 500, 1e-3, config.vd), bench_pysocialforce(200, 5)]
+        ours0 = bench_ours_open(config, 0.0)
+        ours = bench_ours_open(config, 3.05e5)
         out["peers"] = {"ours_kappa0_ns": ours0, "ours_paper_ns": ours, "engines": peers}
-        print(f"  evacgym ({args.integrator}, dt {args.dt:g}): {ours0:.0f} ns/agent-step at kappa_t = 0, "
-              f"{ours:.0f} at the paper's kappa_t")
+        log(f"  evacgym ({config.integrator}, dt {config.dt:g}): {ours0:.0f} ns/agent-step at kappa_t = 0, "
+            f"{ours:.0f} at the paper's kappa_t")
         for p in peers:
             if p.get("status") == "ok":
                 ref = ours0 if p["engine"] == "jupedsim" else ours
                 p["ratio_to_ours"] = p["ns_per_agent_step"] / ref
-                print(f"  {p['engine']}: {p['ns_per_agent_step']:.0f} ns/agent-step  ({p['ratio_to_ours']:.1f}x ours)")
+                log(f"  {p['engine']}: {p['ns_per_agent_step']:.0f} ns/agent-step  ({p['ratio_to_ours']:.1f}x ours)")
             else:
-                print(f"  {p['engine']}: {p['status']}")
-        _atomic_json(args.out, out)
+                log(f"  {p['engine']}: {p['status']}")
+        checkpoint(out)
+    return Result(out)
+
+
+def write(result: Result, out: str | Path) -> Path:
+    """Write ``result``'s JSON to ``out`` atomically; returns the path."""
+    _atomic_json(str(out), result.data)
+    return Path(out)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..._fileio import check_writable
+
+    config = Config.from_args(args)
+    check_writable(config.out, "--out")  # before hours of timing, not after
+    result = run_study(config, checkpoint=lambda data: _atomic_json(str(config.out), data))
+    write(result, config.out)
     print(f"wrote {args.out}")
     return 0
