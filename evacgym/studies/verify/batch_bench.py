@@ -14,6 +14,11 @@ threads. It checks that the three give the same flows bit for bit.
 
 Wall times, rates and speed-ups are printed with the machine's load average (it may be shared)
 and written to ``--out``.
+
+The module is split as every study is: :class:`Config` (the options, checked; defaults = the CLI's),
+:func:`run_study` (the benchmarks, nothing written) returning a :class:`Result`, :func:`write` (the
+JSON) and the CLI glue :func:`add_arguments` / :func:`run` (``run`` is :mod:`evacgym.cli`'s entry
+point, so the study function is ``run_study``).
 """
 
 from __future__ import annotations
@@ -21,9 +26,17 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
 
+from ..._checks import choice, integer, real
 from ..._cliargs import int_arg, real_arg
 from ..._fileio import atomic_write_json, check_writable
+from ...sfm.paper_families import BARE_ROOM, ONE_DOOR, PAPER_FAMILIES
+
+#: What ``--what`` may ask for.
+WHAT = ("all", "runs", "door", "design")
 
 
 #: An argparse ``type``: an integer >= 1 (:func:`evacgym._cliargs.int_arg`).
@@ -33,7 +46,8 @@ _positive_int = int_arg(1)
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--runs", type=_positive_int, default=64, help="evacuations (default 64)")
     p.add_argument("--n", type=_positive_int, default=200, help="agents per evacuation (default 200)")
-    p.add_argument("--layout", choices=("none", "one-door", "two-door"), default="one-door")
+    p.add_argument("--layout", default=Config.layout,
+                   help="scene family of the evacuations: none, one-door or two-door (default one-door)")
     p.add_argument("--d", type=real_arg(0, 100, low_open=True), default=4.0, help="vestibule width [agent diameters]")
     p.add_argument("--w", type=real_arg(0, 100, low_open=True), default=6.0,
                    help="vestibule door width [agent diameters]")
@@ -44,7 +58,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="vector steps timed per DoorControl benchmark (default 20)")
     p.add_argument("--design-steps", type=_positive_int, default=16,
                    help="env-steps timed per VestibuleDesign benchmark (default 16, rounded up to whole vector steps)")
-    p.add_argument("--what", choices=("all", "runs", "door", "design"), default="all",
+    p.add_argument("--what", choices=WHAT, default="all",
                    help="which benchmarks: evacuations, DoorControl vector envs, VestibuleDesign (default all)")
     p.add_argument("--out", default="results/batch_bench.json", help="JSON output (written atomically)")
 
@@ -165,52 +179,124 @@ def bench_design(steps: int, n: int, threads: int, envs: int = 2) -> dict:
     return out
 
 
-def run(args) -> int:
-    from ...sfm import make_layout
+def _paper_family_names() -> tuple[str, ...]:
+    """The names of the paper's scene families (the ``--layout`` choices)."""
+    return tuple(f.name for f in PAPER_FAMILIES)
 
-    check_writable(args.out, "--out")  # before the benchmarks, not after
-    d = None if args.layout == "none" else args.d
-    try:
-        make_layout(args.layout, d, args.w)  # d and w against the layout's own limits
-    except ValueError as exc:
-        raise ValueError(f"--d/--w: {exc}") from None
-    t = args.threads
+
+@dataclass(frozen=True)
+class Config:
+    """One ``evacgym batch-bench`` invocation (defaults = the CLI's): ``runs`` evacuations of ``n``
+    agents in ``layout`` (``d``, ``w`` in agent diameters; ``d`` unused without a vestibule) at
+    ``vd`` [m/s]; ``threads`` of the parallel batch; ``envs``, ``env_steps`` and ``design_steps``
+    of the vector-env benchmarks; ``what`` to run; the JSON ``out``."""
+
+    runs: int = 64
+    n: int = 200
+    layout: str = ONE_DOOR.name
+    d: float = 4.0
+    w: float = 6.0
+    vd: float = 6.0
+    threads: int = 2
+    envs: int = 8
+    env_steps: int = 20
+    design_steps: int = 16
+    what: str = "all"
+    out: Path = Path("results/batch_bench.json")
+
+    def __post_init__(self) -> None:
+        from ...sfm import make_layout
+
+        for flag, name in (("--runs", "runs"), ("--n", "n"), ("--threads", "threads"), ("--envs", "envs"),
+                           ("--env-steps", "env_steps"), ("--design-steps", "design_steps")):
+            integer(flag, getattr(self, name), 1)
+        choice("--layout", self.layout, _paper_family_names())
+        real("--d", self.d, 0.0, 100.0, low_open=True)
+        real("--w", self.w, 0.0, 100.0, low_open=True)
+        real("--vd", self.vd, 0.0, 20.0, low_open=True, unit="m/s")
+        choice("--what", self.what, WHAT)
+        try:
+            make_layout(self.layout, self.scene_d, self.w)  # d and w against the layout's own limits
+        except ValueError as exc:
+            raise ValueError(f"--d/--w: {exc}") from None
+        if str(self.out) == "":
+            raise ValueError("--out must name a file, got ''")
+        object.__setattr__(self, "out", Path(self.out))
+
+    @property
+    def scene_d(self) -> float | None:
+        """The vestibule width the scene gets (``None`` for the bare room)."""
+        return None if self.layout == BARE_ROOM.name else self.d
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> "Config":
+        """The config of parsed ``evacgym batch-bench`` arguments; one-line ``ValueError`` naming the flag."""
+        return cls(runs=args.runs, n=args.n, layout=args.layout, d=args.d, w=args.w, vd=args.vd, threads=args.threads,
+                   envs=args.envs, env_steps=args.env_steps, design_steps=args.design_steps, what=args.what,
+                   out=Path(args.out))
+
+
+@dataclass
+class Result:
+    """The benchmarks' JSON content (``door_control``, ``vestibule_design``, ``evacuations`` as
+    asked) and whether the batch reproduced the one-after-another flows bit for bit (``ok``; true
+    when the evacuations were not run)."""
+
+    data: dict = field(default_factory=dict)
+    ok: bool = True
+
+
+def run_study(config: Config, executor: Any = None, *, log: Callable[[str], None] | None = print) -> Result:
+    """Run the benchmarks ``config.what`` asks, in this process (``executor`` is not used: the point
+    is to time this process's batches), and return the :class:`Result`; writes nothing. ``log(line)``
+    gets the summaries (default: printed; ``None``: silent)."""
+    log = log or (lambda line: None)
+    t = config.threads
+    d = config.scene_d
     result: dict = {}
-    ok = True
-    if args.what in ("all", "door"):
-        r = bench_door(args.envs, args.env_steps, args.n, t)
+    if config.what in ("all", "door"):
+        r = bench_door(config.envs, config.env_steps, config.n, t)
         result["door_control"] = r
-        print(f"DoorControl-v1, {r['envs']} envs, N = {r['n_agents']}, {r['vector_steps']} vector steps; load "
-              f"{r['load_average_before']:.2f} -> {r['load_average_after']:.2f}")
-        print(f"  SyncVectorEnv                 {r['sync_env_steps_per_s']:8.2f} env-steps/s")
-        print(f"  native, 1 thread              {r['native_1_thread_env_steps_per_s']:8.2f} env-steps/s  "
-              f"x{r['native_1_thread_vs_sync']:.2f} vs sync")
-        print(f"  native, {t} threads{' ' * max(0, 13 - len(str(t)))}{r[f'native_{t}_thread_env_steps_per_s']:8.2f} "
-              f"env-steps/s  x{r[f'native_{t}_vs_1_thread']:.2f} vs 1 thread")
-    if args.what in ("all", "design"):
-        r = bench_design(args.design_steps, args.n, t, envs=args.envs)
+        log(f"DoorControl-v1, {r['envs']} envs, N = {r['n_agents']}, {r['vector_steps']} vector steps; load "
+            f"{r['load_average_before']:.2f} -> {r['load_average_after']:.2f}")
+        log(f"  SyncVectorEnv                 {r['sync_env_steps_per_s']:8.2f} env-steps/s")
+        log(f"  native, 1 thread              {r['native_1_thread_env_steps_per_s']:8.2f} env-steps/s  "
+            f"x{r['native_1_thread_vs_sync']:.2f} vs sync")
+        log(f"  native, {t} threads{' ' * max(0, 13 - len(str(t)))}{r[f'native_{t}_thread_env_steps_per_s']:8.2f} "
+            f"env-steps/s  x{r[f'native_{t}_vs_1_thread']:.2f} vs 1 thread")
+    if config.what in ("all", "design"):
+        r = bench_design(config.design_steps, config.n, t, envs=config.envs)
         result["vestibule_design"] = r
-        print(f"VestibuleDesign-v0 defaults, N = {r['n_agents']}; load {r['load_average_before']:.2f} -> "
-              f"{r['load_average_after']:.2f}")
-        print(f"  one env, runs one after another {r['one_env_sequential_env_steps_per_s']:8.3f} env-steps/s")
-        print(f"  native vector env, {r['envs']} envs, {t} threads {r['native_vector_env_steps_per_s']:8.3f} env-steps/s  "
-              f"x{r['speedup']:.2f}")
-    if args.what not in ("all", "runs"):
-        atomic_write_json(args.out, result)
-        print(f"wrote {args.out}")
-        return 0
-    r = bench(args.runs, args.n, args.layout, d, args.w, args.vd, args.threads)
+        log(f"VestibuleDesign-v0 defaults, N = {r['n_agents']}; load {r['load_average_before']:.2f} -> "
+            f"{r['load_average_after']:.2f}")
+        log(f"  one env, runs one after another {r['one_env_sequential_env_steps_per_s']:8.3f} env-steps/s")
+        log(f"  native vector env, {r['envs']} envs, {t} threads {r['native_vector_env_steps_per_s']:8.3f} env-steps/s  "
+            f"x{r['speedup']:.2f}")
+    if config.what not in ("all", "runs"):
+        return Result(result)
+    r = bench(config.runs, config.n, config.layout, d, config.w, config.vd, config.threads)
     result["evacuations"] = r
-    print(f"evacgym batch-bench: {r['runs']} evacuations, N = {r['n_agents']}, {r['layout']}"
-          f"{'' if d is None else f' d={d:g} w={args.w:g}'}, v_d = {r['v_d']:g}; load average "
-          f"{r['load_average_before']:.2f} -> {r['load_average_after']:.2f} on {r['cpus']} CPUs")
+    log(f"evacgym batch-bench: {r['runs']} evacuations, N = {r['n_agents']}, {r['layout']}"
+        f"{'' if d is None else f' d={d:g} w={config.w:g}'}, v_d = {r['v_d']:g}; load average "
+        f"{r['load_average_before']:.2f} -> {r['load_average_after']:.2f} on {r['cpus']} CPUs")
     rows = [("one after another, 1 thread", r["sequential_1_thread_s"], 1.0),
             ("one batch, 1 thread", r["batch_1_thread_s"], r["speedup_batch_1_thread"]),
             (f"one batch, {t} threads", r[f"batch_{t}_threads_s"], r[f"speedup_batch_{t}_threads"])]
     for label, wall, ratio in rows:
-        print(f"  {label:<30}{wall:8.2f} s  {r['runs'] / wall:6.2f} runs/s  x{ratio:.2f}")
-    print(f"  identical results: {r['identical_results']}   mean J = {r['mean_flow']:.3f} p/s")
-    ok = r["identical_results"]
-    atomic_write_json(args.out, result)
+        log(f"  {label:<30}{wall:8.2f} s  {r['runs'] / wall:6.2f} runs/s  x{ratio:.2f}")
+    log(f"  identical results: {r['identical_results']}   mean J = {r['mean_flow']:.3f} p/s")
+    return Result(result, ok=bool(r["identical_results"]))
+
+
+def write(result: Result, out: str | Path) -> Path:
+    """Write ``result``'s JSON to ``out`` atomically; returns the path."""
+    return atomic_write_json(out, result.data)
+
+
+def run(args: argparse.Namespace) -> int:
+    config = Config.from_args(args)
+    check_writable(config.out, "--out")  # before the benchmarks, not after
+    result = run_study(config)
+    write(result, config.out)
     print(f"wrote {args.out}")
-    return 0 if ok else 1
+    return 0 if result.ok else 1
