@@ -46,6 +46,12 @@ symlink in ``--out`` that leads out of it is refused. Outputs, each written atom
 ``calibration.json`` (everything), ``best_reading.json`` (usable as ``--reading``),
 ``calibration.md`` (tables) and ``calibration.png``, ``sensitivity.png``.
 
+The package splits the command: :mod:`~evacgym.studies.calibrate.config` (:class:`Config`, every
+argument checked), this module (targets, the :class:`Calibrator` and :func:`run`, which evaluates
+or searches and returns a :class:`Result`; it writes only the run store), :mod:`~evacgym.studies.calibrate.report`
+(:func:`~evacgym.studies.calibrate.report.write`: JSON, Markdown, figures) and
+:mod:`~evacgym.studies.calibrate.cli` (arguments, output checks, the command).
+
 Example::
 
     evacgym calibrate --base paper-literal --option kappa_w_exit=0:1 --option kappa_w_panel=0:1 \\
@@ -54,7 +60,6 @@ Example::
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import csv
 import errno
@@ -71,17 +76,19 @@ import time
 import uuid
 import warnings
 from dataclasses import dataclass
-from typing import Any, Callable, Iterator, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Sequence
 
-from ..._checks import integer
-from ..._fileio import atomic_savefig, atomic_write_json, atomic_write_text, check_writable
+from ..._fileio import atomic_write_json
 from ...sfm.readings import CATEGORICAL_OPTIONS, CONTINUOUS_OPTIONS, READING_OPTIONS, Reading, get_reading
 from ...runs.stats import mean_ci
 from ...runs.store import process_alive
+from .config import check_int as _check_int  # noqa: F401  (re-exported)
+
+if TYPE_CHECKING:
+    from .config import Config
 
 __all__ = ["Target", "SearchSpace", "PAPER_TARGETS", "OBSERVABLES", "UNDEFINED_OBSERVABLES", "parse_scene",
-           "load_targets", "parse_option", "Calibrator", "RunFailure", "check_inside", "add_arguments", "run",
-           "objective"]
+           "load_targets", "parse_option", "Calibrator", "RunFailure", "check_inside", "Result", "run", "objective"]
 
 #: Observables a target may name (keys of a run's measurements).
 OBSERVABLES = ("flow", "mean_inner_density", "p_block_exit", "p_block_vestibule_door", "p_block_inside_vestibule",
@@ -870,226 +877,13 @@ def _brief(ev: dict) -> dict:
     return out
 
 
-def _fmt(m, ci=None, f=".2f") -> str:
-    if m is None:
-        return "–"
-    return f"{m:{f}}" + (f" ± {ci:{f}}" if ci is not None else "")
+@dataclass
+class Result:
+    """What :func:`run` found: ``data`` is the content of ``calibration.json`` (or, with
+    ``score_only``, of ``targets_report.json``)."""
 
-
-def _markdown(result: dict) -> str:
-    tg = result["targets"]
-    cols = [f"{t['scene']} {t['observable']}" for t in tg]
-    lines = ["# Calibration", "", f"Targets: {result['targets_spec']}; base reading `{result['base']}`; "
-             f"searched: {', '.join(result['space'])}; {result['simulated']} runs simulated in this call "
-             f"({result['sim_wall_s']:.0f} s).", "", "## Readings (mean ± 95 % CI)", "",
-             "| reading | seeds | " + " | ".join(cols) + " | χ² |", "|---" * (len(cols) + 3) + "|",
-             "| paper | – | " + " | ".join(("≤ " if t["kind"] == "le" else "") + f"{t['value']:g}" for t in tg) + " | |"]
-    for ev in result["final"]:
-        cells = [_fmt(t["mean"], t["ci"]) for t in ev["targets"]]
-        lines.append(f"| {ev['reading']['name']} | {ev['n_seeds']} | " + " | ".join(cells) + f" | {ev['chi2']:.2f} |")
-    if result.get("shape_targets"):
-        from .targets import numbers
-
-        names = [ev["reading"]["name"] for ev in result["final"]]
-        lines += ["", "## Shape targets (status, penalty; objective = value χ² + Σ penalties)", "",
-                  "| target | kind | " + " | ".join(names) + " | numbers (first reading) |",
-                  "|---" * (len(names) + 3) + "|"]
-        for i, st in enumerate(result["shape_targets"]):
-            cells = [f"{ev['shape'][i]['status']} ({ev['shape'][i]['penalty']:.2f})" for ev in result["final"]]
-            lines.append(f"| {st['id']} | {st['kind']} | " + " | ".join(cells) + " | "
-                         + numbers(result["final"][0]["shape"][i]).replace("|", "/") + " |")
-    best = result["final"][0]["reading"]
-    lines += ["", "Best reading: `" + json.dumps({k: best[k] for k in READING_OPTIONS}) + "`", ""]
-    if result.get("sensitivity"):
-        lines += ["## One factor at a time (from the best reading)", "",
-                  "| option | value | seeds | " + " | ".join(cols) + " | χ² |", "|---" * (len(cols) + 4) + "|"]
-        for r in result["sensitivity"]:
-            cells = [_fmt(r[f"{t['scene']}|{t['observable']}"]["mean"], r[f"{t['scene']}|{t['observable']}"]["ci"])
-                     for t in tg]
-            lines.append(f"| {r['option']} | {r['value']} | {r['n_seeds']} | " + " | ".join(cells)
-                         + f" | {r['chi2']:.2f} |")
-    return "\n".join(lines) + "\n"
-
-
-def _plots(result: dict, out: pathlib.Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    tr = result["search"]["trials"]
-    if tr:
-        fig, ax = plt.subplots(figsize=(6, 3.5))
-        ax.plot([t["trial"] for t in tr], [t["chi2"] for t in tr], "o", label="trial")
-        best = [min(t["chi2"] for t in tr[: i + 1]) for i in range(len(tr))]
-        ax.step(range(len(tr)), best, where="post", label="best so far")
-        ax.set_yscale("log")
-        ax.set_xlabel("trial")
-        ax.set_ylabel("χ²")
-        ax.legend()
-        fig.tight_layout()
-        atomic_savefig(fig, out / "calibration.png")
-        plt.close(fig)
-    sens = result.get("sensitivity") or []
-    if sens and result["targets"]:
-        tg = result["targets"]
-        fig, axes = plt.subplots(1, len(tg), figsize=(3 * len(tg), 3.5), squeeze=False)
-        labels = [f"{r['option']}={r['value']}" if r["value"] is not None else r["option"] for r in sens]
-        for ax, t in zip(axes[0], tg):
-            k = f"{t['scene']}|{t['observable']}"
-            m = [r[k]["mean"] if r[k]["mean"] is not None else math.nan for r in sens]
-            e = [r[k]["ci"] or 0.0 for r in sens]
-            ax.barh(range(len(sens)), m, xerr=e)
-            ax.axvline(t["value"], color="k", ls="--")
-            ax.set_title(f"{t['scene']}\n{t['observable']}", fontsize=8)
-            ax.set_yticks(range(len(sens)))
-            ax.set_yticklabels(labels if ax is axes[0][0] else [], fontsize=7)
-        fig.tight_layout()
-        atomic_savefig(fig, out / "sensitivity.png")
-        plt.close(fig)
-
-
-# ---------------------------------------------------------------------------------- CLI
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--targets", default="paper",
-                   help="'paper' (SPEC §6 values), 'paper-landscape' (SPEC §6 and the paper's statements as value "
-                        "and shape targets), a .json/.toml target file, or a CSV of scene,observable,value,uncertainty")
-    p.add_argument("--score-only", action="store_true",
-                   help="no search: score --reading on --seeds seeds (from the run store in --out, simulating what "
-                        "is missing) and write targets_report.json/.md")
-    p.add_argument("--reading", default=None, help="with --score-only: the reading scored (default --base)")
-    p.add_argument("--base", default="paper-literal", help="reading whose other options stay fixed")
-    p.add_argument("--option", action="append", default=[], metavar="NAME=LO:HI|A,B",
-                   help="an option to fit: a range (continuous) or values (categorical); repeatable")
-    p.add_argument("--searcher", default="tpe", choices=("tpe", "random", "grid"))
-    p.add_argument("--budget", type=int, default=16, help="trials (default 16)")
-    p.add_argument("--grid-points", type=int, default=5, help="points per continuous option with --searcher grid")
-    p.add_argument("--seeds", type=int, default=4, help="seeds per trial (default 4)")
-    p.add_argument("--max-seeds", type=int, default=12, help="most seeds an incumbent gets in the search (default 12)")
-    p.add_argument("--final-seeds", type=int, default=20, help="seeds of the final evaluation (default 20)")
-    p.add_argument("--top", type=int, default=1, help="best trials evaluated at --final-seeds (default 1)")
-    p.add_argument("--compare", default="spec,paper-literal",
-                   help="readings evaluated next to the best at --final-seeds (comma-separated; '' for none)")
-    p.add_argument("--sens-seeds", type=int, default=6, help="seeds per sensitivity point (0: no table)")
-    p.add_argument("--sens-option", action="append", default=[], metavar="NAME=LO:HI|A,B",
-                   help="a further option varied (not fitted) in the sensitivity table; repeatable")
-    p.add_argument("--name", default="calibrated", help="name of the best reading")
-    p.add_argument("--n", type=int, default=200, help="agents (default 200)")
-    p.add_argument("--vd", type=float, default=6.0, help="desired speed [m/s] (default 6)")
-    p.add_argument("--time-limit", type=float, default=120.0, help="simulated time limit [s] (default 120)")
-    p.add_argument("--dt", type=float, default=None, help="time step (default the engine's)")
-    p.add_argument("--integrator", default=None, help="integrator (default the engine's)")
-    p.add_argument("--workers", type=int, default=1,
-                   help="threads for the simulations in this process (default 1); with --scheduler local, the "
-                        "LocalCluster's processes")
-    p.add_argument("--scheduler", default=None,
-                   help="run the simulations on Dask: a scheduler address (tcp://host:port) or 'local' for a "
-                        "LocalCluster (as evacgym sweep); the workers must import evacgym and see --out")
-    p.add_argument("--seed", type=int, default=0, help="searcher seed")
-    p.add_argument("--out", default="calibration", help="output directory (also the run store; resumes)")
-
-
-def _check_int(name: str, v: int, lo: int) -> int:
-    """``v`` if it is an integer >= ``lo``, else a one-line ``ValueError`` (:func:`evacgym._checks.integer`)."""
-    return integer(name, v, lo)
-
-
-def _check_numerics(args: argparse.Namespace) -> None:
-    """The runs' settings in the engine's ranges (the sweep's limits)."""
-    from ...sfm.integrate import INTEGRATORS
-
-    if not (math.isfinite(args.vd) and 0 < args.vd <= 20):
-        raise ValueError(f"--vd must be in (0, 20] m/s, got {args.vd!r}")
-    if not (math.isfinite(args.time_limit) and 0 < args.time_limit <= 1e5):
-        raise ValueError(f"--time-limit must be in (0, 1e5] s, got {args.time_limit!r}")
-    if args.dt is not None and not (math.isfinite(args.dt) and 1e-6 <= args.dt <= 0.05):
-        raise ValueError(f"--dt must be in [1e-06, 0.05] s, got {args.dt!r}")
-    if args.integrator is not None and args.integrator not in INTEGRATORS:
-        raise ValueError(f"--integrator must be one of {', '.join(INTEGRATORS)}, got {args.integrator!r}")
-    if args.n > 100_000:
-        raise ValueError(f"--n must be in [1, 100000], got {args.n}")
-
-
-def _check_outputs(out: pathlib.Path) -> None:
-    """The output folder and every file written there: writable, no symlink leading out of it."""
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {str(out)!r} is a file, not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ValueError(f"--out {str(out)!r}: cannot create the folder: {exc.strerror or exc}") from None
-    for name in (STORE_NAME, LOCK_NAME, CLAIMS_NAME, READINGS_DIR) + OUTPUT_NAMES:
-        check_inside(out, out / name)
-    for name in OUTPUT_NAMES + (CLAIMS_NAME,):
-        check_writable(out / name, "output")
-    store = out / STORE_NAME
-    if store.is_dir():
-        raise ValueError(f"run store {str(store)!r} is a folder, not a file")
-    if store.exists() and not os.access(store, os.R_OK | os.W_OK):
-        raise ValueError(f"run store {str(store)!r} is not readable and writable")
-    if (out / READINGS_DIR).exists() and not (out / READINGS_DIR).is_dir():
-        raise ValueError(f"{str(out / READINGS_DIR)!r} is a file, not a folder")
-
-
-def run(args: argparse.Namespace) -> int:
-    # Every argument and output path is checked here, before the first simulation.
-    for n, lo in (("--budget", 0), ("--seeds", 1), ("--final-seeds", 1), ("--top", 1), ("--sens-seeds", 0),
-                  ("--workers", 1), ("--grid-points", 2), ("--n", 1)):
-        _check_int(n, getattr(args, n[2:].replace("-", "_")), lo)
-    if args.max_seeds < args.seeds:
-        raise ValueError(f"--max-seeds must be >= --seeds ({args.seeds}), got {args.max_seeds}")
-    if args.searcher not in ("tpe", "random", "grid"):
-        raise ValueError(f"--searcher must be tpe, random or grid, got {args.searcher!r}")
-    _check_numerics(args)
-    targets = load_targets(args.targets)
-    base = get_reading(args.base)
-    if args.reading is not None and not args.score_only:
-        raise ValueError("--reading is the reading --score-only scores; to fit, give --base")
-    scored = get_reading(args.reading) if args.reading is not None else base
-    Reading(name=args.name, justification="")  # --name usable as a reading name
-    compare = []
-    for name in [c.strip() for c in args.compare.split(",") if c.strip()]:
-        try:
-            compare.append(get_reading(name))
-        except (ValueError, TypeError, json.JSONDecodeError) as exc:
-            raise ValueError(f"--compare {name!r}: {exc}") from None
-
-    def space_of(opts: list[str], flag: str) -> SearchSpace:
-        cont, cat = [], []
-        for o in opts:
-            name, spec = parse_option(o)
-            if name in [c[0] for c in cont] + [c[0] for c in cat]:
-                raise ValueError(f"{flag} {name} given twice")
-            (cont.append((name, *spec)) if isinstance(spec, tuple) else cat.append((name, tuple(spec))))
-        return SearchSpace(tuple(cont), tuple(cat))
-
-    space = space_of(args.option, "--option")
-    extra = space_of(args.sens_option, "--sens-option")
-    if set(space.names) & set(extra.names):
-        raise ValueError(f"options both fitted and in --sens-option: {sorted(set(space.names) & set(extra.names))}")
-    if args.scheduler is not None and not args.scheduler.strip():
-        raise ValueError("--scheduler: give a scheduler address (tcp://host:port) or 'local'")
-    out = pathlib.Path(args.out)
-    _check_outputs(out)
-    t0 = time.perf_counter()
-    executor, close = None, (lambda: None)
-    if args.scheduler:
-        from ...runs.executors import make_search_executor
-
-        executor, close = make_search_executor(args.workers, args.scheduler)  # connects (or fails) here
-    try:
-        cal = Calibrator(targets, base, space, out, n_agents=args.n, v_d=args.vd, time_limit=args.time_limit,
-                         dt=args.dt, integrator=args.integrator, workers=args.workers, executor=executor)
-        if args.score_only:
-            _preflight(cal, [scored])
-            return _score_only(args, cal, scored, out, t0)
-        _preflight(cal, [base] + compare)
-        return _calibrate(args, cal, targets, base, space, extra, compare, out, t0)
-    except RunFailure as exc:
-        print(f"evacgym calibrate: {exc}", file=sys.stderr)
-        return 1
-    finally:
-        close()
+    data: dict
+    score_only: bool = False
 
 
 def _preflight(cal: Calibrator, readings: Sequence[Reading]) -> None:
@@ -1102,40 +896,31 @@ def _preflight(cal: Calibrator, readings: Sequence[Reading]) -> None:
         preflight(cal.tasks(r, cal.scenes, [0] * len(cal.scenes)))
 
 
-def _score_only(args: argparse.Namespace, cal: Calibrator, reading: Reading, out: pathlib.Path, t0: float) -> int:
-    """``--score-only``: the report of ``reading`` on ``--seeds`` seeds, printed and written."""
-    from .targets import STATUSES, format_report
+def _score_only(config: "Config", cal: Calibrator, reading: Reading, t0: float) -> dict:
+    """``--score-only``: the report of ``reading`` on ``config.seeds`` seeds."""
+    from .targets import STATUSES
 
-    records = cal.score(reading, args.seeds)
+    records = cal.score(reading, config.seeds)
     vals = [r for r in records if r["kind"] == "value"]
     shape = [r for r in records if r["kind"] != "value"]
-    result = {"targets_spec": args.targets, "reading": reading.to_dict(), "n_seeds": args.seeds,
-              "settings": {"n_agents": args.n, "v_d": args.vd, "time_limit": args.time_limit, "dt": args.dt,
-                           "integrator": args.integrator},
-              "objective": float(sum(r["penalty"] for r in records)),
-              "chi2_value": float(sum(r["penalty"] for r in vals)),
-              "shape_penalty": float(sum(r["penalty"] for r in shape)),
-              "counts": {s: sum(r["status"] == s for r in records) for s in STATUSES},
-              "targets": records, "scenes": len(cal.scenes), "simulated": cal.simulated, "by_other": cal.by_other,
-              "sim_wall_s": cal.sim_wall_s, "wall_s": time.perf_counter() - t0}
-    md = (f"# Targets report\n\nTargets {args.targets}; reading `{reading.name}`; {args.seeds} seeds; "
-          f"{len(cal.scenes)} scenes; {cal.simulated} runs simulated in this call. Objective "
-          f"{result['objective']:.3g} (value χ² {result['chi2_value']:.3g} + shape {result['shape_penalty']:.3g}).\n\n"
-          + format_report(records))
-    atomic_write_text(out / "targets_report.json", json.dumps(result, indent=1, default=str))
-    atomic_write_text(out / "targets_report.md", md)
-    print(md)
-    print(f"wrote {out / 'targets_report.json'}, {out / 'targets_report.md'}")
-    return 0
+    return {"targets_spec": config.targets, "reading": reading.to_dict(), "n_seeds": config.seeds,
+            "settings": config.settings,
+            "objective": float(sum(r["penalty"] for r in records)),
+            "chi2_value": float(sum(r["penalty"] for r in vals)),
+            "shape_penalty": float(sum(r["penalty"] for r in shape)),
+            "counts": {s: sum(r["status"] == s for r in records) for s in STATUSES},
+            "targets": records, "scenes": len(cal.scenes), "simulated": cal.simulated, "by_other": cal.by_other,
+            "sim_wall_s": cal.sim_wall_s, "wall_s": time.perf_counter() - t0}
 
 
-def _calibrate(args: argparse.Namespace, cal: Calibrator, targets: Sequence[Target], base: Reading,
-               space: SearchSpace, extra: SearchSpace, compare: Sequence[Reading], out: pathlib.Path,
-               t0: float) -> int:
+def _calibrate(config: "Config", cal: Calibrator, t0: float) -> dict:
+    """The search, the final evaluation of the best trials and the compared readings, and the
+    sensitivity table: the content of ``calibration.json``."""
+    targets, base, space, extra = config.target_list, config.base_reading, config.space, config.extra
     search = {"trials": [], "incumbent": None}
-    if space.names and args.budget > 0:
-        search = cal.search(budget=args.budget, seeds=args.seeds, max_seeds=args.max_seeds, searcher=args.searcher,
-                            seed=args.seed, grid_points=args.grid_points)
+    if space.names and config.budget > 0:
+        search = cal.search(budget=config.budget, seeds=config.seeds, max_seeds=config.max_seeds,
+                            searcher=config.searcher, seed=config.seed, grid_points=config.grid_points)
     # the incumbent first, then the next best trials (distinct values) by their search χ²
     ranked, seen = [], set()
     inc = search["incumbent"]
@@ -1144,33 +929,54 @@ def _calibrate(args: argparse.Namespace, cal: Calibrator, targets: Sequence[Targ
         if k not in seen:
             seen.add(k)
             ranked.append(t)
-    cands = [cal.reading_of(t["values"], args.name if i == 0 else f"{args.name}-{i + 1}")
-             for i, t in enumerate(ranked[: args.top])] or [base]
-    final = [cal.evaluate(r, args.final_seeds) for r in cands]
+    cands = [cal.reading_of(t["values"], config.name if i == 0 else f"{config.name}-{i + 1}")
+             for i, t in enumerate(ranked[: config.top])] or [base]
+    final = [cal.evaluate(r, config.final_seeds) for r in cands]
     final.sort(key=lambda e: e["chi2"])
     for e in final[1:]:  # the best keeps --name
-        if e["reading"]["name"] == args.name:
+        if e["reading"]["name"] == config.name:
             e["reading"]["name"] = final[0]["reading"]["name"]
-    final[0]["reading"]["name"] = args.name
+    final[0]["reading"]["name"] = config.name
     best = Reading.from_dict(final[0]["reading"])
-    for r in compare:
-        final.append(cal.evaluate(r, args.final_seeds))
-    sens = cal.sensitivity(best, args.sens_seeds, extra=extra) if args.sens_seeds and (space.names or extra.names) else []
-    result = {"targets_spec": args.targets, "targets": [t.__dict__ for t in targets if isinstance(t, Target)],
-              "shape_targets": [t.to_dict() for t in targets if not isinstance(t, Target)], "base": base.name,
-              "space": space.names, "sensitivity_extra": extra.names,
-              "settings": {"n_agents": args.n, "v_d": args.vd, "time_limit": args.time_limit, "dt": args.dt,
-                           "integrator": args.integrator, "seeds": args.seeds, "final_seeds": args.final_seeds,
-                           "searcher": args.searcher, "budget": args.budget, "scheduler": args.scheduler},
-              "search": search, "final": final, "best": best.to_dict(), "sensitivity": sens,
-              "simulated": cal.simulated, "by_other": cal.by_other, "sim_wall_s": cal.sim_wall_s,
-              "wall_s": time.perf_counter() - t0, "load_avg": os.getloadavg()}
-    atomic_write_text(out / "calibration.json", json.dumps(result, indent=1, default=str))
-    atomic_write_text(out / "best_reading.json", json.dumps({"reading": best.to_dict(),
-                                                             "targets": final[0]["targets"]}, indent=1))
-    md = _markdown(result)
-    atomic_write_text(out / "calibration.md", md)
-    _plots(result, out)
-    print(md)
-    print(f"wrote {out / 'calibration.json'}, {out / 'best_reading.json'} (use: --reading {out / 'best_reading.json'})")
-    return 0
+    for r in config.compare_readings:
+        final.append(cal.evaluate(r, config.final_seeds))
+    sens = (cal.sensitivity(best, config.sens_seeds, extra=extra)
+            if config.sens_seeds and (space.names or extra.names) else [])
+    return {"targets_spec": config.targets, "targets": [t.__dict__ for t in targets if isinstance(t, Target)],
+            "shape_targets": [t.to_dict() for t in targets if not isinstance(t, Target)], "base": base.name,
+            "space": space.names, "sensitivity_extra": extra.names,
+            "settings": {**config.settings, "seeds": config.seeds, "final_seeds": config.final_seeds,
+                         "searcher": config.searcher, "budget": config.budget, "scheduler": config.scheduler},
+            "search": search, "final": final, "best": best.to_dict(), "sensitivity": sens,
+            "simulated": cal.simulated, "by_other": cal.by_other, "sim_wall_s": cal.sim_wall_s,
+            "wall_s": time.perf_counter() - t0, "load_avg": os.getloadavg()}
+
+
+def run(config: "Config", executor: Any = None, *,
+        runner: Callable[[Reading, list[str], list[int]], list[dict]] | None = None) -> Result:
+    """Score ``config.scored_reading`` (``config.score_only``) or run the calibration, with the run
+    store in ``config.out`` (created if missing; nothing else is written: see
+    :func:`evacgym.studies.calibrate.report.write`).
+
+    ``executor`` defaults to the in-process batch executor on ``config.workers`` threads, or, with
+    ``config.scheduler``, a Dask executor (:func:`evacgym.runs.executors.make_search_executor`,
+    closed at the end); ``runner`` replaces the simulations (tests). Raises :class:`RunFailure`
+    when runs could not be done.
+    """
+    t0 = time.perf_counter()
+    close: Callable[[], None] = lambda: None  # noqa: E731
+    if executor is None and config.scheduler:
+        from ...runs.executors import make_search_executor
+
+        executor, close = make_search_executor(config.workers, config.scheduler)  # connects (or fails) here
+    try:
+        cal = Calibrator(config.target_list, config.base_reading, config.space, config.out, n_agents=config.n,
+                         v_d=config.vd, time_limit=config.time_limit, dt=config.dt, integrator=config.integrator,
+                         workers=config.workers, executor=executor, runner=runner)
+        if config.score_only:
+            _preflight(cal, [config.scored_reading])
+            return Result(_score_only(config, cal, config.scored_reading, t0), score_only=True)
+        _preflight(cal, [config.base_reading, *config.compare_readings])
+        return Result(_calibrate(config, cal, t0))
+    finally:
+        close()
