@@ -79,6 +79,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable, Iterator, Sequence
 
 from ..._fileio import atomic_write_json
+from ...sfm.paper_families import BARE_ROOM, ONE_DOOR, PAPER_FAMILIES, TWO_DOOR
 from ...sfm.readings import CATEGORICAL_OPTIONS, CONTINUOUS_OPTIONS, READING_OPTIONS, Reading, get_reading
 from ...runs.stats import mean_ci
 from ...runs.store import process_alive
@@ -97,9 +98,9 @@ OBSERVABLES = ("flow", "mean_inner_density", "p_block_exit", "p_block_vestibule_
 #: Observables a layout does not have (the run reports no value): ``none`` has no vestibule,
 #: ``one-door`` no inner vestibule door.
 UNDEFINED_OBSERVABLES: dict[str, tuple[str, ...]] = {
-    "none": ("mean_inner_density", "p_block_vestibule_door", "p_block_inside_vestibule"),
-    "one-door": ("p_block_inside_vestibule",),
-    "two-door": (),
+    BARE_ROOM.name: ("mean_inner_density", "p_block_vestibule_door", "p_block_inside_vestibule"),
+    ONE_DOOR.name: ("p_block_inside_vestibule",),
+    TWO_DOOR.name: (),
 }
 
 
@@ -158,13 +159,13 @@ def parse_scene(text: str) -> tuple[str, float | None, float | None]:
     base, _ = split_scene(text)
     parts = base.split(":")
     lay = parts[0]
-    if lay not in ("none", "one-door", "two-door"):
+    if lay not in tuple(f.name for f in PAPER_FAMILIES):
         raise ValueError(f"scene must be 'none', 'one-door:d:w' or 'two-door:d:w', got {text!r}")
     try:
         nums = [float(p) for p in parts[1:]]
     except ValueError:
         raise ValueError(f"scene {text!r}: d and w must be numbers") from None
-    if lay == "none":
+    if lay == BARE_ROOM.name:
         if len(nums) > 1:
             raise ValueError(f"scene {text!r}: 'none' takes at most the exit width")
         return lay, None, nums[0] if nums else 4.0
@@ -236,11 +237,11 @@ class Target:
 
 #: SPEC §6 at v_d = 6, N = 200; uncertainties: 10 % of the flows, 20 % of ρ (the issue's goal).
 PAPER_TARGETS = (
-    Target("none", "flow", 6.5, 0.65, note="J ≈ 6.5 p/s without vestibule"),
-    Target("one-door:4:6", "flow", 11.0, 1.1, note="best 1-door d = 4, w = 6, J ≈ 11 p/s"),
-    Target("two-door:4:8", "flow", 11.0, 1.1, note="best 2-doors d = 4, w = 8, J ≈ 11 p/s"),
-    Target("one-door:4:6", "mean_inner_density", 2.5, 0.5, note="ρ ≈ 2.5 p/m² at the optimum"),
-    Target("one-door:4:6", "p_block_exit", 0.2, 0.1, kind="le", note="exit BC < 0.2 for w ≤ 6 (d = 4)"),
+    Target(BARE_ROOM.name, "flow", 6.5, 0.65, note="J ≈ 6.5 p/s without vestibule"),
+    Target(f"{ONE_DOOR.name}:4:6", "flow", 11.0, 1.1, note="best 1-door d = 4, w = 6, J ≈ 11 p/s"),
+    Target(f"{TWO_DOOR.name}:4:8", "flow", 11.0, 1.1, note="best 2-doors d = 4, w = 8, J ≈ 11 p/s"),
+    Target(f"{ONE_DOOR.name}:4:6", "mean_inner_density", 2.5, 0.5, note="ρ ≈ 2.5 p/m² at the optimum"),
+    Target(f"{ONE_DOOR.name}:4:6", "p_block_exit", 0.2, 0.1, kind="le", note="exit BC < 0.2 for w ≤ 6 (d = 4)"),
 )
 
 

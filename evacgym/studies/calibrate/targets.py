@@ -56,6 +56,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
 from ...runs.stats import mean_ci
+from ...sfm.paper_families import BARE_ROOM, ONE_DOOR, TWO_DOOR
 from .study import OBSERVABLES, UNDEFINED_OBSERVABLES, Target, parse_scene, scene_identity, scene_with
 
 __all__ = ["ShapeTarget", "SHAPE_KINDS", "KINDS", "DEFAULT_UNCERTAINTY", "score_shape", "score_value", "penalty",
@@ -400,9 +401,9 @@ def _one(where: str, d: Any) -> list:
         if k in d:
             settings[f] = _num(where, k, d[k])
     try:
-        scene_with("none", **settings)  # checks the ranges
+        scene_with(BARE_ROOM.name, **settings)  # checks the ranges
     except ValueError as exc:
-        raise ValueError(f"{where}: {exc.args[0].replace(chr(39) + 'none' + chr(39), 'settings')}") from None
+        raise ValueError(f"{where}: {exc.args[0].replace(chr(39) + BARE_ROOM.name + chr(39), 'settings')}") from None
     unc = _num(where, "uncertainty", d["uncertainty"]) if "uncertainty" in d else 0.0
     if "uncertainty" in d and unc <= 0:
         raise ValueError(f"{where}, field 'uncertainty': must be > 0, got {d['uncertainty']!r}")
@@ -532,7 +533,7 @@ def format_report(records: Sequence[Mapping[str, Any]], title: str = "Targets") 
 
 # ----------------------------------------------------------------------------------- paper-landscape
 def _sc(layout: str, d: float | None, w: float, vd: float, n: int = 200) -> str:
-    base = "none" if layout == "none" else f"{layout}:{d:g}:{w:g}"
+    base = BARE_ROOM.name if layout == BARE_ROOM.name else f"{layout}:{d:g}:{w:g}"
     return scene_with(base, v_d=vd, n_agents=n, time_limit=600.0 if n > 200 else None)
 
 
@@ -562,31 +563,31 @@ def _landscape() -> tuple:
             "situation."
     holds = " [at v_d = 3: 'This behavior holds for any v_d in the range 2.5 m/s ≤ v_d ≤ 6 m/s.']"
     # --- SPEC §6 values (as --targets paper)
-    value("spec.J-bare", [_sc("none", None, 4, 6)], "flow", 6.5, 0.65, s="SPEC §6: flow, no vestibule, v_d = 6: "
+    value("spec.J-bare", [_sc(BARE_ROOM.name, None, 4, 6)], "flow", 6.5, 0.65, s="SPEC §6: flow, no vestibule, v_d = 6: "
           "J ≈ 6.5 p/s")
-    value("spec.J-best-one-door", [_sc("one-door", 4, 6, 6)], "flow", 11.0, 1.1,
+    value("spec.J-best-one-door", [_sc(ONE_DOOR.name, 4, 6, 6)], "flow", 11.0, 1.1,
           s="SPEC §6: best 1-door vestibule, v_d = 6: d = 4, w = 6, J ≈ 11 p/s")
-    value("spec.J-best-two-door", [_sc("two-door", 4, 8, 6)], "flow", 11.0, 1.1,
+    value("spec.J-best-two-door", [_sc(TWO_DOOR.name, 4, 8, 6)], "flow", 11.0, 1.1,
           s="SPEC §6: best 2-doors vestibule, v_d = 6: d = 4, w = 8, J ≈ 11 p/s")
     for vd, pre, tail in ((6, "", ""), (3, "vd3.", holds)):
-        none = [_sc("none", None, 4, vd)]
+        none = [_sc(BARE_ROOM.name, None, 4, vd)]
         ds = D1 if vd == 6 else (4,)
         # --- 1-door, J(w)
-        order(f"{pre}one-door.small-w", none, [_sc("one-door", d, w, vd) for d in ds for w in (2, 3, 4)], -J,
+        order(f"{pre}one-door.small-w", none, [_sc(ONE_DOOR.name, d, w, vd) for d in ds for w in (2, 3, 4)], -J,
               s=small + tail)
-        band(f"{pre}one-door.large-w", [_sc("one-door", d, w, vd) for d in ds for w in (11, 12)], none, s=large + tail)
-        order(f"{pre}one-door.intermediate-w", [_sc("one-door", d, w, vd) for d in ds for w in (5, 6, 7)], none, J,
+        band(f"{pre}one-door.large-w", [_sc(ONE_DOOR.name, d, w, vd) for d in ds for w in (11, 12)], none, s=large + tail)
+        order(f"{pre}one-door.intermediate-w", [_sc(ONE_DOOR.name, d, w, vd) for d in ds for w in (5, 6, 7)], none, J,
               s=inter + tail)
         # --- 2-doors
-        order(f"{pre}two-door.d2-worse", none, [_sc("two-door", 2, w, vd) for w in W2],
+        order(f"{pre}two-door.d2-worse", none, [_sc(TWO_DOOR.name, 2, w, vd) for w in W2],
               s="As a first inspection, we can notice that d = 2 worsens the evacuation performance [SPEC §6: worse "
                 "than no vestibule for all w]" + ("" if vd == 6 else " [v_d = 3: the same figure]"))
-        order(f"{pre}two-door.d3-plateau-above-bare", [_sc("two-door", 3, w, vd) for w in (12, 13, 14)], none,
+        order(f"{pre}two-door.d3-plateau-above-bare", [_sc(TWO_DOOR.name, 3, w, vd) for w in (12, 13, 14)], none,
               s="... but d = 3 increases the evacuation flow until reaching a plateau above the no-vestibule "
                 "situation." + ("" if vd == 6 else " [v_d = 3: the same figure]"))
-    n6 = _sc("none", None, 4, 6)
-    one = {(d, w): _sc("one-door", d, w, 6) for d in D1 for w in W1}
-    two = {(d, w): _sc("two-door", d, w, 6) for d in D2 for w in W2}
+    n6 = _sc(BARE_ROOM.name, None, 4, 6)
+    one = {(d, w): _sc(ONE_DOOR.name, d, w, 6) for d in D1 for w in W1}
+    two = {(d, w): _sc(TWO_DOOR.name, d, w, 6) for d in D2 for w in W2}
     argmax("one-door.largest-gain", one.values(), one[4, 6],
            s="The largest difference between the 1-door vestibule situation and the no-vestibule scenario is given "
              "in d = 4, w = 6 and v_d = 6 m/s.")
@@ -650,9 +651,9 @@ def _landscape() -> tuple:
           s="Roughly, the 2-door vestibule shows a decreasing mean overlap as w increases [encoded: w = 2 ≥ w = 14 "
             "at each d]")
     # --- v_d = 3, 2-doors d = 4, 5
-    n3 = _sc("none", None, 4, 3)
+    n3 = _sc(BARE_ROOM.name, None, 4, 3)
     for d in (4, 5):
-        t3 = {w: _sc("two-door", d, w, 3) for w in W2}
+        t3 = {w: _sc(TWO_DOOR.name, d, w, 3) for w in W2}
         s3 = ("In the case of v_d = 3 m/s, the widest vestibules (d = 4 and d = 5) exhibit similar patterns. Small w "
               "values worsen the evacuation performance but, the evacuation flow improves for w ≥ 6.")
         order(f"vd3.two-door.d{d}-small-w-worse", [n3], [t3[w] for w in (2, 3, 4)],
@@ -664,14 +665,14 @@ def _landscape() -> tuple:
         order(f"vd3.two-door.d{d}-falls-after-peak", [t3[8]], [t3[14]],
               s="In both cases, the curves reach a maximum at w = 8 and then reduce the flow as w increases.")
     vd3_vest = sorted({s for t in out if isinstance(t, ShapeTarget) for s in t.scenes
-                       if "vd=3" in s and not s.startswith("none")})
+                       if "vd=3" in s and not s.startswith(BARE_ROOM.name)})
     order("vd3.overlap.vestibules-below-bare", [n3], vd3_vest, obs=ov,
           s="Although the results presented in Fig. 11 correspond to v_d = 6 m/s, we obtained similar patterns for "
             "desired velocities in the interval v_d > 2.5 m/s. [encoded: every v_d = 3 vestibule scene of this set "
             "below the bare room]")
     # --- N = 600 (v_d = 6, time limit 600 s as reproduce's large runs)
-    n600 = _sc("none", None, 4, 6, 600)
-    o600, t600 = _sc("one-door", 4, 6, 6, 600), _sc("two-door", 4, 8, 6, 600)
+    n600 = _sc(BARE_ROOM.name, None, 4, 6, 600)
+    o600, t600 = _sc(ONE_DOOR.name, 4, 6, 6, 600), _sc(TWO_DOOR.name, 4, 8, 6, 600)
     order("n600.vestibules-raise-J", [o600, t600], [n600], J,
           s="The most remarkable characteristic is that the vestibule still proves to achieve a considerable flow "
             "increment for a crowd as large as N = 600. [encoded at the N = 200 optima]")
