@@ -71,7 +71,6 @@ import math
 import os
 import pathlib
 import socket
-import sys
 import time
 import uuid
 import warnings
@@ -80,7 +79,7 @@ from typing import TYPE_CHECKING, Any, Callable, Iterator, Sequence
 
 from ..._fileio import atomic_write_json
 from ...sfm.paper_families import BARE_ROOM, ONE_DOOR, PAPER_FAMILIES, TWO_DOOR
-from ...sfm.readings import CATEGORICAL_OPTIONS, CONTINUOUS_OPTIONS, READING_OPTIONS, Reading, get_reading
+from ...sfm.readings import CATEGORICAL_OPTIONS, CONTINUOUS_OPTIONS, READING_OPTIONS, Reading
 from ...runs.stats import mean_ci
 from ...runs.store import process_alive
 from .config import check_int as _check_int  # noqa: F401  (re-exported)
