@@ -15,11 +15,13 @@ NAMES = frozenset({"none", "one-door", "two-door"})
 
 #: Modules that define the families (their names live there).
 DEFINITIONS = ("sfm/paper_families.py", "sfm/layouts.py")
-#: Folders not scanned yet: the studies are being converted elsewhere (remove once they are).
-NOT_YET = ("studies/",)
+#: Folders not scanned yet (none: every package names the paper's families through paper_families).
+NOT_YET: tuple[str, ...] = ()
 #: Literals equal to a family name that mean something else: ``(module, value)``.
 OTHER_MEANING = {
     ("sfm/state.py", "none"),  # FAULT_KINDS[0]: "no numerical fault", not the bare room
+    ("studies/calibrate/study.py", "none"),  # an option value "none" parsed as Python's None
+    ("studies/reproduce/analysis.py", "none"),  # the word "none" in a report line (no runs)
 }
 
 

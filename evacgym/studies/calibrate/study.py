@@ -220,7 +220,7 @@ class Target:
             raise ValueError(f"scene {self.scene!r}: {exc}") from None
         if self.observable in UNDEFINED_OBSERVABLES[lay]:
             raise ValueError(f"target {self.scene} {self.observable}: not defined for layout {lay!r} (it has no "
-                             f"{'vestibule' if lay == 'none' else 'inner vestibule door'}); observables of "
+                             f"{'vestibule' if lay == BARE_ROOM.name else 'inner vestibule door'}); observables of "
                              f"{lay!r}: {', '.join(o for o in OBSERVABLES if o not in UNDEFINED_OBSERVABLES[lay])}")
 
     def residual(self, mean: float | None) -> float:
