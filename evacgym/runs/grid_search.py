@@ -98,10 +98,8 @@ def grid_search(
     options: Mapping[str, Any] | None = None,
     store: Any = None,
     executor: Any = None,
-    workers: int | None = None,
-    scheduler: str | None = None,
-    allow_mixed: bool = False,
     progress: bool = False,
+    **running: Any,
 ) -> GridSearchResult:
     """Search ``(d, w)`` for the highest mean evacuation flow.
 
@@ -115,6 +113,12 @@ def grid_search(
         executor: an executor of :mod:`evacgym.runs.executors` (any object with its interface); otherwise ``scheduler``
             (Dask address) or ``workers`` local processes (``0``: this process).
     """
+    unknown = sorted(set(running) - {"workers", "scheduler", "allow_mixed"})
+    if unknown:
+        raise TypeError(f"grid_search() got unknown keyword(s) {', '.join(map(repr, unknown))}; besides its "
+                        "parameters it takes workers, scheduler and allow_mixed")
+    workers, scheduler = running.get("workers"), running.get("scheduler")
+    allow_mixed = bool(running.get("allow_mixed", False))
     from ..sfm.paper_families import BARE_ROOM, PAPER_FAMILIES
 
     paper = tuple(f.name for f in PAPER_FAMILIES)

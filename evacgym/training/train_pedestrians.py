@@ -279,6 +279,11 @@ def _env_kwargs(args: argparse.Namespace) -> dict:
     return kw
 
 
+#: PPO's hyper-parameters of :func:`train` and their defaults (``hyper=`` or flat keywords).
+PPO_HYPER: dict[str, float] = {"n_steps": 64, "batch_size": 1024, "n_epochs": 5, "learning_rate": 3e-4,
+                               "gamma": 0.99, "ent_coef": 0.0}
+
+
 def train(
     out: str | Path,
     env_kwargs: dict,
@@ -286,12 +291,7 @@ def train(
     timesteps: int = 20_000,
     n_envs: int = 1,
     seed: int = 0,
-    n_steps: int = 64,
-    batch_size: int = 1024,
-    n_epochs: int = 5,
-    learning_rate: float = 3e-4,
-    gamma: float = 0.99,
-    ent_coef: float = 0.0,
+    hyper: dict | None = None,
     init_sfm: bool = True,
     checkpoint_every: int = 5_000,
     eval_seeds: int = 5,
@@ -306,13 +306,23 @@ def train(
     ``timesteps`` counts pedestrian-transitions (slots × steps, dead slots included).
     ``init_sfm`` (continuous actions) starts the policy's mean at the engine's action (heading 0,
     full speed) with a small spread, so PPO improves on the baseline rather than a random walk.
+    ``hyper``: PPO's hyper-parameters (:data:`PPO_HYPER`: ``n_steps``, ``batch_size``, ``n_epochs``,
+    ``learning_rate``, ``gamma``, ``ent_coef``), also accepted as flat keywords.
     ``run``: how it runs (:class:`evacgym.training.config.RunSettings`: ``progress``, ``device``,
     ``verbose``, ``torch_threads``), or those as flat keywords (``**options``).
     ``torch_threads``: torch's threads (:func:`evacgym.training.config.setup_torch`: default
     ``$EVACGYM_TORCH_THREADS`` or 1), recorded in ``config.json``.
     Returns the summary written to ``eval.json``.
     """
-    rs, _ = RunSettings.resolve(run, options, "train_pedestrians.train")
+    rs, flat_hyper = RunSettings.resolve(run, options, "train_pedestrians.train", allowed=PPO_HYPER)
+    if hyper and flat_hyper:
+        raise ValueError("train_pedestrians.train: give the PPO hyper-parameters in hyper= or as keywords, not both")
+    unknown = sorted(set(hyper or {}) - set(PPO_HYPER))
+    if unknown:
+        raise ValueError(f"unknown PPO hyper-parameters {unknown}; known: {sorted(PPO_HYPER)}")
+    h = {**PPO_HYPER, **(hyper or {}), **flat_hyper}
+    n_steps, batch_size, n_epochs = h["n_steps"], h["batch_size"], h["n_epochs"]
+    learning_rate, gamma, ent_coef = h["learning_rate"], h["gamma"], h["ent_coef"]
     if rs.subproc or not rs.resume or rs.quiet:
         raise ValueError("train_pedestrians.train: subproc, resume=False and quiet do not apply to this trainer")
     progress, device, verbose = rs.progress, rs.device, rs.verbose

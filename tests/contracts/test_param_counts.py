@@ -16,14 +16,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2] / "evacgym"
 MAX_PARAMS = 15
 
-#: Functions still above the limit, with their counts today (may only shrink; remove an entry when
-#: its function is fixed). Each belongs to a module being reworked elsewhere or whose callers pass
-#: every option by keyword (the trainers' ``train`` functions take the CLI's options one by one).
-ALLOWED: dict[str, int] = {
-    "training/train_pedestrians.py:train": 16,  # its six PPO hyper-parameters could join a hyper= dict
-    "studies/contextual/study.py:contextual_study": 18,  # owned elsewhere for now (issue 21)
-    "runs/grid_search.py:grid_search": 16,  # workers / scheduler / allow_mixed could join executor=/store=
-}
+#: Functions allowed above the limit, with their counts (may only shrink): none is left; a new
+#: entry needs a reason here.
+ALLOWED: dict[str, int] = {}
 
 
 def count(args: ast.arguments) -> int:

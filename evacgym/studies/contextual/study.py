@@ -40,6 +40,8 @@ every run is in ``OUT/runs.sqlite`` (a rerun resumes from it); the trained surro
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import sys
 import time
 from pathlib import Path
@@ -229,13 +231,44 @@ def _effective_flow(row: dict, time_limit: float) -> float:
 
 
 # ------------------------------------------------------------------------------------ the study
-def contextual_study(*, executor, store, layout: str = ONE_DOOR.name, vd_range=(1.0, 6.0), n_range=(100, 600),
-                     n_test: int = 6, budget: int = 240, methods: Sequence[str] = METHODS, reference_seeds: int = 3,
-                     reeval_seeds: int = 5, dt: float | None = None, time_limit: float = 100.0, seed: int = 0,
-                     bootstrap: int = 2000, ppo_envs: int = 4, batch: int = 4, progress: bool = True,
-                     on_update=None) -> dict:
+@dataclass(frozen=True)
+class StudySettings:
+    """What :func:`contextual_study` studies (the CLI's :class:`~.config.Config` fills it): the
+    family, the context box (``vd_range`` [m/s], ``n_range`` agents), ``n_test`` held-out contexts,
+    the simulation ``budget`` per method, the ``methods``, the seeds of the reference and of the
+    re-evaluation, the step ``dt`` [s] and ``time_limit`` [s], the study ``seed``, the bootstrap
+    resamples, PPO's envs and the batch size."""
+
+    layout: str = ONE_DOOR.name
+    vd_range: tuple = (1.0, 6.0)
+    n_range: tuple = (100, 600)
+    n_test: int = 6
+    budget: int = 240
+    methods: Sequence[str] = METHODS
+    reference_seeds: int = 3
+    reeval_seeds: int = 5
+    dt: float | None = None
+    time_limit: float = 100.0
+    seed: int = 0
+    bootstrap: int = 2000
+    ppo_envs: int = 4
+    batch: int = 4
+
+
+def contextual_study(*, executor, store, settings: StudySettings | None = None, progress: bool = True,
+                     on_update=None, **options) -> dict:
     """Run the study (see the module doc); returns a JSON-ready dict. ``on_update(result)`` is called
     after the reference and after each method (the outputs are written there)."""
+    if settings is None:
+        settings = StudySettings(**options)
+    elif options:
+        raise ValueError(f"contextual_study(): give the settings in settings= or as keywords, not both "
+                         f"(got {', '.join(sorted(options))})")
+    layout, vd_range, n_range, n_test = settings.layout, settings.vd_range, settings.n_range, settings.n_test
+    budget, methods, reference_seeds, reeval_seeds = (settings.budget, settings.methods, settings.reference_seeds,
+                                                      settings.reeval_seeds)
+    dt, time_limit, seed, bootstrap = settings.dt, settings.time_limit, settings.seed, settings.bootstrap
+    ppo_envs, batch = settings.ppo_envs, settings.batch
     from ...agents.contextual import ContextualPPO, SurrogatePolicy
     from ...agents.design_problem import REEVAL_SEED_BASE, DesignEvaluator, DesignProblem
     from ...agents.searchers import make_searcher, run_searches
