@@ -35,7 +35,7 @@ from typing import Any, Callable, Iterator, Sequence
 
 from .sweep import Task, run_task
 
-__all__ = ["TaskFailure", "SerialExecutor", "BatchExecutor", "LocalExecutor", "DaskExecutor",
+__all__ = ["TaskFailure", "connect_dask", "SerialExecutor", "BatchExecutor", "LocalExecutor", "DaskExecutor",
            "PersistentLocalExecutor", "make_executor", "make_search_executor"]
 
 
@@ -247,22 +247,9 @@ class DaskExecutor:
         self.workers = workers
 
     def _connect(self) -> tuple[Any, list]:
-        try:
-            from dask.distributed import Client, LocalCluster
-        except ImportError as exc:  # pragma: no cover - depends on the environment
-            raise ValueError("scheduler: dask.distributed is not installed (pip install 'evacgym[dist]')") from exc
         if self.client is not None:
             return self.client, []
-        if self.address == "local":
-            cluster = LocalCluster(n_workers=self.workers or os.cpu_count() or 1, threads_per_worker=1,
-                                   processes=True, dashboard_address=None)
-            client = Client(cluster)
-            return client, [client, cluster]
-        try:
-            client = Client(self.address, timeout="30s")
-        except (OSError, TimeoutError) as exc:
-            raise ValueError(f"scheduler: cannot connect to {self.address!r}: {exc}") from None
-        return client, [client]
+        return connect_dask(self.address, self.workers or os.cpu_count() or 1)
 
     def run(self, tasks: Sequence[Task]) -> Iterator[tuple[Task, Any]]:
         if not tasks:
@@ -290,6 +277,24 @@ class DaskExecutor:
                 pass
             for obj in owned:
                 obj.close()
+
+
+def connect_dask(address: str, n_workers: int, flag: str = "scheduler") -> tuple[Any, list]:
+    """A Dask client for ``address`` (``"local"``: a LocalCluster of ``n_workers`` processes, one
+    thread each) and the objects to close after; errors are one line naming ``flag``."""
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ValueError(f"{flag}: dask.distributed is not installed (pip install 'evacgym[dist]')") from exc
+    if address == "local":
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+        return client, [client, cluster]
+    try:
+        client = Client(address, timeout="30s")
+    except (OSError, TimeoutError) as exc:
+        raise ValueError(f"{flag}: cannot connect to {address!r}: {exc}") from None
+    return client, [client]
 
 
 def make_executor(workers: int | None = None, scheduler: str | None = None) -> Any:

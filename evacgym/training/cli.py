@@ -155,21 +155,10 @@ def _seed_kwargs(kwargs: dict, seed: int, out: Path) -> dict:
 
 
 def _connect(scheduler: str, n_workers: int) -> tuple[Any, list]:
-    """A Dask client for ``scheduler`` and what to close after (mirrors
-    :class:`evacgym.runs.executors.DaskExecutor`, which this layer may not import)."""
-    try:
-        from dask.distributed import Client, LocalCluster
-    except ImportError as exc:
-        raise ValueError("--scheduler: dask.distributed is not installed (pip install 'evacgym[dist]')") from exc
-    if scheduler == "local":
-        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None)
-        client = Client(cluster)
-        return client, [client, cluster]
-    try:
-        client = Client(scheduler, timeout="30s")
-    except (OSError, TimeoutError) as exc:
-        raise ValueError(f"--scheduler: cannot connect to {scheduler!r}: {exc}") from None
-    return client, [client]
+    """A Dask client for ``scheduler`` and what to close after (the sweeps' connection)."""
+    from ..runs.executors import connect_dask
+
+    return connect_dask(scheduler, n_workers, flag="--scheduler")
 
 
 def run_seeds(trainer: str, kwargs: dict, seeds: list[int], *, scheduler: str | None = None,
