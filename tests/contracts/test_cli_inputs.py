@@ -17,28 +17,7 @@ import pytest
 from evacgym.cli import main
 
 
-@dataclass
-class Ran:
-    returncode: int
-    stdout: str
-    stderr: str
-
-
-def cli(args: list[str], cwd: Path | None = None) -> Ran:
-    """Run ``evacgym ARGS`` in this process and capture its output (argparse's exits included)."""
-    out, err = io.StringIO(), io.StringIO()
-    old = os.getcwd()
-    if cwd is not None:
-        os.chdir(cwd)
-    try:
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            try:
-                rc = main(args)
-            except SystemExit as exc:
-                rc = exc.code
-    finally:
-        os.chdir(old)
-    return Ran(int(rc or 0), out.getvalue(), err.getvalue())
+from cli_helpers import Ran, cli  # noqa: E402,F401  (shared with the other CLI tests)
 
 
 def one_line_error(p: Ran, code: int, *words: str) -> str:

@@ -28,31 +28,7 @@ SMALL = ["--n", "20", "--dt", "5e-4", "--time-limit", "5"]
 SWEEP = ["sweep", "--n", "20", "--dt", "5e-4", "--time-limit", "5", "--no-progress", "--workers", "0", "--table", "0"]
 
 
-@dataclass
-class Ran:
-    returncode: int
-    stdout: str
-    stderr: str
-
-
-def cli(args: list[str], cwd: Path | None = None) -> Ran:
-    """Run ``evacgym ARGS`` in this process (as the console script would) and capture its output."""
-    import contextlib
-    import io
-
-    out, err = io.StringIO(), io.StringIO()
-    old = os.getcwd()
-    if cwd is not None:
-        os.chdir(cwd)
-    try:
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            try:
-                rc = main(args)
-            except SystemExit as exc:  # argparse's usage errors
-                rc = exc.code
-    finally:
-        os.chdir(old)
-    return Ran(int(rc or 0), out.getvalue(), err.getvalue())
+from cli_helpers import Ran, cli  # noqa: E402,F401  (shared with the other CLI tests)
 
 
 def one_line_error(p: Ran, code: int | tuple[int, ...], *words: str) -> str:
