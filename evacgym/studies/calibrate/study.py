@@ -18,9 +18,10 @@ at the 1-door optimum) or a CSV file (UTF-8, a byte-order mark allowed) with the
 ``scene, observable, value, uncertainty`` and optional ``kind`` (``eq``, ``le``, ``ge``) and ``note``,
 read strictly (:func:`load_targets`: extra or missing fields, non-numbers, duplicate or conflicting
 rows are one-line errors naming the line and column). Scenes are written ``none``, ``one-door:4:6``,
-``two-door:4:8`` (layout, d, w in agent diameters); observables are those of :data:`OBSERVABLES`,
-except those a layout does not have (:data:`UNDEFINED_OBSERVABLES`: no density or vestibule-door
-blocking without a vestibule).
+``two-door:4:8`` (layout, d, w in agent diameters) or as any registered family's scene spec
+(:mod:`evacgym.runs.scenes`: ``obstacle:distance=1.5:radius=0.3``, defaults for the parameters not
+given); observables are those of :data:`OBSERVABLES`, except those a layout does not have
+(:func:`undefined_observables`: no density or vestibule-door blocking without a vestibule).
 
 Search: Optuna ask/tell (``--searcher tpe``, ``random`` or ``grid``; the project's own searchers
 only know (d, w)), each trial on ``--seeds`` common initial conditions (seeds ``0..k-1``, the
@@ -88,6 +89,7 @@ if TYPE_CHECKING:
     from .config import Config
 
 __all__ = ["Target", "SearchSpace", "PAPER_TARGETS", "OBSERVABLES", "UNDEFINED_OBSERVABLES", "parse_scene",
+           "parse_scene_values", "undefined_observables",
            "load_targets", "parse_option", "Calibrator", "RunFailure", "check_inside", "Result", "run", "objective"]
 
 #: Observables a target may name (keys of a run's measurements).
@@ -152,31 +154,51 @@ def scene_with(text: str, **settings: float | int | None) -> str:
     return text
 
 
-def parse_scene(text: str) -> tuple[str, float | None, float | None]:
-    """``"none"`` / ``"none:w"`` / ``"one-door:d:w"`` / ``"two-door:d:w"`` → ``(layout, d, w)``; run
-    settings after ``@`` (:func:`split_scene`) are checked and left out."""
+def parse_scene_values(text: str) -> tuple[str, dict[str, float]]:
+    """``(family, values)`` of a scene (:func:`evacgym.runs.scenes.parse_scene_spec`: ``none``,
+    ``one-door:4:6``, ``obstacle:distance=1.5:radius=0.3``, any registered family), every parameter
+    filled in (the family's defaults for those not given); run settings after ``@``
+    (:func:`split_scene`) are checked and left out. The paper's vestibule scenes must give ``d`` and ``w``."""
+    from ...runs.scenes import parse_scene_spec
+    from ...sfm.families import family_names, get_family
+
     base, _ = split_scene(text)
-    parts = base.split(":")
-    lay = parts[0]
-    if lay not in tuple(f.name for f in PAPER_FAMILIES):
-        raise ValueError(f"scene must be 'none', 'one-door:d:w' or 'two-door:d:w', got {text!r}")
-    try:
-        nums = [float(p) for p in parts[1:]]
-    except ValueError:
-        raise ValueError(f"scene {text!r}: d and w must be numbers") from None
-    if lay == BARE_ROOM.name:
-        if len(nums) > 1:
-            raise ValueError(f"scene {text!r}: 'none' takes at most the exit width")
-        return lay, None, nums[0] if nums else 4.0
-    if len(nums) != 2:
+    name = base.split(":")[0].strip()
+    if name not in family_names():
+        raise ValueError(f"scene must be 'none', 'one-door:d:w', 'two-door:d:w' or another registered family "
+                         f"FAMILY[:VALUE...][:NAME=VALUE...] ({', '.join(family_names())}), got {text!r}")
+    fam, given = parse_scene_spec(base)
+    if fam in (ONE_DOOR.name, TWO_DOOR.name) and set(given) != {"d", "w"}:
         raise ValueError(f"scene {text!r}: a vestibule scene needs d and w, e.g. 'one-door:4:6'")
-    return lay, nums[0], nums[1]
+    return fam, get_family(fam).values(given)
+
+
+def parse_scene(text: str) -> tuple[str, float | None, float | None]:
+    """``"none"`` / ``"none:w"`` / ``"one-door:d:w"`` / ``"two-door:d:w"`` → ``(layout, d, w)``
+    (``None`` for a parameter the family does not have; a family's other parameters are in
+    :func:`parse_scene_values`); run settings after ``@`` (:func:`split_scene`) are checked and left out."""
+    fam, values = parse_scene_values(text)
+    return fam, values.get("d"), values.get("w")
 
 
 def scene_identity(text: str) -> tuple:
-    """What makes two scene names the same runs: the parsed scene and its own settings
-    (``none`` = ``none:4``, ``one-door:4:6`` = ``one-door:4.0:6``)."""
-    return parse_scene(text), tuple(sorted(split_scene(text)[1].items()))
+    """What makes two scene names the same runs: the family, its full values and the scene's own
+    settings (``none`` = ``none:4``, ``one-door:4:6`` = ``one-door:4.0:6``)."""
+    fam, values = parse_scene_values(text)
+    return (fam, tuple(values.items())), tuple(sorted(split_scene(text)[1].items()))
+
+
+def undefined_observables(family: str) -> tuple[str, ...]:
+    """Observables a family's runs do not report: :data:`UNDEFINED_OBSERVABLES` for the paper's,
+    else the blocking kinds it lacks and the density without a density region."""
+    if family in UNDEFINED_OBSERVABLES:
+        return UNDEFINED_OBSERVABLES[family]
+    from ...sfm.families import get_family
+
+    fam = get_family(family)
+    out = [] if fam.density_region is not None else ["mean_inner_density"]
+    out += [o for o in OBSERVABLES if o.startswith("p_block_") and o[len("p_block_"):] not in fam.blocking_kinds]
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -211,17 +233,19 @@ class Target:
                              f"got {self.value!r} ± {self.uncertainty!r}")
         if self.kind not in ("eq", "le", "ge"):
             raise ValueError(f"target kind must be 'eq', 'le' or 'ge', got {self.kind!r}")
-        lay, d, w = parse_scene(self.scene)
+        lay, values = parse_scene_values(self.scene)
         from ...sfm import make_layout
 
         try:
-            make_layout(lay, d, w)
+            make_layout(lay, **values)
         except ValueError as exc:
             raise ValueError(f"scene {self.scene!r}: {exc}") from None
-        if self.observable in UNDEFINED_OBSERVABLES[lay]:
-            raise ValueError(f"target {self.scene} {self.observable}: not defined for layout {lay!r} (it has no "
-                             f"{'vestibule' if lay == BARE_ROOM.name else 'inner vestibule door'}); observables of "
-                             f"{lay!r}: {', '.join(o for o in OBSERVABLES if o not in UNDEFINED_OBSERVABLES[lay])}")
+        undefined = undefined_observables(lay)
+        if self.observable in undefined:
+            why = {BARE_ROOM.name: "it has no vestibule", ONE_DOOR.name: "it has no inner vestibule door"}.get(
+                lay, "its runs do not report it")
+            raise ValueError(f"target {self.scene} {self.observable}: not defined for layout {lay!r} ({why}); "
+                             f"observables of {lay!r}: {', '.join(o for o in OBSERVABLES if o not in undefined)}")
 
     def residual(self, mean: float | None) -> float:
         if mean is None or not math.isfinite(mean):
@@ -647,6 +671,7 @@ class Calibrator:
 
     def tasks(self, reading: Reading, scenes: Sequence[str], seeds: Sequence[int]) -> list:
         """The sweep tasks (:class:`evacgym.runs.sweep.Task`) of ``reading`` on ``scenes[i]``, ``seeds[i]``."""
+        from ...runs.scenes import split_design
         from ...runs.sweep import Task, engine_default_dt, engine_version
 
         opts = {"reading": str(self.reading_file(reading))}
@@ -656,11 +681,12 @@ class Calibrator:
         version = engine_version()
         out = []
         for s, k in zip(scenes, seeds):
-            lay, d, w = parse_scene(s)
+            lay, values = parse_scene_values(s)
+            d, w, design = split_design(values)  # design: () for the paper's families (their tasks as before)
             num = self._numerics(s)
-            out.append(Task(layout=lay, d=d, w=float(w), v_d=float(num["v_d"]), n_agents=int(num["n_agents"]),
+            out.append(Task(layout=lay, d=d, w=w, v_d=float(num["v_d"]), n_agents=int(num["n_agents"]),
                             seed=int(k), dt=dt, time_limit=float(num["time_limit"]),
-                            options=tuple(sorted(opts.items())), engine_version=version))
+                            options=tuple(sorted(opts.items())), engine_version=version, design=design))
         return out
 
     def _executor(self) -> Any:

@@ -8,7 +8,8 @@ A *value* target (:class:`evacgym.studies.calibrate.Target`) asks for a number. 
 * ``band``: ``|X(a) − X(b)| <= x``;
 * ``argmax``: over a set of scenes, the largest ``X`` is at the expected ``winner``, or at a scene
   of the winner's layout within ``tolerance`` (agent diameters; Chebyshev distance in (d, w), so
-  1 = one step of the paper's lattice) of it. The scenes within the tolerance are the *accepted* set.
+  1 = one step of the paper's lattice; for another family the largest change of one of its
+  parameters, in that parameter's unit) of it. The scenes within the tolerance are the *accepted* set.
 
 ``a`` and ``b`` may each be a scene or a list of scenes: two lists of one length are paired element
 by element, a single scene is paired with every scene of the other list; the statement then holds
@@ -57,7 +58,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from ...runs.stats import mean_ci
 from ...sfm.paper_families import BARE_ROOM, ONE_DOOR, TWO_DOOR
-from .study import OBSERVABLES, UNDEFINED_OBSERVABLES, Target, parse_scene, scene_identity, scene_with
+from .study import OBSERVABLES, Target, parse_scene, parse_scene_values, scene_identity, scene_with, undefined_observables
 
 __all__ = ["ShapeTarget", "SHAPE_KINDS", "KINDS", "DEFAULT_UNCERTAINTY", "score_shape", "score_value", "penalty",
            "load_target_file", "parse_target_doc", "PAPER_LANDSCAPE", "STATUSES", "format_report"]
@@ -86,13 +87,13 @@ def _checked_scene(scene: str, observable: str) -> str:
     if not isinstance(scene, str) or not scene.strip():
         raise ValueError(f"a scene must be a non-empty string such as 'one-door:4:6', got {scene!r}")
     try:
-        lay, d, w = parse_scene(scene)
+        lay, values = parse_scene_values(scene)
         from ...sfm import make_layout
 
-        make_layout(lay, d, w)
+        make_layout(lay, **values)
     except ValueError as exc:
         raise ValueError(str(exc) if str(exc).startswith("scene") else f"scene {scene!r}: {exc}") from None
-    if observable in UNDEFINED_OBSERVABLES[lay]:
+    if observable in undefined_observables(lay):
         raise ValueError(f"{observable} is not defined for layout {lay!r} (scene {scene!r})")
     return scene.strip()
 
@@ -196,13 +197,15 @@ class ShapeTarget:
 
     def accepted(self) -> list[str]:
         """``argmax``: the scenes within ``tolerance`` of the winner (same layout and settings)."""
-        (wl, wd, ww), wset = scene_identity(self.winner)
+        (wl, wvals), wset = scene_identity(self.winner)
+        wv = dict(wvals)
         out = []
         for s in self.scenes_set:
-            (lay, d, w), sset = scene_identity(s)
+            (lay, vals), sset = scene_identity(s)
             if lay != wl or sset != wset:
                 continue
-            dist = max(abs((d or 0.0) - (wd or 0.0)), abs(w - ww))
+            # the largest change of one parameter (agent diameters for the paper's d, w)
+            dist = max((abs(v - wv[k]) for k, v in vals), default=0.0)
             if dist <= self.tolerance + 1e-9:
                 out.append(s)
         return out
