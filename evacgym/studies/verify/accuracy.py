@@ -173,37 +173,48 @@ def parse_candidates(text: str) -> list[dict]:
 
 
 def parse_layouts(text: str) -> list[dict]:
-    """``"none,one-door:4:6,two-door:4:8"`` -> ``[{"layout", "d", "w"}]`` (d, w in diameters)."""
-    from ...sfm import LAYOUT_KINDS
-    from ...sfm.paper_families import BARE_ROOM
+    """``"none,one-door:4:6,obstacle:radius=0.3"`` -> ``[{"layout", "d", "w"[, "design"]}]``: scene specs
+    of any registered family (:mod:`evacgym.runs.scenes`; d, w in agent diameters, ``None``: the
+    family's default; ``design``: the family's other parameters, only when given). The paper's
+    vestibules take both d and w or neither."""
+    from ...runs.scenes import parse_scene_spec, split_design
+    from ...sfm.families import family_names
+    from ...sfm.paper_families import BARE_ROOM, ONE_DOOR, TWO_DOOR
 
     out = []
     for item in _names(text):
-        parts = item.split(":")
-        if parts[0] not in LAYOUT_KINDS:
-            raise argparse.ArgumentTypeError(f"layout {item!r}: must start with one of {LAYOUT_KINDS}")
-        vals = [bounded_float(0.0, 100.0, lo_open=True)(v) for v in parts[1:]]
-        if parts[0] == BARE_ROOM.name:
-            if len(vals) > 1:
-                raise argparse.ArgumentTypeError(f"layout {item!r}: {BARE_ROOM.name} takes at most the exit width")
-            out.append({"layout": BARE_ROOM.name, "d": None, "w": vals[0] if vals else None})
-        else:
-            if len(vals) not in (0, 2):
-                raise argparse.ArgumentTypeError(f"layout {item!r}: expected {parts[0]}:d:w")
-            out.append({"layout": parts[0], "d": vals[0] if vals else None, "w": vals[1] if vals else None})
+        name = item.split(":")[0].strip()
+        if name not in family_names():
+            raise argparse.ArgumentTypeError(f"layout {item!r}: must start with one of {family_names()}")
+        try:
+            fam, given = parse_scene_spec(item)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"layout {exc}") from None
+        if fam == BARE_ROOM.name and len(item.split(":")) > 2:
+            raise argparse.ArgumentTypeError(f"layout {item!r}: {BARE_ROOM.name} takes at most the exit width")
+        if fam in (ONE_DOOR.name, TWO_DOOR.name) and set(given) not in (set(), {"d", "w"}):
+            raise argparse.ArgumentTypeError(f"layout {item!r}: expected {fam}:d:w")
+        d, w, design = split_design(given)
+        lay = {"layout": fam, "d": d, "w": w}
+        if design:
+            lay["design"] = dict(design)
+        out.append(lay)
     if not out:
         raise argparse.ArgumentTypeError("empty layout list")
     return out
 
 
 def layout_key(lay: dict) -> str:
-    from ...sfm import make_layout
-    from ...sfm.paper_families import BARE_ROOM
+    """The layout's name in tables and the JSON: ``none w=4``, ``one-door d=4 w=6``, or the family
+    and every parameter (``obstacle distance=2.5 offset=0 radius=0.3``)."""
+    from ...sfm.paper_families import PAPER_FAMILIES, BARE_ROOM
 
-    L = make_layout(lay["layout"], lay["d"], lay["w"])
+    L = _layout(lay)
     if lay["layout"] == BARE_ROOM.name:
         return f"{BARE_ROOM.name} w={L.w:g}"
-    return f"{lay['layout']} d={L.d:g} w={L.w:g}"
+    if lay["layout"] in tuple(f.name for f in PAPER_FAMILIES):
+        return f"{lay['layout']} d={L.d:g} w={L.w:g}"
+    return " ".join([lay["layout"], *(f"{k}={v:g}" for k, v in L.design.items())])
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -211,7 +222,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="settings compared with the reference, integrator:dt[:cut=C][:key=value] comma-separated "
                         f"(default {DEFAULT_CANDIDATES}; the engine default is always added)")
     p.add_argument("--layouts", type=parse_layouts, default=parse_layouts(DEFAULT_LAYOUTS),
-                   help=f"layouts of the ensemble study, kind[:d:w] (default {DEFAULT_LAYOUTS})")
+                   help="layouts of the ensemble study, comma-separated scene specs FAMILY[:VALUE...][:NAME=VALUE...] "
+                        f"of any registered family, e.g. obstacle:radius=0.3 (default {DEFAULT_LAYOUTS})")
     p.add_argument("--vd", type=bounded_float(0.0, 20.0, lo_open=True), default=6.0,
                    help="desired speed [m/s] (default 6)")
     p.add_argument("--n", type=bounded_int(2, 100000), default=200, help="agents (default 200)")
@@ -220,7 +232,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tolerance", type=bounded_float(0.0, 1.0), default=0.02,
                    help="accepted paired difference, fraction of the reference mean (default 0.02)")
     p.add_argument("--traj-layout", type=parse_layouts, default=parse_layouts("one-door:4:6"),
-                   help="layout of the trajectory study (default one-door:4:6)")
+                   help="layout of the trajectory study, a scene spec (default one-door:4:6)")
     p.add_argument("--traj-dts", type=bounded_floats(0.0, 0.05, lo_open=True),
                    default=[1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3], help="steps of the trajectory study [s]")
     p.add_argument("--traj-ref-dt", type=bounded_float(0.0, 0.05, lo_open=True), default=1e-5,
@@ -254,7 +266,7 @@ def _params(vd: float, cutoff: float):
 def _layout(args_d: dict):
     from ...sfm import make_layout
 
-    return make_layout(args_d["layout"], args_d["d"], args_d["w"])
+    return make_layout(args_d["layout"], args_d["d"], args_d["w"], **dict(args_d.get("design") or {}))
 
 
 def _quiet():

@@ -33,7 +33,7 @@ from typing import Any, Callable
 from ..._checks import choice, integer, real
 from ..._cliargs import int_arg, real_arg
 from ..._fileio import atomic_write_json, check_writable
-from ...sfm.paper_families import BARE_ROOM, ONE_DOOR, PAPER_FAMILIES
+from ...sfm.paper_families import ONE_DOOR
 
 #: What ``--what`` may ask for.
 WHAT = ("all", "runs", "door", "design")
@@ -47,7 +47,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--runs", type=_positive_int, default=64, help="evacuations (default 64)")
     p.add_argument("--n", type=_positive_int, default=200, help="agents per evacuation (default 200)")
     p.add_argument("--layout", default=Config.layout,
-                   help="scene family of the evacuations: none, one-door or two-door (default one-door)")
+                   help="scene of the evacuations: a registered family by name (its schema defaults) or a scene "
+                        "spec FAMILY[:VALUE...][:NAME=VALUE...], e.g. obstacle:radius=0.3 (default one-door; "
+                        "--d/--w apply to the parameters d, w a family has and the spec does not give)")
     p.add_argument("--d", type=real_arg(0, 100, low_open=True), default=4.0, help="vestibule width [agent diameters]")
     p.add_argument("--w", type=real_arg(0, 100, low_open=True), default=6.0,
                    help="vestibule door width [agent diameters]")
@@ -63,15 +65,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="results/batch_bench.json", help="JSON output (written atomically)")
 
 
-def bench(runs: int, n: int, layout: str, d: float | None, w: float | None, vd: float, threads: int) -> dict:
-    """Wall times of the three ways (see the module docstring) and their ratios."""
+def bench(runs: int, n: int, layout: str, d: float | None, w: float | None, vd: float, threads: int,
+          design: dict[str, float] | None = None) -> dict:
+    """Wall times of the three ways (see the module docstring) and their ratios; ``design``: the
+    family's parameters other than ``d``, ``w`` (its defaults for those not given)."""
     from ...sfm import Scenario, simulate
     from ...sfm.batch import simulate_many
 
-    scene = Scenario(layout=layout, d=d, w=w, v_d=vd, n_agents=n)
+    design = dict(design or {})
+    scene = Scenario(layout=layout, d=d, w=w, v_d=vd, n_agents=n, design=design)
     seeds = list(range(runs))
     # compile / load every kernel first
-    simulate_many([Scenario(layout=layout, d=d, w=w, v_d=vd, n_agents=20)] * 2, [0, 1], threads=2, time_limit=1.0)
+    simulate_many([Scenario(layout=layout, d=d, w=w, v_d=vd, n_agents=20, design=design)] * 2, [0, 1], threads=2,
+                  time_limit=1.0)
     load = os.getloadavg()[0]
     t = time.perf_counter()
     seq = [simulate(scene, seed=s) for s in seeds]
@@ -83,7 +89,8 @@ def bench(runs: int, n: int, layout: str, d: float | None, w: float | None, vd: 
     par = simulate_many([scene] * runs, seeds, threads=threads)
     t_par = time.perf_counter() - t
     same = all(a.flow == b.flow == c.flow and a.steps == b.steps == c.steps for a, b, c in zip(seq, one, par))
-    return {"runs": runs, "n_agents": n, "layout": layout, "d": d, "w": w, "v_d": vd, "threads": threads,
+    return {"runs": runs, "n_agents": n, "layout": layout, "d": d, "w": w, **({"design": design} if design else {}),
+            "v_d": vd, "threads": threads,
             "load_average_before": load, "load_average_after": os.getloadavg()[0], "cpus": os.cpu_count(),
             "sequential_1_thread_s": t_seq, "batch_1_thread_s": t_one, f"batch_{threads}_threads_s": t_par,
             "speedup_batch_1_thread": t_seq / t_one, f"speedup_batch_{threads}_threads": t_seq / t_par,
@@ -179,15 +186,11 @@ def bench_design(steps: int, n: int, threads: int, envs: int = 2) -> dict:
     return out
 
 
-def _paper_family_names() -> tuple[str, ...]:
-    """The names of the paper's scene families (the ``--layout`` choices)."""
-    return tuple(f.name for f in PAPER_FAMILIES)
-
-
 @dataclass(frozen=True)
 class Config:
     """One ``evacgym batch-bench`` invocation (defaults = the CLI's): ``runs`` evacuations of ``n``
-    agents in ``layout`` (``d``, ``w`` in agent diameters; ``d`` unused without a vestibule) at
+    agents in ``layout`` (a family's name or a scene spec, :mod:`evacgym.runs.scenes`; ``d``, ``w``
+    in agent diameters for the families with those parameters where the spec does not give them) at
     ``vd`` [m/s]; ``threads`` of the parallel batch; ``envs``, ``env_steps`` and ``design_steps``
     of the vector-env benchmarks; ``what`` to run; the JSON ``out``."""
 
@@ -210,23 +213,45 @@ class Config:
         for flag, name in (("--runs", "runs"), ("--n", "n"), ("--threads", "threads"), ("--envs", "envs"),
                            ("--env-steps", "env_steps"), ("--design-steps", "design_steps")):
             integer(flag, getattr(self, name), 1)
-        choice("--layout", self.layout, _paper_family_names())
+        self.scene  # noqa: B018  (ValueError naming --layout for an unknown family or a bad value)
         real("--d", self.d, 0.0, 100.0, low_open=True)
         real("--w", self.w, 0.0, 100.0, low_open=True)
         real("--vd", self.vd, 0.0, 20.0, low_open=True, unit="m/s")
         choice("--what", self.what, WHAT)
+        fam, values = self.scene
         try:
-            make_layout(self.layout, self.scene_d, self.w)  # d and w against the layout's own limits
+            make_layout(fam, **values)  # d and w against the layout's own limits
         except ValueError as exc:
-            raise ValueError(f"--d/--w: {exc}") from None
+            raise ValueError(f"--d/--w: {exc}" if not set(values) - {"d", "w"} else f"--layout/--d/--w: {exc}") from None
         if str(self.out) == "":
             raise ValueError("--out must name a file, got ''")
         object.__setattr__(self, "out", Path(self.out))
 
     @property
+    def scene(self) -> tuple[str, dict[str, float]]:
+        """``(family, values)`` of the evacuations: the spec's values, then ``--d``/``--w`` for the
+        parameters ``d``, ``w`` the family has and the spec leaves out (other parameters: the
+        family's defaults). ``ValueError`` naming ``--layout`` for a bad spec."""
+        from ...runs.scenes import parse_scene_spec
+        from ...sfm.families import get_family
+
+        try:
+            fam, given = parse_scene_spec(str(self.layout))
+        except ValueError as exc:
+            raise ValueError(f"--layout: {exc}") from None
+        names = get_family(fam).param_names
+        flags = {k: float(v) for k, v in (("d", self.d), ("w", self.w)) if k in names and k not in given}
+        return fam, {n: ({**given, **flags})[n] for n in names if n in given or n in flags}
+
+    @property
     def scene_d(self) -> float | None:
-        """The vestibule width the scene gets (``None`` for the bare room)."""
-        return None if self.layout == BARE_ROOM.name else self.d
+        """The vestibule width the scene gets (``None`` for a family without ``d``)."""
+        return self.scene[1].get("d")
+
+    @property
+    def scene_w(self) -> float | None:
+        """The door width the scene gets (``None`` for a family without ``w``)."""
+        return self.scene[1].get("w")
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> "Config":
@@ -252,7 +277,6 @@ def run_study(config: Config, executor: Any = None, *, log: Callable[[str], None
     gets the summaries (default: printed; ``None``: silent)."""
     log = log or (lambda line: None)
     t = config.threads
-    d = config.scene_d
     result: dict = {}
     if config.what in ("all", "door"):
         r = bench_door(config.envs, config.env_steps, config.n, t)
@@ -274,10 +298,14 @@ def run_study(config: Config, executor: Any = None, *, log: Callable[[str], None
             f"x{r['speedup']:.2f}")
     if config.what not in ("all", "runs"):
         return Result(result)
-    r = bench(config.runs, config.n, config.layout, d, config.w, config.vd, config.threads)
+    from ...runs.scenes import format_scene_spec, split_design
+
+    fam, values = config.scene
+    d, w, design = split_design(values)
+    r = bench(config.runs, config.n, fam, d, w, config.vd, config.threads, design=dict(design))
     result["evacuations"] = r
-    log(f"evacgym batch-bench: {r['runs']} evacuations, N = {r['n_agents']}, {r['layout']}"
-        f"{'' if d is None else f' d={d:g} w={config.w:g}'}, v_d = {r['v_d']:g}; load average "
+    log(f"evacgym batch-bench: {r['runs']} evacuations, N = {r['n_agents']}, {format_scene_spec(fam, values)}"
+        f", v_d = {r['v_d']:g}; load average "
         f"{r['load_average_before']:.2f} -> {r['load_average_after']:.2f} on {r['cpus']} CPUs")
     rows = [("one after another, 1 thread", r["sequential_1_thread_s"], 1.0),
             ("one batch, 1 thread", r["batch_1_thread_s"], r["speedup_batch_1_thread"]),
