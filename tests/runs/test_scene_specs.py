@@ -202,7 +202,7 @@ def test_batch_bench_runs_an_obstacle_scene(tmp_path):
     assert res.ok and ev["layout"] == "obstacle" and ev["design"] == {"radius": 0.3}
 
 
-def test_batch_bench_cli_bad_layout_exits_2(tmp_path):
-    with pytest.raises(SystemExit) as exc:
-        main(["batch-bench", "--layout", "tunnel", "--out", str(tmp_path / "bb.json")])
-    assert exc.value.code == 2
+def test_batch_bench_cli_bad_layout_is_a_usage_error(tmp_path, capsys):
+    assert main(["batch-bench", "--layout", "tunnel", "--out", str(tmp_path / "bb.json")]) == 2
+    err = capsys.readouterr().err
+    assert "--layout" in err and "unknown scene family 'tunnel'" in err and not (tmp_path / "bb.json").exists()
