@@ -63,14 +63,14 @@ def parse_scene_spec(text: str) -> tuple[str, dict[str, float]]:
             key, _, raw = (x.strip() for x in part.partition("="))
             if key not in names:
                 raise ValueError(f"scene {text!r}: family {name!r} has no parameter {key!r}; its parameters are "
-                                 f"{', '.join(names) or 'none'}")
+                                 f"{', '.join(names) or '(it has none)'}")
         else:
             if len(given) > positional:
                 raise ValueError(f"scene {text!r}: positional value {part!r} after a named one; give values in "
                                  f"schema order ({', '.join(names)}) first, then NAME=VALUE")
             if positional >= len(names):
                 raise ValueError(f"scene {text!r}: family {name!r} takes at most {len(names)} value(s) "
-                                 f"({', '.join(names) or 'none'}), got {len(parts)}")
+                                 f"({', '.join(names) or '(it has none)'}), got {len(parts)}")
             key, raw = names[positional], part
             positional += 1
         if key in given:
