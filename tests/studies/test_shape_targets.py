@@ -298,3 +298,24 @@ def test_the_documented_example_loads(tmp_path):
     tg = load_target_file(p)
     assert [t.label for t in tg] == ["peak", "gain", "converges", "exit-bc"]
     assert tg[0].accepted() == ["one-door:4:6@vd=6"]
+
+
+def test_score_only_on_fresh_seeds_uses_the_seed_base(tmp_path, capsys):
+    """``--seed-base``: a fitted reading is scored on seeds the fit never saw."""
+    import json as _json
+
+    from evacgym.cli import main
+
+    tf = tmp_path / "t.json"
+    tf.write_text(_json.dumps({"targets": [{"id": "bare", "kind": "value", "observable": "flow", "scene": "none",
+                                            "value": 5.0, "uncertainty": 5.0}]}))
+    out = tmp_path / "o"
+    args = ["calibrate", "--targets", str(tf), "--score-only", "--seeds", "2", "--max-seeds", "2", "--n", "12",
+            "--time-limit", "30", "--out", str(out)]
+    assert main([*args, "--seed-base", "500"]) == 0
+    rows = [_json.loads(x) for x in (out / "runs.jsonl").read_text().splitlines()]
+    assert sorted(r["seed"] for r in rows) == [500, 501]
+    assert _json.loads((out / "targets_report.json").read_text())["seed_base"] == 500
+    capsys.readouterr()
+    assert main(["calibrate", "--targets", str(tf), "--seed-base", "5", "--out", str(tmp_path / "x")]) == 2
+    assert "--seed-base" in capsys.readouterr().err

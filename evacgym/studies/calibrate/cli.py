@@ -8,6 +8,7 @@ import os
 import pathlib
 import sys
 
+from ..._cliargs import int_arg
 from ..._fileio import check_writable
 from .config import SEARCHERS, Config
 
@@ -22,6 +23,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="no search: score --reading on --seeds seeds (from the run store in --out, simulating what "
                         "is missing) and write targets_report.json/.md")
     p.add_argument("--reading", default=None, help="with --score-only: the reading scored (default --base)")
+    p.add_argument("--seed-base", dest="seed_base", type=int_arg(0, 10**9), default=0,
+                   help="with --score-only: the first seed scored (default 0; above every seed a fitted reading "
+                        "saw to score it on fresh seeds)")
     p.add_argument("--base", default="paper-literal", help="reading whose other options stay fixed")
     p.add_argument("--option", action="append", default=[], metavar="NAME=LO:HI|A,B",
                    help="an option to fit: a range (continuous) or values (categorical); repeatable")

@@ -70,6 +70,9 @@ class Config:
     workers: int = 1
     scheduler: str | None = None
     seed: int = 0
+    #: With ``score_only``: the first seed scored (``--seed-base``), e.g. above every seed a fitted
+    #: reading saw.
+    seed_base: int = 0
     out: Path = Path("calibration")
     # the parsed arguments (set by __post_init__)
     target_list: tuple = field(init=False, repr=False, compare=False, default=())
@@ -98,6 +101,9 @@ class Config:
         set_("base_reading", get_reading(self.base))
         if self.reading is not None and not self.score_only:
             raise ValueError("--reading is the reading --score-only scores; to fit, give --base")
+        check_int("--seed-base", self.seed_base, 0)
+        if self.seed_base and not self.score_only:
+            raise ValueError("--seed-base applies to --score-only (a search draws its own seeds from 0)")
         set_("scored_reading", get_reading(self.reading) if self.reading is not None else self.base_reading)
         Reading(name=self.name, justification="")  # --name usable as a reading name
         compare = []
@@ -151,7 +157,8 @@ class Config:
                    final_seeds=args.final_seeds, top=args.top, compare=args.compare, sens_seeds=args.sens_seeds,
                    sens_option=tuple(args.sens_option), name=args.name, n=args.n, vd=args.vd,
                    time_limit=args.time_limit, dt=args.dt, integrator=args.integrator, workers=args.workers,
-                   scheduler=args.scheduler, seed=args.seed, out=Path(args.out))
+                   scheduler=args.scheduler, seed=args.seed, out=Path(args.out),
+                   seed_base=args.seed_base)
 
 
 def _space_of(opts: tuple[str, ...], flag: str) -> Any:

@@ -796,12 +796,14 @@ class Calibrator:
                 "chi2_value": chi2_value, "shape_penalty": penalty, "targets": res, "shape": shape,
                 "stats": stats}
 
-    def score(self, reading: Reading, n_seeds: int) -> list[dict]:
-        """The report: every target of ``reading`` on seeds ``0..n_seeds-1`` scored met / not met /
-        undecided / no data with its numbers (:mod:`evacgym.studies.calibrate.targets`), in target order."""
+    def score(self, reading: Reading, n_seeds: int, seed_base: int = 0) -> list[dict]:
+        """The report: every target of ``reading`` on seeds ``seed_base .. seed_base + n_seeds - 1``
+        scored met / not met / undecided / no data with its numbers
+        (:mod:`evacgym.studies.calibrate.targets`), in target order. A ``seed_base`` above every
+        seed a calibration used scores a fitted reading on seeds it never saw."""
         from .targets import score_shape, score_value
 
-        runs = self.runs(reading, list(range(n_seeds)))
+        runs = self.runs(reading, list(range(seed_base, seed_base + n_seeds)))
 
         def per_seed(scene: str, obs: str) -> list:
             return [r.get(obs) for r in runs[scene]]
@@ -926,10 +928,11 @@ def _score_only(config: "Config", cal: Calibrator, reading: Reading, t0: float) 
     """``--score-only``: the report of ``reading`` on ``config.seeds`` seeds."""
     from .targets import STATUSES
 
-    records = cal.score(reading, config.seeds)
+    records = cal.score(reading, config.seeds, config.seed_base)
     vals = [r for r in records if r["kind"] == "value"]
     shape = [r for r in records if r["kind"] != "value"]
     return {"targets_spec": config.targets, "reading": reading.to_dict(), "n_seeds": config.seeds,
+            **({"seed_base": config.seed_base} if config.seed_base else {}),
             "settings": config.settings,
             "objective": float(sum(r["penalty"] for r in records)),
             "chi2_value": float(sum(r["penalty"] for r in vals)),
