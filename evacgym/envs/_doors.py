@@ -1,39 +1,57 @@
-"""Sliding leaves for the vestibule doors of a layout (used by ``DoorControl-v1``).
+"""Sliding leaves for the controlled doors of a layout (used by ``DoorControl-v1``).
 
-Every vestibule door (a door of stage 0) lies in the inner wall, the line ``x = 20`` m. A door's
-*opening* ``f ∈ [0, 1]`` is the fraction of its width left open by its leaves; the leaves are wall
-segments (walls and panels act the same in the engine) that slide along the wall line and park
-inside it when open:
+A controlled door sits in a straight wall line (vertical, horizontal or oblique; each door may sit
+in a different wall). Its *opening* ``f ∈ [0, 1]`` is the fraction of its width left open by its
+leaves; the leaves are wall segments (walls and panels act the same in the engine) that slide along
+the door's own direction and park inside the wall pieces collinear with the door that touch its
+jambs. Each door has a leaf mode:
 
-* one door (``"one-door"``): two leaves part at the door centre, so the open part is centred on
-  ``y = 10``: at opening ``f`` the scene is the static one-door layout of width ``f·w``;
-* two doors (``"two-door"``): one leaf per door slides from the door's outer jamb towards the
-  middle panel, so the open part is next to the panel: at openings ``f`` the scene is the static
-  two-door layout of total width ``f·w``.
+* ``"centre"``: two leaves part at the door centre, so the open part is centred on it;
+* ``"from_lo"`` / ``"from_hi"``: one leaf slides out of the wall at the door's first (``lo``) /
+  second (``hi``) end point, so the open part is next to the other jamb;
+* ``"inner"`` (the default for several doors): ``from_lo`` or ``from_hi``, whichever leaves the
+  open part nearer the middle of the door's wall line.
 
-The inner wall is rebuilt as one piece per closed stretch (a leaf joins the wall it slides out of,
-so a partly open door has exactly the jambs of the static layout of that width, with no extra
-segment joints). The walls keep the layout's order, and at full opening they are the layout's own
-arrays, so a fully open door control scene is bit-for-bit the static layout.
+By default one door is ``"centre"`` and several are ``"inner"``: the paper's layouts (the inner
+wall, the line ``x = 20`` m) come out as before. With one door (``"one-door"``) at opening ``f``
+the scene is the static one-door layout of width ``f·w``; with two (``"two-door"``) the open parts
+are next to the middle panel and the scene is the static two-door layout of total width ``f·w``.
 
-Door lines follow the open part (routing aims at it, crossings are counted between its jambs).
-A closed door's line shrinks to ``CLOSED_WIDTH`` at the point where its leaves meet; when another
-vestibule door is open at all, a closed door's line is moved out of the scene
-(``HIDDEN_Y``) so routing sends the crowd to the open doors instead.
+The doors and the collinear wall pieces touching their jambs form *lines* (two doors sharing a
+piece are one line). Each line is rebuilt as one piece per closed stretch (a leaf joins the wall it
+slides out of, so a partly open door has exactly the jambs of the static layout of that width,
+with no extra segment joints); a line whose doors are all fully open keeps its own rows. The walls
+keep the layout's order (a line's pieces where its first piece was), and at full opening they are
+the layout's own arrays, so a fully open door control scene is bit-for-bit the static layout.
+
+Positions along a line are measured by one coordinate (``y`` for a line steeper than 45°, else
+``x``), so a point of a vertical (horizontal) line keeps its ``x`` (``y``) exactly.
+
+Door lines of the controlled doors that are doors of the layout (stage doors, exits) follow the
+open part (routing aims at it, crossings are counted between its jambs). A closed door's line
+shrinks to ``CLOSED_WIDTH`` at the point where its leaves meet; when another controlled door is
+open at all, a closed door's line is moved out of the scene (``HIDDEN_Y``) so routing sends the
+crowd to the open doors instead. A controlled door that is only an opening in a wall (an inner door
+of a floor plan, ``routing="field"``) has no door line: the floor field, rebuilt with the walls,
+leads round its leaves.
 """
 
 from __future__ import annotations
 
+from typing import Mapping
+
 import numpy as np
 
-from ..sfm.geometry import Layout, Region
+from ..sfm.geometry import Layout, Region, Segment
 
-__all__ = ["VestibuleDoors", "misplaced_agents", "approach", "CLOSED_WIDTH", "HIDDEN_Y"]
+__all__ = ["VestibuleDoors", "misplaced_agents", "approach", "CLOSED_WIDTH", "HIDDEN_Y", "LEAF_MODES"]
 
 #: Width of a closed door's line [m] (the engine needs distinct jambs; nobody fits through).
 CLOSED_WIDTH = 1e-6
-#: Where a closed door's line is parked when other vestibule doors are open [m].
+#: Where a closed door's line is parked when other controlled doors are open [m].
 HIDDEN_Y = -1.0e4
+#: The leaf modes of a door (see the module docstring).
+LEAF_MODES = ("centre", "from_lo", "from_hi", "inner")
 
 _TOL = 1e-9
 
@@ -41,115 +59,269 @@ _TOL = 1e-9
 #: Open gaps narrower than this [m] count as closed (a leaf a rounding error short of its jamb).
 MIN_GAP = 1e-6
 
+
+class _Line:
+    """A straight line through ``p0`` with direction ``d``, positions measured by coordinate ``axis``."""
+
+    def __init__(self, x0: float, y0: float, x1: float, y1: float) -> None:
+        self.p0 = (x0, y0)
+        self.d = (x1 - x0, y1 - y0)
+        self.axis = 0 if abs(self.d[0]) >= abs(self.d[1]) else 1
+        self.length = float(np.hypot(*self.d))
+
+    def pos(self, x: float, y: float) -> float:
+        return (x, y)[self.axis]
+
+    def point(self, s: float) -> tuple[float, float]:
+        """The point of the line at position ``s`` (one coordinate exact, the other on the line)."""
+        a, o = self.axis, 1 - self.axis
+        other = self.p0[o] + (s - self.p0[a]) * (self.d[o] / self.d[a])
+        return (s, other) if a == 0 else (other, s)
+
+    def on(self, x: float, y: float, tol: float) -> bool:
+        """Whether ``(x, y)`` lies on the (infinite) line within ``tol`` [m]."""
+        cross = (x - self.p0[0]) * self.d[1] - (y - self.p0[1]) * self.d[0]
+        return abs(cross) <= tol * self.length
+
+
 class VestibuleDoors:
-    """Geometry of a layout's vestibule doors as a function of their openings.
+    """Geometry of a layout's controlled doors as a function of their openings.
 
     Args:
-        layout: a layout whose controlled doors lie in one vertical wall line (the paper's
-            vestibules).
+        layout: a layout whose controlled doors each lie in a straight wall line.
         names: the doors with sliding leaves (:attr:`evacgym.sfm.families.SceneFamily.sliding_doors`);
-            default every inner door of stage 0.
+            default every inner door of stage 0. A name that is no door of the layout is looked up
+            in ``openings`` and then among the layout's blocking sites (an opening in a wall, e.g. a
+            floor plan's inner door); a name found nowhere is left out (a design may drop a door).
+        modes: leaf mode per door name (:data:`LEAF_MODES`); a door not listed gets ``"centre"``
+            when it is the only controlled door, else ``"inner"``.
+        openings: ``{name: (segment, normal)}`` of controlled doors that are openings in walls only
+            (``normal``: the unit direction agents pass it).
     """
 
-    def __init__(self, layout: Layout, names: tuple[str, ...] | None = None) -> None:
+    def __init__(self, layout: Layout, names: tuple[str, ...] | None = None,
+                 modes: Mapping[str, str] | None = None,
+                 openings: Mapping[str, tuple[Segment, tuple[float, float]]] | None = None) -> None:
         self.layout = layout
+        found: list[tuple[int | None, str, Segment, tuple[float, float]]] = []
         if names is None:  # every inner door of stage 0
-            self.indices = tuple(k for k, d in enumerate(layout.doors) if d.stage == 0 and d.role != "exit")
-        else:  # the scene family's sliding doors present in this design, in layout order (a design may
-            # leave one out, e.g. free-vestibule's second door at width 0)
-            self.indices = tuple(k for k, d in enumerate(layout.doors) if d.name in names)
-        if not self.indices:
-            raise ValueError(f"layout {layout.name!r} has no vestibule doors to control")
-        segs = [layout.doors[k].segment for k in self.indices]
-        x = segs[0].x0
-        for s in segs:
-            if abs(s.x0 - x) > _TOL or abs(s.x1 - x) > _TOL or s.y1 <= s.y0:
-                raise ValueError("controlled doors must lie in one vertical wall, listed bottom to top")
-        self.x = x
-        self.spans = tuple((s.y0, s.y1) for s in segs)
-        self.names = tuple(layout.doors[k].name for k in self.indices)
-        self.mode = "centre" if len(segs) == 1 else "inner"
-        mid = 0.5 * (layout.spawn.ymin + layout.spawn.ymax)
-        # Where each door's leaves meet when closed (its anchor): the centre, or the jamb nearest the
-        # middle of the wall (the middle panel of the two-door layout).
-        self.anchors = tuple(0.5 * (lo + hi) if self.mode == "centre" else (hi if hi <= mid else lo)
-                             for lo, hi in self.spans)
+            found = [(k, d.name, d.segment, d.normal) for k, d in enumerate(layout.doors)
+                     if d.stage == 0 and d.role != "exit"]
+        else:  # the sliding doors present in this design: layout doors in layout order, then the rest
+            found = [(k, d.name, d.segment, d.normal) for k, d in enumerate(layout.doors) if d.name in names]
+            have = {f[1] for f in found}
+            sites = {s.name: s for s in layout.blocking_sites}
+            for n in names:
+                if n in have:
+                    continue
+                if openings and n in openings:
+                    seg, nrm = openings[n]
+                    found.append((None, n, seg, tuple(nrm)))
+                elif n in sites:
+                    found.append((None, n, sites[n].line, sites[n].normal))
+        if not found:
+            raise ValueError(f"layout {layout.name!r} has no controlled doors")
+        self.indices = tuple(f[0] for f in found)
+        self.names = tuple(f[1] for f in found)
+        self.segments = tuple(f[2] for f in found)
+        self.normals = tuple((float(f[3][0]), float(f[3][1])) for f in found)
+        modes = dict(modes or {})
+        bad = {n: m for n, m in modes.items() if m not in LEAF_MODES}
+        if bad:
+            n, m = next(iter(bad.items()))
+            raise ValueError(f"modes[{n!r}] must be one of {LEAF_MODES}, got {m!r}")
+        default = "centre" if len(found) == 1 else "inner"
+        given = tuple(modes.get(n, default) for n in self.names)
+
         walls = layout.wall_array()
-        on_line = (np.abs(walls[:, 0] - x) < _TOL) & (np.abs(walls[:, 2] - x) < _TOL)
-        if not on_line.any():
-            raise ValueError("no wall pieces found on the controlled doors' wall line")
         self._walls = walls
-        self._insert = int(np.argmax(on_line))
-        self._others_before = walls[: self._insert][~on_line[: self._insert]]
-        self._others_after = walls[self._insert:][~on_line[self._insert:]]
-        line = walls[on_line]
-        ys = np.concatenate([line[:, 1], line[:, 3], [v for sp in self.spans for v in sp]])
-        self.line_range = (float(ys.min()), float(ys.max()))
+        self._lines = tuple(_Line(s.x0, s.y0, s.x1, s.y1) for s in self.segments)
+        # positions of each door's jambs on its line, low to high
+        spans, flipped = [], []
+        for ln, s in zip(self._lines, self.segments):
+            a, b = ln.pos(s.x0, s.y0), ln.pos(s.x1, s.y1)
+            if a == b:
+                raise ValueError("a controlled door has zero width")
+            spans.append((min(a, b), max(a, b)))
+            flipped.append(a > b)
+        self.spans = tuple(spans)
+        self._flipped = tuple(flipped)
+
+        # the wall pieces each door's leaves extend: collinear with it, an end point at a jamb
+        tol = 1e-7
+        touch: list[set[int]] = []
+        for ln, s in zip(self._lines, self.segments):
+            jambs = ((s.x0, s.y0), (s.x1, s.y1))
+            mine = set()
+            for i, (x0, y0, x1, y1) in enumerate(walls):
+                if not (ln.on(x0, y0, tol) and ln.on(x1, y1, tol)):
+                    continue
+                if any(np.hypot(px - jx, py - jy) <= tol for px, py in ((x0, y0), (x1, y1)) for jx, jy in jambs):
+                    mine.add(i)
+            touch.append(mine)
+        # lines: doors sharing a piece (or collinear and overlapping) are one line
+        group = list(range(len(found)))
+
+        def root(i: int) -> int:
+            while group[i] != i:
+                i = group[i]
+            return i
+
+        for i in range(len(found)):
+            for j in range(i):
+                if touch[i] & touch[j]:
+                    group[root(i)] = root(j)
+        comps: dict[int, list[int]] = {}
+        for i in range(len(found)):
+            comps.setdefault(root(i), []).append(i)
+        self._groups = []  # (doors, wall rows, line)
+        for members in comps.values():
+            rows = sorted(set().union(*(touch[k] for k in members)))
+            ln = self._lines[members[0]]
+            self._groups.append((tuple(members), tuple(rows), ln))
+        self._group_of = {k: g for g, (members, _, _) in enumerate(self._groups) for k in members}
+
+        # resolve the modes: where the open part sits ("centre", or next to the low / high jamb)
+        self.modes = given
+        self.mode = "centre" if all(m == "centre" for m in given) else "inner"
+        self._open_at = []
+        for k, m in enumerate(given):
+            lo, hi = self.spans[k]
+            if m == "centre":
+                at = "centre"
+            elif m == "inner":
+                members, rows, ln = self._groups[self._group_of[k]]
+                ext = [v for r in rows for v in (ln.pos(walls[r, 0], walls[r, 1]), ln.pos(walls[r, 2], walls[r, 3]))]
+                ext += [v for j in members for v in self.spans[j]]
+                mid = 0.5 * (min(ext) + max(ext))
+                at = "hi" if hi <= mid else "lo"
+            else:  # from_lo: the leaf leaves the segment's first end, the open part is next to its second
+                first_low = not self._flipped[k]
+                at = "hi" if (m == "from_lo") == first_low else "lo"
+            self._open_at.append(at)
+        # Where each door's leaves meet when closed (its anchor): the centre, or the jamb the open part is next to
+        self.anchors = tuple(0.5 * (lo + hi) if at == "centre" else (hi if at == "hi" else lo)
+                             for (lo, hi), at in zip(self.spans, self._open_at))
 
     @property
     def n(self) -> int:
-        return len(self.indices)
+        return len(self.names)
 
     @property
     def widths(self) -> tuple[float, ...]:
         """Full widths of the doors [m]."""
-        return tuple(hi - lo for lo, hi in self.spans)
+        return tuple(s.length for s in self.segments)
+
+    @property
+    def leaf_counts(self) -> tuple[int, ...]:
+        """Leaves per door: 2 for ``"centre"``, else 1."""
+        return tuple(2 if at == "centre" else 1 for at in self._open_at)
 
     def open_span(self, k: int, f: float) -> tuple[float, float] | None:
-        """Open part ``(y_lo, y_hi)`` of door ``k`` at opening ``f`` (``None`` when closed)."""
+        """Open part ``(lo, hi)`` of door ``k`` at opening ``f``, as positions along its line
+        (``y`` of a steep line, else ``x``; ``None`` when closed)."""
         lo, hi = self.spans[k]
         if f >= 1.0:
             return lo, hi
         length = f * (hi - lo)
-        if f <= 0.0 or length < MIN_GAP:
+        if f <= 0.0 or f * self.widths[k] < MIN_GAP:
             # a leaf that stops a rounding error short of its jamb closes the door: a gap of zero
             # width would be a door line of zero length, which the engine refuses
             return None
-        if self.mode == "centre":
+        at = self._open_at[k]
+        if at == "centre":
             c = 0.5 * (lo + hi)
             return c - 0.5 * length, c + 0.5 * length
         a = self.anchors[k]
-        return (a, a + length) if a == lo else (a - length, a)
+        return (a, a + length) if at == "lo" else (a - length, a)
+
+    def _seg(self, k: int, lo: float, hi: float) -> tuple[float, float, float, float]:
+        """Door ``k``'s line between positions ``lo`` and ``hi``, in the direction of its segment."""
+        ln = self._lines[k]
+        p, q = ln.point(lo), ln.point(hi)
+        if self._flipped[k]:
+            p, q = q, p
+        return (p[0], p[1], q[0], q[1])
 
     def walls(self, openings) -> np.ndarray:
         """Wall segments ``(M, 4)`` at these openings (the layout's own array when all are 1)."""
         op = [float(f) for f in openings]
         if all(f >= 1.0 for f in op):
             return self._walls.copy()
-        gaps = sorted(s for s in (self.open_span(k, f) for k, f in enumerate(op)) if s is not None)
-        pieces, y = [], self.line_range[0]
-        for lo, hi in gaps:
-            if lo > y:
-                pieces.append((self.x, y, self.x, lo))
-            y = hi
-        if y < self.line_range[1]:
-            pieces.append((self.x, y, self.x, self.line_range[1]))
-        mid = np.array(pieces, dtype=np.float64).reshape(-1, 4)
-        return np.concatenate([self._others_before, mid, self._others_after])
+        walls = self._walls
+        rebuilt: dict[int, np.ndarray] = {}  # first row of a line -> its pieces
+        dropped: set[int] = set()
+        tail = []
+        for members, rows, ln in self._groups:
+            if all(op[k] >= 1.0 for k in members):
+                continue
+            closed = []  # closed stretches: the wall pieces and the closed parts of the doors
+            for r in rows:
+                a, b = ln.pos(walls[r, 0], walls[r, 1]), ln.pos(walls[r, 2], walls[r, 3])
+                closed.append((min(a, b), max(a, b)))
+            for k in members:
+                lo, hi = self.spans[k]
+                span = self.open_span(k, op[k])
+                if span is None:
+                    closed.append((lo, hi))
+                    continue
+                if span[0] > lo:
+                    closed.append((lo, span[0]))
+                if span[1] < hi:
+                    closed.append((span[1], hi))
+            closed.sort()
+            pieces: list[list[float]] = []
+            for a, b in closed:
+                if pieces and a <= pieces[-1][1] + _TOL:
+                    pieces[-1][1] = max(pieces[-1][1], b)
+                else:
+                    pieces.append([a, b])
+            arr = np.array([(*ln.point(a), *ln.point(b)) for a, b in pieces if b > a],
+                           dtype=np.float64).reshape(-1, 4)
+            if rows:
+                rebuilt[rows[0]] = arr
+                dropped.update(rows)
+            else:
+                tail.append(arr)
+        out = []
+        for i in range(len(walls)):
+            if i in rebuilt:
+                out.append(rebuilt[i])
+            elif i not in dropped:
+                out.append(walls[i:i + 1])
+        out += tail
+        return np.concatenate(out) if out else np.zeros((0, 4))
 
     def door_lines(self, openings, *, reroute: bool = True) -> list[tuple[int, tuple[float, float, float, float]]]:
-        """``(layout door index, segment)`` for each controlled door at these openings."""
+        """``(layout door index, segment)`` for each controlled door that is a door of the layout."""
         op = [float(f) for f in openings]
         any_open = any(f > 0.0 for f in op)
         out = []
         for k, f in enumerate(op):
+            idx = self.indices[k]
+            if idx is None:
+                continue
             span = self.open_span(k, f)
             if span is None:
+                seg = self.segments[k]
                 if reroute and any_open:
                     y0 = HIDDEN_Y - 10.0 * k
-                    span = (y0, y0 + CLOSED_WIDTH)
+                    ux, uy = (seg.x1 - seg.x0) / seg.length, (seg.y1 - seg.y0) / seg.length
+                    out.append((idx, (seg.x0, y0, seg.x0 + CLOSED_WIDTH * ux, y0 + CLOSED_WIDTH * uy)))
+                    continue
+                # the tiny line where the leaves meet, CLOSED_WIDTH long (positions scaled to metres)
+                a, at = self.anchors[k], self._open_at[k]
+                lo, hi = self.spans[k]
+                cw = CLOSED_WIDTH * (hi - lo) / self.widths[k]
+                if at == "centre":
+                    span = (a - 0.5 * cw, a + 0.5 * cw)
                 else:
-                    a = self.anchors[k]
-                    lo, hi = self.spans[k]
-                    if self.mode == "centre":
-                        span = (a - 0.5 * CLOSED_WIDTH, a + 0.5 * CLOSED_WIDTH)
-                    else:
-                        span = (a, a + CLOSED_WIDTH) if a == lo else (a - CLOSED_WIDTH, a)
+                    span = (a, a + cw) if at == "lo" else (a - cw, a)
             elif f >= 1.0:
-                seg = self.layout.doors[self.indices[k]].segment
-                out.append((self.indices[k], (seg.x0, seg.y0, seg.x1, seg.y1)))
+                seg = self.layout.doors[idx].segment
+                out.append((idx, (seg.x0, seg.y0, seg.x1, seg.y1)))
                 continue
-            out.append((self.indices[k], (self.x, span[0], self.x, span[1])))
+            out.append((idx, self._seg(k, *span)))
         return out
 
     def leaves(self, openings) -> list[tuple[float, float, float, float]]:
@@ -157,19 +329,26 @@ class VestibuleDoors:
         out = []
         for k, f in enumerate(openings):
             lo, hi = self.spans[k]
+            ln = self._lines[k]
             span = self.open_span(k, float(f))
             if span is None:
-                out.append((self.x, lo, self.x, hi))
+                out.append((*ln.point(lo), *ln.point(hi)))
                 continue
             if span[0] > lo + _TOL:
-                out.append((self.x, lo, self.x, span[0]))
+                out.append((*ln.point(lo), *ln.point(span[0])))
             if span[1] < hi - _TOL:
-                out.append((self.x, span[1], self.x, hi))
+                out.append((*ln.point(span[1]), *ln.point(hi)))
         return out
 
     def front_regions(self, depth: float) -> tuple[Region, ...]:
-        """The rectangle of ``depth`` metres in front of (upstream of) each door, full door width."""
-        return tuple(Region(self.x - depth, self.x, lo, hi) for lo, hi in self.spans)
+        """The rectangle of ``depth`` metres in front of (upstream of) each door, full door width
+        (for a door not parallel to an axis: the bounding box of that rectangle)."""
+        out = []
+        for s, (nx, ny) in zip(self.segments, self.normals):
+            xs = (s.x0, s.x1, s.x0 - depth * nx, s.x1 - depth * nx)
+            ys = (s.y0, s.y1, s.y0 - depth * ny, s.y1 - depth * ny)
+            out.append(Region(min(xs), max(xs), min(ys), max(ys)))
+        return tuple(out)
 
 
 def misplaced_agents(sim, layout: Layout) -> np.ndarray:
