@@ -16,6 +16,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..sfm import DIAMETER, SFMParams, Simulation, make_layout
+from ..sfm.geometry import Region
 from ..sfm.numerics import Numerics, given_numerics
 from ..sfm.measure import BLOCK_KINDS
 from ..sfm.paper_families import ONE_DOOR
@@ -347,14 +348,22 @@ class DoorControlEnv(FrameRendering, gym.Env):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
 
-        self.doors = VestibuleDoors(self.layout, names=self.family.sliding_doors)
+        # a floor plan's sliding inner doors are openings in walls only: the family places them
+        place = getattr(self.family, "sliding_openings", None)
+        self.doors = VestibuleDoors(self.layout, names=self.family.sliding_doors,
+                                    modes=getattr(self.family, "sliding_modes", None),
+                                    openings=place(self.layout) if place is not None else None)
         n = self.doors.n
         self.n_doors = n
         self.initial_opening = self._openings_arg("initial_opening", initial_opening)
-        # Opening fraction per second of each door: both leaves move (centre) or one (inner).
-        leaves = 2.0 if self.doors.mode == "centre" else 1.0
-        self._rate = np.array([leaves * self.panel_speed / wd for wd in self.doors.widths])
-        self._inner = self.layout.regions[self.family.density_region]
+        # Opening fraction per second of each door: both leaves move (centre) or one (from a jamb).
+        self._rate = np.array([float(lv) * self.panel_speed / wd
+                               for lv, wd in zip(self.doors.leaf_counts, self.doors.widths)])
+        if self.family.density_region is not None:
+            self._inner = self.layout.regions[self.family.density_region]
+        else:  # no density region named (a floor plan): the whole scene
+            xmin, xmax, ymin, ymax = self.layout.bounds()
+            self._inner = Region(xmin, xmax, ymin, ymax)
         self._fronts = self.doors.front_regions(self.front_depth)
         self._sites = self.layout.blocking_sites
         self.site_names = tuple(s.name for s in self._sites)
@@ -558,14 +567,16 @@ class DoorControlEnv(FrameRendering, gym.Env):
         from .render import SceneRenderer
 
         if self._renderer is None:
-            xe = self.layout.doors[-1].segment.x0
-            self._renderer = SceneRenderer((-0.5, xe + 1.5, -0.5, 20.5), radius=self.params.radius)
+            xmin, xmax, ymin, ymax = self.layout.bounds()
+            self._renderer = SceneRenderer((xmin - 0.5, xmax + 1.5, ymin - 0.5, ymax + 0.5), radius=self.params.radius)
         sim = self._sim
         a = sim.active()
         ov = sim.overlaps()
         lines = [seg for _, seg in self.doors.door_lines(self._openings, reroute=False)
-                 if seg[3] - seg[1] > 1e-3]
-        lines.append(tuple(self.layout.doors[-1].segment.as_array()))
+                 if math.hypot(seg[2] - seg[0], seg[3] - seg[1]) > 1e-3]
+        controlled = {k for k in self.doors.indices if k is not None}
+        lines += [tuple(d.segment.as_array()) for k, d in enumerate(self.layout.doors)
+                  if d.role == "exit" and k not in controlled]
         r = self._inner
         title = (f"t = {sim.time:5.1f} s   evacuated {sim.n_evacuated}/{self.n_agents}   "
                  f"open {' '.join(f'{f:.2f}' for f in self._openings)}")

@@ -117,6 +117,9 @@ class SceneFamily:
         blocking_kinds: the kinds of blocking site its layouts carry (measurement keys).
         density_region: the region whose density is measured, or ``None``.
         sliding_doors: names of the doors whose leaves a door controller may move.
+        sliding_modes: leaf mode of a sliding door by name (``"centre"``, ``"from_lo"``,
+            ``"from_hi"``; :mod:`evacgym.envs._doors`); empty: one door ``"centre"``, several doors
+            with their open parts towards the middle of their wall line (the paper's vestibules).
         reference: ``(family, values)`` of the scene designs are compared with, or ``None``.
         paper_optimum: the paper's best design where it reports one (``{name: value}``).
         routing: the routing rule its scenes use by default (:data:`evacgym.sfm.routing.ROUTING_RULES`):
@@ -131,6 +134,7 @@ class SceneFamily:
     blocking_kinds: tuple[str, ...] = ("exit",)
     density_region: str | None = None
     sliding_doors: tuple[str, ...] = ()
+    sliding_modes: Mapping[str, str] = field(default_factory=dict, compare=False)
     reference: tuple[str, Mapping[str, float]] | None = None
     paper_optimum: Mapping[str, float] | None = field(default=None)
     routing: str = "nearest"

@@ -41,7 +41,7 @@ from .initial import MAX_COVERAGE, max_agents, split_agents
 from .params import DIAMETER, SFMParams
 
 __all__ = ["PlanFamily", "PlanError", "load_plan", "register_plan", "read_plan", "plan_from_dict", "read_dxf",
-           "PLAN_FORMATS", "LENGTH_UNITS", "MAX_CORNERS"]
+           "PLAN_FORMATS", "LENGTH_UNITS", "MAX_CORNERS", "SLIDING_MODES"]
 
 #: File suffixes :func:`load_plan` reads.
 PLAN_FORMATS = (".toml", ".json", ".dxf")
@@ -51,6 +51,8 @@ _ANGLE_UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
 #: At most this many corners of the design box are built at load (all of them up to 10 parameters;
 #: beyond, the all-low and all-high corners and a fixed pseudo-random sample).
 MAX_CORNERS = 1024
+#: The leaf modes a plan's door may declare with ``sliding = ...`` (:mod:`evacgym.envs._doors`).
+SLIDING_MODES = ("centre", "from_lo", "from_hi")
 #: Length of wall beside a jamb that anchors a blocking cluster [m] (the paper scenes' ``2R``).
 JAMB_WINDOW = DIAMETER
 _TOL = 1e-7
@@ -86,6 +88,13 @@ class PlanFamily(SceneFamily):
     n_agents: int = 200
     source: str = ""
     plan: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    def sliding_openings(self, layout: Layout) -> dict[str, tuple[Segment, tuple[float, float]]]:
+        """``{name: (segment, normal)}`` of the sliding inner doors (openings in walls, no
+        :class:`~evacgym.sfm.geometry.Door`) of ``layout``, built from this family at
+        ``layout.design``; the segment runs from the door's low end along its wall to its high end."""
+        values = self.values(layout.design) if self.params else {}
+        return _opening_segments(self.plan, values, sliding_inner=True)
 
 
 # ------------------------------------------------------------------------------------------ reading
@@ -376,9 +385,11 @@ def plan_from_dict(data: Mapping, source: str = "", *, check_corners: bool = Tru
     routing = data.get("routing", "field")
     kinds = tuple(dict.fromkeys(["exit"] * any(e["blocking"] for e in plan["exits"])
                                 + ["door"] * any(d["blocking"] for d in plan["doors"]))) or ("exit",)
+    slide = {o["name"]: o["sliding"] for k in ("exits", "doors") for o in plan[k] if o["sliding"] is not None}
     fam = PlanFamily(
         name=name, params=tuple(p["param"] for p in params), builder=_Builder(plan),
         description=plan["description"], blocking_kinds=kinds, density_region=dr, routing=routing,
+        sliding_doors=tuple(slide), sliding_modes=slide,
         n_agents=plan["n_agents"], source=source, plan=plan)
     lay = fam.build()
     _check_capacity(plan, lay)
@@ -464,9 +475,9 @@ def _opening(where: str, el: Mapping, walls: list, interior, exit_: bool) -> dic
     allowed = {"segment", "wall", "at", "width", "normal", "blocking", "sliding"}
     if keys - allowed:
         _fail(f"{where}: unknown key(s) {sorted(keys - allowed)}; the keys are {sorted(allowed)}")
-    if "sliding" in el:
-        _fail(f"{where}: sliding leaves are not supported in plan files yet (DoorControl needs the paper's vestibule "
-              "wall); leave 'sliding' out")
+    sliding = el.get("sliding")
+    if sliding is not None and sliding not in SLIDING_MODES:
+        _fail(f"{where}: sliding must be one of {list(SLIDING_MODES)} (the leaf mode), got {sliding!r}")
     names = [w["name"] for w in walls]
     if "segment" in el:
         if "at" in el or "width" in el:
@@ -495,8 +506,10 @@ def _opening(where: str, el: Mapping, walls: list, interior, exit_: bool) -> dic
         _fail(f"{where}: blocking must be true or false, got {blocking!r}")
     if blocking and not exit_ and normal is None:
         _fail(f"{where}: a blocking site at an inner door needs its 'normal' (the direction agents pass it)")
+    if sliding is not None and not exit_ and normal is None:
+        _fail(f"{where}: a sliding inner door needs its 'normal' (the direction agents pass it)")
     op = {"name": el["name"], "where": where, "wall": wi, "at": at, "width": width, "normal": normal,
-          "blocking": blocking, "exit": exit_}
+          "blocking": blocking, "exit": exit_, "sliding": sliding}
     _place(op, walls, interior)  # fails here when the file's own position is off the wall
     return op
 
@@ -655,7 +668,8 @@ class _Builder:
         return _build(self.plan, values)
 
 
-def _build(plan: Mapping, values: Mapping[str, float]) -> Layout:
+def _elements(plan: Mapping, values: Mapping[str, float]) -> dict:
+    """The plan's elements with the design ``values`` applied (widths from the budget)."""
     els = {k: {e["name"]: dict(e) for e in plan.get(k, [])} for k in _ATTRS}
     shares: dict[str, float] = {}
     for p in plan["params"]:
@@ -671,6 +685,27 @@ def _build(plan: Mapping, values: Mapping[str, float]) -> Layout:
         for e, s in zip(b["elements"], sh):
             kind, n = e.split(".")
             els[kind][n]["width"] = b["min_width"] + rest * s / sum(sh)
+    return els
+
+
+def _opening_segments(plan: Mapping, values: Mapping[str, float], *, sliding_inner: bool = False) -> dict:
+    """``{name: (segment, normal)}`` of the openings at ``values`` (``sliding_inner``: only the inner
+    doors that declare ``sliding``)."""
+    els = _elements(plan, values)
+    walls, interior = plan["walls"], plan["_interior"]
+    out = {}
+    for kind in ("exits", "doors"):
+        for op in els[kind].values():
+            if sliding_inner and (op["exit"] or op.get("sliding") is None):
+                continue
+            k, lo, hi, (ux, uy), n = _place(op, walls, interior)
+            s0, p0, p1 = _edges(walls[op["wall"]])[k]
+            out[op["name"]] = (Segment(p0[0] + lo * ux, p0[1] + lo * uy, p0[0] + hi * ux, p0[1] + hi * uy), n)
+    return out
+
+
+def _build(plan: Mapping, values: Mapping[str, float]) -> Layout:
+    els = _elements(plan, values)
     walls, interior = plan["walls"], plan["_interior"]
 
     # openings: where they sit, no two overlapping
