@@ -196,7 +196,7 @@ class DoorControlEnv(FrameRendering, gym.Env):
 
     | Parameter | Type | Default | Description |
     |-----------|------|---------|-------------|
-    | ``layout`` | str | ``"one-door"`` | a scene family with sliding doors: ``"one-door"``, ``"two-door"`` or one registered |
+    | ``layout`` | str | ``"one-door"`` | a scene family with sliding doors: ``"one-door"``, ``"two-door"``, ``"building"`` (its three room doors) or one registered |
     | ``d`` | float | 4 | vestibule width [agent diameters] |
     | ``w`` | float | 6 / 8 | total vestibule door width [agent diameters] (paper optimum per layout) |
     | ``design`` | dict | None | other parameters of the scene family (any registered family with sliding doors) |
