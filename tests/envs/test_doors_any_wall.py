@@ -164,3 +164,19 @@ def test_building_check_env():
         warnings.simplefilter("ignore")
         check_env(env, skip_render_check=True)
     env.close()
+
+
+def test_building_leaves_follow_the_design_and_render():
+    env = DoorControlEnv(layout="building", n_agents=12, time_limit=3.0, render_mode="rgb_array",
+                         design={"x_b": 17.0, "share_b": 2.0})
+    lo, hi = env.doors.spans[1]
+    assert 0.5 * (lo + hi) == pytest.approx(17.0) and hi - lo > env.doors.widths[0]  # moved and widened
+    env.reset(seed=0)
+    assert np.array_equal(env.simulation.walls, env.layout.wall_array())
+    env.step(np.array([1.0, 0.0, -1.0], dtype=np.float32))  # B half open, C closing
+    c_lo, c_hi = env.doors.spans[2]
+    tips = [r[2] for r in env.simulation.walls if r[1] == 10.0 and r[3] == 10.0 and c_lo < r[2] < 0.5 * (c_lo + c_hi)]
+    assert len(tips) == 1  # C's lower leaf has slid out of the corridor wall, short of the centre
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3
+    env.close()
