@@ -67,10 +67,6 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m evacgym.studies.contextual``: the command without the ``evacgym`` dispatcher."""
-    parser = argparse.ArgumentParser(prog="evacgym contextual", description=(study.__doc__ or "").splitlines()[0])
-    add_arguments(parser)
-    args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except ValueError as exc:  # bad input: one line, as the evacgym dispatcher prints it
-        parser.exit(2, f"{parser.prog}: error: {exc}\n")
+    from .._standalone import standalone_main
+
+    return standalone_main("contextual", study.__doc__, add_arguments, run, argv)
