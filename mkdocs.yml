@@ -7,6 +7,9 @@ site_dir: site
 strict: true
 theme:
   name: mkdocs
+# Study data and generated reports (their text is not written for MkDocs).
+exclude_docs: |
+  fidelity/landscape/
 nav:
   - Home: index.md
   - Guides:
