@@ -184,6 +184,19 @@ def _seed_targets(T, state, speed, ox, oy, h, targets, width):
                     state[i, j] = _KNOWN
 
 
+@nb.njit(cache=True, inline="always")
+def _difference(lo, t, hi, h):
+    """dT/dx at a cell of value ``t`` from its neighbours ``lo``, ``hi`` (``inf``: a wall or off the
+    grid): central where both are finite, one-sided where one is, 0 where neither."""
+    if math.isfinite(lo) and math.isfinite(hi):
+        return (hi - lo) / (2.0 * h)
+    if math.isfinite(hi):
+        return (hi - t) / h
+    if math.isfinite(lo):
+        return (t - lo) / h
+    return 0.0
+
+
 @nb.njit(cache=True)
 def _directions(T, h, ex, ey):
     """``−∇T/|∇T|`` per cell by central (or one-sided) differences over finite neighbours."""
@@ -195,26 +208,8 @@ def _directions(T, h, ex, ey):
                 ex[i, j] = 0.0
                 ey[i, j] = 0.0
                 continue
-            lo = T[i - 1, j] if i > 0 else math.inf
-            hi = T[i + 1, j] if i < nx - 1 else math.inf
-            if math.isfinite(lo) and math.isfinite(hi):
-                gx = (hi - lo) / (2.0 * h)
-            elif math.isfinite(hi):
-                gx = (hi - t) / h
-            elif math.isfinite(lo):
-                gx = (t - lo) / h
-            else:
-                gx = 0.0
-            lo = T[i, j - 1] if j > 0 else math.inf
-            hi = T[i, j + 1] if j < ny - 1 else math.inf
-            if math.isfinite(lo) and math.isfinite(hi):
-                gy = (hi - lo) / (2.0 * h)
-            elif math.isfinite(hi):
-                gy = (hi - t) / h
-            elif math.isfinite(lo):
-                gy = (t - lo) / h
-            else:
-                gy = 0.0
+            gx = _difference(T[i - 1, j] if i > 0 else math.inf, t, T[i + 1, j] if i < nx - 1 else math.inf, h)
+            gy = _difference(T[i, j - 1] if j > 0 else math.inf, t, T[i, j + 1] if j < ny - 1 else math.inf, h)
             norm = math.sqrt(gx * gx + gy * gy)
             if norm > 0.0:
                 ex[i, j] = -gx / norm
