@@ -319,3 +319,87 @@ def test_score_only_on_fresh_seeds_uses_the_seed_base(tmp_path, capsys):
     capsys.readouterr()
     assert main(["calibrate", "--targets", str(tf), "--seed-base", "5", "--out", str(tmp_path / "x")]) == 2
     assert "--seed-base" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------------- censored (unfinished) runs
+def test_censored_flow_bounds_are_the_engine_count_over_the_time_limit():
+    from evacgym.studies.calibrate.targets import censored_flow
+
+    assert censored_flow(200, 120.0) == (0.0, 180 / 120.0)
+    assert censored_flow(12, 30.0) == (0.0, 11 / 30.0)  # ⌈0.9 · 12⌉ = 11
+
+
+CENS = (0.0, 1.5)  # an unfinished run's flow: somewhere in [0, n_target / T)
+
+
+def test_an_order_against_unfinished_runs_is_decided_by_their_bound():
+    """The bare room (J ≈ 6.5) is above a scene whose runs never finish (J < 1.5): met, and never
+    'no data' any more; the reverse statement is not met."""
+    t = ShapeTarget("o", "order", a=("none",), b=("one-door:4:2",), margin=0.0)
+    v = _values({"none": _flows(6.5), "one-door:4:2": [CENS] * 5})
+    r = score_shape(t, v)
+    assert r["status"] == "met" and r["worst"]["censored"] == 5
+    assert r["worst"]["lo"] == pytest.approx(min(_flows(6.5)) - 1.5, abs=1.0)  # pessimistic end: b at its bound
+    rev = score_shape(ShapeTarget("o", "order", a=("one-door:4:2",), b=("none",)), v)
+    assert rev["status"] == "not met"
+
+
+def test_a_censored_run_never_decides_a_close_comparison():
+    """Against a scene near the bound, a censored run leaves the statement undecided either way,
+    where treating it at either end would have decided it."""
+    near = {"none": [1.4 + 0.01 * n for n in NOISE], "one-door:4:2": [CENS] * 5}
+    for a, b in (("none", "one-door:4:2"), ("one-door:4:2", "none")):
+        r = score_shape(ShapeTarget("o", "order", a=(a,), b=(b,)), _values(near))
+        assert r["status"] == "undecided", (a, b, r["worst"])
+    for end in (0.0, 1.5):  # either end alone decides it
+        exact = dict(near, **{"one-door:4:2": [end] * 5})
+        assert score_shape(ShapeTarget("o", "order", a=("none",), b=("one-door:4:2",)), _values(exact))["status"] != "undecided"
+
+
+def test_exact_values_score_as_before_with_bounds_of_equal_ends():
+    """A value given as (v, v) is the value v: the same record."""
+    t = ShapeTarget("o", "order", a=("one-door:4:6",), b=("none",), margin=0.4)
+    a, b = _flows(7.0, 0.1), _flows(6.5)
+    assert score_shape(t, _values({"one-door:4:6": a, "none": b})) == \
+        score_shape(t, _values({"one-door:4:6": [(x, x) for x in a], "none": b}))
+
+
+def test_argmax_with_unfinished_scenes_in_the_set():
+    """The peak is found although the narrowest door never finishes (the landscape's 'no data' case)."""
+    t = ShapeTarget("a", "argmax", scenes_set=tuple(SC), winner="one-door:4:6", tolerance=0)
+    table = {s: _flows(m, 0.05 * i) for i, (s, m) in enumerate(zip(SC, [6, 8, 10, 8.5, 7]))}
+    table[SC[0]] = [CENS] * 5
+    r = score_shape(t, _values(table))
+    assert r["status"] == "met" and r["best"] == "one-door:4:6"
+    assert r["means"][SC[0]]["censored"] == 5
+
+
+def test_band_with_a_censored_side_is_undecided_not_met():
+    """|J(a) − J(b)| ≤ x cannot be met when b is only bounded, but is not met when even the bound is
+    too far."""
+    t = ShapeTarget("b", "band", a=("none",), b=("one-door:4:2",), x=0.65)
+    near = _values({"none": [1.0 + 0.01 * n for n in NOISE], "one-door:4:2": [CENS] * 5})
+    assert score_shape(t, near)["status"] == "undecided"
+    far = _values({"none": _flows(6.5), "one-door:4:2": [CENS] * 5})
+    assert score_shape(t, far)["status"] == "not met"
+
+
+def test_value_target_on_censored_runs():
+    t = Target("one-door:4:2", "flow", 2.0, 0.1, "le")
+    assert score_value(t, [CENS] * 5)["status"] == "met"  # J < 1.5 ≤ 2
+    assert score_value(Target("one-door:4:2", "flow", 1.0, 0.1, "le"), [CENS] * 5)["status"] == "undecided"
+
+
+def test_the_calibrator_passes_unfinished_runs_as_censored_flows(tmp_path):
+    """End to end: a scene whose runs cannot finish in the time limit is scored from its bound, not
+    'no data' (the paper-landscape's narrow doors at v_d = 6)."""
+    p = tmp_path / "t.json"
+    p.write_text(json.dumps({"targets": [
+        {"id": "bare-above-slow", "kind": "order", "observable": "flow", "a": "none@tl=30", "b": "none@tl=1"}]}))
+    out = tmp_path / "out"
+    assert main(["calibrate", "--targets", str(p), "--score-only", "--reading", "spec", "--seeds", "2", "--n", "12",
+                 "--out", str(out)]) == 0
+    rows = [json.loads(x) for x in (out / "runs.jsonl").read_text().splitlines()]
+    assert {r["finished"] for r in rows if r["scene"] == "none@tl=1"} == {False}
+    (rec,) = json.loads((out / "targets_report.json").read_text())["targets"]
+    assert rec["status"] != "no data" and rec["worst"]["censored"] == 2 and rec["worst"]["n"] == 2

@@ -427,6 +427,21 @@ def parse_option(text: str) -> tuple[str, Any]:
     return name, vals
 
 
+def _per_seed(rows: Sequence[dict], observable: str) -> list:
+    """The per-seed values of ``observable`` in ``rows`` for the shape-target scoring; the flow of an
+    ok run that did not finish is its censored bounds (:func:`~evacgym.studies.calibrate.targets.censored_flow`)."""
+    from .targets import censored_flow
+
+    out = []
+    for r in rows:
+        v = r.get(observable)
+        if (observable == "flow" and v is None and r.get("status") == "ok" and r.get("finished") is False
+                and r.get("n_agents") and r.get("time_limit")):
+            v = censored_flow(r["n_agents"], r["time_limit"])
+        out.append(v)
+    return out
+
+
 def objective(targets: Sequence[Target], means: dict[tuple[str, str], float | None]) -> float:
     """χ² of the targets given the means ``{(scene, observable): mean}``."""
     return float(sum(t.residual(means.get((t.scene, t.observable))) ** 2 for t in targets))
@@ -788,7 +803,7 @@ class Calibrator:
             from .targets import score_shape
 
             def per_seed(scene: str, obs: str) -> list:
-                return [r.get(obs) for r in runs[scene]]
+                return _per_seed(runs[scene], obs)
 
             shape = [score_shape(t, per_seed) for t in self.targets if not isinstance(t, Target)]
         penalty = float(sum(s["penalty"] for s in shape))
@@ -806,7 +821,7 @@ class Calibrator:
         runs = self.runs(reading, list(range(seed_base, seed_base + n_seeds)))
 
         def per_seed(scene: str, obs: str) -> list:
-            return [r.get(obs) for r in runs[scene]]
+            return _per_seed(runs[scene], obs)
 
         return [score_value(t, per_seed(t.scene, t.observable)) if isinstance(t, Target) else score_shape(t, per_seed)
                 for t in self.targets]

@@ -38,7 +38,20 @@ interval says the opposite, and **undecided** when the interval straddles the bo
   not met ``lo > value``; ``ge`` mirrored.
 
 With fewer than two paired seeds the interval is unbounded (status undecided) and the gap is taken
-at the mean. Objective (:func:`penalty`): each shape target adds ``(gap / uncertainty)²`` (0 when
+at the mean.
+
+**Unfinished runs (censored values).** A run that does not reach its evacuated fraction within the
+time limit ``T`` has no flow, but a bound on it: its ``n_target`` agents would need a time
+``t_e > T``, so ``0 <= J < n_target / T`` (``n_target = ⌈0.9 N⌉``). Such a value is passed as a pair
+``(low, high)`` (:func:`censored_flow`) and every rule above is applied to the bounds, on the
+conservative side: a difference ``X(a) − X(b)`` becomes the pair ``(a_low − b_high, a_high − b_low)``;
+"met" is decided on the interval of the pessimistic ends (``lo`` of the low ends for "at least",
+``hi`` of the high ends for "at most") and "not met" on the optimistic ends, so a censored run can
+make a statement undecided but never met or not met by chance of where its flow would have been.
+This is a valid bound: the mean of the low ends is at most the true mean, so its interval's lower
+end is a 95 % lower bound of the true mean too. Exact values give both ends equal, and the rules
+reduce to the ones above. Reports give ``lo`` (pessimistic) and ``hi`` (optimistic) and the number
+of censored seeds. Objective (:func:`penalty`): each shape target adds ``(gap / uncertainty)²`` (0 when
 met), next to the value targets' ``r²``; ``uncertainty`` defaults to :data:`DEFAULT_UNCERTAINTY`
 (the value targets' 10 % of J, 20 % of ρ). No data gives ``∞``, as a value target without a mean.
 
@@ -60,7 +73,7 @@ from ...runs.stats import mean_ci
 from ...sfm.paper_families import BARE_ROOM, ONE_DOOR, TWO_DOOR
 from .study import OBSERVABLES, Target, parse_scene, parse_scene_values, scene_identity, scene_with, undefined_observables
 
-__all__ = ["ShapeTarget", "SHAPE_KINDS", "KINDS", "DEFAULT_UNCERTAINTY", "score_shape", "score_value", "penalty",
+__all__ = ["ShapeTarget", "censored_flow", "SHAPE_KINDS", "KINDS", "DEFAULT_UNCERTAINTY", "score_shape", "score_value", "penalty",
            "load_target_file", "parse_target_doc", "PAPER_LANDSCAPE", "STATUSES", "format_report"]
 
 SHAPE_KINDS = ("argmax", "order", "band")
@@ -72,7 +85,15 @@ STATUSES = ("met", "not met", "undecided", "no data")
 DEFAULT_UNCERTAINTY = {"flow": 0.65, "mean_inner_density": 0.5, "p_block_exit": 0.1, "p_block_vestibule_door": 0.1,
                        "p_block_inside_vestibule": 0.1, "mean_overlap": 0.01}
 
-Values = Callable[[str, str], Sequence[float | None]]  # (scene, observable) -> per-seed values (None: undefined)
+#: (scene, observable) -> per-seed values: a number, ``None`` (undefined), or ``(low, high)`` bounds (censored)
+Values = Callable[[str, str], Sequence["float | None | tuple[float, float]"]]
+
+
+def censored_flow(n_agents: int, time_limit: float, evac_fraction: float = 0.9) -> tuple[float, float]:
+    """Bounds ``(0, n_target / T)`` [agents/s] of the flow of a run that did not finish within
+    ``time_limit`` ``T`` [s] (``n_target = ⌈evac_fraction · N⌉``, as the engine counts it)."""
+    n_target = max(1, math.ceil(evac_fraction * int(n_agents) - 1e-9))
+    return (0.0, n_target / float(time_limit))
 
 
 def _check_scene(scene: str, observable: str, where: str) -> str:
@@ -233,14 +254,50 @@ def _interval(values: Sequence[float]) -> dict:
     return {"n": n, "mean": m, "lo": m - ci, "hi": m + ci}
 
 
-def _paired(xa: Sequence[float | None], xb: Sequence[float | None]) -> list[float]:
-    out = []
+def _bounds(v: Any) -> tuple[float, float] | None:
+    """``(low, high)`` of one per-seed value: equal ends for a number, ``None`` when undefined."""
+    if v is None:
+        return None
+    if isinstance(v, (tuple, list)):
+        lo, hi = float(v[0]), float(v[1])
+    else:
+        lo = hi = float(v)
+    return (lo, hi) if math.isfinite(lo) and math.isfinite(hi) else None
+
+
+def _paired(xa: Sequence[Any], xb: Sequence[Any]) -> tuple[list[float], list[float], int]:
+    """Paired differences ``a − b`` over the seeds where both are defined, as pessimistic ends
+    ``a_low − b_high``, optimistic ends ``a_high − b_low`` and the number of censored pairs."""
+    low, high, censored = [], [], 0
     for p, q in zip(xa, xb):
+        p, q = _bounds(p), _bounds(q)
         if p is None or q is None:
             continue
-        p, q = float(p), float(q)
-        if math.isfinite(p) and math.isfinite(q):
-            out.append(p - q)
+        low.append(p[0] - q[1])
+        high.append(p[1] - q[0])
+        censored += p[0] != p[1] or q[0] != q[1]
+    return low, high, censored
+
+
+def _ends(values: Sequence[Any]) -> tuple[list[float], list[float], int]:
+    """Low ends, high ends and censored count of one scene's per-seed values."""
+    b = [x for x in map(_bounds, values) if x is not None]
+    return [x[0] for x in b], [x[1] for x in b], sum(x[0] != x[1] for x in b)
+
+
+def _bounded(low: Sequence[float], high: Sequence[float], censored: int) -> dict:
+    """The interval of ``low`` for the lower end and of ``high`` for the upper end (equal lists:
+    :func:`_interval`); the mean is the midpoints' mean."""
+    il = _interval(low)
+    if not censored:
+        return il
+    ih = _interval(high)
+    if il["n"] == 0:
+        return il
+    out = {"n": il["n"], "mean": 0.5 * (il["mean"] + ih["mean"]), "lo": il["lo"], "hi": ih["hi"],
+           "censored": censored}
+    if "_glo" in il:
+        out["_glo"], out["_ghi"] = il["_glo"], ih["_ghi"]
     return out
 
 
@@ -249,7 +306,7 @@ def _public(iv: dict) -> dict:
 
 
 def _pair(t: ShapeTarget, a: str, b: str, values: Values) -> dict:
-    iv = _interval(_paired(values(a, t.observable), values(b, t.observable)))
+    iv = _bounded(*_paired(values(a, t.observable), values(b, t.observable)))
     rec = {"a": a, "b": b, **_public(iv)}
     if iv["n"] == 0:
         return {**rec, "status": "no data", "gap": math.inf}
@@ -289,7 +346,7 @@ def score_shape(t: ShapeTarget, values: Values) -> dict:
     else:
         acc = t.accepted()
         others = [s for s in t.scenes_set if s not in acc]
-        means = {s: _public(_interval([v for v in values(s, t.observable) if v is not None])) for s in t.scenes_set}
+        means = {s: _public(_bounded(*_ends(values(s, t.observable)))) for s in t.scenes_set}
         have = [s for s in acc if means[s]["n"]]
         best = max((s for s in t.scenes_set if means[s]["n"]), key=lambda s: means[s]["mean"], default=None)
         out.update(winner=t.winner, tolerance=t.tolerance, accepted=acc, best=best, means=means)
@@ -299,7 +356,7 @@ def score_shape(t: ShapeTarget, values: Values) -> dict:
             star = max(have, key=lambda s: means[s]["mean"])
             vs = [dict(_pair_raw(t, star, s, values), other=s) for s in others]
             beaten = [s for s in others
-                      if all((iv := _interval(_paired(values(s, t.observable), values(a, t.observable))))["n"]
+                      if all((iv := _bounded(*_paired(values(s, t.observable), values(a, t.observable))))["n"]
                              and iv["lo"] > 0 for a in acc)]
             if any(v["n"] == 0 for v in vs):
                 status, gap = "no data", math.inf
@@ -314,7 +371,7 @@ def score_shape(t: ShapeTarget, values: Values) -> dict:
 
 
 def _pair_raw(t: ShapeTarget, a: str, b: str, values: Values) -> dict:
-    iv = _interval(_paired(values(a, t.observable), values(b, t.observable)))
+    iv = _bounded(*_paired(values(a, t.observable), values(b, t.observable)))
     if iv["n"]:
         iv.setdefault("_glo", iv["lo"])
     return iv
@@ -327,7 +384,7 @@ def penalty(gap: float, uncertainty: float) -> float:
 
 def score_value(t: Target, values: Sequence[float | None]) -> dict:
     """The report's status of a value target from its per-seed values (rules in the module docstring)."""
-    iv = _interval([v for v in values if v is not None])
+    iv = _bounded(*_ends(values))
     rec: dict[str, Any] = {"id": t.label, "kind": "value", "observable": t.observable, "scene": t.scene,
                            "op": t.kind, "value": t.value, "uncertainty": t.uncertainty, "statement": t.note,
                            **_public(iv)}
@@ -502,23 +559,27 @@ def _g(v: Any, f: str = ".3g") -> str:
     return format(v, f)
 
 
+def _cens(iv: Mapping[str, Any] | None) -> str:
+    return f", {iv['censored']} censored" if iv and iv.get("censored") else ""
+
+
 def numbers(rec: dict) -> str:
     """A short text of a scored target's numbers (the report's column)."""
     if rec["kind"] == "value":
         rel = {"eq": "=", "le": "≤", "ge": "≥"}[rec["op"]]
-        return (f"{rec['scene']}: {_g(rec['mean'])} [{_g(rec['lo'])}, {_g(rec['hi'])}] (n {rec['n']}) vs {rel} "
-                f"{rec['value']:g}" + (f" ± {rec['uncertainty']:g}" if rec["op"] == "eq" else ""))
+        return (f"{rec['scene']}: {_g(rec['mean'])} [{_g(rec['lo'])}, {_g(rec['hi'])}] (n {rec['n']}{_cens(rec)}) "
+                f"vs {rel} {rec['value']:g}" + (f" ± {rec['uncertainty']:g}" if rec["op"] == "eq" else ""))
     w = rec.get("worst")
     if rec["kind"] == "argmax":
         if w is None:
             return f"best {rec['best']}; no data for some scene"
         return (f"best {rec['best']} ({_g(rec['means'][rec['best']]['mean'])}); expected {rec['winner']}"
                 f" ± {rec['tolerance']:g}: {rec['best_accepted']} − {w['other']} = {_g(w['mean'])} "
-                f"[{_g(w['lo'])}, {_g(w['hi'])}] (n {w['n']}) vs > 0")
+                f"[{_g(w['lo'])}, {_g(w['hi'])}] (n {w['n']}{_cens(w)}) vs > 0")
     c = rec["counts"]
     rel = f"≥ {rec['margin']:g}" if rec["kind"] == "order" else f"within ± {rec['x']:g}"
-    return (f"worst {w['a']} − {w['b']} = {_g(w['mean'])} [{_g(w['lo'])}, {_g(w['hi'])}] (n {w['n']}) vs {rel}; "
-            f"pairs met {c['met']}/{sum(c.values())}")
+    return (f"worst {w['a']} − {w['b']} = {_g(w['mean'])} [{_g(w['lo'])}, {_g(w['hi'])}] (n {w['n']}{_cens(w)}) "
+            f"vs {rel}; pairs met {c['met']}/{sum(c.values())}")
 
 
 def format_report(records: Sequence[Mapping[str, Any]], title: str = "Targets") -> str:
