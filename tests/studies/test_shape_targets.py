@@ -403,3 +403,16 @@ def test_the_calibrator_passes_unfinished_runs_as_censored_flows(tmp_path):
     assert {r["finished"] for r in rows if r["scene"] == "none@tl=1"} == {False}
     (rec,) = json.loads((out / "targets_report.json").read_text())["targets"]
     assert rec["status"] != "no data" and rec["worst"]["censored"] == 2 and rec["worst"]["n"] == 2
+
+
+def test_paper_landscape_core_is_the_d4_part_plus_the_d4_peak():
+    from evacgym.studies.calibrate.targets import PAPER_LANDSCAPE_CORE
+
+    core = load_targets("paper-landscape-core")
+    assert core is PAPER_LANDSCAPE_CORE
+    scenes = {s for t in core for s in ((t.scene,) if isinstance(t, Target) else t.scenes)}
+    assert len(scenes) == 25 and all(s.endswith("@vd=6,n=200") for s in scenes)
+    assert all(s.startswith("none") or s.split("@")[0].split(":")[1] == "4" for s in scenes)
+    full_ids = {getattr(t, "id", None) or t.label for t in PAPER_LANDSCAPE}
+    ids = [getattr(t, "id", None) or t.label for t in core]
+    assert set(ids) - full_ids == {"one-door.d4-peak"} and "two-door.d4-peak" in ids and "spec.J-bare" in ids

@@ -18,7 +18,8 @@ __all__ = ["add_arguments", "check_outputs", "run"]
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--targets", default="paper",
                    help="'paper' (SPEC §6 values), 'paper-landscape' (SPEC §6 and the paper's statements as value "
-                        "and shape targets), a .json/.toml target file, or a CSV of scene,observable,value,uncertainty")
+                        "and shape targets), 'paper-landscape-core' (its part at d = 4 and the bare room, v_d = 6: for "
+                        "searching readings), a .json/.toml target file, or a CSV of scene,observable,value,uncertainty")
     p.add_argument("--score-only", action="store_true",
                    help="no search: score --reading on --seeds seeds (from the run store in --out, simulating what "
                         "is missing) and write targets_report.json/.md")

@@ -285,7 +285,8 @@ def _csv_number(where: str, column: str, text: str) -> float:
 
 def load_targets(spec: str) -> tuple:
     """``"paper"`` (:data:`PAPER_TARGETS`), ``"paper-landscape"``
-    (:data:`evacgym.studies.calibrate.targets.PAPER_LANDSCAPE`: value and shape targets), a ``.json`` or
+    (:data:`evacgym.studies.calibrate.targets.PAPER_LANDSCAPE`: value and shape targets),
+    ``"paper-landscape-core"`` (its d = 4 part, :data:`~evacgym.studies.calibrate.targets.PAPER_LANDSCAPE_CORE`), a ``.json`` or
     ``.toml`` target file (:func:`evacgym.studies.calibrate.targets.load_target_file`: value and shape
     targets) or a CSV path of value targets, read strictly.
 
@@ -298,13 +299,16 @@ def load_targets(spec: str) -> tuple:
     """
     if spec == "paper":
         return PAPER_TARGETS
-    if spec == "paper-landscape" or pathlib.Path(spec).suffix.lower() in (".json", ".toml"):
-        from .targets import PAPER_LANDSCAPE, load_target_file
+    if spec in ("paper-landscape", "paper-landscape-core") or pathlib.Path(spec).suffix.lower() in (".json", ".toml"):
+        from .targets import PAPER_LANDSCAPE, PAPER_LANDSCAPE_CORE, load_target_file
 
-        return PAPER_LANDSCAPE if spec == "paper-landscape" else load_target_file(spec)
+        if spec.startswith("paper-landscape"):
+            return PAPER_LANDSCAPE if spec == "paper-landscape" else PAPER_LANDSCAPE_CORE
+        return load_target_file(spec)
     path = pathlib.Path(spec)
     if not path.is_file():
-        raise ValueError(f"--targets must be 'paper', 'paper-landscape', a .json/.toml target file or a CSV file, "
+        raise ValueError(f"--targets must be 'paper', 'paper-landscape', 'paper-landscape-core', a .json/.toml target "
+                         f"file or a CSV file, "
                          f"got {spec!r}")
     name = path.name
     try:

@@ -74,7 +74,7 @@ from ...sfm.paper_families import BARE_ROOM, ONE_DOOR, TWO_DOOR
 from .study import OBSERVABLES, Target, parse_scene, parse_scene_values, scene_identity, scene_with, undefined_observables
 
 __all__ = ["ShapeTarget", "censored_flow", "SHAPE_KINDS", "KINDS", "DEFAULT_UNCERTAINTY", "score_shape", "score_value", "penalty",
-           "load_target_file", "parse_target_doc", "PAPER_LANDSCAPE", "STATUSES", "format_report"]
+           "load_target_file", "parse_target_doc", "PAPER_LANDSCAPE", "PAPER_LANDSCAPE_CORE", "STATUSES", "format_report"]
 
 SHAPE_KINDS = ("argmax", "order", "band")
 KINDS = ("value",) + SHAPE_KINDS
@@ -749,3 +749,25 @@ def _landscape() -> tuple:
 #: ``--targets paper-landscape``: SPEC §6 and the paper's sentences on the landscape (v_d = 6 and 3,
 #: N = 200, and N = 600), as value and shape targets; every scene fixes its v_d and N.
 PAPER_LANDSCAPE: tuple = _landscape()
+
+
+def _core() -> tuple:
+    """The statements of :data:`PAPER_LANDSCAPE` on the bare room and ``d = 4`` at v_d = 6, N = 200,
+    plus the 1-door peak over w at d = 4; 25 scenes, a sixth of the landscape's runs."""
+    def at_core(scene: str) -> bool:
+        base, settings = scene.split("@")
+        return settings == "vd=6,n=200" and (base == BARE_ROOM.name or base.split(":")[1] == "4")
+
+    kept = [t for t in PAPER_LANDSCAPE
+            if all(at_core(sc) for sc in ((t.scene,) if isinstance(t, Target) else t.scenes))]
+    one = [_sc(ONE_DOOR.name, 4, w, 6) for w in range(2, 13)]
+    peak = ShapeTarget("one-door.d4-peak", "argmax", "flow", scenes_set=tuple(one), winner=_sc(ONE_DOOR.name, 4, 6, 6),
+                       statement="The largest difference between the 1-door vestibule situation and the no-vestibule "
+                                 "scenario is given in d = 4, w = 6 and v_d = 6 m/s. [core: the peak over w at d = 4]")
+    return tuple(kept) + (peak,)
+
+
+#: ``--targets paper-landscape-core``: the part of :data:`PAPER_LANDSCAPE` at the bare room and
+#: d = 4 (v_d = 6, N = 200) and the 1-door peak over w at d = 4 — for searching readings at a sixth
+#: of the cost; a reading is then scored on the whole landscape.
+PAPER_LANDSCAPE_CORE: tuple = _core()
