@@ -23,6 +23,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--score-only", action="store_true",
                    help="no search: score --reading on --seeds seeds (from the run store in --out, simulating what "
                         "is missing) and write targets_report.json/.md")
+    p.add_argument("--table", default=None, metavar="DIR,DIR,...",
+                   help="no run: combine the targets reports of these --score-only folders into one statement x "
+                        "reading table, --out/readings_table.{md,json}")
     p.add_argument("--reading", default=None, help="with --score-only: the reading scored (default --base)")
     p.add_argument("--seed-base", dest="seed_base", type=int_arg(0, 10**9), default=0,
                    help="with --score-only: the first seed scored (default 0; above every seed a fitted reading "
@@ -85,6 +88,14 @@ def run(args: argparse.Namespace) -> int:
     from . import study
     from .report import markdown, write
 
+    if args.table is not None:
+        from .table import write_table
+
+        sources = [s for s in args.table.split(",") if s.strip()]
+        pj, pm, md = write_table(sources, args.out)
+        print(md)
+        print(f"wrote {pj}, {pm}")
+        return 0
     # Every argument and output path is checked here, before the first simulation.
     config = Config.from_args(args)
     out = config.out
