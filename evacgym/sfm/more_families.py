@@ -22,7 +22,9 @@ building read from a plan file.
 
 They are registered when :mod:`evacgym.sfm.families` first looks a family up (its ``_ensure_paper``
 imports this module after the paper's three). ``building`` needs shapely (the plan reader); without
-it the other two are registered and ``building`` is not. :func:`draw_family` draws a family's layout
+it the other two are registered and ``building`` is not. After ``building`` comes ``building-ctx``
+(:mod:`evacgym.sfm.building_contexts`): the same plan with its room sizes, corridor and width
+budget as parameters, for the contextual design benchmark. :func:`draw_family` draws a family's layout
 with its design parameters annotated (``docs/img/families_*.png``).
 """
 
@@ -257,7 +259,10 @@ def _register() -> tuple[SceneFamily, ...]:
     try:
         out.append(register_family(building_family()))
     except ImportError:  # shapely missing: the plan reader cannot run
-        pass
+        return tuple(out)
+    from .building_contexts import BUILDING_CTX  # the building with its dimensions as parameters
+
+    out.append(register_family(BUILDING_CTX))
     return tuple(out)
 
 
