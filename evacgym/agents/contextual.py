@@ -18,6 +18,14 @@ design for any context of its training box **without simulating** (``act(context
   the env's raw reward with ``overlap_weight = 0`` (``reference=None``: the flow ``J``), which
   costs one simulation per env step.
 
+* :class:`ContextualSurrogate` — :class:`SurrogatePolicy` for any number of context and design
+  numbers (the building benchmark: 7 context numbers, 10 design numbers): the same ridge regression
+  on polynomial features of the inputs normalised onto ``[-1, 1]`` over named boxes, degree and
+  penalty by K-fold cross-validation; ``act(context)`` maximises the model over a fixed candidate
+  set of designs (``n_candidates`` uniform points of the design box from the policy's seed, plus
+  the box centre) and then refines the best few by coordinate search with halving steps, inside
+  the box. No simulation at ``act``.
+
 Simulations are the caller's (the study runs them through :class:`evacgym.runs.cache.CachedRuns`).
 """
 
@@ -25,11 +33,11 @@ from __future__ import annotations
 
 import itertools
 import math
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["SurrogatePolicy", "ContextualPPO", "poly_exponents", "normalise", "denormalise"]
+__all__ = ["SurrogatePolicy", "ContextualSurrogate", "ContextualPPO", "poly_exponents", "normalise", "denormalise"]
 
 
 def normalise(x, lo: float, hi: float) -> np.ndarray:
@@ -245,6 +253,214 @@ class SurrogatePolicy:
             raise ValueError(f"not a SurrogatePolicy dict (kind={data.get('kind')!r})")
         p = cls(data["vd_range"], data["n_range"], data["d_bounds"], data["w_bounds"], degrees=data["degrees"],
                 alphas=data["alphas"], folds=data["folds"], seed=data["seed"], design_grid=tuple(data["design_grid"]))
+        p.degree, p.alpha = data["degree"], data["alpha"]
+        p.exponents = [tuple(int(x) for x in e) for e in data["exponents"]]
+        for name in ("coef", "mu", "sd"):
+            v = data.get(name)
+            setattr(p, name, None if v is None else np.asarray(v, dtype=float))
+        p.cv, p.n_train, p.train_rmse = list(data.get("cv") or []), int(data.get("n_train") or 0), data.get("train_rmse")
+        return p
+
+
+# ------------------------------------------------------------------------- n-dim surrogate
+def _box(name: str, box: Mapping[str, Sequence[float]]) -> dict[str, tuple[float, float]]:
+    if not isinstance(box, Mapping) or not box:
+        raise ValueError(f"{name} must be a non-empty mapping {{name: (low, high)}}, got {box!r}")
+    return {str(k): _pair(f"{name}[{k!r}]", v) for k, v in box.items()}
+
+
+class ContextualSurrogate:
+    """Ridge regression on polynomial features of (context, design) for named boxes; acts by
+    maximising the model over designs (see the module doc).
+
+    Args:
+        context_box: ``{name: (low, high)}`` of the context numbers (the training box; inputs are
+            normalised over it; ``act`` refuses a context outside it).
+        design_box: ``{name: (low, high)}`` of the design numbers (the order of a design vector).
+        degrees, alphas, folds, seed: as :class:`SurrogatePolicy` (the seed also draws the candidates).
+        n_candidates: random designs ``act`` scores before refining (>= 16).
+        refine: how many of the best candidates are refined; ``refine_steps`` halvings of the
+            coordinate step (from 1/4 of the box) each.
+    """
+
+    def __init__(self, context_box: Mapping[str, Sequence[float]], design_box: Mapping[str, Sequence[float]], *,
+                 degrees: Sequence[int] = (1, 2), alphas: Sequence[float] = (1e-2, 1e-1, 1.0, 10.0, 100.0),
+                 folds: int = 5, seed: int = 0, n_candidates: int = 4096, refine: int = 4,
+                 refine_steps: int = 8) -> None:
+        self.context_box = _box("context_box", context_box)
+        self.design_box = _box("design_box", design_box)
+        clash = set(self.context_box) & set(self.design_box)
+        if clash:
+            raise ValueError(f"context_box and design_box must not share names, got {sorted(clash)} in both")
+        self.degrees = tuple(int(x) for x in degrees)
+        if not self.degrees or any(x < 0 or x > 4 for x in self.degrees):
+            raise ValueError(f"degrees must be integers in [0, 4], got {degrees!r}")
+        self.alphas = tuple(float(a) for a in alphas)
+        if not self.alphas or any(not (a >= 0 and math.isfinite(a)) for a in self.alphas):
+            raise ValueError(f"alphas must be finite and >= 0, got {alphas!r}")
+        if int(folds) < 2:
+            raise ValueError(f"folds must be >= 2, got {folds!r}")
+        if not 16 <= int(n_candidates) <= 1_000_000:
+            raise ValueError(f"n_candidates must be in [16, 1000000], got {n_candidates!r}")
+        if not 1 <= int(refine) <= int(n_candidates) or not 0 <= int(refine_steps) <= 30:
+            raise ValueError(f"refine must be in [1, n_candidates] and refine_steps in [0, 30], got "
+                             f"{refine!r}, {refine_steps!r}")
+        self.folds, self.seed = int(folds), int(seed)
+        self.n_candidates, self.refine, self.refine_steps = int(n_candidates), int(refine), int(refine_steps)
+        self.degree: int | None = None
+        self.alpha: float | None = None
+        self.exponents: list[tuple[int, ...]] = []
+        self.coef: np.ndarray | None = None
+        self.mu: np.ndarray | None = None
+        self.sd: np.ndarray | None = None
+        self.cv: list[dict] = []
+        self.n_train = 0
+        self.train_rmse: float | None = None
+        self._cand: np.ndarray | None = None
+
+    @property
+    def n_inputs(self) -> int:
+        return len(self.context_box) + len(self.design_box)
+
+    def _z(self, X_context, X_design) -> np.ndarray:
+        c = np.atleast_2d(np.asarray(X_context, dtype=float))
+        x = np.atleast_2d(np.asarray(X_design, dtype=float))
+        nc, nd = len(self.context_box), len(self.design_box)
+        if c.shape[1] != nc or x.shape[1] != nd:
+            raise ValueError(f"X_context and X_design must have {nc} and {nd} columns ({tuple(self.context_box)} and "
+                             f"{tuple(self.design_box)}), got shapes {c.shape} and {x.shape}")
+        if c.shape[0] != x.shape[0]:
+            if c.shape[0] != 1:
+                raise ValueError(f"X_context and X_design must have as many rows, got {c.shape[0]} and {x.shape[0]}")
+            c = np.repeat(c, x.shape[0], axis=0)
+        cols = [normalise(c[:, i], *b) for i, b in enumerate(self.context_box.values())]
+        cols += [normalise(x[:, i], *b) for i, b in enumerate(self.design_box.values())]
+        return np.column_stack(cols)
+
+    def fit(self, X_context, X_design, y) -> "ContextualSurrogate":
+        """Fit to ``y`` (to be maximised): rows of context numbers and of design numbers (in the
+        boxes' order); degree and penalty by K-fold cross-validation (mean squared error)."""
+        z = self._z(X_context, X_design)
+        y = np.asarray(y, dtype=float).ravel()
+        if y.shape[0] != z.shape[0]:
+            raise ValueError(f"y must have one value per row, got {y.shape[0]} values for {z.shape[0]} rows")
+        if not np.all(np.isfinite(y)) or not np.all(np.isfinite(z)):
+            raise ValueError("X_context, X_design and y must be finite")
+        n = len(y)
+        if n < 3:
+            raise ValueError(f"fit needs at least 3 samples, got {n}")
+        k = min(self.folds, n)
+        order = np.random.default_rng([self.seed, 0xCF]).permutation(n)
+        fold_of = np.empty(n, dtype=int)
+        fold_of[order] = np.arange(n) % k
+        self.cv, best = [], None
+        for deg in self.degrees:
+            exps = poly_exponents(self.n_inputs, deg)
+            F = _features(z, exps)
+            for a in self.alphas:
+                if a == 0 and F.shape[1] > n * (k - 1) / k:
+                    continue
+                sse = 0.0
+                for f in range(k):
+                    tr, te = fold_of != f, fold_of == f
+                    coef, mu, sd = SurrogatePolicy._solve(F[tr], y[tr], a)
+                    sse += float(np.sum((SurrogatePolicy._apply(F[te], coef, mu, sd) - y[te]) ** 2))
+                self.cv.append({"degree": deg, "alpha": a, "cv_mse": sse / n, "n_features": len(exps)})
+                if best is None or sse / n < best[0] - 1e-15:
+                    best = (sse / n, deg, a)
+        if best is None:
+            raise ValueError("no (degree, alpha) candidate could be fitted; add alphas > 0")
+        _, self.degree, self.alpha = best
+        self.exponents = poly_exponents(self.n_inputs, self.degree)
+        F = _features(z, self.exponents)
+        self.coef, self.mu, self.sd = SurrogatePolicy._solve(F, y, self.alpha)
+        self.n_train = n
+        self.train_rmse = float(np.sqrt(np.mean((SurrogatePolicy._apply(F, self.coef, self.mu, self.sd) - y) ** 2)))
+        return self
+
+    @property
+    def fitted(self) -> bool:
+        return self.coef is not None
+
+    def predict(self, X_context, X_design) -> np.ndarray:
+        """The fitted ``y`` at (context, design) rows (a single context row is broadcast)."""
+        if not self.fitted:
+            raise RuntimeError("ContextualSurrogate: fit() first")
+        F = _features(self._z(X_context, X_design), self.exponents)
+        return SurrogatePolicy._apply(F, self.coef, self.mu, self.sd)
+
+    def candidates(self) -> np.ndarray:
+        """The designs ``act`` scores first: the box centre, then ``n_candidates - 1`` uniform points
+        (stream ``[seed, 0xAC7]``)."""
+        if self._cand is None:
+            lo = np.array([b[0] for b in self.design_box.values()])
+            hi = np.array([b[1] for b in self.design_box.values()])
+            u = np.random.default_rng([self.seed, 0xAC7]).random((self.n_candidates - 1, len(lo)))
+            self._cand = np.vstack([(lo + hi) / 2, lo + u * (hi - lo)])
+        return self._cand
+
+    def act(self, context) -> tuple[float, ...]:
+        """The design maximising the model at ``context`` (numbers in ``context_box`` order, or a
+        mapping by name); no simulation. A context outside the training box raises ``ValueError``."""
+        if isinstance(context, Mapping):
+            missing = [n for n in self.context_box if n not in context]
+            if missing:
+                raise ValueError(f"context must give {tuple(self.context_box)}, missing {missing}")
+            context = [context[n] for n in self.context_box]
+        c = [float(x) for x in context]
+        if len(c) != len(self.context_box):
+            raise ValueError(f"context must have {len(self.context_box)} numbers {tuple(self.context_box)}, got {len(c)}")
+        for name, val, (lo, hi) in zip(self.context_box, c, self.context_box.values()):
+            if not (math.isfinite(val) and lo - 1e-9 <= val <= hi + 1e-9):
+                raise ValueError(f"context {name}={val:g} is outside the training range [{lo:g}, {hi:g}]")
+        lo = np.array([b[0] for b in self.design_box.values()])
+        hi = np.array([b[1] for b in self.design_box.values()])
+        cand = self.candidates()
+        pred = self.predict([c], cand)
+        starts = cand[np.argsort(-pred, kind="stable")[:self.refine]]
+        best_x, best_y = None, -np.inf
+        P = len(lo)
+        for x in starts:
+            x = x.copy()
+            fx = float(self.predict([c], x[None, :])[0])
+            step = 0.25 * (hi - lo)
+            for _ in range(self.refine_steps):
+                moved = True
+                while moved:
+                    moved = False
+                    nb = np.repeat(x[None, :], 2 * P, axis=0)
+                    nb[np.arange(P), np.arange(P)] += step
+                    nb[P + np.arange(P), np.arange(P)] -= step
+                    nb = np.clip(nb, lo, hi)
+                    pv = self.predict([c], nb)
+                    j = int(np.argmax(pv))
+                    if pv[j] > fx + 1e-12:
+                        x, fx, moved = nb[j], float(pv[j]), True
+                step = step / 2
+            if fx > best_y:
+                best_x, best_y = x, fx
+        return tuple(float(v) for v in best_x)
+
+    def to_dict(self) -> dict:
+        """Everything needed to act again (JSON-ready)."""
+        return {"kind": "ContextualSurrogate", "version": 1,
+                "context_box": {k: list(v) for k, v in self.context_box.items()},
+                "design_box": {k: list(v) for k, v in self.design_box.items()}, "degrees": list(self.degrees),
+                "alphas": list(self.alphas), "folds": self.folds, "seed": self.seed,
+                "n_candidates": self.n_candidates, "refine": self.refine, "refine_steps": self.refine_steps,
+                "degree": self.degree, "alpha": self.alpha, "exponents": [list(e) for e in self.exponents],
+                "coef": None if self.coef is None else [float(x) for x in self.coef],
+                "mu": None if self.mu is None else [float(x) for x in self.mu],
+                "sd": None if self.sd is None else [float(x) for x in self.sd],
+                "cv": self.cv, "n_train": self.n_train, "train_rmse": self.train_rmse}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "ContextualSurrogate":
+        if data.get("kind") != "ContextualSurrogate":
+            raise ValueError(f"not a ContextualSurrogate dict (kind={data.get('kind')!r})")
+        p = cls(data["context_box"], data["design_box"], degrees=data["degrees"], alphas=data["alphas"],
+                folds=data["folds"], seed=data["seed"], n_candidates=data["n_candidates"], refine=data["refine"],
+                refine_steps=data["refine_steps"])
         p.degree, p.alpha = data["degree"], data["alpha"]
         p.exponents = [tuple(int(x) for x in e) for e in data["exponents"]]
         for name in ("coef", "mu", "sd"):

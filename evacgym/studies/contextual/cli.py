@@ -12,7 +12,7 @@ from pathlib import Path
 
 from ..._cliargs import int_arg, real_arg, step_arg
 from . import report, study
-from .config import LAYOUTS, MAX_TIME_LIMIT, METHODS, Config
+from .config import BUILDING, LAYOUTS, MAX_TIME_LIMIT, METHODS, Config
 
 __all__ = ["add_arguments", "run", "main", "command_line"]
 
@@ -46,6 +46,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bootstrap", type=int_arg(100, 1_000_000), default=2000, help="bootstrap replicates (2000)")
     p.add_argument("--ppo-envs", type=int_arg(1, 64), default=4, help="PPO episodes per rollout step (4)")
     p.add_argument("--batch", type=int_arg(1, 64), default=4, help="TPE trials per batch (4)")
+    g = p.add_argument_group("--layout building (generated building instances; --vd-range/--n-range unused)")
+    g.add_argument("--contexts", default="", help="generator ranges NAME=LOW:HIGH,... of n_agents, width_total, "
+                   "room_a, room_b, room_c, depth, corridor [m] (default: the generator's)")
+    g.add_argument("--train-contexts", type=int_arg(1, 10_000), default=32, help="training buildings (32)")
+    g.add_argument("--v-d", type=real_arg(0, 20, low_open=True, unit="m/s"), default=2.0,
+                   help="desired speed [m/s] (2)")
+    g.add_argument("--seed-pool", type=int_arg(1, 1000), default=30,
+                   help="initial conditions the per-instance searches draw from (30)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -54,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
 
     config = Config.from_args(args, command_line=command_line())
     out = Path(config.out)
+    if config.layout == BUILDING:
+        return _run_buildings(config, out)
     for name in report.OUTPUT_NAMES:  # before any simulation
         check_writable(out / name, "--out")
     check_writable(config.store or (out / "runs.sqlite"), "--store")
@@ -61,6 +71,20 @@ def run(args: argparse.Namespace) -> int:
     res = study.run(config, on_update=lambda partial: report.write(partial, out))
     written = report.write(res, out)
     print(report.markdown(res))
+    print("written: " + ", ".join(str(x) for x in written))
+    return 0
+
+
+def _run_buildings(config: Config, out: Path) -> int:
+    from ..._fileio import check_writable
+
+    for name in report.BUILDING_OUTPUT_NAMES:
+        check_writable(out / name, "--out")
+    check_writable(config.store or (out / "runs.sqlite"), "--store")
+    out.mkdir(parents=True, exist_ok=True)
+    res = study.run(config, on_update=lambda partial: report.write_buildings(partial, out))
+    written = report.write_buildings(res, out)
+    print(report.buildings_markdown(res))
     print("written: " + ", ".join(str(x) for x in written))
     return 0
 

@@ -17,17 +17,21 @@ from ..._checks import choice, integer, real
 from ..._cliargs import check_step
 from ...sfm.paper_families import ONE_DOOR, TWO_DOOR
 
-__all__ = ["Config", "METHODS", "LAYOUTS", "VD_LIMITS", "N_LIMITS"]
+__all__ = ["Config", "METHODS", "LAYOUTS", "VD_LIMITS", "N_LIMITS", "BUILDING", "BUILDING_METHODS"]
 
 METHODS = ("surrogate", "ppo", "grid", "cma", "tpe")
-#: The vestibules the contextual env designs.
-LAYOUTS = (ONE_DOOR.name, TWO_DOOR.name)
+#: ``--layout building``: the building-instance study (:mod:`evacgym.studies.contextual.buildings`).
+BUILDING = "building"
+#: Its methods (``--methods``' default, the vestibule list, means all of these there).
+BUILDING_METHODS = ("surrogate", "default", "cma", "tpe", "random")
+#: The vestibules the contextual env designs, and the generated buildings.
+LAYOUTS = (ONE_DOOR.name, TWO_DOOR.name, BUILDING)
 VD_LIMITS = (1.0, 6.0)   # the env's v_d_bounds
 N_LIMITS = (10, 600)     # the env's n_agents_bounds
 #: Integer settings and their ranges (as the CLI's ``int_arg``).
 INT_RANGES = {"workers": (0, 1024), "test_contexts": (1, 100), "budget": (1, 100_000), "reference_seeds": (1, 30),
               "reeval_seeds": (1, 1000), "seed": (0, 2**31 - 1), "bootstrap": (100, 1_000_000), "ppo_envs": (1, 64),
-              "batch": (1, 64)}
+              "batch": (1, 64), "train_contexts": (1, 10_000), "seed_pool": (1, 1000)}
 #: The longest simulated time limit [s].
 MAX_TIME_LIMIT = 1e5
 
@@ -78,6 +82,12 @@ class Config:
     bootstrap: int = 2000
     ppo_envs: int = 4
     batch: int = 4
+    #: ``--layout building`` only: the generator's ranges (``NAME=LOW:HIGH,...``; "" = its defaults),
+    #: the training buildings, the desired speed [m/s] and the searchers' pool of initial conditions.
+    contexts: str = ""
+    train_contexts: int = 32
+    v_d: float = 2.0
+    seed_pool: int = 30
     #: The shell command recorded in the JSON and the markdown (not a setting).
     command_line: str | None = None
 
@@ -98,10 +108,13 @@ class Config:
         self.vd_range_values  # noqa: B018  (each property checks its flag)
         n = self.n_range_values
         self.method_list  # noqa: B018
+        real("--v-d", self.v_d, 0, 20, low_open=True, unit="m/s")
+        if self.layout == BUILDING:
+            self.context_ranges  # noqa: B018
         if self.budget < max(self.test_contexts, 3):
             raise ValueError(f"--budget must be >= max(--test-contexts, 3) = {max(self.test_contexts, 3)} "
                              f"(each per-context search needs >= 1 simulation, the surrogate >= 3), got {self.budget}")
-        if self.test_contexts > n[1] - n[0] + 1:
+        if self.layout != BUILDING and self.test_contexts > n[1] - n[0] + 1:
             raise ValueError(f"--test-contexts must be <= the number of agent counts in --n-range "
                              f"({n[1] - n[0] + 1}), got {self.test_contexts}")
 
@@ -117,12 +130,26 @@ class Config:
 
     @property
     def method_list(self) -> list[str]:
-        """``--methods``: distinct names of :data:`METHODS`, in the order given (the order they run)."""
+        """``--methods``: distinct names of :data:`METHODS` (of :data:`BUILDING_METHODS` with
+        ``--layout building``, where the default means all of them), in the order given (the order
+        they run)."""
         text = _text(self.methods)
+        allowed = METHODS
+        if self.layout == BUILDING:
+            if text == ",".join(METHODS):
+                return list(BUILDING_METHODS)
+            allowed = BUILDING_METHODS
         methods = [x.strip() for x in text.split(",") if x.strip()]
-        if not methods or any(m not in METHODS for m in methods) or len(set(methods)) != len(methods):
-            raise ValueError(f"--methods must be a comma-separated subset of {','.join(METHODS)}, got {text!r}")
+        if not methods or any(m not in allowed for m in methods) or len(set(methods)) != len(methods):
+            raise ValueError(f"--methods must be a comma-separated subset of {','.join(allowed)}, got {text!r}")
         return methods
+
+    @property
+    def context_ranges(self) -> dict[str, tuple[float, float]]:
+        """``--contexts`` as the generator's ranges (``{}``: its defaults)."""
+        from .buildings import parse_context_ranges
+
+        return parse_context_ranges(self.contexts)
 
     def settings(self) -> dict[str, Any]:
         """Every setting by field name (not ``command_line``)."""

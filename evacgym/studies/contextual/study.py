@@ -111,6 +111,18 @@ def run(config: Config, executor=None, *, store=None, progress: bool | None = No
 
 
 def _study_of(config: Config, executor, store, progress: bool, update) -> dict:
+    from .config import BUILDING
+
+    if config.layout == BUILDING:
+        from .buildings import BuildingSettings, building_study
+
+        settings = BuildingSettings(ranges=config.context_ranges, n_train=config.train_contexts,
+                                    n_test=config.test_contexts, budget=config.budget, methods=config.method_list,
+                                    reeval_seeds=config.reeval_seeds, seed_pool=config.seed_pool, v_d=config.v_d,
+                                    dt=config.dt, time_limit=config.time_limit, seed=config.seed,
+                                    bootstrap=config.bootstrap, batch=config.batch)
+        return building_study(executor=executor, store=store, settings=settings, progress=progress,
+                              on_update=update)
     return contextual_study(executor=executor, store=store, layout=config.layout, vd_range=config.vd_range_values,
                             n_range=config.n_range_values, n_test=config.test_contexts, budget=config.budget,
                             methods=config.method_list, reference_seeds=config.reference_seeds,
