@@ -194,7 +194,8 @@ class BuildingContext:
 def positions_of(ctx: BuildingContext, design: Mapping[str, float]) -> dict[str, float]:
     """``building``'s ``x_*`` [m] of the ``u_*`` fractions of ``design`` in building ``ctx``."""
     sp = ctx.spans()
-    return {f"x_{o}": sp[o][0] + float(design[f"u_{o}"]) * (sp[o][1] - sp[o][0]) for o in _OPENINGS}
+    return {f"x_{o}": min(max(sp[o][0] + float(design[f"u_{o}"]) * (sp[o][1] - sp[o][0]), sp[o][0]), sp[o][1])
+            for o in _OPENINGS}
 
 
 def fractions_of(ctx: BuildingContext, x: Mapping[str, float]) -> dict[str, float]:
@@ -228,8 +229,8 @@ def building_plan_dict(ctx: BuildingContext) -> dict:
     for key, o in [("doors", r) for r in _ROOMS] + [("exits", o) for o in ("west", "east")]:
         el = f"door_{o}" if key == "doors" else f"exit_{o}"
         lo, hi = sp[o]
-        params.append({"name": f"x_{o}", "target": f"{key}.{el}.at", "unit": "m", "low": round(lo, 9),
-                       "high": round(hi, 9), "default": round(0.5 * (lo + hi), 9) if key == "doors" else
+        params.append({"name": f"x_{o}", "target": f"{key}.{el}.at", "unit": "m", "low": lo,
+                       "high": hi, "default": round(0.5 * (lo + hi), 9) if key == "doors" else
                        round(_PACKAGED_U[o] * (hi - lo) + lo, 9), "doc": f"{el} centre along its wall (x)"})
     return {"name": "building-instance", "description": f"building {L:g} m x {top:g} m, width budget "
                                                         f"{ctx.width_total:g} m", "routing": "field",
