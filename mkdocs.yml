@@ -26,6 +26,7 @@ nav:
       - Benchmark: benchmark.md
       - Comparison of searchers and controllers: compare.md
       - Contextual design policy: contextual.md
+      - Contextual design of unseen buildings: benchmark_contexts.md
       - Reproducing the paper: reproduce.md
   - Study outputs:
       - Paper reproduction report: report/REPORT.md
