@@ -142,8 +142,10 @@ class EvacuationResult:
         p_block: per kind, fraction of samples with a blocking cluster at any site of that kind.
         steps, agent_steps: integration work done.
         wall_time_s: wall-clock time of the integration and measurements [s].
-        validated: whether the run's setting is in :data:`evacgym.sfm.validation.VALIDATED` and its
-            largest one-step displacement passed the step check (``options["validation"]`` says why not).
+        validated: whether the run's setting is in :data:`evacgym.sfm.validation.VALIDATED`, its
+            largest one-step displacement passed the step check and the run lies in the domain the
+            setting was validated in (reading, family, N, v_d); ``options["validation"]`` is ``"ok"``,
+            ``"extrapolated"`` (outside the domain) or the failure reasons.
         max_step_m: largest distance any agent moved in one step over the run [m].
     """
 
@@ -947,6 +949,11 @@ class Evacuation:
         self.sim = sim = Simulation(layout, params, seed=seed, n_agents=n_agents, **sim_kwargs)
         params = sim.params  # with the reading's options
         self.layout, self.params, self.seed, self.record = layout, params, seed, bool(record)
+        # the validation domain of the run (evacgym.sfm.validation.check_run): the named reading its options equal
+        self.reading_name = _validation.run_reading(
+            sim.reading, params, sim.removal_distance,
+            sim.reading.initial_speed if sim.reading is not None else (sim_kwargs.get("initial_speed") or "uniform"),
+            layout.placement if layout.d is not None else None)
         self.k = _sample_steps(sample_interval, sim.dt, "sample_interval")
         self.n_target = max(1, math.ceil(evac_fraction * sim.n_agents - 1e-9))
         self.max_steps = int(math.ceil(time_limit / sim.dt - 1e-9))
@@ -1039,7 +1046,9 @@ class Evacuation:
         dens, over = self.dens, self.over
         max_step_m = sim.stats()["max_step_m"]
         validated, validation = _validation.check_run(sim.integrator, sim.dt, params.social_cutoff, max_step_m,
-                                                      params.B, mts=sim.far_every)
+                                                      params.B, mts=sim.far_every, reading=self.reading_name,
+                                                      family=_validation.family_of(layout),
+                                                      n_agents=sim.n_agents, v_d=params.v_d)
         return EvacuationResult(
             finished=finished,
             flow=flow,
