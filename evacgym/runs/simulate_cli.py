@@ -1,8 +1,10 @@
 """``evacgym simulate``: run one evacuation and print its measurements (a table, or JSON).
 
-The output includes ``validated`` (the setting is in :data:`evacgym.sfm.validation.VALIDATED` and
-the largest one-step displacement ``max_step_m`` passed the step check) and ``validation`` (the
-reason when not); an unvalidated result also prints a one-line warning on stderr.
+The output includes ``validated`` (the setting is in :data:`evacgym.sfm.validation.VALIDATED`, the
+largest one-step displacement ``max_step_m`` passed the step check and the run lies in the domain the
+setting was validated in: reading, family, N, v_d) and ``validation`` (``"ok"``, ``"extrapolated"``
+outside that domain, or the failure reasons); an unvalidated result also prints a one-line warning
+on stderr (for an extrapolated one, the domain its setting was validated in).
 
 ``--trajectory out.sqlite`` also writes the run's trajectory (all agents every ``1/--fps`` s, with
 the walkable area) in JuPedSim's SQLite format, which PedPy loads
@@ -84,7 +86,13 @@ def run(args: argparse.Namespace) -> int:
     out = result.summary()
     if args.reading is not None:
         out["reading"] = args.reading
-    if not out["validated"]:
+    if out["validation"] == "extrapolated":
+        from ..sfm.validation import domain_text
+
+        print(f"evacgym simulate: warning: result extrapolated: its setting was validated only for "
+              f"{domain_text(out['integrator'], out['dt'], out['social_cutoff'], out.get('far_every', 1))}",
+              file=sys.stderr)
+    elif not out["validated"]:
         print(f"evacgym simulate: warning: result not validated ({out['validation']})", file=sys.stderr)
     if args.trajectory:
         out["trajectory"] = _write_trajectory(args, scenario, params, result)

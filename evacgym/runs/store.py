@@ -12,6 +12,17 @@
   :class:`NotComparableError` unless the store is opened with ``allow_mixed=True``, which marks it
   mixed for good (then readers should group by ``engine_version`` and ``dt``, as
   :mod:`evacgym.runs.stats` does).
+* The accuracy guard: ``validated``, ``max_step_m`` and ``validation`` of
+  :meth:`evacgym.sfm.EvacuationResult.summary`, and ``validation_scheme``, the meaning of the label
+  (:data:`evacgym.sfm.validation.VALIDATION_SCHEME`), stamped by :meth:`ResultStore.put` on every
+  row it is handed with a ``validation``. Rows stored before the domain check have it NULL and
+  keep their label: their ``"ok"`` meant "the setting is in the validated table and the step check
+  passed", whatever the reading, scene family, N and v_d; from scheme 2 on, ``"ok"`` also needs the
+  run inside the domain the setting was validated in, else ``"extrapolated"`` (``validated`` 0).
+  The label is derived from the run, not part of its physics, so it does not bump the engine
+  version (which pins comparability and is in every task key): the measurements of an old and a
+  new row of the same task are identical, a resumed sweep does not rerun old rows, and readers that
+  count labels group by ``validation_scheme`` (the reproduce report does).
 * Tasks that failed (worker deaths beyond the retry limit, crashes) go to a ``failures`` table, not
   to ``runs``; a later run of the sweep tries them again.
 * :meth:`ResultStore.export` writes CSV (stdlib) or Parquet (pandas + pyarrow), atomically, with
@@ -51,7 +62,7 @@ COLUMNS: dict[str, str] = {
     "p_block_vestibule_door": "REAL", "p_block_inside_vestibule": "REAL", "steps": "INTEGER",
     "agent_steps": "INTEGER", "error": "TEXT", "summary": "TEXT",
     "validated": "INTEGER", "max_step_m": "REAL", "validation": "TEXT",
-    "design": "TEXT", "p_block": "TEXT",
+    "design": "TEXT", "p_block": "TEXT", "validation_scheme": "INTEGER",
     "wall_time_s": "REAL", "ns_per_agent_step": "REAL", "worker": "TEXT", "created_at": "TEXT",
 }
 
@@ -62,7 +73,7 @@ DETERMINISTIC_COLUMNS: tuple[str, ...] = tuple(
 
 _BOOL = ("finished", "validated")
 #: Columns added after schema 1: a store without them gains them (NULL in its old rows).
-_ADDED_COLUMNS = ("validated", "max_step_m", "validation", "design", "p_block")
+_ADDED_COLUMNS = ("validated", "max_step_m", "validation", "design", "p_block", "validation_scheme")
 
 _CLAIMS_TABLE = ("CREATE TABLE IF NOT EXISTS claims (key TEXT PRIMARY KEY, host TEXT NOT NULL, pid INTEGER NOT NULL, "
                  "at TEXT NOT NULL)")
@@ -274,6 +285,10 @@ class ResultStore:
         for c in _BOOL:
             if vals[c] is not None:
                 vals[c] = int(bool(vals[c]))
+        if vals["validation"] is not None and vals["validation_scheme"] is None:
+            from ..sfm.validation import VALIDATION_SCHEME  # rows reach the store from the process that ran them
+
+            vals["validation_scheme"] = VALIDATION_SCHEME
         vals["created_at"] = vals["created_at"] or _now()
         names = ", ".join(vals)
         marks = ", ".join("?" for _ in vals)

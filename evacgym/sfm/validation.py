@@ -41,7 +41,7 @@ from typing import NamedTuple
 
 __all__ = ["AccuracyWarning", "ValidatedSetting", "VALIDATED", "MAX_STEP_FRACTION", "STUDY_COMMAND",
            "STUDY_READING", "STUDY_FAMILIES", "STUDY_N", "STUDY_VD", "VALIDATION_SCHEME", "is_validated",
-           "validated_rows", "domain_reasons", "max_step_bound", "check_run", "family_of", "run_reading",
+           "validated_rows", "domain_reasons", "domain_text", "max_step_bound", "check_run", "family_of", "run_reading",
            "warn_unvalidated"]
 
 #: The command that produced :data:`VALIDATED` (docs/performance.md, "Work–precision study").
@@ -190,6 +190,13 @@ def domain_reasons(integrator: str, dt: float, social_cutoff: float, mts: int = 
         return []
     why = [r.covers(reading, family, n_agents, v_d) for r in rows]
     return [] if any(not w for w in why) else min(why, key=len)
+
+
+def domain_text(integrator: str, dt: float, social_cutoff: float, mts: int = 1) -> str:
+    """The domains a setting was validated in, for messages (``"reading spec, families none/one-door/
+    two-door, N 200, v_d 6 m/s"``; rows joined by ``" or "``); ``""`` for a setting not in the table."""
+    return " or ".join(f"reading {r.reading}, families {'/'.join(r.families)}, N {_range_text(r.n_range)}, "
+                       f"v_d {_range_text(r.vd_range)} m/s" for r in validated_rows(integrator, dt, social_cutoff, mts))
 
 
 _UNSET = object()

@@ -31,14 +31,33 @@ def _reading_lines(plan: Plan) -> list[str]:
 
 
 def _validation_line(rows: Sequence[Mapping[str, Any]]) -> str:
-    """The report's accuracy-guard line: how many runs the validated settings and the step check cover."""
-    bad = [r for r in rows if r.get("validated") is False]
+    """The report's accuracy-guard line: how many runs are validated (setting, step check and domain),
+    extrapolated (a validated setting outside the reading, family, N or v_d it was validated in) or
+    not validated. Rows stored before the domain check (``validation_scheme`` NULL, see
+    :mod:`evacgym.runs.store`) keep their ``"ok"``; the line counts them apart."""
+    bad = [r for r in rows if r.get("validated") is False and r.get("validation") != "extrapolated"]
+    extra = sum(1 for r in rows if r.get("validation") == "extrapolated")
     unknown = sum(1 for r in rows if r.get("validated") is None)
-    if not bad:
-        return (f"- Accuracy guard: all {len(rows) - unknown} runs validated"
-                + (f" ({unknown} rows from an engine without the guard)" if unknown else ""))
-    reasons = sorted({str(r.get("validation")) for r in bad})
-    return f"- Accuracy guard: **{len(bad)} of {len(rows)} runs NOT validated** ({'; '.join(reasons)[:300]})"
+    old_ok = sum(1 for r in rows if r.get("validated") is True and r.get("validation_scheme") is None)
+    ok = sum(1 for r in rows if r.get("validated") is True)
+    parts = []
+    if bad:
+        reasons = sorted({str(r.get("validation")) for r in bad})
+        parts.append(f"**{len(bad)} of {len(rows)} runs NOT validated** ({'; '.join(reasons)[:300]})")
+    if extra:
+        parts.append(f"**{extra} of {len(rows)} runs extrapolated** (a validated setting outside the reading, "
+                     "family, N or v_d it was validated in: evacgym.sfm.validation.VALIDATED)")
+    if not parts:
+        parts.append(f"all {ok} runs validated")
+    elif ok:
+        parts.append(f"{ok} validated")
+    notes = []
+    if old_ok:
+        notes.append(f"{old_ok} validated rows stored before the domain check: their ok covers the setting and "
+                     "the step only")
+    if unknown:
+        notes.append(f"{unknown} rows from an engine without the guard")
+    return "- Accuracy guard: " + "; ".join(parts) + (f" ({'; '.join(notes)})" if notes else "")
 
 
 def figure_files(plan: Plan) -> list[str]:
