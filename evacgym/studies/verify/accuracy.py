@@ -62,6 +62,33 @@ REFERENCE = {"integrator": "velocity_verlet", "dt": 1e-4, "cutoff": 1.0}
 #: The issue's minimum list; the engine default is added when missing.
 DEFAULT_CANDIDATES = "split:1e-3,split:2e-3,split:5e-3,split:1e-2,velocity_verlet:5e-4,velocity_verlet:2e-4"
 DEFAULT_LAYOUTS = "none,one-door:4:6,two-door:4:8"
+#: The equivalence bands: ``m=P%`` is ±P % of the reference mean, ``m=X`` ±X in the metric's units.
+DEFAULT_BANDS = "flow=3%,mean_inner_density=0.1,mean_overlap=3%,p_block_exit=3%"
+VERDICTS = ("equivalent", "different", "undecided")
+
+
+def parse_bands(text: str) -> dict[str, tuple[str, float]]:
+    """``"flow=3%,mean_inner_density=0.1"`` -> ``{metric: ("rel", 0.03) | ("abs", 0.1)}`` for every
+    metric of :data:`METRICS` (those not given keep :data:`DEFAULT_BANDS`'s)."""
+    out = dict(_DEFAULT_BANDS) if _DEFAULT_BANDS else {}
+    for item in _names(text):
+        if "=" not in item:
+            raise argparse.ArgumentTypeError(f"band {item!r}: expected METRIC=P% or METRIC=VALUE")
+        k, v = (x.strip() for x in item.split("=", 1))
+        if k not in METRICS:
+            raise argparse.ArgumentTypeError(f"band {item!r}: metric must be one of {', '.join(METRICS)}")
+        rel = v.endswith("%")
+        try:
+            x = float(v[:-1] if rel else v)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"band {item!r}: {v!r} is not a number (or P%)") from None
+        if not (math.isfinite(x) and x > 0):
+            raise argparse.ArgumentTypeError(f"band {item!r}: must be > 0, got {v!r}")
+        out[k] = ("rel", x / 100.0) if rel else ("abs", x)
+    return out
+
+
+_DEFAULT_BANDS: dict[str, tuple[str, float]] = {}
 
 
 def _floats(text: str) -> list[float]:
@@ -84,6 +111,9 @@ def _number(text: str):
     except ValueError:
         v = float(text)
     return v
+
+
+_DEFAULT_BANDS.update(parse_bands(DEFAULT_BANDS))
 
 
 #: Keywords of :func:`evacgym.sfm.simulate` the study sets itself (not a candidate's ``key=value``).
@@ -228,9 +258,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="desired speed [m/s] (default 6)")
     p.add_argument("--n", type=bounded_int(2, 100000), default=200, help="agents (default 200)")
     p.add_argument("--seeds", type=bounded_int(1, 10000), default=30,
-                   help="paired seeds per layout (default 30)")
+                   help="paired seeds per layout in the first round (default 30); undecided settings go on "
+                        "in rounds of twice as many seeds up to --max-seeds")
+    p.add_argument("--max-seeds", type=bounded_int(1, 10000), default=400,
+                   help="most paired seeds per layout (default 400); a setting still undecided there stays undecided")
+    p.add_argument("--first-seed", type=bounded_int(0, 10**8), default=0,
+                   help="first seed of the paired seeds (default 0; e.g. 300 for seeds no earlier study used)")
+    p.add_argument("--bands", type=parse_bands, default=parse_bands(DEFAULT_BANDS),
+                   help=f"equivalence bands, METRIC=P%% (of the reference mean) or METRIC=VALUE (absolute), "
+                        f"comma-separated; metrics {', '.join(METRICS)} (default {DEFAULT_BANDS.replace('%', '%%')})")
     p.add_argument("--tolerance", type=bounded_float(0.0, 1.0), default=0.02,
-                   help="accepted paired difference, fraction of the reference mean (default 0.02)")
+                   help="the old criterion, reported alongside: CI contains 0 or within this fraction of the "
+                        "reference mean (default 0.02)")
     p.add_argument("--traj-layout", type=parse_layouts, default=parse_layouts("one-door:4:6"),
                    help="layout of the trajectory study, a scene spec (default one-door:4:6)")
     p.add_argument("--traj-dts", type=bounded_floats(0.0, 0.05, lo_open=True),
@@ -246,12 +285,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--time-limit", type=bounded_float(0.0, 1e5, lo_open=True), default=200.0,
                    help="simulated time limit per run [s] (default 200)")
     p.add_argument("--workers", type=bounded_int(1, 64), default=1,
-                   help="processes (default 1: the machine is shared)")
+                   help="processes (default 1: this process; the machine is shared); with --scheduler local, "
+                        "the cluster's processes")
+    p.add_argument("--scheduler", default=None,
+                   help="run the ensemble on Dask: a scheduler address (tcp://host:port) or 'local' for a "
+                        "LocalCluster of --workers processes")
+    p.add_argument("--store", default=None,
+                   help="run store of the ensemble (SQLite, one row per run; default: --out with _runs.sqlite); "
+                        "a rerun simulates only the runs it lacks")
     p.add_argument("--skip-ensemble", action="store_true", help="only the trajectory study")
     p.add_argument("--reading", default=None,
                    help="run the whole study (reference included) under a reading of evacgym.sfm.readings")
     p.add_argument("--resume", action="store_true",
-                   help="reuse the runs (trajectory and ensemble) already in --out; compute only the missing ones")
+                   help="reuse the trajectory study already in --out (the ensemble always reuses --store)")
     p.add_argument("--out", default="results/accuracy.json", help="JSON output path")
     p.add_argument("--plot", default="results/accuracy.png", help="PNG output path ('' for none)")
 
@@ -274,27 +320,6 @@ def _quiet():
     from ...sfm.validation import AccuracyWarning
 
     warnings.simplefilter("ignore", AccuracyWarning)
-
-
-def _ensemble_run(task: tuple) -> dict:
-    cfg, setting, seed = task
-    from ...sfm import SimulationError, simulate
-
-    _quiet()
-    p = _params(cfg["vd"], setting["cutoff"])
-    t0 = time.perf_counter()
-    try:
-        r = simulate(_layout(cfg), seed=seed, params=p, n_agents=cfg["n"], dt=setting["dt"],
-                     integrator=setting["integrator"], time_limit=cfg["time_limit"],
-                     measure=("density", "overlap", "blocking"),
-                     **({"reading": cfg["reading"]} if cfg.get("reading") else {}), **setting.get("extra", {}))
-    except SimulationError as exc:
-        return {"seed": seed, "failed": exc.kind, "message": str(exc), "wall_s": time.perf_counter() - t0}
-    out = {"seed": seed, "failed": None if r.finished else "time_limit", "wall_s": r.wall_time_s,
-           "agent_steps": r.agent_steps, "max_step_m": r.max_step_m}
-    for m in METRICS:
-        out[m] = r.p_block.get("exit") if m == "p_block_exit" else getattr(r, m)
-    return out
 
 
 _STARTS: dict = {}
@@ -388,11 +413,49 @@ def metric_accurate(diff: float, half: float, ref_mean: float, tolerance: float)
     return abs(diff) + half <= tolerance * abs(ref_mean)
 
 
+def equivalence(diff: float, half: float, band: float) -> str:
+    """The equivalence verdict of a paired difference ``diff ± half`` (95 % CI) against ``±band``:
+
+    * ``"equivalent"``: the whole CI lies inside the band (``|diff| + half <= band``; a two
+      one-sided tests procedure at 2.5 % each side);
+    * ``"different"``: the whole CI lies outside it (``diff - half > band`` or ``diff + half < -band``):
+      shown to differ by more than the band, so more seeds cannot make it equivalent;
+    * ``"undecided"`` otherwise (the CI straddles an edge of the band), and for a non-finite
+      difference or CI (one pair) or band.
+    """
+    if not (math.isfinite(diff) and math.isfinite(half) and math.isfinite(band)) or band < 0:
+        return "undecided"
+    if abs(diff) + half <= band:
+        return "equivalent"
+    if diff - half > band or diff + half < -band:
+        return "different"
+    return "undecided"
+
+
+def band_of(metric: str, ref_mean: float, bands: dict[str, tuple[str, float]] | None = None) -> float:
+    """Half-width of the equivalence band of ``metric`` [its units]: a fraction of ``|ref_mean|``
+    (``("rel", f)``) or an absolute value (``("abs", x)``), per ``bands`` (default :data:`DEFAULT_BANDS`)."""
+    kind, x = (bands or _DEFAULT_BANDS)[metric]
+    return x * abs(ref_mean) if kind == "rel" else x
+
+
+def seeds_needed(n: int, diff: float, half: float, band: float) -> float:
+    """Seeds for which a CI of the same paired spread would fit inside the band (``n`` scaled by
+    ``(half / (band - |diff|))²``), ``inf`` when ``|diff|`` reaches the band; a rough planning number."""
+    if not (math.isfinite(diff) and math.isfinite(half)) or n < 2 or band <= abs(diff):
+        return math.inf
+    return float(math.ceil(n * (half / (band - abs(diff))) ** 2))
+
+
 def summarise_ensemble(settings: list[dict], runs: dict[str, list[dict]], ref_key: str,
-                       tolerance: float = 0.02, metrics: tuple[str, ...] = METRICS) -> list[dict]:
+                       tolerance: float = 0.02, metrics: tuple[str, ...] = METRICS,
+                       bands: dict[str, tuple[str, float]] | None = None) -> list[dict]:
     """Per setting: failures, work, wall time, ``max_step_m`` and, per metric, the paired
-    difference to the reference ± 95 % CI; ``accurate`` (no failure and every metric accurate,
-    :func:`metric_accurate`) and ``fails_on`` (the metrics that are not)."""
+    difference to the reference ± 95 % CI with its equivalence band and ``verdict``
+    (:func:`equivalence`); the setting's ``verdict``: ``"different"`` if a run failed or a metric
+    is different, ``"equivalent"`` if every metric is, else ``"undecided"`` (``undecided_on``,
+    ``different_on`` name the metrics). The old criterion is kept alongside: ``accurate`` (no
+    failure and every metric accurate, :func:`metric_accurate` at ``tolerance``) and ``fails_on``."""
     ref = {r["seed"]: r for r in runs[ref_key]}
     rows = []
     for s in settings:
@@ -409,6 +472,7 @@ def summarise_ensemble(settings: list[dict], runs: dict[str, list[dict]], ref_ke
                "max_step_m_median": float(np.median(steps)) if steps else math.nan}
         accurate = bool(ok) and row["failures"] == 0
         fails_on = [] if accurate else ["failures"]
+        undecided_on, different_on = [], ([] if accurate else ["failures"])
         for m in metrics:
             if all(r.get(m) is None for r in runs[ref_key]):
                 row[m] = None  # not defined in this layout (inner density without a vestibule)
@@ -425,13 +489,21 @@ def summarise_ensemble(settings: list[dict], runs: dict[str, list[dict]], ref_ke
             if not good:
                 accurate = False
                 fails_on.append(m)
+            band = band_of(m, rmean, bands)
+            verdict = "equivalent" if key == ref_key else equivalence(dmean, dhalf, band)
+            {"undecided": undecided_on, "different": different_on}.get(verdict, []).append(m)
             row[m] = {"mean": mean, "ci95": half, "paired_diff": dmean, "paired_diff_ci95": dhalf,
                       "rel_diff": dmean / rmean if rmean else math.nan,
                       "rel_diff_ci95": dhalf / abs(rmean) if rmean else math.nan,
                       "accurate": good, "inside_ref_ci": bool(np.isfinite(mean) and abs(mean - rmean) <= rhalf),
-                      "ref_mean": rmean, "ref_ci95": rhalf}
+                      "ref_mean": rmean, "ref_ci95": rhalf, "band": band, "verdict": verdict, "pairs": len(mine),
+                      "seeds_needed": 0.0 if verdict != "undecided" else seeds_needed(len(mine), dmean, dhalf, band)}
         row["accurate"] = accurate
         row["fails_on"] = fails_on
+        row["different_on"] = different_on
+        row["undecided_on"] = undecided_on
+        row["verdict"] = ("equivalent" if key == ref_key else "different" if different_on or not ok
+                          else "undecided" if undecided_on else "equivalent")
         rows.append(row)
     return rows
 
@@ -462,14 +534,22 @@ def summarise_trajectories(settings: list[dict], runs: dict[str, list[dict]], re
 
 
 def overall(settings: list[dict], per_layout: dict[str, list[dict]]) -> list[dict]:
-    """Per setting over all layouts: accurate everywhere, failing layouts, mean wall time per run and
+    """Per setting over all layouts: ``verdict`` (``"equivalent"`` in every layout, ``"different"``
+    in any, else ``"undecided"``; ``verdict_in`` per layout), accurate everywhere (the old criterion),
+    failing layouts, mean wall time per run and
     agent-steps per run (averaged over layouts), largest ``max_step_m``."""
     out = []
     for s in settings:
         k = _key(s)
         rows = [next(r for r in rs if r["key"] == k) for rs in per_layout.values() if any(r["key"] == k for r in rs)]
         walls = [r["wall_s_per_run_ok"] for r in rows]
-        out.append({**s, "key": k, "label": _label(s), "layouts": len(rows),
+        verdicts = [r["verdict"] for r in rows]
+        verdict = ("different" if "different" in verdicts else
+                   "equivalent" if rows and len(rows) == len(per_layout) and set(verdicts) == {"equivalent"}
+                   else "undecided")
+        out.append({**s, "key": k, "label": _label(s), "layouts": len(rows), "verdict": verdict,
+                    "verdict_in": {lk: next(r for r in rs if r["key"] == k)["verdict"] for lk, rs in per_layout.items()
+                                   if any(r["key"] == k for r in rs)},
                     "accurate": bool(rows) and len(rows) == len(per_layout) and all(r["accurate"] for r in rows),
                     "fails_in": {lk: next(r for r in rs if r["key"] == k)["fails_on"] for lk, rs in per_layout.items()
                                  if any(r["key"] == k and not r["accurate"] for r in rs)},
@@ -519,7 +599,7 @@ def _plot(path: str, per_layout: dict[str, list[dict]], tolerance: float) -> Non
                     continue
                 y = abs(d["rel_diff"]) if np.isfinite(d["rel_diff"]) else math.nan
                 e = d["rel_diff_ci95"] if np.isfinite(d.get("rel_diff_ci95") or math.nan) else 0.0
-                mk = "o" if d["accurate"] else "x"
+                mk = {"equivalent": "o", "different": "x"}.get(d.get("verdict"), "^")
                 ax.errorbar([x], [max(y, 1e-4)], yerr=[[min(e, max(y, 1e-4) - 1e-4)], [e]], fmt=mk,
                             color=colours.get(r["integrator"], "k"), ms=5, capsize=2, lw=0.8)
                 ax.annotate(r["label"], (x, max(y, 1e-4)), fontsize=6, xytext=(3, 3), textcoords="offset points")
@@ -531,8 +611,8 @@ def _plot(path: str, per_layout: dict[str, list[dict]], tolerance: float) -> Non
             ax.set_ylabel(f"|Δ| / ref (± 95 % CI)", fontsize=8)
             ax.set_title(f"{lk}: {METRIC_LABELS[m]}", fontsize=8)
             ax.tick_params(labelsize=7)
-    fig.suptitle(f"work–precision vs VV 1e-4 (dotted: its wall time; dashed: {tolerance:.0%}; o accurate on "
-                 "that metric, x not; blue VV, orange split)", fontsize=9)
+    fig.suptitle(f"work–precision vs VV 1e-4 (dotted: its wall time; dashed: {tolerance:.0%}; o equivalent on "
+                 "that metric, x different, ^ undecided; blue VV, orange split)", fontsize=9)
     fig.tight_layout()
     from ..._fileio import atomic_savefig
 
@@ -548,7 +628,15 @@ def _fmt(v, spec=".3g") -> str:
 def _cell(d) -> str:
     if not isinstance(d, dict):
         return "n/a"
-    return f"{_fmt(d['paired_diff'], '+.3g')}±{_fmt(d['paired_diff_ci95'], '.2g')}{'' if d['accurate'] else '*'}"
+    mark = {"different": "*", "undecided": "?"}.get(d.get("verdict", "equivalent"), "")
+    return f"{_fmt(d['paired_diff'], '+.3g')}±{_fmt(d['paired_diff_ci95'], '.2g')}{mark}"
+
+
+def _verdict_text(r: dict) -> str:
+    names = {"flow": "J", "mean_inner_density": "ρ", "mean_overlap": "overlap", "p_block_exit": "P_exit"}
+    v = r.get("verdict", "equivalent" if r["accurate"] else "different")
+    on = r.get("different_on") if v == "different" else r.get("undecided_on") if v == "undecided" else []
+    return v + (f" ({', '.join(names.get(f, f) for f in on)})" if on else "")
 
 
 def layout_table_lines(lk: str, rows: list[dict]) -> list[str]:
@@ -557,13 +645,12 @@ def layout_table_lines(lk: str, rows: list[dict]) -> list[str]:
     lines = [f"\n{lk}: reference {ref['label']}: " + ", ".join(
         f"{METRIC_LABELS[m]} {_fmt(ref[m]['ref_mean'])}±{_fmt(ref[m]['ref_ci95'], '.2g')}"
         for m in METRICS if isinstance(ref.get(m), dict)),
-        f"{'setting':<16}{'fail':>5}{'wall/run':>9}{'Mag-st':>8}{'max step':>9}  "
-        + "".join(f"{'Δ' + METRIC_LABELS[m]:>22}" for m in METRICS) + "  accurate"]
+        f"{'setting':<16}{'seeds':>6}{'fail':>5}{'wall/run':>9}{'Mag-st':>8}{'max step':>9}  "
+        + "".join(f"{'Δ' + METRIC_LABELS[m]:>22}" for m in METRICS) + "  verdict"]
     for r in rows:
-        lines.append(f"{r['label']:<16}{r['failures']:>5}{_fmt(r['wall_s_per_run_ok']):>9}"
+        lines.append(f"{r['label']:<16}{r['runs']:>6}{r['failures']:>5}{_fmt(r['wall_s_per_run_ok']):>9}"
                      f"{_fmt(r['agent_steps_per_run'] / 1e6):>8}{_fmt(r['max_step_m']):>9}  "
-                     + "".join(f"{_cell(r.get(m)):>22}" for m in METRICS)
-                     + f"  {'yes' if r['accurate'] else 'no (' + ', '.join(r['fails_on']) + ')'}")
+                     + "".join(f"{_cell(r.get(m)):>22}" for m in METRICS) + f"  {_verdict_text(r)}")
     return lines
 
 
@@ -580,7 +667,7 @@ def markdown_tables(data: dict) -> str:
         t = f"{_fmt(d['paired_diff'], spec)} ± {_fmt(d['paired_diff_ci95'], spec.lstrip('+'))}"
         rel = d.get("rel_diff")
         t += f" ({_fmt(100 * rel, '+.1f')} %)" if rel is not None and math.isfinite(rel) else ""
-        return t if d["accurate"] else f"**{t}**"
+        return t if d.get("verdict", "equivalent" if d["accurate"] else "different") == "equivalent" else f"**{t}**"
     specs = {"flow": "+.2f", "mean_inner_density": "+.3f", "mean_overlap": "+.4f", "p_block_exit": "+.3f"}
     lines = []
     for lk, rows in data.get("ensemble", {}).items():
@@ -589,13 +676,11 @@ def markdown_tables(data: dict) -> str:
                          for m in METRICS if isinstance(ref.get(m), dict))
         lines += [f"**{lk}** (reference VV 1e-4: {refs}; {_fmt(ref['wall_s_per_run_ok'], '.3g')} s and "
                   f"{_fmt(ref['agent_steps_per_run'] / 1e6, '.3g')} M agent-steps per run)", "",
-                  "| setting | fail | wall/run [s] | M agent-steps | max step [m] | ΔJ [p/s] | Δρ [p/m²] | Δoverlap [m] "
-                  "| ΔP_exit | accurate |", "|---|---|---|---|---|---|---|---|---|---|"]
+                  "| setting | seeds | fail | wall/run [s] | M agent-steps | max step [m] | ΔJ [p/s] | Δρ [p/m²] "
+                  "| Δoverlap [m] | ΔP_exit | verdict |", "|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in rows[1:]:
-            verdict = "yes" if r["accurate"] else "no (" + ", ".join(
-                {"flow": "J", "mean_inner_density": "ρ", "mean_overlap": "overlap", "p_block_exit": "P_exit"}.get(f, f)
-                for f in r["fails_on"]) + ")"
-            lines.append(f"| {r['label']} | {r['failures']} | {_fmt(r['wall_s_per_run_ok'], '.3g')} | "
+            verdict = _verdict_text(r)
+            lines.append(f"| {r['label']} | {r['runs']} | {r['failures']} | {_fmt(r['wall_s_per_run_ok'], '.3g')} | "
                          f"{_fmt(r['agent_steps_per_run'] / 1e6, '.3g')} | {_fmt(r['max_step_m'], '.2g')} | "
                          + " | ".join(cell(r.get(m), specs[m]) for m in METRICS) + f" | {verdict} |")
         lines.append("")
@@ -603,12 +688,13 @@ def markdown_tables(data: dict) -> str:
     if tot:
         ref_wall = tot[0]["wall_s_per_run"]
         lines += ["| setting | wall/run [s] (mean of layouts) | speed-up | M agent-steps | max step [m] | step check "
-                  "| accurate in every layout |", "|---|---|---|---|---|---|---|"]
+                  "| verdict over every layout |", "|---|---|---|---|---|---|---|"]
         for r in tot:
             sp = ref_wall / r["wall_s_per_run"] if r["wall_s_per_run"] else math.nan
             lines.append(f"| {r['label']} | {_fmt(r['wall_s_per_run'], '.3g')} | {_fmt(sp, '.3g')}× | "
                          f"{_fmt(r['agent_steps_per_run'] / 1e6, '.3g')} | {_fmt(r['max_step_m'], '.2g')} | "
-                         f"{'yes' if r.get('step_check') else 'no'} | {'yes' if r['accurate'] else 'no'} |")
+                         f"{'yes' if r.get('step_check') else 'no'} | "
+                         f"{r.get('verdict', 'equivalent' if r['accurate'] else 'different')} |")
     return "\n".join(lines)
 
 
@@ -661,6 +747,11 @@ class Config:
     n: int = 200
     seeds: int = 30
     tolerance: float = 0.02
+    max_seeds: int = 400
+    first_seed: int = 0
+    bands: dict = field(default_factory=lambda: dict(_DEFAULT_BANDS))
+    scheduler: str | None = None
+    store: Path | None = None
     traj_layout: dict = field(default_factory=_default_traj_layout)
     traj_dts: tuple[float, ...] = (1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3)
     traj_ref_dt: float = 1e-5
@@ -689,7 +780,19 @@ class Config:
         real("--vd", self.vd, 0.0, 20.0, low_open=True, unit="m/s")
         integer("--n", self.n, 2, 100000)
         integer("--seeds", self.seeds, 1, 10000)
+        integer("--max-seeds", self.max_seeds, 1, 10000)
+        if self.max_seeds < self.seeds:
+            raise ValueError(f"--max-seeds must be >= --seeds ({self.seeds}), got {self.max_seeds}")
+        integer("--first-seed", self.first_seed, 0, 10**8)
         real("--tolerance", self.tolerance, 0.0, 1.0)
+        if set(self.bands) != set(METRICS):
+            raise ValueError(f"--bands must give every metric of {', '.join(METRICS)}, got {sorted(self.bands)}")
+        for m, (kind, x) in self.bands.items():
+            if kind not in ("rel", "abs"):
+                raise ValueError(f"--bands {m}: kind must be 'rel' or 'abs', got {kind!r}")
+            real(f"--bands {m}", x, 0.0, math.inf, low_open=True)
+        if self.scheduler is not None and not str(self.scheduler).strip():
+            raise ValueError("--scheduler: give a scheduler address (tcp://host:port) or 'local'")
         for dt in self.traj_dts:
             real("--traj-dts", dt, 0.0, 0.05, low_open=True, unit="s")
         real("--traj-ref-dt", self.traj_ref_dt, 0.0, 0.05, low_open=True, unit="s")
@@ -706,6 +809,11 @@ class Config:
             raise ValueError("--out must name a file, got ''")
         set_("out", Path(self.out))
         set_("plot", Path(self.plot) if self.plot else None)
+        if self.store is None or str(self.store) == "":
+            set_("store", self.out.with_name(self.out.stem + "_runs.sqlite"))
+        set_("store", Path(self.store))
+        if self.store.resolve() == self.out.resolve():
+            raise ValueError(f"--store must differ from --out, got {str(self.store)!r} for both")
         check_candidates(self.settings)
 
     @property
@@ -746,7 +854,9 @@ class Config:
     def from_args(cls, args: argparse.Namespace) -> "Config":
         """The config of parsed ``evacgym accuracy`` arguments; one-line ``ValueError`` naming the flag."""
         return cls(candidates=tuple(args.candidates), layouts=tuple(args.layouts), vd=args.vd, n=args.n,
-                   seeds=args.seeds, tolerance=args.tolerance, traj_layout=args.traj_layout[0],
+                   seeds=args.seeds, tolerance=args.tolerance, max_seeds=args.max_seeds, first_seed=args.first_seed,
+                   bands=dict(args.bands), scheduler=args.scheduler,
+                   store=Path(args.store) if args.store else None, traj_layout=args.traj_layout[0],
                    traj_dts=tuple(args.traj_dts), traj_ref_dt=args.traj_ref_dt, t_start=args.t_start,
                    horizon=args.horizon, traj_seeds=args.traj_seeds, time_limit=args.time_limit,
                    workers=args.workers, skip_ensemble=bool(args.skip_ensemble), reading=args.reading,
@@ -785,95 +895,186 @@ def _load_previous(config: Config, log: Callable[[str], None]) -> dict:
     return previous
 
 
-def _ensemble(config: Config, settings: list[dict], previous: dict, out: dict,
-              checkpoint: Callable[[dict], None], log: Callable[[str], None]) -> dict[str, list[dict]] | None:
-    """(a) The ensembles, seed-major (seed 0 of every setting and layout, then seed 1, ...),
-    checkpointed every ~30 s: a study stopped at any point leaves complete paired data for its
-    first seeds, and ``--resume`` continues it run by run. Fills ``out``; returns the per-layout
-    summaries, or ``None`` when no seed is complete."""
-    base = config.base
+def _task(config: Config, lay: dict, st: dict, seed: int):
+    """The sweep task of one ensemble run (``evacgym.runs.sweep.Task``): the layout's family and
+    parameters, N, v_d, seed, dt, time limit, and the setting's integrator, cutoff, extras and the
+    study's reading as engine options (canonical, so the key is the same on every executor)."""
+    from ...runs.sweep import Task, check_options
+
+    L = _layout(lay)
+    opts = {"integrator": st["integrator"], "social_cutoff": float(st["cutoff"]), **st.get("extra", {})}
+    if config.reading is not None:
+        opts["reading"] = config.reading
+    design = {k: float(v) for k, v in L.design.items() if k not in ("d", "w")}
+    return Task(layout=lay["layout"], d=L.design.get("d"), w=L.design.get("w"), v_d=float(config.vd),
+                n_agents=int(config.n), seed=int(seed), dt=float(st["dt"]), time_limit=float(config.time_limit),
+                options=tuple(sorted(check_options(opts).items())), design=tuple(sorted(design.items())))
+
+
+def _run_of(row: dict) -> dict:
+    """A store row as the study's run record (``seed``, ``failed``, ``wall_s``, work, metrics)."""
+    failed = None
+    if row["status"] != "ok":
+        v = str(row.get("validation") or "")
+        failed = v[len("error: "):] if v.startswith("error: ") else "error"
+    elif not row["finished"]:
+        failed = "time_limit"
+    out = {"seed": int(row["seed"]), "failed": failed, "wall_s": row.get("wall_time_s") or 0.0,
+           "agent_steps": row.get("agent_steps"), "max_step_m": row.get("max_step_m")}
+    if failed is not None and row["status"] != "ok":
+        out["message"] = row.get("error")
+    for m in METRICS:
+        out[m] = row.get(m)
+    return out
+
+
+def _executor(config: Config, executor: Any):
+    """The executor of the ensemble runs: ``executor`` if given; Dask for ``--scheduler``; this
+    process for ``--workers 1``; else ``--workers`` local processes."""
+    from ...runs.executors import DaskExecutor, LocalExecutor, SerialExecutor
+
+    if executor is not None:
+        return executor
+    if config.scheduler:
+        return DaskExecutor(config.scheduler, workers=config.workers)
+    return SerialExecutor() if config.workers <= 1 else LocalExecutor(config.workers)
+
+
+def _ensemble(config: Config, settings: list[dict], out: dict, checkpoint: Callable[[dict], None],
+              log: Callable[[str], None], executor: Any = None) -> dict[str, list[dict]] | None:
+    """(a) The ensembles, in rounds of paired seeds: ``config.seeds`` first, then doubling up to
+    ``config.max_seeds``. After each round every (layout, candidate) pair gets its equivalence
+    verdict on the seeds it has; a decided pair stops (a candidate *different* in one layout stops
+    everywhere: it is not equivalent overall), the undecided ones and the reference go on with the
+    next round's seeds. Every run is a row of the study's :class:`~evacgym.runs.store.ResultStore`
+    (``config.store``: one SQLite transaction per run), so a stopped study loses at most the runs in
+    flight and a rerun simulates only what is missing (the rounds replay from the stored rows, so
+    the verdicts are the same). Fills ``out``; returns the per-layout summaries, or ``None`` when
+    the first round has no complete pair."""
+    from ...runs.store import ResultStore
+    from ...runs.sweep import run_sweep
+
     layouts = list(config.layouts)
     lkeys = [layout_key(lay) for lay in layouts]
-    cfgs = {lk: {**lay, **base} for lk, lay in zip(lkeys, layouts)}
-    runs: dict[str, dict[str, list]] = {lk: {k: list(v) for k, v in previous.get("ensemble_runs", {}).get(lk, {}).items()}
-                                        for lk in lkeys}
-    out["ensemble_runs"] = runs
-    have = {(lk, k, r["seed"]) for lk in lkeys for k, rs in runs[lk].items() for r in rs}
-    todo = [(lk, st, seed) for seed in range(config.seeds) for st in settings for lk in lkeys
-            if (lk, _key(st), seed) not in have]
+    ref_key = _key(REFERENCE)
+    seed_list = list(range(config.first_seed, config.first_seed + config.max_seeds))
+    # seeds each (layout, setting) pair is planned for; the reference follows the largest
+    planned = {(lk, _key(st)): config.seeds for lk in lkeys for st in settings}
+    active = {(lk, _key(st)) for lk in lkeys for st in settings if _key(st) != ref_key}
+    by_key = {_key(st): st for st in settings}
+    ex = _executor(config, executor)
     t0 = time.perf_counter()
+    rounds: list[dict] = []
+    out["rounds"] = rounds
+    per_layout: dict[str, list[dict]] = {}
     last = [time.perf_counter()]
-    done = [0]
 
-    def keep(lk: str, st: dict, r: dict) -> None:
-        runs[lk].setdefault(_key(st), []).append(r)
-        runs[lk][_key(st)].sort(key=lambda q: q["seed"])
-        done[0] += 1
-        if time.perf_counter() - last[0] > 30 or done[0] == len(todo):
+    def progress(done: int, total: int) -> None:
+        if time.perf_counter() - last[0] > 30 or done == total:
             last[0] = time.perf_counter()
+            log(f"  {done}/{total} runs ({time.perf_counter() - t0:.0f} s, load {os.getloadavg()[0]:.1f})")
+
+    with ResultStore(config.store, allow_mixed=True) as store:
+        n = config.seeds
+        while True:
+            for lk in lkeys:
+                planned[(lk, ref_key)] = max([planned[(lk, k)] for (l2, k) in planned if l2 == lk])
+            tasks, where = [], {}
+            for lay, lk in zip(layouts, lkeys):
+                for st in settings:
+                    for seed in seed_list[:planned[(lk, _key(st))]]:
+                        t = _task(config, lay, st, seed)
+                        tasks.append(t)
+                        where[t.key] = (lk, _key(st))
+            have = store.done_keys()
+            todo = sum(1 for t in tasks if t.key not in have)
+            log(f"round {len(rounds) + 1}: up to {n} paired seeds, {len(tasks)} runs, {todo} to simulate "
+                f"({len(tasks) - todo} in {config.store})")
+            rep = run_sweep(tasks, store, ex, progress=progress, desc="accuracy") if todo else None
+            if rep is not None and rep.failed:
+                raise RuntimeError(f"accuracy: {rep.failed} runs could not be run ({rep.failures[0][1][:200]}); "
+                                   "rerun the same command to retry them")
+            keys = set(where)
+            runs: dict[str, dict[str, list]] = {lk: {} for lk in lkeys}
+            for row in store.rows():
+                if row["key"] in keys:
+                    lk, k = where[row["key"]]
+                    runs[lk].setdefault(k, []).append(_run_of(row))
+            for lk in lkeys:
+                for k in runs[lk]:
+                    runs[lk][k].sort(key=lambda q: q["seed"])
+            if any(not runs[lk].get(ref_key) for lk in lkeys):
+                log("no reference run yet")
+                return None
+            per_layout = {lk: summarise_ensemble([by_key[k] for k in by_key if k in runs[lk]], runs[lk], ref_key,
+                                                 config.tolerance, bands=config.bands) for lk in lkeys}
+            decided = []
+            for lk in lkeys:
+                for r in per_layout[lk]:
+                    if (lk, r["key"]) in active and r["verdict"] != "undecided":
+                        decided.append((lk, r["key"], r["verdict"]))
+            for lk, k, v in decided:
+                active.discard((lk, k))
+                if v == "different":  # not equivalent overall: no more seeds for it anywhere
+                    active -= {(l2, k) for l2 in lkeys}
+            rounds.append({"seeds": n, "runs": len(tasks), "simulated": rep.ran if rep else 0,
+                           "decided": [f"{lk}: {_label(by_key[k])} {v}" for lk, k, v in decided],
+                           "undecided": sorted(f"{lk}: {_label(by_key[k])}" for lk, k in active)})
+            out["ensemble_runs"] = runs
             checkpoint(out)
-            log(f"  {done[0]}/{len(todo)} runs ({time.perf_counter() - t0:.0f} s, up to seed {r['seed']}, "
-                f"load {os.getloadavg()[0]:.1f})")
-
-    if todo:
-        log(f"{len(todo)} runs to do ({len(have)} reused)")
-    if config.workers <= 1:
-        for lk, st, seed in todo:
-            keep(lk, st, _ensemble_run((cfgs[lk], st, seed)))
-    elif todo:
-        import multiprocessing as mp
-        from concurrent.futures import as_completed
-
-        with ProcessPoolExecutor(config.workers, mp_context=mp.get_context("fork")) as ex:
-            futs = {ex.submit(_ensemble_run, (cfgs[lk], st, seed)): (lk, st) for lk, st, seed in todo}
-            for f in as_completed(futs):
-                keep(*futs[f], f.result())
-    have = {(lk, k, r["seed"]) for lk in lkeys for k, rs in runs[lk].items() for r in rs}
-    complete = [sd for sd in range(config.seeds) if all((lk, _key(st), sd) in have for lk in lkeys for st in settings)]
-    out["seeds_complete"] = len(complete)
-    if len(complete) < config.seeds:
-        log(f"PARTIAL: {len(complete)} of {config.seeds} seeds complete in every setting and layout; "
-            "the tables use those (rerun with --resume to finish)")
-    if not complete:
-        log("no seed complete yet")
-        return None
-    cset = set(complete)
-    runs_c = {lk: {k: [r for r in rs if r["seed"] in cset] for k, rs in runs[lk].items()} for lk in lkeys}
-    per_layout = {lk: summarise_ensemble(settings, runs_c[lk], _key(REFERENCE), config.tolerance) for lk in lkeys}
+            if not active or n >= config.max_seeds:
+                break
+            n = min(config.max_seeds, 2 * n)
+            for pair in active:
+                planned[pair] = n
+    out["store"] = str(config.store)
+    out["seeds_complete"] = min(planned[(lk, ref_key)] for lk in lkeys)
     out["ensemble"] = per_layout
     tot = overall(settings, per_layout)
     out["overall"] = tot
-    log(f"\nensemble: {len(complete)} paired seeds per layout, v_d = {config.vd:g}, N = {config.n}; paired difference "
-        f"to VV 1e-4 ± 95 % CI (* = not accurate: CI excludes 0 and exceeds {config.tolerance:.0%} of the "
-        f"reference); Mag-st = million agent-steps per run; max step = largest one-step displacement [m]")
+    log(f"\nensemble: up to {out['seeds_complete']} paired seeds per layout, v_d = {config.vd:g}, N = {config.n}"
+        f"{', reading ' + config.reading if config.reading else ''}; paired difference to VV 1e-4 ± 95 % CI; "
+        f"verdict: equivalent = the whole CI inside the band ({_bands_text(config.bands)}), different = the whole "
+        "CI outside it (marked *), undecided (?) otherwise; Mag-st = million agent-steps per run; "
+        "max step = largest one-step displacement [m]")
     for lk in lkeys:
         for line in layout_table_lines(lk, per_layout[lk]):
             log(line)
     ref_wall = tot[0]["wall_s_per_run"]
-    log(f"\n{'setting':<16}{'wall/run':>9}{'speed-up':>9}{'max step':>9}  accurate in every layout")
+    log(f"\n{'setting':<16}{'wall/run':>9}{'speed-up':>9}{'max step':>9}  verdict over every layout")
     for r in tot:
         log(f"{r['label']:<16}{_fmt(r['wall_s_per_run']):>9}{_fmt(ref_wall / r['wall_s_per_run']):>9}"
-            f"{_fmt(r['max_step_m']):>9}  {'yes' if r['accurate'] else 'no ' + json.dumps(r['fails_in'])}")
+            f"{_fmt(r['max_step_m']):>9}  {r['verdict']}"
+            + ("" if r["verdict"] == "equivalent" else " " + json.dumps(r["verdict_in"])))
     # the default must also pass the engine's per-run step check (else its every run says validated: false)
     from ...sfm.validation import max_step_bound
 
     for r in tot:
         r["step_check"] = bool(r["max_step_m"] <= max_step_bound())
-    good = [r for r in tot if r["accurate"] and r["step_check"] and np.isfinite(r["wall_s_per_run"])]
     default = config.default
-    if good:
-        best = min(good, key=lambda r: r["wall_s_per_run"])
-        out["fastest_accurate"] = {k: best[k] for k in ("integrator", "dt", "cutoff", "key", "wall_s_per_run",
-                                                        "agent_steps_per_run", "max_step_m")}
-        out["default_is_fastest_accurate"] = best["key"] == _key(default)
-        log(f"fastest accurate setting: {best['label']} ({_fmt(best['wall_s_per_run'])} s per run, "
-            f"{_fmt(ref_wall / best['wall_s_per_run'])}x the reference); engine default "
-            f"{_label(default)} is {'the fastest accurate' if out['default_is_fastest_accurate'] else 'NOT the fastest accurate'}")
+    for crit, name in (("verdict", "equivalent"), ("accurate", "accurate")):
+        good = [r for r in tot if (r[crit] == "equivalent" if crit == "verdict" else r[crit]) and r["step_check"]
+                and np.isfinite(r["wall_s_per_run"])]
+        if good:
+            best = min(good, key=lambda r: r["wall_s_per_run"])
+            out[f"fastest_{name}"] = {k: best[k] for k in ("integrator", "dt", "cutoff", "key", "wall_s_per_run",
+                                                           "agent_steps_per_run", "max_step_m")}
+            out[f"default_is_fastest_{name}"] = best["key"] == _key(default)
+        else:
+            out[f"fastest_{name}"] = None
+            out[f"default_is_fastest_{name}"] = False
+    best = out["fastest_equivalent"]
+    if best:
+        log(f"fastest equivalent setting: {_label(best)} ({_fmt(best['wall_s_per_run'])} s per run); engine default "
+            f"{_label(default)} is {'the fastest equivalent' if out['default_is_fastest_equivalent'] else 'NOT the fastest equivalent'}")
     else:
-        out["fastest_accurate"] = None
-        out["default_is_fastest_accurate"] = False
-        log("no candidate is accurate in every layout")
+        log("no candidate is shown equivalent in every layout")
     return per_layout
+
+
+def _bands_text(bands: dict[str, tuple[str, float]]) -> str:
+    return ", ".join(f"{METRIC_LABELS[m].split(' ')[0]} ±{100 * x:g} %" if kind == "rel" else
+                     f"{METRIC_LABELS[m].split(' ')[0]} ±{x:g}" for m, (kind, x) in bands.items())
 
 
 def _trajectories(config: Config, settings: list[dict], previous: dict, log: Callable[[str], None]) -> dict:
@@ -914,10 +1115,12 @@ def run_study(config: Config, executor: Any = None, *, checkpoint: Callable[[dic
               log: Callable[[str], None] | None = _print) -> Result:
     """Run the work–precision study of ``config`` and return its :class:`Result`.
 
-    The runs go to ``config.workers`` forked processes (``executor`` is not used: each task is a
-    plain :func:`evacgym.sfm.simulate` call, not a sweep task). Nothing is written here:
-    ``checkpoint(data)`` is called with the JSON content so far every ~30 s of the ensemble and at
-    its end (the CLI writes it to ``--out`` so that ``--resume`` can continue a stopped study);
+    The ensemble runs are sweep tasks (:func:`evacgym.runs.sweep.run_task`) on ``executor`` (any of
+    :mod:`evacgym.runs.executors`; default: this process for ``config.workers == 1``, else that many
+    local processes, or Dask for ``config.scheduler``), stored in ``config.store`` as they finish; the
+    trajectory part runs in ``config.workers`` forked processes. Nothing else is written here:
+    ``checkpoint(data)`` is called with the JSON content after every round of the ensemble (the CLI
+    writes it to ``--out``);
     ``log(line)`` receives the progress lines and tables (default: printed; ``None``: silent).
     """
     log = log or (lambda line: None)
@@ -927,15 +1130,20 @@ def run_study(config: Config, executor: Any = None, *, checkpoint: Callable[[dic
         preflight(settings, list(config.layouts), config.base)
     previous = _load_previous(config, log)
     uniq = config.unique_candidates
-    out = {"config": {**config.base, "seeds": config.seeds, "tolerance": config.tolerance,
-                      "layouts": [layout_key(lay) for lay in config.layouts]},
+    out = {"config": {**config.base, "seeds": config.seeds, "max_seeds": config.max_seeds,
+                      "first_seed": config.first_seed, "bands": {m: list(b) for m, b in config.bands.items()},
+                      "tolerance": config.tolerance, "layouts": [layout_key(lay) for lay in config.layouts]},
            "reference": REFERENCE, "default": config.default, "candidates": [_key(c) for c in uniq],
            "machine": os.uname().nodename, "cpus": os.cpu_count(), "load_avg_start": os.getloadavg(),
-           "criterion": f"no failure, and for every metric the paired difference's 95 % CI contains 0 or lies "
-                        f"within {config.tolerance:.0%} of the reference mean, in every layout"}
+           "criterion": f"equivalence: no failure, and for every metric the whole 95 % CI of the paired difference "
+                        f"inside the band ({_bands_text(config.bands)}), in every layout; different: a failure or "
+                        f"a CI entirely outside the band in some layout; undecided otherwise (seeds in rounds from "
+                        f"{config.seeds}, doubling, up to {config.max_seeds})",
+           "old_criterion": f"'accurate': no failure, and for every metric the CI contains 0 or lies within "
+                            f"{config.tolerance:.0%} of the reference mean, in every layout (reported only)"}
     per_layout: dict[str, list[dict]] = {}
     if not config.skip_ensemble:
-        got = _ensemble(config, settings, previous, out, checkpoint, log)
+        got = _ensemble(config, settings, out, checkpoint, log, executor)
         if got is None:
             return Result(out, {}, stopped=True)
         per_layout = got
@@ -948,12 +1156,15 @@ def run_study(config: Config, executor: Any = None, *, checkpoint: Callable[[dic
 
 def write(result: Result, out: str | Path, plot: str | Path | None = None, *, tolerance: float | None = None) -> list[Path]:
     """Write ``result``'s JSON to ``out`` and, when there are ensemble summaries and ``plot`` is
-    given, the work–precision figure (dashed line at ``tolerance``, default the study's); every
+    given, the work–precision figure (dashed line at ``tolerance``, default the flow's relative
+    band, else the old criterion's tolerance); every
     file atomically. Returns the paths written."""
     _atomic_json(str(out), result.data)
     paths = [Path(out)]
     if plot and result.per_layout:
-        tol = result.data["config"]["tolerance"] if tolerance is None else tolerance
+        band = result.data["config"].get("bands", {}).get("flow")
+        tol = (band[1] if band and band[0] == "rel" else result.data["config"]["tolerance"]) if tolerance is None \
+            else tolerance
         _plot(str(plot), result.per_layout, tol)
         paths.append(Path(plot))
     return paths
