@@ -89,10 +89,17 @@ def test_a_store_from_main_migrates_in_place_and_is_reproduced_row_for_row(tmp_p
     with ResultStore(new, readonly=True) as st:
         fresh = {r["key"]: r for r in st.rows()}
     assert fresh.keys() == migrated.keys()
-    skip = {"engine_source"}  # the engine's source hash changes with any edit; the numbers must not
+    # the engine's source hash changes with any edit; the numbers must not. The validation label
+    # changed meaning (scheme 2: N = 20 is outside the validated domain): old rows keep their label.
+    skip = {"engine_source", "validated", "validation", "validation_scheme", "summary"}
+    label = ("validated", "validation")
     for k, r in fresh.items():
         assert {c: r[c] for c in DETERMINISTIC_COLUMNS if c not in skip} == \
                {c: migrated[k][c] for c in DETERMINISTIC_COLUMNS if c not in skip}, k
+        new_s, old_s = json.loads(r["summary"]), json.loads(migrated[k]["summary"])
+        assert {x: v for x, v in new_s.items() if x not in label} == {x: v for x, v in old_s.items() if x not in label}
+        assert migrated[k]["validation_scheme"] is None and r["validation_scheme"] == 2
+        assert (migrated[k]["validation"], r["validation"]) in {("ok", "extrapolated")} or not r["validated"]
 
 
 def _strip(x):

@@ -256,7 +256,7 @@ def test_rows_carry_the_accuracy_guard_and_old_stores_gain_its_columns(tmp_path)
     from evacgym.runs.store import COLUMNS, ResultStore
     from evacgym.runs.sweep import Task, run_task
 
-    good = run_task(Task(layout="none", d=None, w=4.0, v_d=6.0, n_agents=10, seed=1, dt=1e-3, time_limit=2.0))
+    good = run_task(Task(layout="none", d=None, w=4.0, v_d=6.0, n_agents=200, seed=1, dt=1e-3, time_limit=2.0))
     coarse = run_task(Task(layout="none", d=None, w=4.0, v_d=6.0, n_agents=10, seed=1, dt=1e-2, time_limit=2.0))
     assert good["validated"] is True and good["max_step_m"] > 0
     assert coarse["validated"] is False and coarse["validation"]
@@ -270,3 +270,4 @@ def test_rows_carry_the_accuracy_guard_and_old_stores_gain_its_columns(tmp_path)
         st.put(good)
         (row,) = st.rows()
     assert row["validated"] is True and row["max_step_m"] == good["max_step_m"]
+    assert row["validation_scheme"] == 2  # stamped by the store: "ok" includes the domain check

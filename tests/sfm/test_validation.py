@@ -57,7 +57,9 @@ def test_result_says_validated_or_not():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", val.AccuracyWarning)
         coarse = simulate(Scenario(layout="none", n_agents=40), seed=1, dt=1e-2, integrator="split", time_limit=60)
-    good = simulate(Scenario(layout="none", n_agents=40), seed=1, time_limit=60)
+    good = simulate(Scenario(layout="none", n_agents=200), seed=1, time_limit=3)  # inside the validated domain
+    small = simulate(Scenario(layout="none", n_agents=40), seed=1, time_limit=3)  # N = 40: outside it
+    assert not small.validated and small.summary()["validation"] == "extrapolated"
     for r in (coarse, good):
         s = r.summary()
         assert {"validated", "max_step_m", "validation"} <= set(s)
