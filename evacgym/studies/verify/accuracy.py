@@ -260,8 +260,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=bounded_int(1, 10000), default=30,
                    help="paired seeds per layout in the first round (default 30); undecided settings go on "
                         "in rounds of twice as many seeds up to --max-seeds")
-    p.add_argument("--max-seeds", type=bounded_int(1, 10000), default=400,
-                   help="most paired seeds per layout (default 400); a setting still undecided there stays undecided")
+    p.add_argument("--max-seeds", type=bounded_int(1, 10000), default=None,
+                   help="most paired seeds per layout (default: --seeds, one round; the full study: 400); a setting "
+                        "still undecided there stays undecided")
     p.add_argument("--first-seed", type=bounded_int(0, 10**8), default=0,
                    help="first seed of the paired seeds (default 0; e.g. 300 for seeds no earlier study used)")
     p.add_argument("--bands", type=parse_bands, default=parse_bands(DEFAULT_BANDS),
@@ -747,7 +748,7 @@ class Config:
     n: int = 200
     seeds: int = 30
     tolerance: float = 0.02
-    max_seeds: int = 400
+    max_seeds: int | None = None
     first_seed: int = 0
     bands: dict = field(default_factory=lambda: dict(_DEFAULT_BANDS))
     scheduler: str | None = None
@@ -780,6 +781,8 @@ class Config:
         real("--vd", self.vd, 0.0, 20.0, low_open=True, unit="m/s")
         integer("--n", self.n, 2, 100000)
         integer("--seeds", self.seeds, 1, 10000)
+        if self.max_seeds is None:
+            set_("max_seeds", self.seeds)
         integer("--max-seeds", self.max_seeds, 1, 10000)
         if self.max_seeds < self.seeds:
             raise ValueError(f"--max-seeds must be >= --seeds ({self.seeds}), got {self.max_seeds}")
