@@ -23,7 +23,7 @@ def test_bench_tiny(tmp_path):
     assert (tts["paper"]["integrator"], tts["paper"]["dt"]) == ("velocity_verlet", 1e-4)
     for r in (tts["default"], tts["paper"]):
         assert r["finished"] and r["wall_s"] > 0 and r["agent_steps"] > 0 and r["ns_per_agent_step"] > 0
-        assert r["validated"]
+        assert not r["validated"]  # N = 30 lies outside the validated domain (N = 200): extrapolated
     assert tts["speedup"] > 0 and len(tts["load_avg"]) == 3
     assert [r["n"] for r in data["sizes"]] == [200, 400]
     for r in data["sizes"]:

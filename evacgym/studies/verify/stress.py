@@ -193,7 +193,7 @@ def _run_case(name: str, expect: str, build, duration: float) -> dict:
     import warnings
 
     from ...sfm import SimulationError
-    from ...sfm.validation import AccuracyWarning, check_run, max_step_bound
+    from ...sfm.validation import AccuracyWarning, check_run, family_of, max_step_bound, run_reading
 
     t0 = time.perf_counter()
     row = {"case": name, "expect": expect}
@@ -232,7 +232,13 @@ def _run_case(name: str, expect: str, build, duration: float) -> dict:
     except SimulationError as exc:
         row.update(outcome="error", kind=exc.kind, detail=str(exc)[:200], t_error=exc.time)
     max_step = sim.stats()["max_step_m"]
-    validated, why = check_run(sim.integrator, sim.dt, sim.params.social_cutoff, max_step, sim.params.B)
+    # the run's domain, as evacgym.sfm.simulate.Evacuation gives it (stress cases keep uniform initial speeds)
+    reading = run_reading(sim.reading, sim.params, sim.removal_distance,
+                          sim.reading.initial_speed if sim.reading is not None else "uniform",
+                          sim.layout.placement if sim.layout.d is not None else None)
+    validated, why = check_run(sim.integrator, sim.dt, sim.params.social_cutoff, max_step, sim.params.B,
+                               mts=sim.far_every, reading=reading, family=family_of(sim.layout),
+                               n_agents=sim.n_agents, v_d=sim.params.v_d)
     row.update(max_step_m=max_step, step_bound_m=max_step_bound(sim.params.B), step_check=max_step <= max_step_bound(
         sim.params.B), validated=validated and row["outcome"] == "physical", validation=why)
     row["wall_s"] = time.perf_counter() - t0
