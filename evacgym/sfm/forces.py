@@ -35,15 +35,131 @@ functions. To add a term, write it here as an ``inline="always"`` function and a
 from __future__ import annotations
 
 import math
+import struct
+from decimal import Decimal, localcontext
 
+import llvmlite.ir as _ir
 import numba as nb
+import numpy as np
+from numba import types as _types
+from numba.extending import intrinsic as _intrinsic
 
 from .neighbours import cell_of
 
-__all__ = ["desire", "social", "body", "sliding", "wall_sliding", "coulomb_cap", "sliding_decay", "wall_propagator",
+__all__ = ["SOCIAL_EXPS", "exp_inline", "exp_table", "social_exp", "desire", "social", "body", "sliding", "wall_sliding", "coulomb_cap", "sliding_decay", "wall_propagator",
            "near_weight", "pair_kernel", "wall_pass", "closest_on_segment"]
 
 _INLINE = dict(cache=True, error_model="numpy", inline="always")
+
+
+# ------------------------------------------------------------------------- exponentials
+#: ``social_exp`` settings (``Numerics``): how ``e^{g/B}`` is evaluated, by code.
+SOCIAL_EXPS = ("libm", "inline", "table")
+
+
+@_intrinsic
+def _fma(typingctx, a, b, c):
+    """``a b + c`` rounded once (LLVM ``llvm.fma.f64``; one instruction on CPUs with FMA)."""
+    def codegen(context, builder, signature, args):
+        d = _ir.DoubleType()
+        return builder.call(builder.module.declare_intrinsic("llvm.fma", [d], _ir.FunctionType(d, [d, d, d])), args)
+    return _types.float64(_types.float64, _types.float64, _types.float64), codegen
+
+
+@_intrinsic
+def _bits(typingctx, a):
+    """The IEEE bits of a double as a uint64."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], _ir.IntType(64))
+    return _types.uint64(_types.float64), codegen
+
+
+@_intrinsic
+def _from_bits(typingctx, a):
+    """The double of IEEE bits (uint64)."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], _ir.DoubleType())
+    return _types.float64(_types.uint64), codegen
+
+
+_EXP_BITS = 7
+_EXP_N = 1 << _EXP_BITS
+
+
+def _exp_table() -> np.ndarray:
+    """``2^(k/N) ≈ H_k (1 + T_k)``, ``k < N = 128``: ``[bits(T_k), bits(H_k) − (k << 52)/N]`` for each
+    ``k`` (the table of the ARM optimized-routines / glibc ``exp``, computed here in 60-digit
+    decimal arithmetic; ``H_k`` and ``T_k`` correctly rounded)."""
+    out = np.zeros(2 * _EXP_N, dtype=np.uint64)
+    u = lambda d: struct.unpack("<Q", struct.pack("<d", d))[0]  # noqa: E731
+    with localcontext() as ctx:
+        ctx.prec = 60
+        ln2 = Decimal(2).ln()
+        for k in range(_EXP_N):
+            e = (ln2 * k / _EXP_N).exp()
+            h = float(e)
+            out[2 * k] = u(float((e - Decimal(h)) / Decimal(h)))
+            out[2 * k + 1] = (u(h) - ((k << 52) // _EXP_N)) % (1 << 64)
+    return out
+
+
+_EXP_TAB = _exp_table()
+_INV_LN2_N = float.fromhex("0x1.71547652b82fep0") * _EXP_N
+_NEG_LN2_HI_N = float.fromhex("-0x1.62e42fefa0000p-8")
+_NEG_LN2_LO_N = float.fromhex("-0x1.cf79abc9e3b3ap-47")
+_SHIFT = float.fromhex("0x1.8p52")
+_C2 = float.fromhex("0x1.ffffffffffdbdp-2")
+_C3 = float.fromhex("0x1.555555555543cp-3")
+_C4 = float.fromhex("0x1.55555cf172b91p-5")
+_C5 = float.fromhex("0x1.1111167a4d017p-7")
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def exp_inline(x):
+    """``e^x`` by the algorithm of glibc's (ARM optimized-routines) ``exp`` with fused multiply-adds,
+    inlined into the caller (no library call): ``x = k ln2/128 + r``, ``e^x = 2^(k/128) e^r``, a
+    128-entry table and a degree-5 polynomial in ``r``; error ≤ 0.51 ulp. On x86-64 glibc with FMA
+    (the ``__exp_fma`` variant) it gives the same bits as ``math.exp`` (tested on millions of
+    arguments, tests/sfm/test_pair_speed_options.py). ``|x| ≥ 512`` and NaN go to ``math.exp``."""
+    if not abs(x) < 512.0:
+        return math.exp(x)
+    kd = _fma(_INV_LN2_N, x, _SHIFT)
+    ki = _bits(kd)
+    kd -= _SHIFT
+    r = _fma(kd, _NEG_LN2_LO_N, _fma(kd, _NEG_LN2_HI_N, x))
+    idx = 2 * (ki % _EXP_N)
+    tail = _from_bits(_EXP_TAB[idx])
+    scale = _from_bits(_EXP_TAB[idx + 1] + (ki << (52 - _EXP_BITS)))
+    r2 = r * r
+    tmp = _fma(r2 * r2, _fma(r, _C5, _C4), _fma(r2, _fma(r, _C3, _C2), tail + r))
+    return _fma(scale, tmp, scale)
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def exp_table(x):
+    """A cheaper ``e^x``: the table and two-part reduction of :func:`exp_inline`, without the
+    table's correction term and with a degree-3 polynomial in ``|r| ≤ ln2/256``: relative error
+    ≤ ``r⁴/24`` ≈ 2.4e-12 against ``math.exp`` (measured:
+    tests/sfm/test_pair_speed_options.py). ``|x| ≥ 512`` and NaN go to ``math.exp``."""
+    if not abs(x) < 512.0:
+        return math.exp(x)
+    kd = _fma(_INV_LN2_N, x, _SHIFT)
+    ki = _bits(kd)
+    kd -= _SHIFT
+    r = _fma(kd, _NEG_LN2_LO_N, _fma(kd, _NEG_LN2_HI_N, x))
+    scale = _from_bits(_EXP_TAB[2 * (ki % _EXP_N) + 1] + (ki << (52 - _EXP_BITS)))
+    return _fma(scale, _fma(r * r, _fma(r, 1.0 / 6.0, 0.5), r), scale)
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def social_exp(u, how):
+    """``e^u`` for the social force by ``Numerics.social_exp`` code ``how`` (:data:`SOCIAL_EXPS`):
+    0 ``math.exp`` (the platform's libm), 1 :func:`exp_inline`, 2 :func:`exp_table`."""
+    if how == 1:
+        return exp_inline(u)
+    if how == 2:
+        return exp_table(u)
+    return math.exp(u)
 
 
 # ----------------------------------------------------------------------------------- terms
@@ -54,10 +170,10 @@ def desire(v_des, ex, ey, vx, vy, m_tau):
 
 
 @nb.njit(**_INLINE)
-def social(g, A, inv_b):
+def social(g, A, inv_b, how=0):
     """Eq. 3: magnitude of the social force ``A e^{g/B}`` [N] along ``n``; ``g = R_ij − r_ij`` [m],
-    ``inv_b = 1/B`` [1/m]."""
-    return A * math.exp(g * inv_b)
+    ``inv_b = 1/B`` [1/m]; ``how``: how the exponential is evaluated (:func:`social_exp`)."""
+    return A * social_exp(g * inv_b, how)
 
 
 @nb.njit(**_INLINE)
@@ -146,7 +262,7 @@ def closest_on_segment(px, py, x0, y0, x1, y1):
 
 # ------------------------------------------------------------------------------ composed
 @nb.njit(**_INLINE)
-def pair_kernel(dx, dy, r2, rij, dvx, dvy, A, inv_b, kn, kt, mode, mu=-1.0):
+def pair_kernel(dx, dy, r2, rij, dvx, dvy, A, inv_b, kn, kt, mode, mu=-1.0, how=0):
     """Force on ``i`` from ``j`` (``(dx, dy) = x_i − x_j``, ``r2 = |x_i − x_j|²`` [m²],
     ``(dvx, dvy) = v_j − v_i`` [m/s]) and the contact data.
 
@@ -154,13 +270,14 @@ def pair_kernel(dx, dy, r2, rij, dvx, dvy, A, inv_b, kn, kt, mode, mu=-1.0):
     without contact) and the tangent ``t``. Mode 0 includes the sliding friction (Eq. 4, first
     term) in the force; mode 1 does not (the split integrator integrates it exactly). ``mu >= 0``
     caps the sliding friction at ``μ |f_n|`` (:func:`coulomb_cap`, mode 0); ``mu < 0``: no cap.
+    ``how`` picks the exponential of the social force (:func:`social_exp`; 0: ``math.exp``).
     """
     r = math.sqrt(r2)
     inv = 1.0 / r
     nx = dx * inv
     ny = dy * inv
     g = rij - r
-    fn = social(g, A, inv_b)
+    fn = social(g, A, inv_b, how)
     fx = 0.0
     fy = 0.0
     if g > 0.0:
@@ -199,6 +316,7 @@ def wall_pass(i, xi, yi, vxi, vyi, ri, geometry, settings, wall_side, k_eval, mo
     kw_panel = settings.kappa_w_panel
     ends = settings.wall_ends
     mu = settings.coulomb_mu
+    how = settings.social_exp
     groups = geometry.wall_group
     cut = settings.cutoff
     walls = geometry.walls
@@ -256,7 +374,7 @@ def wall_pass(i, xi, yi, vxi, vyi, ri, geometry, settings, wall_side, k_eval, mo
             nxw = side * lnx
             nyw = side * lny
         g = ri - r
-        fn = social(g, A, inv_b)
+        fn = social(g, A, inv_b, how)
         if g > 0.0:
             fn += body(g, kn)
             grp = groups[w]

@@ -52,7 +52,7 @@ from .forces import desire, near_weight, pair_kernel, sliding_decay, wall_pass, 
 from .floor_field import field_direction
 from .routing import FIELD_RULE, desired_direction
 from .state import FAULT_NONE, FAULT_NONFINITE, FAULT_OVERLAP, FAULT_SPEED, FAULT_WALL
-from .verlet_list import build_half_list, sort_by_cell
+from .verlet_list import build_half_list, sort_by_cell, split_far_list
 
 __all__ = ["INTEGRATORS", "integrator_code", "compute_forces", "rebuild", "refresh", "dissipate", "advance"]
 
@@ -150,6 +150,7 @@ def pairs_serial(n, agents, scratch, settings, tally):
     kn = settings.k_n
     kt = settings.kappa_t
     mu = settings.coulomb_mu
+    how = settings.social_exp
     mts = settings.far_every > 1
     cut = settings.far_gap1 if mts else settings.cutoff
     g0 = settings.far_gap0
@@ -191,7 +192,8 @@ def pairs_serial(n, agents, scratch, settings, tally):
             r2 = dx * dx + dy * dy
             if r2 >= rc * rc or r2 == 0.0:
                 continue
-            gx, gy, g, tx, ty = pair_kernel(dx, dy, r2, rij, vx[j] - vxi, vy[j] - vyi, A, inv_b, kn, kt, mode, mu)
+            gx, gy, g, tx, ty = pair_kernel(dx, dy, r2, rij, vx[j] - vxi, vy[j] - vyi, A, inv_b, kn, kt, mode, mu,
+                                            how)
             if mts and -g > g0:  # part of this social force is far (see pairs_far)
                 wn = near_weight(-g, g0, g1)
                 gx *= wn
@@ -231,6 +233,7 @@ def _pair_forces_parallel(n, agents, scratch, settings):
     kn = settings.k_n
     kt = settings.kappa_t
     mu = settings.coulomb_mu
+    how = settings.social_exp
     mts = settings.far_every > 1
     cut = settings.far_gap1 if mts else settings.cutoff
     g0 = settings.far_gap0
@@ -261,7 +264,8 @@ def _pair_forces_parallel(n, agents, scratch, settings):
             if r2 >= rc * rc or r2 == 0.0:
                 pc[k] = -math.inf  # no interaction
                 continue
-            gx, gy, g, tx, ty = pair_kernel(dx, dy, r2, rij, vx[j] - vxi, vy[j] - vyi, A, inv_b, kn, kt, mode, mu)
+            gx, gy, g, tx, ty = pair_kernel(dx, dy, r2, rij, vx[j] - vxi, vy[j] - vyi, A, inv_b, kn, kt, mode, mu,
+                                            how)
             if mts and -g > g0:
                 wn = near_weight(-g, g0, g1)
                 gx *= wn
@@ -350,8 +354,12 @@ def pairs_far(n, agents, scratch, settings):
     ``far_gap0`` have none) of slots ``0..n-1`` into ``scratch.ffx, ffy`` [N], by Newton's third
     law in increasing pair order. The step loop applies it as a kick of ``far_every · dt`` every
     ``far_every`` steps; every step's pair forces carry only the near part ``w f_s`` (and all contact
-    forces). Far pairs are never in contact, so this part is conservative and smooth."""
+    forces). Far pairs are never in contact, so this part is conservative and smooth.
+
+    With ``settings.far_list`` it walks the far list (:func:`.verlet_list.split_far_list`) instead
+    of the whole half list: the same pairs contribute, in the same order (same bits)."""
     A = settings.A
+    how = settings.social_exp
     inv_b = 1.0 / settings.B
     cut = settings.cutoff
     g0 = settings.far_gap0
@@ -359,8 +367,12 @@ def pairs_far(n, agents, scratch, settings):
     x = agents.x
     y = agents.y
     rad = agents.rad
-    nb_start = scratch.nb_start
-    nb_j = scratch.nb_j
+    if settings.far_list:
+        nb_start = scratch.far_start
+        nb_j = scratch.far_j
+    else:
+        nb_start = scratch.nb_start
+        nb_j = scratch.nb_j
     ffx = scratch.ffx
     ffy = scratch.ffy
     for i in range(n):
@@ -382,7 +394,7 @@ def pairs_far(n, agents, scratch, settings):
             r2 = dx * dx + dy * dy
             if r2 >= rc * rc or r2 <= lo * lo:
                 continue
-            gx, gy, g, tx, ty = pair_kernel(dx, dy, r2, rij, 0.0, 0.0, A, inv_b, 0.0, 0.0, 1)
+            gx, gy, g, tx, ty = pair_kernel(dx, dy, r2, rij, 0.0, 0.0, A, inv_b, 0.0, 0.0, 1, -1.0, how)
             wf = 1.0 - near_weight(-g, g0, g1)
             gx *= wf
             gy *= wf
@@ -422,11 +434,15 @@ def compute_forces(n, agents, control, geometry, scratch, settings, tally, k_eva
 
 @nb.njit(**_JIT)
 def rebuild(n, agents, geometry, scratch, settings, tally, reorder):
-    """Rebuild the half list (after sorting slots by cell if ``reorder``); counts the build.
-    Returns the number of pairs (above ``len(scratch.nb_j)``: grow and call again)."""
+    """Rebuild the half list (after sorting slots by cell if ``reorder``; split into a near and a
+    far list with ``settings.far_list``); counts the build. Returns the number of pairs of the
+    whole half list (above ``len(scratch.nb_j)``: grow and call again); ``tally.pairs`` counts
+    them too (the near list may be shorter)."""
     if reorder and n > 1:
         sort_by_cell(n, agents, geometry, scratch)
     p = build_half_list(n, agents, geometry, scratch, settings.cutoff + settings.skin)
+    if settings.far_list and p <= scratch.nb_j.shape[0]:
+        split_far_list(n, agents, scratch, settings.far_gap1 + settings.skin, settings.far_gap0 - settings.skin)
     tally.rebuilds[0] += 1
     tally.pairs[0] = p
     return p

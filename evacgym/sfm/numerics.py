@@ -8,8 +8,8 @@ docs/performance.md). Everything else stays where it was:
 where                             what
 ================================  ==========================================================
 :class:`Numerics` (this module)   integrator, dt, skin, far_every, far_gap, wall_lookup,
-                                  parallel, threads, reorder — how the ODE is integrated and
-                                  how the force sums are organised
+                                  parallel, threads, reorder, social_exp, far_list — how the
+                                  ODE is integrated and how the force sums are organised
 :class:`~evacgym.sfm.SFMParams`   the paper's physical constants (A, B, κ, k_n, R, v_d, τ, the
                                   cutoffs, ...)
 :class:`~evacgym.sfm.Reading` /   the paper's unstated *modelling* choices: ``routing`` (how
@@ -42,10 +42,11 @@ from typing import Any, Mapping
 import numpy as np
 from numba.core import config as _numba_config
 
+from .forces import SOCIAL_EXPS
 from .integrate import INTEGRATORS, integrator_code
 
 __all__ = ["Numerics", "NUMERICS_FIELDS", "resolve_numerics", "given_numerics", "PAPER_DT", "ACCURATE_FAST", "DEFAULT_DT",
-           "DEFAULT_INTEGRATOR", "DEFAULT_SKIN", "WALL_LOOKUPS"]
+           "DEFAULT_INTEGRATOR", "DEFAULT_SKIN", "WALL_LOOKUPS", "SOCIAL_EXPS"]
 
 #: Default reference step of the paper [s].
 PAPER_DT = 1e-4
@@ -123,6 +124,16 @@ class Numerics:
                                                                         the batch)
     ``reorder``    bool | None      —       ``None`` (on for N ≥ 5000)  sort slots by cell at each list rebuild
                                                                         (memory locality; ``ids`` stay)
+    ``social_exp`` str              —       ``"libm"``                  how ``e^{g/B}`` of the social forces is
+                                                                        evaluated (``SOCIAL_EXPS``): ``"libm"``
+                                                                        (``math.exp``), ``"inline"`` (glibc's
+                                                                        algorithm inlined: the same bits as
+                                                                        ``math.exp`` on x86-64 glibc with FMA),
+                                                                        ``"table"`` (cheaper, relative error
+                                                                        ≤ 2.4e-12); see :mod:`.forces`
+    ``far_list``   bool             —       ``False``                   with ``far_every > 1``: near and far pairs
+                                                                        in lists of their own, split at each list
+                                                                        build (same bits, less work per step)
     =============  ===============  ======  ==========================  ===========================================
 
     A bad value is a one-line ``ValueError`` naming the field and its range. The instance is
@@ -138,6 +149,8 @@ class Numerics:
     parallel: bool = False
     threads: int | None = None
     reorder: bool | None = None
+    social_exp: str = "libm"
+    far_list: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.integrator, str):
@@ -158,6 +171,9 @@ class Numerics:
                 raise ValueError(f"threads must be in [1, {n}], got {self.threads!r}")
             put("threads", int(self.threads))
         put("reorder", _flag("reorder", self.reorder, none=True))
+        if not isinstance(self.social_exp, str) or self.social_exp not in SOCIAL_EXPS:
+            raise ValueError(f"social_exp must be one of {SOCIAL_EXPS}, got {self.social_exp!r}")
+        put("far_list", _flag("far_list", self.far_list))
 
     @classmethod
     def paper(cls, **overrides: Any) -> "Numerics":

@@ -24,7 +24,7 @@ from .measure import BLOCK_KINDS, blocking_cluster, overlaps, site_arrays
 from .neighbours import Grid, build_cells, make_grid, wall_cells
 from .verlet_list import list_capacity
 from .numerics import (ACCURATE_FAST, DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_SKIN, NUMERICS_FIELDS, PAPER_DT,
-                       WALL_LOOKUPS, Numerics, resolve_numerics)
+                       SOCIAL_EXPS, WALL_LOOKUPS, Numerics, resolve_numerics)
 from .paper_families import BARE_ROOM
 from .params import SFMParams
 from .readings import Reading, get_reading
@@ -428,7 +428,8 @@ class Simulation:
 
         self._settings = make_settings(p, dt=self.dt, skin=self.skin, removal_distance=self.removal_distance,
                                        integrator=mode, parallel=self.parallel, reorder=self.reorder, routing=rule,
-                                       far_every=self.far_every, far_gap=self.far_gap)
+                                       far_every=self.far_every, far_gap=self.far_gap,
+                                       social_exp=SOCIAL_EXPS.index(num.social_exp), far_list=num.far_list)
         walls = layout.wall_array()
         ag = alloc_agents(n, len(walls))
         ag.x[:] = pos[:, 0]
@@ -469,7 +470,8 @@ class Simulation:
             cell_start=np.zeros(self.grid.n_cells + 1, dtype=np.int64), cell_items=np.zeros(n, dtype=np.int64),
             agent_cell=np.zeros(n, dtype=np.int64), udx=np.zeros(n), udy=np.zeros(n), wprop=np.zeros((n, 3)),
             flag=np.full(n, -1, dtype=np.int64), ffx=np.zeros(n if self.far_every > 1 else 1),
-            ffy=np.zeros(n if self.far_every > 1 else 1), xold=np.zeros(n), yold=np.zeros(n))
+            ffy=np.zeros(n if self.far_every > 1 else 1), far_start=np.zeros(1, dtype=np.int64),
+            far_j=np.zeros(1, dtype=np.int64), xold=np.zeros(n), yold=np.zeros(n))
         self._alloc_pairs(list_capacity(n, p.social_cutoff + self.skin, p.radius))
         self._alloc_contacts(4 * n + 64)
         self.set_walls(walls, layout.wall_group_array())
@@ -729,9 +731,12 @@ class Simulation:
     # -------------------------------------------------------------------- buffers
     def _alloc_pairs(self, cap: int) -> None:
         big = cap if self.parallel else 1
+        far = self._settings.far_list  # the far list may hold every pair of the half list
         self._scratch = self._scratch._replace(
             nb_start=np.zeros(self.n_agents + 1, dtype=np.int64), nb_j=np.zeros(cap, dtype=np.int64),
-            pfx=np.zeros(big), pfy=np.zeros(big), pc=np.zeros(big))
+            pfx=np.zeros(big), pfy=np.zeros(big), pc=np.zeros(big),
+            far_start=np.zeros(self.n_agents + 1 if far else 1, dtype=np.int64),
+            far_j=np.zeros(cap if far else 1, dtype=np.int64))
 
     def _alloc_contacts(self, cap: int) -> None:
         self._scratch = self._scratch._replace(

@@ -172,6 +172,8 @@ class Scratch(NamedTuple):
     flag: np.ndarray  #: wall pierced by each slot at the last evaluation, or -1
     ffx: np.ndarray  #: far social force x of each slot at the last far evaluation [N] (size 1 if off)
     ffy: np.ndarray
+    far_start: np.ndarray  #: (n+1,) far pair list offsets (``Settings.far_list``; size 1 if off)
+    far_j: np.ndarray  #: (P,) far pair list partners (size 1 if off)
     xold: np.ndarray  #: position x of each slot before this step's drift [m] (door crossings)
     yold: np.ndarray
 
@@ -207,19 +209,23 @@ class Settings(NamedTuple):
     kappa_w_panel: float  #: sliding friction of the vestibule panels (group 2) [kg/(m s)]
     wall_ends: bool  #: segment end points (jambs) act on agents
     coulomb_mu: float  #: Coulomb cap ``|f_t| <= μ |f_n|`` on sliding friction; ``-1``: off
+    social_exp: int = 0  #: exponential of the social force, code in :data:`.forces.SOCIAL_EXPS` (0: libm)
+    far_list: bool = False  #: multiple time stepping: near and far pairs in lists of their own
 
 
 def make_settings(p: SFMParams, *, dt: float, skin: float, removal_distance: float, integrator: int,
                   parallel: bool, reorder: bool, routing: int, far_every: int = 1, far_gap: float = 0.3,
-                  far_band: float = 0.1) -> Settings:
+                  far_band: float = 0.1, social_exp: int = 0, far_list: bool = False) -> Settings:
     """The :class:`Settings` of a parameter set and the numerics (``far_*``: see
-    :func:`.integrate.pairs_far`)."""
+    :func:`.integrate.pairs_far`; ``social_exp``: :func:`.forces.social_exp`; ``far_list`` only
+    with ``far_every > 1``)."""
     return Settings(float(dt), float(skin), float(removal_distance), int(integrator), bool(parallel), bool(reorder),
                     int(routing), float(p.A), float(p.B), float(p.kappa_t), float(p.k_n), float(p.wall_friction),
                     float(p.tau), float(p.mass), float(p.v_d), float(p.social_cutoff), float(p.speed_limit),
                     float(p.overlap_limit), int(far_every), float(far_gap - far_band), float(far_gap),
                     float(p.wall_friction_groups[1]), float(p.wall_friction_groups[2]),
-                    bool(p.wall_ends), -1.0 if p.coulomb_mu is None else float(p.coulomb_mu))
+                    bool(p.wall_ends), -1.0 if p.coulomb_mu is None else float(p.coulomb_mu), int(social_exp),
+                    bool(far_list) and int(far_every) > 1)
 
 
 class Tally(NamedTuple):

@@ -26,7 +26,7 @@ import numpy as np
 from .neighbours import build_cells
 from .state import permute_slots
 
-__all__ = ["build_half_list", "sort_by_cell", "list_capacity"]
+__all__ = ["build_half_list", "split_far_list", "sort_by_cell", "list_capacity"]
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -98,6 +98,59 @@ def build_half_list(n, agents, geometry, scratch, reach):
                 nb_j[b + 1] = v
     nb_start[n] = p
     return p
+
+
+@nb.njit(cache=True, error_model="numpy")
+def split_far_list(n, agents, scratch, near_reach, far_from):
+    """Multiple time stepping with a far list of its own: split the half list just built (at the
+    build positions ``agents.xref, yref``) into
+
+    * the *near* list, kept in ``scratch.nb_start, nb_j`` (compacted in place): pairs whose
+      surface gap is below ``near_reach`` [m] (``far_gap1 + skin``), the only ones that can come
+      within ``far_gap1`` before the next build, where the near pass starts to see them;
+    * the *far* list ``scratch.far_start, far_j``: pairs whose surface gap is above ``far_from``
+      [m] (``far_gap0 − skin``), the only ones that can be beyond ``far_gap0`` before the next
+      build, where their social force starts to have a far part.
+
+    Both margins get 1e-9 m more against rounding. Each list keeps the half list's pair order, and
+    a pair left out of a list is one that list's pass would skip by its own distance test until
+    the next build, so both passes give the same sums, bit for bit. Returns the near list's size.
+    """
+    x = agents.xref
+    y = agents.yref
+    rad = agents.rad
+    nb_start = scratch.nb_start
+    nb_j = scratch.nb_j
+    far_start = scratch.far_start
+    far_j = scratch.far_j
+    near_reach = near_reach + 1e-9
+    far_from = far_from - 1e-9
+    pn = 0
+    pf = 0
+    lo = nb_start[0]
+    for i in range(n):
+        hi = nb_start[i + 1]
+        nb_start[i] = pn
+        far_start[i] = pf
+        xi = x[i]
+        yi = y[i]
+        ri = rad[i]
+        for k in range(lo, hi):
+            j = nb_j[k]
+            dx = xi - x[j]
+            dy = yi - y[j]
+            r = math.sqrt(dx * dx + dy * dy)
+            gap = r - (ri + rad[j])
+            if gap > far_from:
+                far_j[pf] = j
+                pf += 1
+            if gap < near_reach:
+                nb_j[pn] = j  # pn <= k: in place
+                pn += 1
+        lo = hi
+    nb_start[n] = pn
+    far_start[n] = pf
+    return pn
 
 
 @nb.njit(cache=True, error_model="numpy")
