@@ -26,7 +26,8 @@ def _best(f, reps_total_s: float = 0.2, repeat: int = 5) -> float:
 
 
 def phase_times(sim, budget_s: float = 0.2) -> dict:
-    """Seconds per call of each phase at the simulation's current state (on a copy)."""
+    """Seconds per call of each phase at the simulation's current state (on a copy); with
+    ``far_every > 1`` also ``"far"``: the far pass per step (one call / ``far_every``)."""
     s = copy.deepcopy(sim)
     s._set_threads()
     n = s.n_active
@@ -53,4 +54,9 @@ def phase_times(sim, budget_s: float = 0.2) -> dict:
         out["dissipate"] = 2 * _best(diss, budget_s)
     else:
         out["dissipate"] = 0.0
+    if st.far_every > 1:
+        def far(r):
+            _ph.repeat_far(r, n, ag, scr, st)
+
+        out["far"] = _best(far, budget_s) / st.far_every
     return out

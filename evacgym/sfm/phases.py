@@ -40,3 +40,9 @@ def repeat_pairs(reps, n, agents, scratch, settings, tally):
 def repeat_dissipate(reps, n, agents, scratch, nc, edes):
     for r in range(reps):
         _int.dissipate(n, agents, scratch, nc, edes, (r % 2) == 0)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def repeat_far(reps, n, agents, scratch, settings):
+    for _ in range(reps):
+        _int.pairs_far(n, agents, scratch, settings)

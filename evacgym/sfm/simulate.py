@@ -318,8 +318,8 @@ class Simulation:
     With ``integrator="split"`` ``forces`` holds only the conservative force. ``far_gap`` must be at
     most ``params.social_cutoff`` when ``far_every > 1`` (unused, and clipped to it, otherwise).
     The resolved choices are attributes: ``numerics``, and ``dt``, ``integrator``, ``skin``,
-    ``far_every``, ``far_gap``, ``wall_lookup``, ``parallel``, ``threads``, ``reorder`` (``reorder``
-    resolved for this ``N``, ``far_gap`` as used).
+    ``far_every``, ``far_gap``, ``wall_lookup``, ``parallel``, ``threads``, ``reorder``, ``social_exp``,
+    ``far_list`` (``reorder`` resolved for this ``N``, ``far_gap`` as used).
 
     The state lives in typed containers (:mod:`evacgym.sfm.state`); read it through
     :meth:`snapshot`, :meth:`active` and the read-only views ``x, y, vx, vy, ids, stage``.
@@ -422,6 +422,8 @@ class Simulation:
             raise ValueError(f"far_gap must be in (0.1, social_cutoff = {p.social_cutoff:g}] m with far_every > 1, "
                              f"got {far_gap!r}")
         self.far_gap = far_gap
+        self.social_exp = num.social_exp
+        self.far_list = num.far_list
         self.n_agents = n
         self.initial_positions = pos.copy()
         self.initial_velocities = vel.copy()
@@ -429,7 +431,7 @@ class Simulation:
         self._settings = make_settings(p, dt=self.dt, skin=self.skin, removal_distance=self.removal_distance,
                                        integrator=mode, parallel=self.parallel, reorder=self.reorder, routing=rule,
                                        far_every=self.far_every, far_gap=self.far_gap,
-                                       social_exp=SOCIAL_EXPS.index(num.social_exp), far_list=num.far_list)
+                                       social_exp=SOCIAL_EXPS.index(self.social_exp), far_list=self.far_list)
         walls = layout.wall_array()
         ag = alloc_agents(n, len(walls))
         ag.x[:] = pos[:, 0]

@@ -13,7 +13,8 @@ integrator), then ``--steps`` steps are timed ``--repeat`` times with the benchm
 (minimum reported: the machine is shared). Phases (neighbour list, agent–agent forces, walls +
 routing + desire, integration and bookkeeping) are timed separately on the same state inside
 numba. ``--skips`` times the "skip what a scene does not need" items on full N = 200
-evacuations; ``--peers`` times JuPedSim's SocialForceModel and PySocialForce when installed.
+evacuations; ``--peers`` times JuPedSim's SocialForceModel and PySocialForce when installed;
+``--pair-options`` times the pair-speed settings of issue 23 back to back (:data:`PAIR_OPTIONS`).
 
 The module is split as every study is: :class:`Config` (the options, checked; defaults = the CLI's;
 the timing helpers read their settings from it by attribute, as from the parsed arguments),
@@ -71,6 +72,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="agents of the time-to-solution run (default 200, the paper's)")
     p.add_argument("--tts-seed", type=bounded_int(0, 2**31 - 1), default=0, help="seed of the time-to-solution run")
     p.add_argument("--peers", action="store_true", help="also time JuPedSim and PySocialForce if installed")
+    p.add_argument("--pair-options", action="store_true",
+                   help="time the pair-speed options (issue 23: social_exp, far_list, social cutoff) back to back at "
+                        "--sizes and on N = 200 evacuations")
     p.add_argument("--out", default="results/bench.json")
 
 
@@ -265,6 +269,91 @@ def bench_skips(args) -> list[dict]:
     return rows
 
 
+# ------------------------------------------------------------------------------ pair options
+#: The pair-speed settings ``--pair-options`` times (issue 23): label, ``Numerics`` fields, social
+#: cutoff [m] (``None``: the paper's 1 m; a parameter of the force law, not a numerical choice).
+PAIR_OPTIONS: tuple[tuple[str, dict, float | None], ...] = (
+    ("default", {}, None),
+    ("social_exp=inline", {"social_exp": "inline"}, None),
+    ("social_exp=table", {"social_exp": "table"}, None),
+    ("far_every=4", {"far_every": 4}, None),
+    ("far_every=4 far_list", {"far_every": 4, "far_list": True}, None),
+    ("far_every=4 far_list inline", {"far_every": 4, "far_list": True, "social_exp": "inline"}, None),
+    ("cutoff 0.6 m", {}, 0.6),
+    ("cutoff 0.6 m inline", {"social_exp": "inline"}, 0.6),
+    ("cutoff 0.6 m far_every=4 far_list inline", {"far_every": 4, "far_list": True, "social_exp": "inline"}, 0.6),
+)
+
+
+def _option_params(args, cutoff: float | None):
+    return _params(args, **({"social_cutoff": cutoff} if cutoff is not None else {}))
+
+
+def bench_pair_options(args) -> dict:
+    """Each :data:`PAIR_OPTIONS` setting, back to back in this process: ns per agent-step on the
+    crowded state of each ``args.sizes`` (a fresh simulation from the same state per round, the
+    settings interleaved round by round; minimum over the rounds, in this thread's CPU time and in
+    wall time) and the wall / CPU time of one evacuation of the paper's 1-door scene (d = 4, w = 6,
+    ``tts_n`` agents, seed ``tts_seed``, to 90 %, with the paper's measurements), with the load
+    average before and after. Ratios are default / setting (> 1: faster)."""
+    import warnings
+
+    from ...sfm import MEASUREMENTS, Scenario, simulate
+    from ...sfm.validation import AccuracyWarning
+
+    out: dict = {"load_avg_start": os.getloadavg(), "integrator": args.integrator, "dt": args.dt, "sizes": [],
+                 "options": [{"label": lab, "numerics": kw, "social_cutoff": cut} for lab, kw, cut in PAIR_OPTIONS]}
+    rounds = max(3, 2 * args.repeat)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", AccuracyWarning)
+        for n in args.sizes:
+            layout = _layout(n)
+            state = warm_state(layout, _params(args), n, args.warmup)
+            steps = args.steps or max(10, min(400, int(4e5 / max(len(state[0]), 1))))
+
+            def fresh(kw, cut):
+                sim = make_sim(layout, _option_params(args, cut), state, dt=args.dt, integrator=args.integrator, **kw)
+                sim.step(min(steps, 20))
+                return sim
+
+            cpu = {lab: math.inf for lab, _, _ in PAIR_OPTIONS}
+            wall = dict(cpu)
+            for _ in range(rounds):
+                for lab, kw, cut in PAIR_OPTIONS:
+                    sim = fresh(kw, cut)
+                    a0 = sim.agent_steps
+                    c, t = time.thread_time(), time.perf_counter()
+                    sim.step(steps)
+                    c, t = time.thread_time() - c, time.perf_counter() - t
+                    work = max(sim.agent_steps - a0, 1)
+                    cpu[lab] = min(cpu[lab], 1e9 * c / work)
+                    wall[lab] = min(wall[lab], 1e9 * t / work)
+            base = cpu[PAIR_OPTIONS[0][0]]
+            out["sizes"].append({"n": n, "steps": steps, "rounds": rounds, "rows": [
+                {"label": lab, "cpu_ns_per_agent_step": cpu[lab], "wall_ns_per_agent_step": wall[lab],
+                 "ratio": base / cpu[lab]} for lab, _, _ in PAIR_OPTIONS]})
+        one = _families()[1]
+        scene = Scenario(layout=one, d=4.0, w=6.0, v_d=args.vd, n_agents=args.tts_n)
+        evac = {}
+        for lab, kw, cut in PAIR_OPTIONS:  # load the compiled kernels of each setting
+            simulate(scene, seed=args.tts_seed, params=_option_params(args, cut), dt=args.dt,
+                     integrator=args.integrator, time_limit=0.3, **kw)
+        for _ in range(max(1, args.repeat)):
+            for lab, kw, cut in PAIR_OPTIONS:
+                c, t = time.thread_time(), time.perf_counter()
+                r = simulate(scene, seed=args.tts_seed, params=_option_params(args, cut), dt=args.dt,
+                             integrator=args.integrator, measure=MEASUREMENTS, **kw)
+                c, t = time.thread_time() - c, time.perf_counter() - t
+                e = evac.setdefault(lab, {"cpu_s": math.inf, "wall_s": math.inf})
+                e.update(cpu_s=min(e["cpu_s"], c), wall_s=min(e["wall_s"], t), agent_steps=r.agent_steps,
+                         flow=r.flow, finished=r.finished, validated=r.validated)
+        base = evac[PAIR_OPTIONS[0][0]]["cpu_s"]
+        out["evacuation"] = [{"label": lab, **evac[lab], "ratio": base / evac[lab]["cpu_s"]}
+                             for lab, _, _ in PAIR_OPTIONS]
+    out["load_avg_end"] = os.getloadavg()
+    return out
+
+
 # ------------------------------------------------------------------------------ peers
 def _peer_state(n: int, seed: int = 0):
     from ...sfm import make_layout
@@ -370,7 +459,8 @@ class Config:
     Verlet ``skin`` [m], ``vd`` [m/s], agent friction ``kappa_t`` [kg/(m s)] (``None``: the
     paper's / the engine's), timed ``steps`` per repeat (``None``: ~2e6/N), ``repeat`` windows,
     ``warmup`` [s] of simulated time, the skip items (``skips``, at ``skip_dt`` [s]), the headline
-    (``time_to_solution`` with ``tts_n`` agents, seed ``tts_seed``), ``peers`` and the JSON ``out``."""
+    (``time_to_solution`` with ``tts_n`` agents, seed ``tts_seed``), ``peers``, the pair-speed
+    options (``pair_options``, :func:`bench_pair_options`) and the JSON ``out``."""
 
     sizes: tuple[int, ...] = (200, 1000, 5000, 20000)
     threads: tuple[int, ...] | None = None
@@ -389,6 +479,7 @@ class Config:
     tts_n: int = 200
     tts_seed: int = 0
     peers: bool = False
+    pair_options: bool = False
     out: Path = Path("results/bench.json")
 
     def __post_init__(self) -> None:
@@ -450,7 +541,8 @@ class Config:
                    integrator=args.integrator, dt=args.dt, cutoff=args.cutoff, skin=args.skin, vd=args.vd,
                    kappa_t=args.kappa_t, steps=args.steps, repeat=args.repeat, warmup=args.warmup,
                    skips=bool(args.skips), skip_dt=args.skip_dt, time_to_solution=bool(args.time_to_solution),
-                   tts_n=args.tts_n, tts_seed=args.tts_seed, peers=bool(args.peers), out=Path(args.out))
+                   tts_n=args.tts_n, tts_seed=args.tts_seed, peers=bool(args.peers),
+                   pair_options=bool(getattr(args, "pair_options", False)), out=Path(args.out))
 
 
 @dataclass
@@ -521,6 +613,22 @@ def run_study(config: Config, executor: Any = None, *, checkpoint: Callable[[dic
             log(f"  {r['item']:<48} {r['speedup']:>6.2f}x   ({r['what']}; "
                 f"{r['with'].get('wall_s', r['with'].get('ns_per_agent_step')):.4g} vs "
                 f"{r['without'].get('wall_s', r['without'].get('ns_per_agent_step')):.4g})")
+        checkpoint(out)
+    if config.pair_options:
+        po = bench_pair_options(config)
+        out["pair_options"] = po
+        log(f"\npair options ({config.integrator}, dt = {config.dt:g} s, one thread's CPU time, minimum over "
+            f"{po['sizes'][0]['rounds'] if po['sizes'] else 0} interleaved rounds; load average "
+            f"{po['load_avg_start'][0]:.2f} -> {po['load_avg_end'][0]:.2f}):")
+        for sz in po["sizes"]:
+            log(f"  N = {sz['n']}, {sz['steps']} steps per window:")
+            for r in sz["rows"]:
+                log(f"    {r['label']:<44} {r['cpu_ns_per_agent_step']:7.1f} ns/agent-step CPU "
+                    f"({r['wall_ns_per_agent_step']:7.1f} wall)  x{r['ratio']:.2f}")
+        log(f"  one N = {config.tts_n} evacuation (1-door d=4 w=6, to 90 %, with the paper's measurements):")
+        for r in po["evacuation"]:
+            log(f"    {r['label']:<44} {r['cpu_s']:6.3f} s CPU ({r['wall_s']:6.3f} wall)  x{r['ratio']:.2f}  "
+                f"J = {r['flow'] or float('nan'):.2f} p/s, validated {r['validated']}")
         checkpoint(out)
     if config.peers:
         log("\npeers (bare 20 m room, N = 200, v_d = %g):" % config.vd)
