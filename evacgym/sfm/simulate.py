@@ -311,7 +311,8 @@ class Simulation:
             fields); default ``Numerics()`` (``split`` at ``dt = 1e-3`` s).
         **numerics_options: the historical keywords, each a field of :class:`Numerics` (units,
             ranges and defaults there): ``dt`` [s], ``integrator``, ``skin`` [m], ``far_every``,
-            ``far_gap`` [m], ``wall_lookup``, ``parallel``, ``threads``, ``reorder``. They are folded
+            ``far_gap`` [m], ``wall_lookup``, ``parallel``, ``threads``, ``reorder``, ``social_exp``,
+            ``far_list``. They are folded
             into ``numerics``; one that contradicts a given ``numerics`` is a ``ValueError``, an
             unknown name a ``TypeError``.
 
@@ -1125,9 +1126,10 @@ def simulate(
             ``removal_distance`` [m], ``initial_speed``, and the initial state ``positions`` [m],
             ``velocities`` [m/s], ``stages``; and the historical numerics keywords ``dt`` [s],
             ``integrator``, ``skin`` [m], ``far_every``, ``far_gap`` [m], ``wall_lookup``,
-            ``parallel``, ``threads``, ``reorder`` (fields of :class:`Numerics`, folded into
-            ``numerics``; a contradiction is a ``ValueError``). :func:`simulate_options` lists them
-            all with their types; an unknown name is a ``TypeError``.
+            ``parallel``, ``threads``, ``reorder``, ``social_exp``, ``far_list`` (fields of
+            :class:`Numerics`, folded into ``numerics``; a contradiction is a ``ValueError``).
+            :func:`simulate_options` lists them all with their types; an unknown name is a
+            ``TypeError``.
 
     Returns:
         :class:`EvacuationResult`; when the time limit is hit, ``finished`` is False and ``flow`` None.
