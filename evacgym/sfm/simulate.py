@@ -24,7 +24,7 @@ from .measure import BLOCK_KINDS, blocking_cluster, overlaps, site_arrays
 from .neighbours import Grid, build_cells, make_grid, wall_cells
 from .verlet_list import list_capacity
 from .numerics import (ACCURATE_FAST, DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_SKIN, NUMERICS_FIELDS, PAPER_DT,
-                       WALL_LOOKUPS, Numerics, resolve_numerics)
+                       SOCIAL_EXPS, WALL_LOOKUPS, Numerics, resolve_numerics)
 from .paper_families import BARE_ROOM
 from .params import SFMParams
 from .readings import Reading, get_reading
@@ -313,15 +313,16 @@ class Simulation:
             fields); default ``Numerics()`` (``split`` at ``dt = 1e-3`` s).
         **numerics_options: the historical keywords, each a field of :class:`Numerics` (units,
             ranges and defaults there): ``dt`` [s], ``integrator``, ``skin`` [m], ``far_every``,
-            ``far_gap`` [m], ``wall_lookup``, ``parallel``, ``threads``, ``reorder``. They are folded
+            ``far_gap`` [m], ``wall_lookup``, ``parallel``, ``threads``, ``reorder``, ``social_exp``,
+            ``far_list``. They are folded
             into ``numerics``; one that contradicts a given ``numerics`` is a ``ValueError``, an
             unknown name a ``TypeError``.
 
     With ``integrator="split"`` ``forces`` holds only the conservative force. ``far_gap`` must be at
     most ``params.social_cutoff`` when ``far_every > 1`` (unused, and clipped to it, otherwise).
     The resolved choices are attributes: ``numerics``, and ``dt``, ``integrator``, ``skin``,
-    ``far_every``, ``far_gap``, ``wall_lookup``, ``parallel``, ``threads``, ``reorder`` (``reorder``
-    resolved for this ``N``, ``far_gap`` as used).
+    ``far_every``, ``far_gap``, ``wall_lookup``, ``parallel``, ``threads``, ``reorder``, ``social_exp``,
+    ``far_list`` (``reorder`` resolved for this ``N``, ``far_gap`` as used).
 
     The state lives in typed containers (:mod:`evacgym.sfm.state`); read it through
     :meth:`snapshot`, :meth:`active` and the read-only views ``x, y, vx, vy, ids, stage``.
@@ -424,13 +425,16 @@ class Simulation:
             raise ValueError(f"far_gap must be in (0.1, social_cutoff = {p.social_cutoff:g}] m with far_every > 1, "
                              f"got {far_gap!r}")
         self.far_gap = far_gap
+        self.social_exp = num.social_exp
+        self.far_list = num.far_list
         self.n_agents = n
         self.initial_positions = pos.copy()
         self.initial_velocities = vel.copy()
 
         self._settings = make_settings(p, dt=self.dt, skin=self.skin, removal_distance=self.removal_distance,
                                        integrator=mode, parallel=self.parallel, reorder=self.reorder, routing=rule,
-                                       far_every=self.far_every, far_gap=self.far_gap)
+                                       far_every=self.far_every, far_gap=self.far_gap,
+                                       social_exp=SOCIAL_EXPS.index(self.social_exp), far_list=self.far_list)
         walls = layout.wall_array()
         ag = alloc_agents(n, len(walls))
         ag.x[:] = pos[:, 0]
@@ -471,7 +475,8 @@ class Simulation:
             cell_start=np.zeros(self.grid.n_cells + 1, dtype=np.int64), cell_items=np.zeros(n, dtype=np.int64),
             agent_cell=np.zeros(n, dtype=np.int64), udx=np.zeros(n), udy=np.zeros(n), wprop=np.zeros((n, 3)),
             flag=np.full(n, -1, dtype=np.int64), ffx=np.zeros(n if self.far_every > 1 else 1),
-            ffy=np.zeros(n if self.far_every > 1 else 1), xold=np.zeros(n), yold=np.zeros(n))
+            ffy=np.zeros(n if self.far_every > 1 else 1), far_start=np.zeros(1, dtype=np.int64),
+            far_j=np.zeros(1, dtype=np.int64), xold=np.zeros(n), yold=np.zeros(n))
         self._alloc_pairs(list_capacity(n, p.social_cutoff + self.skin, p.radius))
         self._alloc_contacts(4 * n + 64)
         self.set_walls(walls, layout.wall_group_array())
@@ -731,9 +736,12 @@ class Simulation:
     # -------------------------------------------------------------------- buffers
     def _alloc_pairs(self, cap: int) -> None:
         big = cap if self.parallel else 1
+        far = self._settings.far_list  # the far list may hold every pair of the half list
         self._scratch = self._scratch._replace(
             nb_start=np.zeros(self.n_agents + 1, dtype=np.int64), nb_j=np.zeros(cap, dtype=np.int64),
-            pfx=np.zeros(big), pfy=np.zeros(big), pc=np.zeros(big))
+            pfx=np.zeros(big), pfy=np.zeros(big), pc=np.zeros(big),
+            far_start=np.zeros(self.n_agents + 1 if far else 1, dtype=np.int64),
+            far_j=np.zeros(cap if far else 1, dtype=np.int64))
 
     def _alloc_contacts(self, cap: int) -> None:
         self._scratch = self._scratch._replace(
@@ -1127,9 +1135,10 @@ def simulate(
             ``removal_distance`` [m], ``initial_speed``, and the initial state ``positions`` [m],
             ``velocities`` [m/s], ``stages``; and the historical numerics keywords ``dt`` [s],
             ``integrator``, ``skin`` [m], ``far_every``, ``far_gap`` [m], ``wall_lookup``,
-            ``parallel``, ``threads``, ``reorder`` (fields of :class:`Numerics`, folded into
-            ``numerics``; a contradiction is a ``ValueError``). :func:`simulate_options` lists them
-            all with their types; an unknown name is a ``TypeError``.
+            ``parallel``, ``threads``, ``reorder``, ``social_exp``, ``far_list`` (fields of
+            :class:`Numerics`, folded into ``numerics``; a contradiction is a ``ValueError``).
+            :func:`simulate_options` lists them all with their types; an unknown name is a
+            ``TypeError``.
 
     Returns:
         :class:`EvacuationResult`; when the time limit is hit, ``finished`` is False and ``flow`` None.
