@@ -1088,6 +1088,8 @@ class Evacuation:
             options={"routing": sim.routing, "integrator": sim.integrator, "skin": sim.skin,
                      "social_cutoff": params.social_cutoff, "validation": validation,
                      **({"far_every": sim.far_every, "far_gap": sim.far_gap} if sim.far_every > 1 else {}),
+                     **({"social_exp": sim.social_exp} if sim.social_exp != "libm" else {}),
+                     **({"far_list": True} if sim.far_list and sim.far_every > 1 else {}),
                      **({"reading": sim.reading.name} if sim.reading is not None else {})},
         )
 

@@ -186,3 +186,15 @@ def test_defaults_are_unchanged_and_bad_values_are_one_line_errors():
     a, _ = _run(steps=200)
     b, sim = _run(steps=200, far_list=True)
     assert np.array_equal(a, b, equal_nan=True) and sim._scratch.far_j.shape == (1,)
+
+
+def test_results_record_the_pair_options_they_ran_with():
+    """A result says which exponential and lists produced it (only where they differ from the default)."""
+    from evacgym.sfm import Numerics, Scenario, simulate
+
+    sc = Scenario(layout="one-door", d=4, w=6, n_agents=20)
+    plain = simulate(sc, seed=0, time_limit=1.0).options
+    assert "social_exp" not in plain and "far_list" not in plain
+    opts = simulate(sc, seed=0, time_limit=1.0,
+                    numerics=Numerics(far_every=4, far_list=True, social_exp="table")).options
+    assert opts["social_exp"] == "table" and opts["far_list"] is True and opts["far_every"] == 4
