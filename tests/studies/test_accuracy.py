@@ -95,3 +95,18 @@ def test_ci_and_paired_summary():
     # a constant +0.3 shift: CI of width 0 excludes 0 and 0.3 > 2 % of J = 6.5
     assert not b["flow"]["accurate"]
     assert b["mean_overlap"]["accurate"]
+
+
+def test_candidates_take_flags_and_words_of_the_numerics():
+    """``far_list=true`` and ``social_exp=inline`` reach the run as a bool and a word; a bad flag is a
+    one-line error naming it."""
+    from evacgym.studies.verify.accuracy import _spec, check_candidates, parse_candidates
+
+    (s,) = parse_candidates("split:1e-3:far_every=4:far_list=true:social_exp=inline")
+    assert s["extra"] == {"far_every": 4, "far_list": True, "social_exp": "inline"}
+    check_candidates([s])
+    assert parse_candidates(_spec(s)) == [s]  # the written form reads back
+    with pytest.raises(ValueError, match="far_list must be true or false"):
+        check_candidates(parse_candidates("split:1e-3:far_list=maybe"))
+    with pytest.raises(ValueError, match="far_every must be an integer"):
+        check_candidates(parse_candidates("split:1e-3:far_every=true"))

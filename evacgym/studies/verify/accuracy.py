@@ -122,8 +122,10 @@ _STUDY_SETS = {"scene", "seed", "params", "n_agents", "dt", "integrator", "time_
 
 
 def candidate_keys() -> dict[str, str]:
-    """The ``key=value`` extras a candidate may give: numeric keywords of :func:`evacgym.sfm.simulate`
-    the study does not set itself, name -> ``"int"`` or ``"float"`` (``cut``/``cutoff`` aside)."""
+    """The ``key=value`` extras a candidate may give: the numerical keywords of
+    :func:`evacgym.sfm.simulate` the study does not set itself, name -> ``"int"``, ``"float"``,
+    ``"bool"`` (``true``/``false``) or ``"str"`` (``cut``/``cutoff`` aside; ``routing``,
+    ``initial_speed`` and ``wall_lookup`` are not numerics of a setting and stay out)."""
     from ...sfm import simulate_options
 
     out = {}
@@ -135,7 +137,16 @@ def candidate_keys() -> dict[str, str]:
             out[name] = "float"
         elif "int" in kinds:
             out[name] = "int"
+        elif "bool" in kinds and name in _NUMERICS_FLAGS:
+            out[name] = "bool"
+        elif "str" in kinds and name in _NUMERICS_WORDS:
+            out[name] = "str"
     return out
+
+
+#: Non-numeric options of a numerical setting a candidate may give (evacgym.sfm.numerics.Numerics).
+_NUMERICS_FLAGS = ("far_list",)
+_NUMERICS_WORDS = ("social_exp",)
 
 
 def _spec(s: dict) -> str:
@@ -154,8 +165,15 @@ def check_candidates(settings: list[dict]) -> None:
             if k not in allowed:
                 raise ValueError(f"--candidates {_spec(s)}: unknown key {k!r}; allowed: cut, "
                                  f"{', '.join(sorted(allowed))}")
-            if allowed[k] == "int" and not (isinstance(v, int) and not isinstance(v, bool)):
+            kind = allowed[k]
+            if kind == "int" and not (isinstance(v, int) and not isinstance(v, bool)):
                 raise ValueError(f"--candidates {_spec(s)}: {k} must be an integer, got {v!r}")
+            if kind == "float" and not (isinstance(v, (int, float)) and not isinstance(v, bool)):
+                raise ValueError(f"--candidates {_spec(s)}: {k} must be a number, got {v!r}")
+            if kind == "bool" and not isinstance(v, bool):
+                raise ValueError(f"--candidates {_spec(s)}: {k} must be true or false, got {v!r}")
+            if kind == "str" and not isinstance(v, str):
+                raise ValueError(f"--candidates {_spec(s)}: {k} must be a word, got {v!r}")
 
 
 def parse_candidates(text: str) -> list[dict]:
@@ -181,9 +199,15 @@ def parse_candidates(text: str) -> list[dict]:
             if "=" not in kv:
                 raise argparse.ArgumentTypeError(f"candidate {item!r}: {kv!r} is not key=value")
             k, v = (x.strip() for x in kv.split("=", 1))
+            if k not in ("cut", "cutoff") and v.lower() in ("true", "false"):
+                extra[k] = v.lower() == "true"
+                continue
             try:
                 val = _number(v)
             except ValueError as exc:
+                if k not in ("cut", "cutoff") and v.isidentifier():  # a word (social_exp=inline)
+                    extra[k] = v
+                    continue
                 raise argparse.ArgumentTypeError(f"candidate {item!r}: {k} must be a number, got {v!r}") from exc
             if k in ("cut", "cutoff"):
                 s["cutoff"] = bounded_float(0.0, 20.0)(v)
