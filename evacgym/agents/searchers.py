@@ -22,10 +22,14 @@ Searchers (:data:`SEARCHERS`):
             spread sub-lattice that fits the budget); every design on the *same* initial
             conditions (common random numbers, as in the paper); recommends the best mean
             reward. Not an anytime method: a smaller budget means a coarser grid (:func:`sublattice`).
+            A parameter without a lattice (one value, a box of non-zero width) is spread over its
+            box instead (:func:`box_grid`): a mixed-level full factorial at cell centres.
 ``random``  uniform in the box; recommends the best evaluation seen.
 ``cma``     CMA-ES (``cma``) on the normalised box ``[-1, 1]^P`` with bounds; recommends the
             distribution mean (``xfavorite``), which is less fooled by noise than the best sample.
 ``tpe``     Optuna's TPE (multivariate, constant liar for batches); recommends the best trial.
+``gp``      Optuna's Gaussian-process sampler (``GPSampler``: Matérn-5/2 kernel, log-EI, running
+            trials of a batch conditioned on; needs torch and scipy); recommends the best trial.
 ``ppo``,    Stable-Baselines3 agents trained on the env's observation, action space and reward
 ``sac``     (:mod:`evacgym.agents.sb3_design`); recommend the deterministic action.
 ========== ===================================================================================
@@ -73,7 +77,8 @@ from .searcher_base import DesignSearcher, _private_rng
 __all__ = [
     "DesignProblem", "Evaluation", "Evaluator", "evaluation_from_rows", "DesignSearcher", "GridSearcher",
     "RandomSearcher", "CMAESSearcher", "TPESearcher", "PPOSearcher", "SACSearcher", "SearchRun", "run_search",
-    "run_searches", "make_searcher", "subgrid", "sublattice", "SEARCHERS", "REEVAL_SEED_BASE", "Design",
+    "run_searches", "make_searcher", "subgrid", "sublattice", "box_grid", "GPSearcher", "SEARCHERS",
+    "REEVAL_SEED_BASE", "Design",
 ]
 
 
@@ -146,18 +151,77 @@ def sublattice(lattices: Sequence[Sequence[float]], n_designs: int) -> list[Desi
     return out
 
 
+def box_grid(lattices: Sequence[Sequence[float]], bounds: Sequence[tuple[float, float]], n_designs: int) -> list[Design]:
+    """A coarse grid of at most ``n_designs`` points over a box whose parameters may lack a lattice.
+
+    A parameter with a lattice of two or more values keeps its lattice (values spread evenly over
+    it, as :func:`sublattice`); a parameter with one lattice value and a box ``(lo, hi)`` with
+    ``hi > lo`` is *continuous*: ``c`` levels at the cell centres ``lo + (j + ½)(hi − lo)/c``
+    (``c = 1``: the box centre); a fixed one (``lo == hi``) keeps its value. The level counts are
+    grown one at a time, always on the parameter with the fewest levels relative to its lattice
+    (continuous parameters count as unbounded; ties: schema order), as long as the product stays
+    within ``n_designs`` — a mixed-level full factorial, e.g. ``2⁵ · 3 = 96`` designs for 10
+    continuous parameters and ``n_designs = 100``. Without a continuous parameter it is exactly
+    :func:`sublattice`.
+    """
+    lats = [list(v) for v in lattices]
+    bnds = [(float(lo), float(hi)) for lo, hi in bounds]
+    if len(lats) != len(bnds) or not lats or any(not v for v in lats):
+        raise ValueError("lattices and bounds must give one non-empty value list and one (low, high) per parameter")
+    if isinstance(n_designs, bool) or not isinstance(n_designs, (int, np.integer)) or n_designs < 1:
+        raise ValueError(f"n_designs must be an integer >= 1, got {n_designs!r}")
+    cont = [len(v) == 1 and hi > lo for v, (lo, hi) in zip(lats, bnds)]
+    if not any(cont):
+        return sublattice(lats, int(n_designs))
+    sizes = [math.inf if c else len(v) for v, c in zip(lats, cont)]
+    counts = [1] * len(lats)
+    while True:
+        prod = math.prod(counts)
+        order = sorted((i for i in range(len(lats)) if counts[i] < sizes[i]),
+                       key=lambda i: (counts[i] / sizes[i] if sizes[i] != math.inf else 0.0, counts[i], i))
+        grown = False
+        for i in order:
+            if prod // counts[i] * (counts[i] + 1) <= n_designs:
+                counts[i] += 1
+                grown = True
+                break
+        if not grown:
+            break
+    out: list[tuple[float, ...]] = [()]
+    for vals, (lo, hi), c, is_cont in zip(lats, bnds, counts, cont):
+        if is_cont:
+            levels = [float(lo + (j + 0.5) * (hi - lo) / c) for j in range(c)]
+        else:
+            levels = [float(vals[j]) for j in _spread(c, len(vals))]
+        out = [x + (v,) for x in out for v in levels]
+    return out
+
+
 class GridSearcher(DesignSearcher):
     """The problem's lattice (the paper's grid), or its evenly spread sub-lattice of ``n_designs``
-    points (:func:`sublattice`), all on the same seeds."""
+    points (:func:`sublattice`), all on the same seeds.
+
+    ``box``: spread the parameters without a lattice over their box (:func:`box_grid`), the coarse
+    grid of a many-number design with the same budget as the other searchers. Default: when the
+    problem's whole lattice is one design (a family without lattice steps, e.g. ``building``), where
+    a lattice grid would be that one design."""
 
     name = "grid"
     common_seeds = True
     anytime = False
 
-    def __init__(self, problem: DesignProblem, seed: int = 0, batch: int = 4, n_designs: int | None = None) -> None:
+    def __init__(self, problem: DesignProblem, seed: int = 0, batch: int = 4, n_designs: int | None = None,
+                 box: bool | None = None) -> None:
         super().__init__(problem, seed, batch)
-        n = len(problem.grid) if n_designs is None else int(n_designs)
-        self.designs = sublattice(problem.lattices, n)
+        self.box = len(problem.grid) == 1 if box is None else bool(box)
+        if n_designs is None:
+            if self.box:
+                raise ValueError("n_designs: a grid over the box needs a number of designs")
+            n_designs = len(problem.grid)
+        if self.box:
+            self.designs = box_grid(problem.lattices, [problem.bounds[x] for x in problem.names], int(n_designs))
+        else:
+            self.designs = sublattice(problem.lattices, n_designs)
         self._given = False
 
     def _generation(self) -> list[Design]:
@@ -175,7 +239,7 @@ class GridSearcher(DesignSearcher):
         return max(by, key=lambda x: (float(np.mean(by[x])), -self.designs.index(x) if x in self.designs else 0))
 
     def info(self) -> dict:
-        return {**super().info(), "n_designs": len(self.designs)}
+        return {**super().info(), "n_designs": len(self.designs), **({"box": True} if self.box else {})}
 
 
 class RandomSearcher(DesignSearcher):
@@ -271,12 +335,36 @@ class TPESearcher(DesignSearcher):
         return super().recommend()
 
 
+class GPSearcher(TPESearcher):
+    """Optuna's Gaussian-process Bayesian optimisation (``GPSampler``, ``seed``) on the normalised box,
+    one float distribution per parameter as :class:`TPESearcher`; ``n_startup`` random trials first
+    (default 8). ``batch`` trials are asked at a time: the sampler conditions each on the running
+    ones of its batch. Recommends the best trial. Each ask refits the GP (cubic in the trials: the
+    slowest searcher's bookkeeping at budgets of 1 000 designs, though still small against a
+    simulation)."""
+
+    name = "gp"
+
+    def __init__(self, problem: DesignProblem, seed: int = 0, batch: int = 4, n_startup: int = 8) -> None:
+        DesignSearcher.__init__(self, problem, seed, batch)
+        import optuna
+
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # GPSampler is "experimental"
+            sampler = optuna.samplers.GPSampler(seed=self.seed, n_startup_trials=int(n_startup))
+        self.study = optuna.create_study(direction="maximize", sampler=sampler)
+        self._dist = {f"a{i}": optuna.distributions.FloatDistribution(-1.0, 1.0) for i in range(problem.dim)}
+        self._trials: list[Any] = []
+
+
 #: searcher name -> factory ``(problem, seed, **kw) -> DesignSearcher``
 SEARCHERS: dict[str, Callable[..., DesignSearcher]] = {
     "grid": GridSearcher,
     "random": RandomSearcher,
     "cma": CMAESSearcher,
     "tpe": TPESearcher,
+    "gp": GPSearcher,
     "ppo": PPOSearcher,
     "sac": SACSearcher,
 }

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from ..._cliargs import step_arg
 from . import report, study
-from .config import CONTROLLER_NAMES, LAYOUTS, SEARCHER_NAMES, Config
+from .config import ALL_SEARCHERS, CONTROLLER_NAMES, LAYOUTS, SEARCHER_NAMES, Config
 
 __all__ = ["add_arguments", "run", "main", "command_line"]
 
@@ -53,9 +53,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--overlap-weight", type=float, default=0.5, help="reward weight of the overlap penalty (0.5)")
     g.add_argument("--flow-weight", type=float, default=1.0, help="reward weight of the flow gain (1)")
     s = p.add_argument_group("searchers")
-    s.add_argument("--searchers", default=",".join(SEARCHER_NAMES), help=f"subset of {','.join(SEARCHER_NAMES)}")
+    s.add_argument("--searchers", default=",".join(SEARCHER_NAMES), help=f"subset of {','.join(ALL_SEARCHERS)} (default {','.join(SEARCHER_NAMES)})")
     s.add_argument("--budgets", default="0.05,0.1,0.25,0.5,1",
-                   help="fractions of the full grid's simulations (0.05,0.1,0.25,0.5,1)")
+                   help="fractions in (0, 1] of the full grid's simulations (0.05,0.1,0.25,0.5,1), or whole "
+                        "numbers of designs >= 2, each evaluated on --k initial conditions (e.g. 100,300,1000: "
+                        "absolute budgets, for a family whose lattice is one design or too large to run)")
     s.add_argument("--searcher-seeds", type=int, default=3, help="seeds per searcher (3)")
     s.add_argument("--seed", type=int, default=0, help="first searcher seed (0)")
     s.add_argument("--batch", type=int, default=4, help="designs per generation (random, TPE, PPO/SAC envs; 4)")

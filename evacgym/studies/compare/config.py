@@ -21,9 +21,13 @@ from ..._checks import choice, integer, real
 from ..._cliargs import check_step
 from ...sfm.paper_families import ONE_DOOR, TWO_DOOR
 
-__all__ = ["Config", "SEARCHER_NAMES", "CONTROLLER_NAMES", "LAYOUTS", "PARTS"]
+__all__ = ["Config", "SEARCHER_NAMES", "ALL_SEARCHERS", "parse_budgets", "CONTROLLER_NAMES", "LAYOUTS", "PARTS"]
 
+#: The searchers that run when ``--searchers`` is not given.
 SEARCHER_NAMES = ("grid", "random", "cma", "tpe", "ppo", "sac")
+#: Every searcher ``--searchers`` takes: the defaults and the opt-in Gaussian process ``gp`` (it needs
+#: torch and scipy, and its bookkeeping grows with the cube of the trials).
+ALL_SEARCHERS = SEARCHER_NAMES + ("gp",)
 CONTROLLER_NAMES = ("always-open", "best-static", "density-threshold", "ppo")
 #: The paper's vestibules (the default layouts of both parts).
 LAYOUTS = (ONE_DOOR.name, TWO_DOOR.name)
@@ -59,6 +63,23 @@ def parse_floats(name: str, text: Any) -> list[float]:
     if not vals:
         raise ValueError(f"{name} must not be empty")
     return vals
+
+
+def parse_budgets(text: Any) -> tuple[str, list[float]]:
+    """``--budgets``: ``("fraction", [f, …])`` for fractions in (0, 1] of the full grid's simulations
+    (the paper's study), or ``("designs", [n, …])`` for whole numbers of designs >= 2, each evaluated
+    on ``k`` initial conditions (``n · k`` simulations). Mixing the two, or anything else, is a
+    ``ValueError`` naming the flag."""
+    vals = parse_floats("--budgets", text)
+    allowed = ("--budgets must be fractions in (0, 1] of the full grid's simulations or whole numbers of "
+               "designs >= 2")
+    bad = [v for v in vals if not (math.isfinite(v) and (0 < v <= 1 or (v >= 2 and v == int(v))))]
+    if bad:
+        raise ValueError(f"{allowed}, got {bad[0]:g}")
+    fractional = [v for v in vals if v <= 1]
+    if fractional and len(fractional) != len(vals):
+        raise ValueError(f"{allowed}, not both; got {_text(text)!r}")
+    return ("fraction", vals) if fractional else ("designs", [float(int(v)) for v in vals])
 
 
 def design_families() -> tuple[str, ...]:
@@ -198,10 +219,10 @@ class Config:
             real(_flag(name), getattr(self, name), 0, math.inf, low_open=True, high_open=True)
         if self.part in ("all", "design"):
             parse_lattices(self.lattice, self.layouts)
-            parse_floats("--budgets", self.budgets)
+            parse_budgets(self.budgets)
         if self.part in ("all", "doors"):
             object.__setattr__(self, "_door_plan", self._make_door_plan())
-        parse_list("--searchers", self.searchers, SEARCHER_NAMES)
+        parse_list("--searchers", self.searchers, ALL_SEARCHERS)
         parse_list("--controllers", self.controllers, CONTROLLER_NAMES)
         for name in ("searcher_seeds", "reeval_seeds", "door_seeds", "door_select_seeds", "batch"):
             value = getattr(self, name)
@@ -228,12 +249,21 @@ class Config:
 
     @property
     def budget_fractions(self) -> list[float]:
-        """``--budgets``: fractions of the full grid's simulations."""
-        return parse_floats("--budgets", self.budgets)
+        """``--budgets``: fractions of the full grid's simulations (``ValueError`` for absolute budgets)."""
+        unit, vals = parse_budgets(self.budgets)
+        if unit != "fraction":
+            raise ValueError(f"--budgets {self.budgets!r} are numbers of designs, not fractions")
+        return vals
+
+    @property
+    def budget_spec(self) -> tuple[str, list[float]]:
+        """``--budgets`` as ``(unit, values)``: ``"fraction"`` of the full grid or ``"designs"`` (see
+        :func:`parse_budgets`)."""
+        return parse_budgets(self.budgets)
 
     @property
     def searcher_list(self) -> list[str]:
-        return parse_list("--searchers", self.searchers, SEARCHER_NAMES)
+        return parse_list("--searchers", self.searchers, ALL_SEARCHERS)
 
     @property
     def controller_list(self) -> list[str]:

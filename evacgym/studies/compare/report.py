@@ -16,7 +16,7 @@ import math
 from pathlib import Path
 from typing import Any, Sequence
 
-from .config import SEARCHER_NAMES
+from .config import ALL_SEARCHERS, SEARCHER_NAMES
 
 __all__ = ["write", "markdown", "output_names"]
 
@@ -86,8 +86,11 @@ def _design_markdown(res: dict) -> str:
     ref = res["reference"]
     fresh = res["reeval"]["seeds"]
     nv = res["reeval"].get("no_vestibule")
-    lines.append(f"Full grid budget: {res['grid_budget']} simulations ({' × '.join(map(str, sizes))} designs × k). "
-                 f"Re-evaluation on {len(fresh)} fresh initial conditions ({fresh[0]}…{fresh[-1]}), disjoint from "
+    absolute = res.get("budget_unit") == "designs"
+    lines.append((f"Budgets: {', '.join(str(b // p['k']) for b in res['budgets'])} designs × k = {p['k']} initial "
+                  f"condition(s) each; the grid is a coarse grid of the same number of designs. " if absolute else
+                  f"Full grid budget: {res['grid_budget']} simulations ({' × '.join(map(str, sizes))} designs × k). ")
+                 + f"Re-evaluation on {len(fresh)} fresh initial conditions ({fresh[0]}…{fresh[-1]}), disjoint from "
                  f"every seed seen in the searches (asserted).")
     if nv:
         lines.append(f"No vestibule on the fresh seeds: J₀ = {nv['J']:.2f} p/s, overlap {nv['overlap']:.4f} m.")
@@ -111,22 +114,61 @@ def _design_markdown(res: dict) -> str:
     n_seeds = res["searcher_seeds"]
     lines += [f"Searchers ({n_seeds} searcher seed(s) each; ± is the 95 % interval over searcher seeds and fresh "
               "seeds together; ΔJ is paired by fresh seed with the grid optimum by J):", "",
-              f"| searcher | budget (sims) | designs found {dlabel} per seed | re-evaluated J [p/s] | ΔJ vs grid optimum "
+              f"| searcher | budget ({'designs, sims' if absolute else 'sims'}) | designs found {dlabel} per seed | re-evaluated J [p/s] | ΔJ vs grid optimum "
               "| overlap [m] | reward | best in-search reward |",
               "|---|---|---|---|---|---|---|---|"]
     for r in res["table"]:
         des = "; ".join(_design_text(x, ".2f") for x in r["runs"])
         best_in = [x["best_in_search_reward"] for x in r["runs"] if x["best_in_search_reward"] is not None]
+        budget = (f"{r['designs']} designs, {r['simulations']}" if "designs" in r else
+                  f"{r['simulations']} ({100 * r['fraction']:.0f} %)")
         lines.append(
-            f"| {r['searcher']} | {r['simulations']} ({100 * r['fraction']:.0f} %) | {des} | {_fmt(r['J'], r['J_ci'])} | "
+            f"| {r['searcher']} | {budget} | {des} | {_fmt(r['J'], r['J_ci'])} | "
             f"{_fmt(r['dJ'], r['dJ_ci'], '+.2f')} | {_fmt(r['overlap'], r['overlap_ci'], '.4f')} | "
             f"{_fmt(r['reward'], r['reward_ci'], '+.3f')} | "
             f"{_fmt(sum(best_in) / len(best_in), None, '+.3f') if best_in else '–'} |")
     lines.append("")
+    if res.get("budget_unit") == "designs":
+        lines += _best_found_markdown(res) + _vs_grid_markdown(res)
     lines.append(f"Simulations run: {res['simulations_executed']} (cache misses; each searcher is charged for every "
                  f"simulation it asked for), plus {res['reference_runs']} no-vestibule reference runs; "
                  f"{res['wall_s']:.0f} s.")
     return "\n".join(lines) + "\n"
+
+
+def _best_found_markdown(res: dict) -> list[str]:
+    """The best re-evaluated recommendation over every searcher, seed and budget (absolute budgets)."""
+    bf = res.get("best_found") or {}
+    lines = ["Best design found by anyone (re-evaluated on the fresh seeds; ± 95 % t interval over them):", "",
+             "| best by | searcher | seed | budget (designs) | design | J [p/s] | overlap [m] | reward |",
+             "|---|---|---|---|---|---|---|---|"]
+    for what, key in (("J", "by_J"), ("reward", "by_reward")):
+        b = bf.get(key)
+        if b is None:
+            continue
+        lines.append(f"| {what} | {b['searcher']} | {b['seed']} | {b.get('designs', b['budget'])} | "
+                     f"{_design_text(b, '.2f')} | {_fmt(b['J'], b['J_ci'])} | "
+                     f"{_fmt(b['overlap'], b.get('overlap_ci'), '.4f')} | {_fmt(b['reward'], b.get('reward_ci'), '+.3f')} |")
+    return lines + [""]
+
+
+def _vs_grid_markdown(res: dict) -> list[str]:
+    """Each searcher against the coarse grid of the same budget (absolute budgets)."""
+    rows = res.get("vs_grid") or []
+    if not rows:
+        return []
+    lines = ["Against the grid of the same budget, paired by searcher seed and fresh seed (± and [ ]: 95 % "
+             "intervals over both; gain = ΔJ / J_grid; goal: gain's lower end ≥ 10 % at no significantly higher "
+             "overlap):", "",
+             "| searcher | budget (designs) | J [p/s] | grid J [p/s] | ΔJ [p/s] | gain | Δoverlap [m] | goal |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        g = r["gain_ci"]
+        gain = "–" if r["gain"] is None else (f"{100 * r['gain']:+.1f} % [{100 * g[0]:+.1f}, {100 * g[1]:+.1f}]")
+        lines.append(f"| {r['searcher']} | {r.get('designs', r['budget'])} | {_fmt(r['J'])} | {_fmt(r['J_grid'])} | "
+                     f"{_fmt(r['dJ'], r['dJ_ci'], '+.2f')} | {gain} | {_fmt(r['doverlap'], r['doverlap_ci'], '+.4f')} | "
+                     f"{'met' if r['goal_met'] else 'not met'} |")
+    return lines + [""]
 
 
 def _plot(result: dict, path: Path) -> None:
@@ -174,7 +216,7 @@ def _plot_design(res: dict, axes: Sequence[Any]) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    colors = dict(zip(SEARCHER_NAMES, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
+    colors = dict(zip(ALL_SEARCHERS, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
     budgets = res["budgets"]
     for name in res["searchers"]:
         c = colors.get(name)
@@ -254,6 +296,8 @@ def _doors_markdown(res: dict) -> str:
 
 
 def _summary_markdown(summ: dict) -> str:
+    if summ.get("budget_unit") == "designs":
+        return _summary_markdown_designs(summ)
     lines = ["## Summary across layouts", "",
              "Score of a run: its design's re-evaluated J over the grid optimum's, on the same fresh seeds (1 = the "
              "optimum). IQM: interquartile mean over every run (searcher seeds × layouts); [ ] are 95 % "
@@ -286,6 +330,33 @@ def _summary_markdown(summ: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _summary_markdown_designs(summ: dict) -> str:
+    """The summary of a study with absolute budgets (numbers of designs)."""
+    opt = summ.get("optimum", {})
+    lines = ["## Summary across families", "",
+             "Score of a run: its design's re-evaluated J over the optimum's, on the same fresh seeds; the optimum "
+             "is the reference grid's best by J where a family has one, else the best re-evaluated recommendation "
+             "of any searcher, seed and budget (" + ", ".join(f"{k}: {v}" for k, v in opt.items()) + "). IQM: "
+             "interquartile mean over every run (searcher seeds × families); [ ] are 95 % stratified-bootstrap "
+             "intervals (strata: families). Within CI: share of runs whose re-evaluated J reaches the lower end of "
+             "the optimum's 95 % interval.", "",
+             "| searcher | budget (designs) | runs | score IQM | score mean | within CI |",
+             "|---|---|---|---|---|---|"]
+    for c in summ["curves"]:
+        lines.append(f"| {c['searcher']} | {c['designs']} | {c['n_runs']} | "
+                     f"{c['score_iqm']:.3f} [{c['score_iqm_ci'][0]:.3f}, {c['score_iqm_ci'][1]:.3f}] | "
+                     f"{c['score_mean']:.3f} [{c['score_mean_ci'][0]:.3f}, {c['score_mean_ci'][1]:.3f}] | "
+                     f"{100 * c['within_ci']:.0f} % |")
+    lines += ["", "Budget (designs) from which on the searcher's mean re-evaluated J stays within the optimum's 95 % "
+              "interval (all seeds: every searcher seed's does); – : not within the largest budget.", "",
+              "| searcher | family | optimum J (CI low) | designs, mean | designs, all seeds |", "|---|---|---|---|---|"]
+    for r in summ["budget_to_ci"]:
+        a, b = r.get("budget_to_ci_designs"), r.get("budget_to_ci_all_designs")
+        lines.append(f"| {r['searcher']} | {r['layout']} | {r['optimum_J']:.2f} ({r['optimum_ci_low']:.2f}) | "
+                     f"{'–' if a is None else a} | {'–' if b is None else b} |")
+    return "\n".join(lines) + "\n"
+
+
 def _plot_summary(summ: dict, path: Path) -> None:
     """``summary.png``: IQM score (with its bootstrap band) and the share of runs within the optimum's
     interval, against the budget as a fraction of the full grid's simulations, per searcher."""
@@ -296,24 +367,26 @@ def _plot_summary(summ: dict, path: Path) -> None:
 
     from ..._fileio import atomic_savefig
 
-    colors = dict(zip(SEARCHER_NAMES, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
+    colors = dict(zip(ALL_SEARCHERS, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
+    axis = "designs" if summ.get("budget_unit") == "designs" else "fraction"
     fig, (a0, a1) = plt.subplots(1, 2, figsize=(12, 4.4))
     for name in summ["searchers"]:
         cs = [c for c in summ["curves"] if c["searcher"] == name]
         if not cs:
             continue
-        x = [c["fraction"] for c in cs]
+        x = [c[axis] for c in cs]
         a0.plot(x, [c["score_iqm"] for c in cs], "o-", color=colors.get(name), label=name)
         a0.fill_between(x, [c["score_iqm_ci"][0] for c in cs], [c["score_iqm_ci"][1] for c in cs],
                         color=colors.get(name), alpha=0.15)
         a1.plot(x, [c["within_ci"] for c in cs], "o-", color=colors.get(name), label=name)
-    a0.axhline(1.0, color="k", lw=1, ls="--", label="grid optimum")
+    a0.axhline(1.0, color="k", lw=1, ls="--", label="grid optimum" if axis == "fraction" else "optimum")
     a0.set_ylabel("re-evaluated J / grid optimum's J (IQM, 95 % CI)")
     a1.set_ylabel("runs within the optimum's 95 % interval")
     a1.set_ylim(-0.03, 1.03)
     for ax in (a0, a1):
         ax.set_xscale("log")
-        ax.set_xlabel(f"simulations, fraction of the full grid's ({', '.join(summ['layouts'])})")
+        ax.set_xlabel(f"designs evaluated ({', '.join(summ['layouts'])})" if axis == "designs" else
+                      f"simulations, fraction of the full grid's ({', '.join(summ['layouts'])})")
         ax.grid(alpha=0.3)
     a0.legend(fontsize=8)
     fig.tight_layout()

@@ -75,7 +75,8 @@ from typing import Any, Sequence
 from ..._seeds import DOOR_COMPARE_SEED_BASE  # door-control comparison seeds (one place for seeds)
 from .config import CONTROLLER_NAMES, LAYOUTS, SEARCHER_NAMES, Config
 
-__all__ = ["run", "Config", "compare_designs", "compare_doors", "budgets_from_fractions", "two_level_ci",
+__all__ = ["run", "Config", "compare_designs", "compare_doors", "budgets_from_fractions", "budgets_of",
+           "two_level_ci", "best_found", "versus_grid",
            "design_summary", "SEARCHER_NAMES", "CONTROLLER_NAMES", "LAYOUTS"]
 
 #: Names that moved to :mod:`evacgym.studies.compare.report` (still importable from here).
@@ -124,7 +125,8 @@ def run(config: Config, executor=None, *, store=None, progress: bool | None = No
                                         time_limit=config.time_limit, k=config.k, seed_pool=config.seed_pool,
                                         overlap_weight=config.overlap_weight, flow_weight=config.flow_weight,
                                         resolution=config.resolution or None, lattice=lattices[layout] or None)
-                budgets = budgets_from_fractions(config.budget_fractions, problem.grid_budget, problem.k)
+                unit, values = config.budget_spec
+                budgets = budgets_of(unit, values, problem)
                 if progress:
                     print(f"== design searchers, {layout}", file=sys.stderr, flush=True)
                 with DesignEvaluator(problem, executor, store=store) as ev:
@@ -132,8 +134,8 @@ def run(config: Config, executor=None, *, store=None, progress: bool | None = No
                         problem, ev, searchers=config.searcher_list, budgets=budgets,
                         searcher_seeds=config.searcher_seeds, reeval_seeds=config.reeval_seeds,
                         reference_seeds=config.reference_seeds, batch=config.batch, seed=config.seed,
-                        progress=progress)
-            if config.reference_seeds:
+                        progress=progress, budget_unit=unit)
+            if config.reference_seeds or config.budget_spec[0] == "designs":
                 result["design_summary"] = design_summary(result["design"])
         if config.part in ("all", "doors"):
             result["doors"] = {}
@@ -187,6 +189,19 @@ def two_level_ci(values: Sequence[Sequence[float]]) -> tuple[float | None, float
     return mean, t975(int(math.floor(df))) * math.sqrt(v_s + v_f)
 
 
+def budgets_of(unit: str, values: Sequence[float], problem) -> list[int]:
+    """Budgets in simulations of ``--budgets`` (:func:`~evacgym.studies.compare.config.parse_budgets`):
+    fractions of the problem's full grid (:func:`budgets_from_fractions`), which needs a lattice of
+    more than one design, or numbers of designs ``n`` (``n · k`` simulations)."""
+    if unit == "designs":
+        return sorted({int(v) * problem.k for v in values})
+    if len(problem.grid) == 1:
+        raise ValueError(f"--budgets: family {problem.family!r} has a lattice of one design (no parameter has a "
+                         f"lattice step), so a fraction of its grid means nothing; give numbers of designs >= 2, "
+                         f"e.g. --budgets 100,300,1000")
+    return budgets_from_fractions(values, problem.grid_budget, problem.k)
+
+
 def budgets_from_fractions(fractions: Sequence[float], grid_budget: int, k: int) -> list[int]:
     """Budgets in simulations: ``fraction · grid_budget`` rounded down to a multiple of ``k`` (at least ``k``)."""
     out = []
@@ -202,8 +217,12 @@ def budgets_from_fractions(fractions: Sequence[float], grid_budget: int, k: int)
 # ------------------------------------------------------------------------------------ designs
 def compare_designs(problem, evaluator, *, searchers: Sequence[str], budgets: Sequence[int], searcher_seeds: int,
                     reeval_seeds: int, reference_seeds: int, batch: int = 4, seed: int = 0,
-                    progress: bool = True) -> dict:
-    """Run the design comparison (see the module doc); returns a JSON-ready dict."""
+                    progress: bool = True, budget_unit: str = "fraction") -> dict:
+    """Run the design comparison (see the module doc); returns a JSON-ready dict.
+
+    ``budget_unit``: how ``--budgets`` were given, ``"fraction"`` of the full grid (the paper's study;
+    its JSON as ever) or ``"designs"`` (absolute budgets: the result adds ``budget_unit``, each row's
+    ``designs``, :func:`best_found` and :func:`versus_grid`)."""
     from ...agents.searchers import REEVAL_SEED_BASE, make_searcher, run_searches
     from ...runs.executors import SerialExecutor
     from ...runs.grid_search import grid_search
@@ -333,21 +352,85 @@ def compare_designs(problem, evaluator, *, searchers: Sequence[str], budgets: Se
                 continue
             row = {"searcher": name, "budget": b, "fraction": b / problem.grid_budget,
                    "simulations": max(p["simulations"] for p in per)}
+            if budget_unit == "designs":
+                row["designs"] = b // k
             for key in ("J", "overlap", "reward", "dJ"):
                 mats = [p["_values"][key] for p in per]
                 if any(m is None for m in mats):
                     row[key], row[f"{key}_ci"] = None, None
                     continue
                 row[key], row[f"{key}_ci"] = two_level_ci(mats)
-            for p in per:
-                del p["_values"]
             row["runs"] = per
             rows.append(row)
     out["table"] = rows
+    if budget_unit == "designs":
+        out["budget_unit"] = "designs"
+        out["best_found"] = best_found(rows)
+        out["vs_grid"] = versus_grid(rows) if "grid" in searchers else []
+    for row in rows:
+        for p in row["runs"]:
+            del p["_values"]
     out["runs"] = [dict(r.to_dict(), label=list(lab)) for lab, r in zip(labels, runs)]
     out["simulations_executed"] = evaluator.runs_executed
     out["reference_runs"] = len(evaluator.reference_seeds)
     out["wall_s"] = time.perf_counter() - t0
+    return out
+
+
+def best_found(rows: Sequence[dict]) -> dict:
+    """The best re-evaluated recommendation over every searcher, seed and budget of a design table
+    (rows of :func:`compare_designs`, their runs still holding their per-fresh-seed ``_values``):
+    ``by_J`` the highest mean re-evaluated ``J`` [p/s], ``by_reward`` the highest mean reward, each
+    with its searcher, seed, budget, design, ``J`` and its 95 % t interval over the fresh seeds,
+    overlap [m] and reward. It stands in for the grid optimum where a family has no reference grid;
+    being the largest of many noisy estimates it is biased upward, so a budget "within its interval"
+    is a conservative reading."""
+    cands = []
+    for r in rows:
+        for x in r["runs"]:
+            if x["J"] is None:
+                continue
+            rec = {"searcher": r["searcher"], "budget": r["budget"], **{k: v for k, v in x.items() if k != "_values"}}
+            rec["overlap_ci"] = _ci(x["_values"]["overlap"])["ci"]
+            rec["reward_ci"] = _ci(x["_values"]["reward"])["ci"]
+            if "designs" in r:
+                rec["designs"] = r["designs"]
+            cands.append(rec)
+    if not cands:
+        return {"by_J": None, "by_reward": None}
+    # ties (the same design found by several runs): the smallest budget, then the searcher order
+    by_j = max(cands, key=lambda c: (c["J"], -c["budget"]))
+    by_r = max(cands, key=lambda c: (c["reward"], -c["budget"]))
+    return {"by_J": by_j, "by_reward": by_r}
+
+
+def versus_grid(rows: Sequence[dict]) -> list[dict]:
+    """Every searcher against the grid of the same budget, paired by searcher seed (``i``-th seed of
+    each) and fresh seed: ``dJ`` [p/s] and ``doverlap`` [m] with the two-level 95 % interval of
+    :func:`two_level_ci`, ``gain`` = ``dJ / J_grid`` with the interval ``(dJ ± ci) / J_grid`` (the grid's
+    mean taken as fixed), and ``goal_met``: the gain's lower end is at least 10 % and the overlap is not
+    significantly higher (``doverlap − ci <= 0``) — issue 25's goal."""
+    out = []
+    grid = {r["budget"]: r for r in rows if r["searcher"] == "grid"}
+    for r in rows:
+        g = grid.get(r["budget"])
+        if r["searcher"] == "grid" or g is None or r["J"] is None or g["J"] is None:
+            continue
+        n = min(len(r["runs"]), len(g["runs"]))
+        rec = {"searcher": r["searcher"], "budget": r["budget"], "J": r["J"], "J_grid": g["J"],
+               "overlap": r["overlap"], "overlap_grid": g["overlap"], "pairs": n}
+        if "designs" in r:
+            rec["designs"] = r["designs"]
+        for key, src in (("dJ", "J"), ("doverlap", "overlap")):
+            diffs = [[a - b for a, b in zip(r["runs"][i]["_values"][src], g["runs"][i]["_values"][src])]
+                     for i in range(n)]
+            rec[key], rec[f"{key}_ci"] = two_level_ci(diffs)
+        ci = rec["dJ_ci"] or 0.0
+        rec["gain"] = rec["dJ"] / g["J"] if g["J"] else None
+        rec["gain_ci"] = None if not g["J"] else [(rec["dJ"] - ci) / g["J"], (rec["dJ"] + ci) / g["J"]]
+        rec["goal_met"] = bool(rec["gain_ci"] is not None and rec["gain_ci"][0] >= 0.10
+                               and rec["doverlap"] - (rec["doverlap_ci"] or 0.0) <= 0.0)
+        out.append(rec)
     return out
 
 
@@ -539,7 +622,10 @@ def design_summary(by_layout: dict, reps: int = 2000) -> dict:
       seeds × layouts) and the mean, each with a 95 % stratified-bootstrap interval (strata: layouts),
       :func:`evacgym.runs.stats.stratified_bootstrap_ci`.
     * **within CI**: a run's re-evaluated ``J`` is at least the lower end of the grid optimum's 95 %
-      interval. ``budget_to_ci``: per searcher and layout, the smallest budget from which on the
+      interval.
+    * With absolute budgets (``budget_unit`` ``"designs"``) the curves are keyed by ``designs`` instead
+      of ``fraction``, and where a family has no reference grid the optimum is the best re-evaluated
+      recommendation by ``J`` over every searcher (:func:`best_found`). ``budget_to_ci``: per searcher and layout, the smallest budget from which on the
       searcher's mean re-evaluated ``J`` (over its seeds) stays within the optimum's interval
       (``budget_to_ci_all``: every seed's does), as simulations and as a fraction of the full grid's
       simulations (``52 · k``) and of the reference grid's (``52 · reference seeds``).
@@ -550,11 +636,17 @@ def design_summary(by_layout: dict, reps: int = 2000) -> dict:
 
     layouts = list(by_layout)
     searchers = list(dict.fromkeys(n for res in by_layout.values() for n in res["searchers"]))
-    fractions = sorted({round(r["fraction"], 9) for res in by_layout.values() for r in res["table"]})
+    absolute = all(res.get("budget_unit") == "designs" for res in by_layout.values())
+    axis = "designs" if absolute else "fraction"
+
+    def x_of(r: dict):
+        return r["designs"] if absolute else round(r["fraction"], 9)
+
+    fractions = sorted({x_of(r) for res in by_layout.values() for r in res["table"]})
     ci_rows, curves = [], []
     for layout in layouts:
         res = by_layout[layout]
-        opt = res["reference"]["J_optimum"]["reeval"]
+        opt = _optimum(res)
         lo = opt["J"] - (opt["J_ci"] or 0.0)
         pr = res["problem"]
         sizes = [len(v) for v in pr["lattice"].values()] if "lattice" in pr else [len(pr["d_grid"]), len(pr["w_grid"])]
@@ -580,16 +672,18 @@ def design_summary(by_layout: dict, reps: int = 2000) -> dict:
                 b = first_stay(ok)
                 rec[key] = b
                 rec[f"{key}_fraction"] = None if b is None else b / res["grid_budget"]
-                rec[f"{key}_fraction_of_reference"] = None if b is None else b / ref_sims
+                rec[f"{key}_fraction_of_reference"] = None if b is None or not ref_sims else b / ref_sims
+                if absolute:
+                    rec[f"{key}_designs"] = None if b is None else b // pr["k"]
             ci_rows.append(rec)
     for name in searchers:
         for f in fractions:
             strata, within = [], []
             for layout in layouts:
                 res = by_layout[layout]
-                opt = res["reference"]["J_optimum"]["reeval"]
+                opt = _optimum(res)
                 lo = opt["J"] - (opt["J_ci"] or 0.0)
-                row = next((r for r in res["table"] if r["searcher"] == name and abs(r["fraction"] - f) < 1e-6), None)
+                row = next((r for r in res["table"] if r["searcher"] == name and abs(x_of(r) - f) < 1e-6), None)
                 if row is None:
                     continue
                 strata.append([x["J"] / opt["J"] for x in row["runs"] if x["J"] is not None])
@@ -597,13 +691,31 @@ def design_summary(by_layout: dict, reps: int = 2000) -> dict:
             strata = [g for g in strata if g]
             if not strata:
                 continue
-            rec = {"searcher": name, "fraction": f, "n_runs": sum(len(g) for g in strata),
+            rec = {"searcher": name, axis: f, "n_runs": sum(len(g) for g in strata),
                    "within_ci": float(np.mean(within))}
             for stat, fn in (("iqm", None), ("mean", np.mean)):
                 kw = {} if fn is None else {"statistic": lambda a: float(np.mean(a))}
                 m, l, h = stratified_bootstrap_ci(strata, reps=reps, seed=0, **kw)
                 rec[f"score_{stat}"], rec[f"score_{stat}_ci"] = m, [l, h]
             curves.append(rec)
-    return {"layouts": layouts, "searchers": searchers, "fractions": fractions, "budget_to_ci": ci_rows,
-            "curves": curves, "bootstrap_reps": reps}
+    out = {"layouts": layouts, "searchers": searchers, "fractions": fractions, "budget_to_ci": ci_rows,
+           "curves": curves, "bootstrap_reps": reps}
+    if absolute:
+        out = {"layouts": layouts, "searchers": searchers, "budget_unit": "designs", "designs": fractions,
+               "optimum": {lay: "reference" if "J_optimum" in by_layout[lay]["reference"] else "best found"
+                           for lay in layouts},
+               "budget_to_ci": ci_rows, "curves": curves, "bootstrap_reps": reps}
+    return out
+
+
+def _optimum(res: dict) -> dict:
+    """The optimum a layout's runs are scored against: the reference grid's best by ``J``, re-evaluated,
+    or (no reference) the best re-evaluated recommendation by ``J`` (:func:`best_found`)."""
+    ref = res["reference"]
+    if "J_optimum" in ref:
+        return ref["J_optimum"]["reeval"]
+    best = (res.get("best_found") or {}).get("by_J")
+    if best is None:
+        raise ValueError("design_summary: a layout has neither a reference grid nor a re-evaluated recommendation")
+    return best
 
