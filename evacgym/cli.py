@@ -27,6 +27,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "accuracy": ("evacgym.studies.verify.accuracy", "work-precision study of integrators and steps"),
     "stress": ("evacgym.studies.verify.stress", "numerical stability stress tests"),
     "compare": ("evacgym.studies.compare", "compare design searchers and door controllers"),
+    "frontier": ("evacgym.studies.frontier", "the flow–overlap front of a design family (multi-objective samplers)"),
     "contextual": ("evacgym.studies.contextual", "benchmark a contextual design policy against per-crowd searches"),
     "calibrate": ("evacgym.studies.calibrate", "fit the paper's unstated choices (readings) to target observables"),
     "train": ("evacgym.training.cli", "train RL agents (design, door-control, pedestrians)"),
