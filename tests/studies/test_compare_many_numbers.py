@@ -72,7 +72,11 @@ def test_absolute_budgets_end_to_end_and_resume(tmp_path, capsys):
     summ = res["design_summary"]
     assert summ["budget_unit"] == "designs" and summ["optimum"] == {"free-vestibule": "best found"}
     assert {c["designs"] for c in summ["curves"]} == {4, 8}
-    assert all(r["optimum_J"] == best["J"] for r in summ["budget_to_ci"])
+    # scored against the best design confirmed on a second set of fresh seeds, which no selection used
+    conf = best["confirmed"]
+    assert not set(conf["seeds"]) & fresh and min(conf["seeds"]) > max(fresh)
+    assert all(r["optimum_J"] == conf["J"] for r in summ["budget_to_ci"])
+    assert "confirmed" in d["best_found"]["by_reward"]
     assert (out / "summary.png").exists() and (out / "compare.png").exists()
     # a rerun resumes from the store: nothing simulated, same table
     assert main(argv) == 0

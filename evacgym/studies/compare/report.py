@@ -113,7 +113,8 @@ def _design_markdown(res: dict) -> str:
             f"{_fmt(ro['reeval']['reward'], ro['reeval']['reward_ci'], '+.3f')} |", ""]
     n_seeds = res["searcher_seeds"]
     lines += [f"Searchers ({n_seeds} searcher seed(s) each; ± is the 95 % interval over searcher seeds and fresh "
-              "seeds together; ΔJ is paired by fresh seed with the grid optimum by J):", "",
+              "seeds together" + ("; ΔJ is paired by fresh seed with the grid optimum by J):" if "J_optimum" in ref
+                                  else "; no reference grid, so no ΔJ):"), "",
               f"| searcher | budget ({'designs, sims' if absolute else 'sims'}) | designs found {dlabel} per seed | re-evaluated J [p/s] | ΔJ vs grid optimum "
               "| overlap [m] | reward | best in-search reward |",
               "|---|---|---|---|---|---|---|---|"]
@@ -149,6 +150,12 @@ def _best_found_markdown(res: dict) -> list[str]:
         lines.append(f"| {what} | {b['searcher']} | {b['seed']} | {b.get('designs', b['budget'])} | "
                      f"{_design_text(b, '.2f')} | {_fmt(b['J'], b['J_ci'])} | "
                      f"{_fmt(b['overlap'], b.get('overlap_ci'), '.4f')} | {_fmt(b['reward'], b.get('reward_ci'), '+.3f')} |")
+        c = b.get("confirmed")
+        if c:
+            lines.append(f"| {what}, confirmed on {len(c['seeds'])} other fresh seeds | | | | | {_fmt(c['J'], c['J_ci'])} | "
+                         f"{_fmt(c['overlap'], c['overlap_ci'], '.4f')} | {_fmt(c['reward'], c['reward_ci'], '+.3f')} |")
+    lines += ["", "The best of many noisy re-evaluations is biased upward; the summary scores every run against "
+              "the confirmed value (seeds no selection used)."]
     return lines + [""]
 
 

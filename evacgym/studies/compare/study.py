@@ -366,6 +366,15 @@ def compare_designs(problem, evaluator, *, searchers: Sequence[str], budgets: Se
     if budget_unit == "designs":
         out["budget_unit"] = "designs"
         out["best_found"] = best_found(rows)
+        # The best of many noisy re-evaluations is biased upward: confirm it on a second set of fresh
+        # seeds, chosen by nobody (the selection used the first set).
+        confirm = list(range(REEVAL_SEED_BASE + reeval_seeds, REEVAL_SEED_BASE + 2 * reeval_seeds))
+        assert not set(confirm) & seen, "confirmation seeds overlap seeds seen during the search"
+        picks = [b for b in out["best_found"].values() if b is not None]
+        evs = evaluator.evaluate_many([(_design_of(problem, b), confirm) for b in picks])
+        for b, e in zip(picks, evs):
+            b["confirmed"] = {**{k: v for k, v in summary_of(e).items() if k not in ("d", "w", "design")},
+                              "seeds": confirm}
         out["vs_grid"] = versus_grid(rows) if "grid" in searchers else []
     for row in rows:
         for p in row["runs"]:
@@ -382,9 +391,9 @@ def best_found(rows: Sequence[dict]) -> dict:
     (rows of :func:`compare_designs`, their runs still holding their per-fresh-seed ``_values``):
     ``by_J`` the highest mean re-evaluated ``J`` [p/s], ``by_reward`` the highest mean reward, each
     with its searcher, seed, budget, design, ``J`` and its 95 % t interval over the fresh seeds,
-    overlap [m] and reward. It stands in for the grid optimum where a family has no reference grid;
-    being the largest of many noisy estimates it is biased upward, so a budget "within its interval"
-    is a conservative reading."""
+    overlap [m] and reward. It stands in for the grid optimum where a family has no reference grid.
+    Being the largest of many noisy estimates it is biased upward: :func:`compare_designs` confirms
+    both on a second set of fresh seeds (``confirmed``), and the summary scores against that."""
     cands = []
     for r in rows:
         for x in r["runs"]:
@@ -717,5 +726,5 @@ def _optimum(res: dict) -> dict:
     best = (res.get("best_found") or {}).get("by_J")
     if best is None:
         raise ValueError("design_summary: a layout has neither a reference grid nor a re-evaluated recommendation")
-    return best
+    return best.get("confirmed", best)
 

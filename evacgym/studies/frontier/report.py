@@ -121,6 +121,8 @@ def _plot(result: dict, path: Path) -> None:
         a1.set_xlabel("designs evaluated")
         a1.set_ylabel("hypervolume [p/s · m]")
         a1.set_xscale("log")
+        a1.set_xticks(res["budgets"], [str(b) for b in res["budgets"]])
+        a1.minorticks_off()
         a1.set_title(f"{fam}: hypervolume (ref. J = 0, O = {res['reference_point']['overlap']:.3g} m)")
         for ax in (a0, a1):
             ax.grid(alpha=0.3)
