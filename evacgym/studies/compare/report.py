@@ -387,11 +387,14 @@ def _plot_summary(summ: dict, path: Path) -> None:
                         color=colors.get(name), alpha=0.15)
         a1.plot(x, [c["within_ci"] for c in cs], "o-", color=colors.get(name), label=name)
     a0.axhline(1.0, color="k", lw=1, ls="--", label="grid optimum" if axis == "fraction" else "optimum")
-    a0.set_ylabel("re-evaluated J / grid optimum's J (IQM, 95 % CI)")
+    a0.set_ylabel("re-evaluated J / " + ("grid optimum's" if axis == "fraction" else "optimum's") + " J (IQM, 95 % CI)")
     a1.set_ylabel("runs within the optimum's 95 % interval")
     a1.set_ylim(-0.03, 1.03)
     for ax in (a0, a1):
         ax.set_xscale("log")
+        if axis == "designs":
+            ax.set_xticks(summ["designs"], [str(v) for v in summ["designs"]])
+            ax.minorticks_off()
         ax.set_xlabel(f"designs evaluated ({', '.join(summ['layouts'])})" if axis == "designs" else
                       f"simulations, fraction of the full grid's ({', '.join(summ['layouts'])})")
         ax.grid(alpha=0.3)
