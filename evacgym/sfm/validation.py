@@ -39,6 +39,8 @@ import math
 import warnings
 from typing import NamedTuple
 
+from .paper_families import PAPER_FAMILIES
+
 __all__ = ["AccuracyWarning", "ValidatedSetting", "VALIDATED", "MAX_STEP_FRACTION", "STUDY_COMMAND",
            "STUDY_READING", "STUDY_FAMILIES", "STUDY_N", "STUDY_VD", "VALIDATION_SCHEME", "is_validated",
            "validated_rows", "domain_reasons", "domain_text", "max_step_bound", "check_run", "family_of", "run_reading",
@@ -56,7 +58,7 @@ class AccuracyWarning(UserWarning):
 #: The domain the study ran every row of :data:`VALIDATED` in: the reading ``spec`` (the engine's
 #: defaults), the paper's three families, ``N = 200`` and ``v_d = 6`` m/s only.
 STUDY_READING = "spec"
-STUDY_FAMILIES = ("none", "one-door", "two-door")
+STUDY_FAMILIES = tuple(f.name for f in PAPER_FAMILIES)
 STUDY_N = (200, 200)
 STUDY_VD = (6.0, 6.0)
 

@@ -204,7 +204,7 @@ def blocked(tmp_path):
 def test_accuracy_checks_out_and_plot_before_any_run(monkeypatch, blocked, tmp_path):
     from evacgym.studies.verify import accuracy as A
 
-    _no_runs(monkeypatch, (A, "_ensemble_run"), (A, "_trajectory_run"), (A, "preflight"))
+    _no_runs(monkeypatch, (A, "_ensemble"), (A, "_trajectory_run"), (A, "preflight"))
     base = ["accuracy", "--seeds", "1", "--n", "4", "--traj-seeds", "0", "--layouts", "none"]
     one_line_error(cli([*base, "--out", str(blocked), "--plot", ""]), 2, "--out", "in the way")
     one_line_error(cli([*base, "--out", str(tmp_path / "a.json"), "--plot", str(tmp_path / "blocker" / "a.png")]),
@@ -294,7 +294,7 @@ def test_accuracy_candidate_keys_are_typed():
 def test_accuracy_candidate_values_are_checked_before_the_study(monkeypatch, tmp_path):
     from evacgym.studies.verify import accuracy as A
 
-    _no_runs(monkeypatch, (A, "_ensemble_run"), (A, "_trajectory_run"))
+    _no_runs(monkeypatch, (A, "_ensemble"), (A, "_trajectory_run"))
     p = cli(["accuracy", "--candidates", "split:1e-3:skin=-1", "--seeds", "1", "--n", "4", "--traj-seeds", "0",
              "--layouts", "none", "--out", str(tmp_path / "a.json"), "--plot", ""])
     one_line_error(p, 2, "--candidates", "skin")

@@ -22,6 +22,7 @@ OTHER_MEANING = {
     ("sfm/state.py", "none"),  # FAULT_KINDS[0]: "no numerical fault", not the bare room
     ("studies/calibrate/study.py", "none"),  # an option value "none" parsed as Python's None
     ("studies/reproduce/analysis.py", "none"),  # the word "none" in a report line (no runs)
+    ("studies/frontier/study.py", "none"),  # --weighted none: no weighted-sum optimum
 }
 
 
