@@ -51,17 +51,19 @@ def paper_optimum(layout: str) -> tuple[float, float, float]:
     return opt["d"], opt["w"], PAPER["J_one" if layout == one else "J_two"]
 
 
-def paper_peaks(layout: str, v_d: float) -> list[tuple[float, float]]:
-    """The peaks ``(d, w)`` [agent diameters] the paper gives on its J-vs-w figure of ``layout`` at
-    ``v_d`` [m/s] (empty where it gives none): 1-door w = 6 at d = 4, v_d = 6; 2-doors w = 8 at
-    d = 4 and around w = 8 at d = 5, at v_d = 6 and 3 (paper §3.1–3.2)."""
+def paper_peaks(layout: str, v_d: float) -> list[tuple[float, float, float | None]]:
+    """The peaks ``(d, w, J)`` [agent diameters, p/s; J None where the paper gives no number] the
+    paper gives on its J-vs-w figure of ``layout`` at ``v_d`` [m/s] (empty where it gives none):
+    1-door w = 6 at d = 4, v_d = 6 (J ≈ 11); 2-doors w = 8 at d = 4 (J ≈ 11 at v_d = 6) and around
+    w = 8 at d = 5, at v_d = 6 and 3 (paper §3.1–3.2)."""
     _, one, two = layouts()
+    at6 = _near(v_d, PAPER_VD)
     if layout == one:
-        d, w, _ = paper_optimum(one)
-        return [(d, w)] if _near(v_d, PAPER_VD) else []
-    if layout == two and (_near(v_d, PAPER_VD) or _near(v_d, 3.0)):
-        d, w, _ = paper_optimum(two)
-        return [(d, w), (5.0, w)]
+        d, w, j = paper_optimum(one)
+        return [(d, w, j)] if at6 else []
+    if layout == two and (at6 or _near(v_d, 3.0)):
+        d, w, j = paper_optimum(two)
+        return [(d, w, j if at6 else None), (5.0, w, None)]
     return []
 
 
@@ -596,7 +598,7 @@ def analyse(plan: Plan, points: list[dict], rows: list[dict]) -> dict:
     for st in STATEMENTS:
         lacks = st.needs(plan)
         if lacks:
-            ours, agrees = f"not measured in this plan (it lacks {', '.join(lacks)})", NOT_MEASURED
+            ours, agrees = f"— (the plan lacks {', '.join(lacks)})", NOT_MEASURED
         else:
             ours, ok = st.check(c)
             agrees = "n/a" if ok is None else ("yes" if ok else "no")

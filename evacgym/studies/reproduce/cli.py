@@ -9,7 +9,12 @@ import sys
 from ..._cliargs import step_arg
 from .config import Config
 
-__all__ = ["add_arguments", "run"]
+__all__ = ["add_arguments", "run", "ESTIMATE_FRACTION", "EXIT_MORE"]
+
+#: ``--estimate`` without a value samples this share of the plan.
+ESTIMATE_FRACTION = 0.01
+#: Exit status of a ``--max-runs`` piece that left runs of the plan to do (no run failed).
+EXIT_MORE = 3
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -24,9 +29,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", dest="no_progress", action="store_true", help="no progress bar")
     p.add_argument("--report-only", dest="report_only", action="store_true",
                    help="run nothing: write figures and report from the runs already in the store")
-    p.add_argument("--estimate", type=float, metavar="FRACTION",
-                   help="run only a random FRACTION of the plan (kept in the store) and print the estimated "
-                        "cost of the whole plan")
+    p.add_argument("--estimate", type=float, metavar="FRACTION", nargs="?", const=ESTIMATE_FRACTION,
+                   help="run only a random FRACTION of the plan (default %(const)g; kept in the store) and print "
+                        "the estimated cost of the whole plan")
+    p.add_argument("--max-runs", dest="max_runs", type=int, metavar="K",
+                   help="run at most K of the plan's missing runs, write the report of what is stored, and exit "
+                        f"{EXIT_MORE} while runs are left (run the same command again for the next piece)")
     o = p.add_argument_group("overrides of the preset (e.g. to shrink a test)")
     o.add_argument("--d", help="vestibule widths, e.g. '2,4' or '2:5'")
     o.add_argument("--w", help="vestibule door widths for both layouts")
@@ -72,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
         res = study.run(config, executor)
         path, = write(res)
         est = res.estimate
+        print(f"reproduce {config.plan.name}: {est['runs']} runs planned; sampled {est['fraction']:g} of them")
         for n, g in est["by_n"].items():
             print(f"  N = {n}: {g['planned']} runs planned, {g['sampled']} sampled, "
                   f"{g['mean_core_s']:.2f} core-s per run")
@@ -87,11 +96,18 @@ def run(args: argparse.Namespace) -> int:
     print("reproduce: figures and report", file=sys.stderr)
     *figs, report = write(res)
     print(f"wrote {report} and {len(figs)} figures to {args.out}")
+    from .analysis import NOT_MEASURED
+
     for r in res.analysis["rows"]:
-        print(f"  [{r['agrees']:>3}] {r['quantity']}: {r['ours']}")
+        tag = "  -" if r["agrees"] == NOT_MEASURED else f"{r['agrees']:>3}"
+        print(f"  [{tag}] {r['id']}: {r['quantity']}: {r['ours']}")
     if config.report_only:
-        missing = res.sweep.failed
-        if missing:
-            print(f"  ({missing} runs of the plan are not in the store yet)")
+        if res.left:
+            print(f"  ({res.left} runs of the plan are not in the store yet)")
         return 0
-    return 0 if res.sweep.complete else 1
+    if not res.sweep.complete:
+        return 1
+    if res.left:
+        print(f"  ({res.left} runs of the plan left: run the same command again to continue)")
+        return EXIT_MORE
+    return 0

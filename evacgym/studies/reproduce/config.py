@@ -85,7 +85,9 @@ class Config:
     ``plan`` is the grid (a preset with the overrides applied), ``out`` the folder of the store
     (``runs.sqlite``), figures and ``REPORT.md``; ``workers``/``scheduler`` choose the executor
     (:func:`evacgym.runs.executors.make_executor`); ``report_only`` runs nothing; ``estimate``
-    (a fraction in (0, 1]) runs only that share of the plan and extrapolates its cost.
+    (a fraction in (0, 1]) runs only that share of the plan and extrapolates its cost;
+    ``max_runs`` (``--max-runs``) runs at most that many of the plan's missing runs, then stops
+    (one piece of a plan that resumes: run the same command again for the next piece).
     """
 
     out: Path
@@ -96,6 +98,7 @@ class Config:
     progress: bool = True
     report_only: bool = False
     estimate: float | None = None
+    max_runs: int | None = None
     command: str = "evacgym reproduce"
 
     def __post_init__(self) -> None:
@@ -109,6 +112,8 @@ class Config:
             integer("--workers", self.workers, 0)
         if self.estimate is not None:
             real("--estimate", self.estimate, 0.0, 1.0, low_open=True)
+        if self.max_runs is not None:
+            integer("--max-runs", self.max_runs, 1)
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> "Config":
@@ -116,7 +121,8 @@ class Config:
         <evacgym.studies.reproduce.cli.add_arguments>`); one-line ``ValueError`` naming the flag."""
         return cls(out=Path(args.out), plan=plan_from_args(args), workers=args.workers, scheduler=args.scheduler,
                    allow_mixed=bool(args.allow_mixed), progress=not args.no_progress,
-                   report_only=bool(args.report_only), estimate=args.estimate, command=command_line(args))
+                   report_only=bool(args.report_only), estimate=args.estimate,
+                   max_runs=getattr(args, "max_runs", None), command=command_line(args))
 
 
 def plan_from_args(args: argparse.Namespace) -> Plan:

@@ -12,7 +12,7 @@ import math
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-__all__ = ["select", "flow_vs_w", "fundamental_diagram", "blocking_vs_w", "overlap_vs_w", "flow_vs_door_width",
+__all__ = ["select", "flow_vs_w", "flow_vs_w_figure", "PAPER_PEAK_GID", "OUR_PEAK_GID", "BARE_ROOM_GID", "fundamental_diagram", "blocking_vs_w", "overlap_vs_w", "flow_vs_door_width",
            "flow_vs_w_large", "loglog_fit", "FIGURE_FILES"]
 
 #: File names written by :func:`evacgym.studies.reproduce.study.make_figures` (v_d values inserted).
@@ -50,13 +50,14 @@ def _err(p: Mapping[str, Any], name: str) -> float:
     return 0.0 if v is None else float(v)
 
 
-def _baseline(ax: Any, base: Mapping[str, Any] | None, name: str = "J", label: str = "no vestibule") -> None:
+def _baseline(ax: Any, base: Mapping[str, Any] | None, name: str = "J", label: str = "no vestibule",
+              gid: str | None = None) -> None:
     if base is None or base.get(name) is None:
         return
     m, e = base[name], _err(base, name)
-    ax.axhline(m, ls="--", color="k", lw=1.2, label=label)
+    ax.axhline(m, ls="--", color="k", lw=1.2, label=label, gid=gid)
     if e:
-        ax.axhspan(m - e, m + e, color="k", alpha=0.08, lw=0)
+        ax.axhspan(m - e, m + e, color="k", alpha=0.08, lw=0, gid=gid)
 
 
 def _curves(ax: Any, points: Sequence[Mapping[str, Any]], name: str, *, by: str = "d", x: str = "w",
@@ -105,20 +106,71 @@ def _bare_room_base(points: Sequence[Mapping[str, Any]], v_d: float, n_agents: i
     return next(iter(select(points, layout=_layouts()[0], w=4.0, v_d=v_d, n_agents=n_agents)), None)
 
 
-def flow_vs_w(points: Sequence[Mapping[str, Any]], layout: str, v_d: float, n_agents: int, path: Path) -> Path:
-    """J vs w, one curve per d, with the no-vestibule flow dashed (paper Figs. 3 and 6)."""
+#: ``gid`` of the artists :func:`flow_vs_w_figure` adds (tests and readers find them by it).
+PAPER_PEAK_GID, OUR_PEAK_GID, BARE_ROOM_GID = "paper-peak", "our-peak", "bare-room"
+
+
+def _paper_peak_lines(ax: Any, peaks: Sequence[tuple[float, ...]]) -> None:
+    """A vertical dotted line at each of the paper's optimum widths, labelled with its d values, and
+    an ``x`` at the paper's J where it gives one (peaks ``(d, w)`` or ``(d, w, J)``)."""
+    by_w: dict[float, list[float]] = {}
+    for pk in peaks:
+        by_w.setdefault(float(pk[1]), []).append(float(pk[0]))
+    for w, ds in sorted(by_w.items()):
+        ax.axvline(w, ls=":", color="C3", lw=1.6, gid=PAPER_PEAK_GID,
+                   label=f"paper's peak: w = {w:g} (d = {', '.join(format(d, 'g') for d in sorted(ds))})")
+    for pk in peaks:
+        if len(pk) > 2 and pk[2] is not None:
+            ax.plot([pk[1]], [pk[2]], "x", color="C3", ms=10, mew=2, gid=PAPER_PEAK_GID,
+                    label=f"paper's J ≈ {pk[2]:g} p/s (d = {pk[0]:g}, w = {pk[1]:g})")
+
+
+def _our_peak(ax: Any, ps: Sequence[Mapping[str, Any]]) -> Mapping[str, Any] | None:
+    """A star at the curve point of highest mean J (the grid-search optimum of the figure), with its
+    95 % interval; returns that point."""
+    from ...runs.grid_search import best_point
+
+    best, _ = best_point(ps)
+    if best is None:
+        return None
+    eb = ax.errorbar([best["w"]], [best["J"]], yerr=[_err(best, "J")], fmt="*", ms=14, color="C3", mec="k",
+                     capsize=5, zorder=5,
+                     label=f"our peak: d = {best['d']:g}, w = {best['w']:g}, J = {best['J']:.2f}"
+                           + (f" ± {_err(best, 'J'):.2f}" if _err(best, "J") else ""))
+    eb.lines[0].set_gid(OUR_PEAK_GID)
+    return best
+
+
+def flow_vs_w_figure(points: Sequence[Mapping[str, Any]], layout: str, v_d: float, n_agents: int,
+                     paper_peaks: Sequence[tuple[float, ...]] = ()) -> Any:
+    """The matplotlib figure of :func:`flow_vs_w` (not saved): J vs w per d with 95 % error bars,
+    the bare room's J as a dashed line in its 95 % band, the paper's peaks ``(d, w)`` or ``(d, w, J)``
+    [agent diameters, p/s] as vertical dotted lines and ``x`` markers (``gid`` :data:`PAPER_PEAK_GID`)
+    and our peak as a star with its interval (``gid`` :data:`OUR_PEAK_GID`)."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(5.2, 4))
+    fig, ax = plt.subplots(figsize=(5.6, 4.3))
     ps = select(points, layout=layout, v_d=v_d, n_agents=n_agents)
     base = _bare_room_base(points, v_d, n_agents)
     _curves(ax, ps, "J")
-    _baseline(ax, base)
+    _baseline(ax, base, label="bare room (no vestibule), 95 % band", gid=BARE_ROOM_GID)
+    _paper_peak_lines(ax, paper_peaks)
+    _our_peak(ax, ps)
     ax.set_xlabel("w [agent diameters]" + (" (total)" if layout == _layouts()[2] else ""))
     ax.set_ylabel("J [p/s]")
-    ax.set_title(f"{layout} vestibule, v_d = {v_d:g} m/s, N = {n_agents}\n{_seeds_note(ps)}", fontsize=9)
-    _legend(ax, fontsize=8)
+    note = "" if paper_peaks else "; the paper marks no peak here"
+    ax.set_title(f"{layout} vestibule, v_d = {v_d:g} m/s, N = {n_agents}\n{_seeds_note(ps)}{note}", fontsize=9)
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo, hi + 0.5 * (hi - lo))  # room for the legend above the curves
+    _legend(ax, fontsize=6.5, loc="upper center", ncol=2)
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return fig
+
+
+def flow_vs_w(points: Sequence[Mapping[str, Any]], layout: str, v_d: float, n_agents: int, path: Path,
+              paper_peaks: Sequence[tuple[float, ...]] = ()) -> Path:
+    """J vs w, one curve per d, the bare room's flow as a band, the paper's and our peak marked
+    (paper Figs. 3 and 6; :func:`flow_vs_w_figure`), written to ``path``."""
+    return _save(flow_vs_w_figure(points, layout, v_d, n_agents, paper_peaks), path)
 
 
 def fundamental_diagram(points: Sequence[Mapping[str, Any]], rows: Sequence[Mapping[str, Any]], layout: str,

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 from ..._fileio import atomic_write_json, atomic_write_text
-from .analysis import TOL, _fmt, layouts, paper_optimum
+from .analysis import NOT_MEASURED, SPEC_IDS, TOL, _fmt, layouts, paper_optimum, paper_peaks
 from .config import Plan
 
 if TYPE_CHECKING:
@@ -23,11 +23,35 @@ __all__ = ["figure_files", "make_figures", "write_report", "write_estimate", "wr
 
 
 def _reading_lines(plan: Plan) -> list[str]:
-    """The report's line naming the reading the runs used."""
+    """The report's opening lines: the reading the runs used (name and justification)."""
     from ...sfm.readings import get_reading
 
     r = get_reading(plan.reading or "spec")
-    return [f"- Reading `{r.name}`: {r.justification}"]
+    how = " (the engine's default: no `--reading` given)" if plan.reading is None else f" (`--reading {plan.reading}`)"
+    return [f"**Reading `{r.name}`**{how}: {r.justification}", ""]
+
+
+#: The statement-by-statement scoring of the readings, relative to the repository root.
+LANDSCAPE = Path("docs") / "fidelity" / "landscape"
+
+
+def _landscape_line(out: Path) -> str:
+    """A link from ``out/REPORT.md`` to the scoring of readings (:data:`LANDSCAPE`): relative when
+    ``out`` is inside the repository that holds it, else its path in the repository."""
+    import os
+
+    root = Path(__file__).resolve().parents[3]
+    target = root / LANDSCAPE
+    text = "the statement-by-statement scoring of the paper's readings"
+    try:
+        Path(out).resolve().relative_to(root)
+        inside = target.is_dir()
+    except ValueError:
+        inside = False
+    if inside:
+        rel = Path(os.path.relpath(target / "README.md", Path(out).resolve())).as_posix()
+        return f"- Which reading: [{text}]({rel}) (`{LANDSCAPE.as_posix()}/`)"
+    return f"- Which reading: {text} is in `{LANDSCAPE.as_posix()}/` of the evacgym repository"
 
 
 def _validation_line(rows: Sequence[Mapping[str, Any]]) -> str:
@@ -81,7 +105,8 @@ def make_figures(plan: Plan, points: list[dict], rows: list[dict], out: Path) ->
     paths = []
     for lay in (one, two):
         for v in plan.v_d:
-            paths.append(F.flow_vs_w(points, lay, v, n, out / f"flow_vs_w_{lay}_vd{v:g}.png"))
+            paths.append(F.flow_vs_w(points, lay, v, n, out / f"flow_vs_w_{lay}_vd{v:g}.png",
+                                     paper_peaks=paper_peaks(lay, v)))
     d1 = [4.0] if 4.0 in plan.d else plan.d[:1]
     paths.append(F.fundamental_diagram(points, rows, one, d1, vd, n, out / f"fundamental_{one}.png"))
     paths.append(F.fundamental_diagram(points, rows, two, plan.d, vd, n, out / f"fundamental_{two}.png"))
@@ -96,7 +121,8 @@ def make_figures(plan: Plan, points: list[dict], rows: list[dict], out: Path) ->
     return paths
 
 
-def _header(plan: Plan, rows: list[dict], *, command: str, wall_time_s: float, sweep_line: str) -> list[str]:
+def _header(plan: Plan, rows: list[dict], *, command: str, wall_time_s: float, sweep_line: str,
+            out: Path = Path(".")) -> list[str]:
     from ...runs.sweep import engine_source_hash, engine_version
 
     dts = sorted({r["dt"] for r in rows})
@@ -107,8 +133,9 @@ def _header(plan: Plan, rows: list[dict], *, command: str, wall_time_s: float, s
     return [
         f"# Reproduction report: closed vestibules ({plan.name})",
         "",
-        f"- Generated {_dt.datetime.now().isoformat(timespec='seconds')} by `{command}`",
         *_reading_lines(plan),
+        f"- Generated {_dt.datetime.now().isoformat(timespec='seconds')} by `{command}`",
+        _landscape_line(out),
         f"- Engine {engine_version()} (source {engine_source_hash()}), dt = {', '.join(f'{x:g}' for x in dts)} s, "
         f"time limit {plan.time_limit:g} s (N = {plan.n_large}: {plan.time_limit_large:g} s)",
         _validation_line(rows),
@@ -130,7 +157,18 @@ def _header(plan: Plan, rows: list[dict], *, command: str, wall_time_s: float, s
         f"value lies within our interval widened by {100 * TOL:.0f} % of the paper's value (the paper's numbers are "
         "read off its plots); an optimum agrees when that holds for J and the paper's (d, w) is among the points "
         "whose interval overlaps our optimum's. Thresholds for the qualitative rows: \"high\" blocking ≥ 0.5, a "
-        "\"jump\" ≥ 0.2, \"flat\" overlap changes < 25 % over the w range, ρ at the optimum within 20 % of 2.5.",
+        "\"jump\" ≥ 0.2, \"flat\" overlap changes < 25 % over the w range, ρ at the optimum within 20 % of 2.5. "
+        "On the J-vs-w curves a *peak at w* means that w is among the widths whose interval overlaps the curve's "
+        "best point's (\"around w\": within 1 of w); *above/below* the bare room compares means, *clearly* or "
+        "*substantially above* means the two intervals do not overlap; a *plateau* is two last widths within "
+        "their intervals plus 10 %; *converges to* the bare room means the last width is within both intervals "
+        "plus 10 % of it, and closer to it than the peak is; *w rather than d* means the mean range of J over d "
+        "(at fixed w) is below the mean range over w (at fixed d).",
+        "",
+        f"*agrees*: yes / no; n/a when the plan has the statement's points but the store does not (yet), or the "
+        f"check cannot be decided; *{NOT_MEASURED}* when the plan's grid lacks the points the statement is about "
+        f"(the row names them; the `--full` plan has all). Rows with source SPEC §6 are the lines of its table "
+        f"({len(SPEC_IDS)}); the others are statements of the paper's Results on the same figures.",
         "",
     ]
 
@@ -160,10 +198,18 @@ def write_report(plan: Plan, result: dict, points: list[dict], rows: list[dict],
     ``result``; returns its path."""
     from ...runs.stats import format_table
 
-    lines = _header(plan, rows, command=command, wall_time_s=wall_time_s, sweep_line=sweep_line)
-    lines += ["## SPEC §6 targets", "", "| quantity | paper | ours | agrees |", "| --- | --- | --- | --- |"]
-    lines += [f"| {r['quantity']} | {r['paper']} | {r['ours']} | {r['agrees']} |" for r in result["rows"]]
-    lines += ["", *_optima_lines(result["optima"]), "", "## Figures", ""]
+    lines = _header(plan, rows, command=command, wall_time_s=wall_time_s, sweep_line=sweep_line, out=Path(out))
+    lines += ["## SPEC §6 targets and the paper's statements", "",
+              "| id | source | quantity | paper | ours (95 % CI) | agrees |", "| --- | --- | --- | --- | --- | --- |"]
+    lines += [f"| {r['id']} | {r['source']} | {r['quantity']} | {r['paper']} | {r['ours']} | {r['agrees']} |"
+              for r in result["rows"]]
+    counts = {k: sum(r["agrees"] == k for r in result["rows"]) for k in ("yes", "no", "n/a", NOT_MEASURED)}
+    lines += ["", "Totals: " + ", ".join(f"{k} {v}" for k, v in counts.items()) + "."]
+    lines += ["", *_optima_lines(result["optima"]), "", "## Figures", "",
+              "J-vs-w figures (`flow_vs_w_*`): one curve per d with 95 % intervals; dashed line and grey band: "
+              "the bare room's J (exit w = 4) and its interval; dotted red line: the paper's peak w (an x at the "
+              "paper's J where it states one: J ≈ 11 p/s at v_d = 6, d = 4); star: our peak (the plotted point of "
+              "highest mean J) with its interval.", ""]
     lines += [f"![{p.stem}]({p.name})" for p in figures]
     lines += ["", "## All points (v_d, N, layout, d, w: mean J ± 95 % CI, ρ, overlap, blocking)", "", "```"]
     lines.append(format_table(points, limit=10_000))

@@ -31,7 +31,7 @@ from .config import PRESETS, Config, Plan, plan_from_args  # noqa: F401  (re-exp
 from .report import _reading_lines, _validation_line, figure_files, make_figures, write, write_report  # noqa: F401
 
 __all__ = ["Plan", "PRESETS", "Config", "Result", "plan_tasks", "analyse", "write_report", "make_figures",
-           "figure_files", "estimate", "estimate_cost", "run", "write", "reproduce", "plan_from_args"]
+           "figure_files", "estimate", "estimate_cost", "piece", "run", "write", "reproduce", "plan_from_args"]
 
 
 @dataclass
@@ -39,7 +39,8 @@ class Result:
     """What :func:`run` found: the plan's runs in the store (``rows``), their aggregated ``points``
     (:func:`evacgym.runs.stats.aggregate`), the SPEC §6 ``analysis`` (:func:`analyse`) and the
     sweep's report; for an estimate only ``estimate`` (the content of ``estimate.json``).
-    ``wall_time_s`` is the time :func:`run` took [s]."""
+    ``wall_time_s`` is the time :func:`run` took [s]; ``left`` how many of the plan's runs are
+    still missing from the store afterwards (a ``--max-runs`` piece, failures, ``--report-only``)."""
 
     plan: Plan
     out: Path
@@ -51,6 +52,7 @@ class Result:
     sweep_line: str
     wall_time_s: float
     estimate: dict | None = None
+    left: int = 0
 
 
 def plan_tasks(plan: Plan) -> list:
@@ -136,10 +138,19 @@ def estimate_cost(plan: Plan, out: str | Path, fraction: float, *, executor: Any
     return res
 
 
+def piece(tasks: list, done: set[str], max_runs: int | None) -> list:
+    """The tasks of ``tasks`` not in ``done``, in :func:`~evacgym.runs.sweep.run_sweep`'s order (seed
+    by seed, the longest first within a seed), cut to the first ``max_runs`` (all: ``None``): a
+    piece leaves every point it reached with its lowest seeds, so a partial report is balanced."""
+    todo = sorted((t for t in tasks if t.key not in done), key=lambda t: (t.seed, -(t.n_agents * t.time_limit / t.dt)))
+    return todo if max_runs is None else todo[:max_runs]
+
+
 def _sweep(plan: Plan, out: Path, executor: Any, *, allow_mixed: bool, progress: bool,
-           run_tasks: bool) -> tuple[list[dict], Any, str]:
-    """Run (or, with ``run_tasks=False``, only read) the plan's runs in ``out/runs.sqlite``: its rows,
-    the sweep report and the report's sweep line."""
+           run_tasks: bool, max_runs: int | None = None) -> tuple[list[dict], Any, str, int]:
+    """Run (or, with ``run_tasks=False``, only read) the plan's runs in ``out/runs.sqlite``, at most
+    ``max_runs`` of the missing ones: its rows, the sweep report, the report's sweep line and how
+    many of the plan's runs are still missing."""
     from ...runs.store import ResultStore
     from ...runs.sweep import SweepReport, run_sweep
 
@@ -151,16 +162,24 @@ def _sweep(plan: Plan, out: Path, executor: Any, *, allow_mixed: bool, progress:
         print(f"reproduce ({plan.name}): {len(tasks)} runs, {len(tasks) - todo} already in {out / 'runs.sqlite'}, "
               f"{todo} to run", file=sys.stderr)
         if run_tasks:
-            rep = run_sweep(tasks, store, executor, progress=progress, desc=f"reproduce {plan.name}")
+            store.check_tasks(tasks)  # the whole plan, not only this piece, must fit the store
+            some = tasks if max_runs is None or max_runs >= todo else piece(tasks, done, max_runs)
+            rep = run_sweep(some, store, executor, progress=progress, desc=f"reproduce {plan.name}")
         else:
             store.check_tasks(tasks)
             rep = SweepReport(total=len(tasks), skipped=len(tasks) - todo, failed=todo)
         keys = {t.key for t in tasks}
         rows = [r for r in store.rows() if r["key"] in keys]
-    line = rep.line() if run_tasks else (f"report only: {len(tasks) - todo} of {len(tasks)} planned runs are in the "
-                                         f"store")
+        left = len(keys - store.done_keys())
+    if not run_tasks:
+        line = f"report only: {len(tasks) - todo} of {len(tasks)} planned runs are in the store"
+    elif max_runs is not None and max_runs < todo:
+        line = (f"a piece of at most {max_runs} runs (--max-runs): {rep.line()}; {left} of the plan's "
+                f"{len(tasks)} runs still to run (run the same command again to continue)")
+    else:
+        line = rep.line()
     print(line, file=sys.stderr)
-    return rows, rep, line
+    return rows, rep, line, left
 
 
 def run(config: Config, executor: Any = None) -> Result:
@@ -182,11 +201,11 @@ def run(config: Config, executor: Any = None) -> Result:
         est = estimate(plan, out, config.estimate, executor=executor, workers=config.workers or None,
                        allow_mixed=config.allow_mixed, progress=config.progress)
         return Result(plan, out, config.command, [], [], None, None, "", time.perf_counter() - t0, estimate=est)
-    rows, rep, line = _sweep(plan, out, executor, allow_mixed=config.allow_mixed, progress=config.progress,
-                             run_tasks=not config.report_only)
+    rows, rep, line, left = _sweep(plan, out, executor, allow_mixed=config.allow_mixed, progress=config.progress,
+                                   run_tasks=not config.report_only, max_runs=config.max_runs)
     points = aggregate(rows)
     return Result(plan, out, config.command, rows, points, analyse(plan, points, rows), rep, line,
-                  time.perf_counter() - t0)
+                  time.perf_counter() - t0, left=left)
 
 
 _run_config = run
