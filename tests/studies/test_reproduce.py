@@ -14,13 +14,10 @@ from evacgym.studies.reproduce.study import PRESETS, figure_files, plan_tasks
 TINY = ["--n", "20", "--n-large", "30", "--seeds", "2", "--seeds-large", "1", "--dt", "5e-4", "--time-limit", "30",
         "--time-limit-large", "40", "--d", "2,4", "--w", "4,8", "--none-w", "2,4", "--workers", "2", "--no-progress"]
 
-#: One report row per line of the SPEC §6 table.
-SPEC_ROWS = ("flow, no vestibule", "best 1-door vestibule", "best 2-doors vestibule", "1-door, small w",
-             "2-doors, d = 2", "inner-vestibule density at the optimum", "1-door blocking, d = 4", "overlap",
-             "no vestibule, flow vs door width", "N = 30")
-
 
 def test_quick_reproduce_writes_every_figure_and_the_report(tmp_path, capsys):
+    from evacgym.studies.reproduce.analysis import NOT_MEASURED, SPEC_IDS, STATEMENTS
+
     out = tmp_path / "rep"
     assert main(["reproduce", "--quick", "--out", str(out), *TINY]) == 0
     printed = capsys.readouterr()
@@ -30,14 +27,22 @@ def test_quick_reproduce_writes_every_figure_and_the_report(tmp_path, capsys):
         data = (out / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, name
     report = (out / "REPORT.md").read_text()
-    table = [ln for ln in report.splitlines() if ln.startswith("| ") and not ln.startswith("| quantity")
-             and not ln.startswith("| ---") and not ln.startswith("| layout")]
-    spec_rows = table[:len(SPEC_ROWS)]
-    for want, line in zip(SPEC_ROWS, spec_rows):
-        assert line.startswith(f"| {want}"), line
-        assert line.rstrip().endswith(("| yes |", "| no |", "| n/a |")), line
+    lines = report.splitlines()
+    assert lines[2].startswith("**Reading `spec`**")  # the reading, with its justification, on top
+    assert "docs/fidelity/landscape/" in report
+    table = [ln for ln in lines if ln.startswith("| ") and not ln.startswith(("| id", "| ---", "| layout"))]
+    rows = {ln.split(" | ")[0][2:]: ln for ln in table[:len(STATEMENTS)]}
+    assert list(rows) == [s.id for s in STATEMENTS] and list(rows)[:len(SPEC_IDS)] == list(SPEC_IDS)
+    for line in rows.values():
+        assert line.rstrip().endswith(("| yes |", "| no |", "| n/a |", f"| {NOT_MEASURED} |")), line
+    # TINY has d = 2, 4 and w = 4, 8: no 1-door w = 6 (the paper's optimum), no d = 3 or 5, no w > 10
+    for sid in ("optimum-1door", "density-optimum", "1door-extremes", "2doors-d5", "2doors-d3-plateau"):
+        assert rows[sid].rstrip().endswith(f"| {NOT_MEASURED} |"), rows[sid]
+    for sid in ("flow-none", "optimum-2doors", "2doors-d2", "overlap", "large-crowd"):
+        assert not rows[sid].rstrip().endswith(f"| {NOT_MEASURED} |"), rows[sid]
+    assert "| large-crowd | SPEC §6 | N = 30 |" in rows["large-crowd"]
     assert "## Grid-search optimum per layout" in report
-    optima = [ln for ln in table[len(SPEC_ROWS):] if ln.startswith(("| one-door", "| two-door"))]
+    optima = [ln for ln in table[len(STATEMENTS):] if ln.startswith(("| one-door", "| two-door"))]
     assert len(optima) == 6  # 2 layouts × (v_d 3, 6 at N = 20; v_d 6 at N = 30)
     for name in names:
         assert f"({name})" in report
