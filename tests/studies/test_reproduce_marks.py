@@ -15,8 +15,6 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
-
 from evacgym.cli import main
 from evacgym.studies.reproduce import analysis as A
 from evacgym.studies.reproduce import figures as F

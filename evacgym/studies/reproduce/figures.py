@@ -12,7 +12,8 @@ import math
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-__all__ = ["select", "flow_vs_w", "flow_vs_w_figure", "PAPER_PEAK_GID", "OUR_PEAK_GID", "BARE_ROOM_GID", "fundamental_diagram", "blocking_vs_w", "overlap_vs_w", "flow_vs_door_width",
+__all__ = ["select", "flow_vs_w", "flow_vs_w_figure", "PAPER_PEAK_GID", "OUR_PEAK_GID", "BARE_ROOM_GID",
+           "fundamental_diagram", "blocking_vs_w", "overlap_vs_w", "flow_vs_door_width",
            "flow_vs_w_large", "loglog_fit", "FIGURE_FILES"]
 
 #: File names written by :func:`evacgym.studies.reproduce.study.make_figures` (v_d values inserted).
