@@ -3,7 +3,7 @@
 A controller maps the env's observation to an action every ``control_interval`` (0.5 s):
 
 * :class:`AlwaysOpen` — every vestibule door fully open (the static layout of width ``w``).
-* :class:`StaticOpening` — every door held at one opening ``f`` from the start; with
+* :class:`StaticOpening` — every door held at one opening ``f`` (or one per door) from the start; with
   ``f = w*/w`` this is the *best static design* ``w*`` built in the same scene (at constant
   openings ``f`` DoorControl-v1 is exactly the static layout of width ``f·w``).
   :func:`best_static` builds it from a design optimum.
@@ -20,6 +20,8 @@ A controller maps the env's observation to an action every ``control_interval`` 
   (clipped at 8 agents/m², far above the band). ``step = 1`` makes it bang-bang
   (``f_max`` / ``f_min``). The target starts at ``initial`` (default ``f_max``). For discrete
   actions a door is opened when its target is ``≥ 0.5``.
+* :class:`PerDoorDensityThreshold` — the same rule at each door of a scene with several doors
+  feeding one space (``building``), on the density just past each door.
 * :class:`PolicyController` — a trained SB3 policy (``evacgym train door-control``), deterministic.
 
 :func:`evaluate_controller` plays a controller on given simulation seeds (optionally on local
@@ -41,7 +43,8 @@ from ..sfm import SimulationError
 from ..runs.stats import mean_ci
 
 __all__ = [
-    "DoorController", "AlwaysOpen", "StaticOpening", "DensityThreshold", "PolicyController", "best_static",
+    "DoorController", "AlwaysOpen", "StaticOpening", "DensityThreshold", "PerDoorDensityThreshold",
+    "PolicyController", "static_grid", "best_static",
     "make_controller", "run_episode", "evaluate_controller", "evaluate_episodes", "summarize", "paired_difference", "CONTROLLERS", "DOOR_EVAL_SEED_BASE",
 ]
 
@@ -85,26 +88,58 @@ class AlwaysOpen(DoorController):
         return self._action([1.0] * self.n_doors)
 
 
+def _unit(name: str, v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not 0.0 <= float(v) <= 1.0:
+        raise ValueError(f"{name} must be a number in [0, 1], got {v!r}")
+    return float(v)
+
+
 class StaticOpening(DoorController):
-    """Every door held at ``opening`` (from the start of the episode)."""
+    """Every door held at ``opening`` (from the start of the episode): one number for every door, or
+    one per door (a list, in the env's door order; its length must be the env's number of doors)."""
 
     name = "static"
 
-    def __init__(self, opening: float = 1.0, name: str | None = None) -> None:
-        if isinstance(opening, bool) or not isinstance(opening, (int, float)) or not 0.0 <= opening <= 1.0:
-            raise ValueError(f"opening must be a number in [0, 1], got {opening!r}")
-        self.opening = float(opening)
+    def __init__(self, opening: float | Sequence[float] = 1.0, name: str | None = None) -> None:
+        if isinstance(opening, (list, tuple, np.ndarray)):
+            if len(opening) == 0:
+                raise ValueError("opening must be a number in [0, 1] or a non-empty list of them, got []")
+            self.opening: float | list[float] = [_unit(f"opening[{i}]", v) for i, v in enumerate(opening)]
+        else:
+            self.opening = _unit("opening", opening)
         if name:
             self.name = name
 
+    def reset(self, env, obs=None, info=None) -> None:
+        super().reset(env, obs, info)
+        if isinstance(self.opening, list) and len(self.opening) != self.n_doors:
+            raise ValueError(f"opening has {len(self.opening)} values, the env has {self.n_doors} doors")
+
+    def openings(self) -> list[float]:
+        """The opening of each door of the env it was reset on."""
+        return list(self.opening) if isinstance(self.opening, list) else [self.opening] * self.n_doors
+
     def reset_options(self) -> dict:
-        return {"openings": [self.opening] * self.n_doors}
+        return {"openings": self.openings()}
 
     def act(self, obs):
-        return self._action([self.opening] * self.n_doors)
+        return self._action(self.openings())
 
     def config(self) -> dict:
         return {"name": self.name, "opening": self.opening}
+
+
+def static_grid(levels: Sequence[float], n_doors: int) -> list[list[float]]:
+    """Every static design of ``n_doors`` doors with each opening in ``levels`` (``len(levels) ** n_doors``
+    designs, in lexicographic order of the sorted levels)."""
+    import itertools
+
+    lv = sorted({_unit("levels", v) for v in levels})
+    if not lv:
+        raise ValueError("levels must hold at least one opening in [0, 1]")
+    if isinstance(n_doors, bool) or not isinstance(n_doors, int) or not 1 <= n_doors <= 8:
+        raise ValueError(f"n_doors must be an integer in [1, 8], got {n_doors!r}")
+    return [list(c) for c in itertools.product(lv, repeat=n_doors)]
 
 
 def best_static(w_star: float, w_env: float, name: str = "best-static") -> StaticOpening:
@@ -184,6 +219,67 @@ class DensityThreshold(DoorController):
                 "f_min": self.f_min, "f_max": self.f_max, "initial": self.initial}
 
 
+class PerDoorDensityThreshold(DensityThreshold):
+    """:class:`DensityThreshold` run separately at each door, for scenes with several doors feeding one
+    space (``building``: three room doors onto one corridor).
+
+    Door ``k``'s signal is the density [agents/m²] in the ``front_depth`` m *past* it (downstream, the
+    side its normal points to: the corridor just outside a room door), the analogue of the paper's
+    inner-vestibule density in front of the exit; door ``k`` narrows when the space it feeds is
+    jammed there and opens when it is empty, with the band and step of :class:`DensityThreshold`.
+    ``initial``: one number for every door or one per door. The signal is read from the simulation
+    (``env.simulation.density``), not from the observation, which has the upstream densities only."""
+
+    name = "density-threshold"
+
+    def __init__(self, target: float = 2.5, band: float = 0.5, step: float = 0.25, f_min: float = 0.2,
+                 f_max: float = 1.0, initial: float | Sequence[float] | None = None) -> None:
+        per = list(initial) if isinstance(initial, (list, tuple, np.ndarray)) else None
+        super().__init__(target, band, step, f_min, f_max, None if per is not None else initial)
+        if per is not None:
+            if not per:
+                raise ValueError("initial must be a number or a non-empty list of openings, got []")
+            self.initial_each = [min(max(_unit(f"initial[{i}]", v), self.f_min), self.f_max)
+                                 for i, v in enumerate(per)]
+        else:
+            self.initial_each = None
+        self.openings: list[float] = []
+        self.regions: list = []
+
+    def reset(self, env, obs=None, info=None) -> None:
+        from ..sfm.geometry import Region
+
+        super().reset(env, obs, info)
+        if self.initial_each is not None and len(self.initial_each) != self.n_doors:
+            raise ValueError(f"initial has {len(self.initial_each)} values, the env has {self.n_doors} doors")
+        self.openings = list(self.initial_each) if self.initial_each is not None else [self.initial] * self.n_doors
+        depth = float(self.env.front_depth)
+        self.regions = []
+        for s, (nx, ny) in zip(self.env.doors.segments, self.env.doors.normals):
+            xs = (s.x0, s.x1, s.x0 + depth * nx, s.x1 + depth * nx)
+            ys = (s.y0, s.y1, s.y0 + depth * ny, s.y1 + depth * ny)
+            self.regions.append(Region(min(xs), max(xs), min(ys), max(ys)))
+
+    def reset_options(self) -> dict:
+        return {"openings": list(self.openings)}
+
+    def densities(self) -> list[float]:
+        """The density past each door now [agents/m²]."""
+        sim = self.env.simulation
+        return [float(sim.density(r)) for r in self.regions]
+
+    def act(self, obs):
+        new = []
+        for k, rho in enumerate(self.densities()):
+            self.opening = self.openings[k]
+            new.append(self.decide(rho))
+        self.openings = new
+        return self._action(new)
+
+    def config(self) -> dict:
+        return {**super().config(), "per_door": True, "initial": self.initial_each or self.initial}
+
+
 class PolicyController(DoorController):
     """A trained Stable-Baselines3 policy (a ``model.zip`` path or a model), deterministic actions."""
 
@@ -215,7 +311,8 @@ class PolicyController(DoorController):
 
 #: controller kind -> class (``make_controller(kind, **kwargs)``)
 CONTROLLERS = {"always-open": AlwaysOpen, "static": StaticOpening, "best-static": StaticOpening,
-               "density-threshold": DensityThreshold, "ppo": PolicyController}
+               "density-threshold": DensityThreshold, "density-threshold-per-door": PerDoorDensityThreshold,
+               "ppo": PolicyController}
 
 
 def make_controller(kind: str, **kwargs: Any) -> DoorController:

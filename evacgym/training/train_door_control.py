@@ -39,25 +39,83 @@ __all__ = ["train", "add_arguments", "run", "EVAL_SEED_BASE", "env_kwargs_from",
 ENV_ID = "evacgym/DoorControl-v1"
 
 
-def _train_seeds_wrapper(env, base_seed: int):
+def _train_seeds_wrapper(env, base_seed: int, segment: int = 0):
+    """``env`` drawing each episode's simulation seed below :data:`EVAL_SEED_BASE`. ``segment``: the
+    control steps already trained when this run resumed (0: a fresh run, whose seeds are as ever); a
+    resumed run draws other training crowds than the segment before it."""
     import gymnasium as gym
     import numpy as np
+
+    salt = [int(segment)] if segment else []
 
     class TrainSeeds(gym.Wrapper):
         """Draws each episode's simulation seed in ``[0, EVAL_SEED_BASE)`` from its own generator."""
 
         def __init__(self, env):
             super().__init__(env)
-            self._rng = np.random.default_rng(base_seed)
+            self._rng = np.random.default_rng([base_seed, *salt] if salt else base_seed)
 
         def reset(self, *, seed=None, options=None):
             if seed is not None:
-                self._rng = np.random.default_rng([int(seed), 0x7D])
+                self._rng = np.random.default_rng([int(seed), 0x7D, *salt])
             opts = dict(options or {})
             opts["sim_seed"] = int(self._rng.integers(0, EVAL_SEED_BASE))
             return self.env.reset(seed=seed, options=opts)
 
     return TrainSeeds(env)
+
+
+def door_layouts() -> tuple[str, ...]:
+    """The registered scene families with sliding doors (what ``--layout`` takes): ``one-door``,
+    ``two-door``, ``building``, ... in registry order."""
+    from ..sfm.families import families
+
+    return tuple(f.name for f in families() if f.sliding_doors)
+
+
+def resume_point(out: str | os.PathLike) -> tuple[Path, int] | None:
+    """Where a training in ``out`` continues: the newest of ``checkpoints/ppo_<steps>_steps.zip`` and the
+    finished ``model.zip`` (its steps from ``result.json``, written after it), by control steps; ``None``
+    when there is neither."""
+    out = Path(out)
+    best = latest_checkpoint(out / "checkpoints", "ppo")
+    res, model = out / "result.json", out / "model.zip"
+    if res.is_file() and model.is_file():
+        try:
+            steps = int(json.loads(res.read_text())["timesteps"])
+        except (OSError, ValueError, KeyError, TypeError):
+            steps = -1
+        if steps >= 0 and (best is None or steps > best[1]):
+            best = (model, steps)
+    return best
+
+
+def _update_checkpoints(folder: Path, every: int, start: int):
+    """An SB3 callback that saves ``folder/ppo_<steps>_steps.zip`` once at least ``every`` control steps
+    have passed since the last save, at the start of a rollout, i.e. *after* the policy update of the
+    rollouts before it: a checkpoint holds every update of the steps it counts, so that a training
+    resumed from it loses no update (SB3's ``CheckpointCallback`` saves inside a rollout, before that
+    rollout's update)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class UpdateCheckpoint(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__(verbose=0)
+            self.last = int(start)
+
+        def _on_rollout_start(self) -> None:
+            n = int(self.model.num_timesteps)
+            if n - self.last >= every:
+                folder.mkdir(parents=True, exist_ok=True)
+                tmp = folder / f".ppo_{n}_steps.tmp.zip"
+                self.model.save(tmp)
+                os.replace(tmp, folder / f"ppo_{n}_steps.zip")  # a killed save leaves no half checkpoint
+                self.last = n
+
+        def _on_step(self) -> bool:
+            return True
+
+    return UpdateCheckpoint()
 
 
 def default_hyper() -> dict:
@@ -90,7 +148,7 @@ def train(
     in ``config.json``. Returns ``result.json``."""
     import gymnasium as gym
     from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import CallbackList, EvalCallback
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
@@ -125,7 +183,7 @@ def train(
               "subproc": subproc, "device": device, "torch_threads": threads, "versions": _versions(),
               "tensorboard": importlib.util.find_spec("tensorboard") is not None}
     ckdir = out / "checkpoints"
-    prev = latest_checkpoint(ckdir, "ppo") if resume else None
+    prev = resume_point(out) if resume else None
     if prev is not None and (out / "config.json").exists():
         old = json.loads((out / "config.json").read_text())
         key = resume_conflict(old, config, ("env", "n_envs", "seed", "hyper"))
@@ -137,10 +195,12 @@ def train(
     if not quiet:
         print("config:", json.dumps(config, indent=2, default=_json_default), flush=True)
 
+    start = 0 if prev is None else prev[1]
+
     def make(i: int):
         def f():
             return Monitor(_train_seeds_wrapper(gym.make(ENV_ID, max_episode_steps=limit, **env_kwargs),
-                                                seed + 7919 * i))
+                                                seed + 7919 * i, segment=start))
         return f
 
     vec_cls = SubprocVecEnv if subproc and n_envs > 1 else DummyVecEnv
@@ -162,7 +222,7 @@ def train(
     segment = f"steps_{model.num_timesteps:09d}"
     formats = ["csv"] + (["tensorboard"] if config["tensorboard"] else []) + (["stdout"] if verbose else [])
     model.set_logger(configure(str(out / "logs" / segment), formats))
-    callbacks = [CheckpointCallback(save_freq=max(1, checkpoint_every // n_envs), save_path=str(ckdir), name_prefix="ppo")]
+    callbacks = [_update_checkpoints(ckdir, checkpoint_every, model.num_timesteps)]
     if eval_freq:
         callbacks.append(EvalCallback(eval_env, eval_freq=max(1, eval_freq // n_envs), n_eval_episodes=eval_episodes,
                                       best_model_save_path=str(out / "best"), log_path=str(out / "eval"),
@@ -197,7 +257,8 @@ def add_env_arguments(p: argparse.ArgumentParser, prefix: str = "", layouts: boo
         g.add_argument(f"--{prefix}layout", default=f"{ONE_DOOR.name},{TWO_DOOR.name}",
                        help="comma-separated layouts, each compared on its own (default one-door,two-door)")
     else:
-        g.add_argument(f"--{prefix}layout", default=ONE_DOOR.name, choices=[ONE_DOOR.name, TWO_DOOR.name])
+        g.add_argument(f"--{prefix}layout", default=ONE_DOOR.name, choices=list(door_layouts()),
+                       help="a scene family with sliding doors (default one-door; building: its 3 room doors)")
     g.add_argument(f"--{prefix}d", type=float, default=4.0, help="vestibule width [agent diameters] (4)")
     g.add_argument(f"--{prefix}w", type=float, default=14.0, help="door width when fully open [agent diameters] (14)")
     g.add_argument(f"--{prefix}n-agents", type=int, default=200, help="agents (default 200, the env's and the paper's)")

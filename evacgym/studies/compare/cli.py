@@ -70,6 +70,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     dg.add_argument("--door-seeds", type=int, default=10, help="fresh evaluation seeds (10)")
     dg.add_argument("--door-select-seeds", type=int, default=5, help="seeds that choose the best static opening (5)")
     dg.add_argument("--best-static-w", type=float, default=None, help="skip the selection: best static door width")
+    dg.add_argument("--door-static-levels", default=None, metavar="F,F,...",
+                    help="scenes with several doors and no single door width (building): each door's openings "
+                         "in the grid the best static opening is selected on, levels ** doors designs (default "
+                         "0.4,0.6,0.8,1: 64 designs for building's 3 doors)")
+    dg.add_argument("--best-static-openings", default=None, metavar="F,F,...",
+                    help="such a scene: skip the selection, one opening in (0, 1] per door")
     dg.add_argument("--door-ppo", default=None,
                     help="comma-separated model.zip files from 'evacgym train door-control' (same env options), "
                          "one per training seed; '{layout}' in a path is replaced by each door layout")

@@ -34,7 +34,12 @@ LAYOUTS = (ONE_DOOR.name, TWO_DOOR.name)
 PARTS = ("all", "design", "doors")
 #: Options added after the paper's compare JSON fixture: recorded in ``config.args`` only when given,
 #: so that a compare of the paper's scene writes the JSON it always did.
-_LATER_ARGS = ("lattice",)
+_LATER_ARGS = ("lattice", "door_static_levels", "best_static_openings")
+#: The openings of each door that the best static opening of a scene with several doors and no single
+#: door width (``building``) is selected among: ``len(levels) ** n_doors`` designs (64 for three doors).
+#: No 0.25: a quarter of building's 1.8 m room door (0.45 m) is narrower than an agent (0.46 m), so
+#: that room never empties and such designs only run to the time limit.
+DEFAULT_STATIC_LEVELS = (0.4, 0.6, 0.8, 1.0)
 _NOT_SETTINGS = ("command_line",)
 
 
@@ -187,6 +192,8 @@ class Config:
     door_seeds: int = 10
     door_select_seeds: int = 5
     best_static_w: float | None = None
+    door_static_levels: str | None = None
+    best_static_openings: str | None = None
     door_ppo: str | None = None
     rho_target: float = 2.5
     rho_band: float = 0.5
@@ -276,6 +283,29 @@ class Config:
                 "f_min": self.threshold_min, "initial": self.threshold_initial}
 
     @property
+    def static_levels(self) -> list[float]:
+        """``--door-static-levels`` (default :data:`DEFAULT_STATIC_LEVELS`): each door's openings in the
+        per-door grid of the best static opening."""
+        if self.door_static_levels is None:
+            return list(DEFAULT_STATIC_LEVELS)
+        vals = parse_floats("--door-static-levels", self.door_static_levels)
+        bad = [v for v in vals if not 0 < v <= 1]
+        if bad:
+            raise ValueError(f"--door-static-levels must be openings in (0, 1], got {bad[0]:g}")
+        return sorted(set(vals))
+
+    @property
+    def static_openings(self) -> list[float] | None:
+        """``--best-static-openings``: one opening in (0, 1] per door (skips the selection), or ``None``."""
+        if self.best_static_openings is None:
+            return None
+        vals = parse_floats("--best-static-openings", self.best_static_openings)
+        bad = [v for v in vals if not 0 < v <= 1]
+        if bad:
+            raise ValueError(f"--best-static-openings must be openings in (0, 1], got {bad[0]:g}")
+        return vals
+
+    @property
     def door_plan(self) -> dict[str, tuple[dict, list[str]]]:
         """``{door layout: (DoorControl-v1 kwargs, PPO model files)}``, checked at construction."""
         return self._door_plan if self._door_plan is not None else self._make_door_plan()
@@ -311,6 +341,7 @@ class Config:
             if not 0.0 <= f <= 1.0:
                 raise ValueError(f"--threshold-initial must be 'best-static', 'open' or a number in [0, 1], "
                                  f"got {init!r}")
+        levels, given = self.static_levels, self.static_openings  # their one-line checks
         ns = argparse.Namespace(**self.settings())
         plan = {}
         for layout in door_layouts:
@@ -320,7 +351,21 @@ class Config:
             except (ValueError, TypeError) as exc:
                 raise ValueError(f"door options ({layout}): {exc}") from None
             full = {**env_kwargs, "dt": env.dt}
+            per_door = env.w is None
+            n_doors = env.n_doors
             env.close()
+            if per_door and self.best_static_w is not None:
+                raise ValueError(f"--best-static-w: {layout} has no single door width; give --best-static-openings "
+                                 f"({n_doors} openings in (0, 1]) instead")
+            if per_door and given is not None and len(given) != n_doors:
+                raise ValueError(f"--best-static-openings must be {n_doors} openings in (0, 1] for {layout} "
+                                 f"(one per door), got {len(given)}")
+            if not per_door and given is not None:
+                raise ValueError(f"--best-static-openings applies to scenes without a single door width; "
+                                 f"{layout} has one: give --best-static-w")
+            if per_door and len(levels) ** n_doors > 4096:
+                raise ValueError(f"--door-static-levels: {len(levels)} levels ** {n_doors} doors = "
+                                 f"{len(levels) ** n_doors} designs; at most 4096")
             models = [m.strip().replace("{layout}", layout) for m in _text(self.door_ppo or "").split(",")
                       if m.strip()]
             for m in models:

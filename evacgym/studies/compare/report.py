@@ -214,6 +214,10 @@ def _plot_doors(res: dict, axes: Sequence[Any]) -> None:
         ax.set_title(title)
         ax.grid(alpha=0.3, axis="y")
     e = res["env"]
+    if "best_static_openings" in res:  # per-door openings (a scene without a single door width)
+        axes[1].set_xlabel(f"door control ({e['layout']}, {res['n_doors']} doors, N = {e['n_agents']}), "
+                           f"{len(res['seeds'])} fresh seeds; best static openings {_openings_text(res)}")
+        return
     axes[1].set_xlabel(f"door control ({e['layout']}, d = {e['d']:g}, w = {e['w']:g}, N = {e['n_agents']}), "
                        f"{len(res['seeds'])} fresh seeds; best static w* = {res['best_static_w']}")
 
@@ -278,9 +282,40 @@ def _plot_design(res: dict, axes: Sequence[Any]) -> None:
                        f"{len(res['reeval']['seeds'])} fresh seeds")
 
 
+def _openings_text(res: dict) -> str:
+    o = res.get("best_static_openings")
+    return "–" if o is None else "(" + ", ".join(f"{v:g}" for v in o) + ")"
+
+
+def _ci_verdict(d: dict | None) -> str:
+    """Whether a paired difference's 95 % interval lies above 0, below it, or contains it."""
+    if not d or d.get("mean") is None or d.get("ci") is None:
+        return "no interval"
+    lo, hi = d["mean"] - d["ci"], d["mean"] + d["ci"]
+    return "above 0" if lo > 0 else "below 0" if hi < 0 else "contains 0"
+
+
+def _doors_per_door_head(res: dict) -> list[str]:
+    e = res["env"]
+    sel = res.get("best_static_selection")
+    how = (f"chosen among {sel['designs']} designs ({len(sel['levels'])} openings per door: "
+           f"{', '.join(f'{v:g}' for v in sel['levels'])}) on {len(sel['seeds'])} selection seeds "
+           f"{sel['seeds'][0]}…{sel['seeds'][-1]}, {sel['episodes']} episodes" if sel else "given")
+    return [f"### Door control ({e['layout']}, {res['n_doors']} doors, N = {e['n_agents']}, v_d = {e['v_d']:g} m/s, "
+            f"dt = {e['dt']:g} s, time limit {e['time_limit']:g} s)", "",
+            f"{len(res['seeds'])} fresh seeds ({res['seeds'][0]}…{res['seeds'][-1]}); best static opening per door "
+            f"{_openings_text(res)} ({how}). ± are 95 % t intervals (several PPO seeds: the two-level interval, "
+            "training seeds and crowds); Δ are paired by crowd seed against the best static opening; the "
+            "density threshold runs per door.", ""]
+
+
 def _doors_markdown(res: dict) -> str:
     e = res["env"]
-    lines = [f"### Door control ({e['layout']}, d = {e['d']:g}, doors up to w = {e['w']:g}, N = {e['n_agents']}, "
+    if "best_static_openings" in res:
+        head = _doors_per_door_head(res)
+    else:
+        head = None
+    lines = head or [f"### Door control ({e['layout']}, d = {e['d']:g}, doors up to w = {e['w']:g}, N = {e['n_agents']}, "
              f"v_d = {e['v_d']:g} m/s, dt = {e['dt']:g} s)", "",
              f"{len(res['seeds'])} fresh seeds ({res['seeds'][0]}…{res['seeds'][-1]}); best static door width "
              f"w* = {res['best_static_w']:g}"
@@ -298,6 +333,13 @@ def _doors_markdown(res: dict) -> str:
                      f"{_fmt(dj['mean'], dj['ci'], '+.2f') if dj else '–'} | "
                      f"{_fmt(dt['mean'], dt['ci'], '+.2f') if dt else '–'} | {r['n_unfinished']} |")
     lines.append("")
+    if head is not None:
+        for r in res["table"]:
+            if r["controller"] != "best-static" and r.get("dJ_vs_best_static"):
+                d = r["dJ_vs_best_static"]
+                lines.append(f"- {r['controller']} − best static: ΔJ = {_fmt(d['mean'], d['ci'], '+.3f')} p/s "
+                             f"over {d['n']} paired episodes; the 95 % interval is {_ci_verdict(d)}.")
+        lines.append("")
     lines.append(f"{res['wall_s']:.0f} s.")
     return "\n".join(lines) + "\n"
 

@@ -75,7 +75,7 @@ from typing import Any, Sequence
 from ..._seeds import DOOR_COMPARE_SEED_BASE  # door-control comparison seeds (one place for seeds)
 from .config import CONTROLLER_NAMES, LAYOUTS, SEARCHER_NAMES, Config
 
-__all__ = ["run", "Config", "compare_designs", "compare_doors", "budgets_from_fractions", "budgets_of",
+__all__ = ["run", "Config", "compare_designs", "compare_doors", "select_static_openings", "budgets_from_fractions", "budgets_of",
            "two_level_ci", "best_found", "versus_grid",
            "design_summary", "SEARCHER_NAMES", "CONTROLLER_NAMES", "LAYOUTS"]
 
@@ -145,7 +145,9 @@ def run(config: Config, executor=None, *, store=None, progress: bool | None = No
                 result["doors"][layout] = compare_doors(
                     env_kwargs, controllers=config.controller_list, seeds=config.door_seeds,
                     select_seeds=config.door_select_seeds, w_grid=PAPER_W_GRID, best_static_w=config.best_static_w,
-                    threshold=config.threshold, ppo_model=models or None, progress=progress, **_where(executor))
+                    threshold=config.threshold, ppo_model=models or None, progress=progress,
+                    static_levels=config.static_levels, best_static_openings=config.static_openings,
+                    **_where(executor))
     finally:
         if close_executor is not None:
             close_executor()
@@ -483,18 +485,31 @@ def _recommendation_at(run, budget: int):
 # -------------------------------------------------------------------------------------- doors
 def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, select_seeds: int,
                   w_grid: Sequence[float], best_static_w: float | None = None, threshold: dict | None = None,
-                  ppo_model: str | None = None, progress: bool = True, **where: Any) -> dict:
+                  ppo_model: str | None = None, progress: bool = True, static_levels: Sequence[float] | None = None,
+                  best_static_openings: Sequence[float] | None = None, **where: Any) -> dict:
     """Door controllers on the same fresh seeds (see the module doc); returns a JSON-ready dict.
-    ``where``: where episodes run (see :func:`evacgym.agents.door_controllers.evaluate_episodes`)."""
-    from ...agents.door_controllers import DOOR_EVAL_SEED_BASE, evaluate_episodes, paired_difference, summarize
+    ``where``: where episodes run (see :func:`evacgym.agents.door_controllers.evaluate_episodes`).
+
+    A scene with a door width ``w`` (the paper's vestibules) selects the best static opening among the
+    widths ``w_grid`` (every door at one opening ``w / door_w``). A scene without one (``building``: its
+    room doors) selects a static opening *per door* (:func:`select_static_openings`) on the grid
+    ``static_levels ** n_doors`` (default :data:`~evacgym.studies.compare.config.DEFAULT_STATIC_LEVELS`),
+    or takes ``best_static_openings``; the density threshold then runs per door
+    (:class:`~evacgym.agents.door_controllers.PerDoorDensityThreshold`), starting at those openings."""
+    from ...agents.door_controllers import DOOR_EVAL_SEED_BASE, evaluate_episodes, summarize
     from ...envs.door_control import DoorControlEnv
-    from ...training.config import env_kwargs_of
 
     t0 = time.perf_counter()
     env = DoorControlEnv(**env_kwargs)  # validates
     W = env.w
+    n_doors = env.n_doors
     env_kwargs = {**env_kwargs, "dt": env.dt}  # the env's default step when none was given
     env.close()
+    if W is None:
+        return _compare_doors_per_door(env_kwargs, n_doors, controllers=controllers, seeds=seeds,
+                                       select_seeds=select_seeds, levels=static_levels,
+                                       openings=best_static_openings, threshold=threshold, ppo_model=ppo_model,
+                                       progress=progress, t0=t0, **where)
     # Fresh crowds: above the training seeds [0, DOOR_EVAL_SEED_BASE) and the trainer's held-out
     # evaluation seeds (DOOR_EVAL_SEED_BASE + i), so that no controller was tuned or selected on them.
     fresh = list(range(DOOR_COMPARE_SEED_BASE, DOOR_COMPARE_SEED_BASE + seeds))
@@ -542,21 +557,39 @@ def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, s
                 init = min(max(init, th.get("f_min", 0.2)), th.get("f_max", 1.0))
             specs[c] = ("density-threshold", {**th, "initial": init})
         elif c == "ppo":
-            models = [ppo_model] if isinstance(ppo_model, str) else list(ppo_model or [])
-            for i, model in enumerate(models):
-                cfg = Path(model).parent / "config.json"
-                name = "ppo" if len(models) == 1 else f"ppo-{i}"
-                if cfg.exists():
-                    saved = json.loads(cfg.read_text())
-                    assert not set(saved.get("eval_seeds", [])) & set(fresh), "PPO was evaluated on the comparison seeds"
-                    trained_env = env_kwargs_of(saved) if "env" in saved else saved.get("env_kwargs", {})
-                    diff = {k: (trained_env.get(k), v) for k, v in env_kwargs.items() if trained_env.get(k) != v}
-                    if diff:
-                        raise ValueError(f"--door-ppo {model} was trained on another DoorControl-v1 configuration: "
-                                         f"{diff} (trained, here)")
-                    if len(models) > 1 and "seed" in saved:
-                        name = f"ppo-seed{saved['seed']}"
-                specs[name] = ("ppo", {"model": str(model)})
+            specs.update(_ppo_specs(ppo_model, env_kwargs, fresh))
+    return _door_table(out, env_kwargs, specs, fresh, progress, t0, **where)
+
+
+def _ppo_specs(ppo_model: str | Sequence[str] | None, env_kwargs: dict, fresh: Sequence[int]) -> dict:
+    """``{row name: ("ppo", {"model": path})}`` of the trained models (``ppo``, or ``ppo-seed<S>`` each
+    when several), checked against the env and the comparison seeds."""
+    from ...training.config import env_kwargs_of
+
+    specs: dict[str, tuple[str, dict]] = {}
+    models = [ppo_model] if isinstance(ppo_model, str) else list(ppo_model or [])
+    for i, model in enumerate(models):
+        cfg = Path(model).parent / "config.json"
+        name = "ppo" if len(models) == 1 else f"ppo-{i}"
+        if cfg.exists():
+            saved = json.loads(cfg.read_text())
+            assert not set(saved.get("eval_seeds", [])) & set(fresh), "PPO was evaluated on the comparison seeds"
+            trained_env = env_kwargs_of(saved) if "env" in saved else saved.get("env_kwargs", {})
+            diff = {k: (trained_env.get(k), v) for k, v in env_kwargs.items() if trained_env.get(k) != v}
+            if diff:
+                raise ValueError(f"--door-ppo {model} was trained on another DoorControl-v1 configuration: "
+                                 f"{diff} (trained, here)")
+            if len(models) > 1 and "seed" in saved:
+                name = f"ppo-seed{saved['seed']}"
+        specs[name] = ("ppo", {"model": str(model)})
+    return specs
+
+
+def _door_table(out: dict, env_kwargs: dict, specs: dict, fresh: Sequence[int], progress: bool, t0: float,
+                **where: Any) -> dict:
+    """Every controller of ``specs`` on the fresh seeds; the rows, paired against ``best-static``."""
+    from ...agents.door_controllers import evaluate_episodes, paired_difference, summarize
+
     if progress:
         print(f"door control: {', '.join(specs)} on {len(fresh)} fresh seeds", file=sys.stderr, flush=True)
     flat = evaluate_episodes([(env_kwargs, spec, s) for spec in specs.values() for s in fresh], **where)
@@ -578,6 +611,81 @@ def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, s
     out["episodes"] = episodes
     out["wall_s"] = time.perf_counter() - t0
     return out
+
+
+def select_static_openings(env_kwargs: dict, n_doors: int, levels: Sequence[float], select_seeds: Sequence[int],
+                           progress: bool = False, **where: Any) -> dict:
+    """The best static opening per door on the selection seeds: every design of
+    :func:`~evacgym.agents.door_controllers.static_grid` (``len(levels) ** n_doors``), each played on every
+    selection seed; the best is the design of highest mean ``J`` among those that finished on every
+    seed (ties: the first in grid order). Returns ``{"openings", "levels", "seeds", "designs",
+    "episodes", "table"}`` (``episodes``: the budget, designs × seeds)."""
+    from ...agents.door_controllers import evaluate_episodes, static_grid, summarize
+
+    grid = static_grid(levels, n_doors)
+    sel = [int(s) for s in select_seeds]
+    if progress:
+        print(f"best static: {len(grid)} designs ({len(set(levels))} openings per door, {n_doors} doors) on "
+              f"{len(sel)} selection seeds", file=sys.stderr, flush=True)
+    eps = evaluate_episodes([(env_kwargs, ("static", {"opening": list(g)}), s) for g in grid for s in sel], **where)
+    table = []
+    for i, g in enumerate(grid):
+        st = summarize(eps[i * len(sel):(i + 1) * len(sel)])
+        table.append({"openings": list(g), "J": st["J"], "J_ci": st["J_ci"], "n_unfinished": st["n_unfinished"]})
+    ok = [t for t in table if t["J"] is not None and not t["n_unfinished"]]
+    if not ok:
+        raise ValueError("no static opening finished on every selection seed; raise --door-time-limit")
+    best = max(ok, key=lambda t: t["J"])  # max keeps the first of equal J
+    return {"openings": best["openings"], "levels": sorted({float(v) for v in levels}), "seeds": sel,
+            "designs": len(grid), "episodes": len(grid) * len(sel), "table": table}
+
+
+def _compare_doors_per_door(env_kwargs: dict, n_doors: int, *, controllers: Sequence[str], seeds: int,
+                            select_seeds: int, levels: Sequence[float] | None, openings: Sequence[float] | None,
+                            threshold: dict | None, ppo_model, progress: bool, t0: float, **where: Any) -> dict:
+    """:func:`compare_doors` for a scene without a single door width (see there)."""
+    from ...agents.door_controllers import DOOR_EVAL_SEED_BASE
+    from .config import DEFAULT_STATIC_LEVELS
+
+    fresh = list(range(DOOR_COMPARE_SEED_BASE, DOOR_COMPARE_SEED_BASE + seeds))
+    assert DOOR_COMPARE_SEED_BASE >= 2 * DOOR_EVAL_SEED_BASE
+    out: dict[str, Any] = {"env": env_kwargs, "seeds": fresh, "n_doors": n_doors}
+    th = dict(threshold or {})
+    init = th.pop("initial", "best-static")
+    needs_static = "best-static" in controllers or ("density-threshold" in controllers and init == "best-static")
+    if openings is not None:
+        if len(openings) != n_doors:
+            raise ValueError(f"best_static_openings must be {n_doors} openings (one per door), got {len(openings)}")
+        openings = [float(v) for v in openings]
+    elif needs_static:
+        # selection seeds: training crowds' range [0, DOOR_EVAL_SEED_BASE), never an evaluation seed
+        sel = list(range(select_seeds))
+        assert not set(sel) & set(fresh), "selection seeds overlap the evaluation seeds"
+        chosen = select_static_openings(env_kwargs, n_doors, list(levels or DEFAULT_STATIC_LEVELS), sel,
+                                        progress=progress, **where)
+        openings = chosen["openings"]
+        out["best_static_selection"] = chosen
+    out["best_static_openings"] = openings
+    specs: dict[str, tuple[str, dict]] = {}
+    for c in controllers:
+        if c == "always-open":
+            specs[c] = ("always-open", {})
+        elif c == "best-static":
+            specs[c] = ("best-static", {"opening": list(openings)})
+        elif c == "density-threshold":
+            if init == "best-static":
+                if openings is None:
+                    raise ValueError("--threshold-initial best-static needs the best-static controller or "
+                                     "--best-static-openings")
+                start: Any = list(openings)
+            elif init == "open":
+                start = None
+            else:
+                start = float(init)
+            specs[c] = ("density-threshold-per-door", {**th, "initial": start})
+        elif c == "ppo":
+            specs.update(_ppo_specs(ppo_model, env_kwargs, fresh))
+    return _door_table(out, env_kwargs, specs, fresh, progress, t0, **where)
 
 
 def _pooled_row(name: str, per_model: Sequence[Sequence[dict]], base: Sequence[dict] | None) -> dict:
