@@ -1,0 +1,127 @@
+"""``evacgym compare --part doors --door-layout building``: the best static opening per door (a grid
+over the three room doors, selected on the selection seeds only), the per-door density threshold,
+a tiny trained PPO model and ΔJ paired by crowd seed; one-line errors (tiny sizes: N = 24, 10 s)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from evacgym.agents import door_controllers as dc
+from evacgym.cli import main
+from evacgym.runs.stats import mean_ci
+from evacgym.studies.compare import study
+from evacgym.studies.compare.config import Config
+
+N, LIMIT = 24, 10.0
+ENV = dict(layout="building", n_agents=N, time_limit=LIMIT)
+DOOR = ["--part", "doors", "--door-layout", "building", "--door-n-agents", str(N), "--door-time-limit", str(LIMIT),
+        "--door-seeds", "3", "--door-select-seeds", "2", "--door-static-levels", "0.6,1", "--workers", "0",
+        "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ppo")
+    args = ["train", "door-control", "--layout", "building", "--n-agents", str(N), "--time-limit", str(LIMIT),
+            "--timesteps", "16", "--n-envs", "2", "--eval-freq", "0", "--eval-episodes", "1", "--no-progress",
+            "--hyper", json.dumps({"n_steps": 8, "batch_size": 16, "n_epochs": 1}), "--seeds", "0:1",
+            "--out", str(out)]
+    assert main(args) == 0
+    return [out / f"seed_{s}" / "model.zip" for s in (0, 1)]
+
+
+def test_static_grid_and_per_door_static_opening():
+    grid = dc.static_grid([1.0, 0.5, 0.5], 3)
+    assert len(grid) == 8 and grid[0] == [0.5, 0.5, 0.5] and grid[-1] == [1.0, 1.0, 1.0]
+    ep = dc.run_episode(ENV, ("static", {"opening": [0.6, 1.0, 0.8]}), 5)
+    assert ep["mean_opening"] == pytest.approx(np.mean([0.6, 1.0, 0.8]))
+    with pytest.raises(ValueError, match="env has 3 doors"):
+        dc.run_episode(ENV, ("static", {"opening": [0.6, 1.0]}), 5)
+
+
+def test_selection_uses_only_selection_seeds_and_returns_one_opening_per_door(monkeypatch):
+    seen = []
+    real = dc.evaluate_episodes
+
+    def spy(jobs, **where):
+        seen.extend(int(s) for _, _, s in jobs)
+        return real(jobs, **where)
+
+    monkeypatch.setattr(dc, "evaluate_episodes", spy)
+    res = study.compare_doors(dict(ENV), controllers=["best-static"], seeds=2, select_seeds=2, w_grid=[],
+                              static_levels=[0.6, 1.0], progress=False)
+    sel = res["best_static_selection"]
+    assert sel["seeds"] == [0, 1] and sel["designs"] == 8 and sel["episodes"] == 16
+    assert len(res["best_static_openings"]) == 3 and set(res["best_static_openings"]) <= {0.6, 1.0}
+    # 16 selection episodes on seeds 0 and 1, then the evaluation on the fresh seeds only
+    assert seen[:16] == [0, 1] * 8 and set(seen[16:]) == set(res["seeds"])
+    assert not set(sel["seeds"]) & set(res["seeds"])
+    # the chosen design is the best mean J of the designs that finished every selection seed
+    ok = [t for t in sel["table"] if not t["n_unfinished"]]
+    assert res["best_static_openings"] == max(ok, key=lambda t: t["J"])["openings"]
+    again = dc.evaluate_controller(res["env"], ("static", {"opening": res["best_static_openings"]}), [0, 1])
+    assert max(t["J"] for t in ok) == pytest.approx(mean_ci(e["flow"] for e in again)["mean"])
+
+
+def test_per_door_threshold_narrows_only_the_jammed_door():
+    c = dc.PerDoorDensityThreshold(initial=[1.0, 0.6, 0.8], step=0.25, f_min=0.2)
+    from evacgym.envs.door_control import DoorControlEnv
+
+    env = DoorControlEnv(**ENV)
+    env.reset(options={"sim_seed": 1})
+    c.reset(env)
+    assert c.openings == [1.0, 0.6, 0.8] and len(c.regions) == 3
+    # every region lies past its door, on the corridor side (y > 10 m)
+    assert all(r.ymin >= 10.0 - 1e-9 for r in c.regions)
+    c.densities = lambda: [5.0, 2.5, 0.0]  # door 0 jammed, door 1 in the band, door 2 empty
+    a = c.act(None)
+    assert c.openings == [0.75, 0.6, 1.0]
+    assert np.allclose(env.openings_from_action(a), [0.75, 0.6, 1.0])
+    env.close()
+
+
+def test_compare_doors_on_building_end_to_end(tmp_path, model):
+    out = tmp_path / "cmp"
+    assert main(["compare", "--out", str(out), *DOOR, "--door-ppo", ",".join(map(str, model))]) == 0
+    res = json.loads((out / "compare.json").read_text())["doors"]["building"]
+    names = [r["controller"] for r in res["table"]]
+    assert names == ["always-open", "best-static", "density-threshold", "ppo-seed0", "ppo-seed1", "ppo (2 seeds)"]
+    assert res["n_doors"] == 3 and len(res["best_static_openings"]) == 3
+    by = {r["controller"]: r for r in res["table"]}
+    assert by["best-static"]["spec"]["opening"] == res["best_static_openings"]
+    assert by["density-threshold"]["spec"]["initial"] == res["best_static_openings"]
+    # ΔJ is paired by crowd seed on the fresh seeds
+    base = {e["seed"]: e["flow"] for e in res["episodes"]["best-static"]}
+    for name in ("always-open", "density-threshold", "ppo-seed0"):
+        d = [e["flow"] - base[e["seed"]] for e in res["episodes"][name]
+             if e["flow"] is not None and base[e["seed"]] is not None]
+        assert by[name]["dJ_vs_best_static"]["mean"] == pytest.approx(np.mean(d))
+        assert by[name]["dJ_vs_best_static"]["n"] == len(d)
+    assert {e["seed"] for e in res["episodes"]["ppo-seed1"]} == set(res["seeds"])
+    md = (out / "compare.md").read_text()
+    assert "best static opening per door (" in md and "ppo (2 seeds) − best static: ΔJ" in md
+    assert (out / "compare.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("extra, match", [
+    (["--best-static-w", "6"], "--best-static-w: building has no single door width"),
+    (["--best-static-openings", "0.5,1"], "--best-static-openings must be 3 openings"),
+    (["--door-static-levels", "0.5,1.5"], "--door-static-levels must be openings in \\(0, 1\\], got 1.5"),
+    (["--door-static-levels", "a"], "--door-static-levels must be comma-separated numbers"),
+])
+def test_errors_are_one_line(extra, match):
+    from evacgym.studies.compare.cli import add_arguments
+    import argparse
+
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    args = p.parse_args([*DOOR, *extra])
+    with pytest.raises(ValueError, match=match) as exc:
+        Config.from_args(args)
+    assert "\n" not in str(exc.value)
+
+
+def test_best_static_openings_on_a_paper_layout_is_an_error():
+    with pytest.raises(ValueError, match="one-door has one: give --best-static-w"):
+        Config(part="doors", door_layout="one-door", door_n_agents=N, best_static_openings="0.5")
