@@ -6,11 +6,22 @@ the periodic evaluation (``EvalCallback``, deterministic) plays held-out seeds
 ``EVAL_SEED_BASE, EVAL_SEED_BASE + 1, ...`` (the seeds :func:`evacgym.agents.door_controllers.evaluate_controller`
 and ``evacgym compare`` use too, so a comparison on them is on unseen crowds).
 
-The door width defaults to ``w = 14`` (wider than the static optimum, so the controller can both
-narrow and widen relative to it). Output (``--out``), resuming and logging are as in
-:mod:`evacgym.training.train_design`: ``config.json`` (printed too), ``checkpoints/``, ``best/``,
-``eval/``, ``logs/<segment>/`` (CSV, TensorBoard when installed), ``model.zip`` and ``result.json``
-(held-out flow, time to 90 % and overlap of the final policy next to always-open).
+``--layout`` is any registered scene family with sliding doors (:func:`door_layouts`: ``one-door``,
+``two-door``, ``building`` with its three room doors, ...). The vestibules' door width defaults to
+``w = 14`` (wider than the static optimum, so the controller can both narrow and widen relative to
+it); ``d`` and ``w`` mean nothing to a family without them (``building``) and are ignored there.
+
+Output (``--out``) and logging are as in :mod:`evacgym.training.train_design`: ``config.json``
+(printed too), ``checkpoints/``, ``best/``, ``eval/``, ``logs/<segment>/`` (CSV, TensorBoard when
+installed), ``model.zip`` and ``result.json`` (held-out flow, time to 90 % and overlap of the final
+policy next to always-open).
+
+Resuming: checkpoints ``checkpoints/ppo_<steps>_steps.zip`` are saved at the start of a rollout once
+``checkpoint_every`` control steps have passed, i.e. after the PPO update of every step they count.
+A rerun (without ``--fresh``) continues from the newest of them and the finished ``model.zip``
+(:func:`resume_point`) up to the same total ``--timesteps``; a larger ``--timesteps`` extends a
+finished training, and a rerun of a finished one trains nothing. A resumed segment draws other
+training crowds than the one before it.
 
 torch and stable-baselines3 are imported inside functions only.
 """
@@ -33,7 +44,7 @@ from ..envs.door_control import REWARDS
 from .config import RunSettings, add_torch_threads_argument, env_section, episode_steps, resume_conflict, setup_torch
 from .train_design import HeldOutSeeds, _hyper, _json_default, _versions, latest_checkpoint, write_json
 
-__all__ = ["train", "add_arguments", "run", "EVAL_SEED_BASE", "env_kwargs_from", "ENV_ID"]
+__all__ = ["train", "add_arguments", "run", "EVAL_SEED_BASE", "env_kwargs_from", "ENV_ID", "door_layouts", "resume_point"]
 
 #: The env this trainer trains on.
 ENV_ID = "evacgym/DoorControl-v1"

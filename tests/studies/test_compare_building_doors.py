@@ -101,6 +101,7 @@ def test_compare_doors_on_building_end_to_end(tmp_path, model):
     assert {e["seed"] for e in res["episodes"]["ppo-seed1"]} == set(res["seeds"])
     md = (out / "compare.md").read_text()
     assert "best static opening per door (" in md and "ppo (2 seeds) − best static: ΔJ" in md
+    assert "| controller | J [p/s] |" in md
     assert (out / "compare.png").stat().st_size > 0
 
 

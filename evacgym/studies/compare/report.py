@@ -290,9 +290,10 @@ def _openings_text(res: dict) -> str:
 def _ci_verdict(d: dict | None) -> str:
     """Whether a paired difference's 95 % interval lies above 0, below it, or contains it."""
     if not d or d.get("mean") is None or d.get("ci") is None:
-        return "no interval"
+        return "there is no 95 % interval (fewer than 2 paired episodes finished)"
     lo, hi = d["mean"] - d["ci"], d["mean"] + d["ci"]
-    return "above 0" if lo > 0 else "below 0" if hi < 0 else "contains 0"
+    where = "lies above 0" if lo > 0 else "lies below 0" if hi < 0 else "contains 0"
+    return f"its 95 % interval [{lo:+.3f}, {hi:+.3f}] {where}"
 
 
 def _doors_per_door_head(res: dict) -> list[str]:
@@ -306,7 +307,10 @@ def _doors_per_door_head(res: dict) -> list[str]:
             f"{len(res['seeds'])} fresh seeds ({res['seeds'][0]}…{res['seeds'][-1]}); best static opening per door "
             f"{_openings_text(res)} ({how}). ± are 95 % t intervals (several PPO seeds: the two-level interval, "
             "training seeds and crowds); Δ are paired by crowd seed against the best static opening; the "
-            "density threshold runs per door.", ""]
+            "density threshold runs per door.", "",
+            "| controller | J [p/s] | time to 90 % [s] | mean overlap [m] | mean opening | ΔJ vs best static | "
+            "Δt₉₀ vs best static | unfinished |",
+            "|---|---|---|---|---|---|---|---|"]
 
 
 def _doors_markdown(res: dict) -> str:
@@ -338,7 +342,7 @@ def _doors_markdown(res: dict) -> str:
             if r["controller"] != "best-static" and r.get("dJ_vs_best_static"):
                 d = r["dJ_vs_best_static"]
                 lines.append(f"- {r['controller']} − best static: ΔJ = {_fmt(d['mean'], d['ci'], '+.3f')} p/s "
-                             f"over {d['n']} paired episodes; the 95 % interval is {_ci_verdict(d)}.")
+                             f"over {d['n']} paired episodes; {_ci_verdict(d)}.")
         lines.append("")
     lines.append(f"{res['wall_s']:.0f} s.")
     return "\n".join(lines) + "\n"
