@@ -126,3 +126,12 @@ def test_errors_are_one_line(extra, match):
 def test_best_static_openings_on_a_paper_layout_is_an_error():
     with pytest.raises(ValueError, match="one-door has one: give --best-static-w"):
         Config(part="doors", door_layout="one-door", door_n_agents=N, best_static_openings="0.5")
+
+
+def test_given_openings_skip_the_selection(tmp_path):
+    cfg = Config(part="doors", out=str(tmp_path), door_layout="building", door_n_agents=N, door_time_limit=LIMIT, door_seeds=2,
+                 controllers="always-open,best-static", best_static_openings="1,0.8,1", workers=0, no_progress=True)
+    res = study.run(cfg)["doors"]["building"]
+    assert "best_static_selection" not in res and res["best_static_openings"] == [1.0, 0.8, 1.0]
+    assert [r["controller"] for r in res["table"]] == ["always-open", "best-static"]
+    assert res["table"][1]["opening"] == pytest.approx(np.mean([1.0, 0.8, 1.0]), abs=0.02)

@@ -301,7 +301,8 @@ def _doors_per_door_head(res: dict) -> list[str]:
     sel = res.get("best_static_selection")
     how = (f"chosen among {sel['designs']} designs ({len(sel['levels'])} openings per door: "
            f"{', '.join(f'{v:g}' for v in sel['levels'])}) on {len(sel['seeds'])} selection seeds "
-           f"{sel['seeds'][0]}…{sel['seeds'][-1]}, {sel['episodes']} episodes" if sel else "given")
+           f"{sel['seeds'][0]}…{sel['seeds'][-1]}, {sel['episodes']} episodes" if sel
+           else "given" if res.get("best_static_openings") is not None else "not asked for")
     return [f"### Door control ({e['layout']}, {res['n_doors']} doors, N = {e['n_agents']}, v_d = {e['v_d']:g} m/s, "
             f"dt = {e['dt']:g} s, time limit {e['time_limit']:g} s)", "",
             f"{len(res['seeds'])} fresh seeds ({res['seeds'][0]}…{res['seeds'][-1]}); best static opening per door "

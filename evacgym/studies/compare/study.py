@@ -49,7 +49,12 @@ controller and trained PPO policies (``--door-ppo a.zip,b.zip,…`` from ``evacg
 one per training seed, pooled in one more row with the two-level interval), all on the same fresh seeds
 ``DOOR_COMPARE_SEED_BASE + i`` (2 000 000 on: neither the trainer's training seeds, below 1 000 000,
 nor its held-out evaluation seeds, 1 000 000 on; asserted): ``J``, time to 90 %, mean overlap, with 95 %
-intervals, and ``ΔJ`` paired against the best static design.
+intervals, and ``ΔJ`` paired against the best static design. A scene with several doors and no single
+door width (``building``: three room doors onto one corridor) selects a static opening *per door*
+instead, on the grid ``--door-static-levels ** n_doors`` (default {0.4, 0.6, 0.8, 1}³, 64 designs) played
+on every selection seed (or takes ``--best-static-openings``), and runs the density threshold per
+door (:class:`~evacgym.agents.door_controllers.PerDoorDensityThreshold`); the paper's vestibules keep
+the width search above.
 
 Layout of the package: :mod:`~evacgym.studies.compare.config` (:class:`Config`, every setting),
 this module (:func:`run`, the computation, writing nothing but the results store),
