@@ -253,7 +253,7 @@ def train(
     result = {"algo": "ppo", "timesteps": int(model.num_timesteps), "train_wall_s": wall,
               "heldout": {"seeds": eval_seeds, "ppo": summarize(trained), "always-open": summarize(base),
                           "episodes": trained},
-              "model": str(out / "model.zip")}
+              "model": "model.zip"}  # in the run folder (no machine path in a result)
     write_json(out / "result.json", result)
     return result
 
