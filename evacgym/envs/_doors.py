@@ -38,13 +38,15 @@ leads round its leaves.
 
 from __future__ import annotations
 
-from typing import Mapping
+from typing import Mapping, NamedTuple
 
+import numba as nb
 import numpy as np
 
 from ..sfm.geometry import Layout, Region, Segment
 
-__all__ = ["VestibuleDoors", "misplaced_agents", "approach", "CLOSED_WIDTH", "HIDDEN_Y", "LEAF_MODES"]
+__all__ = ["VestibuleDoors", "DoorTables", "leaf_walls", "leaf_door_lines", "misplaced_count", "misplaced_agents",
+           "approach", "CLOSED_WIDTH", "HIDDEN_Y", "LEAF_MODES"]
 
 #: Width of a closed door's line [m] (the engine needs distinct jambs; nobody fits through).
 CLOSED_WIDTH = 1e-6
@@ -340,6 +342,53 @@ class VestibuleDoors:
                 out.append((*ln.point(span[1]), *ln.point(hi)))
         return out
 
+    def tables(self) -> "DoorTables":
+        """The leaf geometry as arrays for the compiled :func:`leaf_walls` / :func:`leaf_door_lines`
+        (which give exactly what :meth:`walls` / :meth:`door_lines` give, without Python)."""
+        if getattr(self, "_tables", None) is not None:
+            return self._tables
+        walls = self._walls
+        m0 = len(walls)
+        row_group = np.full(m0, -1, dtype=np.int64)
+        row_first = np.zeros(m0, dtype=np.bool_)
+        g_line, g_axis, g_row_start, g_lo, g_hi, g_mem_start, g_mem = [], [], [0], [], [], [0], []
+        for g, (members, rows, ln) in enumerate(self._groups):
+            g_line.append((ln.p0[0], ln.p0[1], ln.d[0], ln.d[1]))
+            g_axis.append(ln.axis)
+            for r in rows:
+                a, b = ln.pos(walls[r, 0], walls[r, 1]), ln.pos(walls[r, 2], walls[r, 3])
+                g_lo.append(min(a, b))
+                g_hi.append(max(a, b))
+                row_group[r] = g
+            if rows:
+                row_first[rows[0]] = True
+            g_row_start.append(len(g_lo))
+            g_mem.extend(members)
+            g_mem_start.append(len(g_mem))
+        at_code = {"centre": 0, "lo": 1, "hi": 2}
+        full = []
+        for idx in self.indices:
+            seg = self.layout.doors[idx].segment if idx is not None else None
+            full.append((seg.x0, seg.y0, seg.x1, seg.y1) if seg is not None else (0.0, 0.0, 0.0, 0.0))
+        f64 = np.float64
+        self._tables = DoorTables(
+            walls0=np.ascontiguousarray(walls, dtype=f64), row_group=row_group, row_first=row_first,
+            g_line=np.array(g_line, dtype=f64).reshape(-1, 4), g_axis=np.array(g_axis, dtype=np.int64),
+            g_row_start=np.array(g_row_start, dtype=np.int64), g_lo=np.array(g_lo, dtype=f64),
+            g_hi=np.array(g_hi, dtype=f64), g_mem_start=np.array(g_mem_start, dtype=np.int64),
+            g_mem=np.array(g_mem, dtype=np.int64),
+            d_lo=np.array([sp[0] for sp in self.spans], dtype=f64), d_hi=np.array([sp[1] for sp in self.spans], dtype=f64),
+            d_anchor=np.array(self.anchors, dtype=f64), d_width=np.array(self.widths, dtype=f64),
+            d_at=np.array([at_code[a] for a in self._open_at], dtype=np.int64),
+            d_line=np.array([(ln.p0[0], ln.p0[1], ln.d[0], ln.d[1]) for ln in self._lines], dtype=f64).reshape(-1, 4),
+            d_axis=np.array([ln.axis for ln in self._lines], dtype=np.int64),
+            d_flip=np.array(self._flipped, dtype=np.bool_),
+            d_index=np.array([-1 if i is None else i for i in self.indices], dtype=np.int64),
+            d_seg=np.array([(s.x0, s.y0, s.x1, s.y1) for s in self.segments], dtype=f64).reshape(-1, 4),
+            d_seglen=np.array([s.length for s in self.segments], dtype=f64),
+            d_full=np.array(full, dtype=f64).reshape(-1, 4))
+        return self._tables
+
     def front_regions(self, depth: float) -> tuple[Region, ...]:
         """The rectangle of ``depth`` metres in front of (upstream of) each door, full door width
         (for a door not parallel to an axis: the bounding box of that rectangle)."""
@@ -374,3 +423,242 @@ def approach(current: np.ndarray, target: np.ndarray, max_delta: np.ndarray) -> 
     within reach lands exactly on its target (so fully open means exactly 1.0)."""
     step = np.clip(target - current, -max_delta, max_delta)
     return np.where(np.abs(target - current) <= max_delta, target, current + step)
+
+
+class DoorTables(NamedTuple):
+    """:class:`VestibuleDoors` as arrays (:meth:`VestibuleDoors.tables`): the layout's walls, the
+    lines (groups) of doors and collinear wall pieces, and each door's jambs, leaf mode and line.
+    Positions are along a line's measuring coordinate [m] (see the module docstring)."""
+
+    walls0: np.ndarray  #: (M0, 4) the layout's walls [m]
+    row_group: np.ndarray  #: (M0,) the line a wall row belongs to, or -1
+    row_first: np.ndarray  #: (M0,) whether the row is its line's first (where the rebuilt line goes)
+    g_line: np.ndarray  #: (G, 4) each line's point and direction ``p0x, p0y, dx, dy`` [m]
+    g_axis: np.ndarray  #: (G,) its measuring coordinate (0: x, 1: y)
+    g_row_start: np.ndarray  #: (G + 1,) CSR offsets into ``g_lo`` / ``g_hi``
+    g_lo: np.ndarray  #: the wall pieces of each line, low end [m]
+    g_hi: np.ndarray  #: high end [m]
+    g_mem_start: np.ndarray  #: (G + 1,) CSR offsets into ``g_mem``
+    g_mem: np.ndarray  #: the doors of each line
+    d_lo: np.ndarray  #: (D,) low jamb of each door [m]
+    d_hi: np.ndarray  #: high jamb [m]
+    d_anchor: np.ndarray  #: where the leaves meet when closed [m]
+    d_width: np.ndarray  #: full width [m]
+    d_at: np.ndarray  #: where the open part sits: 0 centre, 1 next to the low jamb, 2 the high one
+    d_line: np.ndarray  #: (D, 4) the door's own line
+    d_axis: np.ndarray  #: its measuring coordinate
+    d_flip: np.ndarray  #: whether the door's segment runs high to low
+    d_index: np.ndarray  #: layout door index, or -1 (an opening in a wall only)
+    d_seg: np.ndarray  #: (D, 4) the door's segment [m]
+    d_seglen: np.ndarray  #: its length [m]
+    d_full: np.ndarray  #: (D, 4) the layout door's own segment (the line at full opening) [m]
+
+
+_NOGIL = dict(cache=True, nogil=True, error_model="numpy")
+
+
+@nb.njit(**_NOGIL, inline="always")
+def _point(s, line, axis):
+    """``_Line.point`` with the same arithmetic."""
+    if axis == 0:
+        return s, line[1] + (s - line[0]) * (line[3] / line[2])
+    return line[0] + (s - line[1]) * (line[2] / line[3]), s
+
+
+@nb.njit(**_NOGIL, inline="always")
+def _open_span(t, k, f):
+    """``VestibuleDoors.open_span``: ``(open, lo, hi)``; ``open`` False when closed."""
+    lo = t.d_lo[k]
+    hi = t.d_hi[k]
+    if f >= 1.0:
+        return True, lo, hi
+    length = f * (hi - lo)
+    if f <= 0.0 or f * t.d_width[k] < MIN_GAP:
+        return False, lo, hi
+    at = t.d_at[k]
+    if at == 0:
+        c = 0.5 * (lo + hi)
+        return True, c - 0.5 * length, c + 0.5 * length
+    a = t.d_anchor[k]
+    if at == 1:
+        return True, a, a + length
+    return True, a - length, a
+
+
+@nb.njit(**_NOGIL)
+def leaf_walls(op, t):
+    """The walls ``(M, 4)`` [m] at openings ``op`` (D,): bit for bit :meth:`VestibuleDoors.walls`."""
+    n_groups = t.g_axis.shape[0]
+    cap = t.g_lo.shape[0] + 2 * t.g_mem.shape[0] + 1
+    pa = np.empty(cap)
+    pb = np.empty(cap)
+    p_start = np.zeros(n_groups + 1, dtype=np.int64)
+    rebuilt = np.zeros(n_groups, dtype=np.bool_)
+    ca = np.empty(cap)
+    cb = np.empty(cap)
+    np_ = 0
+    for g in range(n_groups):
+        p_start[g] = np_
+        for q in range(t.g_mem_start[g], t.g_mem_start[g + 1]):
+            if not op[t.g_mem[q]] >= 1.0:
+                rebuilt[g] = True
+        if not rebuilt[g]:
+            continue
+        nc = 0
+        for r in range(t.g_row_start[g], t.g_row_start[g + 1]):
+            ca[nc] = t.g_lo[r]
+            cb[nc] = t.g_hi[r]
+            nc += 1
+        for q in range(t.g_mem_start[g], t.g_mem_start[g + 1]):
+            k = t.g_mem[q]
+            lo = t.d_lo[k]
+            hi = t.d_hi[k]
+            is_open, s0, s1 = _open_span(t, k, op[k])
+            if not is_open:
+                ca[nc] = lo
+                cb[nc] = hi
+                nc += 1
+                continue
+            if s0 > lo:
+                ca[nc] = lo
+                cb[nc] = s0
+                nc += 1
+            if s1 < hi:
+                ca[nc] = s1
+                cb[nc] = hi
+                nc += 1
+        for i in range(1, nc):  # insertion sort by (a, b), as Python sorts the tuples
+            a = ca[i]
+            b = cb[i]
+            j = i - 1
+            while j >= 0 and (ca[j] > a or (ca[j] == a and cb[j] > b)):
+                ca[j + 1] = ca[j]
+                cb[j + 1] = cb[j]
+                j -= 1
+            ca[j + 1] = a
+            cb[j + 1] = b
+        first = np_
+        for i in range(nc):
+            a = ca[i]
+            b = cb[i]
+            if np_ > first and a <= pb[np_ - 1] + _TOL:
+                if b > pb[np_ - 1]:
+                    pb[np_ - 1] = b
+            else:
+                pa[np_] = a
+                pb[np_] = b
+                np_ += 1
+    p_start[n_groups] = np_
+    m0 = t.walls0.shape[0]
+    rows = 0
+    for i in range(m0):
+        g = t.row_group[i]
+        if g < 0 or not rebuilt[g]:
+            rows += 1
+    for g in range(n_groups):
+        if rebuilt[g]:
+            for p in range(p_start[g], p_start[g + 1]):
+                if pb[p] > pa[p]:
+                    rows += 1
+    out = np.empty((rows, 4))
+    m = 0
+    for i in range(m0 + n_groups):
+        if i < m0:
+            g = t.row_group[i]
+            if g < 0 or not rebuilt[g]:
+                for c in range(4):
+                    out[m, c] = t.walls0[i, c]
+                m += 1
+                continue
+            if not t.row_first[i]:
+                continue
+        else:
+            g = i - m0  # lines without wall pieces of their own go last
+            if not rebuilt[g] or t.g_row_start[g] != t.g_row_start[g + 1]:
+                continue
+        line = t.g_line[g]
+        axis = t.g_axis[g]
+        for p in range(p_start[g], p_start[g + 1]):
+            if pb[p] > pa[p]:
+                x0, y0 = _point(pa[p], line, axis)
+                x1, y1 = _point(pb[p], line, axis)
+                out[m, 0] = x0
+                out[m, 1] = y0
+                out[m, 2] = x1
+                out[m, 3] = y1
+                m += 1
+    return out
+
+
+@nb.njit(**_NOGIL)
+def leaf_door_lines(op, t, reroute, door_seg):
+    """Write the controlled doors' lines at openings ``op`` into ``door_seg`` (K, 4) [m] (the
+    layout's door order), bit for bit :meth:`VestibuleDoors.door_lines`; returns whether any changed."""
+    any_open = False
+    for k in range(op.shape[0]):
+        if op[k] > 0.0:
+            any_open = True
+    changed = False
+    seg = np.empty(4)
+    for k in range(op.shape[0]):
+        idx = t.d_index[k]
+        if idx < 0:
+            continue
+        f = op[k]
+        is_open, lo, hi = _open_span(t, k, f)
+        done = False
+        if not is_open:
+            if reroute and any_open:
+                y0 = HIDDEN_Y - 10.0 * k
+                ux = (t.d_seg[k, 2] - t.d_seg[k, 0]) / t.d_seglen[k]
+                uy = (t.d_seg[k, 3] - t.d_seg[k, 1]) / t.d_seglen[k]
+                seg[0] = t.d_seg[k, 0]
+                seg[1] = y0
+                seg[2] = t.d_seg[k, 0] + CLOSED_WIDTH * ux
+                seg[3] = y0 + CLOSED_WIDTH * uy
+                done = True
+            else:
+                a = t.d_anchor[k]
+                cw = CLOSED_WIDTH * (t.d_hi[k] - t.d_lo[k]) / t.d_width[k]
+                if t.d_at[k] == 0:
+                    lo, hi = a - 0.5 * cw, a + 0.5 * cw
+                elif t.d_at[k] == 1:
+                    lo, hi = a, a + cw
+                else:
+                    lo, hi = a - cw, a
+        elif f >= 1.0:
+            for c in range(4):
+                seg[c] = t.d_full[k, c]
+            done = True
+        if not done:
+            px, py = _point(lo, t.d_line[k], t.d_axis[k])
+            qx, qy = _point(hi, t.d_line[k], t.d_axis[k])
+            if t.d_flip[k]:
+                px, py, qx, qy = qx, qy, px, py
+            seg[0] = px
+            seg[1] = py
+            seg[2] = qx
+            seg[3] = qy
+        for c in range(4):
+            if door_seg[idx, c] != seg[c]:
+                changed = True
+                door_seg[idx, c] = seg[c]
+    return changed
+
+
+@nb.njit(**_NOGIL)
+def misplaced_count(n, x, y, stage, room, vest):
+    """Agents among slots ``0..n-1`` still inside whose centre is outside the region of their
+    stage (``room``, ``vest``: ``xmin, xmax, ymin, ymax`` [m]): :func:`misplaced_agents`, counted."""
+    bad = 0
+    for i in range(n):
+        s = stage[i]
+        if s == 0:
+            r = room
+        elif s == 1:
+            r = vest
+        else:
+            continue
+        if not (x[i] >= r[0] and x[i] <= r[1] and y[i] >= r[2] and y[i] <= r[3]):
+            bad += 1
+    return bad

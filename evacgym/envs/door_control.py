@@ -22,7 +22,7 @@ from ..sfm.measure import BLOCK_KINDS
 from ..sfm.paper_families import ONE_DOOR
 from . import _checks
 from .render import FrameRendering
-from ._doors import VestibuleDoors, approach, misplaced_agents
+from ._doors import VestibuleDoors, approach, leaf_door_lines, leaf_walls, misplaced_agents, misplaced_count
 from ._config import Crowd, DoorMotion, Episode, EvacuatedReward, TimeReward, _merge, fold
 
 __all__ = ["DoorControlEnv", "DENSITY_SCALE", "FLOW_SCALE", "REWARDS"]
@@ -355,6 +355,15 @@ class DoorControlEnv(FrameRendering, gym.Env):
                                     openings=place(self.layout) if place is not None else None)
         n = self.doors.n
         self.n_doors = n
+        self._tables = self.doors.tables()
+        # the room and vestibule boxes of the misplaced-agent check (compiled for rectangles)
+        room, vest = self.layout.regions.get("room"), self.layout.regions.get("vestibule")
+        if room is None or vest is None:
+            self._stage_boxes = None
+        elif type(room) is Region and type(vest) is Region:
+            self._stage_boxes = tuple(np.array([r.xmin, r.xmax, r.ymin, r.ymax], dtype=np.float64) for r in (room, vest))
+        else:
+            self._stage_boxes = "regions"
         self.initial_opening = self._openings_arg("initial_opening", initial_opening)
         # Opening fraction per second of each door: both leaves move (centre) or one (from a jamb).
         self._rate = np.array([float(lv) * self.panel_speed / wd
@@ -413,19 +422,32 @@ class DoorControlEnv(FrameRendering, gym.Env):
 
     # ------------------------------------------------------------------------ geometry
     def _apply(self, openings: np.ndarray) -> None:
+        """Put the leaves at ``openings``: the walls and door lines of ``self.doors.walls`` /
+        ``door_lines``, built and installed in compiled code (``Simulation.slide_walls``: the
+        state is bit for bit that of ``set_walls`` then ``set_door``, with the GIL released)."""
         sim = self._sim
-        sim.set_walls(self.doors.walls(openings))
-        current = sim.door_segments
-        for k, seg in self.doors.door_lines(openings, reroute=self.reroute_closed):
-            if not np.array_equal(current[k], np.asarray(seg)):
-                sim.set_door(k, seg)
-        self._openings = np.array(openings, dtype=np.float64)
+        op = np.array(openings, dtype=np.float64)
+        walls = leaf_walls(op, self._tables)
+        doors = sim.door_segments
+        leaf_door_lines(op, self._tables, self.reroute_closed, doors)
+        sim.slide_walls(walls, doors)
+        self._openings = op
+
+    def _misplaced(self) -> bool:
+        """Whether an agent is pressed past a wall line (:func:`~evacgym.envs._doors.misplaced_agents`)."""
+        boxes = self._stage_boxes
+        if boxes is None:
+            return False
+        sim = self._sim
+        if isinstance(boxes, tuple):
+            return misplaced_count(sim.n_active, sim.x, sim.y, sim.stage, *boxes) > 0
+        return len(misplaced_agents(sim, self.layout)) > 0
 
     def _move_leaves(self) -> None:
         if np.array_equal(self._openings, self._targets):
             return
         new = approach(self._openings, self._targets, self._rate * self.panel_update)
-        if len(misplaced_agents(self._sim, self.layout)):
+        if self._misplaced():
             self._stalls += 1
             return
         self._apply(new)

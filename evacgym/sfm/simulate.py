@@ -11,6 +11,7 @@ import time as _time
 from dataclasses import asdict, dataclass, field
 from typing import Iterable, Mapping
 
+import numba as nb
 import numpy as np
 
 from .._checks import real
@@ -670,6 +671,43 @@ class Simulation:
             self._build_field()
         self._forces()
 
+    def slide_walls(self, walls: np.ndarray, doors: np.ndarray | None = None) -> None:
+        """What ``set_walls(walls)`` and then ``set_door(k, doors[k])`` for each changed door line
+        do, in one compiled call that releases the GIL (a vector env steps many scenes on threads):
+        the same wall groups, wall-side memory, cell lists, door lines and (``routing="field"``)
+        floor field, and one force refresh, so the state after it is bit for bit that of those calls.
+
+        ``walls``: ``(M, 4)`` segments [m], finite (not checked here: the caller builds them, e.g.
+        :func:`evacgym.envs._doors.leaf_walls`); ``doors``: ``(K, 4)`` door lines [m] in
+        ``layout.doors`` order, or ``None`` to keep them.
+        """
+        walls = np.ascontiguousarray(walls, dtype=np.float64).reshape(-1, 4)
+        geo = self._geometry
+        g, wg = self.grid, self.wall_grid
+        cells = self.wall_lookup == "cells"
+        side, grp, gs, gi, ws, wi = _slide_walls(
+            geo.walls, walls, geo.wall_group, self._agents.wall_side, float(g.x0), float(g.y0), float(g.size),
+            int(g.nx), int(g.ny), float(wg.x0), float(wg.y0), float(wg.size), int(wg.nx), int(wg.ny),
+            float(self.params.wall_cutoff), cells)
+        if cells:
+            wgrid = _grid_fields("wall", wg)
+        else:  # one cell holding every wall (as set_walls)
+            wgrid = {"wall_x0": -1e9, "wall_y0": -1e9, "wall_inv": 1e-12, "wall_nx": 1, "wall_ny": 1}
+        self._agents = self._agents._replace(wall_side=side)
+        self._geometry = geo._replace(walls=walls, wall_start=ws, wall_idx=wi, grid_wall_start=gs, grid_wall_idx=gi,
+                                      wall_group=grp, **wgrid)
+        if self.routing == "field":  # from the door lines before the move, as set_walls then set_door do
+            self._build_field()
+        if doors is not None:
+            _set_doors(self._geometry.door_seg, np.ascontiguousarray(doors, dtype=np.float64), self._geometry.door_geo)
+        if self.parallel:
+            self._forces()
+            return
+        while True:  # _forces, with the GIL released
+            _refresh(self._agents, self._control, self._geometry, self._scratch, self._settings, self._tally)
+            if not self._grow():
+                return
+
     def _build_field(self) -> None:
         """The floor field of the current walls towards the exits (``routing="field"``)."""
         from .floor_field import FIELD_SPACING, build_floor_field
@@ -1165,3 +1203,78 @@ def _check_options(where: str, options: Mapping) -> None:
     if unknown:
         raise TypeError(f"{where}() got unknown keyword(s) {', '.join(map(repr, unknown))}; known: "
                         f"{', '.join(sorted(known))}")
+
+
+# The compiled in-place wall update of Simulation.slide_walls (the cell-list kernel of neighbours).
+from .neighbours import _wall_cells  # noqa: E402
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _wall_csr(walls, x0, y0, size, nx, ny, cutoff):
+    """:func:`evacgym.sfm.neighbours.wall_cells` in compiled code: ``(start, index)``."""
+    start = np.zeros(nx * ny + 1, dtype=np.int64)
+    _wall_cells(walls, x0, y0, size, nx, ny, cutoff, start, np.zeros(0, dtype=np.int64), False)
+    start = np.cumsum(start)
+    index = np.zeros(start[-1], dtype=np.int64)
+    _wall_cells(walls, x0, y0, size, nx, ny, cutoff, start, index, True)
+    return start, index
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _slide_walls(old, new, old_grp, old_side, gx0, gy0, gsize, gnx, gny, wx0, wy0, wsize, wnx, wny, cutoff, cells):
+    """The compiled part of :meth:`Simulation.slide_walls`: wall groups and side memory carried
+    over as :func:`_same_lines` pairs them (an identical wall: the last identical old one; else a
+    wall at the same index on the same oriented line) and the two cell lists."""
+    m = new.shape[0]
+    mo = old.shape[0]
+    n = old_side.shape[0]
+    side = np.zeros((n, max(m, 1)), dtype=np.int64)
+    grp = np.full(max(m, 1), 2, dtype=np.int64)
+    for k in range(m):
+        j = -1
+        for jj in range(mo - 1, -1, -1):  # the dict of _same_lines keeps the last identical wall
+            if old[jj, 0] == new[k, 0] and old[jj, 1] == new[k, 1] and old[jj, 2] == new[k, 2] \
+                    and old[jj, 3] == new[k, 3]:
+                j = jj
+                break
+        if j < 0 and k < mo:
+            ux = old[k, 2] - old[k, 0]
+            uy = old[k, 3] - old[k, 1]
+            vx = new[k, 2] - new[k, 0]
+            vy = new[k, 3] - new[k, 1]
+            lu = math.hypot(ux, uy)
+            if lu > 0 and ux * vx + uy * vy > 0:
+                c0 = abs(ux * (new[k, 1] - old[k, 1]) - uy * (new[k, 0] - old[k, 0])) / lu
+                c1 = abs(ux * (new[k, 3] - old[k, 1]) - uy * (new[k, 2] - old[k, 0])) / lu
+                if c0 < 1e-9 and c1 < 1e-9:
+                    j = k
+        if j >= 0:
+            grp[k] = old_grp[j]
+            for i in range(n):
+                side[i, k] = old_side[i, j]
+    gs, gi = _wall_csr(new, gx0, gy0, gsize, gnx, gny, cutoff)
+    if cells:
+        ws, wi = _wall_csr(new, wx0, wy0, wsize, wnx, wny, cutoff)
+    else:
+        ws = np.array([0, m], dtype=np.int64)
+        wi = np.arange(m).astype(np.int64)
+    return side, grp, gs, gi, ws, wi
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _set_doors(door_seg, new_doors, door_geo):
+    """Copy the door lines ``new_doors`` into ``door_seg`` and redo their geometry if one changed."""
+    changed = False
+    for k in range(door_seg.shape[0]):
+        for c in range(4):
+            if door_seg[k, c] != new_doors[k, c]:
+                door_seg[k, c] = new_doors[k, c]
+                changed = True
+    if changed:
+        door_geometry(door_seg, door_geo)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _refresh(agents, control, geometry, scratch, settings, tally):
+    """:func:`evacgym.sfm.integrate.refresh` with the GIL released (serial scenes)."""
+    _int.refresh(agents, control, geometry, scratch, settings, tally)
