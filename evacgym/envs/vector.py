@@ -186,23 +186,14 @@ class DoorControlVectorEnv(_NativeVectorEnv, VectorEnv):
         return self._batch
 
     def _step_many(self, which: list[int], actions: list) -> list[tuple]:
+        # Whole env steps on the batch's threads: the leaf moves (Simulation.slide_walls), the engine
+        # chunks between them and the observation's kernels release the GIL, so the envs run in
+        # parallel; each env touches only its own state, so the numbers are those of env.step.
         envs = [self.envs[i] for i in which]
         if not envs:
             return []
-        for env, a in zip(envs, actions):
-            env.begin_step(a)
         batch = self._batch_of([env.simulation for env in envs])
-        targets = np.array([env.n_target for env in envs], dtype=np.int64)
-        while True:
-            chunks = np.array([env.next_chunk() for env in envs], dtype=np.int64)
-            if not chunks.any():
-                break
-            taken = batch.step(chunks, stop_at_evacuated=targets)
-            for b, env in enumerate(envs):
-                if batch.errors[b] is not None:
-                    raise batch.errors[b]
-                env.advanced(taken[b])
-        return [env.end_step() for env in envs]
+        return batch.map(lambda b: envs[b].step(actions[b]))
 
     def close_extras(self, **kwargs: Any) -> None:
         if getattr(self, "_batch", None) is not None:  # absent when __init__ failed

@@ -25,9 +25,9 @@ of them cost 1.3–2.4 s of compilation at the first use in every process even w
 from __future__ import annotations
 
 import time as _time
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 
 import numpy as np
 from numba.core import config as _numba_config  # the default thread count
@@ -178,6 +178,21 @@ class Batch:
         _check_distinct(sims)
         self.errors = [e if s is old else None for e, s, old in zip(self.errors, sims, self.sims)]
         self.sims = sims
+
+    def map(self, fn: Callable[[int], Any]) -> list:
+        """``[fn(b) for b in range(len(self))]``, the calls on the batch's threads (the scenes with
+        most agents first). ``fn(b)`` may touch scene ``b`` only (its env, its Simulation); it runs
+        in parallel with the others where it is in ``nogil`` compiled code (the step loop,
+        ``Simulation.slide_walls``), so a vector env steps whole env steps here. If calls raise,
+        the first exception in slot order is raised once every call has ended."""
+        B = len(self.sims)
+        pool = self._pool()
+        if pool is None:
+            return [fn(b) for b in range(B)]
+        order = sorted(range(B), key=lambda b: -self.sims[b].n_active)
+        futures = {b: pool.submit(fn, b) for b in order}
+        wait(futures.values())
+        return [futures[b].result() for b in range(B)]
 
     def step(self, n_steps: int | Sequence[int] = 1, *, stop_at_evacuated: int | Sequence[int] | None = None
              ) -> np.ndarray:
