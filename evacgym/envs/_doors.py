@@ -43,10 +43,13 @@ from typing import Mapping, NamedTuple
 import numba as nb
 import numpy as np
 
+from ..sfm import integrate as _int
 from ..sfm.geometry import Layout, Region, Segment
+from ..sfm.simulate import _set_doors, _slide_walls
+from ..sfm.state import Agents, Geometry
 
 __all__ = ["VestibuleDoors", "DoorTables", "leaf_walls", "leaf_door_lines", "misplaced_count", "misplaced_agents",
-           "approach", "CLOSED_WIDTH", "HIDDEN_Y", "LEAF_MODES"]
+           "approach", "run_interval", "CLOSED_WIDTH", "HIDDEN_Y", "LEAF_MODES"]
 
 #: Width of a closed door's line [m] (the engine needs distinct jambs; nobody fits through).
 CLOSED_WIDTH = 1e-6
@@ -662,3 +665,93 @@ def misplaced_count(n, x, y, stage, room, vest):
         if not (x[i] >= r[0] and x[i] <= r[1] and y[i] >= r[2] and y[i] <= r[3]):
             bad += 1
     return bad
+
+
+# The fields of the engine's state as run_interval rebuilds them (positional constructors in numba).
+assert Agents._fields[-1] == "wall_side" and len(Agents._fields) == 13, "update run_interval to state.Agents"
+assert Geometry._fields == (
+    "walls", "wall_start", "wall_idx", "wall_x0", "wall_y0", "wall_inv", "wall_nx", "wall_ny", "cell_x0", "cell_y0",
+    "cell_inv", "cell_nx", "cell_ny", "grid_wall_start", "grid_wall_idx", "door_seg", "door_nrm", "door_stage",
+    "door_exit", "door_geo", "stage_doors", "n_stages", "wall_group", "field_ex", "field_ey", "field_x0", "field_y0",
+    "field_h"), "update run_interval to state.Geometry"
+
+#: ``run_interval`` return codes: the interval is over; a buffer must grow (grow it, call again:
+#: it resumes); a guard failed (``fault`` says which).
+INTERVAL_DONE, INTERVAL_GROW, INTERVAL_FAULT = 0, 1, 2
+
+
+@nb.njit(**_NOGIL)
+def run_interval(agents, control, geometry, scratch, settings, tally, fault, t, state, op, targets, max_delta,
+                 reroute, check_misplaced, room, vest, grids, cells, panel_steps, todo, n_target):
+    """One control interval of a door control env in compiled code, the GIL released: what
+    ``begin_step`` / ``next_chunk`` / ``Simulation.step`` / ``advanced`` do, bit for bit.
+
+    At the start of each chunk of ``panel_steps`` steps (until ``todo`` steps are done or
+    ``n_target`` agents are out) the leaves move from ``op`` towards ``targets`` by at most
+    ``max_delta`` (:func:`approach`), unless an agent is pressed past a wall line (``check_misplaced``:
+    :func:`misplaced_count` with the ``room`` and ``vest`` boxes; the move is counted as a stall);
+    a move installs :func:`leaf_walls` and :func:`leaf_door_lines` as ``Simulation.slide_walls``
+    does (``grids``: ``x0, y0, size, nx, ny`` of the agent grid then the wall grid, and the wall
+    cutoff; ``cells``: the wall lookup is by cells) and refreshes the forces.
+
+    ``state`` (int64, 4): steps done, stalls, phase (0 chunk start, 1 refresh, 2 stepping) and
+    steps left in the chunk; it and ``op`` are updated in place, so a call interrupted by
+    ``INTERVAL_GROW`` resumes. Returns ``(code, agents, geometry)``: the state's walls may be new
+    arrays."""
+    while True:
+        phase = state[2]
+        if phase == 0:
+            if not (state[0] < todo and tally.evacuated[0] < n_target):
+                return INTERVAL_DONE, agents, geometry
+            moving = False
+            for k in range(op.shape[0]):
+                if op[k] != targets[k]:
+                    moving = True
+            state[2] = 2
+            if moving:
+                new = np.empty_like(op)
+                for k in range(op.shape[0]):
+                    d = targets[k] - op[k]
+                    m = max_delta[k]
+                    if abs(d) <= m:
+                        new[k] = targets[k]
+                    else:
+                        new[k] = op[k] + min(max(d, -m), m)
+                if check_misplaced and misplaced_count(tally.active[0], agents.x, agents.y, agents.stage, room,
+                                                       vest) > 0:
+                    state[1] += 1
+                else:
+                    walls = leaf_walls(new, t)
+                    doors = geometry.door_seg.copy()
+                    leaf_door_lines(new, t, reroute, doors)
+                    side, grp, gs, gi, ws, wi = _slide_walls(
+                        geometry.walls, walls, geometry.wall_group, agents.wall_side, grids[0], grids[1], grids[2],
+                        int(grids[3]), int(grids[4]), grids[5], grids[6], grids[7], int(grids[8]), int(grids[9]),
+                        grids[10], cells)
+                    _set_doors(geometry.door_seg, doors, geometry.door_geo)
+                    a = agents
+                    agents = Agents(a.x, a.y, a.vx, a.vy, a.fx, a.fy, a.rad, a.xref, a.yref, a.ids, a.stage,
+                                    a.last_door, side)
+                    g = geometry
+                    geometry = Geometry(walls, ws, wi, g.wall_x0, g.wall_y0, g.wall_inv, g.wall_nx, g.wall_ny,
+                                        g.cell_x0, g.cell_y0, g.cell_inv, g.cell_nx, g.cell_ny, gs, gi, g.door_seg,
+                                        g.door_nrm, g.door_stage, g.door_exit, g.door_geo, g.stage_doors, g.n_stages,
+                                        grp, g.field_ex, g.field_ey, g.field_x0, g.field_y0, g.field_h)
+                    for k in range(op.shape[0]):
+                        op[k] = new[k]
+                    state[2] = 1
+            state[3] = min(panel_steps, todo - state[0])
+        elif phase == 1:
+            _int.refresh(agents, control, geometry, scratch, settings, tally)
+            if tally.need_pairs[0] > 0 or tally.need_contacts[0] > 0:
+                return INTERVAL_GROW, agents, geometry
+            state[2] = 2
+        else:
+            taken = _int.advance(agents, control, geometry, scratch, settings, tally, fault, state[3], n_target)
+            state[0] += taken
+            state[3] -= taken
+            if tally.need_pairs[0] > 0 or tally.need_contacts[0] > 0:
+                return INTERVAL_GROW, agents, geometry
+            state[2] = 0
+            if fault.code[0] != 0:
+                return INTERVAL_FAULT, agents, geometry

@@ -22,7 +22,8 @@ from ..sfm.measure import BLOCK_KINDS
 from ..sfm.paper_families import ONE_DOOR
 from . import _checks
 from .render import FrameRendering
-from ._doors import VestibuleDoors, approach, leaf_door_lines, leaf_walls, misplaced_agents, misplaced_count
+from ._doors import (VestibuleDoors, approach, leaf_door_lines, leaf_walls, misplaced_agents, misplaced_count,
+                     run_interval)
 from ._config import Crowd, DoorMotion, Episode, EvacuatedReward, TimeReward, _merge, fold
 
 __all__ = ["DoorControlEnv", "DENSITY_SCALE", "FLOW_SCALE", "REWARDS"]
@@ -481,8 +482,26 @@ class DoorControlEnv(FrameRendering, gym.Env):
 
     def step(self, action):
         self.begin_step(action)
-        while (k := self.next_chunk()) > 0:
-            self.advanced(self._sim.step(k, stop_at_evacuated=self.n_target))
+        sim = self._sim
+        if sim.parallel or sim.routing == "field" or self._stage_boxes == "regions":
+            # numba-threaded forces, a floor field rebuilt with the walls or polygon stage regions:
+            # the interval in parts, from Python
+            while (k := self.next_chunk()) > 0:
+                self.advanced(sim.step(k, stop_at_evacuated=self.n_target))
+        else:  # the whole interval in one compiled call (the same numbers; the GIL released)
+            state = np.array([self._step_done, self._stalls, 0, 0], dtype=np.int64)
+            check = self._stage_boxes is not None
+            room, vest = self._stage_boxes if check else (np.zeros(4), np.zeros(4))
+            g, wg = sim.grid, sim.wall_grid
+            grids = np.array([g.x0, g.y0, g.size, g.nx, g.ny, wg.x0, wg.y0, wg.size, wg.nx, wg.ny,
+                              sim.params.wall_cutoff], dtype=np.float64)
+            try:
+                sim.step_compiled(run_interval, self._tables, state, self._openings,
+                                  np.asarray(self._targets, dtype=np.float64),
+                                  self._rate * self.panel_update, self.reroute_closed, check, room, vest, grids,
+                                  sim.wall_lookup == "cells", self._panel_steps, self._step_todo, self.n_target)
+            finally:
+                self._step_done, self._stalls = int(state[0]), int(state[1])
         return self.end_step()
 
     # The step in parts, so that a vector env can advance the simulations of many envs as one

@@ -708,6 +708,23 @@ class Simulation:
             if not self._grow():
                 return
 
+    def step_compiled(self, kernel, *args) -> None:
+        """Advance with a compiled ``kernel(agents, control, geometry, scratch, settings, tally,
+        fault, *args) -> (code, agents, geometry)`` that steps this (serial) simulation and may
+        install new walls as :meth:`slide_walls` does (a door control env's leaf moves between
+        chunks: :func:`evacgym.envs._doors.run_interval`). ``code`` 0: done; 1: a buffer must
+        grow (it is grown and the kernel called again, which must resume); 2: a guard failed,
+        raised as :meth:`step` raises it. The returned state replaces this simulation's."""
+        if self.parallel:
+            raise ValueError("step_compiled needs a serial simulation (parallel=False)")
+        while True:
+            code, self._agents, self._geometry = kernel(self._agents, self._control, self._geometry, self._scratch,
+                                                        self._settings, self._tally, self._fault, *args)
+            if code != 1 or not self._grow():
+                break
+        if self._fault.code[0] != FAULT_NONE:
+            self._raise()
+
     def _build_field(self) -> None:
         """The floor field of the current walls towards the exits (``routing="field"``)."""
         from .floor_field import FIELD_SPACING, build_floor_field
