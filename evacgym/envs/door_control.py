@@ -18,7 +18,7 @@ from gymnasium import spaces
 from ..sfm import DIAMETER, SFMParams, Simulation, make_layout
 from ..sfm.geometry import Region
 from ..sfm.numerics import Numerics, given_numerics
-from ..sfm.measure import BLOCK_KINDS
+from ..sfm.measure import BLOCK_KINDS, observe, sites_arrays
 from ..sfm.paper_families import ONE_DOOR
 from . import _checks
 from .render import FrameRendering
@@ -376,6 +376,12 @@ class DoorControlEnv(FrameRendering, gym.Env):
             self._inner = Region(xmin, xmax, ymin, ymax)
         self._fronts = self.doors.front_regions(self.front_depth)
         self._sites = self.layout.blocking_sites
+        # the measurements' regions and sites as arrays for one compiled call (rectangles only)
+        regions = (self._inner, *self._fronts)
+        self._obs_boxes = None
+        if all(type(r) is Region for r in regions):
+            self._obs_boxes = np.array([[r.xmin, r.xmax, r.ymin, r.ymax] for r in regions], dtype=np.float64)
+            self._obs_sites = sites_arrays(self._sites)
         self.site_names = tuple(s.name for s in self._sites)
         #: the engine's blocking kinds present in the layout (``evacgym.sfm.measure.BLOCK_KINDS`` order)
         self.site_kinds = tuple(k for k in BLOCK_KINDS if any(s.kind == k for s in self._sites))
@@ -567,15 +573,27 @@ class DoorControlEnv(FrameRendering, gym.Env):
                      "unfinished": -short * self.time_limit / self.time_scale}
         return float(sum(terms.values())), terms
 
+    def _measure(self) -> tuple[float, float, list[float], list[int]]:
+        """Mean overlap of the agents inside [m], inner and front densities [1/m²] and the blocking
+        clusters per site: one compiled call (``evacgym.sfm.measure.observe``, the GIL released) where
+        the density regions are rectangles, else the Simulation's measurements (the same numbers)."""
+        sim = self._sim
+        if self._obs_boxes is None:
+            a = sim.active()
+            inside = a["stage"] < sim.n_stages
+            ov = sim.overlaps()[inside]
+            return (float(ov.mean()) if len(ov) else 0.0, sim.density(self._inner),
+                    [sim.density(r) for r in self._fronts], [sim.blocking(s) for s in self._sites])
+        g, s, geo = sim.grid, sim._scratch, sim._geometry
+        ov, counts, blocks = observe(sim.n_active, sim.x, sim.y, sim.rad, sim.stage, sim.n_stages, g.x0, g.y0,
+                                     1.0 / g.size, g.nx, g.ny, s.cell_start, s.cell_items, s.agent_cell, geo.walls,
+                                     geo.grid_wall_start, geo.grid_wall_idx, self._obs_boxes, *self._obs_sites, 1.5)
+        dens = [float(c) / r.area for c, r in zip(counts.tolist(), (self._inner, *self._fronts))]
+        return float(ov.mean()) if len(ov) else 0.0, dens[0], dens[1:], [int(b) for b in blocks]
+
     def _observe(self, dn: int, span: float) -> tuple[np.ndarray, dict]:
         sim = self._sim
-        a = sim.active()
-        inside = a["stage"] < sim.n_stages
-        ov = sim.overlaps()[inside]
-        mean_ov = float(ov.mean()) if len(ov) else 0.0
-        inner = sim.density(self._inner)
-        fronts = [sim.density(r) for r in self._fronts]
-        blocks = [sim.blocking(s) for s in self._sites]
+        mean_ov, inner, fronts, blocks = self._measure()
         n_inside = self.n_agents - sim.n_evacuated
         obs = np.concatenate([
             [min(sim.time / self.time_limit, 1.0), n_inside / self.n_agents, min(inner / DENSITY_SCALE, 1.0)],

@@ -21,14 +21,15 @@ import numpy as np
 
 from .forces import closest_on_segment
 from .geometry import BlockingSite
+from .neighbours import build_cells
 
-__all__ = ["overlaps", "blocking_cluster", "site_arrays", "BLOCK_KINDS"]
+__all__ = ["overlaps", "blocking_cluster", "site_arrays", "sites_arrays", "observe", "BLOCK_KINDS"]
 
 #: Blocking-cluster kinds, in report order.
 BLOCK_KINDS = ("exit", "vestibule_door", "inside_vestibule")
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", nogil=True)
 def overlaps(n, x, y, rad, cell_start, cell_items, agent_cell, nx, ny, walls, cw_start, cw_idx, out):
     """Fill ``out[i] = Σ_j (R_ij − r_ij)⁺`` over agents and walls touching agent ``i`` [m]."""
     for i in range(n):
@@ -85,7 +86,7 @@ def _touches(i, x, y, rad, pieces, piece_side, side, tol):
     return False
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", nogil=True)
 def blocking_cluster(n, x, y, rad, stage, n_stages, line, normal, pieces, piece_side, band, contact_tol, touch_tol):
     """Size (agents) of the minimal blocking cluster at a site, or 0 if there is none."""
     ax = line[0]
@@ -134,3 +135,49 @@ def blocking_cluster(n, x, y, rad, stage, n_stages, line, normal, pieces, piece_
                 queue[tail] = b
                 tail += 1
     return 0
+
+
+def sites_arrays(sites) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`site_arrays` of several sites stacked for :func:`observe`: ``(lines (S, 4), normals
+    (S, 2), pieces (P, 4), piece_start (S + 1,), piece_side (P,))``."""
+    parts = [site_arrays(s) for s in sites]
+    start = np.cumsum([0] + [len(p[2]) for p in parts]).astype(np.int64)
+    return (np.array([p[0] for p in parts], dtype=np.float64).reshape(-1, 4),
+            np.array([p[1] for p in parts], dtype=np.float64).reshape(-1, 2),
+            np.concatenate([p[2] for p in parts]).reshape(-1, 4) if parts else np.zeros((0, 4)),
+            start, np.concatenate([p[3] for p in parts]).astype(np.int64) if parts else np.zeros(0, dtype=np.int64))
+
+
+@nb.njit(cache=True, error_model="numpy", nogil=True)
+def observe(n, x, y, rad, stage, n_stages, gx0, gy0, ginv, gnx, gny, cell_start, cell_items, agent_cell, walls,
+            gw_start, gw_idx, boxes, s_line, s_normal, s_pieces, s_start, s_side, band):
+    """An env's measurements in one call (the GIL released), exactly as ``Simulation.overlaps``,
+    ``density`` and ``blocking`` give them: ``(ov, counts, blocks)`` with ``ov`` the overlaps [m]
+    of the agents still inside in slot order, ``counts[b]`` the agents inside in box ``b``
+    (``boxes`` (B, 4): ``xmin, xmax, ymin, ymax`` [m], bounds included) and ``blocks[s]`` the
+    minimal blocking cluster at site ``s`` (:func:`sites_arrays`; ``band`` [m], no tolerances).
+    Rebuilds the cell list in ``cell_start``, ``cell_items``, ``agent_cell`` as ``overlaps()`` does."""
+    out = np.zeros(n)
+    build_cells(x, y, n, gx0, gy0, ginv, gnx, gny, cell_start, cell_items, agent_cell)
+    overlaps(n, x, y, rad, cell_start, cell_items, agent_cell, gnx, gny, walls, gw_start, gw_idx, out)
+    m = 0
+    for i in range(n):
+        if stage[i] < n_stages:
+            m += 1
+    ov = np.empty(m)
+    counts = np.zeros(boxes.shape[0], dtype=np.int64)
+    m = 0
+    for i in range(n):
+        if stage[i] < n_stages:
+            ov[m] = out[i]
+            m += 1
+            for b in range(boxes.shape[0]):
+                if x[i] >= boxes[b, 0] and x[i] <= boxes[b, 1] and y[i] >= boxes[b, 2] and y[i] <= boxes[b, 3]:
+                    counts[b] += 1
+    blocks = np.zeros(s_line.shape[0], dtype=np.int64)
+    for s in range(s_line.shape[0]):
+        p0 = s_start[s]
+        p1 = s_start[s + 1]
+        blocks[s] = blocking_cluster(n, x, y, rad, stage, n_stages, s_line[s], s_normal[s], s_pieces[p0:p1],
+                                     s_side[p0:p1], band, 0.0, 0.0)
+    return ov, counts, blocks
