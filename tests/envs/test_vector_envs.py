@@ -43,6 +43,47 @@ def test_door_control_native_equals_sync_through_autoresets(env_id):
     syn.close()
 
 
+@pytest.mark.parametrize("layout, kw", [
+    ("two-door", dict(initial_opening=[0.1, 0.7], n_agents=40)),
+    ("building", dict(initial_opening=0.4, n_agents=24)),  # routing="field"
+])
+def test_door_control_native_on_threads_equals_sync_with_doors_moving(layout, kw):
+    """Whole env steps on two threads (leaf moves, chunks, observation in the batch's threads):
+    the observations, rewards and infos of SyncVectorEnv, bit for bit, while the leaves move."""
+    nat = DoorControlVectorEnv(3, threads=2, layout=layout, **kw)
+    syn = gym.make_vec("evacgym/DoorControl-v1", num_envs=3, vectorization_mode="sync", layout=layout, **kw)
+    o1, i1 = nat.reset(seed=11)
+    o2, i2 = syn.reset(seed=11)
+    assert np.array_equal(o1, o2) and _infos_equal(i1, i2)
+    rng = np.random.default_rng(4)
+    moves = 0
+    for _ in range(8):
+        a = rng.uniform(-1, 1, nat.action_space.shape).astype(np.float32)
+        r1, r2 = nat.step(a), syn.step(a)
+        for x, y in zip(r1[:4], r2[:4]):
+            assert np.array_equal(x, y)
+        assert _infos_equal(r1[4], r2[4])
+        moves += int(np.any(r1[4]["openings"] != i1["openings"]))
+        i1 = r1[4]
+    assert moves >= 4  # the leaves moved on most steps
+    nat.close()
+    syn.close()
+
+
+def test_door_control_native_error_of_one_env_is_raised():
+    """An env whose step fails raises from the vector step (the batch's threads hand it over)."""
+    nat = DoorControlVectorEnv(2, threads=2, n_agents=10)
+    nat.reset(seed=0)
+
+    def boom(action):
+        raise RuntimeError("env 1 failed")
+
+    nat.envs[1].step = boom
+    with pytest.raises(RuntimeError, match="env 1 failed"):
+        nat.step(np.zeros((2, 1), dtype=np.float32))
+    nat.close()
+
+
 def test_design_native_equals_sync():
     kw = dict(n_agents=30, k=2, seed_pool=4, time_limit=60.0)
     nat = gym.make_vec("evacgym/VestibuleDesign-v0", num_envs=2, vectorization_mode="vector_entry_point", **kw)
