@@ -8,7 +8,8 @@ another with :func:`~evacgym.sfm.simulate` on one thread, (2) as one batch
 (:func:`~evacgym.sfm.batch.simulate_many`) on one thread, and (3) as one batch on ``--threads``
 threads. It checks that the three give the same flows bit for bit.
 * **door**: ``DoorControl-v1`` with ``--envs`` envs, ``SyncVectorEnv`` against the native vector env
-  on 1 and ``--threads`` threads (env-steps per second, same seeded actions).
+  on 1 and ``--threads`` threads (env-steps per second, same seeded actions; the native env runs
+  whole env steps, leaf moves and observation included, on its threads).
 * **design**: ``VestibuleDesign-v0`` at its defaults, one env (runs one after another) against the
   native vector env (``--envs`` envs, ``--threads`` threads), on the same designs and seeds.
 
@@ -132,6 +133,7 @@ def bench_door(envs: int, steps: int, n: int, threads: int) -> dict:
     for key in [k for k in out if k.endswith("_s")]:
         out[key.replace("_s", "_env_steps_per_s")] = envs * steps / out[key]
     out["native_1_thread_vs_sync"] = out["sync_s"] / out["native_1_thread_s"]
+    out[f"native_{threads}_threads_vs_sync"] = out["sync_s"] / out[f"native_{threads}_thread_s"]
     out[f"native_{threads}_vs_1_thread"] = out["native_1_thread_s"] / out[f"native_{threads}_thread_s"]
     out["load_average_after"] = os.getloadavg()[0]
     return out
@@ -287,7 +289,7 @@ def run_study(config: Config, executor: Any = None, *, log: Callable[[str], None
         log(f"  native, 1 thread              {r['native_1_thread_env_steps_per_s']:8.2f} env-steps/s  "
             f"x{r['native_1_thread_vs_sync']:.2f} vs sync")
         log(f"  native, {t} threads{' ' * max(0, 13 - len(str(t)))}{r[f'native_{t}_thread_env_steps_per_s']:8.2f} "
-            f"env-steps/s  x{r[f'native_{t}_vs_1_thread']:.2f} vs 1 thread")
+            f"env-steps/s  x{r[f'native_{t}_vs_1_thread']:.2f} vs 1 thread, x{r[f'native_{t}_threads_vs_sync']:.2f} vs sync")
     if config.what in ("all", "design"):
         r = bench_design(config.design_steps, config.n, t, envs=config.envs)
         result["vestibule_design"] = r
