@@ -510,10 +510,11 @@ class DoorControlEnv(FrameRendering, gym.Env):
                 self._step_done, self._stalls = int(state[0]), int(state[1])
         return self.end_step()
 
-    # The step in parts, so that a vector env can advance the simulations of many envs as one
-    # batch (:class:`evacgym.envs.vector.DoorControlVectorEnv`): ``begin_step``, then while
-    # ``next_chunk()`` gives ``k > 0`` steps, advance the simulation by up to ``k`` steps (stopping
-    # at ``n_target`` evacuated) and report them to ``advanced``, then ``end_step``.
+    # The step in parts: ``begin_step``, then while ``next_chunk()`` gives ``k > 0`` steps, advance
+    # the simulation by up to ``k`` steps (stopping at ``n_target`` evacuated) and report them to
+    # ``advanced``, then ``end_step``. ``step`` runs the middle part as one compiled call
+    # (``_doors.run_interval``, the same numbers) unless the scene needs Python between chunks
+    # (numba-threaded forces, a floor field rebuilt with the walls, polygon stage regions).
     def begin_step(self, action) -> None:
         """Check the env can step and set the doors' targets from ``action``."""
         if self._sim is None:

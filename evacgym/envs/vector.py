@@ -5,7 +5,9 @@ returns a :class:`DoorControlVectorEnv`; the same for ``evacgym/VestibuleDesign-
 (:class:`VestibuleDesignVectorEnv`). Each holds ``n`` ordinary single envs and advances their
 simulations together (:class:`evacgym.sfm.batch.Batch`: in this process, on ``threads`` threads,
 no pickling), so the observations, rewards and infos are exactly those of ``n`` separate envs
-with the same seeds (``SyncVectorEnv``), only faster.
+with the same seeds (``SyncVectorEnv``), only faster. The door control env runs whole env steps
+on the threads (``Batch.map``): its leaf moves, engine chunks and observation are compiled code
+that releases the GIL (:func:`evacgym.envs._doors.run_interval`, :func:`evacgym.sfm.measure.observe`).
 
 Semantics are Gymnasium's own vector envs':
 
