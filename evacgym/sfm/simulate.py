@@ -697,7 +697,7 @@ class Simulation:
         self._geometry = geo._replace(walls=walls, wall_start=ws, wall_idx=wi, grid_wall_start=gs, grid_wall_idx=gi,
                                       wall_group=grp, **wgrid)
         if self.routing == "field":  # from the door lines before the move, as set_walls then set_door do
-            self._build_field()
+            self._build_field_released()
         if doors is not None:
             _set_doors(self._geometry.door_seg, np.ascontiguousarray(doors, dtype=np.float64), self._geometry.door_geo)
         if self.parallel:
@@ -724,6 +724,29 @@ class Simulation:
                 break
         if self._fault.code[0] != FAULT_NONE:
             self._raise()
+
+    def _build_field_released(self) -> None:
+        """:meth:`_build_field` (the same arrays, bit for bit: the same kernels of
+        :func:`~evacgym.sfm.floor_field.build_floor_field` in the same order) in one compiled call
+        that releases the GIL, so that the envs of a vector env rebuild their fields in parallel."""
+        from .floor_field import FIELD_SPACING, FloorField
+
+        geo = self._geometry
+        exits = np.ascontiguousarray(geo.door_seg[geo.door_exit], dtype=np.float64).reshape(-1, 4)
+        xmin, xmax, ymin, ymax = self.layout.bounds()
+        m = self.removal_distance + 1.0
+        x0, x1, y0, y1 = map(float, (xmin - m, xmax + m, ymin - m, ymax + m))
+        h = float(FIELD_SPACING)
+        nx = int(math.ceil((x1 - x0) / h)) + 1
+        ny = int(math.ceil((y1 - y0) / h)) + 1
+        if not len(exits):
+            raise ValueError("a floor field needs at least one target (an open exit)")
+        T, ex, ey, ok = _field_arrays(geo.walls, exits, x0, y0, h, nx, ny, float(self.params.radius), 0.2)
+        if not ok:
+            raise ValueError("no exit cell is free of walls at this spacing: lower spacing")
+        ff = FloorField(x0, y0, h, T, ex, ey)
+        self.floor_field = ff
+        self._geometry = geo._replace(field_ex=ff.ex, field_ey=ff.ey, field_x0=ff.ox, field_y0=ff.oy, field_h=ff.h)
 
     def _build_field(self) -> None:
         """The floor field of the current walls towards the exits (``routing="field"``)."""
@@ -1295,3 +1318,28 @@ def _set_doors(door_seg, new_doors, door_geo):
 def _refresh(agents, control, geometry, scratch, settings, tally):
     """:func:`evacgym.sfm.integrate.refresh` with the GIL released (serial scenes)."""
     _int.refresh(agents, control, geometry, scratch, settings, tally)
+
+
+from .floor_field import _KNOWN, _directions, _march, _rasterise, _seed_targets  # noqa: E402
+
+
+@nb.njit(cache=True, nogil=True)
+def _field_arrays(walls, targets, x0, y0, h, nx, ny, clearance, wall_speed):
+    """The arrays of :func:`~evacgym.sfm.floor_field.build_floor_field` on the grid ``x0 + i h``,
+    ``y0 + j h`` (``nx × ny``): ``(T, ex, ey, ok)``, ``ok`` False when no exit cell is free."""
+    speed = np.ones((nx, ny))
+    _rasterise(speed, x0, y0, h, walls, h, clearance, wall_speed)
+    T = np.full((nx, ny), math.inf)
+    state = np.zeros((nx, ny), dtype=np.int8)
+    _seed_targets(T, state, speed, x0, y0, h, targets, 1.5 * h)
+    ok = False
+    for i in range(nx):
+        for j in range(ny):
+            if state[i, j] == _KNOWN:
+                ok = True
+    ex = np.zeros_like(T)
+    ey = np.zeros_like(T)
+    if ok:
+        _march(T, state, speed, h)
+        _directions(T, h, ex, ey)
+    return T, ex, ey, ok

@@ -131,6 +131,7 @@ def test_slide_walls_gives_the_forces_of_set_walls_then_set_door(family):
     ("one-door", dict(initial_opening=0.2)),
     ("two-door", dict(initial_opening=[0.0, 0.6], reroute_closed=False)),
     ("one-door", dict(action_type="discrete", panel_speed=2.0)),
+    ("building", dict(initial_opening=0.4)),  # routing="field": the field rebuilt on every leaf move
 ])
 def test_compiled_interval_equals_the_python_path(family, kw):
     new, old = DoorControlEnv(family, n_agents=80, **kw), PythonPathEnv(family, n_agents=80, **kw)
@@ -147,6 +148,9 @@ def test_compiled_interval_equals_the_python_path(family, kw):
         assert data_equivalence(r1[4], r2[4], exact=True)
         for key, v in _state(new.simulation).items():
             assert np.array_equal(v, _state(old.simulation)[key]), key
+        if new.simulation.routing == "field":
+            assert np.array_equal(new.simulation.floor_field.time, old.simulation.floor_field.time)
+            assert np.array_equal(new.simulation._geometry.field_ex, old.simulation._geometry.field_ex)
         moved += int(r1[4]["openings"] != r1[4]["targets"] or r1[4]["openings"] != i1["openings"])
         i1 = r1[4]
         if r1[2] or r1[3]:
