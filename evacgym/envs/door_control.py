@@ -362,7 +362,8 @@ class DoorControlEnv(FrameRendering, gym.Env):
         if room is None or vest is None:
             self._stage_boxes = None
         elif type(room) is Region and type(vest) is Region:
-            self._stage_boxes = tuple(np.array([r.xmin, r.xmax, r.ymin, r.ymax], dtype=np.float64) for r in (room, vest))
+            self._stage_boxes = tuple(np.array([r.xmin, r.xmax, r.ymin, r.ymax], dtype=np.float64)
+                                      for r in (room, vest))
         else:
             self._stage_boxes = "regions"
         self.initial_opening = self._openings_arg("initial_opening", initial_opening)

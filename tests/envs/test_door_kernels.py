@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import data_equivalence
 
-from evacgym.envs._doors import (VestibuleDoors, approach, leaf_door_lines, leaf_walls, misplaced_agents,
+from evacgym.envs._doors import (approach, leaf_door_lines, leaf_walls, misplaced_agents,
                                  misplaced_count)
 from evacgym.envs.door_control import DoorControlEnv
 from evacgym.sfm import Simulation, make_layout
@@ -53,7 +53,7 @@ class PythonPathEnv(DoorControlEnv):
         return self.end_step()
 
 
-def _doors_of(family: str, design: dict) -> VestibuleDoors:
+def _doors_of(family: str, design: dict):
     env = DoorControlEnv(family, n_agents=5, design=design or None)
     return env.doors
 

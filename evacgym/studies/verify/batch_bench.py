@@ -289,7 +289,8 @@ def run_study(config: Config, executor: Any = None, *, log: Callable[[str], None
         log(f"  native, 1 thread              {r['native_1_thread_env_steps_per_s']:8.2f} env-steps/s  "
             f"x{r['native_1_thread_vs_sync']:.2f} vs sync")
         log(f"  native, {t} threads{' ' * max(0, 13 - len(str(t)))}{r[f'native_{t}_thread_env_steps_per_s']:8.2f} "
-            f"env-steps/s  x{r[f'native_{t}_vs_1_thread']:.2f} vs 1 thread, x{r[f'native_{t}_threads_vs_sync']:.2f} vs sync")
+            f"env-steps/s  x{r[f'native_{t}_vs_1_thread']:.2f} vs 1 thread, "
+            f"x{r[f'native_{t}_threads_vs_sync']:.2f} vs sync")
     if config.what in ("all", "design"):
         r = bench_design(config.design_steps, config.n, t, envs=config.envs)
         result["vestibule_design"] = r
