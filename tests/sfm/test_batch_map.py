@@ -47,3 +47,20 @@ def test_map_raises_the_first_error_in_slot_order_after_all_ended():
     assert done == [0]
     with Batch(sims, threads=1) as batch:  # no pool: in this thread
         assert batch.map(lambda b: b * 2) == [0, 2, 4]
+
+
+def test_door_bench_keeps_every_round_and_times_the_fastest():
+    from evacgym.studies.verify.batch_bench import bench_door
+
+    r = bench_door(envs=2, steps=1, n=10, threads=2, repeat=2)
+    for key in ("sync", "native_1_thread", "native_2_thread"):
+        assert len(r[f"{key}_rounds_s"]) == 2 and r[f"{key}_s"] == min(r[f"{key}_rounds_s"])
+    assert r["native_2_threads_vs_sync"] == r["sync_s"] / r["native_2_thread_s"]
+
+
+def test_batch_bench_refuses_zero_rounds():
+    from evacgym.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["batch-bench", "--repeat", "0"])
+    assert exc.value.code == 2

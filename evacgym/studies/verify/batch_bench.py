@@ -61,6 +61,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="vector steps timed per DoorControl benchmark (default 20)")
     p.add_argument("--design-steps", type=_positive_int, default=16,
                    help="env-steps timed per VestibuleDesign benchmark (default 16, rounded up to whole vector steps)")
+    p.add_argument("--repeat", type=_positive_int, default=1,
+                   help="rounds of the DoorControl benchmark, back to back; each variant's fastest counts (default 1)")
     p.add_argument("--what", choices=WHAT, default="all",
                    help="which benchmarks: evacuations, DoorControl vector envs, VestibuleDesign (default all)")
     p.add_argument("--out", default="results/batch_bench.json", help="JSON output (written atomically)")
@@ -113,24 +115,33 @@ def _timed_steps(venv, steps: int, seed: int = 0) -> float:
     return time.perf_counter() - t
 
 
-def bench_door(envs: int, steps: int, n: int, threads: int) -> dict:
+def bench_door(envs: int, steps: int, n: int, threads: int, repeat: int = 1) -> dict:
     """DoorControl-v1 with ``envs`` envs: SyncVectorEnv vs the native vector env on 1 and ``threads``
-    threads, env-steps per second, same actions."""
+    threads, env-steps per second, same actions. ``repeat`` rounds of the three, back to back; each
+    variant's time is its fastest round (``*_rounds_s`` keeps them all: a shared machine's other
+    work only ever slows a round down)."""
     import gymnasium as gym
 
     import evacgym  # noqa: F401
 
     kw = dict(n_agents=n)
-    out = {"envs": envs, "vector_steps": steps, "n_agents": n, "load_average_before": os.getloadavg()[0]}
+    out: dict = {"envs": envs, "vector_steps": steps, "n_agents": n, "repeat": repeat,
+                 "load_average_before": os.getloadavg()[0]}
+    rounds: dict[str, list[float]] = {"sync_s": [], "native_1_thread_s": [], f"native_{threads}_thread_s": []}
     sync = gym.make_vec("evacgym/DoorControl-v1", num_envs=envs, vectorization_mode="sync", **kw)
-    out["sync_s"] = _timed_steps(sync, steps)
+    natives = {th: gym.make_vec("evacgym/DoorControl-v1", num_envs=envs, vectorization_mode="vector_entry_point",
+                                threads=th, **kw) for th in dict.fromkeys((1, threads))}
+    for _ in range(repeat):
+        rounds["sync_s"].append(_timed_steps(sync, steps))
+        for th, nat in natives.items():
+            rounds[f"native_{th}_thread_s"].append(_timed_steps(nat, steps))
     sync.close()
-    for th in (1, threads):
-        nat = gym.make_vec("evacgym/DoorControl-v1", num_envs=envs, vectorization_mode="vector_entry_point",
-                           threads=th, **kw)
-        out[f"native_{th}_thread_s"] = _timed_steps(nat, steps)
+    for nat in natives.values():
         nat.close()
-    for key in [k for k in out if k.endswith("_s")]:
+    for key, times in rounds.items():
+        out[key] = min(times)
+        out[key.replace("_s", "_rounds_s")] = times
+    for key in list(rounds):
         out[key.replace("_s", "_env_steps_per_s")] = envs * steps / out[key]
     out["native_1_thread_vs_sync"] = out["sync_s"] / out["native_1_thread_s"]
     out[f"native_{threads}_threads_vs_sync"] = out["sync_s"] / out[f"native_{threads}_thread_s"]
@@ -194,7 +205,8 @@ class Config:
     agents in ``layout`` (a family's name or a scene spec, :mod:`evacgym.runs.scenes`; ``d``, ``w``
     in agent diameters for the families with those parameters where the spec does not give them) at
     ``vd`` [m/s]; ``threads`` of the parallel batch; ``envs``, ``env_steps`` and ``design_steps``
-    of the vector-env benchmarks; ``what`` to run; the JSON ``out``."""
+    of the vector-env benchmarks; ``repeat`` rounds of the DoorControl one; ``what`` to run; the JSON
+    ``out``."""
 
     runs: int = 64
     n: int = 200
@@ -206,6 +218,7 @@ class Config:
     envs: int = 8
     env_steps: int = 20
     design_steps: int = 16
+    repeat: int = 1
     what: str = "all"
     out: Path = Path("results/batch_bench.json")
 
@@ -213,7 +226,8 @@ class Config:
         from ...sfm import make_layout
 
         for flag, name in (("--runs", "runs"), ("--n", "n"), ("--threads", "threads"), ("--envs", "envs"),
-                           ("--env-steps", "env_steps"), ("--design-steps", "design_steps")):
+                           ("--env-steps", "env_steps"), ("--design-steps", "design_steps"),
+                           ("--repeat", "repeat")):
             integer(flag, getattr(self, name), 1)
         self.scene  # noqa: B018  (ValueError naming --layout for an unknown family or a bad value)
         real("--d", self.d, 0.0, 100.0, low_open=True)
@@ -259,7 +273,8 @@ class Config:
     def from_args(cls, args: argparse.Namespace) -> "Config":
         """The config of parsed ``evacgym batch-bench`` arguments; one-line ``ValueError`` naming the flag."""
         return cls(runs=args.runs, n=args.n, layout=args.layout, d=args.d, w=args.w, vd=args.vd, threads=args.threads,
-                   envs=args.envs, env_steps=args.env_steps, design_steps=args.design_steps, what=args.what,
+                   envs=args.envs, env_steps=args.env_steps, design_steps=args.design_steps, repeat=args.repeat,
+                   what=args.what,
                    out=Path(args.out))
 
 
@@ -281,9 +296,10 @@ def run_study(config: Config, executor: Any = None, *, log: Callable[[str], None
     t = config.threads
     result: dict = {}
     if config.what in ("all", "door"):
-        r = bench_door(config.envs, config.env_steps, config.n, t)
+        r = bench_door(config.envs, config.env_steps, config.n, t, repeat=config.repeat)
         result["door_control"] = r
-        log(f"DoorControl-v1, {r['envs']} envs, N = {r['n_agents']}, {r['vector_steps']} vector steps; load "
+        log(f"DoorControl-v1, {r['envs']} envs, N = {r['n_agents']}, {r['vector_steps']} vector steps, best of "
+            f"{r['repeat']}; load "
             f"{r['load_average_before']:.2f} -> {r['load_average_after']:.2f}")
         log(f"  SyncVectorEnv                 {r['sync_env_steps_per_s']:8.2f} env-steps/s")
         log(f"  native, 1 thread              {r['native_1_thread_env_steps_per_s']:8.2f} env-steps/s  "
