@@ -18,7 +18,7 @@ from gymnasium import spaces
 from ..sfm import DIAMETER, SFMParams, Simulation, make_layout
 from ..sfm.geometry import Region
 from ..sfm.numerics import Numerics, given_numerics
-from ..sfm.measure import BLOCK_KINDS, observe, sites_arrays
+from ..sfm.measure import BLOCK_KINDS, sites_arrays
 from ..sfm.paper_families import ONE_DOOR
 from . import _checks
 from .render import FrameRendering
@@ -577,7 +577,7 @@ class DoorControlEnv(FrameRendering, gym.Env):
 
     def _measure(self) -> tuple[float, float, list[float], list[int]]:
         """Mean overlap of the agents inside [m], inner and front densities [1/m²] and the blocking
-        clusters per site: one compiled call (``evacgym.sfm.measure.observe``, the GIL released) where
+        clusters per site: one compiled call (``Simulation.measure_boxes``, the GIL released) where
         the density regions are rectangles, else the Simulation's measurements (the same numbers)."""
         sim = self._sim
         if self._obs_boxes is None:
@@ -586,10 +586,7 @@ class DoorControlEnv(FrameRendering, gym.Env):
             ov = sim.overlaps()[inside]
             return (float(ov.mean()) if len(ov) else 0.0, sim.density(self._inner),
                     [sim.density(r) for r in self._fronts], [sim.blocking(s) for s in self._sites])
-        g, s, geo = sim.grid, sim._scratch, sim._geometry
-        ov, counts, blocks = observe(sim.n_active, sim.x, sim.y, sim.rad, sim.stage, sim.n_stages, g.x0, g.y0,
-                                     1.0 / g.size, g.nx, g.ny, s.cell_start, s.cell_items, s.agent_cell, geo.walls,
-                                     geo.grid_wall_start, geo.grid_wall_idx, self._obs_boxes, *self._obs_sites, 1.5)
+        ov, counts, blocks = sim.measure_boxes(self._obs_boxes, self._obs_sites)
         dens = [float(c) / r.area for c, r in zip(counts.tolist(), (self._inner, *self._fronts))]
         return float(ov.mean()) if len(ov) else 0.0, dens[0], dens[1:], [int(b) for b in blocks]
 

@@ -725,6 +725,19 @@ class Simulation:
         if self._fault.code[0] != FAULT_NONE:
             self._raise()
 
+    def measure_boxes(self, boxes: np.ndarray, sites: tuple, band: float = 1.5
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """An env's measurements in one compiled call that releases the GIL
+        (:func:`evacgym.sfm.measure.observe`): ``(overlaps, counts, blocks)`` with the overlaps [m]
+        of the agents inside in slot order (``overlaps()[inside_mask()]``), the agents inside each
+        of ``boxes`` ``(B, 4)`` (``xmin, xmax, ymin, ymax`` [m]; ``count / area`` is
+        :meth:`density`) and the minimal blocking cluster at each site of ``sites``
+        (:func:`evacgym.sfm.measure.sites_arrays`; :meth:`blocking` with ``band`` [m])."""
+        g, s, geo = self.grid, self._scratch, self._geometry
+        return observe(self.n_active, self.x, self.y, self.rad, self.stage, self.n_stages, g.x0, g.y0, 1.0 / g.size,
+                       g.nx, g.ny, s.cell_start, s.cell_items, s.agent_cell, geo.walls, geo.grid_wall_start,
+                       geo.grid_wall_idx, boxes, *sites, float(band))
+
     def _build_field_released(self) -> None:
         """:meth:`_build_field` (the same arrays, bit for bit: the same kernels of
         :func:`~evacgym.sfm.floor_field.build_floor_field` in the same order) in one compiled call
@@ -1321,6 +1334,7 @@ def _refresh(agents, control, geometry, scratch, settings, tally):
 
 
 from .floor_field import _KNOWN, _directions, _march, _rasterise, _seed_targets  # noqa: E402
+from .measure import observe  # noqa: E402
 
 
 @nb.njit(cache=True, nogil=True)

@@ -13,7 +13,7 @@ from evacgym.envs._doors import (approach, leaf_door_lines, leaf_walls, misplace
                                  misplaced_count)
 from evacgym.envs.door_control import DoorControlEnv
 from evacgym.sfm import Simulation, make_layout
-from evacgym.sfm.measure import observe, sites_arrays
+from evacgym.sfm.measure import sites_arrays
 
 #: Openings that reach every branch: closed, a rounding error open (closed), partly, fully open.
 OPENINGS = (0.0, 1e-9, 0.05, 0.37, 0.5, 0.999, 1.0)
@@ -179,10 +179,7 @@ def test_observe_equals_the_simulation_measurements():
     sim = env.simulation
     regions = (env._inner, *env._fronts)
     boxes = np.array([[r.xmin, r.xmax, r.ymin, r.ymax] for r in regions])
-    g, s, geo = sim.grid, sim._scratch, sim._geometry
-    ov, counts, blocks = observe(sim.n_active, sim.x, sim.y, sim.rad, sim.stage, sim.n_stages, g.x0, g.y0,
-                                 1.0 / g.size, g.nx, g.ny, s.cell_start, s.cell_items, s.agent_cell, geo.walls,
-                                 geo.grid_wall_start, geo.grid_wall_idx, boxes, *sites_arrays(env._sites), 1.5)
+    ov, counts, blocks = sim.measure_boxes(boxes, sites_arrays(env._sites), band=1.5)
     assert np.array_equal(ov, sim.overlaps()[sim.inside_mask()]) and ov.max() > 0
     assert [c / r.area for c, r in zip(counts, regions)] == [sim.density(r) for r in regions]
     assert blocks.tolist() == [sim.blocking(site) for site in env._sites]
