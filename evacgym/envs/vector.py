@@ -32,6 +32,7 @@ For Stable-Baselines3, :func:`evacgym.envs.sb3_vec.to_sb3` turns one into an SB3
 
 from __future__ import annotations
 
+import time
 from typing import Any, Sequence
 
 import numpy as np
@@ -177,6 +178,7 @@ class DoorControlVectorEnv(_NativeVectorEnv, VectorEnv):
                  **env_kwargs: Any) -> None:
         super().__init__(num_envs, threads=threads, max_episode_steps=max_episode_steps, **env_kwargs)
         self._batch: Batch | None = None
+        self._spent = np.zeros(self.num_envs)  # seconds of each env's last step: the costliest go first
 
     def _batch_of(self, sims: list) -> Batch:
         if self._batch is None or len(self._batch) != len(sims):
@@ -195,7 +197,15 @@ class DoorControlVectorEnv(_NativeVectorEnv, VectorEnv):
         if not envs:
             return []
         batch = self._batch_of([env.simulation for env in envs])
-        return batch.map(lambda b: envs[b].step(actions[b]))
+        spent = self._spent
+
+        def one(b: int) -> tuple:
+            t0 = time.perf_counter()
+            out = envs[b].step(actions[b])
+            spent[which[b]] = time.perf_counter() - t0  # the next step's cost estimate (scheduling only)
+            return out
+
+        return batch.map(one, costs=[spent[i] for i in which])
 
     def close_extras(self, **kwargs: Any) -> None:
         if getattr(self, "_batch", None) is not None:  # absent when __init__ failed

@@ -179,17 +179,22 @@ class Batch:
         self.errors = [e if s is old else None for e, s, old in zip(self.errors, sims, self.sims)]
         self.sims = sims
 
-    def map(self, fn: Callable[[int], Any]) -> list:
-        """``[fn(b) for b in range(len(self))]``, the calls on the batch's threads (the scenes with
-        most agents first). ``fn(b)`` may touch scene ``b`` only (its env, its Simulation); it runs
-        in parallel with the others where it is in ``nogil`` compiled code (the step loop,
-        ``Simulation.slide_walls``), so a vector env steps whole env steps here. If calls raise,
-        the first exception in slot order is raised once every call has ended."""
+    def map(self, fn: Callable[[int], Any], costs: Sequence[float] | None = None) -> list:
+        """``[fn(b) for b in range(len(self))]``, the calls on the batch's threads, the costliest
+        first (``costs``: one estimate per slot, e.g. its last call's seconds; default the scenes'
+        active agents), so that no thread idles long at the end. ``fn(b)`` may touch scene ``b``
+        only (its env, its Simulation); it runs in parallel with the others where it is in
+        ``nogil`` compiled code (the step loop, ``Simulation.slide_walls``), so a vector env steps
+        whole env steps here. If calls raise, the first exception in slot order is raised once
+        every call has ended."""
         B = len(self.sims)
         pool = self._pool()
         if pool is None:
             return [fn(b) for b in range(B)]
-        order = sorted(range(B), key=lambda b: -self.sims[b].n_active)
+        key = [float(c) for c in costs] if costs is not None else [float(s.n_active) for s in self.sims]
+        if len(key) != B:
+            raise ValueError(f"costs must hold {B} values (one per slot), got {len(key)}")
+        order = sorted(range(B), key=lambda b: -key[b])
         futures = {b: pool.submit(fn, b) for b in order}
         wait(futures.values())
         return [futures[b].result() for b in range(B)]

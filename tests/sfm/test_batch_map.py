@@ -64,3 +64,22 @@ def test_batch_bench_refuses_zero_rounds():
     with pytest.raises(SystemExit) as exc:
         main(["batch-bench", "--repeat", "0"])
     assert exc.value.code == 2
+
+
+def test_map_starts_the_costliest_first_and_checks_costs():
+    sims = _sims(3)
+    started = []
+    both = threading.Barrier(2, timeout=30)
+    with Batch(sims, threads=2) as batch:
+        def one(b: int) -> int:
+            started.append(b)
+            if b > 0:
+                both.wait()  # the two costliest run together; the cheapest waits for a free thread
+            return b
+
+        assert batch.map(one, costs=[0.1, 0.5, 0.3]) == [0, 1, 2]
+        assert sorted(started[:2]) == [1, 2] and started[2] == 0
+        started.clear()
+        both = threading.Barrier(1)
+        with pytest.raises(ValueError, match="costs must hold 3"):
+            batch.map(one, costs=[1.0])
