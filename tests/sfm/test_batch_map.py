@@ -79,7 +79,5 @@ def test_map_starts_the_costliest_first_and_checks_costs():
 
         assert batch.map(one, costs=[0.1, 0.5, 0.3]) == [0, 1, 2]
         assert sorted(started[:2]) == [1, 2] and started[2] == 0
-        started.clear()
-        both = threading.Barrier(1)
         with pytest.raises(ValueError, match="costs must hold 3"):
             batch.map(one, costs=[1.0])
