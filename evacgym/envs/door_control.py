@@ -18,11 +18,12 @@ from gymnasium import spaces
 from ..sfm import DIAMETER, SFMParams, Simulation, make_layout
 from ..sfm.geometry import Region
 from ..sfm.numerics import Numerics, given_numerics
-from ..sfm.measure import BLOCK_KINDS
+from ..sfm.measure import BLOCK_KINDS, sites_arrays
 from ..sfm.paper_families import ONE_DOOR
 from . import _checks
 from .render import FrameRendering
-from ._doors import VestibuleDoors, approach, misplaced_agents
+from ._doors import (VestibuleDoors, approach, leaf_door_lines, leaf_walls, misplaced_agents, misplaced_count,
+                     run_interval)
 from ._config import Crowd, DoorMotion, Episode, EvacuatedReward, TimeReward, _merge, fold
 
 __all__ = ["DoorControlEnv", "DENSITY_SCALE", "FLOW_SCALE", "REWARDS"]
@@ -355,6 +356,16 @@ class DoorControlEnv(FrameRendering, gym.Env):
                                     openings=place(self.layout) if place is not None else None)
         n = self.doors.n
         self.n_doors = n
+        self._tables = self.doors.tables()
+        # the room and vestibule boxes of the misplaced-agent check (compiled for rectangles)
+        room, vest = self.layout.regions.get("room"), self.layout.regions.get("vestibule")
+        if room is None or vest is None:
+            self._stage_boxes = None
+        elif type(room) is Region and type(vest) is Region:
+            self._stage_boxes = tuple(np.array([r.xmin, r.xmax, r.ymin, r.ymax], dtype=np.float64)
+                                      for r in (room, vest))
+        else:
+            self._stage_boxes = "regions"
         self.initial_opening = self._openings_arg("initial_opening", initial_opening)
         # Opening fraction per second of each door: both leaves move (centre) or one (from a jamb).
         self._rate = np.array([float(lv) * self.panel_speed / wd
@@ -366,6 +377,12 @@ class DoorControlEnv(FrameRendering, gym.Env):
             self._inner = Region(xmin, xmax, ymin, ymax)
         self._fronts = self.doors.front_regions(self.front_depth)
         self._sites = self.layout.blocking_sites
+        # the measurements' regions and sites as arrays for one compiled call (rectangles only)
+        regions = (self._inner, *self._fronts)
+        self._obs_boxes = None
+        if all(type(r) is Region for r in regions):
+            self._obs_boxes = np.array([[r.xmin, r.xmax, r.ymin, r.ymax] for r in regions], dtype=np.float64)
+            self._obs_sites = sites_arrays(self._sites)
         self.site_names = tuple(s.name for s in self._sites)
         #: the engine's blocking kinds present in the layout (``evacgym.sfm.measure.BLOCK_KINDS`` order)
         self.site_kinds = tuple(k for k in BLOCK_KINDS if any(s.kind == k for s in self._sites))
@@ -413,19 +430,32 @@ class DoorControlEnv(FrameRendering, gym.Env):
 
     # ------------------------------------------------------------------------ geometry
     def _apply(self, openings: np.ndarray) -> None:
+        """Put the leaves at ``openings``: the walls and door lines of ``self.doors.walls`` /
+        ``door_lines``, built and installed in compiled code (``Simulation.slide_walls``: the
+        state is bit for bit that of ``set_walls`` then ``set_door``, with the GIL released)."""
         sim = self._sim
-        sim.set_walls(self.doors.walls(openings))
-        current = sim.door_segments
-        for k, seg in self.doors.door_lines(openings, reroute=self.reroute_closed):
-            if not np.array_equal(current[k], np.asarray(seg)):
-                sim.set_door(k, seg)
-        self._openings = np.array(openings, dtype=np.float64)
+        op = np.array(openings, dtype=np.float64)
+        walls = leaf_walls(op, self._tables)
+        doors = sim.door_segments
+        leaf_door_lines(op, self._tables, self.reroute_closed, doors)
+        sim.slide_walls(walls, doors)
+        self._openings = op
+
+    def _misplaced(self) -> bool:
+        """Whether an agent is pressed past a wall line (:func:`~evacgym.envs._doors.misplaced_agents`)."""
+        boxes = self._stage_boxes
+        if boxes is None:
+            return False
+        sim = self._sim
+        if isinstance(boxes, tuple):
+            return misplaced_count(sim.n_active, sim.x, sim.y, sim.stage, *boxes) > 0
+        return len(misplaced_agents(sim, self.layout)) > 0
 
     def _move_leaves(self) -> None:
         if np.array_equal(self._openings, self._targets):
             return
         new = approach(self._openings, self._targets, self._rate * self.panel_update)
-        if len(misplaced_agents(self._sim, self.layout)):
+        if self._misplaced():
             self._stalls += 1
             return
         self._apply(new)
@@ -459,14 +489,33 @@ class DoorControlEnv(FrameRendering, gym.Env):
 
     def step(self, action):
         self.begin_step(action)
-        while (k := self.next_chunk()) > 0:
-            self.advanced(self._sim.step(k, stop_at_evacuated=self.n_target))
+        sim = self._sim
+        if sim.parallel or sim.routing == "field" or self._stage_boxes == "regions":
+            # numba-threaded forces, a floor field rebuilt with the walls or polygon stage regions:
+            # the interval in parts, from Python
+            while (k := self.next_chunk()) > 0:
+                self.advanced(sim.step(k, stop_at_evacuated=self.n_target))
+        else:  # the whole interval in one compiled call (the same numbers; the GIL released)
+            state = np.array([self._step_done, self._stalls, 0, 0], dtype=np.int64)
+            check = self._stage_boxes is not None
+            room, vest = self._stage_boxes if check else (np.zeros(4), np.zeros(4))
+            g, wg = sim.grid, sim.wall_grid
+            grids = np.array([g.x0, g.y0, g.size, g.nx, g.ny, wg.x0, wg.y0, wg.size, wg.nx, wg.ny,
+                              sim.params.wall_cutoff], dtype=np.float64)
+            try:
+                sim.step_compiled(run_interval, self._tables, state, self._openings,
+                                  np.asarray(self._targets, dtype=np.float64),
+                                  self._rate * self.panel_update, self.reroute_closed, check, room, vest, grids,
+                                  sim.wall_lookup == "cells", self._panel_steps, self._step_todo, self.n_target)
+            finally:
+                self._step_done, self._stalls = int(state[0]), int(state[1])
         return self.end_step()
 
-    # The step in parts, so that a vector env can advance the simulations of many envs as one
-    # batch (:class:`evacgym.envs.vector.DoorControlVectorEnv`): ``begin_step``, then while
-    # ``next_chunk()`` gives ``k > 0`` steps, advance the simulation by up to ``k`` steps (stopping
-    # at ``n_target`` evacuated) and report them to ``advanced``, then ``end_step``.
+    # The step in parts: ``begin_step``, then while ``next_chunk()`` gives ``k > 0`` steps, advance
+    # the simulation by up to ``k`` steps (stopping at ``n_target`` evacuated) and report them to
+    # ``advanced``, then ``end_step``. ``step`` runs the middle part as one compiled call
+    # (``_doors.run_interval``, the same numbers) unless the scene needs Python between chunks
+    # (numba-threaded forces, a floor field rebuilt with the walls, polygon stage regions).
     def begin_step(self, action) -> None:
         """Check the env can step and set the doors' targets from ``action``."""
         if self._sim is None:
@@ -526,15 +575,24 @@ class DoorControlEnv(FrameRendering, gym.Env):
                      "unfinished": -short * self.time_limit / self.time_scale}
         return float(sum(terms.values())), terms
 
+    def _measure(self) -> tuple[float, float, list[float], list[int]]:
+        """Mean overlap of the agents inside [m], inner and front densities [1/m²] and the blocking
+        clusters per site: one compiled call (``Simulation.measure_boxes``, the GIL released) where
+        the density regions are rectangles, else the Simulation's measurements (the same numbers)."""
+        sim = self._sim
+        if self._obs_boxes is None:
+            a = sim.active()
+            inside = a["stage"] < sim.n_stages
+            ov = sim.overlaps()[inside]
+            return (float(ov.mean()) if len(ov) else 0.0, sim.density(self._inner),
+                    [sim.density(r) for r in self._fronts], [sim.blocking(s) for s in self._sites])
+        ov, counts, blocks = sim.measure_boxes(self._obs_boxes, self._obs_sites)
+        dens = [float(c) / r.area for c, r in zip(counts.tolist(), (self._inner, *self._fronts))]
+        return float(ov.mean()) if len(ov) else 0.0, dens[0], dens[1:], [int(b) for b in blocks]
+
     def _observe(self, dn: int, span: float) -> tuple[np.ndarray, dict]:
         sim = self._sim
-        a = sim.active()
-        inside = a["stage"] < sim.n_stages
-        ov = sim.overlaps()[inside]
-        mean_ov = float(ov.mean()) if len(ov) else 0.0
-        inner = sim.density(self._inner)
-        fronts = [sim.density(r) for r in self._fronts]
-        blocks = [sim.blocking(s) for s in self._sites]
+        mean_ov, inner, fronts, blocks = self._measure()
         n_inside = self.n_agents - sim.n_evacuated
         obs = np.concatenate([
             [min(sim.time / self.time_limit, 1.0), n_inside / self.n_agents, min(inner / DENSITY_SCALE, 1.0)],

@@ -5,7 +5,9 @@ returns a :class:`DoorControlVectorEnv`; the same for ``evacgym/VestibuleDesign-
 (:class:`VestibuleDesignVectorEnv`). Each holds ``n`` ordinary single envs and advances their
 simulations together (:class:`evacgym.sfm.batch.Batch`: in this process, on ``threads`` threads,
 no pickling), so the observations, rewards and infos are exactly those of ``n`` separate envs
-with the same seeds (``SyncVectorEnv``), only faster.
+with the same seeds (``SyncVectorEnv``), only faster. The door control env runs whole env steps
+on the threads (``Batch.map``): its leaf moves, engine chunks and observation are compiled code
+that releases the GIL (:func:`evacgym.envs._doors.run_interval`, :func:`evacgym.sfm.measure.observe`).
 
 Semantics are Gymnasium's own vector envs':
 
@@ -30,6 +32,7 @@ For Stable-Baselines3, :func:`evacgym.envs.sb3_vec.to_sb3` turns one into an SB3
 
 from __future__ import annotations
 
+import time
 from typing import Any, Sequence
 
 import numpy as np
@@ -175,6 +178,7 @@ class DoorControlVectorEnv(_NativeVectorEnv, VectorEnv):
                  **env_kwargs: Any) -> None:
         super().__init__(num_envs, threads=threads, max_episode_steps=max_episode_steps, **env_kwargs)
         self._batch: Batch | None = None
+        self._spent = np.zeros(self.num_envs)  # seconds of each env's last step: the costliest go first
 
     def _batch_of(self, sims: list) -> Batch:
         if self._batch is None or len(self._batch) != len(sims):
@@ -186,23 +190,22 @@ class DoorControlVectorEnv(_NativeVectorEnv, VectorEnv):
         return self._batch
 
     def _step_many(self, which: list[int], actions: list) -> list[tuple]:
+        # Whole env steps on the batch's threads: the leaf moves (Simulation.slide_walls), the engine
+        # chunks between them and the observation's kernels release the GIL, so the envs run in
+        # parallel; each env touches only its own state, so the numbers are those of env.step.
         envs = [self.envs[i] for i in which]
         if not envs:
             return []
-        for env, a in zip(envs, actions):
-            env.begin_step(a)
         batch = self._batch_of([env.simulation for env in envs])
-        targets = np.array([env.n_target for env in envs], dtype=np.int64)
-        while True:
-            chunks = np.array([env.next_chunk() for env in envs], dtype=np.int64)
-            if not chunks.any():
-                break
-            taken = batch.step(chunks, stop_at_evacuated=targets)
-            for b, env in enumerate(envs):
-                if batch.errors[b] is not None:
-                    raise batch.errors[b]
-                env.advanced(taken[b])
-        return [env.end_step() for env in envs]
+        spent = self._spent
+
+        def one(b: int) -> tuple:
+            t0 = time.perf_counter()
+            out = envs[b].step(actions[b])
+            spent[which[b]] = time.perf_counter() - t0  # the next step's cost estimate (scheduling only)
+            return out
+
+        return batch.map(one, costs=[spent[i] for i in which])
 
     def close_extras(self, **kwargs: Any) -> None:
         if getattr(self, "_batch", None) is not None:  # absent when __init__ failed
