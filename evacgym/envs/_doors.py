@@ -682,8 +682,8 @@ INTERVAL_DONE, INTERVAL_GROW, INTERVAL_FAULT = 0, 1, 2
 
 
 @nb.njit(**_NOGIL)
-def run_interval(agents, control, geometry, scratch, settings, tally, fault, t, state, op, targets, max_delta,
-                 reroute, check_misplaced, room, vest, grids, cells, panel_steps, todo, n_target):
+def run_interval(agents, control, geometry, scratch, settings, tally, fault, state, leaves, guard, grids, cells,
+                 plan):
     """One control interval of a door control env in compiled code, the GIL released: what
     ``begin_step`` / ``next_chunk`` / ``Simulation.step`` / ``advanced`` do, bit for bit.
 
@@ -698,7 +698,14 @@ def run_interval(agents, control, geometry, scratch, settings, tally, fault, t, 
     ``state`` (int64, 4): steps done, stalls, phase (0 chunk start, 1 refresh, 2 stepping) and
     steps left in the chunk; it and ``op`` are updated in place, so a call interrupted by
     ``INTERVAL_GROW`` resumes. Returns ``(code, agents, geometry)``: the state's walls may be new
-    arrays."""
+    arrays.
+
+    Grouped arguments: ``leaves = (t, op, targets, max_delta, reroute)`` (the tables, the openings
+    now, their targets and largest change per chunk, the closed-door rerouting); ``guard =
+    (check_misplaced, room, vest)``; ``plan = (panel_steps, todo, n_target)``."""
+    t, op, targets, max_delta, reroute = leaves
+    check_misplaced, room, vest = guard
+    panel_steps, todo, n_target = plan
     while True:
         phase = state[2]
         if phase == 0:
@@ -725,10 +732,8 @@ def run_interval(agents, control, geometry, scratch, settings, tally, fault, t, 
                     walls = leaf_walls(new, t)
                     doors = geometry.door_seg.copy()
                     leaf_door_lines(new, t, reroute, doors)
-                    side, grp, gs, gi, ws, wi = _slide_walls(
-                        geometry.walls, walls, geometry.wall_group, agents.wall_side, grids[0], grids[1], grids[2],
-                        int(grids[3]), int(grids[4]), grids[5], grids[6], grids[7], int(grids[8]), int(grids[9]),
-                        grids[10], cells)
+                    side, grp, gs, gi, ws, wi = _slide_walls(geometry.walls, walls, geometry.wall_group,
+                                                             agents.wall_side, grids, cells)
                     _set_doors(geometry.door_seg, doors, geometry.door_geo)
                     a = agents
                     agents = Agents(a.x, a.y, a.vx, a.vy, a.fx, a.fy, a.rad, a.xref, a.yref, a.ids, a.stage,

@@ -22,6 +22,7 @@ from ..sfm.measure import BLOCK_KINDS, sites_arrays
 from ..sfm.paper_families import ONE_DOOR
 from . import _checks
 from .render import FrameRendering
+from ..sfm.simulate import slide_grids
 from ._doors import (VestibuleDoors, approach, leaf_door_lines, leaf_walls, misplaced_agents, misplaced_count,
                      run_interval)
 from ._config import Crowd, DoorMotion, Episode, EvacuatedReward, TimeReward, _merge, fold
@@ -499,14 +500,12 @@ class DoorControlEnv(FrameRendering, gym.Env):
             state = np.array([self._step_done, self._stalls, 0, 0], dtype=np.int64)
             check = self._stage_boxes is not None
             room, vest = self._stage_boxes if check else (np.zeros(4), np.zeros(4))
-            g, wg = sim.grid, sim.wall_grid
-            grids = np.array([g.x0, g.y0, g.size, g.nx, g.ny, wg.x0, wg.y0, wg.size, wg.nx, wg.ny,
-                              sim.params.wall_cutoff], dtype=np.float64)
+            grids = slide_grids(sim.grid, sim.wall_grid, sim.params.wall_cutoff)
             try:
-                sim.step_compiled(run_interval, self._tables, state, self._openings,
-                                  np.asarray(self._targets, dtype=np.float64),
-                                  self._rate * self.panel_update, self.reroute_closed, check, room, vest, grids,
-                                  sim.wall_lookup == "cells", self._panel_steps, self._step_todo, self.n_target)
+                leaves = (self._tables, self._openings, np.asarray(self._targets, dtype=np.float64),
+                          self._rate * self.panel_update, self.reroute_closed)
+                sim.step_compiled(run_interval, state, leaves, (check, room, vest), grids,
+                                  sim.wall_lookup == "cells", (self._panel_steps, self._step_todo, self.n_target))
             finally:
                 self._step_done, self._stalls = int(state[0]), int(state[1])
         return self.end_step()

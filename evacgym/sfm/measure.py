@@ -149,14 +149,20 @@ def sites_arrays(sites) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
 
 
 @nb.njit(cache=True, error_model="numpy", nogil=True)
-def observe(n, x, y, rad, stage, n_stages, gx0, gy0, ginv, gnx, gny, cell_start, cell_items, agent_cell, walls,
-            gw_start, gw_idx, boxes, s_line, s_normal, s_pieces, s_start, s_side, band):
+def observe(n, x, y, rad, stage, n_stages, grid, cells, wall_cells, boxes, sites, band):
     """An env's measurements in one call (the GIL released), exactly as ``Simulation.overlaps``,
     ``density`` and ``blocking`` give them: ``(ov, counts, blocks)`` with ``ov`` the overlaps [m]
     of the agents still inside in slot order, ``counts[b]`` the agents inside in box ``b``
     (``boxes`` (B, 4): ``xmin, xmax, ymin, ymax`` [m], bounds included) and ``blocks[s]`` the
     minimal blocking cluster at site ``s`` (:func:`sites_arrays`; ``band`` [m], no tolerances).
-    Rebuilds the cell list in ``cell_start``, ``cell_items``, ``agent_cell`` as ``overlaps()`` does."""
+    Grouped arguments: ``grid = (x0, y0, 1/size, nx, ny)`` of the agent grid; ``cells =
+    (cell_start, cell_items, agent_cell)``, rebuilt here as ``overlaps()`` does; ``wall_cells =
+    (walls, start, idx)`` the walls per agent-grid cell; ``sites = (line, normal, pieces, start,
+    side)``."""
+    gx0, gy0, ginv, gnx, gny = grid
+    cell_start, cell_items, agent_cell = cells
+    walls, gw_start, gw_idx = wall_cells
+    s_line, s_normal, s_pieces, s_start, s_side = sites
     out = np.zeros(n)
     build_cells(x, y, n, gx0, gy0, ginv, gnx, gny, cell_start, cell_items, agent_cell)
     overlaps(n, x, y, rad, cell_start, cell_items, agent_cell, gnx, gny, walls, gw_start, gw_idx, out)

@@ -692,10 +692,8 @@ class Simulation:
         geo = self._geometry
         g, wg = self.grid, self.wall_grid
         cells = self.wall_lookup == "cells"
-        side, grp, gs, gi, ws, wi = _slide_walls(
-            geo.walls, walls, geo.wall_group, self._agents.wall_side, float(g.x0), float(g.y0), float(g.size),
-            int(g.nx), int(g.ny), float(wg.x0), float(wg.y0), float(wg.size), int(wg.nx), int(wg.ny),
-            float(self.params.wall_cutoff), cells)
+        side, grp, gs, gi, ws, wi = _slide_walls(geo.walls, walls, geo.wall_group, self._agents.wall_side,
+                                                 slide_grids(g, wg, self.params.wall_cutoff), cells)
         if cells:
             wgrid = _grid_fields("wall", wg)
         else:  # one cell holding every wall (as set_walls)
@@ -741,9 +739,10 @@ class Simulation:
         :meth:`density`) and the minimal blocking cluster at each site of ``sites``
         (:func:`evacgym.sfm.measure.sites_arrays`; :meth:`blocking` with ``band`` [m])."""
         g, s, geo = self.grid, self._scratch, self._geometry
-        return observe(self.n_active, self.x, self.y, self.rad, self.stage, self.n_stages, g.x0, g.y0, 1.0 / g.size,
-                       g.nx, g.ny, s.cell_start, s.cell_items, s.agent_cell, geo.walls, geo.grid_wall_start,
-                       geo.grid_wall_idx, boxes, *sites, float(band))
+        return observe(self.n_active, self.x, self.y, self.rad, self.stage, self.n_stages,
+                       (float(g.x0), float(g.y0), 1.0 / g.size, int(g.nx), int(g.ny)),
+                       (s.cell_start, s.cell_items, s.agent_cell), (geo.walls, geo.grid_wall_start, geo.grid_wall_idx),
+                       boxes, tuple(sites), float(band))
 
     def _build_field_released(self) -> None:
         """:meth:`_build_field` (the same arrays, bit for bit: the same kernels of
@@ -1293,11 +1292,23 @@ def _wall_csr(walls, x0, y0, size, nx, ny, cutoff):
     return start, index
 
 
+
+def slide_grids(grid, wall_grid, wall_cutoff: float) -> np.ndarray:
+    """The ``grids`` argument of :func:`_slide_walls` (and of the door kernels): float64 ``(11,)``,
+    ``x0, y0, size, nx, ny`` of ``grid`` and of ``wall_grid``, then ``wall_cutoff`` [m]."""
+    return np.array([grid.x0, grid.y0, grid.size, grid.nx, grid.ny, wall_grid.x0, wall_grid.y0, wall_grid.size,
+                     wall_grid.nx, wall_grid.ny, wall_cutoff], dtype=np.float64)
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def _slide_walls(old, new, old_grp, old_side, gx0, gy0, gsize, gnx, gny, wx0, wy0, wsize, wnx, wny, cutoff, cells):
+def _slide_walls(old, new, old_grp, old_side, grids, cells):
     """The compiled part of :meth:`Simulation.slide_walls`: wall groups and side memory carried
     over as :func:`_same_lines` pairs them (an identical wall: the last identical old one; else a
-    wall at the same index on the same oriented line) and the two cell lists."""
+    wall at the same index on the same oriented line) and the two cell lists. ``grids``: float64
+    ``(11,)``: ``x0, y0, size, nx, ny`` of the agent grid, the same of the wall grid, the wall
+    cutoff [m] (:func:`slide_grids`)."""
+    gx0, gy0, gsize, gnx, gny = grids[0], grids[1], grids[2], int(grids[3]), int(grids[4])
+    wx0, wy0, wsize, wnx, wny = grids[5], grids[6], grids[7], int(grids[8]), int(grids[9])
+    cutoff = grids[10]
     m = new.shape[0]
     mo = old.shape[0]
     n = old_side.shape[0]

@@ -38,6 +38,7 @@ import sys
 import time
 from pathlib import Path
 
+from .._fileio import atomic_path
 from ..agents.door_controllers import DOOR_EVAL_SEED_BASE as EVAL_SEED_BASE
 from ..agents.door_controllers import evaluate_controller, summarize
 from ..envs.door_control import REWARDS
@@ -117,10 +118,9 @@ def _update_checkpoints(folder: Path, every: int, start: int):
         def _on_rollout_start(self) -> None:
             n = int(self.model.num_timesteps)
             if n - self.last >= every:
-                folder.mkdir(parents=True, exist_ok=True)
-                tmp = folder / f".ppo_{n}_steps.tmp.zip"
-                self.model.save(tmp)
-                os.replace(tmp, folder / f"ppo_{n}_steps.zip")  # a killed save leaves no half checkpoint
+                # a killed save leaves no half checkpoint (SB3 keeps a path ending in .zip as it is)
+                with atomic_path(folder / f"ppo_{n}_steps.zip", suffix=".zip") as tmp:
+                    self.model.save(tmp)
                 self.last = n
 
         def _on_step(self) -> bool:
