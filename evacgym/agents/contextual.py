@@ -82,39 +82,25 @@ def _pair(name: str, v) -> tuple[float, float]:
     return lo, hi
 
 
-class SurrogatePolicy:
-    """Ridge regression on polynomial features of (context, design); acts by argmax over designs.
+class _RidgeSurrogate:
+    """Ridge regression on polynomial features of the normalised inputs ``_z(context, design)``
+    (``n_inputs`` columns, given by the subclass), degree and penalty chosen by K-fold
+    cross-validation; the shared part of :class:`SurrogatePolicy` and :class:`ContextualSurrogate`."""
 
-    Args:
-        vd_range, n_range: the context box (desired speed [m/s], agents); inputs are normalised over it.
-        d_bounds, w_bounds: the design box [agent diameters].
-        degrees: candidate total degrees of the polynomial (cross-validated).
-        alphas: candidate ridge penalties (on standardised features; the constant is not penalised).
-        folds: cross-validation folds (at most the number of samples).
-        seed: shuffles the folds (the only randomness; same seed and data, same policy).
-        design_grid: points per design axis for ``act`` (``(n_d, n_w)``).
-    """
+    n_inputs: int
 
-    def __init__(self, vd_range=(1.0, 6.0), n_range=(100, 600), d_bounds=(2.0, 5.0), w_bounds=(2.0, 14.0), *,
-                 degrees: Sequence[int] = (1, 2, 3, 4), alphas: Sequence[float] = (1e-3, 1e-2, 1e-1, 1.0, 10.0),
-                 folds: int = 5, seed: int = 0, design_grid: tuple[int, int] = (31, 121)) -> None:
-        self.vd_range = _pair("vd_range", vd_range)
-        self.n_range = _pair("n_range", n_range)
-        self.d_bounds = _pair("d_bounds", d_bounds)
-        self.w_bounds = _pair("w_bounds", w_bounds)
+    def _init_fit(self, degrees: Sequence[int], alphas: Sequence[float], folds: int, seed: int,
+                  max_degree: int) -> None:
+        """Check and keep the fit's settings; no model yet."""
         self.degrees = tuple(int(x) for x in degrees)
-        if not self.degrees or any(x < 0 or x > 8 for x in self.degrees):
-            raise ValueError(f"degrees must be integers in [0, 8], got {degrees!r}")
+        if not self.degrees or any(x < 0 or x > max_degree for x in self.degrees):
+            raise ValueError(f"degrees must be integers in [0, {max_degree}], got {degrees!r}")
         self.alphas = tuple(float(a) for a in alphas)
         if not self.alphas or any(not (a >= 0 and math.isfinite(a)) for a in self.alphas):
             raise ValueError(f"alphas must be finite and >= 0, got {alphas!r}")
         if int(folds) < 2:
             raise ValueError(f"folds must be >= 2, got {folds!r}")
-        self.folds = int(folds)
-        self.seed = int(seed)
-        self.design_grid = (int(design_grid[0]), int(design_grid[1]))
-        if min(self.design_grid) < 2:
-            raise ValueError(f"design_grid must have >= 2 points per axis, got {design_grid!r}")
+        self.folds, self.seed = int(folds), int(seed)
         self.degree: int | None = None
         self.alpha: float | None = None
         self.exponents: list[tuple[int, ...]] = []
@@ -125,20 +111,8 @@ class SurrogatePolicy:
         self.n_train = 0
         self.train_rmse: float | None = None
 
-    # -------------------------------------------------------------------------- inputs
-    def _z(self, X_context, X_design) -> np.ndarray:
-        c = np.atleast_2d(np.asarray(X_context, dtype=float))
-        x = np.atleast_2d(np.asarray(X_design, dtype=float))
-        if c.shape[1] != 2 or x.shape[1] != 2:
-            raise ValueError(f"X_context and X_design must have 2 columns ((v_d, n) and (d, w)), got shapes "
-                             f"{c.shape} and {x.shape}")
-        if c.shape[0] != x.shape[0]:
-            if c.shape[0] == 1:
-                c = np.repeat(c, x.shape[0], axis=0)
-            else:
-                raise ValueError(f"X_context and X_design must have as many rows, got {c.shape[0]} and {x.shape[0]}")
-        return np.column_stack([normalise(c[:, 0], *self.vd_range), normalise(c[:, 1], *self.n_range),
-                                normalise(x[:, 0], *self.d_bounds), normalise(x[:, 1], *self.w_bounds)])
+    def _z(self, X_context, X_design) -> np.ndarray:  # pragma: no cover - each subclass has its own
+        raise NotImplementedError
 
     @staticmethod
     def _solve(F: np.ndarray, y: np.ndarray, alpha: float):
@@ -160,10 +134,10 @@ class SurrogatePolicy:
         G[:, 0] = 1.0
         return G @ coef
 
-    # -------------------------------------------------------------------------- fit / predict
-    def fit(self, X_context, X_design, y) -> "SurrogatePolicy":
-        """Fit to ``y`` (to be maximised) at contexts ``X_context`` (rows ``(v_d, n)``) and designs
-        ``X_design`` (rows ``(d, w)``); degree and penalty by K-fold cross-validation."""
+    def fit(self, X_context, X_design, y):
+        """Fit to ``y`` (to be maximised) at rows of context numbers ``X_context`` and design numbers
+        ``X_design`` (the subclass's order); degree and penalty by K-fold cross-validation (mean
+        squared error). Returns ``self``."""
         z = self._z(X_context, X_design)
         y = np.asarray(y, dtype=float).ravel()
         if y.shape[0] != z.shape[0]:
@@ -180,7 +154,7 @@ class SurrogatePolicy:
         self.cv = []
         best = None
         for deg in self.degrees:
-            exps = poly_exponents(4, deg)
+            exps = poly_exponents(self.n_inputs, deg)
             F = _features(z, exps)
             for a in self.alphas:
                 if a == 0 and F.shape[1] > n * (k - 1) / k:
@@ -197,7 +171,7 @@ class SurrogatePolicy:
         if best is None:
             raise ValueError("no (degree, alpha) candidate could be fitted; add alphas > 0")
         _, self.degree, self.alpha = best
-        self.exponents = poly_exponents(4, self.degree)
+        self.exponents = poly_exponents(self.n_inputs, self.degree)
         F = _features(z, self.exponents)
         self.coef, self.mu, self.sd = self._solve(F, y, self.alpha)
         self.n_train = n
@@ -211,9 +185,52 @@ class SurrogatePolicy:
     def predict(self, X_context, X_design) -> np.ndarray:
         """The fitted ``y`` at (context, design) rows (a single context row is broadcast)."""
         if not self.fitted:
-            raise RuntimeError("SurrogatePolicy: fit() first")
+            raise RuntimeError(f"{type(self).__name__}: fit() first")
         F = _features(self._z(X_context, X_design), self.exponents)
         return self._apply(F, self.coef, self.mu, self.sd)
+
+
+class SurrogatePolicy(_RidgeSurrogate):
+    """Ridge regression on polynomial features of (context, design); acts by argmax over designs.
+
+    Args:
+        vd_range, n_range: the context box (desired speed [m/s], agents); inputs are normalised over it.
+        d_bounds, w_bounds: the design box [agent diameters].
+        degrees: candidate total degrees of the polynomial (cross-validated).
+        alphas: candidate ridge penalties (on standardised features; the constant is not penalised).
+        folds: cross-validation folds (at most the number of samples).
+        seed: shuffles the folds (the only randomness; same seed and data, same policy).
+        design_grid: points per design axis for ``act`` (``(n_d, n_w)``).
+    """
+
+    def __init__(self, vd_range=(1.0, 6.0), n_range=(100, 600), d_bounds=(2.0, 5.0), w_bounds=(2.0, 14.0), *,
+                 degrees: Sequence[int] = (1, 2, 3, 4), alphas: Sequence[float] = (1e-3, 1e-2, 1e-1, 1.0, 10.0),
+                 folds: int = 5, seed: int = 0, design_grid: tuple[int, int] = (31, 121)) -> None:
+        self.vd_range = _pair("vd_range", vd_range)
+        self.n_range = _pair("n_range", n_range)
+        self.d_bounds = _pair("d_bounds", d_bounds)
+        self.w_bounds = _pair("w_bounds", w_bounds)
+        self._init_fit(degrees, alphas, folds, seed, max_degree=8)
+        self.design_grid = (int(design_grid[0]), int(design_grid[1]))
+        if min(self.design_grid) < 2:
+            raise ValueError(f"design_grid must have >= 2 points per axis, got {design_grid!r}")
+
+    n_inputs = 4  # (v_d, n, d, w)
+
+    # -------------------------------------------------------------------------- inputs
+    def _z(self, X_context, X_design) -> np.ndarray:
+        c = np.atleast_2d(np.asarray(X_context, dtype=float))
+        x = np.atleast_2d(np.asarray(X_design, dtype=float))
+        if c.shape[1] != 2 or x.shape[1] != 2:
+            raise ValueError(f"X_context and X_design must have 2 columns ((v_d, n) and (d, w)), got shapes "
+                             f"{c.shape} and {x.shape}")
+        if c.shape[0] != x.shape[0]:
+            if c.shape[0] == 1:
+                c = np.repeat(c, x.shape[0], axis=0)
+            else:
+                raise ValueError(f"X_context and X_design must have as many rows, got {c.shape[0]} and {x.shape[0]}")
+        return np.column_stack([normalise(c[:, 0], *self.vd_range), normalise(c[:, 1], *self.n_range),
+                                normalise(x[:, 0], *self.d_bounds), normalise(x[:, 1], *self.w_bounds)])
 
     def designs(self) -> np.ndarray:
         """The dense design grid ``act`` maximises over (rows ``(d, w)``, ``d`` major)."""
@@ -269,7 +286,7 @@ def _box(name: str, box: Mapping[str, Sequence[float]]) -> dict[str, tuple[float
     return {str(k): _pair(f"{name}[{k!r}]", v) for k, v in box.items()}
 
 
-class ContextualSurrogate:
+class ContextualSurrogate(_RidgeSurrogate):
     """Ridge regression on polynomial features of (context, design) for named boxes; acts by
     maximising the model over designs (see the module doc).
 
@@ -292,30 +309,13 @@ class ContextualSurrogate:
         clash = set(self.context_box) & set(self.design_box)
         if clash:
             raise ValueError(f"context_box and design_box must not share names, got {sorted(clash)} in both")
-        self.degrees = tuple(int(x) for x in degrees)
-        if not self.degrees or any(x < 0 or x > 4 for x in self.degrees):
-            raise ValueError(f"degrees must be integers in [0, 4], got {degrees!r}")
-        self.alphas = tuple(float(a) for a in alphas)
-        if not self.alphas or any(not (a >= 0 and math.isfinite(a)) for a in self.alphas):
-            raise ValueError(f"alphas must be finite and >= 0, got {alphas!r}")
-        if int(folds) < 2:
-            raise ValueError(f"folds must be >= 2, got {folds!r}")
+        self._init_fit(degrees, alphas, folds, seed, max_degree=4)
         if not 16 <= int(n_candidates) <= 1_000_000:
             raise ValueError(f"n_candidates must be in [16, 1000000], got {n_candidates!r}")
         if not 1 <= int(refine) <= int(n_candidates) or not 0 <= int(refine_steps) <= 30:
             raise ValueError(f"refine must be in [1, n_candidates] and refine_steps in [0, 30], got "
                              f"{refine!r}, {refine_steps!r}")
-        self.folds, self.seed = int(folds), int(seed)
         self.n_candidates, self.refine, self.refine_steps = int(n_candidates), int(refine), int(refine_steps)
-        self.degree: int | None = None
-        self.alpha: float | None = None
-        self.exponents: list[tuple[int, ...]] = []
-        self.coef: np.ndarray | None = None
-        self.mu: np.ndarray | None = None
-        self.sd: np.ndarray | None = None
-        self.cv: list[dict] = []
-        self.n_train = 0
-        self.train_rmse: float | None = None
         self._cand: np.ndarray | None = None
 
     @property
@@ -336,58 +336,6 @@ class ContextualSurrogate:
         cols = [normalise(c[:, i], *b) for i, b in enumerate(self.context_box.values())]
         cols += [normalise(x[:, i], *b) for i, b in enumerate(self.design_box.values())]
         return np.column_stack(cols)
-
-    def fit(self, X_context, X_design, y) -> "ContextualSurrogate":
-        """Fit to ``y`` (to be maximised): rows of context numbers and of design numbers (in the
-        boxes' order); degree and penalty by K-fold cross-validation (mean squared error)."""
-        z = self._z(X_context, X_design)
-        y = np.asarray(y, dtype=float).ravel()
-        if y.shape[0] != z.shape[0]:
-            raise ValueError(f"y must have one value per row, got {y.shape[0]} values for {z.shape[0]} rows")
-        if not np.all(np.isfinite(y)) or not np.all(np.isfinite(z)):
-            raise ValueError("X_context, X_design and y must be finite")
-        n = len(y)
-        if n < 3:
-            raise ValueError(f"fit needs at least 3 samples, got {n}")
-        k = min(self.folds, n)
-        order = np.random.default_rng([self.seed, 0xCF]).permutation(n)
-        fold_of = np.empty(n, dtype=int)
-        fold_of[order] = np.arange(n) % k
-        self.cv, best = [], None
-        for deg in self.degrees:
-            exps = poly_exponents(self.n_inputs, deg)
-            F = _features(z, exps)
-            for a in self.alphas:
-                if a == 0 and F.shape[1] > n * (k - 1) / k:
-                    continue
-                sse = 0.0
-                for f in range(k):
-                    tr, te = fold_of != f, fold_of == f
-                    coef, mu, sd = SurrogatePolicy._solve(F[tr], y[tr], a)
-                    sse += float(np.sum((SurrogatePolicy._apply(F[te], coef, mu, sd) - y[te]) ** 2))
-                self.cv.append({"degree": deg, "alpha": a, "cv_mse": sse / n, "n_features": len(exps)})
-                if best is None or sse / n < best[0] - 1e-15:
-                    best = (sse / n, deg, a)
-        if best is None:
-            raise ValueError("no (degree, alpha) candidate could be fitted; add alphas > 0")
-        _, self.degree, self.alpha = best
-        self.exponents = poly_exponents(self.n_inputs, self.degree)
-        F = _features(z, self.exponents)
-        self.coef, self.mu, self.sd = SurrogatePolicy._solve(F, y, self.alpha)
-        self.n_train = n
-        self.train_rmse = float(np.sqrt(np.mean((SurrogatePolicy._apply(F, self.coef, self.mu, self.sd) - y) ** 2)))
-        return self
-
-    @property
-    def fitted(self) -> bool:
-        return self.coef is not None
-
-    def predict(self, X_context, X_design) -> np.ndarray:
-        """The fitted ``y`` at (context, design) rows (a single context row is broadcast)."""
-        if not self.fitted:
-            raise RuntimeError("ContextualSurrogate: fit() first")
-        F = _features(self._z(X_context, X_design), self.exponents)
-        return SurrogatePolicy._apply(F, self.coef, self.mu, self.sd)
 
     def candidates(self) -> np.ndarray:
         """The designs ``act`` scores first: the box centre, then ``n_candidates - 1`` uniform points
