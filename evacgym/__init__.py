@@ -2,11 +2,14 @@
 
 Importing the package registers its environments:
 
-* Gymnasium: ``evacgym/VestibuleDesign-v0``, ``evacgym/Design-v0`` (any scene family:
-  ``gymnasium.make("evacgym/Design-v0", family="two-door")``), ``evacgym/DoorControl-v1``
-  (``gymnasium.make("evacgym/DoorControl-v1")``, or without an import
-  ``gymnasium.make("evacgym:evacgym/DoorControl-v1")``); ``evacgym/DoorControl-v0`` is the same
-  env with its first reward (``reward="evacuated"``), kept so old results stay reproducible;
+* Gymnasium: ``evacgym/VestibuleDesign-v1`` and ``evacgym/DoorControl-v2``, the paper's design and
+  door tasks under the paper's reading (:data:`evacgym.sfm.readings.PAPER_READING`, ``exit-slip``:
+  the reading that meets the most of the paper's statements, docs/fidelity.md §7);
+  ``evacgym/Design-v0`` (any scene family: ``gymnasium.make("evacgym/Design-v0", family="two-door")``);
+  ``gymnasium.make("evacgym:evacgym/DoorControl-v2")`` works without an import. The same envs under
+  the engine's own options (reading ``spec``) stay registered, so old results stay reproducible:
+  ``evacgym/VestibuleDesign-v0``, ``evacgym/DoorControl-v1`` and ``evacgym/DoorControl-v0`` (v1 with
+  its first reward, ``reward="evacuated"``); ``reading=`` overrides the id's reading in every one;
 * PettingZoo: ``evacgym/Pedestrians-v0`` (``pettingzoo.make("parallel", "evacgym/Pedestrians-v0")``,
   or its AEC form ``pettingzoo.make("aec", "evacgym/Pedestrians-v0")``).
 
@@ -18,10 +21,10 @@ Scene families (:mod:`evacgym.sfm.families`) are registered with :func:`register
 environments are with ``gymnasium.register``; the paper's three are built in.
 
 Step limits (``EnvSpec.max_episode_steps``, the ``TimeLimit`` of ``gymnasium.make`` and the
-``max_episode_steps`` of ``make_vec``): ``DoorControl-v0``/``-v1`` have :data:`DOOR_CONTROL_STEPS`
+``max_episode_steps`` of ``make_vec``): ``DoorControl-v0``/``-v1``/``-v2`` have :data:`DOOR_CONTROL_STEPS`
 (240 = the default ``time_limit`` of 120 s at the default 0.5 s per step, so at the defaults the
 env's own time limit and the step limit coincide); with a longer ``time_limit`` or a shorter
-``control_interval``, pass ``max_episode_steps`` (or ``-1``: none) as well. ``VestibuleDesign-v0``
+``control_interval``, pass ``max_episode_steps`` (or ``-1``: none) as well. ``VestibuleDesign-v0``/``-v1``
 and ``Design-v0`` have none: an episode is one step that terminates, and a ``TimeLimit`` of 1 would
 also flag every episode as truncated (``gymnasium.make(..., max_episode_steps=1)`` gives it where a
 wrapper needs one).
@@ -29,11 +32,22 @@ wrapper needs one).
 
 from __future__ import annotations
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
 
-__all__ = ["register_family", "get_family", "family_names", "DOOR_CONTROL_STEPS", "__version__"]
+#: The version of the engine's numbers, recorded in every stored row (``evacgym.runs.sweep.engine_version``):
+#: rows of one engine version are comparable, rows of two are never mixed. It changes when a default of
+#: the engine changes what a run gives (its step, its numerics); the package version also changes when
+#: only a study's or an env's default does (0.3.0: the paper's tasks run under
+#: ``evacgym.sfm.readings.PAPER_READING``, which leaves every engine run as it was).
+ENGINE_VERSION = "0.2.0"
 
-#: The registered ``max_episode_steps`` of ``evacgym/DoorControl-v0`` and ``-v1``: the default
+__all__ = ["register_family", "get_family", "family_names", "DOOR_CONTROL_STEPS", "ENGINE_VERSION", "__version__"]
+
+#: ``evacgym.sfm.readings.PAPER_READING``, spelled here so that registering the envs imports no engine
+#: module (``tests/envs/test_registered_envs.py`` checks that the two agree).
+_PAPER_READING = "exit-slip"
+
+#: The registered ``max_episode_steps`` of ``evacgym/DoorControl-v0``, ``-v1`` and ``-v2``: the default
 #: ``time_limit`` (120 s) over the default ``control_interval`` (0.5 s).
 DOOR_CONTROL_STEPS = 240
 
@@ -54,6 +68,10 @@ def _register() -> None:
     if "evacgym/VestibuleDesign-v0" not in registered:
         gymnasium.register(id="evacgym/VestibuleDesign-v0", entry_point="evacgym.envs.design:VestibuleDesignEnv",
                            vector_entry_point="evacgym.envs.vector:VestibuleDesignVectorEnv")
+    if "evacgym/VestibuleDesign-v1" not in registered:  # v0 under the paper's reading (PAPER_READING)
+        gymnasium.register(id="evacgym/VestibuleDesign-v1", entry_point="evacgym.envs.design:VestibuleDesignEnv",
+                           vector_entry_point="evacgym.envs.vector:VestibuleDesignVectorEnv",
+                           kwargs={"reading": _PAPER_READING})
     if "evacgym/Design-v0" not in registered:  # the design task of any scene family
         gymnasium.register(id="evacgym/Design-v0", entry_point="evacgym.envs.design:DesignEnv")
     if "evacgym/DoorControl-v0" not in registered:  # the first reward (agents evacuated per step)
@@ -64,6 +82,10 @@ def _register() -> None:
         gymnasium.register(id="evacgym/DoorControl-v1", entry_point="evacgym.envs.door_control:DoorControlEnv",
                            vector_entry_point="evacgym.envs.vector:DoorControlVectorEnv",
                            max_episode_steps=DOOR_CONTROL_STEPS)
+    if "evacgym/DoorControl-v2" not in registered:  # v1 under the paper's reading (PAPER_READING)
+        gymnasium.register(id="evacgym/DoorControl-v2", entry_point="evacgym.envs.door_control:DoorControlEnv",
+                           vector_entry_point="evacgym.envs.vector:DoorControlVectorEnv",
+                           kwargs={"reading": _PAPER_READING}, max_episode_steps=DOOR_CONTROL_STEPS)
     try:
         import pettingzoo
     except ImportError:  # pragma: no cover - pettingzoo is a core dependency

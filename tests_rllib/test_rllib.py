@@ -113,7 +113,8 @@ def test_envs_pass_the_api_checks_on_rllibs_gymnasium() -> None:
     """``ray[rllib]`` pins its own Gymnasium (1.2.2 for ray 2.61): the envs pass its checker there."""
     import gymnasium as gym
     from gymnasium.utils.env_checker import check_env
-    for env_id, kw in (("evacgym/DoorControl-v1", DOOR_ENV), ("evacgym/VestibuleDesign-v0", {"n_agents": 10})):
+    for env_id, kw in (("evacgym/DoorControl-v2", DOOR_ENV), ("evacgym/VestibuleDesign-v1", {"n_agents": 10}),
+                       ("evacgym/DoorControl-v1", DOOR_ENV), ("evacgym/VestibuleDesign-v0", {"n_agents": 10})):
         env = gym.make(env_id, **kw)
         check_env(env.unwrapped, skip_render_check=True)
         env.close()

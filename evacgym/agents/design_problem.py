@@ -93,6 +93,11 @@ class DesignProblem:
     holds the grid, every evaluation a searcher asks for is a run of the reference grid on the same
     seeds, so a study with a stored reference grid simulates only the re-evaluations (a *tabular*
     benchmark); the searchers are still charged every simulation they ask for. Not an env argument.
+
+    ``reading``: the reading of the paper's unstated choices every run uses (a name of
+    :data:`evacgym.sfm.readings.READINGS` or a reading JSON path; ``None``: the engine's options, as
+    ``VestibuleDesign-v0`` and ``Design-v0`` run by default). ``evacgym compare`` passes
+    :func:`evacgym.sfm.readings.task_reading` of the family: the paper's reading on its layouts.
     """
 
     layout: str | None = None
@@ -114,6 +119,7 @@ class DesignProblem:
     bounds: Mapping[str, Sequence[float]] | None = field(default=None, hash=False)
     lattice: Mapping[str, Sequence[float]] | None = field(default=None, hash=False)
     reference: str | None = _UNSET
+    reading: str | None = None
 
     def __post_init__(self) -> None:
         from ..sfm import get_family
@@ -209,7 +215,7 @@ class DesignProblem:
         task, of ``"evacgym/Design-v0"`` for any other family (:attr:`paper`)."""
         common = dict(v_d=self.v_d, n_agents=self.n_agents, k=self.k, seed_pool=self.seed_pool,
                       dt=self.dt, time_limit=self.time_limit, evac_fraction=self.evac_fraction,
-                      flow_weight=self.flow_weight, overlap_weight=self.overlap_weight)
+                      flow_weight=self.flow_weight, overlap_weight=self.overlap_weight, reading=self.reading)
         if self.paper:
             kw = dict(layout=self.layout, d_bounds=self.d_bounds, w_bounds=self.w_bounds, d_grid=self.d_grid,
                       w_grid=self.w_grid, **common)
@@ -312,10 +318,14 @@ class DesignProblem:
 
     def to_dict(self) -> dict:
         """JSON-ready: the paper's task as it always was; any other family with its name, parameters,
-        box, lattice and reference."""
+        box, lattice and reference; ``reading`` when one is set (its name, or its fields for a file)."""
         common = dict(v_d=self.v_d, n_agents=self.n_agents, k=self.k, seed_pool=self.seed_pool, dt=self.dt,
                       time_limit=self.time_limit, evac_fraction=self.evac_fraction, flow_weight=self.flow_weight,
                       overlap_weight=self.overlap_weight, resolution=self.resolution)
+        if self.reading is not None:  # the paper's task without a reading records what it always did
+            from ..sfm.readings import READINGS, get_reading
+
+            common["reading"] = self.reading if self.reading in READINGS else get_reading(self.reading).to_dict()
         if self.paper:
             return dict(layout=self.layout, d_bounds=list(self.d_bounds), w_bounds=list(self.w_bounds),
                         d_grid=list(self.d_grid), w_grid=list(self.w_grid), **common)
@@ -490,7 +500,11 @@ class DesignEvaluator:
         #: simulations actually run by this evaluator (cache misses), and reference runs used.
         self.runs_executed = 0
         self.reference_seeds: set[int] = set()
-        opts = {} if problem.evac_fraction == 0.9 else {"evac_fraction": problem.evac_fraction}
+        opts: dict[str, Any] = {} if problem.evac_fraction == 0.9 else {"evac_fraction": problem.evac_fraction}
+        if problem.reading is not None:
+            from ..runs.sweep import reading_option
+
+            opts["reading"] = reading_option(problem.reading)
         self._options = tuple(sorted(opts.items()))
 
     @property

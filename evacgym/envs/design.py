@@ -625,9 +625,11 @@ class VestibuleDesignEnv(DesignEnv):
     ```python
     >>> import gymnasium as gym
     >>> import evacgym
-    >>> env = gym.make("evacgym/VestibuleDesign-v0", n_agents=20, dt=5e-4, time_limit=30.0)
+    >>> env = gym.make("evacgym/VestibuleDesign-v1", n_agents=20, dt=5e-4, time_limit=30.0)
     >>> env
-    <OrderEnforcing<PassiveEnvChecker<VestibuleDesignEnv<evacgym/VestibuleDesign-v0>>>>
+    <OrderEnforcing<PassiveEnvChecker<VestibuleDesignEnv<evacgym/VestibuleDesign-v1>>>>
+    >>> env.unwrapped.reading
+    'exit-slip'
 
     ```
 
@@ -642,7 +644,7 @@ class VestibuleDesignEnv(DesignEnv):
     | ``seed_pool`` | int or None | 30 | initial conditions are drawn from ``range(seed_pool)`` |
     | ``reward`` | DesignReward or dict | None | ``DesignReward(reference, flow_weight, overlap_weight)`` (options below) |
     | ``episode`` | Episode or dict | None | ``Episode(time_limit, evac_fraction)``: when each evacuation ends (options below) |
-    | ``reading`` | str | None | a reading of the paper's unstated choices (``evacgym.sfm.readings``: ``"spec"``, ``"paper-literal"``, ... or a reading JSON path); None: the engine's options |
+    | ``reading`` | str | ``"exit-slip"`` (v1), None (v0) | a reading of the paper's unstated choices (``evacgym.sfm.readings``: ``"spec"``, ``"paper-literal"``, ``"exit-slip"`` or a reading JSON path); None: the engine's options; the registered id sets it (v1: ``PAPER_READING``) |
     | ``numerics`` | Numerics or dict | None | the engine's numerical choices (``evacgym.sfm.Numerics`` or a dict of its fields: ``integrator``, ``dt``, ``skin``, ``far_every``, ...); the options ``dt``, ``parallel`` and ``threads`` below are its fields too, and one that contradicts it is an error |
     | ``render_mode`` | str | None | ``"rgb_array"`` or ``"human"`` |
     | ``render_time`` | float | 7.0 | simulated time of the rendered snapshot [s] (the paper's Fig. 9) |
@@ -668,15 +670,19 @@ class VestibuleDesignEnv(DesignEnv):
 
     ## Vectorized environment
 
-    ``gymnasium.make_vec("evacgym:evacgym/VestibuleDesign-v0", num_envs=4, vectorization_mode="async")``
+    ``gymnasium.make_vec("evacgym:evacgym/VestibuleDesign-v1", num_envs=4, vectorization_mode="async")``
     evaluates designs in parallel processes (each keeps its own reference cache).
 
     ## Version History
 
+    * v1: the paper's reading by default (``reading="exit-slip"``, :data:`evacgym.sfm.readings.PAPER_READING`:
+      removal at the exit line and one wall friction per wall group, the reading that meets the most of
+      the paper's statements, docs/fidelity.md §7); everything else as v0. ``reading="spec"`` (or
+      ``VestibuleDesign-v0``) gives v0's engine options.
     * v0: initial version.
     """
 
-    _window_title = "evacgym VestibuleDesign-v0"
+    _window_title = "evacgym VestibuleDesign"
 
     def __init__(
         self,

@@ -1,4 +1,4 @@
-"""``evacgym/DoorControl-v1``: open and close the doors of a closed vestibule during an evacuation.
+"""``evacgym/DoorControl-v2`` (``-v1`` under the engine's options): open and close the doors of a closed vestibule during an evacuation.
 
 The crowd model is the Social Force Model of Sticco, Frank & Dorso, "Faster and safer evacuations
 induced by closed vestibules" (:mod:`evacgym.sfm`); the vestibule geometry is fixed and the
@@ -190,9 +190,9 @@ class DoorControlEnv(FrameRendering, gym.Env):
     ```python
     >>> import gymnasium as gym
     >>> import evacgym
-    >>> env = gym.make("evacgym/DoorControl-v1", n_agents=20, dt=5e-4, time_limit=10.0)
+    >>> env = gym.make("evacgym/DoorControl-v2", n_agents=20, dt=5e-4, time_limit=10.0)
     >>> env
-    <OrderEnforcing<PassiveEnvChecker<DoorControlEnv<evacgym/DoorControl-v1>>>>
+    <OrderEnforcing<PassiveEnvChecker<DoorControlEnv<evacgym/DoorControl-v2>>>>
 
     ```
 
@@ -209,7 +209,7 @@ class DoorControlEnv(FrameRendering, gym.Env):
     | ``crowd`` | Crowd or dict | None | ``Crowd(v_d, n_agents, sfm_params)``: the crowd (options ``v_d``, ``n_agents``, ``sfm_params`` below) |
     | ``panels`` | DoorMotion or dict | None | ``DoorMotion(panel_speed, panel_update, front_depth, reroute_closed)``: the door leaves (options below) |
     | ``episode`` | Episode or dict | None | ``Episode(time_limit, evac_fraction)``: when the episode ends (options below) |
-    | ``reading`` | str | None | a reading of the paper's unstated choices (``evacgym.sfm.readings``: ``"spec"``, ``"paper-literal"``, ... or a reading JSON path); None: the engine's options |
+    | ``reading`` | str | ``"exit-slip"`` (v2), None (v0, v1) | a reading of the paper's unstated choices (``evacgym.sfm.readings``: ``"spec"``, ``"paper-literal"``, ``"exit-slip"`` or a reading JSON path); None: the engine's options; the registered id sets it (v2: ``PAPER_READING``) |
     | ``numerics`` | Numerics or dict | None | the engine's numerical choices (``evacgym.sfm.Numerics`` or a dict of its fields: ``integrator``, ``dt``, ``skin``, ``far_every``, ...); the options ``dt`` and ``parallel`` below are its fields too, and one that contradicts it is an error |
     | ``render_mode`` | str | None | ``"rgb_array"`` or ``"human"`` |
 
@@ -238,7 +238,7 @@ class DoorControlEnv(FrameRendering, gym.Env):
 
     ## Vectorized environment
 
-    ``gymnasium.make_vec("evacgym/DoorControl-v1", num_envs=8, vectorization_mode="vector_entry_point")``
+    ``gymnasium.make_vec("evacgym/DoorControl-v2", num_envs=8, vectorization_mode="vector_entry_point")``
     gives :class:`evacgym.envs.vector.DoorControlVectorEnv`: all scenes advance as one batch of the
     engine, on all cores, in this process (the same numbers as ``SyncVectorEnv``);
     ``evacgym.envs.sb3_vec.to_sb3`` makes it an SB3 ``VecEnv``. ``vectorization_mode="async"`` runs
@@ -246,13 +246,17 @@ class DoorControlEnv(FrameRendering, gym.Env):
 
     ## Version History
 
+    * v2: the paper's reading by default (``reading="exit-slip"``, :data:`evacgym.sfm.readings.PAPER_READING`:
+      removal at the exit line and one wall friction per wall group, the reading that meets the most of
+      the paper's statements, docs/fidelity.md §7); everything else as v1. ``reading="spec"`` (or
+      ``DoorControl-v1``) gives v1's engine options.
     * v1: the default reward is ``reward="time"`` (minus the time and the overlap cost, see Rewards).
     * v0: initial version; reward ``"evacuated"`` (agents out per step). ``evacgym/DoorControl-v0``
       stays registered with ``reward="evacuated"`` so that old results can be reproduced.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
-    _window_title = "evacgym DoorControl-v1"
+    _window_title = "evacgym DoorControl"
 
     def __init__(
         self,

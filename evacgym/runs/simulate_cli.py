@@ -120,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
 def _write_trajectory(args: argparse.Namespace, scenario: Scenario, params: SFMParams, result) -> str:
     import numpy as np
 
-    from .. import __version__
+    from .. import ENGINE_VERSION
     from ..sfm.trajectory_io import record_trajectory, write_jupedsim_sqlite
 
     traj = record_trajectory(scenario, seed=args.seed, fps=args.fps, dt=args.dt, time_limit=args.time_limit,
@@ -129,6 +129,6 @@ def _write_trajectory(args: argparse.Namespace, scenario: Scenario, params: SFMP
     if not (np.isfinite(traj.t_evac[left]).all() and np.allclose(traj.t_evac[left], result.t_evac[left], rtol=0,
                                                                  atol=1e-9)):
         raise RuntimeError("the recorded trajectory differs from the measured run (exit times disagree)")
-    write_jupedsim_sqlite(args.trajectory, traj, metadata={"evacgym_engine_version": __version__,
+    write_jupedsim_sqlite(args.trajectory, traj, metadata={"evacgym_engine_version": ENGINE_VERSION,
                                                            "evacgym_flow": result.flow})
     return str(args.trajectory)

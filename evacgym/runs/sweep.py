@@ -88,10 +88,11 @@ ROW_MEASUREMENTS = ("status", "finished", "flow", "evacuated", "n_target", "t_e"
 
 
 def engine_version() -> str:
-    """The engine version recorded in every row (``evacgym.__version__``)."""
-    from .. import __version__
+    """The engine version recorded in every row (``evacgym.ENGINE_VERSION``; the package's
+    ``__version__`` can be ahead of it when only a study's default changed)."""
+    from .. import ENGINE_VERSION
 
-    return __version__
+    return ENGINE_VERSION
 
 
 _SOURCE_HASH: str | None = None

@@ -18,7 +18,7 @@ from .families import Param, SceneFamily, family_names, get_family, register_fam
 from .layouts import EXIT_WIDTH, LAYOUT_KINDS, ROOM_SIZE, make_layout, no_vestibule, one_door_vestibule, two_door_vestibule
 from .numerics import Numerics
 from .params import DIAMETER, RADIUS, SFMParams
-from .readings import READINGS, Reading, get_reading
+from .readings import PAPER_READING, READINGS, Reading, get_reading
 from .routing import ROUTING_RULES
 from .simulate import (ACCURATE_FAST, DEFAULT_DT, DEFAULT_INTEGRATOR, MEASUREMENTS, PAPER_DT, EvacuationResult,
                        Scenario, Simulation, Trajectory, simulate, simulate_options)
@@ -28,7 +28,7 @@ __all__ = [
     "no_vestibule", "one_door_vestibule", "two_door_vestibule", "make_layout", "LAYOUT_KINDS",
     "ROOM_SIZE", "EXIT_WIDTH", "ROUTING_RULES", "Scenario", "Simulation", "EvacuationResult",
     "Trajectory", "simulate", "MEASUREMENTS", "SimulationError", "ACCURATE_FAST", "DEFAULT_DT",
-    "DEFAULT_INTEGRATOR", "PAPER_DT", "READINGS", "Reading", "get_reading", "Batch", "simulate_many",
+    "DEFAULT_INTEGRATOR", "PAPER_DT", "READINGS", "PAPER_READING", "Reading", "get_reading", "Batch", "simulate_many",
     "Param", "SceneFamily", "register_family", "get_family", "family_names", "Numerics", "simulate_options",
 ]
 

@@ -47,7 +47,7 @@ from .layouts import VESTIBULE_PLACEMENTS
 from .params import SFMParams, is_real, plain_real
 
 __all__ = ["Reading", "READINGS", "READING_OPTIONS", "get_reading", "register_reading", "reading_names",
-           "CONTINUOUS_OPTIONS", "CATEGORICAL_OPTIONS"]
+           "CONTINUOUS_OPTIONS", "CATEGORICAL_OPTIONS", "PAPER_READING", "task_reading"]
 
 #: Continuous options and their valid ranges (``kappa_*`` in units of κ_t; metres; m/s).
 CONTINUOUS_OPTIONS: dict[str, tuple[float, float]] = {
@@ -201,6 +201,28 @@ _EXIT_SLIP = Reading(
 
 #: The named readings.
 READINGS: dict[str, Reading] = {r.name: r for r in (_SPEC, _PAPER_LITERAL, _EXIT_SLIP)}
+
+#: The reading of the paper's tasks: the default of ``evacgym reproduce``, of ``evacgym compare`` and
+#: the trainers on the paper's layouts, and of ``evacgym/VestibuleDesign-v1`` and
+#: ``evacgym/DoorControl-v2``. It is the reading that meets the most of the paper's statements on
+#: seeds no calibration saw (docs/fidelity.md §7: ``exit-slip`` 41 met / 5 not met, ``spec`` 38 / 11).
+#: The engine itself (``simulate``, ``Simulation``, ``Design-v0``, the older env ids) keeps its own
+#: options (``spec``) unless a reading is given.
+PAPER_READING = "exit-slip"
+
+
+def task_reading(family: str | None, reading: Any = "auto") -> Any:
+    """The reading a study or trainer runs ``family`` under: ``reading`` as given, except ``"auto"``
+    (the default of ``compare`` and the trainers), which is :data:`PAPER_READING` for the paper's
+    families (``none``, ``one-door``, ``two-door``) and ``None`` (the engine's options) for every
+    other family, whose walls the paper's reading was never scored on. ``"none"`` is ``None``."""
+    if reading == "auto":
+        from .paper_families import PAPER_FAMILIES
+
+        return PAPER_READING if family in {f.name for f in PAPER_FAMILIES} else None
+    if reading == "none":  # the option value "none": no reading (not the bare room)
+        return None
+    return reading
 
 
 def register_reading(reading: Reading) -> None:

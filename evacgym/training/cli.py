@@ -38,8 +38,8 @@ __all__ = ["TRAINERS", "MAX_SEEDS", "add_arguments", "run", "parse_seeds", "seed
 TRAINERS: dict[str, tuple[str, str]] = {
     "pedestrians": ("evacgym.training.train_pedestrians",
                     "parameter-shared PPO where every pedestrian is an agent (PettingZoo env)"),
-    "design": ("evacgym.training.train_design", "PPO or SAC choosing the vestibule design (VestibuleDesign-v0)"),
-    "door-control": ("evacgym.training.train_door_control", "PPO opening and closing the vestibule doors (DoorControl-v1)"),
+    "design": ("evacgym.training.train_design", "PPO or SAC choosing the vestibule design (VestibuleDesign-v1)"),
+    "door-control": ("evacgym.training.train_door_control", "PPO opening and closing the vestibule doors (DoorControl-v2)"),
 }
 
 #: Most seeds one ``--seeds`` may ask for.

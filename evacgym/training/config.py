@@ -3,7 +3,7 @@
 Every trainer (``evacgym train design | door-control | pedestrians``) writes ``OUT/config.json``::
 
     {
-      "env": {"id": "evacgym/DoorControl-v1", "n_agents": 60, "dt": 0.001, ...},
+      "env": {"id": "evacgym/DoorControl-v2", "n_agents": 60, "dt": 0.001, "reading": "exit-slip", ...},
       "algo": "ppo",
       "hyper": {...},            # the algorithm's hyper-parameters
       "timesteps": ..., "n_envs": ..., "seed": ..., ...   # trainer-specific extras
@@ -13,7 +13,7 @@ Every trainer (``evacgym train design | door-control | pedestrians``) writes ``O
 with the resolved integration step ``dt`` [s] (the env's default, the engine's
 :data:`evacgym.sfm.DEFAULT_DT`, when none was given), so that the env is rebuilt exactly:
 
-* Gymnasium envs (``evacgym/VestibuleDesign-v0``, ``evacgym/DoorControl-v1``):
+* Gymnasium envs (``evacgym/VestibuleDesign-v1``, ``evacgym/DoorControl-v2``, and the older ids):
   ``gymnasium.make(**config["env"])`` (``id`` is ``gymnasium.make``'s first parameter);
 * the PettingZoo pedestrians env (``evacgym/Pedestrians-v0``, not in Gymnasium's registry):
   ``evacgym.envs.pedestrians.parallel_env(**kwargs)`` with ``kwargs`` the section without ``id``.

@@ -1,6 +1,6 @@
 """RLlib (Ray) PPO on the evacgym environments: single-agent door control and the multi-agent crowd.
 
-* ``evacgym/DoorControl-v1`` is registered with :func:`ray.tune.registry.register_env` as
+* ``evacgym/DoorControl-v2`` is registered with :func:`ray.tune.registry.register_env` as
   :data:`DOOR_CONTROL` (``gymnasium.make`` of our id with the ``env_config`` as keyword arguments);
   :func:`door_control_config` builds a :class:`~ray.rllib.algorithms.ppo.PPOConfig` for it.
 * ``evacgym/Pedestrians-v0`` (PettingZoo, every pedestrian an agent) is registered as
@@ -46,8 +46,8 @@ __all__ = ["DOOR_CONTROL", "PEDESTRIANS", "SHARED_POLICY", "register_envs", "ini
            "door_control_config", "pedestrians_config", "train", "summarize", "make_door_control",
            "make_pedestrians"]
 
-#: RLlib env name of ``evacgym/DoorControl-v1`` (registered by :func:`register_envs`).
-DOOR_CONTROL = "evacgym-DoorControl-v1"
+#: RLlib env name of ``evacgym/DoorControl-v2`` (registered by :func:`register_envs`).
+DOOR_CONTROL = "evacgym-DoorControl-v2"
 #: RLlib env name of the PettingZoo ``evacgym/Pedestrians-v0`` (a ``MultiAgentEnv``).
 PEDESTRIANS = "evacgym-Pedestrians-v0"
 #: The one policy (RLModule) every pedestrian shares.
@@ -55,12 +55,18 @@ SHARED_POLICY = "shared"
 
 
 def make_door_control(env_config: Mapping[str, Any] | None = None) -> Any:
-    """``gymnasium.make("evacgym/DoorControl-v1", **env_config)`` (RLlib's env creator)."""
+    """``gymnasium.make("evacgym/DoorControl-v2", **env_config)`` (RLlib's env creator); without a
+    ``reading``, the one ``evacgym train door-control`` uses (:func:`evacgym.sfm.readings.task_reading`
+    of the layout: the paper's reading on the paper's layouts, the engine's options on others)."""
     import gymnasium as gym
 
     import evacgym  # noqa: F401 - registers the evacgym ids
+    from ..sfm.paper_families import ONE_DOOR
+    from ..sfm.readings import task_reading
 
-    return gym.make("evacgym/DoorControl-v1", **dict(env_config or {}))
+    kw = dict(env_config or {})
+    kw.setdefault("reading", task_reading(kw.get("layout", ONE_DOOR.name)))
+    return gym.make("evacgym/DoorControl-v2", **kw)
 
 
 @functools.cache
@@ -150,7 +156,7 @@ def door_control_config(env_config: Mapping[str, Any] | None = None, *, seed: in
                         train_batch_size: int = 256, minibatch_size: int | None = 64, num_epochs: int = 4,
                         lr: float = 3e-4, gamma: float = 0.99, hidden: Sequence[int] = (64, 64),
                         num_env_runners: int = 0) -> Any:
-    """A ``PPOConfig`` for ``evacgym/DoorControl-v1(**env_config)`` (one agent: the doors).
+    """A ``PPOConfig`` for ``evacgym/DoorControl-v2(**env_config)`` (one agent: the doors).
 
     ``train_batch_size`` is in control steps (0.5 s of evacuation each), per iteration.
     The env's keyword arguments are checked here, before anything runs on Ray.

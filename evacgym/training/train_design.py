@@ -1,4 +1,4 @@
-"""Train PPO or SAC (Stable-Baselines3) on ``evacgym/VestibuleDesign-v0`` (``evacgym train design``).
+"""Train PPO or SAC (Stable-Baselines3) on ``evacgym/VestibuleDesign-v1`` (``evacgym train design``).
 
 The env is a contextual bandit: one step per episode picks ``(d, w)`` and runs ``k`` evacuations.
 Training envs draw their initial conditions from ``range(seed_pool)`` (the env's own rule); the
@@ -9,7 +9,7 @@ disjoint from the training pool), deterministic actions.
 Output folder (``--out``):
 
 * ``config.json`` — the trainers' one schema (:mod:`evacgym.training.config`): ``{"env": {"id":
-  "evacgym/VestibuleDesign-v0", **kwargs}, "algo": ..., "hyper": ..., ...}`` with every argument and
+  "evacgym/VestibuleDesign-v1", **kwargs}, "algo": ..., "hyper": ..., ...}`` with every argument and
   the versions (also printed at the start); ``gymnasium.make(**config["env"])`` rebuilds the env;
 * ``checkpoints/<algo>_<steps>_steps.zip`` (+ the replay buffer for SAC) every ``--checkpoint-every``
   env steps; a rerun with the same ``--out`` *resumes* from the newest checkpoint (``--fresh`` starts
@@ -49,7 +49,7 @@ from .._seeds import EVAL_SEED_BASE  # noqa: E402  (one place for seeds)
 ALGOS = ("ppo", "sac")
 
 #: The env this trainer trains on.
-ENV_ID = "evacgym/VestibuleDesign-v0"
+ENV_ID = "evacgym/VestibuleDesign-v1"
 
 
 def write_json(path: str | os.PathLike, obj: Any) -> None:
@@ -162,8 +162,9 @@ def train(
     run: RunSettings | None = None,
     **options: Any,
 ) -> dict:
-    """Train ``algo`` on ``VestibuleDesign-v0(**env_kwargs)`` for ``timesteps`` env steps in total
+    """Train ``algo`` on ``VestibuleDesign-v1(**env_kwargs)`` for ``timesteps`` env steps in total
     (each one design evaluated on ``k`` seeds); see the module doc for the output. Returns ``result.json``.
+    ``env_kwargs`` without ``reading`` train under the paper's reading (the id's default).
     ``run``: how it runs (:class:`evacgym.training.config.RunSettings`: ``progress``, ``device``,
     ``verbose``, ``quiet``, ``torch_threads``, ``subproc``, ``resume``), or those as flat keywords
     (``**options``). ``torch_threads``: torch's threads (:func:`evacgym.training.config.setup_torch`:
@@ -279,7 +280,7 @@ def train(
 
 # ------------------------------------------------------------------------------------- CLI
 def add_env_arguments(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("environment (VestibuleDesign-v0)")
+    g = p.add_argument_group("environment (VestibuleDesign-v1)")
     from ..sfm.paper_families import ONE_DOOR, TWO_DOOR
 
     g.add_argument("--layout", default=ONE_DOOR.name, choices=[ONE_DOOR.name, TWO_DOOR.name])
@@ -291,13 +292,21 @@ def add_env_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--seed-pool", type=int, default=30, help="training initial conditions: range(seed_pool) (30)")
     g.add_argument("--overlap-weight", type=float, default=0.5, help="reward weight of the overlap penalty (0.5)")
     g.add_argument("--flow-weight", type=float, default=1.0, help="reward weight of the flow gain (1)")
+    g.add_argument("--reading", default="auto",
+                   help="reading of the paper's unstated choices: 'auto' (default: the paper's reading, "
+                        "evacgym.sfm.readings.PAPER_READING), 'none' (the engine's options), a name (spec, "
+                        "paper-literal, exit-slip) or a reading JSON file")
 
 
 def env_kwargs_from(args: argparse.Namespace) -> dict:
-    """``VestibuleDesign-v0`` kwargs of the CLI options (``dt`` only when given)."""
+    """``VestibuleDesign-v1`` kwargs of the CLI options (``dt`` only when given; ``reading`` always,
+    resolved by :func:`evacgym.sfm.readings.task_reading`)."""
+    from ..sfm.readings import task_reading
+
     kw = {"layout": args.layout, "n_agents": args.n_agents, "v_d": args.vd,
           "time_limit": args.time_limit, "k": args.k, "seed_pool": args.seed_pool,
-          "overlap_weight": args.overlap_weight, "flow_weight": args.flow_weight}
+          "overlap_weight": args.overlap_weight, "flow_weight": args.flow_weight,
+          "reading": task_reading(args.layout, getattr(args, "reading", "auto"))}
     if args.dt is not None:
         kw["dt"] = args.dt
     return kw

@@ -1,4 +1,4 @@
-"""Train PPO (Stable-Baselines3) on ``evacgym/DoorControl-v1`` (``evacgym train door-control``).
+"""Train PPO (Stable-Baselines3) on ``evacgym/DoorControl-v2`` (``evacgym train door-control``).
 
 Every 0.5 s of an evacuation the policy sets the target opening of each vestibule door. Training
 episodes draw their simulation seed below :data:`EVAL_SEED_BASE` (a wrapper seeded by ``--seed``);
@@ -48,7 +48,7 @@ from .train_design import HeldOutSeeds, _hyper, _json_default, _versions, latest
 __all__ = ["train", "add_arguments", "run", "EVAL_SEED_BASE", "env_kwargs_from", "ENV_ID", "door_layouts", "resume_point"]
 
 #: The env this trainer trains on.
-ENV_ID = "evacgym/DoorControl-v1"
+ENV_ID = "evacgym/DoorControl-v2"
 
 
 def _train_seeds_wrapper(env, base_seed: int, segment: int = 0):
@@ -148,7 +148,10 @@ def train(
     run: RunSettings | None = None,
     **options: Any,
 ) -> dict:
-    """Train PPO on ``DoorControl-v1(**env_kwargs)`` for ``timesteps`` control steps in total.
+    """Train PPO on ``DoorControl-v2(**env_kwargs)`` for ``timesteps`` control steps in total.
+
+    ``env_kwargs`` without ``reading`` train under :func:`evacgym.sfm.readings.task_reading` of the
+    layout (the paper's reading on the paper's layouts, the engine's options on others).
 
     ``env_kwargs`` without ``dt`` use the env's default step (recorded in ``config.json``'s ``env``
     section, which ``gymnasium.make(**config["env"])`` rebuilds). The envs are made with
@@ -181,6 +184,11 @@ def train(
     subproc, resume, progress, device, verbose, quiet = rs.subproc, rs.resume, rs.progress, rs.device, rs.verbose, rs.quiet
     out.mkdir(parents=True, exist_ok=True)
     threads = setup_torch(rs.torch_threads)
+    if "reading" not in env_kwargs:
+        from ..sfm.paper_families import ONE_DOOR
+        from ..sfm.readings import task_reading
+
+        env_kwargs = {**env_kwargs, "reading": task_reading(env_kwargs.get("layout", ONE_DOOR.name))}
     probe = gym.make(ENV_ID, **env_kwargs)  # validates the kwargs
     limit = episode_steps(probe)  # the env's own length: the registered step limit must not cut it
     # The env's defaults made explicit, so that config.json rebuilds this env whatever the id's defaults.
@@ -263,7 +271,7 @@ def add_env_arguments(p: argparse.ArgumentParser, prefix: str = "", layouts: boo
     """The env's options; ``layouts=True``: ``--{prefix}layout`` is a comma-separated list (default both)."""
     from ..sfm.paper_families import ONE_DOOR, TWO_DOOR
 
-    g = p.add_argument_group("environment (DoorControl-v1)")
+    g = p.add_argument_group("environment (DoorControl-v2)")
     if layouts:
         g.add_argument(f"--{prefix}layout", default=f"{ONE_DOOR.name},{TWO_DOOR.name}",
                        help="comma-separated layouts, each compared on its own (default one-door,two-door)")
@@ -286,15 +294,24 @@ def add_env_arguments(p: argparse.ArgumentParser, prefix: str = "", layouts: boo
     g.add_argument(f"--{prefix}overlap-weight", type=float, default=5.0, help="reward weight of the overlap (5)")
     g.add_argument(f"--{prefix}time-weight", type=float, default=0.0,
                    help="reward penalty per second, reward 'evacuated' only (0)")
+    g.add_argument(f"--{prefix}reading", default="auto",
+                   help="reading of the paper's unstated choices: 'auto' (default: the paper's reading, "
+                        "evacgym.sfm.readings.PAPER_READING, on the paper's layouts; the engine's options on "
+                        "others), 'none' (the engine's options), a name (spec, paper-literal, exit-slip) or a "
+                        "reading JSON file")
 
 
 def env_kwargs_from(args: argparse.Namespace, prefix: str = "") -> dict:
-    """``DoorControl-v1`` kwargs of the options of :func:`add_env_arguments` (``dt`` only when given)."""
+    """``DoorControl-v2`` kwargs of the options of :func:`add_env_arguments` (``dt`` only when given;
+    ``reading`` always, resolved by :func:`evacgym.sfm.readings.task_reading`, so the kwargs say it)."""
+    from ..sfm.readings import task_reading
+
     dest = prefix.replace("-", "_")
     a = {k[len(dest):]: v for k, v in vars(args).items() if k.startswith(dest)}
     kw = {"layout": a["layout"], "d": a["d"], "w": a["w"], "n_agents": a["n_agents"], "v_d": a["vd"],
           "time_limit": a["time_limit"], "action_type": a["action_type"], "reward": a["reward"],
-          "time_scale": a["time_scale"], "overlap_weight": a["overlap_weight"], "time_weight": a["time_weight"]}
+          "time_scale": a["time_scale"], "overlap_weight": a["overlap_weight"], "time_weight": a["time_weight"],
+          "reading": task_reading(a["layout"], a.get("reading", "auto"))}
     if a["dt"] is not None:
         kw["dt"] = a["dt"]
     return kw

@@ -102,3 +102,18 @@ def test_clear_errors(problem, evaluator):
         DesignProblem(seed_pool=None)
     with pytest.raises(ValueError, match="hyper"):
         make_searcher("ppo", problem, bogus=1)
+
+
+def test_a_reading_reaches_the_env_and_the_evaluator_alike():
+    """Under a reading the evaluator's runs are the env's (same reward), differ from the engine's
+    options, and the problem's record names the reading."""
+    read = DesignProblem(**TINY, reading="exit-slip")
+    env = read.make_env()
+    assert env.reading == "exit-slip"
+    env.reset(seed=0, options={"seeds": [2]})
+    _, r, *_, info = env.step(read.to_action(4.0, 6.0))
+    ev = DesignEvaluator(read).evaluate(info["d"], info["w"], [2])
+    assert ev.reward == pytest.approx(r, rel=1e-9, abs=1e-12)
+    plain = DesignEvaluator(DesignProblem(**TINY)).evaluate(info["d"], info["w"], [2])
+    assert plain.flow != ev.flow  # the reading changes the runs (removal, wall frictions)
+    assert read.to_dict()["reading"] == "exit-slip" and "reading" not in DesignProblem(**TINY).to_dict()

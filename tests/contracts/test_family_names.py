@@ -23,6 +23,8 @@ OTHER_MEANING = {
     ("studies/calibrate/study.py", "none"),  # an option value "none" parsed as Python's None
     ("studies/reproduce/analysis.py", "none"),  # the word "none" in a report line (no runs)
     ("studies/frontier/study.py", "none"),  # --weighted none: no weighted-sum optimum
+    ("sfm/readings.py", "none"),  # reading="none": no reading, the engine's options
+    ("studies/compare/config.py", "none"),  # --reading none: no reading
 }
 
 

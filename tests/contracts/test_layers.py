@@ -84,7 +84,7 @@ def _layer(module: str) -> str | None:
     parts = module.split(".")
     if parts[0] != "evacgym":
         return None
-    if len(parts) == 1 or parts[1] == "__version__":
+    if len(parts) == 1 or parts[1] in ("__version__", "ENGINE_VERSION"):
         return "root"
     if parts[1] in ALLOWED:
         return parts[1]

@@ -17,8 +17,27 @@ TINY = {"n_agents": 12, "time_limit": 20.0}
 
 
 def test_the_registry_holds_the_documented_ids():
-    assert IDS == ["evacgym/Design-v0", "evacgym/DoorControl-v0", "evacgym/DoorControl-v1",
-                   "evacgym/VestibuleDesign-v0"]
+    assert IDS == ["evacgym/Design-v0", "evacgym/DoorControl-v0", "evacgym/DoorControl-v1", "evacgym/DoorControl-v2",
+                   "evacgym/VestibuleDesign-v0", "evacgym/VestibuleDesign-v1"]
+
+
+@pytest.mark.parametrize("new, old", [("evacgym/VestibuleDesign-v1", "evacgym/VestibuleDesign-v0"),
+                                      ("evacgym/DoorControl-v2", "evacgym/DoorControl-v1")])
+def test_the_paper_task_ids_are_the_old_ones_under_the_paper_reading(new, old):
+    from evacgym.sfm.readings import PAPER_READING, READINGS
+
+    a, b = gym.spec(new), gym.spec(old)
+    assert a.entry_point == b.entry_point and a.vector_entry_point == b.vector_entry_point
+    assert a.max_episode_steps == b.max_episode_steps
+    assert a.kwargs == {**b.kwargs, "reading": PAPER_READING} and "reading" not in b.kwargs
+    assert PAPER_READING in READINGS and PAPER_READING != "spec"
+    assert evacgym._PAPER_READING == PAPER_READING  # registration spells it without importing the engine
+    env = gym.make(new, **TINY)
+    assert env.unwrapped.reading == PAPER_READING
+    env.close()
+    env = gym.make(new, reading="spec", **TINY)  # the id's reading is a default, overridable
+    assert env.unwrapped.reading == "spec"
+    env.close()
 
 
 @pytest.mark.parametrize("env_id", IDS)

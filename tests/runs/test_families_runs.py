@@ -111,8 +111,14 @@ def _strip(x):
 
 
 def test_a_compare_json_from_main_is_reproduced(tmp_path):
+    # The fixture ran the engine's options; since 0.3.0 compare defaults to the paper's reading on the
+    # paper's layouts, so the same command with --reading none writes the same JSON, plus the two
+    # reading settings in its config record.
     out = tmp_path / "cmp"
-    assert main(["compare", "--out", str(out), *OLD_CMP]) == 0
+    assert main(["compare", "--out", str(out), *OLD_CMP, "--reading", "none", "--door-reading", "none"]) == 0
     new = json.loads((out / "compare.json").read_text())
     old = json.loads(OLD_COMPARE.read_text())
+    args = new["config"]["args"]
+    assert (args.pop("reading"), args.pop("door_reading")) == ("none", "none")
+    assert "reading" not in new["design"]["one-door"]["problem"]
     assert _strip(new) == _strip(old)

@@ -151,3 +151,23 @@ def test_standalone_main_reports_bad_input_in_one_line(main_of, argv, flag, tmp_
     err = capsys.readouterr().err
     assert exc.value.code == 2 and flag in err and err.count("\n") == 1
     assert not (tmp_path / "o" / "runs.sqlite").exists()
+
+
+def test_compare_runs_the_paper_reading_on_the_paper_layouts_and_says_so(tmp_path):
+    from evacgym.sfm.readings import PAPER_READING
+
+    cfg = Config(part="all", layout="one-door,building", door_layout="one-door,building", door_n_agents=20)
+    assert cfg.reading_of("one-door") == PAPER_READING and cfg.reading_of("building") is None
+    plan = cfg.door_plan
+    assert plan["one-door"][0]["reading"] == PAPER_READING and plan["building"][0]["reading"] is None
+    assert Config(reading="spec").reading_of("one-door") == "spec"
+    assert Config(reading="none").reading_of("two-door") is None
+    with pytest.raises(ValueError, match="--reading"):
+        Config(reading="no-such-reading")
+    with pytest.raises(ValueError, match="--door-reading"):
+        Config(part="doors", door_reading="no-such-reading")
+    # the design part's record and markdown name it
+    res = compare_study.run(Config.from_args(_parsed(compare_cli.add_arguments, [*TINY, "--out", str(tmp_path)])))
+    problem = res["design"]["one-door"]["problem"]
+    assert problem["reading"] == PAPER_READING
+    assert f"reading {PAPER_READING}" in compare_report._design_markdown(res["design"]["one-door"])

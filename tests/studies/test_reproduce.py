@@ -28,7 +28,7 @@ def test_quick_reproduce_writes_every_figure_and_the_report(tmp_path, capsys):
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, name
     report = (out / "REPORT.md").read_text()
     lines = report.splitlines()
-    assert lines[2].startswith("**Reading `spec`**")  # the reading, with its justification, on top
+    assert lines[2].startswith("**Reading `exit-slip`**")  # the default reading (PAPER_READING), justified, on top
     assert "docs/fidelity/landscape/" in report
     table = [ln for ln in lines if ln.startswith("| ") and not ln.startswith(("| id", "| ---", "| layout"))]
     rows = {ln.split(" | ")[0][2:]: ln for ln in table[:len(STATEMENTS)]}
@@ -110,3 +110,12 @@ def test_reproduce_reading_goes_into_every_task_and_the_report(tmp_path):
     assert "paper-literal" in R._reading_lines(plan)[0]
     with pytest.raises(ValueError):
         R.plan_from_args(p.parse_args(["--out", str(tmp_path), "--reading", "no-such-reading"]))
+    # the default is the paper's reading; 'none' runs the engine's options (no reading option at all)
+    from evacgym.sfm.readings import PAPER_READING
+
+    default = R.plan_from_args(p.parse_args(["--out", str(tmp_path), "--seeds", "1"]))
+    assert default.reading == PAPER_READING
+    assert all(dict(t.options).get("reading") == PAPER_READING for t in R.plan_tasks(default))
+    bare = R.plan_from_args(p.parse_args(["--out", str(tmp_path), "--seeds", "1", "--reading", "none"]))
+    assert bare.reading is None and all("reading" not in dict(t.options) for t in R.plan_tasks(bare))
+    assert "--reading none" in R._reading_lines(bare)[0]

@@ -10,6 +10,7 @@ import pytest
 import evacgym  # noqa: F401 - registers the envs
 from evacgym.cli import main
 from evacgym.sfm import DEFAULT_DT
+from evacgym.sfm.readings import PAPER_READING
 from evacgym.training import config as trainer_config
 from evacgym.training import train_design, train_door_control, train_pedestrians
 
@@ -42,11 +43,12 @@ def test_design_config_rebuilds_the_env(tmp_path):
                        hyper={"n_steps": 2, "batch_size": 4, "n_epochs": 1}, eval_freq=0, checkpoint_every=4,
                        progress=False, quiet=True)
     cfg = json.loads((out / "config.json").read_text())
-    _check_schema(cfg, "evacgym/VestibuleDesign-v0", "ppo")
+    _check_schema(cfg, "evacgym/VestibuleDesign-v1", "ppo")
     assert cfg["env"]["dt"] == DEFAULT_DT and cfg["env"]["n_agents"] == 20
     env = gym.make(**cfg["env"])
     u = env.unwrapped
     assert (u.dt, u.n_agents, u.time_limit, u.k, u.seed_pool) == (DEFAULT_DT, 20, 30.0, 1, 8)
+    assert u.reading == PAPER_READING  # the id's reading (VestibuleDesign-v1)
     env.close()
     assert trainer_config.make_env(cfg).unwrapped.n_agents == 20
 
@@ -57,10 +59,11 @@ def test_door_control_config_rebuilds_the_env(tmp_path):
                              hyper={"n_steps": 8, "batch_size": 8, "n_epochs": 1}, eval_freq=0, eval_episodes=1,
                              checkpoint_every=8, progress=False, quiet=True)
     cfg = json.loads((out / "config.json").read_text())
-    _check_schema(cfg, "evacgym/DoorControl-v1", "ppo")
+    _check_schema(cfg, "evacgym/DoorControl-v2", "ppo")
     env = gym.make(**cfg["env"])
     u = env.unwrapped
     assert (u.dt, u.w, u.n_agents, u.reward_kind) == (DEFAULT_DT, 14.0, 20, "evacuated")
+    assert cfg["env"]["reading"] == u.reading == PAPER_READING  # recorded: the paper's layout, the paper's reading
     env.close()
     # a default made explicit: the reward is recorded even when it was not given
     out2 = tmp_path / "door2"

@@ -58,11 +58,15 @@ def test_train_door_control_end_to_end(tmp_path):
     assert res["timesteps"] == 16
     assert res["heldout"]["ppo"]["n"] == 1
     model = PPO.load(out / "model.zip")
-    env = gym.make("evacgym/DoorControl-v1", **DOOR_ENV)
+    env = gym.make("evacgym/DoorControl-v2", **DOOR_ENV)
     obs, _ = env.reset(seed=0)
     action, _ = model.predict(obs, deterministic=True)
     assert env.action_space.contains(np.asarray(action, dtype=np.float32))
-    ep = run_episode(DOOR_ENV, PolicyController(str(out / "model.zip")), 1_000_000)
+    from evacgym.training.config import env_kwargs_of
+
+    trained = env_kwargs_of(json.loads((out / "config.json").read_text()))  # the env it trained on
+    assert trained["reading"] == env.unwrapped.reading == "exit-slip"  # a paper layout: the paper's reading
+    ep = run_episode(trained, PolicyController(str(out / "model.zip")), 1_000_000)
     assert ep == res["heldout"]["episodes"][0]
 
 

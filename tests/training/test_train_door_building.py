@@ -58,6 +58,7 @@ def test_cli_building_seeds_run_and_extend(tmp_path, capsys):
     seed0 = tmp_path / "seed_0"
     cfg = json.loads((seed0 / "config.json").read_text())
     assert cfg["env"]["layout"] == "building" and cfg["resumed_from"] is None
+    assert cfg["env"]["id"] == "evacgym/DoorControl-v2" and cfg["env"]["reading"] is None  # auto: not a paper layout
     # a longer budget continues the finished 16 steps (model.zip) instead of starting again
     assert main([*args, "--timesteps", "32"]) == 0
     cfg = json.loads((seed0 / "config.json").read_text())

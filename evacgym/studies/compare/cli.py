@@ -52,6 +52,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "0 searches the continuous box")
     g.add_argument("--overlap-weight", type=float, default=0.5, help="reward weight of the overlap penalty (0.5)")
     g.add_argument("--flow-weight", type=float, default=1.0, help="reward weight of the flow gain (1)")
+    g.add_argument("--reading", default="auto",
+                   help="reading of the paper's unstated choices the design runs use: 'auto' (default: the paper's "
+                        "reading, evacgym.sfm.readings.PAPER_READING, on the paper's families; the engine's options "
+                        "on others), 'none', a name (spec, paper-literal, exit-slip) or a reading JSON file")
     s = p.add_argument_group("searchers")
     s.add_argument("--searchers", default=",".join(SEARCHER_NAMES), help=f"subset of {','.join(ALL_SEARCHERS)} (default {','.join(SEARCHER_NAMES)})")
     s.add_argument("--budgets", default="0.05,0.1,0.25,0.5,1",

@@ -3,7 +3,7 @@
 A field holds what the flag takes: the comma-separated lists (``layout``, ``searchers``, ``budgets``,
 ``controllers``, ``door_layout``, ``door_ppo``) are strings as on the command line (a sequence of
 items works too), so that the JSON's ``config.args`` records what was asked for. ``Config(...)``
-checks every field, and builds each door layout's ``DoorControl-v1`` once (its own checks), before
+checks every field, and builds each door layout's ``DoorControl-v2`` once (its own checks), before
 anything runs; an error is one line naming the flag.
 """
 
@@ -35,6 +35,9 @@ PARTS = ("all", "design", "doors")
 #: Options added after the paper's compare JSON fixture: recorded in ``config.args`` only when given,
 #: so that a compare of the paper's scene writes the JSON it always did.
 _LATER_ARGS = ("lattice", "door_static_levels", "best_static_openings")
+#: What ``reading`` / ``door_reading`` take besides a reading's name or JSON file: ``auto`` (the
+#: paper's reading on the paper's families, the engine's options on others) and ``none``.
+READING_WORDS = ("auto", "none")
 #: The openings of each door that the best static opening of a scene with several doors and no single
 #: door width (``building``) is selected among: ``len(levels) ** n_doors`` designs (64 for three doors).
 #: No 0.25: a quarter of building's 1.8 m room door (0.45 m) is narrower than an agent (0.46 m), so
@@ -138,7 +141,7 @@ def check_ppo_config(model: str, env_kwargs: Mapping[str, Any]) -> None:
     trained_env = env_kwargs_of(saved) if "env" in saved else saved.get("env_kwargs", {})
     diff = {k: (trained_env.get(k), v) for k, v in env_kwargs.items() if trained_env.get(k) != v}
     if diff:
-        raise ValueError(f"--door-ppo {model} was trained on another DoorControl-v1 configuration: "
+        raise ValueError(f"--door-ppo {model} was trained on another DoorControl configuration: "
                          f"{diff} (trained, here)")
 
 
@@ -166,6 +169,7 @@ class Config:
     resolution: float = 1.0
     overlap_weight: float = 0.5
     flow_weight: float = 1.0
+    reading: str = "auto"
     # searchers
     searchers: str = ",".join(SEARCHER_NAMES)
     budgets: str = "0.05,0.1,0.25,0.5,1"
@@ -174,7 +178,7 @@ class Config:
     batch: int = 4
     reeval_seeds: int = 10
     reference_seeds: int = 10
-    # door env (DoorControl-v1; the options of evacgym.training.train_door_control.add_env_arguments)
+    # door env (DoorControl-v2; the options of evacgym.training.train_door_control.add_env_arguments)
     door_layout: str = ",".join(LAYOUTS)
     door_d: float = 4.0
     door_w: float = 14.0
@@ -187,6 +191,7 @@ class Config:
     door_time_scale: float = 10.0
     door_overlap_weight: float = 5.0
     door_time_weight: float = 0.0
+    door_reading: str = "auto"
     # door controllers
     controllers: str = ",".join(CONTROLLER_NAMES)
     door_seeds: int = 10
@@ -224,6 +229,8 @@ class Config:
             integer(_flag(name), getattr(self, name), low)
         for name in ("vd", "time_limit"):
             real(_flag(name), getattr(self, name), 0, math.inf, low_open=True, high_open=True)
+        for name in ("reading", "door_reading"):
+            _check_reading(_flag(name), getattr(self, name))
         if self.part in ("all", "design"):
             parse_lattices(self.lattice, self.layouts)
             parse_budgets(self.budgets)
@@ -248,6 +255,13 @@ class Config:
     def layouts(self) -> list[str]:
         """The design part's scene families (``--layout``)."""
         return parse_list("--layout", self.layout, design_families())
+
+    def reading_of(self, family: str) -> str | None:
+        """The reading the design part runs ``family`` under (``--reading``, ``auto`` resolved by
+        :func:`evacgym.sfm.readings.task_reading`; ``None``: the engine's options)."""
+        from ...sfm.readings import task_reading
+
+        return task_reading(family, self.reading)
 
     @property
     def lattices(self) -> dict[str, dict[str, list[float]]]:
@@ -307,7 +321,8 @@ class Config:
 
     @property
     def door_plan(self) -> dict[str, tuple[dict, list[str]]]:
-        """``{door layout: (DoorControl-v1 kwargs, PPO model files)}``, checked at construction."""
+        """``{door layout: (DoorControl-v2 kwargs, PPO model files)}``, checked at construction; the
+        kwargs always say their ``reading`` (``--door-reading``, ``auto`` resolved per layout)."""
         return self._door_plan if self._door_plan is not None else self._make_door_plan()
 
     def settings(self) -> dict[str, Any]:
@@ -326,7 +341,7 @@ class Config:
 
     # ------------------------------------------------------------------ doors
     def _make_door_plan(self) -> dict[str, tuple[dict, list[str]]]:
-        """Each door layout's DoorControl-v1 built once (its own checks, one-line errors naming the
+        """Each door layout's DoorControl-v2 built once (its own checks, one-line errors naming the
         value); the PPO models must exist and fit that env."""
         from ...envs.door_control import DoorControlEnv
         from ...training.train_door_control import env_kwargs_from
@@ -342,10 +357,10 @@ class Config:
                 raise ValueError(f"--threshold-initial must be 'best-static', 'open' or a number in [0, 1], "
                                  f"got {init!r}")
         levels, given = self.static_levels, self.static_openings  # their one-line checks
-        ns = argparse.Namespace(**self.settings())
         plan = {}
-        for layout in door_layouts:
-            env_kwargs = {**env_kwargs_from(ns, prefix="door-"), "layout": layout}
+        for layout in door_layouts:  # one layout per env (its reading resolved for that layout)
+            env_kwargs = env_kwargs_from(argparse.Namespace(**{**self.settings(), "door_layout": layout}),
+                                         prefix="door-")
             try:
                 env = DoorControlEnv(**env_kwargs)
             except (ValueError, TypeError) as exc:
@@ -374,6 +389,19 @@ class Config:
                 check_ppo_config(m, full)
             plan[layout] = (env_kwargs, models)
         return plan
+
+
+def _check_reading(flag: str, value: Any) -> None:
+    """``ValueError`` naming ``flag`` unless ``value`` is ``auto``, ``none``, a reading's name or a reading JSON file."""
+    if value in READING_WORDS:
+        return
+    from ...sfm.readings import get_reading
+
+    try:
+        get_reading(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{flag} must be {' or '.join(READING_WORDS)}, a reading name or a reading JSON file: "
+                         f"{exc}") from None
 
 
 def _flag(name: str) -> str:

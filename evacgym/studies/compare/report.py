@@ -74,13 +74,21 @@ def _design_text(rec: dict, spec: str = "g") -> str:
     return f"({format(rec['d'], spec)}, {format(rec['w'], spec)})"
 
 
+def _reading_text(p: dict) -> str:
+    """``, reading NAME`` of a record that names one (records without one ran the engine's options)."""
+    r = p.get("reading")
+    if r is None:
+        return ""
+    return f", reading {r if isinstance(r, str) else r.get('name', 'from a file')}"
+
+
 def _design_markdown(res: dict) -> str:
     p = res["problem"]
     paired = p.get("reference", "paired") is not None
     reward = (f"{p['flow_weight']:g}·(J/J₀ − 1) − {p['overlap_weight']:g}·(O/O₀ − 1)" if paired else
               f"{p['flow_weight']:g}·J − {p['overlap_weight']:g}·O/D")
     lines = [f"### Design searchers ({p['layout']}, N = {p['n_agents']}, v_d = {p['v_d']:g} m/s, dt = {p['dt']:g} s, "
-             f"k = {p['k']} initial condition(s) per evaluation, reward = {reward})", ""]
+             f"k = {p['k']} initial condition(s) per evaluation, reward = {reward}{_reading_text(p)})", ""]
     sizes = [len(p["d_grid"]), len(p["w_grid"])] if "lattice" not in p else [len(v) for v in p["lattice"].values()]
     dlabel = "(d, w)" if "params" not in p else "(" + ", ".join(p["params"]) + ")"
     ref = res["reference"]
@@ -304,7 +312,7 @@ def _doors_per_door_head(res: dict) -> list[str]:
            f"{sel['seeds'][0]}…{sel['seeds'][-1]}, {sel['episodes']} episodes" if sel
            else "given" if res.get("best_static_openings") is not None else "not asked for")
     return [f"### Door control ({e['layout']}, {res['n_doors']} doors, N = {e['n_agents']}, v_d = {e['v_d']:g} m/s, "
-            f"dt = {e['dt']:g} s, time limit {e['time_limit']:g} s)", "",
+            f"dt = {e['dt']:g} s, time limit {e['time_limit']:g} s{_reading_text(e)})", "",
             f"{len(res['seeds'])} fresh seeds ({res['seeds'][0]}…{res['seeds'][-1]}); best static opening per door "
             f"{_openings_text(res)} ({how}). ± are 95 % t intervals (several PPO seeds: the two-level interval, "
             "training seeds and crowds); Δ are paired by crowd seed against the best static opening; the "
@@ -321,7 +329,7 @@ def _doors_markdown(res: dict) -> str:
     else:
         head = None
     lines = head or [f"### Door control ({e['layout']}, d = {e['d']:g}, doors up to w = {e['w']:g}, N = {e['n_agents']}, "
-             f"v_d = {e['v_d']:g} m/s, dt = {e['dt']:g} s)", "",
+             f"v_d = {e['v_d']:g} m/s, dt = {e['dt']:g} s{_reading_text(e)})", "",
              f"{len(res['seeds'])} fresh seeds ({res['seeds'][0]}…{res['seeds'][-1]}); best static door width "
              f"w* = {res['best_static_w']:g}"
              + (f" (chosen on {len(res['best_static_selection']['seeds'])} selection seeds)"

@@ -129,7 +129,8 @@ def run(config: Config, executor=None, *, store=None, progress: bool | None = No
                 problem = DesignProblem(layout=layout, n_agents=config.n_agents, v_d=config.vd, dt=config.dt,
                                         time_limit=config.time_limit, k=config.k, seed_pool=config.seed_pool,
                                         overlap_weight=config.overlap_weight, flow_weight=config.flow_weight,
-                                        resolution=config.resolution or None, lattice=lattices[layout] or None)
+                                        resolution=config.resolution or None, lattice=lattices[layout] or None,
+                                        reading=config.reading_of(layout))
                 unit, values = config.budget_spec
                 budgets = budgets_of(unit, values, problem)
                 if progress:

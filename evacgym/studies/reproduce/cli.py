@@ -52,8 +52,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     o.add_argument("--w-large", dest="w_large", help="door widths at --n-large")
     o.add_argument("--dt", type=step_arg(), help="time step [s], dividing the 0.5 s sample interval "
                                                  "(default: the engine's default)")
-    o.add_argument("--reading", help="run under a named reading of the paper's unstated choices "
-                                     "(evacgym.sfm.readings: spec, paper-literal, exit-slip, or a JSON file)")
+    o.add_argument("--reading", help="the reading of the paper's unstated choices the runs use (evacgym.sfm.readings: "
+                                     "spec, paper-literal, exit-slip, or a JSON file; 'none': the engine's options; "
+                                     "default: the paper's reading, PAPER_READING = exit-slip)")
     o.add_argument("--time-limit", dest="time_limit", type=float, help="simulated time limit [s] (default 300)")
     o.add_argument("--time-limit-large", dest="time_limit_large", type=float,
                    help="time limit at --n-large [s] (default 600)")

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ..._checks import integer, real
+from ...sfm.readings import PAPER_READING
 
 __all__ = ["Plan", "PRESETS", "Config", "plan_from_args", "command_line"]
 
@@ -41,7 +42,9 @@ class Plan:
     time_limit_large: float = 600.0
     seed_base: int = 0
     main_vd: float = 6.0
-    reading: str | None = None  #: a reading of :mod:`evacgym.sfm.readings` (None: the engine's default)
+    #: a reading of :mod:`evacgym.sfm.readings` (default: the paper's reading, ``PAPER_READING``;
+    #: None: the engine's options)
+    reading: str | None = PAPER_READING
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -140,10 +143,11 @@ def plan_from_args(args: argparse.Namespace) -> Plan:
         if v is not None:
             ch[field_] = parse_values(arg, v)
     if getattr(args, "reading", None) is not None:
-        from ...sfm.readings import get_reading
+        from ...sfm.readings import get_reading, task_reading
 
-        get_reading(args.reading)  # unknown names fail here, before any run
-        ch["reading"] = args.reading
+        reading = task_reading(None, args.reading)  # "none": the engine's options
+        get_reading(reading)  # unknown names fail here, before any run
+        ch["reading"] = reading
     for field_ in ("seeds", "seed_base", "n", "n_large", "seeds_large", "dt", "time_limit", "time_limit_large"):
         v = getattr(args, field_)
         if v is not None:

@@ -26,8 +26,12 @@ def _reading_lines(plan: Plan) -> list[str]:
     """The report's opening lines: the reading the runs used (name and justification)."""
     from ...sfm.readings import get_reading
 
+    from ...sfm.readings import PAPER_READING
+
     r = get_reading(plan.reading or "spec")
-    how = " (the engine's default: no `--reading` given)" if plan.reading is None else f" (`--reading {plan.reading}`)"
+    how = (" (the engine's options: `--reading none`)" if plan.reading is None else
+           " (the paper's reading, `PAPER_READING`: the default)" if plan.reading == PAPER_READING else
+           f" (`--reading {plan.reading}`)")
     return [f"**Reading `{r.name}`**{how}: {r.justification}", ""]
 
 
