@@ -5,7 +5,8 @@ Importing the package registers its environments:
 * Gymnasium: ``evacgym/VestibuleDesign-v1`` and ``evacgym/DoorControl-v2``, the paper's design and
   door tasks under the paper's reading (:data:`evacgym.sfm.readings.PAPER_READING`, ``exit-slip``:
   the reading that meets the most of the paper's statements, docs/fidelity.md §7);
-  ``evacgym/Design-v0`` (any scene family: ``gymnasium.make("evacgym/Design-v0", family="two-door")``);
+  ``evacgym/Design-v0`` (any scene family: ``gymnasium.make("evacgym/Design-v0",
+  family="free-vestibule")``; the engine's options unless ``reading=`` is given);
   ``gymnasium.make("evacgym:evacgym/DoorControl-v2")`` works without an import. The same envs under
   the engine's own options (reading ``spec``) stay registered, so old results stay reproducible:
   ``evacgym/VestibuleDesign-v0``, ``evacgym/DoorControl-v1`` and ``evacgym/DoorControl-v0`` (v1 with
@@ -82,10 +83,10 @@ def _register() -> None:
         gymnasium.register(id="evacgym/DoorControl-v1", entry_point="evacgym.envs.door_control:DoorControlEnv",
                            vector_entry_point="evacgym.envs.vector:DoorControlVectorEnv",
                            max_episode_steps=DOOR_CONTROL_STEPS)
-    if "evacgym/DoorControl-v2" not in registered:  # v1 under the paper's reading (PAPER_READING)
+    if "evacgym/DoorControl-v2" not in registered:  # v1 under the paper's reading on the paper's layouts
         gymnasium.register(id="evacgym/DoorControl-v2", entry_point="evacgym.envs.door_control:DoorControlEnv",
                            vector_entry_point="evacgym.envs.vector:DoorControlVectorEnv",
-                           kwargs={"reading": _PAPER_READING}, max_episode_steps=DOOR_CONTROL_STEPS)
+                           kwargs={"reading": "auto"}, max_episode_steps=DOOR_CONTROL_STEPS)
     try:
         import pettingzoo
     except ImportError:  # pragma: no cover - pettingzoo is a core dependency

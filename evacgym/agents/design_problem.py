@@ -1,4 +1,4 @@
-"""The design problem of ``evacgym/VestibuleDesign-v0``, its evaluations, and the evaluator that runs them.
+"""The design problem of ``evacgym/VestibuleDesign-v1`` (or ``-v0``), its evaluations, and the evaluator that runs them.
 
 * :class:`DesignProblem` — the env arguments that matter for a design's reward, for any registered
   scene family (a design is one value per schema parameter; the paper's ``(d, w)`` as before);
@@ -75,7 +75,7 @@ class DesignProblem:
     ``family`` (or ``layout``, its old name; default ``"one-door"``) is any registered scene family
     (:mod:`evacgym.sfm.families`); a design is one value per family parameter in schema order
     (:data:`Design`). The paper's vestibules (``"one-door"``, ``"two-door"``) run on
-    ``VestibuleDesign-v0`` with ``d_bounds``/``w_bounds``/``d_grid``/``w_grid`` as always; every other
+    ``VestibuleDesignEnv`` with ``d_bounds``/``w_bounds``/``d_grid``/``w_grid`` as always; every other
     family on ``Design-v0`` with ``bounds``/``lattice`` per parameter (defaults: the schema's box and
     the product of the parameters' lattices, the paper's 4 × 13 for its vestibules).
 
@@ -186,7 +186,7 @@ class DesignProblem:
     # -- the design space
     @property
     def paper(self) -> bool:
-        """Whether this is the paper's task, run on ``VestibuleDesign-v0`` (its vestibules, paired)."""
+        """Whether this is the paper's task, run on ``VestibuleDesignEnv`` (its vestibules, paired)."""
         return self.family in PAPER_OPTIMUM and self.names == ("d", "w") and self.reference == "paired"
 
     @property

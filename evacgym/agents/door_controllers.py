@@ -1,11 +1,11 @@
-"""Door controllers for ``evacgym/DoorControl-v1`` and their evaluation on fresh seeds.
+"""Door controllers for ``evacgym/DoorControl-v2`` (any ``DoorControlEnv``) and their evaluation on fresh seeds.
 
 A controller maps the env's observation to an action every ``control_interval`` (0.5 s):
 
 * :class:`AlwaysOpen` — every vestibule door fully open (the static layout of width ``w``).
 * :class:`StaticOpening` — every door held at one opening ``f`` (or one per door) from the start; with
   ``f = w*/w`` this is the *best static design* ``w*`` built in the same scene (at constant
-  openings ``f`` DoorControl-v1 is exactly the static layout of width ``f·w``).
+  openings ``f`` DoorControl is exactly the static layout of width ``f·w``).
   :func:`best_static` builds it from a design optimum.
 * :class:`DensityThreshold` — the paper's finding as a feedback rule: the flow is highest when the
   inner-vestibule density is near ``ρ* ≈ 2.5`` agents/m² (lower: the exit is under-used; higher:
@@ -324,7 +324,7 @@ def make_controller(kind: str, **kwargs: Any) -> DoorController:
 
 
 def run_episode(env_kwargs: Mapping[str, Any], controller: DoorController | tuple[str, dict], sim_seed: int) -> dict:
-    """Play one episode of ``DoorControl-v1(**env_kwargs)`` on ``sim_seed``; returns its measurements."""
+    """Play one episode of ``DoorControlEnv(**env_kwargs)`` on ``sim_seed``; returns its measurements."""
     if isinstance(controller, tuple):
         controller = make_controller(controller[0], **controller[1])
     env = DoorControlEnv(**dict(env_kwargs))

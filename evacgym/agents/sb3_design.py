@@ -1,4 +1,4 @@
-"""Stable-Baselines3 PPO and SAC as design searchers (ask/tell) for ``VestibuleDesign-v0`` and
+"""Stable-Baselines3 PPO and SAC as design searchers (ask/tell) for ``VestibuleDesign-v1`` (or ``-v0``) and
 ``Design-v0`` (any scene family: the action is the problem env's ``Box(-1, 1, (P,))``).
 
 SB3 owns its training loop (``model.learn``); to use it under the ask/tell interface of

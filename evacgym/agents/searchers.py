@@ -1,8 +1,8 @@
-"""Design searchers for ``evacgym/VestibuleDesign-v0``: one ask/tell interface, counted simulations.
+"""Design searchers for ``evacgym/VestibuleDesign-v1`` (or ``-v0``): one ask/tell interface, counted simulations.
 
 A *design* is one value per parameter of the problem's scene family, a tuple in schema order
 (:data:`~evacgym.agents.design_problem.Design`) inside the problem's box: the vestibule geometry
-``(d, w)`` in agent diameters for the paper's ``VestibuleDesign-v0``, any number of parameters for
+``(d, w)`` in agent diameters for the paper's ``VestibuleDesign-v1``, any number of parameters for
 another family (``Design-v0``). Every searcher has the same interface:
 
 * ``ask(n) -> list[design]``: up to ``n`` designs to evaluate next (``[]``: the searcher has nothing

@@ -1,8 +1,8 @@
 """evacgym.envs — Gymnasium environments (and the PettingZoo pedestrians environment).
 
-* ``evacgym/VestibuleDesign-v0`` — :class:`~evacgym.envs.design.VestibuleDesignEnv`: choose a
+* ``evacgym/VestibuleDesign-v1`` (``-v0``: the engine's options) — :class:`~evacgym.envs.design.VestibuleDesignEnv`: choose a
   closed vestibule's geometry ``(d, w)``, one evacuation per step;
-* ``evacgym/DoorControl-v1`` — :class:`~evacgym.envs.door_control.DoorControlEnv`: slide the
+* ``evacgym/DoorControl-v2`` (``-v1``: the engine's options) — :class:`~evacgym.envs.door_control.DoorControlEnv`: slide the
   vestibule doors open and shut every 0.5 s of an evacuation;
 * :mod:`evacgym.envs.render` — frames coloured by overlap, a window, GIF/MP4 saving;
 * the grouped settings the environments take (``reward=``, ``crowd=``, ``episode=``, ...):

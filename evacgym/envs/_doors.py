@@ -1,4 +1,4 @@
-"""Sliding leaves for the controlled doors of a layout (used by ``DoorControl-v1``).
+"""Sliding leaves for the controlled doors of a layout (used by ``DoorControl-v2`` and its earlier versions).
 
 A controlled door sits in a straight wall line (vertical, horizontal or oblique; each door may sit
 in a different wall). Its *opening* ``f ∈ [0, 1]`` is the fraction of its width left open by its

@@ -1,4 +1,4 @@
-"""``evacgym/VestibuleDesign-v0``: choose the geometry of a closed vestibule, one evacuation per step.
+"""``evacgym/VestibuleDesign-v1`` (and ``-v0``, the engine's options): choose the geometry of a closed vestibule, one evacuation per step.
 
 The crowd model is the Social Force Model of Sticco, Frank & Dorso, "Faster and safer evacuations
 induced by closed vestibules" (:mod:`evacgym.sfm`). An episode is one design decision: a
@@ -99,7 +99,8 @@ class DesignEnv(FrameRendering, gym.Env):
     speed ``v_d`` and rewards a high flow and a low overlap relative to the family's reference scene
     (the bare room for the paper's vestibules) with the same crowds. One step per episode: a
     contextual bandit. ``gymnasium.make("evacgym/Design-v0", family="two-door")``;
-    ``evacgym/VestibuleDesign-v0`` is the paper's task with its ``(d, w)`` helpers.
+    ``evacgym/VestibuleDesign-v1`` is the paper's task under the paper's reading, with its ``(d, w)``
+    helpers (``-v0``: the engine's options).
 
     ## Action Space
 
@@ -113,7 +114,7 @@ class DesignEnv(FrameRendering, gym.Env):
     ## Observation Space
 
     ``Box(-1, 1, (2,), float32)``: the context ``(v_d, N)`` normalised over ``v_d_bounds`` and
-    ``n_agents_bounds``, as in VestibuleDesign-v0.
+    ``n_agents_bounds``, as in VestibuleDesign.
 
     ## Rewards
 
@@ -125,7 +126,7 @@ class DesignEnv(FrameRendering, gym.Env):
 
     ## Starting State, Episode End, Arguments
 
-    As VestibuleDesign-v0 (context draws, ``seed_pool``, ``reset(options=...)``, one step per
+    As VestibuleDesign (context draws, ``seed_pool``, ``reset(options=...)``, one step per
     episode), with ``family`` (a registered name or a :class:`~evacgym.sfm.families.SceneFamily`),
     ``bounds`` and ``lattice`` in place of ``layout``, ``d_bounds``/``w_bounds`` and the grids.
 

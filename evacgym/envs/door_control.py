@@ -209,7 +209,7 @@ class DoorControlEnv(FrameRendering, gym.Env):
     | ``crowd`` | Crowd or dict | None | ``Crowd(v_d, n_agents, sfm_params)``: the crowd (options ``v_d``, ``n_agents``, ``sfm_params`` below) |
     | ``panels`` | DoorMotion or dict | None | ``DoorMotion(panel_speed, panel_update, front_depth, reroute_closed)``: the door leaves (options below) |
     | ``episode`` | Episode or dict | None | ``Episode(time_limit, evac_fraction)``: when the episode ends (options below) |
-    | ``reading`` | str | ``"exit-slip"`` (v2), None (v0, v1) | a reading of the paper's unstated choices (``evacgym.sfm.readings``: ``"spec"``, ``"paper-literal"``, ``"exit-slip"`` or a reading JSON path); None: the engine's options; the registered id sets it (v2: ``PAPER_READING``) |
+    | ``reading`` | str | ``"auto"`` (v2), None (v0, v1) | a reading of the paper's unstated choices (``evacgym.sfm.readings``: ``"spec"``, ``"paper-literal"``, ``"exit-slip"`` or a reading JSON path); None: the engine's options; ``"auto"``: ``PAPER_READING`` on the paper's layouts, None on other families (``evacgym.sfm.readings.task_reading``); ``env.reading`` is the resolved value |
     | ``numerics`` | Numerics or dict | None | the engine's numerical choices (``evacgym.sfm.Numerics`` or a dict of its fields: ``integrator``, ``dt``, ``skin``, ``far_every``, ...); the options ``dt`` and ``parallel`` below are its fields too, and one that contradicts it is an error |
     | ``render_mode`` | str | None | ``"rgb_array"`` or ``"human"`` |
 
@@ -246,9 +246,11 @@ class DoorControlEnv(FrameRendering, gym.Env):
 
     ## Version History
 
-    * v2: the paper's reading by default (``reading="exit-slip"``, :data:`evacgym.sfm.readings.PAPER_READING`:
-      removal at the exit line and one wall friction per wall group, the reading that meets the most of
-      the paper's statements, docs/fidelity.md §7); everything else as v1. ``reading="spec"`` (or
+    * v2: the paper's reading by default on the paper's layouts (``reading="auto"``:
+      :data:`evacgym.sfm.readings.PAPER_READING` = ``exit-slip``, removal at the exit line and one wall
+      friction per wall group, the reading that meets the most of the paper's statements,
+      docs/fidelity.md §7; other families, e.g. ``building``, keep the engine's options, as the
+      trainers and ``evacgym compare`` run them); everything else as v1. ``reading="spec"`` (or
       ``DoorControl-v1``) gives v1's engine options.
     * v1: the default reward is ``reward="time"`` (minus the time and the overlap cost, see Rewards).
     * v0: initial version; reward ``"evacuated"`` (agents out per step). ``evacgym/DoorControl-v0``
@@ -300,7 +302,12 @@ class DoorControlEnv(FrameRendering, gym.Env):
         controllable = tuple(f.name for f in families() if f.sliding_doors)
         self.layout_kind = _checks.choice("layout", layout, controllable)
         self.family = get_family(layout)
-        # a name of evacgym.sfm.readings.READINGS, a Reading or a JSON path (None: the engine's options)
+        # a name of evacgym.sfm.readings.READINGS, a Reading or a JSON path (None: the engine's options);
+        # "auto" (DoorControl-v2): the paper's reading on the paper's layouts, the engine's options on others
+        if isinstance(reading, str) and reading == "auto":
+            from ..sfm.readings import task_reading
+
+            reading = task_reading(self.family.name)
         self.reading = reading
         r = get_reading(reading)
         if r is not None and r.placement != "appended":

@@ -18,7 +18,7 @@ Example (saving a GIF of a door-control episode)::
 
     import gymnasium as gym, evacgym
     from evacgym.envs.render import record_episode
-    env = gym.make("evacgym/DoorControl-v1", n_agents=60, render_mode="rgb_array")
+    env = gym.make("evacgym/DoorControl-v2", n_agents=60, render_mode="rgb_array")
     record_episode(env, "door_control.gif", seed=0, fps=4)
 """
 

@@ -1,6 +1,6 @@
 """Stable-Baselines3 ``VecEnv`` over a native batched vector env (needs the ``rl`` extra).
 
-``to_sb3(gymnasium.make_vec("evacgym/DoorControl-v1", num_envs=8,
+``to_sb3(gymnasium.make_vec("evacgym/DoorControl-v2", num_envs=8,
 vectorization_mode="vector_entry_point"))`` gives a ``DummyVecEnv`` whose ``step_wait`` advances
 all ``n`` scenes as one batch, with SB3's own semantics: same-step reset,
 ``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]``, seeds from

@@ -1,7 +1,7 @@
 """Native vector environments: ``n`` scenes stepped by one batched engine call.
 
-``gymnasium.make_vec("evacgym/DoorControl-v1", num_envs=n, vectorization_mode="vector_entry_point")``
-returns a :class:`DoorControlVectorEnv`; the same for ``evacgym/VestibuleDesign-v0``
+``gymnasium.make_vec("evacgym/DoorControl-v2", num_envs=n, vectorization_mode="vector_entry_point")``
+returns a :class:`DoorControlVectorEnv`; the same for ``evacgym/VestibuleDesign-v1``
 (:class:`VestibuleDesignVectorEnv`). Each holds ``n`` ordinary single envs and advances their
 simulations together (:class:`evacgym.sfm.batch.Batch`: in this process, on ``threads`` threads,
 no pickling), so the observations, rewards and infos are exactly those of ``n`` separate envs

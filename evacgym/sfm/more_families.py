@@ -18,7 +18,7 @@ building read from a plan file.
   design is ten numbers: the shares of a 9 m total width of the three room doors and two exits
   (each gets 1 m plus its share of the remaining 4 m, shares normalised inside the builder) and the
   position of each along its wall. The three room doors have sliding leaves (``sliding = "centre"``),
-  so ``DoorControl-v1`` runs on it with one action per room door.
+  so ``DoorControl-v2`` runs on it with one action per room door.
 
 They are registered when :mod:`evacgym.sfm.families` first looks a family up (its ``_ensure_paper``
 imports this module after the paper's three). ``building`` needs shapely (the plan reader); without

@@ -21,7 +21,7 @@ Model notes:
   floor field walks agents through them, and they carry blocking sites when asked, but they are not
   stages of the stage rule;
 * a door (exit or inner door) may declare ``sliding = "centre" | "from_lo" | "from_hi"``: its leaves
-  are moved by ``DoorControl-v1`` (:mod:`evacgym.envs._doors`); the family lists them in
+  are moved by ``DoorControl-v2`` (:mod:`evacgym.envs._doors`); the family lists them in
   ``sliding_doors`` / ``sliding_modes`` and :meth:`PlanFamily.sliding_openings` places the inner ones;
 * several spawn areas make a :class:`~evacgym.sfm.geometry.SpawnAreas`: agents are shared among the
   areas in proportion to their ``n`` (or ``density × area``, or area).

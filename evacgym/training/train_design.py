@@ -199,7 +199,8 @@ def train(
 
     probe = gym.make(ENV_ID, **env_kwargs).unwrapped  # validates the kwargs
     k, pool = probe.k, probe.seed_pool
-    env_kwargs = {**env_kwargs, "dt": probe.dt}  # the env's default step when none was given
+    # the env's defaults made explicit (its step, the id's reading), so that config.json says them
+    env_kwargs = {**env_kwargs, "dt": probe.dt, "reading": probe.reading}
     probe.close()
     if pool is None or pool > EVAL_SEED_BASE:
         raise ValueError(f"seed_pool must be an integer <= {EVAL_SEED_BASE} so that evaluation seeds are held out, "

@@ -83,7 +83,8 @@ def test_registries_are_as_the_readme_says():
     import pettingzoo
 
     reg = gymnasium.envs.registration.registry
-    assert "evacgym/VestibuleDesign-v0" in reg and "evacgym/DoorControl-v1" in reg
+    assert "evacgym/VestibuleDesign-v1" in reg and "evacgym/DoorControl-v2" in reg  # the paper's reading
+    assert "evacgym/VestibuleDesign-v0" in reg and "evacgym/DoorControl-v1" in reg  # the engine's options
     assert "evacgym/Pedestrians-v0" not in reg
     assert "evacgym/Pedestrians-v0" in pettingzoo.parallel_registry
     assert "evacgym/Pedestrians-v0" in pettingzoo.aec_registry

@@ -171,3 +171,17 @@ def test_compare_runs_the_paper_reading_on_the_paper_layouts_and_says_so(tmp_pat
     problem = res["design"]["one-door"]["problem"]
     assert problem["reading"] == PAPER_READING
     assert f"reading {PAPER_READING}" in compare_report._design_markdown(res["design"]["one-door"])
+
+
+def test_a_door_model_trained_under_another_reading_is_refused(tmp_path):
+    """A model trained before 0.3.0 (its config names no reading: the engine's options) does not
+    compare under the paper's reading, and does with --door-reading none."""
+    from evacgym.studies.compare.config import check_ppo_config
+
+    model = tmp_path / "model.zip"
+    model.write_bytes(b"")
+    env = {"layout": "one-door", "d": 4.0, "w": 14.0, "n_agents": 20}
+    (tmp_path / "config.json").write_text(json.dumps({"env": {"id": "evacgym/DoorControl-v1", **env}}))
+    with pytest.raises(ValueError, match="--door-reading none"):
+        check_ppo_config(str(model), {**env, "reading": "exit-slip"})
+    check_ppo_config(str(model), {**env, "reading": None})  # the same configuration: accepted

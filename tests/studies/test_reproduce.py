@@ -119,3 +119,5 @@ def test_reproduce_reading_goes_into_every_task_and_the_report(tmp_path):
     bare = R.plan_from_args(p.parse_args(["--out", str(tmp_path), "--seeds", "1", "--reading", "none"]))
     assert bare.reading is None and all("reading" not in dict(t.options) for t in R.plan_tasks(bare))
     assert "--reading none" in R._reading_lines(bare)[0]
+    auto = R.plan_from_args(p.parse_args(["--out", str(tmp_path), "--seeds", "1", "--reading", "auto"]))
+    assert auto.reading == PAPER_READING  # auto as in compare and train: the paper's layouts, the paper's reading

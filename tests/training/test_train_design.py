@@ -29,7 +29,8 @@ def test_train_design_end_to_end_and_resume(tmp_path, algo, hyper):
     assert (out / "best" / "best_model.zip").exists() and (out / "eval" / "evaluations.npz").exists()
     assert train_design.latest_checkpoint(out / "checkpoints", algo)[1] == 8
     model = (PPO if algo == "ppo" else SAC).load(out / "model.zip")
-    env = gym.make("evacgym/VestibuleDesign-v0", **DESIGN_ENV)
+    env = gym.make(**cfg["env"])  # the env it trained on (train_design.ENV_ID, the reading recorded)
+    assert cfg["env"]["id"] == train_design.ENV_ID and cfg["env"]["reading"] == env.unwrapped.reading == "exit-slip"
     obs, _ = env.reset(seed=0)
     action, _ = model.predict(obs, deterministic=True)
     assert env.action_space.contains(np.asarray(action, dtype=np.float32))

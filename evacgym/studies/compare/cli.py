@@ -30,7 +30,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", default=None, help="Dask scheduler address, or 'local' for a LocalCluster")
     p.add_argument("--store", default=None, help="results store (default OUT/runs.sqlite); reruns resume from it")
     p.add_argument("--no-progress", action="store_true")
-    g = p.add_argument_group("design problem (VestibuleDesign-v0, or Design-v0 for any other scene family)")
+    g = p.add_argument_group("design problem (VestibuleDesign-v1 under --reading, or Design-v0 for any other scene family)")
     g.add_argument("--layout", "--family", dest="layout", default=",".join(LAYOUTS),
                    help=f"comma-separated registered scene families, each compared on its own (default "
                         f"{','.join(LAYOUTS)}); --family is the same option")

@@ -142,7 +142,8 @@ def check_ppo_config(model: str, env_kwargs: Mapping[str, Any]) -> None:
     diff = {k: (trained_env.get(k), v) for k, v in env_kwargs.items() if trained_env.get(k) != v}
     if diff:
         raise ValueError(f"--door-ppo {model} was trained on another DoorControl configuration: "
-                         f"{diff} (trained, here)")
+                         f"{diff} (trained, here); a model trained before 0.3.0 ran the engine's options: "
+                         f"add --door-reading none")
 
 
 @dataclass(frozen=True)

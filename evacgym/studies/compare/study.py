@@ -13,7 +13,7 @@ for a family without one). The JSON records the family (``problem.family``, ``pa
 ``lattice``) and every design as ``{"design": {parameter: value}}``; the paper's vestibules are
 written as ever, ``d`` and ``w``. The door part takes families with sliding doors (``--door-layout``).
 
-**Designs** (``VestibuleDesign-v0``): every searcher of :mod:`evacgym.agents.searchers` (grid,
+**Designs** (``VestibuleDesign-v1``, reading ``--reading``, default the paper's): every searcher of :mod:`evacgym.agents.searchers` (grid,
 random, CMA-ES, TPE, SB3 PPO and SAC) gets the same budgets of simulations, given as fractions
 of the full grid's (``len(d_grid) · len(w_grid) · k``; default 5/10/25/50/100 %), with
 ``--searcher-seeds`` seeds each. All searchers run in lockstep and every batch of simulations goes
@@ -42,7 +42,7 @@ layouts (:func:`design_summary`): each run's score ``J / J*`` aggregated by the 
 a stratified-bootstrap interval, as ``rliable`` does it, and the budget from which on each searcher
 stays within the grid optimum's interval.
 
-**Door control** (``DoorControl-v1``, doors of width ``--door-w`` when fully open, each of
+**Door control** (``DoorControl-v2``, reading ``--door-reading``, doors of width ``--door-w`` when fully open, each of
 ``--door-layout``): always-open, the best static opening (selected on ``--door-select-seeds``
 selection seeds among ``w_grid / door_w``, or given by ``--best-static-w``), the density-threshold
 controller and trained PPO policies (``--door-ppo a.zip,b.zip,…`` from ``evacgym train door-control``,
@@ -583,8 +583,9 @@ def _ppo_specs(ppo_model: str | Sequence[str] | None, env_kwargs: dict, fresh: S
             trained_env = env_kwargs_of(saved) if "env" in saved else saved.get("env_kwargs", {})
             diff = {k: (trained_env.get(k), v) for k, v in env_kwargs.items() if trained_env.get(k) != v}
             if diff:
-                raise ValueError(f"--door-ppo {model} was trained on another DoorControl-v1 configuration: "
-                                 f"{diff} (trained, here)")
+                raise ValueError(f"--door-ppo {model} was trained on another DoorControl configuration: "
+                                 f"{diff} (trained, here); a model trained before 0.3.0 ran the engine's options: "
+                                 f"add --door-reading none")
             if len(models) > 1 and "seed" in saved:
                 name = f"ppo-seed{saved['seed']}"
         specs[name] = ("ppo", {"model": str(model)})

@@ -204,13 +204,15 @@ def run(config: Config, executor=None, *, store=None, progress: bool | None = No
         executor, close = make_search_executor(config.workers, config.scheduler)
     budgets = config.budget_list
     result: dict[str, Any] = {"config": config.record(), "families": {}}
+    from ...sfm.readings import task_reading  # the paper's reading on the paper's families, as compare
+
     try:
         for fam in config.families:
             t0 = time.perf_counter()
             problem = DesignProblem(family=fam, n_agents=config.n_agents, v_d=config.vd, dt=config.dt,
                                     time_limit=config.time_limit, k=config.k, seed_pool=config.seed_pool,
                                     overlap_weight=config.overlap_weight, flow_weight=config.flow_weight,
-                                    resolution=config.resolution or None)
+                                    resolution=config.resolution or None, reading=task_reading(fam))
             with DesignEvaluator(problem, executor, store=store) as ev:
                 runs = []
                 for name in config.sampler_list:

@@ -143,9 +143,10 @@ def plan_from_args(args: argparse.Namespace) -> Plan:
         if v is not None:
             ch[field_] = parse_values(arg, v)
     if getattr(args, "reading", None) is not None:
+        from ...sfm.paper_families import ONE_DOOR
         from ...sfm.readings import get_reading, task_reading
 
-        reading = task_reading(None, args.reading)  # "none": the engine's options
+        reading = task_reading(ONE_DOOR.name, args.reading)  # "auto": PAPER_READING; "none": the engine's options
         get_reading(reading)  # unknown names fail here, before any run
         ch["reading"] = reading
     for field_ in ("seeds", "seed_base", "n", "n_large", "seeds_large", "dt", "time_limit", "time_limit_large"):
