@@ -161,6 +161,10 @@ def test_compare_runs_the_paper_reading_on_the_paper_layouts_and_says_so(tmp_pat
     plan = cfg.door_plan
     assert plan["one-door"][0]["reading"] == PAPER_READING and plan["building"][0]["reading"] is None
     assert Config(reading="spec").reading_of("one-door") == "spec"
+    both = Config(part="doors", reading="spec", door_layout="one-door", door_n_agents=20).door_plan
+    assert both["one-door"][0]["reading"] == "spec"  # --door-reading auto follows an explicit --reading
+    apart = Config(part="doors", reading="spec", door_reading="none", door_layout="one-door", door_n_agents=20)
+    assert apart.door_plan["one-door"][0]["reading"] is None
     assert Config(reading="none").reading_of("two-door") is None
     with pytest.raises(ValueError, match="--reading"):
         Config(reading="no-such-reading")

@@ -323,7 +323,8 @@ class Config:
     @property
     def door_plan(self) -> dict[str, tuple[dict, list[str]]]:
         """``{door layout: (DoorControl-v2 kwargs, PPO model files)}``, checked at construction; the
-        kwargs always say their ``reading`` (``--door-reading``, ``auto`` resolved per layout)."""
+        kwargs always say their ``reading`` (``--door-reading``; its default ``auto`` follows ``--reading``,
+        and ``auto`` there is resolved per layout)."""
         return self._door_plan if self._door_plan is not None else self._make_door_plan()
 
     def settings(self) -> dict[str, Any]:
@@ -359,9 +360,11 @@ class Config:
                                  f"got {init!r}")
         levels, given = self.static_levels, self.static_openings  # their one-line checks
         plan = {}
+        # --door-reading auto (the default) follows an explicit --reading, so that one flag sets both parts
+        door_reading = self.reading if self.door_reading == "auto" else self.door_reading
         for layout in door_layouts:  # one layout per env (its reading resolved for that layout)
-            env_kwargs = env_kwargs_from(argparse.Namespace(**{**self.settings(), "door_layout": layout}),
-                                         prefix="door-")
+            env_kwargs = env_kwargs_from(argparse.Namespace(**{**self.settings(), "door_layout": layout,
+                                                               "door_reading": door_reading}), prefix="door-")
             try:
                 env = DoorControlEnv(**env_kwargs)
             except (ValueError, TypeError) as exc:
