@@ -102,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
     rows = [
         ("layout", out["layout"]), ("d [diameters]", out["d"]), ("w [diameters]", out["w"]),
         ("v_d [m/s]", out["v_d"]), ("agents", out["n_agents"]), ("seed", out["seed"]), ("dt [s]", out["dt"]),
+        ("reading", args.reading if args.reading is not None else "none (the engine's options, spec)"),
         ("finished", out["finished"]), ("flow J [p/s]", out["flow"]),
         ("evacuated", f'{out["evacuated"]} (target {out["n_target"]})'), ("t_e [s]", out["t_evac"]),
         ("inner-vestibule density [p/m^2]", out["mean_inner_density"]), ("mean overlap [m]", out["mean_overlap"]),

@@ -25,6 +25,10 @@ def test_simulate_table(capsys):
     assert main(["simulate", "--n", "20", "--dt", "5e-4"]) == 0
     out = capsys.readouterr().out
     assert "flow J [p/s]" in out and "finished" in out
+    assert "none (the engine's options, spec)" in out  # the table says which reading ran
+    assert main(["simulate", "--n", "20", "--dt", "5e-4", "--time-limit", "1", "--reading", "exit-slip"]) == 0
+    line = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("reading")]
+    assert line and line[0].split()[-1] == "exit-slip"
 
 
 @pytest.mark.parametrize("args, word", [
