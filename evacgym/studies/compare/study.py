@@ -570,22 +570,17 @@ def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, s
 def _ppo_specs(ppo_model: str | Sequence[str] | None, env_kwargs: dict, fresh: Sequence[int]) -> dict:
     """``{row name: ("ppo", {"model": path})}`` of the trained models (``ppo``, or ``ppo-seed<S>`` each
     when several), checked against the env and the comparison seeds."""
-    from ...training.config import env_kwargs_of
+    from .config import check_ppo_config
 
     specs: dict[str, tuple[str, dict]] = {}
     models = [ppo_model] if isinstance(ppo_model, str) else list(ppo_model or [])
     for i, model in enumerate(models):
         cfg = Path(model).parent / "config.json"
         name = "ppo" if len(models) == 1 else f"ppo-{i}"
+        check_ppo_config(model, env_kwargs)  # the env it trained on must be this one
         if cfg.exists():
             saved = json.loads(cfg.read_text())
             assert not set(saved.get("eval_seeds", [])) & set(fresh), "PPO was evaluated on the comparison seeds"
-            trained_env = env_kwargs_of(saved) if "env" in saved else saved.get("env_kwargs", {})
-            diff = {k: (trained_env.get(k), v) for k, v in env_kwargs.items() if trained_env.get(k) != v}
-            if diff:
-                raise ValueError(f"--door-ppo {model} was trained on another DoorControl configuration: "
-                                 f"{diff} (trained, here); a model trained before 0.3.0 ran the engine's options: "
-                                 f"add --door-reading none")
             if len(models) > 1 and "seed" in saved:
                 name = f"ppo-seed{saved['seed']}"
         specs[name] = ("ppo", {"model": str(model)})
