@@ -33,14 +33,15 @@ wrapper needs one).
 
 from __future__ import annotations
 
-__version__ = "0.3.0"
+__version__ = "0.4.0"
 
 #: The version of the engine's numbers, recorded in every stored row (``evacgym.runs.sweep.engine_version``):
 #: rows of one engine version are comparable, rows of two are never mixed. It changes when a default of
 #: the engine changes what a run gives (its step, its numerics); the package version also changes when
-#: only a study's or an env's default does (0.3.0: the paper's tasks run under
-#: ``evacgym.sfm.readings.PAPER_READING``, which leaves every engine run as it was).
-ENGINE_VERSION = "0.2.0"
+#: only a study's or an env's default does (package 0.3.0: the paper's tasks run under
+#: ``evacgym.sfm.readings.PAPER_READING``, which left every engine run as it was). Engine 0.3.0 (package
+#: 0.4.0): the split integrator's far social forces every 4 steps (``evacgym.sfm.numerics.DEFAULT_FAR_EVERY``).
+ENGINE_VERSION = "0.3.0"
 
 __all__ = ["register_family", "get_family", "family_names", "DOOR_CONTROL_STEPS", "ENGINE_VERSION", "__version__"]
 

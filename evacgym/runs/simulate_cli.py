@@ -41,6 +41,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"time step [s] (default {DEFAULT_DT:g}; the paper's is 1e-4 with --integrator velocity_verlet)")
     p.add_argument("--integrator", choices=INTEGRATORS, default=DEFAULT_INTEGRATOR,
                    help=f"integrator (default {DEFAULT_INTEGRATOR}, validated against the paper's velocity_verlet)")
+    p.add_argument("--far-every", type=int_arg(1, 64), default=None,
+                   help="evaluate the far social forces every K steps (default: the integrator's validated choice, "
+                        "4 for split and 1 for velocity_verlet; 1 gives engine 0.2's runs)")
     p.add_argument("--time-limit", type=real_arg(0, 1e5, low_open=True, unit="s"), default=300.0, help="simulated time limit [s] (default 300)")
     p.add_argument("--routing", choices=ROUTING_RULES, default="nearest", help="desired-direction rule")
     p.add_argument("--kappa-w", type=real_arg(0, 1e12), default=None, help="wall friction [kg/(m s)] (default kappa_t)")
@@ -80,8 +83,9 @@ def run(args: argparse.Namespace) -> int:
         check_writable(args.trajectory, "--trajectory")  # before the run, so a bad path loses nothing
     scenario = Scenario(layout=args.layout, d=args.d, w=args.w, v_d=args.vd, n_agents=args.n)
     params = SFMParams.paper(v_d=args.vd, kappa_w=args.kappa_w)
+    far = {} if args.far_every is None else {"far_every": args.far_every}
     result = simulate(scenario, seed=args.seed, params=params, dt=args.dt, integrator=args.integrator,
-                      time_limit=args.time_limit,
+                      time_limit=args.time_limit, **far,
                       routing=args.routing, progress=args.progress, reading=args.reading)
     out = result.summary()
     if args.reading is not None:
@@ -102,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
     rows = [
         ("layout", out["layout"]), ("d [diameters]", out["d"]), ("w [diameters]", out["w"]),
         ("v_d [m/s]", out["v_d"]), ("agents", out["n_agents"]), ("seed", out["seed"]), ("dt [s]", out["dt"]),
+        ("numerics", f'{out["integrator"]}, far social forces every {out.get("far_every", 1)} step(s)'),
         ("reading", args.reading if args.reading is not None else "none (the engine's options, spec)"),
         ("finished", out["finished"]), ("flow J [p/s]", out["flow"]),
         ("evacuated", f'{out["evacuated"]} (target {out["n_target"]})'), ("t_e [s]", out["t_evac"]),
@@ -125,7 +130,8 @@ def _write_trajectory(args: argparse.Namespace, scenario: Scenario, params: SFMP
     from ..sfm.trajectory_io import record_trajectory, write_jupedsim_sqlite
 
     traj = record_trajectory(scenario, seed=args.seed, fps=args.fps, dt=args.dt, time_limit=args.time_limit,
-                             params=params, routing=args.routing, integrator=args.integrator)
+                             params=params, routing=args.routing, integrator=args.integrator,
+                             **({} if args.far_every is None else {"far_every": args.far_every}))
     left = np.isfinite(result.t_evac)  # the recording runs one frame longer: compare who left in both
     if not (np.isfinite(traj.t_evac[left]).all() and np.allclose(traj.t_evac[left], result.t_evac[left], rtol=0,
                                                                  atol=1e-9)):

@@ -26,7 +26,9 @@ keywords                          ``evac_fraction``, ``sample_interval``, ``meas
 study varied it) and stays in :class:`~evacgym.sfm.SFMParams`; ``far_gap`` must lie below it,
 which :class:`~evacgym.sfm.Simulation` checks (the one check that needs both).
 
-``Numerics()`` is the engine's validated default (``split``, ``dt = 1e-3`` s);
+``Numerics()`` is the engine's validated default (``split``, ``dt = 1e-3`` s, the far social forces
+every 4 steps from a far list of their own, the exponential inlined; engine 0.3.0, see
+:data:`DEFAULT_FAR_EVERY`);
 ``Numerics.paper()`` is the paper's setting (velocity Verlet, ``dt = PAPER_DT = 1e-4`` s).
 The engine's entry points take ``numerics=``; the historical keywords (``dt=``,
 ``integrator=``, ...) still work and are folded into one :class:`Numerics`
@@ -46,13 +48,14 @@ from .forces import SOCIAL_EXPS
 from .integrate import INTEGRATORS, integrator_code
 
 __all__ = ["Numerics", "NUMERICS_FIELDS", "resolve_numerics", "given_numerics", "PAPER_DT", "ACCURATE_FAST", "DEFAULT_DT",
-           "DEFAULT_INTEGRATOR", "DEFAULT_SKIN", "WALL_LOOKUPS", "SOCIAL_EXPS"]
+           "DEFAULT_INTEGRATOR", "DEFAULT_SKIN", "DEFAULT_FAR_EVERY", "DEFAULT_FAR_GAP", "WALL_LOOKUPS", "SOCIAL_EXPS"]
 
 #: Default reference step of the paper [s].
 PAPER_DT = 1e-4
-#: The fastest setting the work–precision study (docs/performance.md) found inside the 95 % CI of
-#: the paper's setup (velocity Verlet, dt = 1e-4) on J, inner density and overlap, with no failure
-#: over 30 seeds: ``simulate(scene, **ACCURATE_FAST)`` (≈ 10× fewer force evaluations).
+#: The integrator and step of the engine's default: the fastest pair the work–precision study
+#: (docs/performance.md) found accurate against the paper's setup (velocity Verlet, dt = 1e-4) on J,
+#: inner density and overlap, with no failure over 30 seeds: ``simulate(scene, **ACCURATE_FAST)``
+#: (≈ 10× fewer force evaluations; with the default ``far_every`` of the split integrator).
 ACCURATE_FAST = {"integrator": "split", "dt": 1e-3}
 #: The engine's defaults: ``ACCURATE_FAST``, validated against the paper's setting on 30 seeds in
 #: each of the three layouts (README, "Accuracy"). ``Numerics.paper()`` is the paper's own
@@ -61,6 +64,13 @@ DEFAULT_DT = ACCURATE_FAST["dt"]
 DEFAULT_INTEGRATOR = ACCURATE_FAST["integrator"]
 #: Default Verlet-list skin [m] (see docs/performance.md).
 DEFAULT_SKIN = 0.2
+#: ``far_every`` when not given (``Numerics(far_every=None)``), per integrator [steps]. Engine 0.3.0:
+#: 4 for ``split`` — at 1e-3 s equivalent to ``far_every=1`` head to head in all three layouts
+#: (400 paired seeds, docs/performance.md, "Fifth round"), 1.6× faster — and 1 for velocity Verlet,
+#: whose validated steps were studied without multiple time stepping. Engine 0.2.x: 1 for both.
+DEFAULT_FAR_EVERY = {"split": 4, "velocity_verlet": 1}
+#: Default ``far_gap`` [m]; lowered to the social cutoff of a run whose cutoff is smaller.
+DEFAULT_FAR_GAP = 0.3
 #: How walls are found for the wall forces (``Numerics(wall_lookup=...)``).
 WALL_LOOKUPS = ("cells", "all")
 
@@ -107,14 +117,16 @@ class Numerics:
                                                                         rebuilt once an agent moved ``skin/2``
                                                                         (0: every step); results do not depend on
                                                                         it up to rounding
-    ``far_every``  int              steps   ``1``                       ``[1, 64]``: multiple time stepping (r-RESPA):
-                                                                        the far part of the social forces is
-                                                                        evaluated every ``far_every`` steps
+    ``far_every``  int | None       steps   ``None``: 4 for ``split``,  ``[1, 64]``: multiple time stepping (r-RESPA):
+                                            1 for velocity Verlet       the far part of the social forces is
+                                            (``DEFAULT_FAR_EVERY``)     evaluated every ``far_every`` steps
+                                                                        (:attr:`mts` is the value a run uses)
     ``far_gap``    float            m       ``0.3``                     ``(0.1, 1000]``, and at most the run's
-                                                                        ``social_cutoff`` when ``far_every > 1``:
-                                                                        surface gap beyond which a pair's social
-                                                                        force is all far (smooth switch over the
-                                                                        0.1 m below it)
+                                                                        ``social_cutoff`` when ``far_every > 1``
+                                                                        (the default is lowered to a smaller
+                                                                        cutoff): surface gap beyond which a
+                                                                        pair's social force is all far (smooth
+                                                                        switch over the 0.1 m below it)
     ``wall_lookup`` str             —       ``"cells"``                 ``"cells"`` (walls listed per 0.5 m cell) or
                                                                         ``"all"`` (every wall; same forces, for
                                                                         benchmarking the lookup)
@@ -124,14 +136,14 @@ class Numerics:
                                                                         the batch)
     ``reorder``    bool | None      —       ``None`` (on for N ≥ 5000)  sort slots by cell at each list rebuild
                                                                         (memory locality; ``ids`` stay)
-    ``social_exp`` str              —       ``"libm"``                  how ``e^{g/B}`` of the social forces is
+    ``social_exp`` str              —       ``"inline"``                how ``e^{g/B}`` of the social forces is
                                                                         evaluated (``SOCIAL_EXPS``): ``"libm"``
                                                                         (``math.exp``), ``"inline"`` (glibc's
                                                                         algorithm inlined: the same bits as
                                                                         ``math.exp`` on x86-64 glibc with FMA),
                                                                         ``"table"`` (cheaper, relative error
                                                                         ≤ 2.4e-12); see :mod:`.forces`
-    ``far_list``   bool             —       ``False``                   with ``far_every > 1``: near and far pairs
+    ``far_list``   bool             —       ``True``                    with ``far_every > 1``: near and far pairs
                                                                         in lists of their own, split at each list
                                                                         build (same bits, less work per step)
     =============  ===============  ======  ==========================  ===========================================
@@ -143,14 +155,14 @@ class Numerics:
     integrator: str = DEFAULT_INTEGRATOR
     dt: float = DEFAULT_DT
     skin: float = DEFAULT_SKIN
-    far_every: int = 1
-    far_gap: float = 0.3
+    far_every: int | None = None
+    far_gap: float = DEFAULT_FAR_GAP
     wall_lookup: str = "cells"
     parallel: bool = False
     threads: int | None = None
     reorder: bool | None = None
-    social_exp: str = "libm"
-    far_list: bool = False
+    social_exp: str = "inline"
+    far_list: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.integrator, str):
@@ -159,7 +171,8 @@ class Numerics:
         put("integrator", INTEGRATORS[integrator_code(self.integrator)])  # the alias "verlet" -> canonical
         put("dt", real_in("dt", self.dt, 0.0, 0.05))
         put("skin", real_in("skin", self.skin, 0.0, 2.0, low_open=False))
-        put("far_every", _count("far_every", self.far_every, 1, 64))
+        if self.far_every is not None:
+            put("far_every", _count("far_every", self.far_every, 1, 64))
         put("far_gap", real_in("far_gap", self.far_gap, 0.1, 1e3))
         if not isinstance(self.wall_lookup, str) or self.wall_lookup not in WALL_LOOKUPS:
             raise ValueError(f"wall_lookup must be one of {WALL_LOOKUPS}, got {self.wall_lookup!r}")
@@ -174,6 +187,11 @@ class Numerics:
         if not isinstance(self.social_exp, str) or self.social_exp not in SOCIAL_EXPS:
             raise ValueError(f"social_exp must be one of {SOCIAL_EXPS}, got {self.social_exp!r}")
         put("far_list", _flag("far_list", self.far_list))
+
+    @property
+    def mts(self) -> int:
+        """``far_every`` as a run uses it: the given value, else ``DEFAULT_FAR_EVERY[integrator]``."""
+        return DEFAULT_FAR_EVERY[self.integrator] if self.far_every is None else self.far_every
 
     @classmethod
     def paper(cls, **overrides: Any) -> "Numerics":
@@ -226,7 +244,7 @@ def resolve_numerics(numerics: Numerics | Mapping[str, Any] | None, legacy: Mapp
     if legacy:
         given = Numerics(**legacy)  # validates and normalises the legacy values
         for k in legacy:
-            a, b = getattr(base, k), getattr(given, k)
+            a, b = (base.mts, given.mts) if k == "far_every" else (getattr(base, k), getattr(given, k))
             if a != b:
                 raise ValueError(f"{where}(): {k}={legacy[k]!r} conflicts with numerics.{k}={a!r}; "
                                  f"give {k} in one place")

@@ -24,7 +24,7 @@ from .layouts import LAYOUT_KINDS, make_layout
 from .measure import BLOCK_KINDS, blocking_cluster, overlaps, site_arrays
 from .neighbours import Grid, build_cells, make_grid, wall_cells
 from .verlet_list import list_capacity
-from .numerics import (ACCURATE_FAST, DEFAULT_DT, DEFAULT_INTEGRATOR, DEFAULT_SKIN, NUMERICS_FIELDS, PAPER_DT,
+from .numerics import (ACCURATE_FAST, DEFAULT_DT, DEFAULT_FAR_GAP, DEFAULT_INTEGRATOR, DEFAULT_SKIN, NUMERICS_FIELDS, PAPER_DT,
                        SOCIAL_EXPS, WALL_LOOKUPS, Numerics, resolve_numerics)
 from .paper_families import BARE_ROOM
 from .params import SFMParams
@@ -311,7 +311,8 @@ class Simulation:
         removal_distance: an evacuated agent is removed this far past the exit line [m];
             default the agent interaction range ``2R + social_cutoff``.
         numerics: the numerical choices (:class:`~evacgym.sfm.numerics.Numerics`, or a dict of its
-            fields); default ``Numerics()`` (``split`` at ``dt = 1e-3`` s).
+            fields); default ``Numerics()`` (``split`` at ``dt = 1e-3`` s, ``far_every`` 4 with a
+            far list, the exponential inlined).
         **numerics_options: the historical keywords, each a field of :class:`Numerics` (units,
             ranges and defaults there): ``dt`` [s], ``integrator``, ``skin`` [m], ``far_every``,
             ``far_gap`` [m], ``wall_lookup``, ``parallel``, ``threads``, ``reorder``, ``social_exp``,
@@ -320,7 +321,8 @@ class Simulation:
             unknown name a ``TypeError``.
 
     With ``integrator="split"`` ``forces`` holds only the conservative force. ``far_gap`` must be at
-    most ``params.social_cutoff`` when ``far_every > 1`` (unused, and clipped to it, otherwise).
+    most ``params.social_cutoff`` when ``far_every > 1`` (unused, and clipped to it, otherwise; the
+    default 0.3 m is clipped too).
     The resolved choices are attributes: ``numerics``, and ``dt``, ``integrator``, ``skin``,
     ``far_every``, ``far_gap``, ``wall_lookup``, ``parallel``, ``threads``, ``reorder``, ``social_exp``,
     ``far_list`` (``reorder`` resolved for this ``N``, ``far_gap`` as used).
@@ -417,17 +419,17 @@ class Simulation:
         self.skin = num.skin
         self.reorder = bool(n >= 5000) if num.reorder is None else num.reorder
         self.wall_lookup = num.wall_lookup
-        self.far_every = num.far_every
+        self.far_every = num.mts
         far_gap = num.far_gap
-        if self.far_every == 1 and far_gap > p.social_cutoff:
-            far_gap = p.social_cutoff  # unused without multiple time stepping: the default 0.3 m must not
-            # refuse a social cutoff below it (runs that passed before are unchanged)
+        if far_gap > p.social_cutoff and (self.far_every == 1 or far_gap == DEFAULT_FAR_GAP):
+            far_gap = p.social_cutoff  # unused without multiple time stepping, and the default 0.3 m must
+            # not refuse a social cutoff below it (runs that passed before are unchanged)
         if far_gap > p.social_cutoff:  # the one numerics check that needs the parameters
             raise ValueError(f"far_gap must be in (0.1, social_cutoff = {p.social_cutoff:g}] m with far_every > 1, "
                              f"got {far_gap!r}")
         self.far_gap = far_gap
         self.social_exp = num.social_exp
-        self.far_list = num.far_list
+        self.far_list = bool(num.far_list and self.far_every > 1)
         self.n_agents = n
         self.initial_positions = pos.copy()
         self.initial_velocities = vel.copy()

@@ -119,12 +119,15 @@ VALIDATED: tuple[ValidatedSetting, ...] = (
     ValidatedSetting("velocity_verlet", 5e-4, 1.0, 1, **_STUDY,
                      note="accurate in all three layouts, 30 seeds (docs/accuracy.json)"),
     ValidatedSetting("split", 1e-3, 1.0, 1, **_STUDY,
-                     note="accurate in all three layouts, 30 seeds (docs/accuracy.json); the engine default"),
+                     note="accurate in all three layouts, 30 seeds (docs/accuracy.json); the engine default "
+                          "up to engine 0.2.x"),
     ValidatedSetting("split", 1e-3, 1.0, 2, **_STUDY,
                      note="far_every=2 (far_gap 0.3 m): accurate in all three layouts, 30 seeds (docs/accuracy.json)"),
     ValidatedSetting("split", 1e-3, 1.0, 4, **_STUDY,
                      note="far_every=4 (far_gap 0.3 m): accurate in all three layouts, 30 seeds (docs/accuracy.json); "
-                          "the fastest accurate setting, 1.24x the default's time to solution"),
+                          "with far_list and social_exp='inline' the engine default since engine 0.3.0: the same "
+                          "verdicts as far_every=1 against velocity Verlet 1e-4 on 400 paired seeds, and equivalent "
+                          "to far_every=1 head to head in all three layouts (docs/accuracy_equiv_400.json)"),
 )
 
 #: Version of the meaning of a run's ``validation`` label: 1 (before the domain check): ``"ok"`` =

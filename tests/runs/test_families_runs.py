@@ -1,10 +1,12 @@
 """Scene families in the runs layer: sweeps name axes by schema parameter, the store keys a scene by
-family and canonical parameters and keeps blocking probabilities per site kind, and what today's
-main wrote (a sweep store and a compare JSON, committed as fixtures from commit 0e2b29c) opens,
-migrates in place and is reproduced row for row."""
+family and canonical parameters and keeps blocking probabilities per site kind; a sweep store that
+main wrote at commit 0e2b29c (engine 0.2.0, before scene families) opens, migrates in place and is
+reproduced row for row with engine 0.2.0's numerics, and a compare JSON of engine 0.3.0 is
+reproduced."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import sqlite3
@@ -12,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from evacgym import ENGINE_VERSION
 from evacgym.cli import main
 from evacgym.runs.store import DETERMINISTIC_COLUMNS, ResultStore
 from evacgym.runs.sweep import Grid, SweepSpec, Task, run_sweep
@@ -21,8 +24,11 @@ from pillar_family import PILLAR
 
 DATA = Path(__file__).parents[1] / "data"
 OLD_STORE = DATA / "store_main_0e2b29c.sqlite"
-OLD_COMPARE = DATA / "compare_main_0e2b29c.json"
-#: The command that wrote both fixtures on commit 0e2b29c (store: the sweep; JSON: compare).
+#: Written by engine 0.3.0 (package 0.4.0) with ``evacgym compare --out OUT`` and ``OLD_CMP`` plus
+#: ``--reading none --door-reading none`` (the path replaced by ``OUT``). The fixture written by main at
+#: 0e2b29c (engine 0.2.0) is in git history; engine 0.3.0 changed the split integrator's default.
+OLD_COMPARE = DATA / "compare_engine_0_3.json"
+#: The commands that wrote the fixtures (store: the sweep, on commit 0e2b29c; JSON: compare).
 OLD_SWEEP = ["--layout", "none,one-door,two-door", "--d", "3,4", "--w", "5,8", "--n", "20", "--seeds", "2",
              "--time-limit", "30", "--dt", "5e-4", "--workers", "0", "--no-progress"]
 OLD_CMP = ["--part", "design", "--layout", "one-door", "--n-agents", "20", "--dt", "5e-4", "--time-limit", "30",
@@ -67,7 +73,9 @@ def test_task_keys_of_the_paper_families_are_unchanged():
         keys = {r[0] for r in con.execute("SELECT key FROM runs")}
     spec = SweepSpec([Grid(layouts=["none", "one-door", "two-door"], d=[3.0, 4.0], w=[5.0, 8.0], n_agents=[20],
                            seeds=[0, 1], dt=[5e-4], time_limit=30.0)])
-    assert {t.key for t in spec.tasks()} == keys
+    # the fixture's rows are engine 0.2.0's; today's tasks say today's engine version (never mixed)
+    assert {t.engine_version for t in spec.tasks()} == {ENGINE_VERSION} != {"0.2.0"}
+    assert {dataclasses.replace(t, engine_version="0.2.0").key for t in spec.tasks()} == keys
 
 
 def test_a_store_from_main_migrates_in_place_and_is_reproduced_row_for_row(tmp_path, capsys):
@@ -81,18 +89,23 @@ def test_a_store_from_main_migrates_in_place_and_is_reproduced_row_for_row(tmp_p
     assert len(migrated) == 18
     for r in migrated.values():
         assert json.loads(r["p_block"]) == json.loads(r["summary"])["p_block"] and r["design"] is None
-    # the same sweep on today's code: nothing to run in the old store, and a fresh store equals it
-    assert main(["sweep", *OLD_SWEEP, "--store", str(old)]) == 0
-    assert "18 already in the store" in capsys.readouterr().out
+    # the same sweep on today's engine (0.3.0) is refused by the old store: versions are never mixed
+    assert main(["sweep", *OLD_SWEEP, "--store", str(old)]) == 2
+    assert "engine_version" in capsys.readouterr().err
+    # engine 0.2.0's default numerics, given as options, reproduce its rows number for number
     new = tmp_path / "new.sqlite"
-    assert main(["sweep", *OLD_SWEEP, "--store", str(new)]) == 0
+    old_numerics = ["--option", "far_every=1", "--option", "far_list=false", "--option", "social_exp=libm"]
+    assert main(["sweep", *OLD_SWEEP, *old_numerics, "--store", str(new)]) == 0
     with ResultStore(new, readonly=True) as st:
-        fresh = {r["key"]: r for r in st.rows()}
-    assert fresh.keys() == migrated.keys()
-    # the engine's source hash changes with any edit; the numbers must not. The validation label
-    # changed meaning (scheme 2: N = 20 is outside the validated domain): old rows keep their label.
-    skip = {"engine_source", "validated", "validation", "validation_scheme", "summary"}
-    label = ("validated", "validation")
+        fresh = {(r["layout"], r["d"], r["w"], r["seed"]): r for r in st.rows()}
+    migrated = {(r["layout"], r["d"], r["w"], r["seed"]): r for r in migrated.values()}
+    assert fresh.keys() == migrated.keys() and {r["engine_version"] for r in fresh.values()} == {ENGINE_VERSION}
+    # the key, the version and the options differ by construction, the engine's source hash with any
+    # edit; the numbers must not. The validation label changed meaning (scheme 2: N = 20 is outside
+    # the validated domain): old rows keep their label.
+    skip = {"key", "engine_version", "options", "engine_source", "validated", "validation", "validation_scheme",
+            "summary"}
+    label = ("validated", "validation", "options")
     for k, r in fresh.items():
         assert {c: r[c] for c in DETERMINISTIC_COLUMNS if c not in skip} == \
                {c: migrated[k][c] for c in DETERMINISTIC_COLUMNS if c not in skip}, k
@@ -111,14 +124,12 @@ def _strip(x):
 
 
 def test_a_compare_json_from_main_is_reproduced(tmp_path):
-    # The fixture ran the engine's options; since 0.3.0 compare defaults to the paper's reading on the
-    # paper's layouts, so the same command with --reading none writes the same JSON, plus the two
-    # reading settings in its config record.
+    # The fixture ran the engine's options (package 0.3.0 made the paper's reading compare's default on
+    # the paper's layouts: --reading none keeps them).
     out = tmp_path / "cmp"
     assert main(["compare", "--out", str(out), *OLD_CMP, "--reading", "none", "--door-reading", "none"]) == 0
     new = json.loads((out / "compare.json").read_text())
     old = json.loads(OLD_COMPARE.read_text())
-    args = new["config"]["args"]
-    assert (args.pop("reading"), args.pop("door_reading")) == ("none", "none")
+    assert (new["config"]["args"]["reading"], new["config"]["args"]["door_reading"]) == ("none", "none")
     assert "reading" not in new["design"]["one-door"]["problem"]
     assert _strip(new) == _strip(old)

@@ -100,7 +100,8 @@ def test_one_split_step_matches_numpy(rng):
     dt = 2e-3
     # an artificial, heavily overlapping state: the overlap guard is widened to two radii
     p = P.replace(max_overlap=2 * P.radius)
-    sim = Simulation(layout, p, positions=x, velocities=v, dt=dt, integrator="split")
+    # far_every=1: this checks one whole split step (multiple time stepping has tests of its own)
+    sim = Simulation(layout, p, positions=x, velocities=v, dt=dt, integrator="split", far_every=1)
     f0, contacts, W = conservative(layout, x, P)
     assert len(contacts) > 10 and (W[:, 0, 0] + W[:, 1, 1] > 0).sum() > 0  # contacts with agents and walls
     np.testing.assert_allclose(np.column_stack([sim.fx[:40], sim.fy[:40]]), f0, rtol=1e-9, atol=1e-6)

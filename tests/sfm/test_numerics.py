@@ -41,10 +41,31 @@ def same(a, b) -> None:
 def test_defaults_are_the_engines_validated_default_and_paper_is_the_papers():
     n = Numerics()
     assert (n.integrator, n.dt) == ("split", 1e-3) == (DEFAULT_INTEGRATOR, DEFAULT_DT)
-    assert is_validated(n.integrator, n.dt, 1.0, n.far_every)
+    assert is_validated(n.integrator, n.dt, 1.0, n.mts)
     p = Numerics.paper()
     assert (p.integrator, p.dt) == ("velocity_verlet", PAPER_DT) and PAPER_DT == 1e-4
     assert p.replace(integrator="split", dt=DEFAULT_DT) == n
+
+
+def test_far_every_not_given_is_the_integrators_validated_choice():
+    """Engine 0.3.0: the split integrator's far social forces every 4 steps from a far list, the
+    exponential inlined; velocity Verlet (the paper's, the study's reference) without multiple time
+    stepping; a given far_every is kept whatever the integrator, and replace() keeps 'not given'."""
+    assert (Numerics().far_every, Numerics().mts) == (None, 4)
+    assert (Numerics().far_list, Numerics().social_exp) == (True, "inline")
+    assert Numerics.paper().mts == 1 and Numerics(integrator="velocity_verlet", dt=5e-4).mts == 1
+    assert Numerics(far_every=1).mts == 1 and Numerics(integrator="velocity_verlet", far_every=2).mts == 2
+    assert Numerics(integrator="velocity_verlet").replace(integrator="split").mts == 4
+    layout = SCENE.build_layout()
+    assert Simulation(layout, n_agents=5).far_every == 4
+    assert Simulation(layout, n_agents=5, integrator="velocity_verlet", dt=5e-4).far_every == 1
+    # the paper's setting and velocity Verlet at 5e-4 stay validated (no multiple time stepping)
+    for num in (Numerics(), Numerics.paper(), Numerics(integrator="velocity_verlet", dt=5e-4)):
+        assert is_validated(num.integrator, num.dt, 1.0, num.mts), num
+    # a far_every the numerics leave open agrees with the value it resolves to
+    assert resolve_numerics(Numerics(), {"far_every": 4}, "simulate") == Numerics()
+    with pytest.raises(ValueError, match="far_every=1 conflicts"):
+        resolve_numerics(Numerics(), {"far_every": 1}, "simulate")
 
 
 def test_a_simulation_without_numerics_runs_at_numerics_defaults():
@@ -52,7 +73,9 @@ def test_a_simulation_without_numerics_runs_at_numerics_defaults():
     n = Numerics()
     assert sim.numerics == n
     for f in NUMERICS_FIELDS:
-        if f != "reorder":  # resolved for N (None: on from 5000 agents)
+        if f == "far_every":  # resolved for the integrator (None: DEFAULT_FAR_EVERY)
+            assert sim.far_every == n.mts == 4
+        elif f != "reorder":  # resolved for N (None: on from 5000 agents)
             assert getattr(sim, f) == getattr(n, f), f
     assert sim.reorder is False and n.reorder is None
 
@@ -81,14 +104,17 @@ def test_each_bad_value_is_a_one_line_error_naming_the_field(field, bad):
     assert repr(bad) in msg or str(bad) in msg, msg
 
 
-def test_far_gap_above_the_social_cutoff_is_refused_only_with_multiple_time_stepping():
+def test_far_gap_above_the_social_cutoff_is_refused_only_when_given_with_multiple_time_stepping():
     from evacgym.sfm import SFMParams
 
     layout = SCENE.build_layout()
     p = SFMParams.paper(social_cutoff=0.25)
-    assert Simulation(layout, p, n_agents=5).far_gap == 0.25  # far_every = 1: unused, clipped
-    with pytest.raises(ValueError, match=r"^far_gap must be in \(0\.1, social_cutoff = 0\.25\]"):
-        Simulation(layout, p, n_agents=5, numerics=Numerics(far_every=2))
+    assert Simulation(layout, p, n_agents=5, far_every=1).far_gap == 0.25  # unused, clipped
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a cutoff of 0.25 m is outside the validated table
+        assert Simulation(layout, p, n_agents=5).far_gap == 0.25  # the default 0.3 m, clipped to the cutoff
+        with pytest.raises(ValueError, match=r"^far_gap must be in \(0\.1, social_cutoff = 0\.25\]"):
+            Simulation(layout, p, n_agents=5, numerics=Numerics(far_every=2, far_gap=0.28))
 
 
 # ------------------------------------------------------------------- legacy keywords, bit for bit
@@ -114,11 +140,16 @@ def test_legacy_keywords_and_numerics_give_the_same_result_bit_for_bit(legacy):
     assert a.steps > 0
 
 
-def test_results_record_the_same_options_as_before():
-    r = simulate(SCENE, **FAST, numerics=Numerics(far_every=2))
-    assert set(r.options) == {"routing", "integrator", "skin", "social_cutoff", "validation", "far_every", "far_gap"}
+def test_results_record_the_options_they_ran_with():
+    base = {"routing", "integrator", "skin", "social_cutoff", "validation"}
+    r = simulate(SCENE, **FAST, numerics=Numerics(far_every=2, far_list=False, social_exp="libm"))
+    assert set(r.options) == base | {"far_every", "far_gap"}
     assert (r.options["integrator"], r.options["skin"], r.options["far_every"]) == ("split", 0.2, 2)
-    assert set(simulate(SCENE, **FAST).options) == {"routing", "integrator", "skin", "social_cutoff", "validation"}
+    # engine 0.2.x's default records what it did then; 0.3.0's default says its multiple time stepping
+    assert set(simulate(SCENE, **FAST, far_every=1, social_exp="libm").options) == base
+    d = simulate(SCENE, **FAST).options
+    assert set(d) == base | {"far_every", "far_gap", "social_exp", "far_list"}
+    assert (d["far_every"], d["far_gap"], d["social_exp"], d["far_list"]) == (4, 0.3, "inline", True)
 
 
 def test_simulate_many_and_batch_take_numerics_bit_for_bit():

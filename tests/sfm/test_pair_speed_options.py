@@ -1,7 +1,8 @@
 """Less work per pair (issue 23): ``Numerics.social_exp`` (how ``e^{g/B}`` is evaluated) and
 ``Numerics.far_list`` (near and far pairs in lists of their own with ``far_every > 1``), each
-against ``math.exp`` / the brute-force forces / the path it replaces; the defaults keep the engine's
-bits (the fixture itself is ``test_engine_bitwise.py``)."""
+against ``math.exp`` / the brute-force forces / the path it replaces (the fixtures of each engine
+version's defaults are ``test_engine_bitwise.py``). ``_run``'s baseline is engine 0.2.x's default
+(``math.exp``, no multiple time stepping, one list); each test names what it changes."""
 
 from __future__ import annotations
 
@@ -92,9 +93,13 @@ def test_forces_of_each_exponential_match_the_brute_force_reference(how, rng):
         np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-6)
 
 
+#: The baseline of ``_run``: engine 0.2.x's default numerics (0.3.0 made far_every 4, far_list and inline the default).
+BASE = {"far_every": 1, "far_list": False, "social_exp": "libm"}
+
+
 def _run(seed: int = 7, steps: int = 1200, **numerics) -> tuple[np.ndarray, Simulation]:
     lay = make_layout("one-door", 4, 6)
-    sim = Simulation(lay, P.replace(v_d=6.0), seed=seed, n_agents=150, numerics=Numerics(**numerics))
+    sim = Simulation(lay, P.replace(v_d=6.0), seed=seed, n_agents=150, numerics=Numerics(**{**BASE, **numerics}))
     sim.step(steps)
     a = sim.active()
     order = np.argsort(a["id"])
@@ -175,9 +180,9 @@ def test_same_seed_same_bits_other_seed_other_result(numerics):
     assert a.shape != c.shape or not np.array_equal(a, c, equal_nan=True)
 
 
-def test_defaults_are_unchanged_and_bad_values_are_one_line_errors():
+def test_defaults_and_bad_values_are_one_line_errors():
     num = Numerics()
-    assert num.social_exp == "libm" and num.far_list is False
+    assert num.social_exp == "inline" and num.far_list is True and num.mts == 4  # engine 0.3.0
     with pytest.raises(ValueError, match=r"^social_exp must be one of \('libm', 'inline', 'table'\), got 'fast'$"):
         Numerics(social_exp="fast")
     with pytest.raises(ValueError, match=r"^far_list must be True or False, got 'yes'$"):
@@ -193,8 +198,10 @@ def test_results_record_the_pair_options_they_ran_with():
     from evacgym.sfm import Numerics, Scenario, simulate
 
     sc = Scenario(layout="one-door", d=4, w=6, n_agents=20)
-    plain = simulate(sc, seed=0, time_limit=1.0).options
-    assert "social_exp" not in plain and "far_list" not in plain
+    plain = simulate(sc, seed=0, time_limit=1.0, far_every=1, social_exp="libm").options
+    assert "social_exp" not in plain and "far_list" not in plain and "far_every" not in plain
+    default = simulate(sc, seed=0, time_limit=1.0).options
+    assert (default["social_exp"], default["far_list"], default["far_every"]) == ("inline", True, 4)
     opts = simulate(sc, seed=0, time_limit=1.0,
                     numerics=Numerics(far_every=4, far_list=True, social_exp="table")).options
     assert opts["social_exp"] == "table" and opts["far_list"] is True and opts["far_every"] == 4

@@ -15,7 +15,8 @@ def test_bench_pair_options_tiny(tmp_path):
     assert rc == 0
     po = json.loads(out.read_text())["pair_options"]
     labels = [lab for lab, _, _ in PAIR_OPTIONS]
-    assert labels[0] == "default" and len(set(labels)) == len(labels)
+    assert labels[0] == "engine 0.2 default" and len(set(labels)) == len(labels)
+    assert dict((lab, kw) for lab, kw, _ in PAIR_OPTIONS)["far_every=4 far_list inline (default)"] == {}
     assert [r["label"] for r in po["sizes"][0]["rows"]] == labels
     assert [r["label"] for r in po["evacuation"]] == labels
     for r in po["sizes"][0]["rows"]:

@@ -272,16 +272,17 @@ def bench_skips(args) -> list[dict]:
 # ------------------------------------------------------------------------------ pair options
 #: The pair-speed settings ``--pair-options`` times (issue 23): label, ``Numerics`` fields, social
 #: cutoff [m] (``None``: the paper's 1 m; a parameter of the force law, not a numerical choice).
+_OLD = {"far_every": 1, "far_list": False, "social_exp": "libm"}  # engine 0.2.x's default numerics
 PAIR_OPTIONS: tuple[tuple[str, dict, float | None], ...] = (
-    ("default", {}, None),
-    ("social_exp=inline", {"social_exp": "inline"}, None),
-    ("social_exp=table", {"social_exp": "table"}, None),
-    ("far_every=4", {"far_every": 4}, None),
-    ("far_every=4 far_list", {"far_every": 4, "far_list": True}, None),
-    ("far_every=4 far_list inline", {"far_every": 4, "far_list": True, "social_exp": "inline"}, None),
-    ("cutoff 0.6 m", {}, 0.6),
-    ("cutoff 0.6 m inline", {"social_exp": "inline"}, 0.6),
-    ("cutoff 0.6 m far_every=4 far_list inline", {"far_every": 4, "far_list": True, "social_exp": "inline"}, 0.6),
+    ("engine 0.2 default", _OLD, None),  # the baseline of every ratio (first), as in the stored runs
+    ("social_exp=inline", {**_OLD, "social_exp": "inline"}, None),
+    ("social_exp=table", {**_OLD, "social_exp": "table"}, None),
+    ("far_every=4", {**_OLD, "far_every": 4}, None),
+    ("far_every=4 far_list", {**_OLD, "far_every": 4, "far_list": True}, None),
+    ("far_every=4 far_list inline (default)", {}, None),  # the default since engine 0.3.0
+    ("cutoff 0.6 m", _OLD, 0.6),
+    ("cutoff 0.6 m inline", {**_OLD, "social_exp": "inline"}, 0.6),
+    ("cutoff 0.6 m far_every=4 far_list inline", {}, 0.6),
 )
 
 
