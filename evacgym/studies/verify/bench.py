@@ -70,7 +70,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="skip the headline (one whole evacuation at the default and at the paper's setting)")
     p.add_argument("--tts-n", type=bounded_int(2, 100000), default=200,
                    help="agents of the time-to-solution run (default 200, the paper's)")
-    p.add_argument("--tts-seed", type=bounded_int(0, 2**31 - 1), default=0, help="seed of the time-to-solution run")
+    p.add_argument("--tts-seed", type=bounded_int(0, 2**31 - 1), default=0,
+                   help="first seed of the time-to-solution runs")
+    p.add_argument("--tts-seeds", type=bounded_int(1, 1000), default=1,
+                   help="seeds of the time-to-solution runs (default 1); each setting's time is its mean over them")
     p.add_argument("--peers", action="store_true", help="also time JuPedSim and PySocialForce if installed")
     p.add_argument("--pair-options", action="store_true",
                    help="time the pair-speed options (issue 23: social_exp, far_list, social cutoff) back to back at "
@@ -169,32 +172,59 @@ def bench_size(args, n: int, threads: int, state=None) -> dict:
 
 
 # ------------------------------------------------------------------------------ time to solution
-def time_to_solution(n: int = 200, seed: int = 0, vd: float = 6.0) -> dict:
+#: The settings of the time-to-solution headline: name -> Numerics fields. ``engine_0_2`` is engine
+#: 0.2.x's default (before the split integrator's far social forces every 4 steps).
+TTS_SETTINGS: dict[str, dict] = {
+    "default": {},
+    "engine_0_2": {"far_every": 1, "far_list": False, "social_exp": "libm"},
+    "paper": {"integrator": "velocity_verlet", "dt": 1e-4},
+}
+
+
+def time_to_solution(n: int = 200, seed: int = 0, vd: float = 6.0, seeds: int = 1) -> dict:
     """Wall time [s] of one evacuation of the paper's 1-door scene (d = 4, w = 6) to 90 % with the
-    paper's measurements, at the engine default and at the paper's setting (VV, dt = 1e-4), in
-    this process (both kernels loaded first by a 0.5 s run, so neither pays the JIT load)."""
+    paper's measurements, at each of :data:`TTS_SETTINGS` (the engine default, engine 0.2's default,
+    the paper's setting: VV, dt = 1e-4), on ``seeds`` seeds from ``seed``, the settings interleaved
+    seed by seed in this process (each kernel loaded first by a 0.5 s run, so none pays the JIT load).
+    A setting's ``wall_s`` is its mean over the seeds (the runs differ: a different trajectory, not
+    only a faster one); ``speedup`` = paper / default, ``speedup_vs_engine_0_2`` = engine_0_2 / default."""
     import warnings
 
-    from ...sfm import DEFAULT_DT, DEFAULT_INTEGRATOR, MEASUREMENTS, PAPER_DT, Scenario, simulate
+    from ...sfm import MEASUREMENTS, Numerics, Scenario, simulate
     from ...sfm.validation import AccuracyWarning
 
-    settings = {"default": (DEFAULT_INTEGRATOR, DEFAULT_DT), "paper": ("velocity_verlet", PAPER_DT)}
     one = _families()[1]
     scene = Scenario(layout=one, d=4.0, w=6.0, v_d=vd, n_agents=n)
-    out: dict = {"scene": f"{one} d=4 w=6", "n": n, "v_d": vd, "seed": seed, "measure": list(MEASUREMENTS),
-                 "load_avg": os.getloadavg()}
+    seed_list = list(range(seed, seed + seeds))
+    out: dict = {"scene": f"{one} d=4 w=6", "n": n, "v_d": vd, "seed": seed, "seeds": seed_list,
+                 "measure": list(MEASUREMENTS), "load_avg": os.getloadavg()}
+    runs: dict[str, list] = {name: [] for name in TTS_SETTINGS}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", AccuracyWarning)
-        for integ, dt in settings.values():  # load the compiled kernels
-            simulate(scene, seed=seed, dt=dt, integrator=integ, time_limit=0.5)
-        for name, (integ, dt) in settings.items():
-            t = time.perf_counter()
-            r = simulate(scene, seed=seed, dt=dt, integrator=integ, measure=MEASUREMENTS)
-            wall = time.perf_counter() - t
-            out[name] = {"integrator": integ, "dt": dt, "wall_s": wall, "loop_wall_s": r.wall_time_s,
-                         "agent_steps": r.agent_steps, "ns_per_agent_step": 1e9 * r.wall_time_s / max(r.agent_steps, 1),
-                         "finished": r.finished, "flow": r.flow, "validated": r.validated, "max_step_m": r.max_step_m}
-    out["speedup"] = out["paper"]["wall_s"] / out["default"]["wall_s"] if out["default"]["wall_s"] else math.nan
+        for kw in TTS_SETTINGS.values():  # load the compiled kernels
+            simulate(scene, seed=seed, numerics=Numerics(**kw), time_limit=0.5)
+        for s in seed_list:
+            for name, kw in TTS_SETTINGS.items():
+                t = time.perf_counter()
+                r = simulate(scene, seed=s, numerics=Numerics(**kw), measure=MEASUREMENTS)
+                runs[name].append((time.perf_counter() - t, r))
+    for name, kw in TTS_SETTINGS.items():
+        num = Numerics(**kw)
+        walls = [w for w, _ in runs[name]]
+        res = [r for _, r in runs[name]]
+        steps = sum(r.agent_steps for r in res)
+        out[name] = {"integrator": num.integrator, "dt": num.dt, "far_every": num.mts,
+                     "wall_s": float(np.mean(walls)), "wall_s_per_seed": walls,
+                     "loop_wall_s": float(np.mean([r.wall_time_s for r in res])),
+                     "agent_steps": int(round(steps / len(res))),
+                     "ns_per_agent_step": 1e9 * sum(r.wall_time_s for r in res) / max(steps, 1),
+                     "finished": all(r.finished for r in res),
+                     "flow": float(np.mean([r.flow for r in res])) if all(r.flow is not None for r in res) else None,
+                     "flow_per_seed": [r.flow for r in res], "validated": all(r.validated for r in res),
+                     "max_step_m": max(r.max_step_m for r in res)}
+    d = out["default"]["wall_s"]
+    out["speedup"] = out["paper"]["wall_s"] / d if d else math.nan
+    out["speedup_vs_engine_0_2"] = out["engine_0_2"]["wall_s"] / d if d else math.nan
     out["load_avg_end"] = os.getloadavg()
     return out
 
@@ -460,7 +490,7 @@ class Config:
     Verlet ``skin`` [m], ``vd`` [m/s], agent friction ``kappa_t`` [kg/(m s)] (``None``: the
     paper's / the engine's), timed ``steps`` per repeat (``None``: ~2e6/N), ``repeat`` windows,
     ``warmup`` [s] of simulated time, the skip items (``skips``, at ``skip_dt`` [s]), the headline
-    (``time_to_solution`` with ``tts_n`` agents, seed ``tts_seed``), ``peers``, the pair-speed
+    (``time_to_solution`` with ``tts_n`` agents, ``tts_seeds`` seeds from ``tts_seed``), ``peers``, the pair-speed
     options (``pair_options``, :func:`bench_pair_options`) and the JSON ``out``."""
 
     sizes: tuple[int, ...] = (200, 1000, 5000, 20000)
@@ -479,6 +509,7 @@ class Config:
     time_to_solution: bool = True
     tts_n: int = 200
     tts_seed: int = 0
+    tts_seeds: int = 1
     peers: bool = False
     pair_options: bool = False
     out: Path = Path("results/bench.json")
@@ -516,6 +547,7 @@ class Config:
             check_step(self.skip_dt or self.dt, "--skip-dt" if self.skip_dt else "--dt (with --skips)")
         integer("--tts-n", self.tts_n, 2, 100000)
         integer("--tts-seed", self.tts_seed, 0, 2**31 - 1)
+        integer("--tts-seeds", self.tts_seeds, 1, 1000)
         maxt = numba.config.NUMBA_NUM_THREADS
         if self.threads is not None:
             object.__setattr__(self, "threads", tuple(self.threads))
@@ -542,7 +574,8 @@ class Config:
                    integrator=args.integrator, dt=args.dt, cutoff=args.cutoff, skin=args.skin, vd=args.vd,
                    kappa_t=args.kappa_t, steps=args.steps, repeat=args.repeat, warmup=args.warmup,
                    skips=bool(args.skips), skip_dt=args.skip_dt, time_to_solution=bool(args.time_to_solution),
-                   tts_n=args.tts_n, tts_seed=args.tts_seed, peers=bool(args.peers),
+                   tts_n=args.tts_n, tts_seed=args.tts_seed, tts_seeds=getattr(args, "tts_seeds", 1),
+                   peers=bool(args.peers),
                    pair_options=bool(getattr(args, "pair_options", False)), out=Path(args.out))
 
 
@@ -569,16 +602,17 @@ def run_study(config: Config, executor: Any = None, *, checkpoint: Callable[[dic
     threads = config.thread_counts
     out: dict = {"machine": os.uname().nodename, "cpus": os.cpu_count(), "load_avg_start": os.getloadavg()}
     if config.time_to_solution:
-        tts = time_to_solution(config.tts_n, config.tts_seed, config.vd)
+        tts = time_to_solution(config.tts_n, config.tts_seed, config.vd, config.tts_seeds)
         out["time_to_solution"] = tts
-        d, p = tts["default"], tts["paper"]
         log(f"time to solution: one N = {tts['n']} evacuation ({tts['scene']}, v_d = {config.vd:g}, to 90 %, with "
-            f"the paper's measurements), load average {tts['load_avg'][0]:.2f}:")
-        for name, r in (("default", d), ("paper", p)):
-            log(f"  {name:<8}{r['integrator']} dt = {r['dt']:g}: {r['wall_s']:.3f} s ({r['agent_steps'] / 1e6:.2f} M "
-                f"agent-steps, {r['ns_per_agent_step']:.0f} ns each, J = {r['flow'] or float('nan'):.2f} p/s, "
-                f"validated {r['validated']})")
-        log(f"  ratio paper / default: {tts['speedup']:.2f}x\n")
+            f"the paper's measurements), mean of {len(tts['seeds'])} seed(s), load average {tts['load_avg'][0]:.2f}:")
+        for name in TTS_SETTINGS:
+            r = tts[name]
+            log(f"  {name:<11}{r['integrator']} dt = {r['dt']:g} far_every {r['far_every']}: {r['wall_s']:.3f} s "
+                f"({r['agent_steps'] / 1e6:.2f} M agent-steps, {r['ns_per_agent_step']:.0f} ns each, "
+                f"J = {r['flow'] or float('nan'):.2f} p/s, validated {r['validated']})")
+        log(f"  ratio paper / default: {tts['speedup']:.2f}x; engine 0.2 default / default: "
+            f"{tts['speedup_vs_engine_0_2']:.2f}x; load average at the end {tts['load_avg_end'][0]:.2f}\n")
         checkpoint(out)
     out.update({"setting": {"integrator": config.integrator, "dt": config.dt,
                             "cutoff": _params(config).social_cutoff, "skin": config.skin, "vd": config.vd},
