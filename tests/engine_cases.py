@@ -2,7 +2,8 @@
 
 ``tests/data/engine_0_2.npz`` was written by engine 0.2.x (commit 576b833) with its defaults;
 ``tests/data/engine_0_3.npz`` by engine 0.3.0 with its defaults (the split integrator's far social
-forces every 4 steps), with ``python tests/engine_cases.py 0_3``. ``test_engine_bitwise.py`` reruns
+forces every 4 steps), with ``python tests/engine_cases.py 0_3``; each version's defaults are given
+as keywords (:data:`VERSIONS`), so a later default change leaves both fixtures meaning what they did. ``test_engine_bitwise.py`` reruns
 the cases on the current engine, each version's with that version's defaults (:data:`VERSIONS`),
 and compares bit for bit. Only the public API of 0.2.x is used here (constructor, ``step``,
 ``set_desire``, ``set_walls``, ``set_door``, ``active``, ``t_evac``) plus the numerics keywords.
@@ -22,7 +23,9 @@ VARIANTS = ("plain", "sorted-removal0", "controlled")
 N_AGENTS = 120
 SIM_TIME = 1.6  # s
 #: Each fixture's engine version -> the numerics keywords that give that version's defaults today.
-VERSIONS = {"0_2": {"far_every": 1, "far_list": False, "social_exp": "libm"}, "0_3": {}}
+VERSIONS = {"0_2": {"far_list": False, "social_exp": "libm"}, "0_3": {"far_list": True, "social_exp": "inline"}}
+#: ... and each version's ``far_every`` per integrator.
+FAR_EVERY = {"0_2": {"split": 1, "velocity_verlet": 1}, "0_3": {"split": 4, "velocity_verlet": 1}}
 
 
 def case_names() -> list[str]:
@@ -34,7 +37,7 @@ def run_case(name: str, parallel: bool, version: str = "0_3") -> dict[str, np.nd
     kind, d, w = LAYOUTS[lay]
     layout = make_layout(kind, d, w)
     dt = INTEGRATORS[integ]
-    kw = dict(VERSIONS[version])
+    kw = dict(VERSIONS[version], far_every=FAR_EVERY[version][integ])
     if var == "sorted-removal0":
         kw.update(reorder=True, removal_distance=0.0)
     sim = Simulation(layout, SFMParams.paper(v_d=6.0), seed=7, n_agents=N_AGENTS, dt=dt, integrator=integ,
@@ -66,7 +69,7 @@ def run_measured(lay: str, version: str = "0_3") -> dict[str, np.ndarray]:
     from evacgym.sfm import Scenario
 
     r = simulate(Scenario(layout=kind, d=d, w=w, v_d=6.0, n_agents=60), seed=3, time_limit=4.0,
-                 evac_fraction=0.5, **VERSIONS[version])
+                 evac_fraction=0.5, **VERSIONS[version], far_every=FAR_EVERY[version]["split"])
     pb = [r.p_block[k] for k in sorted(r.p_block)]
     return {"t_evac": r.t_evac, "inner_density": r.inner_density, "overlap": r.overlap,
             "p_block": np.array(pb), "counts": np.array([r.steps, r.agent_steps, r.evacuated], dtype=np.int64)}

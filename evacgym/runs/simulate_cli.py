@@ -43,7 +43,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"integrator (default {DEFAULT_INTEGRATOR}, validated against the paper's velocity_verlet)")
     p.add_argument("--far-every", type=int_arg(1, 64), default=None,
                    help="evaluate the far social forces every K steps (default: the integrator's validated choice, "
-                        "4 for split and 1 for velocity_verlet; 1 gives engine 0.2's runs)")
+                        "4 for split and 1 for velocity_verlet; 1: engine 0.2's scheme)")
     p.add_argument("--time-limit", type=real_arg(0, 1e5, low_open=True, unit="s"), default=300.0, help="simulated time limit [s] (default 300)")
     p.add_argument("--routing", choices=ROUTING_RULES, default="nearest", help="desired-direction rule")
     p.add_argument("--kappa-w", type=real_arg(0, 1e12), default=None, help="wall friction [kg/(m s)] (default kappa_t)")

@@ -27,8 +27,9 @@ interaction; ``Settings.coulomb_mu >= 0`` caps the sliding friction at ``μ |f_n
 mode 0, only).
 
 How ``e^{g/B}`` of the social forces is evaluated is a numerical choice (``Numerics.social_exp``,
-``Settings.social_exp``): ``math.exp`` by default, or :func:`exp_inline` (glibc's algorithm inlined,
-the same bits on x86-64 glibc with FMA) or :func:`exp_table` (cheaper, relative error ≤ 2.4e-12).
+``Settings.social_exp``): :func:`exp_inline` (the default since engine 0.3.0: glibc's algorithm
+inlined, the same bits as ``math.exp`` on x86-64 glibc with FMA), ``math.exp`` (engine 0.2's), or
+:func:`exp_table` (cheaper, relative error ≤ 2.4e-12).
 
 The engine's loops (:mod:`.integrate`) call :func:`pair_kernel` (one agent pair) and
 :func:`wall_pass` (the walls near one agent), which compose the terms; tests call the same

@@ -69,7 +69,7 @@ DEFAULT_SKIN = 0.2
 #: (400 paired seeds, docs/performance.md, "Fifth round"), 1.6× faster — and 1 for velocity Verlet,
 #: whose validated steps were studied without multiple time stepping. Engine 0.2.x: 1 for both.
 DEFAULT_FAR_EVERY = {"split": 4, "velocity_verlet": 1}
-#: Default ``far_gap`` [m]; lowered to the social cutoff of a run whose cutoff is smaller.
+#: ``far_gap`` when not given [m]; lowered to the social cutoff of a run whose cutoff is smaller.
 DEFAULT_FAR_GAP = 0.3
 #: How walls are found for the wall forces (``Numerics(wall_lookup=...)``).
 WALL_LOOKUPS = ("cells", "all")
@@ -121,12 +121,11 @@ class Numerics:
                                             1 for velocity Verlet       the far part of the social forces is
                                             (``DEFAULT_FAR_EVERY``)     evaluated every ``far_every`` steps
                                                                         (:attr:`mts` is the value a run uses)
-    ``far_gap``    float            m       ``0.3``                     ``(0.1, 1000]``, and at most the run's
-                                                                        ``social_cutoff`` when ``far_every > 1``
-                                                                        (the default is lowered to a smaller
-                                                                        cutoff): surface gap beyond which a
-                                                                        pair's social force is all far (smooth
-                                                                        switch over the 0.1 m below it)
+    ``far_gap``    float | None     m       ``None``: 0.3               ``(0.1, 1000]``, and at most the run's
+                                            (``DEFAULT_FAR_GAP``), or   ``social_cutoff`` when given with
+                                            a smaller social cutoff     ``far_every > 1``: surface gap beyond
+                                                                        which a pair's social force is all far
+                                                                        (smooth switch over the 0.1 m below it)
     ``wall_lookup`` str             —       ``"cells"``                 ``"cells"`` (walls listed per 0.5 m cell) or
                                                                         ``"all"`` (every wall; same forces, for
                                                                         benchmarking the lookup)
@@ -156,7 +155,7 @@ class Numerics:
     dt: float = DEFAULT_DT
     skin: float = DEFAULT_SKIN
     far_every: int | None = None
-    far_gap: float = DEFAULT_FAR_GAP
+    far_gap: float | None = None
     wall_lookup: str = "cells"
     parallel: bool = False
     threads: int | None = None
@@ -173,7 +172,8 @@ class Numerics:
         put("skin", real_in("skin", self.skin, 0.0, 2.0, low_open=False))
         if self.far_every is not None:
             put("far_every", _count("far_every", self.far_every, 1, 64))
-        put("far_gap", real_in("far_gap", self.far_gap, 0.1, 1e3))
+        if self.far_gap is not None:
+            put("far_gap", real_in("far_gap", self.far_gap, 0.1, 1e3))
         if not isinstance(self.wall_lookup, str) or self.wall_lookup not in WALL_LOOKUPS:
             raise ValueError(f"wall_lookup must be one of {WALL_LOOKUPS}, got {self.wall_lookup!r}")
         put("parallel", _flag("parallel", self.parallel))
@@ -244,6 +244,8 @@ def resolve_numerics(numerics: Numerics | Mapping[str, Any] | None, legacy: Mapp
     if legacy:
         given = Numerics(**legacy)  # validates and normalises the legacy values
         for k in legacy:
+            if k in ("far_every", "far_gap") and legacy[k] is None:
+                continue  # "not given": the numerics' own (resolved for its integrator / cutoff)
             a, b = (base.mts, given.mts) if k == "far_every" else (getattr(base, k), getattr(given, k))
             if a != b:
                 raise ValueError(f"{where}(): {k}={legacy[k]!r} conflicts with numerics.{k}={a!r}; "

@@ -321,8 +321,8 @@ class Simulation:
             unknown name a ``TypeError``.
 
     With ``integrator="split"`` ``forces`` holds only the conservative force. ``far_gap`` must be at
-    most ``params.social_cutoff`` when ``far_every > 1`` (unused, and clipped to it, otherwise; the
-    default 0.3 m is clipped too).
+    most ``params.social_cutoff`` when given with ``far_every > 1`` (unused, and clipped to it,
+    otherwise; the default 0.3 m is clipped too).
     The resolved choices are attributes: ``numerics``, and ``dt``, ``integrator``, ``skin``,
     ``far_every``, ``far_gap``, ``wall_lookup``, ``parallel``, ``threads``, ``reorder``, ``social_exp``,
     ``far_list`` (``reorder`` resolved for this ``N``, ``far_gap`` as used).
@@ -420,8 +420,8 @@ class Simulation:
         self.reorder = bool(n >= 5000) if num.reorder is None else num.reorder
         self.wall_lookup = num.wall_lookup
         self.far_every = num.mts
-        far_gap = num.far_gap
-        if far_gap > p.social_cutoff and (self.far_every == 1 or far_gap == DEFAULT_FAR_GAP):
+        far_gap = DEFAULT_FAR_GAP if num.far_gap is None else num.far_gap
+        if far_gap > p.social_cutoff and (self.far_every == 1 or num.far_gap is None):
             far_gap = p.social_cutoff  # unused without multiple time stepping, and the default 0.3 m must
             # not refuse a social cutoff below it (runs that passed before are unchanged)
         if far_gap > p.social_cutoff:  # the one numerics check that needs the parameters

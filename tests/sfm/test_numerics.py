@@ -66,6 +66,8 @@ def test_far_every_not_given_is_the_integrators_validated_choice():
     assert resolve_numerics(Numerics(), {"far_every": 4}, "simulate") == Numerics()
     with pytest.raises(ValueError, match="far_every=1 conflicts"):
         resolve_numerics(Numerics(), {"far_every": 1}, "simulate")
+    # None means "not given", whatever the numerics' integrator
+    assert resolve_numerics(Numerics.paper(), {"far_every": None, "far_gap": None}, "simulate") == Numerics.paper()
 
 
 def test_a_simulation_without_numerics_runs_at_numerics_defaults():
@@ -75,6 +77,8 @@ def test_a_simulation_without_numerics_runs_at_numerics_defaults():
     for f in NUMERICS_FIELDS:
         if f == "far_every":  # resolved for the integrator (None: DEFAULT_FAR_EVERY)
             assert sim.far_every == n.mts == 4
+        elif f == "far_gap":  # None: DEFAULT_FAR_GAP (0.3 m) below the 1 m cutoff
+            assert n.far_gap is None and sim.far_gap == 0.3
         elif f != "reorder":  # resolved for N (None: on from 5000 agents)
             assert getattr(sim, f) == getattr(n, f), f
     assert sim.reorder is False and n.reorder is None
@@ -113,8 +117,9 @@ def test_far_gap_above_the_social_cutoff_is_refused_only_when_given_with_multipl
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # a cutoff of 0.25 m is outside the validated table
         assert Simulation(layout, p, n_agents=5).far_gap == 0.25  # the default 0.3 m, clipped to the cutoff
-        with pytest.raises(ValueError, match=r"^far_gap must be in \(0\.1, social_cutoff = 0\.25\]"):
-            Simulation(layout, p, n_agents=5, numerics=Numerics(far_every=2, far_gap=0.28))
+        for given in (0.28, 0.3):  # a far_gap given above the cutoff is refused, 0.3 m too
+            with pytest.raises(ValueError, match=r"^far_gap must be in \(0\.1, social_cutoff = 0\.25\]"):
+                Simulation(layout, p, n_agents=5, numerics=Numerics(far_every=2, far_gap=given))
 
 
 # ------------------------------------------------------------------- legacy keywords, bit for bit

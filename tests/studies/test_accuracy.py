@@ -41,6 +41,11 @@ def test_accuracy_tiny_every_layout(tmp_path, capsys):
     assert "default_is_fastest_accurate" in data
     for r in data["trajectory_study"]["rows"]:
         assert r["failures"] > 0 or r["rms_position_error_m"] >= 0
+    # the engine version is in the record and in the trajectory config a resume compares
+    from evacgym import ENGINE_VERSION
+
+    assert data["engine_version"] == data["trajectory_study"]["config"]["engine_version"] == ENGINE_VERSION
+    assert data["default_numerics"]["far_every"] == 4
     # --resume reuses every run: nothing recomputed, same numbers
     capsys.readouterr()
     rc2, out2, _ = _tiny(tmp_path, "--resume")
@@ -110,3 +115,16 @@ def test_candidates_take_flags_and_words_of_the_numerics():
         check_candidates(parse_candidates("split:1e-3:far_list=maybe"))
     with pytest.raises(ValueError, match="far_every must be an integer"):
         check_candidates(parse_candidates("split:1e-3:far_every=true"))
+
+
+def test_a_candidate_that_restates_the_default_is_the_default_and_runs_once(tmp_path):
+    """Since engine 0.3.0 ``split:1e-3:far_every=4:far_list=true:social_exp=inline`` is the default
+    spelled out: one candidate (the default's key), run once; engine 0.2's default stays its own."""
+    cfg = acc.Config(candidates=parse_candidates(
+        "split:1e-3:far_every=4:far_list=true:social_exp=inline,"
+        "split:1e-3:far_every=1:far_list=false:social_exp=libm,velocity_verlet:5e-4:far_every=1"),
+        out=tmp_path / "a.json")
+    keys = [acc._key(c) for c in cfg.unique_candidates]
+    assert keys == ["split|dt=0.001|cut=1", "split|dt=0.001|cut=1|far_every=1|far_list=0|social_exp=libm",
+                    "velocity_verlet|dt=0.0005|cut=1"]
+    assert acc._key(cfg.default) == keys[0]

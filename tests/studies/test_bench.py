@@ -33,8 +33,11 @@ def test_bench_tiny(tmp_path):
     assert [r["n"] for r in data["sizes"]] == [200, 400]
     for r in data["sizes"]:
         assert r["ns_per_agent_step"] > 0 and r["memory_bytes_per_agent"] > 0
+        # split at 2e-3 runs the far social forces every 4 steps (engine 0.3.0): their pass has its own phase
+        assert r["far_every"] == data["setting"]["far_every"] == 4
         assert set(r["phases_ns"]) == {"neighbour_list", "agent_forces", "walls_routing_desire", "dissipative_step",
-                                       "integration_other"}
+                                       "far_social", "integration_other"}
+        assert r["phases_ns"]["far_social"] > 0
     items = {r["item"] for r in data["skips"]}
     assert any("compacted" in i for i in items) and any("cutoff" in i for i in items)
     assert all(r["speedup"] > 0 for r in data["skips"])

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import pathlib
 import subprocess
 import threading
 import warnings
@@ -16,6 +17,8 @@ import pytest
 from evacgym.cli import main
 from evacgym.studies.calibrate.study import Calibrator, SearchSpace, Target, load_targets
 from evacgym.sfm.readings import READINGS
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 HEADER = "scene,observable,value,uncertainty\n"
 
@@ -312,3 +315,32 @@ def test_dask_runs_equal_local_runs(tmp_path):
                        for x in (tmp_path / p / "runs.jsonl").read_text().splitlines()))
             for p in ("local", "dask")}
     assert rows["local"] == rows["dask"]
+
+
+# --------------------------------------------------------------------------- engine versions
+def test_runs_of_another_engine_version_are_never_reused(tmp_path, monkeypatch):
+    """The run key hashes the engine version (engine 0.2.0's stores, written before it did, keep their
+    keys under 0.2.0 only): a store resumed under another engine simulates every run anew."""
+    import evacgym
+
+    from evacgym.studies.calibrate.study import UNKEYED_ENGINE
+
+    first = json.loads((ROOT / "docs/fidelity/landscape/spec/runs.jsonl").read_text().splitlines()[0])
+    cal = Calibrator([Target("none", "flow", 6.0, 0.5)], READINGS["spec"], SearchSpace(), tmp_path,
+                     runner=_fake(), log=lambda s: None, n_agents=first["n_agents"], time_limit=first["time_limit"])
+    monkeypatch.setattr(evacgym, "ENGINE_VERSION", UNKEYED_ENGINE)
+    assert cal._key(READINGS["spec"], first["scene"], first["seed"]) == first["key"]  # the committed 0.2.0 row
+    old = cal._key(READINGS["spec"], "none", 0)
+    monkeypatch.setattr(evacgym, "ENGINE_VERSION", "0.3.0")
+    assert cal._key(READINGS["spec"], first["scene"], first["seed"]) != first["key"]
+    assert cal._key(READINGS["spec"], "none", 0) != old
+    # a store of 0.2.0 runs, resumed under 0.3.0: its runs are simulated again, and say their version
+    calls: list = []
+    monkeypatch.setattr(evacgym, "ENGINE_VERSION", UNKEYED_ENGINE)
+    _cal(tmp_path, _fake(calls)).runs(READINGS["spec"], [0, 1])
+    monkeypatch.setattr(evacgym, "ENGINE_VERSION", "0.3.0")
+    c = _cal(tmp_path, _fake(calls))
+    c.runs(READINGS["spec"], [0, 1])
+    assert c.simulated == 2 and calls == [2, 2]
+    versions = [json.loads(x)["engine_version"] for x in _lines(tmp_path) if x]
+    assert versions == [UNKEYED_ENGINE] * 2 + ["0.3.0"] * 2

@@ -23,6 +23,8 @@ def test_stress_quick_all_as_expected(tmp_path):
     assert coarse["max_step_m"] > data["max_step_bound_m"]
     for c in data["cases"]:
         assert c["max_step_m"] >= 0 and "validation" in c
+        if "integrator" in c:  # built: the row says the multiple time stepping it ran (split: 4 by default)
+            assert c["far_every"] == (4 if c["integrator"] == "split" else 1) or "far_every" in c["case"]
         if c["outcome"] == "physical":
             assert c["step_check"] and c["max_step_m"] <= data["max_step_bound_m"]
 

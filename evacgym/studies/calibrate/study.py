@@ -455,6 +455,10 @@ def _rkey(options: dict) -> str:
     return json.dumps(options, sort_keys=True, separators=(",", ":"))
 
 
+#: The engine version whose run keys hash no version: the rows of every store written before the version
+#: entered the key were engine 0.2.0's (rows since record ``engine_version``; other versions hash it).
+UNKEYED_ENGINE = "0.2.0"
+
 #: Files and folders a calibration writes in its output folder.
 STORE_NAME, LOCK_NAME, CLAIMS_NAME, READINGS_DIR = "runs.jsonl", ".calibrate.lock", "claims.json", "readings"
 OUTPUT_NAMES = ("calibration.json", "best_reading.json", "calibration.md", "calibration.png", "sensitivity.png",
@@ -674,8 +678,14 @@ class Calibrator:
         return out
 
     def _key(self, reading: Reading, scene: str, seed: int) -> str:
-        # the scene without its settings, and the effective settings: "none@vd=6" with --vd 6 is "none"
-        blob = _rkey({"o": reading.options(), "s": split_scene(scene)[0], "k": int(seed), **self._numerics(scene)})
+        # the scene without its settings, and the effective settings: "none@vd=6" with --vd 6 is "none";
+        # and the engine version, so that a store never mixes two (engine 0.2.0's rows, written before the
+        # version entered the key, hash none: their keys stay valid under 0.2.0 and only there)
+        from ...runs.sweep import engine_version
+
+        version = engine_version()
+        blob = _rkey({"o": reading.options(), "s": split_scene(scene)[0], "k": int(seed), **self._numerics(scene),
+                      **({"engine": version} if version != UNKEYED_ENGINE else {})})
         return hashlib.sha1(blob.encode()).hexdigest()[:20]
 
     def reading_file(self, reading: Reading) -> pathlib.Path:
@@ -748,10 +758,12 @@ class Calibrator:
         here, or (held by another calibration on the same ``out``) waited for."""
         want = {self._key(reading, s, k): (s, int(k)) for s in self.scenes for k in seeds}
 
+        from ...runs.sweep import engine_version
+
         def store(s: str, k: int, row: dict) -> None:
             key = self._key(reading, s, k)
             self._append({"key": key, "scene": s, "seed": int(k), "options": reading.options(),
-                          **self._numerics(s), **row})
+                          **self._numerics(s), "engine_version": engine_version(), **row})
             self._release([key])
 
         waited = False

@@ -421,6 +421,22 @@ def _key(s: dict) -> str:
     return f"{s['integrator']}|dt={s['dt']:g}|cut={s['cutoff']:g}{extra}"
 
 
+def _canonical(s: dict) -> dict:
+    """``s`` without the extras that only restate the engine's default for its integrator and step
+    (``far_every=4``, ``far_list=true``, ``social_exp=inline`` on split since engine 0.3.0), so that
+    two spellings of one setting are one candidate, run once."""
+    from ...sfm.numerics import NUMERICS_FIELDS, Numerics
+
+    extra = dict(s.get("extra") or {})
+    base = Numerics(integrator=s["integrator"], dt=s["dt"])
+    keep = {k: v for k, v in extra.items()
+            if k not in NUMERICS_FIELDS or v != (base.mts if k == "far_every" else getattr(base, k))}
+    out = {k: v for k, v in s.items() if k != "extra"}
+    if keep:
+        out["extra"] = keep
+    return out
+
+
 def _label(s: dict) -> str:
     name = {"velocity_verlet": "VV"}.get(s["integrator"], s["integrator"])
     extra = "".join(f" {k}={v}" for k, v in sorted(s.get("extra", {}).items()))
@@ -853,7 +869,7 @@ class Config:
     @property
     def unique_candidates(self) -> list[dict]:
         """The candidates without the reference and duplicates, the engine default first if missing."""
-        candidates = [dict(c) for c in self.candidates if _key(c) != _key(REFERENCE)]
+        candidates = [_canonical(c) for c in self.candidates if _key(_canonical(c)) != _key(REFERENCE)]
         default = self.default
         if _key(default) not in {_key(c) for c in candidates} and _key(default) != _key(REFERENCE):
             candidates.insert(0, default)
@@ -1107,7 +1123,10 @@ def _bands_text(bands: dict[str, tuple[str, float]]) -> str:
 def _trajectories(config: Config, settings: list[dict], previous: dict, log: Callable[[str], None]) -> dict:
     """(b) The trajectory study: ``{"config": ..., "rows": [...]}`` (reused from ``previous`` when
     its configuration is the same)."""
-    tcfg = {**config.traj_layout, **config.base, "t_start": config.t_start, "horizon": config.horizon}
+    from ...runs.sweep import engine_version
+
+    tcfg = {**config.traj_layout, **config.base, "t_start": config.t_start, "horizon": config.horizon,
+            "engine_version": engine_version()}  # another engine's trajectories are not reused
     tref = {"integrator": "velocity_verlet", "dt": config.traj_ref_dt, "cutoff": REFERENCE["cutoff"]}
     pairs = sorted({(s["integrator"], s["cutoff"]) for s in settings if not s.get("extra")})
     tsettings = [tref] + [{"integrator": i, "dt": dt, "cutoff": c} for i, c in pairs for dt in config.traj_dts
@@ -1150,6 +1169,9 @@ def run_study(config: Config, executor: Any = None, *, checkpoint: Callable[[dic
     writes it to ``--out``);
     ``log(line)`` receives the progress lines and tables (default: printed; ``None``: silent).
     """
+    from ...runs.sweep import engine_version
+    from ...sfm.numerics import Numerics
+
     log = log or (lambda line: None)
     checkpoint = checkpoint or (lambda data: None)
     settings = config.settings
@@ -1160,7 +1182,9 @@ def run_study(config: Config, executor: Any = None, *, checkpoint: Callable[[dic
     out = {"config": {**config.base, "seeds": config.seeds, "max_seeds": config.max_seeds,
                       "first_seed": config.first_seed, "bands": {m: list(b) for m, b in config.bands.items()},
                       "tolerance": config.tolerance, "layouts": [layout_key(lay) for lay in config.layouts]},
-           "reference": REFERENCE, "default": config.default, "candidates": [_key(c) for c in uniq],
+           "engine_version": engine_version(), "reference": REFERENCE, "default": config.default,
+           "default_numerics": {**Numerics().to_dict(), "far_every": Numerics().mts},
+           "candidates": [_key(c) for c in uniq],
            "machine": os.uname().nodename, "cpus": os.cpu_count(), "load_avg_start": os.getloadavg(),
            "criterion": f"equivalence: no failure, and for every metric the whole 95 % CI of the paired difference "
                         f"inside the band ({_bands_text(config.bands)}), in every layout; different: a failure or "

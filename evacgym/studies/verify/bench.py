@@ -162,12 +162,15 @@ def bench_size(args, n: int, threads: int, state=None) -> dict:
     every = max(info.get("rebuild_every_steps", 1.0), 1.0)
     phases = {"neighbour_list": 1e9 * ph["rebuild"] / na / every, "agent_forces": 1e9 * ph["pairs"] / na,
               "walls_routing_desire": 1e9 * ph["agents"] / na, "dissipative_step": 1e9 * ph["dissipate"] / na}
+    if "far" in ph:  # multiple time stepping (the split default since engine 0.3.0): the far pass per step
+        phases["far_social"] = 1e9 * ph["far"] / na
     phases["integration_other"] = max(0.0, ns - sum(phases.values()))
     st = sim.stats()
     return {"n": n, "n_active": sim.n_active, "threads": threads, "ns_per_agent_step": ns, "phases_ns": phases,
             "rebuild_every_steps": every, "pairs_per_agent": st["pairs"] / na,
             "contacts_per_agent": st["contacts"] / na if sim.integrator == "split" else None,
             "memory_bytes_per_agent": sim.memory_bytes / n, "integrator": sim.integrator, "dt": sim.dt,
+            "far_every": sim.far_every,
             "cutoff": sim.params.social_cutoff, "skin": sim.skin, "reorder": sim.reorder, "steps": steps}
 
 
@@ -614,13 +617,17 @@ def run_study(config: Config, executor: Any = None, *, checkpoint: Callable[[dic
         log(f"  ratio paper / default: {tts['speedup']:.2f}x; engine 0.2 default / default: "
             f"{tts['speedup_vs_engine_0_2']:.2f}x; load average at the end {tts['load_avg_end'][0]:.2f}\n")
         checkpoint(out)
-    out.update({"setting": {"integrator": config.integrator, "dt": config.dt,
+    from ...sfm.numerics import Numerics
+
+    far_every = Numerics(integrator=config.integrator, dt=config.dt).mts
+    out.update({"setting": {"integrator": config.integrator, "dt": config.dt, "far_every": far_every,
                             "cutoff": _params(config).social_cutoff, "skin": config.skin, "vd": config.vd},
                 "sizes": []})
-    log(f"evacgym bench: {config.integrator}, dt = {config.dt:g} s, cutoff {_params(config).social_cutoff:g} m, "
+    log(f"evacgym bench: {config.integrator}, dt = {config.dt:g} s, far social forces every {far_every} step(s), "
+        f"cutoff {_params(config).social_cutoff:g} m, "
         f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs (minimum of {config.repeat} repeats)")
     log(f"{'N':>6}{'thr':>4}{'active':>7}{'ns/ag-st':>10}{'nlist':>7}{'pairs':>7}{'walls':>7}{'diss':>6}"
-        f"{'integ':>7}{'pairs/ag':>9}{'B/agent':>9}{'x1thr':>7}")
+        f"{'far':>6}{'integ':>7}{'pairs/ag':>9}{'B/agent':>9}{'x1thr':>7}")
     for n in config.sizes:
         layout = _layout(n)
         state = warm_state(layout, _params(config), n, config.warmup)
@@ -634,7 +641,7 @@ def run_study(config: Config, executor: Any = None, *, checkpoint: Callable[[dic
             ph = r["phases_ns"]
             log(f"{n:>6}{t:>4}{r['n_active']:>7}{r['ns_per_agent_step']:>10.1f}{ph['neighbour_list']:>7.1f}"
                 f"{ph['agent_forces']:>7.1f}{ph['walls_routing_desire']:>7.1f}{ph['dissipative_step']:>6.1f}"
-                f"{ph['integration_other']:>7.1f}{r['pairs_per_agent']:>9.1f}{r['memory_bytes_per_agent']:>9.0f}"
+                f"{ph.get('far_social', 0.0):>6.1f}{ph['integration_other']:>7.1f}{r['pairs_per_agent']:>9.1f}{r['memory_bytes_per_agent']:>9.0f}"
                 f"{(r['speedup_vs_1_thread'] or 0):>7.2f}")
             checkpoint(out)
     for r in out["sizes"]:

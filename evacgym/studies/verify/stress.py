@@ -205,7 +205,7 @@ def _run_case(name: str, expect: str, build, duration: float) -> dict:
         row.update(outcome="error", kind="ValueError", detail=str(exc)[:200], wall_s=time.perf_counter() - t0)
         row["pass"] = "error" in EXPECT[expect]
         return row
-    row.update(integrator=sim.integrator, dt=sim.dt, n=sim.n_agents)
+    row.update(integrator=sim.integrator, dt=sim.dt, far_every=sim.far_every, n=sim.n_agents)
     chunk = max(1, int(round(0.1 / sim.dt)))
     total = int(round(duration / sim.dt))
     ok, detail = True, ""
