@@ -16,10 +16,14 @@ The study::
 domains (another reading, family, N or v_d) enter the table only through that study, now under its
 equivalence criterion (the whole CI inside ±3 % of the reference, ±0.1 p/m² for ρ).
 
-A run whose setting is in the table but which lies outside every domain of that setting (e.g.
-under ``exit-slip``, where docs/fidelity.md measures +4.6 % J at the default without a
-vestibule, or at N = 50) says ``validation: "extrapolated"`` and ``validated = False``
-(:func:`check_run`, :func:`domain_reasons`).
+A second study ran under the paper tasks' reading ``exit-slip`` (:data:`EXIT_SLIP_STUDY_COMMAND`,
+120 paired seeds): it validated split 1e-3 without multiple time stepping in the two vestibule
+layouts and velocity Verlet 5e-4 without a vestibule; the engine default (``far_every=4``) stayed
+undecided there, so it is not in the table for that reading.
+
+A run whose setting is in the table but which lies outside every domain of that setting (e.g. the
+default under ``exit-slip``, or at N = 50) says ``validation: "extrapolated"`` and
+``validated = False`` (:func:`check_run`, :func:`domain_reasons`).
 
 A run outside the table still runs, but :func:`warn_unvalidated` warns once per process and
 setting with :class:`AccuracyWarning`, and its :class:`~evacgym.sfm.EvacuationResult` says
@@ -42,6 +46,7 @@ from typing import NamedTuple
 from .paper_families import PAPER_FAMILIES
 
 __all__ = ["AccuracyWarning", "ValidatedSetting", "VALIDATED", "MAX_STEP_FRACTION", "STUDY_COMMAND",
+           "EXIT_SLIP_STUDY_COMMAND",
            "STUDY_READING", "STUDY_FAMILIES", "STUDY_N", "STUDY_VD", "VALIDATION_SCHEME", "is_validated",
            "validated_rows", "domain_reasons", "domain_text", "max_step_bound", "check_run", "family_of", "run_reading",
            "warn_unvalidated"]
@@ -129,6 +134,27 @@ VALIDATED: tuple[ValidatedSetting, ...] = (
                           "verdicts as far_every=1 against velocity Verlet 1e-4 on 400 paired seeds, and equivalent "
                           "to far_every=1 head to head in all three layouts (docs/accuracy_equiv_400.json)"),
 )
+
+#: The study that validated settings under the paper tasks' reading ``exit-slip`` (docs/performance.md,
+#: "Sixth round"): 120 paired seeds (300–419) per layout, N = 200, v_d = 6, the equivalence criterion.
+EXIT_SLIP_STUDY_COMMAND = (
+    "evacgym accuracy --reading exit-slip --seeds 30 --max-seeds 120 --first-seed 300 --traj-seeds 0 --workers 2 "
+    "--candidates split:1e-3,split:1e-3:far_every=1:far_list=false:social_exp=libm,velocity_verlet:5e-4 "
+    "--bands flow=3%,mean_inner_density=0.1,mean_overlap=3%,p_block_exit=0.03 --out docs/accuracy_exit_slip_120.json")
+_EXIT_SLIP = dict(reading="exit-slip", n_range=STUDY_N, vd_range=STUDY_VD)
+
+VALIDATED += (
+    ValidatedSetting("velocity_verlet", 1e-4, 1.0, 1, families=STUDY_FAMILIES, **_EXIT_SLIP,
+                     note="the paper's setting (the reference of the exit-slip study)"),
+    ValidatedSetting("split", 1e-3, 1.0, 1, families=("one-door", "two-door"), **_EXIT_SLIP,
+                     note="far_every=1: equivalent in both vestibule layouts, 120 seeds (docs/accuracy_exit_slip_120.json); "
+                          "undecided without a vestibule (J +2.2 %, CI to +3.9 %)"),
+    ValidatedSetting("velocity_verlet", 5e-4, 1.0, 1, families=("none",), **_EXIT_SLIP,
+                     note="equivalent without a vestibule, 60 seeds (docs/accuracy_exit_slip_120.json); undecided in "
+                          "the vestibule layouts at 120"),
+)
+# Not in the table: the engine default (split 1e-3, far_every=4) under exit-slip, undecided in all three
+# layouts at 120 seeds (each CI just outside one band; head to head against far_every=1 no difference shown).
 
 #: Version of the meaning of a run's ``validation`` label: 1 (before the domain check): ``"ok"`` =
 #: setting in the table and step check passed, whatever the reading, family, N and v_d; 2: ``"ok"``

@@ -17,10 +17,33 @@ from evacgym.studies.verify.accuracy import equivalence, summarise_ensemble
 
 
 # --------------------------------------------------------------------------- the domain
-def test_domain_of_the_table_is_what_the_study_ran():
+def test_domain_of_the_table_is_what_the_studies_ran():
+    """Two studies: ``spec`` in the three layouts; ``exit-slip`` (120 seeds), each setting only in the
+    layouts where it was shown equivalent; N = 200 and v_d = 6 only."""
     for row in val.VALIDATED:
-        assert (row.reading, row.families, row.n_range, row.vd_range) == \
-               ("spec", ("none", "one-door", "two-door"), (200, 200), (6.0, 6.0))
+        assert (row.n_range, row.vd_range) == ((200, 200), (6.0, 6.0))
+        if row.reading == "spec":
+            assert row.families == ("none", "one-door", "two-door")
+        else:
+            assert row.reading == "exit-slip" and set(row.families) <= {"none", "one-door", "two-door"}
+    slip = {(r.integrator, r.dt, r.mts): r.families for r in val.VALIDATED if r.reading == "exit-slip"}
+    assert slip == {("velocity_verlet", 1e-4, 1): ("none", "one-door", "two-door"),
+                    ("split", 1e-3, 1): ("one-door", "two-door"), ("velocity_verlet", 5e-4, 1): ("none",)}
+
+
+def test_under_exit_slip_the_default_is_extrapolated_and_far_every_1_is_validated_in_a_vestibule():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", val.AccuracyWarning)
+        kw = dict(seed=0, time_limit=0.5, reading="exit-slip")
+        one = Scenario(layout="one-door", d=4, w=6, n_agents=200)
+        default = simulate(one, **kw)
+        far1 = simulate(one, far_every=1, **kw)
+        bare_far1 = simulate(Scenario(layout="none", n_agents=200), far_every=1, **kw)
+        bare_vv = simulate(Scenario(layout="none", n_agents=200), integrator="velocity_verlet", dt=5e-4, **kw)
+    assert default.summary()["validation"] == "extrapolated" and not default.validated
+    assert far1.validated and far1.summary()["validation"] == "ok"
+    assert bare_far1.summary()["validation"] == "extrapolated"  # split is undecided without a vestibule
+    assert bare_vv.validated and bare_vv.summary()["validation"] == "ok"
 
 
 @pytest.mark.parametrize("reading, family, n, vd, what", [
