@@ -43,7 +43,7 @@ import math
 import warnings
 from typing import NamedTuple
 
-from .paper_families import PAPER_FAMILIES
+from .paper_families import BARE_ROOM, ONE_DOOR, PAPER_FAMILIES, TWO_DOOR
 
 __all__ = ["AccuracyWarning", "ValidatedSetting", "VALIDATED", "MAX_STEP_FRACTION", "STUDY_COMMAND",
            "EXIT_SLIP_STUDY_COMMAND",
@@ -146,10 +146,10 @@ _EXIT_SLIP = dict(reading="exit-slip", n_range=STUDY_N, vd_range=STUDY_VD)
 VALIDATED += (
     ValidatedSetting("velocity_verlet", 1e-4, 1.0, 1, families=STUDY_FAMILIES, **_EXIT_SLIP,
                      note="the paper's setting (the reference of the exit-slip study)"),
-    ValidatedSetting("split", 1e-3, 1.0, 1, families=("one-door", "two-door"), **_EXIT_SLIP,
+    ValidatedSetting("split", 1e-3, 1.0, 1, families=(ONE_DOOR.name, TWO_DOOR.name), **_EXIT_SLIP,
                      note="far_every=1: equivalent in both vestibule layouts, 120 seeds (docs/accuracy_exit_slip_120.json); "
                           "undecided without a vestibule (J +2.2 %, CI to +3.9 %)"),
-    ValidatedSetting("velocity_verlet", 5e-4, 1.0, 1, families=("none",), **_EXIT_SLIP,
+    ValidatedSetting("velocity_verlet", 5e-4, 1.0, 1, families=(BARE_ROOM.name,), **_EXIT_SLIP,
                      note="equivalent without a vestibule, 60 seeds (docs/accuracy_exit_slip_120.json); undecided in "
                           "the vestibule layouts at 120"),
 )
