@@ -110,6 +110,8 @@ class _RidgeSurrogate:
         self.cv: list[dict] = []
         self.n_train = 0
         self.train_rmse: float | None = None
+        self.cov: np.ndarray | None = None  # (G^T G + P)^-1 of the final fit (standardised features)
+        self.noise: float | None = None  # the chosen fit's cross-validated MSE: the variance of one prediction
 
     def _z(self, X_context, X_design) -> np.ndarray:  # pragma: no cover - each subclass has its own
         raise NotImplementedError
@@ -174,6 +176,12 @@ class _RidgeSurrogate:
         self.exponents = poly_exponents(self.n_inputs, self.degree)
         F = _features(z, self.exponents)
         self.coef, self.mu, self.sd = self._solve(F, y, self.alpha)
+        G = (F - self.mu) / self.sd
+        G[:, 0] = 1.0
+        P = self.alpha * np.eye(G.shape[1])
+        P[0, 0] = 0.0
+        self.cov = np.linalg.pinv(G.T @ G + P)
+        self.noise = float(best[0])
         self.n_train = n
         self.train_rmse = float(np.sqrt(np.mean((self._apply(F, self.coef, self.mu, self.sd) - y) ** 2)))
         return self
@@ -188,6 +196,16 @@ class _RidgeSurrogate:
             raise RuntimeError(f"{type(self).__name__}: fit() first")
         F = _features(self._z(X_context, X_design), self.exponents)
         return self._apply(F, self.coef, self.mu, self.sd)
+
+    def predict_sd(self, X_context, X_design) -> np.ndarray:
+        """The standard deviation of the fitted mean at (context, design) rows, in ``y``'s units: the
+        ridge posterior ``sqrt(s² gᵀ (GᵀG + P)⁻¹ g)`` with ``s²`` the fit's cross-validated MSE. It
+        grows away from the training rows (the model's own uncertainty, not the run-to-run noise)."""
+        if not self.fitted or self.cov is None or self.noise is None:
+            raise RuntimeError(f"{type(self).__name__}: fit() first (a policy loaded from version 1 has no covariance)")
+        G = (_features(self._z(X_context, X_design), self.exponents) - self.mu) / self.sd
+        G[:, 0] = 1.0
+        return np.sqrt(np.maximum(self.noise * np.einsum("ij,jk,ik->i", G, self.cov, G), 0.0))
 
 
 class SurrogatePolicy(_RidgeSurrogate):
@@ -298,12 +316,15 @@ class ContextualSurrogate(_RidgeSurrogate):
         n_candidates: random designs ``act`` scores before refining (>= 16).
         refine: how many of the best candidates are refined; ``refine_steps`` halvings of the
             coordinate step (from 1/4 of the box) each.
+        pessimism: ``act`` maximises ``predict − pessimism · predict_sd`` (``>= 0``; 0: the model's
+            mean). A positive value keeps the design where the model was trained instead of where it
+            extrapolates (a lower confidence bound).
     """
 
     def __init__(self, context_box: Mapping[str, Sequence[float]], design_box: Mapping[str, Sequence[float]], *,
                  degrees: Sequence[int] = (1, 2), alphas: Sequence[float] = (1e-2, 1e-1, 1.0, 10.0, 100.0),
                  folds: int = 5, seed: int = 0, n_candidates: int = 4096, refine: int = 4,
-                 refine_steps: int = 8) -> None:
+                 refine_steps: int = 8, pessimism: float = 0.0) -> None:
         self.context_box = _box("context_box", context_box)
         self.design_box = _box("design_box", design_box)
         clash = set(self.context_box) & set(self.design_box)
@@ -316,6 +337,10 @@ class ContextualSurrogate(_RidgeSurrogate):
             raise ValueError(f"refine must be in [1, n_candidates] and refine_steps in [0, 30], got "
                              f"{refine!r}, {refine_steps!r}")
         self.n_candidates, self.refine, self.refine_steps = int(n_candidates), int(refine), int(refine_steps)
+        if isinstance(pessimism, bool) or not isinstance(pessimism, (int, float)) or not (
+                math.isfinite(pessimism) and 0 <= pessimism <= 10):
+            raise ValueError(f"pessimism must be a number in [0, 10], got {pessimism!r}")
+        self.pessimism = float(pessimism)
         self._cand: np.ndarray | None = None
 
     @property
@@ -363,14 +388,16 @@ class ContextualSurrogate(_RidgeSurrogate):
                 raise ValueError(f"context {name}={val:g} is outside the training range [{lo:g}, {hi:g}]")
         lo = np.array([b[0] for b in self.design_box.values()])
         hi = np.array([b[1] for b in self.design_box.values()])
+        score = self.predict if self.pessimism == 0 else (
+            lambda cc, xx: self.predict(cc, xx) - self.pessimism * self.predict_sd(cc, xx))
         cand = self.candidates()
-        pred = self.predict([c], cand)
+        pred = score([c], cand)
         starts = cand[np.argsort(-pred, kind="stable")[:self.refine]]
         best_x, best_y = None, -np.inf
         P = len(lo)
         for x in starts:
             x = x.copy()
-            fx = float(self.predict([c], x[None, :])[0])
+            fx = float(score([c], x[None, :])[0])
             step = 0.25 * (hi - lo)
             for _ in range(self.refine_steps):
                 moved = True
@@ -380,7 +407,7 @@ class ContextualSurrogate(_RidgeSurrogate):
                     nb[np.arange(P), np.arange(P)] += step
                     nb[P + np.arange(P), np.arange(P)] -= step
                     nb = np.clip(nb, lo, hi)
-                    pv = self.predict([c], nb)
+                    pv = score([c], nb)
                     j = int(np.argmax(pv))
                     if pv[j] > fx + 1e-12:
                         x, fx, moved = nb[j], float(pv[j]), True
@@ -391,7 +418,9 @@ class ContextualSurrogate(_RidgeSurrogate):
 
     def to_dict(self) -> dict:
         """Everything needed to act again (JSON-ready)."""
-        return {"kind": "ContextualSurrogate", "version": 1,
+        keep_cov = self.pessimism > 0 and self.cov is not None  # only a pessimistic act needs it
+        return {"kind": "ContextualSurrogate", "version": 2, "pessimism": self.pessimism,
+                "cov": self.cov.tolist() if keep_cov else None, "noise": self.noise,
                 "context_box": {k: list(v) for k, v in self.context_box.items()},
                 "design_box": {k: list(v) for k, v in self.design_box.items()}, "degrees": list(self.degrees),
                 "alphas": list(self.alphas), "folds": self.folds, "seed": self.seed,
@@ -408,8 +437,10 @@ class ContextualSurrogate(_RidgeSurrogate):
             raise ValueError(f"not a ContextualSurrogate dict (kind={data.get('kind')!r})")
         p = cls(data["context_box"], data["design_box"], degrees=data["degrees"], alphas=data["alphas"],
                 folds=data["folds"], seed=data["seed"], n_candidates=data["n_candidates"], refine=data["refine"],
-                refine_steps=data["refine_steps"])
+                refine_steps=data["refine_steps"], pessimism=float(data.get("pessimism", 0.0)))
         p.degree, p.alpha = data["degree"], data["alpha"]
+        p.cov = None if data.get("cov") is None else np.asarray(data["cov"], dtype=float)
+        p.noise = data.get("noise")
         p.exponents = [tuple(int(x) for x in e) for e in data["exponents"]]
         for name in ("coef", "mu", "sd"):
             v = data.get(name)

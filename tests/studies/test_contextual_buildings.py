@@ -18,7 +18,7 @@ from evacgym.studies.contextual.config import Config  # noqa: E402
 
 TINY = dict(layout="building", workers=0, no_progress=True, contexts="n_agents=20:30,width_total=8:10",
             train_contexts=4, test_contexts=2, budget=8, reeval_seeds=2, time_limit=20.0, dt=0.01, seed_pool=4,
-            bootstrap=200, methods="surrogate,default,cma,random")
+            bootstrap=200, methods="surrogate,surrogate-lcb,default,cma,random")
 
 
 def test_the_surrogate_finds_the_context_dependent_optimum_and_round_trips():
@@ -36,6 +36,30 @@ def test_the_surrogate_finds_the_context_dependent_optimum_and_round_trips():
         pol.act([1.5, 0.0])
 
 
+def test_the_pessimistic_surrogate_stays_where_it_was_trained():
+    """predict_sd grows away from the training rows; with pessimism the policy trades predicted J for
+    certainty: its design has a higher lower bound and a lower s.d. than the mean-maximiser's, and a
+    round trip keeps its covariance."""
+    rng = np.random.default_rng(3)
+    cb, db = {"a": (0.0, 1.0)}, {f"x{i}": (0.0, 1.0) for i in range(3)}
+    C = rng.random((200, 1))
+    X = 0.5 * rng.random((200, 3))  # trained on the lower half of the design box only
+    y = 0.1 * X.sum(1) - 0.5 * (X[:, 0] - 0.5 * C[:, 0]) ** 2 + 0.05 * rng.standard_normal(200)
+    mean_pol = ContextualSurrogate(cb, db, seed=1).fit(C, X, y)
+    lcb_pol = ContextualSurrogate(cb, db, seed=1, pessimism=1.0).fit(C, X, y)
+    inside, outside = mean_pol.predict_sd([0.5], [[0.25] * 3]), mean_pol.predict_sd([0.5], [[1.0] * 3])
+    assert 0 < inside[0] < outside[0]
+    xm, xl = np.array([mean_pol.act([0.5])]), np.array([lcb_pol.act([0.5])])
+    lcb = lambda x: mean_pol.predict([0.5], x)[0] - mean_pol.predict_sd([0.5], x)[0]  # noqa: E731
+    assert lcb(xl) >= lcb(xm) - 1e-9 and mean_pol.predict_sd([0.5], xl)[0] < mean_pol.predict_sd([0.5], xm)[0]
+    assert mean_pol.predict([0.5], xm)[0] >= mean_pol.predict([0.5], xl)[0] - 1e-9
+    again = ContextualSurrogate.from_dict(json.loads(json.dumps(lcb_pol.to_dict())))
+    assert again.pessimism == 1.0 and again.act([0.3]) == lcb_pol.act([0.3])
+    assert mean_pol.to_dict()["cov"] is None  # the mean policy needs no covariance to act
+    with pytest.raises(ValueError, match=r"pessimism must be a number in \[0, 10\]"):
+        ContextualSurrogate(cb, db, pessimism=-1)
+
+
 def test_tiny_study_disjoint_equal_budgets_no_test_time_sims_and_resume(tmp_path):
     config = Config(out=str(tmp_path / "out"), **TINY)
     store = tmp_path / "runs.sqlite"
@@ -46,6 +70,10 @@ def test_tiny_study_disjoint_equal_budgets_no_test_time_sims_and_resume(tmp_path
     ms = res["methods"]
     assert ms["surrogate"]["train_simulations"] == 8 and ms["surrogate"]["test_simulations"] == 0
     assert ms["surrogate"]["train_simulations_executed"] == 8  # the counter counts runs (and saw none at act)
+    # the pessimistic policy is trained on the same runs (charged the same budget, nothing simulated again)
+    lcb = ms["surrogate-lcb"]
+    assert (lcb["train_simulations"], lcb["train_simulations_executed"], lcb["test_simulations"]) == (8, 0, 0)
+    assert lcb["policy"]["pessimism"] == 1.0 and ms["surrogate"]["policy"]["pessimism"] == 0.0
     for name in ("cma", "random"):
         assert ms[name]["test_simulations"] == 8 == sum(ms[name]["test_simulations_per_context"])
         assert ms[name]["train_simulations"] == 0
@@ -83,7 +111,7 @@ def test_the_command_writes_its_three_files(tmp_path):
     ("contexts", "depth=3:9", "--contexts: ranges['depth'] must be (low, high) with 6 <= low"),
     ("contexts", "floors=1:2", "--contexts must be NAME=LOW:HIGH"),
     ("contexts", "depth=8:x", "--contexts must be NAME=LOW:HIGH"),
-    ("methods", "surrogate,ppo", "--methods must be a comma-separated subset of surrogate,default,cma,tpe,random"),
+    ("methods", "surrogate,ppo", "--methods must be a comma-separated subset of surrogate,surrogate-lcb,default,cma,tpe,random"),
     ("v_d", 0.0, "--v-d must be in (0, 20] m/s"),
 ])
 def test_building_flags_errors_are_one_line_naming_the_flag(field, value, needle):
@@ -93,6 +121,6 @@ def test_building_flags_errors_are_one_line_naming_the_flag(field, value, needle
 
 
 def test_default_methods_mean_all_building_methods_and_ranges_parse():
-    assert Config(layout="building").method_list == ["surrogate", "default", "cma", "tpe", "random"]
+    assert Config(layout="building").method_list == ["surrogate", "surrogate-lcb", "default", "cma", "tpe", "random"]
     assert parse_context_ranges("n_agents=20:30,depth=9") == {"n_agents": (20.0, 30.0), "depth": (9.0, 9.0)}
     assert parse_context_ranges("") == {}

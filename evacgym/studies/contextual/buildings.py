@@ -63,7 +63,10 @@ __all__ = ["BuildingSettings", "building_study", "split_contexts", "training_des
            "SEARCH_METHODS", "parse_context_ranges"]
 
 #: Methods of the building study, in the default order.
-BUILDING_METHODS = ("surrogate", "default", "cma", "tpe", "random")
+BUILDING_METHODS = ("surrogate", "surrogate-lcb", "default", "cma", "tpe", "random")
+#: ``act``'s pessimism of the ``surrogate-lcb`` method: the design maximising mean − 1 posterior s.d. of
+#: log J (fixed before any run; :class:`~evacgym.agents.contextual.ContextualSurrogate`).
+LCB_PESSIMISM = 1.0
 #: The per-instance searchers among them.
 SEARCH_METHODS = ("cma", "tpe", "random")
 
@@ -215,8 +218,8 @@ def building_study(*, executor, store, settings: BuildingSettings, progress: boo
     ctx_rows = lambda cs: [c.vector() for c in cs]  # noqa: E731
     for name in s.methods:
         tm = time.perf_counter()
-        if name == "surrogate":
-            sims.phase("surrogate: training sims")
+        if name in ("surrogate", "surrogate-lcb"):
+            sims.phase(f"{name}: training sims")  # the same training runs for both (cached)
             cs = [train[i % len(train)] for i in range(s.budget)]
             train_evals = {c: DesignEvaluator(problem_of(c), runs=sims) for c in train}
             tasks = [train_evals[c].design_task(full(c, x), sd) for c, x, sd in zip(cs, X_train, train_seeds)]
@@ -224,7 +227,8 @@ def building_study(*, executor, store, settings: BuildingSettings, progress: boo
             rows = sims.run(tasks)
             y = np.log(np.maximum([_effective_flow(r, s.time_limit) for r in rows], 1e-3))
             box = {n: tuple(gen.ranges[n]) for n in CONTEXT_NAMES}
-            pol = ContextualSurrogate(box, {p.name: (p.low, p.high) for p in DESIGN_PARAMS}, seed=s.seed)
+            pol = ContextualSurrogate(box, {p.name: (p.low, p.high) for p in DESIGN_PARAMS}, seed=s.seed,
+                                      pessimism=LCB_PESSIMISM if name == "surrogate-lcb" else 0.0)
             pol.fit(ctx_rows(cs), X_train, y)
             trained = sims.executed - before
             counter = sims.executed

@@ -23,7 +23,7 @@ METHODS = ("surrogate", "ppo", "grid", "cma", "tpe")
 #: ``--layout building``: the building-instance study (:mod:`evacgym.studies.contextual.buildings`).
 BUILDING = "building"
 #: Its methods (``--methods``' default, the vestibule list, means all of these there).
-BUILDING_METHODS = ("surrogate", "default", "cma", "tpe", "random")
+BUILDING_METHODS = ("surrogate", "surrogate-lcb", "default", "cma", "tpe", "random")
 #: The vestibules the contextual env designs, and the generated buildings.
 LAYOUTS = (ONE_DOOR.name, TWO_DOOR.name, BUILDING)
 VD_LIMITS = (1.0, 6.0)   # the env's v_d_bounds
