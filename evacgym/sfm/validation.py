@@ -17,9 +17,9 @@ domains (another reading, family, N or v_d) enter the table only through that st
 equivalence criterion (the whole CI inside ±3 % of the reference, ±0.1 p/m² for ρ).
 
 A second study ran under the paper tasks' reading ``exit-slip`` (:data:`EXIT_SLIP_STUDY_COMMAND`,
-120 paired seeds): it validated split 1e-3 without multiple time stepping in the two vestibule
-layouts and velocity Verlet 5e-4 without a vestibule; the engine default (``far_every=4``) stayed
-undecided there, so it is not in the table for that reading.
+120, then 240 paired seeds): it validated split 1e-3 in the two vestibule layouts (without multiple
+time stepping at 120 seeds, the engine default ``far_every=4`` at 240) and velocity Verlet 5e-4
+without a vestibule. Split without a vestibule stays undecided under that reading.
 
 A run whose setting is in the table but which lies outside every domain of that setting (e.g. the
 default under ``exit-slip``, or at N = 50) says ``validation: "extrapolated"`` and
@@ -136,7 +136,8 @@ VALIDATED: tuple[ValidatedSetting, ...] = (
 )
 
 #: The study that validated settings under the paper tasks' reading ``exit-slip`` (docs/performance.md,
-#: "Sixth round"): 120 paired seeds (300–419) per layout, N = 200, v_d = 6, the equivalence criterion.
+#: "Sixth round"): 120 paired seeds (300–419) per layout, then 240 (its continuation to ``--max-seeds 400``),
+#: N = 200, v_d = 6, the equivalence criterion.
 EXIT_SLIP_STUDY_COMMAND = (
     "evacgym accuracy --reading exit-slip --seeds 30 --max-seeds 120 --first-seed 300 --traj-seeds 0 --workers 2 "
     "--candidates split:1e-3,split:1e-3:far_every=1:far_list=false:social_exp=libm,velocity_verlet:5e-4 "
@@ -149,12 +150,16 @@ VALIDATED += (
     ValidatedSetting("split", 1e-3, 1.0, 1, families=(ONE_DOOR.name, TWO_DOOR.name), **_EXIT_SLIP,
                      note="far_every=1: equivalent in both vestibule layouts, 120 seeds (docs/accuracy_exit_slip_120.json); "
                           "undecided without a vestibule (J +2.2 %, CI to +3.9 %)"),
+    ValidatedSetting("split", 1e-3, 1.0, 4, families=(ONE_DOOR.name, TWO_DOOR.name), **_EXIT_SLIP,
+                     note="the engine default (far_every=4, far_list, inline): equivalent in both vestibule layouts "
+                          "at 240 seeds (the 400-seed study's fourth round; undecided at 120); undecided without a "
+                          "vestibule"),
     ValidatedSetting("velocity_verlet", 5e-4, 1.0, 1, families=(BARE_ROOM.name,), **_EXIT_SLIP,
                      note="equivalent without a vestibule, 60 seeds (docs/accuracy_exit_slip_120.json); undecided in "
                           "the vestibule layouts at 120"),
 )
-# Not in the table: the engine default (split 1e-3, far_every=4) under exit-slip, undecided in all three
-# layouts at 120 seeds (each CI just outside one band; head to head against far_every=1 no difference shown).
+# Not in the table under exit-slip: split 1e-3 (either far_every) without a vestibule (J +2 to +3 %,
+# undecided), velocity Verlet 5e-4 in the vestibule layouts (undecided).
 
 #: Version of the meaning of a run's ``validation`` label: 1 (before the domain check): ``"ok"`` =
 #: setting in the table and step check passed, whatever the reading, family, N and v_d; 2: ``"ok"``

@@ -28,21 +28,25 @@ def test_domain_of_the_table_is_what_the_studies_ran():
             assert row.reading == "exit-slip" and set(row.families) <= {"none", "one-door", "two-door"}
     slip = {(r.integrator, r.dt, r.mts): r.families for r in val.VALIDATED if r.reading == "exit-slip"}
     assert slip == {("velocity_verlet", 1e-4, 1): ("none", "one-door", "two-door"),
-                    ("split", 1e-3, 1): ("one-door", "two-door"), ("velocity_verlet", 5e-4, 1): ("none",)}
+                    ("split", 1e-3, 1): ("one-door", "two-door"), ("split", 1e-3, 4): ("one-door", "two-door"),
+                    ("velocity_verlet", 5e-4, 1): ("none",)}
 
 
-def test_under_exit_slip_the_default_is_extrapolated_and_far_every_1_is_validated_in_a_vestibule():
+def test_under_exit_slip_split_is_validated_in_a_vestibule_and_velocity_verlet_in_the_bare_room():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", val.AccuracyWarning)
         kw = dict(seed=0, time_limit=0.5, reading="exit-slip")
         one = Scenario(layout="one-door", d=4, w=6, n_agents=200)
         default = simulate(one, **kw)
         far1 = simulate(one, far_every=1, **kw)
+        bare = simulate(Scenario(layout="none", n_agents=200), **kw)
         bare_far1 = simulate(Scenario(layout="none", n_agents=200), far_every=1, **kw)
         bare_vv = simulate(Scenario(layout="none", n_agents=200), integrator="velocity_verlet", dt=5e-4, **kw)
-    assert default.summary()["validation"] == "extrapolated" and not default.validated
+        one_vv = simulate(one, integrator="velocity_verlet", dt=5e-4, **kw)
+    assert default.validated and default.summary()["validation"] == "ok"
     assert far1.validated and far1.summary()["validation"] == "ok"
-    assert bare_far1.summary()["validation"] == "extrapolated"  # split is undecided without a vestibule
+    for r in (bare, bare_far1, one_vv):  # split undecided without a vestibule, VV 5e-4 in a vestibule
+        assert r.summary()["validation"] == "extrapolated" and not r.validated
     assert bare_vv.validated and bare_vv.summary()["validation"] == "ok"
 
 
