@@ -17,9 +17,9 @@ domains (another reading, family, N or v_d) enter the table only through that st
 equivalence criterion (the whole CI inside ±3 % of the reference, ±0.1 p/m² for ρ).
 
 A second study ran under the paper tasks' reading ``exit-slip`` (:data:`EXIT_SLIP_STUDY_COMMAND`,
-120, then 240 paired seeds): it validated split 1e-3 in the two vestibule layouts (without multiple
-time stepping at 120 seeds, the engine default ``far_every=4`` at 240) and velocity Verlet 5e-4
-without a vestibule. Split without a vestibule stays undecided under that reading.
+120, then up to 400 paired seeds): it validated split 1e-3 in the two vestibule layouts (without
+multiple time stepping at 120 seeds, the engine default ``far_every=4`` at 240) and velocity Verlet
+5e-4 in all three layouts. Split without a vestibule stays undecided under that reading (J +2.7 %).
 
 A run whose setting is in the table but which lies outside every domain of that setting (e.g. the
 default under ``exit-slip``, or at N = 50) says ``validation: "extrapolated"`` and
@@ -141,7 +141,8 @@ VALIDATED: tuple[ValidatedSetting, ...] = (
 EXIT_SLIP_STUDY_COMMAND = (
     "evacgym accuracy --reading exit-slip --seeds 30 --max-seeds 120 --first-seed 300 --traj-seeds 0 --workers 2 "
     "--candidates split:1e-3,split:1e-3:far_every=1:far_list=false:social_exp=libm,velocity_verlet:5e-4 "
-    "--bands flow=3%,mean_inner_density=0.1,mean_overlap=3%,p_block_exit=0.03 --out docs/accuracy_exit_slip_120.json")
+    "--bands flow=3%,mean_inner_density=0.1,mean_overlap=3%,p_block_exit=0.03 --out docs/accuracy_exit_slip_120.json"
+    " (then the same with --max-seeds 400 --out docs/accuracy_exit_slip_400.json, resumed from its store)")
 _EXIT_SLIP = dict(reading="exit-slip", n_range=STUDY_N, vd_range=STUDY_VD)
 
 VALIDATED += (
@@ -154,12 +155,13 @@ VALIDATED += (
                      note="the engine default (far_every=4, far_list, inline): equivalent in both vestibule layouts "
                           "at 240 seeds (the 400-seed study's fourth round; undecided at 120); undecided without a "
                           "vestibule"),
-    ValidatedSetting("velocity_verlet", 5e-4, 1.0, 1, families=(BARE_ROOM.name,), **_EXIT_SLIP,
-                     note="equivalent without a vestibule, 60 seeds (docs/accuracy_exit_slip_120.json); undecided in "
-                          "the vestibule layouts at 120"),
+    ValidatedSetting("velocity_verlet", 5e-4, 1.0, 1, families=STUDY_FAMILIES, **_EXIT_SLIP,
+                     note="equivalent in all three layouts: without a vestibule at 60 seeds, in the vestibule layouts "
+                          "at 400 (docs/accuracy_exit_slip_400.json); the fastest setting equivalent everywhere "
+                          "under exit-slip"),
 )
-# Not in the table under exit-slip: split 1e-3 (either far_every) without a vestibule (J +2 to +3 %,
-# undecided), velocity Verlet 5e-4 in the vestibule layouts (undecided).
+# Not in the table under exit-slip: split 1e-3 (either far_every) without a vestibule, undecided at 400
+# seeds (J +2.7 % ± 0.9 at the default, +2.3 % ± 0.9 at far_every=1).
 
 #: Version of the meaning of a run's ``validation`` label: 1 (before the domain check): ``"ok"`` =
 #: setting in the table and step check passed, whatever the reading, family, N and v_d; 2: ``"ok"``

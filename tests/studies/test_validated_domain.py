@@ -29,10 +29,10 @@ def test_domain_of_the_table_is_what_the_studies_ran():
     slip = {(r.integrator, r.dt, r.mts): r.families for r in val.VALIDATED if r.reading == "exit-slip"}
     assert slip == {("velocity_verlet", 1e-4, 1): ("none", "one-door", "two-door"),
                     ("split", 1e-3, 1): ("one-door", "two-door"), ("split", 1e-3, 4): ("one-door", "two-door"),
-                    ("velocity_verlet", 5e-4, 1): ("none",)}
+                    ("velocity_verlet", 5e-4, 1): ("none", "one-door", "two-door")}
 
 
-def test_under_exit_slip_split_is_validated_in_a_vestibule_and_velocity_verlet_in_the_bare_room():
+def test_under_exit_slip_split_is_validated_in_a_vestibule_and_velocity_verlet_everywhere():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", val.AccuracyWarning)
         kw = dict(seed=0, time_limit=0.5, reading="exit-slip")
@@ -45,9 +45,10 @@ def test_under_exit_slip_split_is_validated_in_a_vestibule_and_velocity_verlet_i
         one_vv = simulate(one, integrator="velocity_verlet", dt=5e-4, **kw)
     assert default.validated and default.summary()["validation"] == "ok"
     assert far1.validated and far1.summary()["validation"] == "ok"
-    for r in (bare, bare_far1, one_vv):  # split undecided without a vestibule, VV 5e-4 in a vestibule
+    for r in (bare, bare_far1):  # split is undecided without a vestibule
         assert r.summary()["validation"] == "extrapolated" and not r.validated
-    assert bare_vv.validated and bare_vv.summary()["validation"] == "ok"
+    for r in (bare_vv, one_vv):  # velocity Verlet 5e-4 is validated in every layout
+        assert r.validated and r.summary()["validation"] == "ok"
 
 
 @pytest.mark.parametrize("reading, family, n, vd, what", [
