@@ -117,24 +117,32 @@ class _RidgeSurrogate:
         raise NotImplementedError
 
     @staticmethod
-    def _solve(F: np.ndarray, y: np.ndarray, alpha: float):
+    def _standardised(F: np.ndarray, mu, sd) -> np.ndarray:
+        G = (F - mu) / sd
+        G[:, 0] = 1.0
+        return G
+
+    @staticmethod
+    def _normal_matrix(G: np.ndarray, alpha: float) -> np.ndarray:
+        """``GᵀG + P``, the penalty ``P`` on every column but the constant."""
+        P = alpha * np.eye(G.shape[1])
+        P[0, 0] = 0.0
+        return G.T @ G + P
+
+    @classmethod
+    def _solve(cls, F: np.ndarray, y: np.ndarray, alpha: float):
         """Ridge on standardised non-constant columns; returns (coef, mu, sd) in raw-feature terms."""
         mu = F.mean(axis=0)
         sd = F.std(axis=0)
         mu[0], sd[0] = 0.0, 1.0  # the constant column
         sd = np.where(sd > 0, sd, 1.0)
-        G = (F - mu) / sd
-        G[:, 0] = 1.0
-        P = alpha * np.eye(G.shape[1])
-        P[0, 0] = 0.0
-        coef = np.linalg.lstsq(G.T @ G + P, G.T @ y, rcond=None)[0]
+        G = cls._standardised(F, mu, sd)
+        coef = np.linalg.lstsq(cls._normal_matrix(G, alpha), G.T @ y, rcond=None)[0]
         return coef, mu, sd
 
-    @staticmethod
-    def _apply(F: np.ndarray, coef, mu, sd) -> np.ndarray:
-        G = (F - mu) / sd
-        G[:, 0] = 1.0
-        return G @ coef
+    @classmethod
+    def _apply(cls, F: np.ndarray, coef, mu, sd) -> np.ndarray:
+        return cls._standardised(F, mu, sd) @ coef
 
     def fit(self, X_context, X_design, y):
         """Fit to ``y`` (to be maximised) at rows of context numbers ``X_context`` and design numbers
@@ -176,11 +184,7 @@ class _RidgeSurrogate:
         self.exponents = poly_exponents(self.n_inputs, self.degree)
         F = _features(z, self.exponents)
         self.coef, self.mu, self.sd = self._solve(F, y, self.alpha)
-        G = (F - self.mu) / self.sd
-        G[:, 0] = 1.0
-        P = self.alpha * np.eye(G.shape[1])
-        P[0, 0] = 0.0
-        self.cov = np.linalg.pinv(G.T @ G + P)
+        self.cov = np.linalg.pinv(self._normal_matrix(self._standardised(F, self.mu, self.sd), self.alpha))
         self.noise = float(best[0])
         self.n_train = n
         self.train_rmse = float(np.sqrt(np.mean((self._apply(F, self.coef, self.mu, self.sd) - y) ** 2)))
@@ -203,8 +207,7 @@ class _RidgeSurrogate:
         grows away from the training rows (the model's own uncertainty, not the run-to-run noise)."""
         if not self.fitted or self.cov is None or self.noise is None:
             raise RuntimeError(f"{type(self).__name__}: fit() first (a policy loaded from version 1 has no covariance)")
-        G = (_features(self._z(X_context, X_design), self.exponents) - self.mu) / self.sd
-        G[:, 0] = 1.0
+        G = self._standardised(_features(self._z(X_context, X_design), self.exponents), self.mu, self.sd)
         return np.sqrt(np.maximum(self.noise * np.einsum("ij,jk,ik->i", G, self.cov, G), 0.0))
 
 

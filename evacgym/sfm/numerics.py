@@ -48,7 +48,8 @@ from .forces import SOCIAL_EXPS
 from .integrate import INTEGRATORS, integrator_code
 
 __all__ = ["Numerics", "NUMERICS_FIELDS", "resolve_numerics", "given_numerics", "PAPER_DT", "ACCURATE_FAST", "DEFAULT_DT",
-           "DEFAULT_INTEGRATOR", "DEFAULT_SKIN", "DEFAULT_FAR_EVERY", "DEFAULT_FAR_GAP", "WALL_LOOKUPS", "SOCIAL_EXPS"]
+           "DEFAULT_INTEGRATOR", "DEFAULT_SKIN", "DEFAULT_FAR_EVERY", "DEFAULT_FAR_GAP", "ENGINE_0_2_NUMERICS", "WALL_LOOKUPS",
+           "SOCIAL_EXPS"]
 
 #: Default reference step of the paper [s].
 PAPER_DT = 1e-4
@@ -69,6 +70,9 @@ DEFAULT_SKIN = 0.2
 #: (400 paired seeds, docs/performance.md, "Fifth round"), 1.6× faster — and 1 for velocity Verlet,
 #: whose validated steps were studied without multiple time stepping. Engine 0.2.x: 1 for both.
 DEFAULT_FAR_EVERY = {"split": 4, "velocity_verlet": 1}
+#: The fields that give engine 0.2.x's default today (``Numerics(**ENGINE_0_2_NUMERICS)``): no multiple
+#: time stepping, one pair list, ``math.exp``.
+ENGINE_0_2_NUMERICS = {"far_every": 1, "far_list": False, "social_exp": "libm"}
 #: ``far_gap`` when not given [m]; lowered to the social cutoff of a run whose cutoff is smaller.
 DEFAULT_FAR_GAP = 0.3
 #: How walls are found for the wall forces (``Numerics(wall_lookup=...)``).

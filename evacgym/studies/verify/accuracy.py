@@ -869,7 +869,7 @@ class Config:
     @property
     def unique_candidates(self) -> list[dict]:
         """The candidates without the reference and duplicates, the engine default first if missing."""
-        candidates = [_canonical(c) for c in self.candidates if _key(_canonical(c)) != _key(REFERENCE)]
+        candidates = [c for c in map(_canonical, self.candidates) if _key(c) != _key(REFERENCE)]
         default = self.default
         if _key(default) not in {_key(c) for c in candidates} and _key(default) != _key(REFERENCE):
             candidates.insert(0, default)

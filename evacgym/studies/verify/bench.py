@@ -36,6 +36,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..._checks import integer, real
+from ...sfm.numerics import ENGINE_0_2_NUMERICS
 from .argtypes import bounded_float, bounded_int, bounded_ints
 
 
@@ -179,7 +180,7 @@ def bench_size(args, n: int, threads: int, state=None) -> dict:
 #: 0.2.x's default (before the split integrator's far social forces every 4 steps).
 TTS_SETTINGS: dict[str, dict] = {
     "default": {},
-    "engine_0_2": {"far_every": 1, "far_list": False, "social_exp": "libm"},
+    "engine_0_2": ENGINE_0_2_NUMERICS,
     "paper": {"integrator": "velocity_verlet", "dt": 1e-4},
 }
 
@@ -305,16 +306,15 @@ def bench_skips(args) -> list[dict]:
 # ------------------------------------------------------------------------------ pair options
 #: The pair-speed settings ``--pair-options`` times (issue 23): label, ``Numerics`` fields, social
 #: cutoff [m] (``None``: the paper's 1 m; a parameter of the force law, not a numerical choice).
-_OLD = {"far_every": 1, "far_list": False, "social_exp": "libm"}  # engine 0.2.x's default numerics
 PAIR_OPTIONS: tuple[tuple[str, dict, float | None], ...] = (
-    ("engine 0.2 default", _OLD, None),  # the baseline of every ratio (first), as in the stored runs
-    ("social_exp=inline", {**_OLD, "social_exp": "inline"}, None),
-    ("social_exp=table", {**_OLD, "social_exp": "table"}, None),
-    ("far_every=4", {**_OLD, "far_every": 4}, None),
-    ("far_every=4 far_list", {**_OLD, "far_every": 4, "far_list": True}, None),
+    ("engine 0.2 default", ENGINE_0_2_NUMERICS, None),  # the baseline of every ratio (first), as in the stored runs
+    ("social_exp=inline", {**ENGINE_0_2_NUMERICS, "social_exp": "inline"}, None),
+    ("social_exp=table", {**ENGINE_0_2_NUMERICS, "social_exp": "table"}, None),
+    ("far_every=4", {**ENGINE_0_2_NUMERICS, "far_every": 4}, None),
+    ("far_every=4 far_list", {**ENGINE_0_2_NUMERICS, "far_every": 4, "far_list": True}, None),
     ("far_every=4 far_list inline (default)", {}, None),  # the default since engine 0.3.0
-    ("cutoff 0.6 m", _OLD, 0.6),
-    ("cutoff 0.6 m inline", {**_OLD, "social_exp": "inline"}, 0.6),
+    ("cutoff 0.6 m", ENGINE_0_2_NUMERICS, 0.6),
+    ("cutoff 0.6 m inline", {**ENGINE_0_2_NUMERICS, "social_exp": "inline"}, 0.6),
     ("cutoff 0.6 m far_every=4 far_list inline", {}, 0.6),
 )
 
