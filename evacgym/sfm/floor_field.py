@@ -71,40 +71,44 @@ def _rasterise(speed, ox, oy, h, walls, block, clearance, wall_speed):
                     speed[i, j] = wall_speed
 
 
-@nb.njit(cache=True)
-def _heap_push(hk, hi, n, key, idx):
-    k = n
+@nb.njit(cache=True, inline="always")
+def _sift_up(hk, hi, pos, k):
+    """Move heap entry ``k`` up to its place; ``pos[cell]`` follows every move."""
+    key = hk[k]
+    idx = hi[k]
+    while k > 0:
+        p = (k - 1) >> 1
+        if hk[p] <= key:
+            break
+        hk[k] = hk[p]
+        hi[k] = hi[p]
+        pos[hi[k]] = k
+        k = p
     hk[k] = key
     hi[k] = idx
-    while k > 0:
-        p = (k - 1) // 2
-        if hk[p] <= hk[k]:
-            break
-        hk[p], hk[k] = hk[k], hk[p]
-        hi[p], hi[k] = hi[k], hi[p]
-        k = p
-    return n + 1
+    pos[idx] = k
 
 
-@nb.njit(cache=True)
-def _heap_pop(hk, hi, n):
-    key, idx = hk[0], hi[0]
-    n -= 1
-    hk[0] = hk[n]
-    hi[0] = hi[n]
-    k = 0
+@nb.njit(cache=True, inline="always")
+def _sift_down(hk, hi, pos, n, k):
+    """Move heap entry ``k`` down to its place in a heap of ``n`` entries."""
+    key = hk[k]
+    idx = hi[k]
     while True:
         a = 2 * k + 1
         if a >= n:
             break
         b = a + 1
         c = b if (b < n and hk[b] < hk[a]) else a
-        if hk[k] <= hk[c]:
+        if key <= hk[c]:
             break
-        hk[k], hk[c] = hk[c], hk[k]
-        hi[k], hi[c] = hi[c], hi[k]
+        hk[k] = hk[c]
+        hi[k] = hi[c]
+        pos[hi[k]] = k
         k = c
-    return key, idx, n
+    hk[k] = key
+    hi[k] = idx
+    pos[idx] = k
 
 
 @nb.njit(cache=True)
@@ -130,38 +134,62 @@ def _solve(T, state, speed, i, j, h):
 
 
 @nb.njit(cache=True)
-def _relax(T, state, speed, h, i, j, hk, hi, n):
-    """Update the four neighbours of the newly known cell ``(i, j)``; returns the heap size."""
-    nx, ny = T.shape
-    for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-        a, b = i + di, j + dj
-        if 0 <= a < nx and 0 <= b < ny and state[a, b] != _KNOWN and speed[a, b] > 0.0:
-            t = _solve(T, state, speed, a, b, h)
-            if t < T[a, b]:
-                T[a, b] = t
-                state[a, b] = _TRIAL
-                n = _heap_push(hk, hi, n, t, a * ny + b)
-    return n
-
-
-@nb.njit(cache=True)
 def _march(T, state, speed, h):
-    """Fast marching from the known (seed) cells; a cell is pushed at most 4 times."""
+    """Fast marching from the known (seed) cells.
+
+    The trial cells are a binary min-heap keyed by ``T`` with decrease-key (``pos`` maps a cell to
+    its heap entry), so each cell is in the heap at most once. A cell's ``T`` is the smallest of its
+    upwind updates, one each time a neighbour becomes known, whatever the heap's order among equal
+    keys: the arrays are those of the textbook heap with stale entries, bit for bit (tested against
+    a ``heapq`` reference), at half its cost."""
     nx, ny = T.shape
-    hk = np.empty(4 * nx * ny + 4)
-    hi = np.empty(4 * nx * ny + 4, dtype=np.int64)
-    n = 0
+    size = nx * ny
+    hk = np.empty(size)
+    hi = np.empty(size, dtype=np.int64)
+    pos = np.full(size, -1, dtype=np.int64)
+    seeds = np.empty(size, dtype=np.int64)
+    m = 0
     for i in range(nx):
         for j in range(ny):
             if state[i, j] == _KNOWN:
-                n = _relax(T, state, speed, h, i, j, hk, hi, n)
-    while n > 0:
-        key, idx, n = _heap_pop(hk, hi, n)
-        i, j = idx // ny, idx % ny
-        if state[i, j] == _KNOWN or key > T[i, j]:
-            continue  # a stale entry
-        state[i, j] = _KNOWN
-        n = _relax(T, state, speed, h, i, j, hk, hi, n)
+                seeds[m] = i * ny + j
+                m += 1
+    n = 0
+    q = 0
+    while True:
+        if q < m:  # the seeds first, in grid order, then the heap
+            idx = seeds[q]
+            q += 1
+        elif n > 0:
+            idx = hi[0]
+            pos[idx] = -1
+            n -= 1
+            if n > 0:
+                hk[0] = hk[n]
+                hi[0] = hi[n]
+                pos[hi[0]] = 0
+                _sift_down(hk, hi, pos, n, 0)
+            state[idx // ny, idx % ny] = _KNOWN
+        else:
+            break
+        i = idx // ny
+        j = idx - i * ny
+        for d in range(4):  # relax the four neighbours of the newly known cell
+            a = i + (1 if d == 0 else (-1 if d == 1 else 0))
+            b = j + (1 if d == 2 else (-1 if d == 3 else 0))
+            if 0 <= a < nx and 0 <= b < ny and state[a, b] != _KNOWN and speed[a, b] > 0.0:
+                t = _solve(T, state, speed, a, b, h)
+                if t < T[a, b]:
+                    T[a, b] = t
+                    state[a, b] = _TRIAL
+                    c = a * ny + b
+                    k = pos[c]
+                    if k < 0:
+                        k = n
+                        n += 1
+                    hk[k] = t
+                    hi[k] = c
+                    _sift_up(hk, hi, pos, k)
 
 
 @nb.njit(cache=True)

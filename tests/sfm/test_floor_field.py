@@ -110,3 +110,60 @@ def test_field_routing_follows_moved_walls():
     w = lay.wall_array()
     sim.set_walls(np.vstack([w, [[5.8, 1.0, 5.8, 4.0]]]))  # a wall across the leg, a 1 m gap at its foot
     assert sim.floor_field.distance(2.0, 2.0) > before + 1.0
+
+
+def _march_heapq(T, state, speed, h):
+    """The textbook fast marching (Sethian 1996) with Python's ``heapq`` and stale entries: the
+    oracle of the compiled decrease-key heap (the same upwind update, so the same bits)."""
+    import heapq
+
+    from evacgym.sfm.floor_field import _KNOWN, _TRIAL, _solve
+
+    nx, ny = T.shape
+    heap: list[tuple[float, int, int]] = []
+
+    def relax(i: int, j: int) -> None:
+        for a, b in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
+            if 0 <= a < nx and 0 <= b < ny and state[a, b] != _KNOWN and speed[a, b] > 0.0:
+                t = _solve(T, state, speed, a, b, h)
+                if t < T[a, b]:
+                    T[a, b] = t
+                    state[a, b] = _TRIAL
+                    heapq.heappush(heap, (t, a, b))
+
+    for i, j in zip(*np.nonzero(state == _KNOWN)):
+        relax(int(i), int(j))
+    while heap:
+        t, i, j = heapq.heappop(heap)
+        if state[i, j] == _KNOWN or t > T[i, j]:
+            continue
+        state[i, j] = _KNOWN
+        relax(i, j)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fast_marching_equals_the_heapq_reference_bit_for_bit(seed):
+    """Random walls (some crossing, some ends touching), slow bands and three exits: every cell's
+    time is the reference's, and every finite non-seed cell solves its upwind equation."""
+    from evacgym.sfm.floor_field import _KNOWN, _march, _rasterise, _seed_targets, _solve
+
+    rng = np.random.default_rng(seed)
+    nx, ny, h = 70, 50, 0.1
+    walls = np.column_stack([rng.uniform(0, 7, 12), rng.uniform(0, 5, 12), rng.uniform(0, 7, 12),
+                             rng.uniform(0, 5, 12)])
+    targets = np.array([[0.0, 0.5, 0.0, 1.5], [7.0, 4.0, 7.0, 4.6], [3.0, 0.0, 3.8, 0.0]])
+    speed = np.ones((nx, ny))
+    _rasterise(speed, 0.0, 0.0, h, walls, h, 0.25, 0.2)
+    out = []
+    for march in (_march, _march_heapq):
+        T = np.full((nx, ny), math.inf)
+        state = np.zeros((nx, ny), dtype=np.int8)
+        _seed_targets(T, state, speed, 0.0, 0.0, h, targets, 1.5 * h)
+        seeds = state == _KNOWN
+        march(T, state, speed, h)
+        out.append(T)
+    assert np.isfinite(out[0]).sum() > 0.5 * nx * ny
+    np.testing.assert_array_equal(out[0], out[1])
+    T = out[0]
+    for i, j in zip(*np.nonzero(np.isfinite(T) & ~seeds)):
+        assert T[i, j] == pytest.approx(_solve(T, np.full_like(state, _KNOWN), speed, i, j, h), rel=1e-12)
