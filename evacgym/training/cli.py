@@ -230,7 +230,7 @@ def run_seeds(trainer: str, kwargs: dict, seeds: list[int], *, scheduler: str | 
     failed = [s for s in seeds if outcomes[s]["rc"] != 0]
     if failed and all(outcomes[s].get("value_error") for s in seeds):
         raise ValueError(outcomes[seeds[0]]["error"].split(": ", 1)[-1])
-    runs = [{"seed": s, "out": str(seed_out(out, s)), "rc": outcomes[s]["rc"], "error": outcomes[s]["error"]}
+    runs = [{"seed": s, "out": seed_out(out, s).name, "rc": outcomes[s]["rc"], "error": outcomes[s]["error"]}
             for s in seeds]
     atomic_write_json(out / "seeds.json", {"trainer": trainer, "seeds": list(seeds), "scheduler": scheduler,
                                            "wall_s": wall, "runs": runs}, indent=2)

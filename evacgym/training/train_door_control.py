@@ -20,8 +20,15 @@ Resuming: checkpoints ``checkpoints/ppo_<steps>_steps.zip`` are saved at the sta
 ``checkpoint_every`` control steps have passed, i.e. after the PPO update of every step they count.
 A rerun (without ``--fresh``) continues from the newest of them and the finished ``model.zip``
 (:func:`resume_point`) up to the same total ``--timesteps``; a larger ``--timesteps`` extends a
-finished training, and a rerun of a finished one trains nothing. A resumed segment draws other
-training crowds than the one before it.
+finished training, and a rerun of a finished one trains nothing and returns its ``result.json``. A
+resumed segment draws other training crowds than the one before it, and other exploration noise.
+What a resume needs of a run folder: ``config.json`` (checked against the new run: env, seed,
+hyper-parameters, engine version) and the newest checkpoint (or, once finished, ``model.zip`` and
+``result.json``); paths in them are relative, so a folder copied to another machine resumes. The
+held-out evaluations keep their history (``eval/evaluations.npz``) and their schedule (every
+``eval_freq`` steps of the whole training), and ``result.json``'s ``train_wall_s`` adds up every
+segment (each checkpoint's ``.json`` records the time up to it). ``--fresh`` removes a previous run's
+checkpoints, model, result, best model and evaluations.
 
 torch and stable-baselines3 are imported inside functions only.
 """
@@ -38,6 +45,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from .._fileio import atomic_path
 from ..agents.door_controllers import DOOR_EVAL_SEED_BASE as EVAL_SEED_BASE
 from ..agents.door_controllers import evaluate_controller, summarize
@@ -51,28 +60,42 @@ __all__ = ["train", "add_arguments", "run", "EVAL_SEED_BASE", "env_kwargs_from",
 ENV_ID = "evacgym/DoorControl-v2"
 
 
-def _train_seeds_wrapper(env, base_seed: int, segment: int = 0):
-    """``env`` drawing each episode's simulation seed below :data:`EVAL_SEED_BASE`. ``segment``: the
-    control steps already trained when this run resumed (0: a fresh run, whose seeds are as ever); a
-    resumed run draws other training crowds than the segment before it."""
+def _train_seeds_wrapper(env, base_seed: int, index: int = 0, segment: int = 0):
+    """``env`` drawing each episode's simulation seed below :data:`EVAL_SEED_BASE`, from a generator
+    keyed on the training seed and the env's index in the vector env (so two training seeds never
+    share crowds, whatever reset seeds the vector env hands out). ``segment``: the control steps
+    already trained when this run resumed (0: a fresh run); a resumed run draws other training
+    crowds than the segment before it.
+
+    The env's own time limit ends an episode with its end cost charged (reward ``time``: the
+    unfinished share), and the time is in the observation: for the learner that end is a terminal
+    state, so a truncation is passed on as a termination (else PPO would add the value of a state
+    after the end to a return that is already complete)."""
     import gymnasium as gym
     import numpy as np
 
-    salt = [int(segment)] if segment else []
+    key = [int(base_seed), int(index), 0x7D, *([int(segment)] if segment else [])]
 
     class TrainSeeds(gym.Wrapper):
         """Draws each episode's simulation seed in ``[0, EVAL_SEED_BASE)`` from its own generator."""
 
         def __init__(self, env):
             super().__init__(env)
-            self._rng = np.random.default_rng([base_seed, *salt] if salt else base_seed)
+            self._rng = np.random.default_rng(key)
 
         def reset(self, *, seed=None, options=None):
-            if seed is not None:
-                self._rng = np.random.default_rng([int(seed), 0x7D, *salt])
+            if seed is not None:  # a reseed restarts the same sequence (the value is not used)
+                self._rng = np.random.default_rng(key)
             opts = dict(options or {})
             opts["sim_seed"] = int(self._rng.integers(0, EVAL_SEED_BASE))
             return self.env.reset(seed=seed, options=opts)
+
+        def step(self, action):
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            if truncated and not terminated:
+                terminated, truncated = True, False
+                info = {**info, "time_limit_reached": True}
+            return obs, reward, terminated, truncated, info
 
     return TrainSeeds(env)
 
@@ -102,13 +125,18 @@ def resume_point(out: str | os.PathLike) -> tuple[Path, int] | None:
     return best
 
 
-def _update_checkpoints(folder: Path, every: int, start: int):
+def _update_checkpoints(folder: Path, every: int, start: int, wall_before: float = 0.0):
     """An SB3 callback that saves ``folder/ppo_<steps>_steps.zip`` once at least ``every`` control steps
     have passed since the last save, at the start of a rollout, i.e. *after* the policy update of the
     rollouts before it: a checkpoint holds every update of the steps it counts, so that a training
     resumed from it loses no update (SB3's ``CheckpointCallback`` saves inside a rollout, before that
-    rollout's update)."""
+    rollout's update). Next to each, ``ppo_<steps>_steps.json`` records the training's wall time up to
+    it (``wall_s``, every segment's, from ``wall_before`` on), so a resumed training's total is kept."""
     from stable_baselines3.common.callbacks import BaseCallback
+
+    from .._fileio import atomic_write_json
+
+    t0 = time.perf_counter()
 
     class UpdateCheckpoint(BaseCallback):
         def __init__(self) -> None:
@@ -121,6 +149,8 @@ def _update_checkpoints(folder: Path, every: int, start: int):
                 # a killed save leaves no half checkpoint (SB3 keeps a path ending in .zip as it is)
                 with atomic_path(folder / f"ppo_{n}_steps.zip", suffix=".zip") as tmp:
                     self.model.save(tmp)
+                atomic_write_json(folder / f"ppo_{n}_steps.json",
+                                  {"steps": n, "wall_s": wall_before + time.perf_counter() - t0})
                 self.last = n
 
         def _on_step(self) -> bool:
@@ -196,30 +226,43 @@ def train(
     probe.close()
     eval_seeds = list(range(EVAL_SEED_BASE, EVAL_SEED_BASE + eval_episodes))
 
+    from .. import ENGINE_VERSION
+
     config = {"env": env_section(ENV_ID, env_kwargs), "algo": "ppo", "timesteps": timesteps,
               "n_envs": n_envs, "seed": seed, "hyper": h, "eval_freq": eval_freq, "eval_episodes": eval_episodes,
               "eval_seeds": eval_seeds, "train_seeds": f"[0, {EVAL_SEED_BASE})", "checkpoint_every": checkpoint_every,
               "subproc": subproc, "device": device, "torch_threads": threads, "versions": _versions(),
+              "engine_version": ENGINE_VERSION,
               "tensorboard": importlib.util.find_spec("tensorboard") is not None}
     ckdir = out / "checkpoints"
+    if not resume:
+        _clear_training(out)
     prev = resume_point(out) if resume else None
+    segments: list = []
     if prev is not None and (out / "config.json").exists():
         old = json.loads((out / "config.json").read_text())
-        key = resume_conflict(old, config, ("env", "n_envs", "seed", "hyper"))
+        keys = ("env", "n_envs", "seed", "hyper") + (("engine_version",) if "engine_version" in old else ())
+        key = resume_conflict(old, config, keys)
         if key is not None:
             raise ValueError(f"cannot resume {out}: {key} differs from the saved config.json "
                              f"({old.get(key)!r} vs {config[key]!r}); use --fresh or another --out")
-    config["resumed_from"] = None if prev is None else {"checkpoint": str(prev[0]), "steps": prev[1]}
+        segments = list(old.get("segments") or [])
+    # paths relative to the run folder: a folder moved to another machine resumes, and no machine path is kept
+    config["resumed_from"] = None if prev is None else {"checkpoint": prev[0].relative_to(out).as_posix(),
+                                                        "steps": prev[1]}
+    start = 0 if prev is None else prev[1]
+    config["segments"] = [*segments, {"start": start, "versions": config["versions"]}]
     write_json(out / "config.json", config)
     if not quiet:
         print("config:", json.dumps(config, indent=2, default=_json_default), flush=True)
-
-    start = 0 if prev is None else prev[1]
+    if prev is not None and prev[0].name == "model.zip" and prev[1] >= timesteps:
+        return json.loads((out / "result.json").read_text())  # finished: nothing to train or evaluate again
+    wall_before = _wall_before(out, prev)
 
     def make(i: int):
         def f():
             return Monitor(_train_seeds_wrapper(gym.make(ENV_ID, max_episode_steps=limit, **env_kwargs),
-                                                seed + 7919 * i, segment=start))
+                                                seed, index=i, segment=start))
         return f
 
     vec_cls = SubprocVecEnv if subproc and n_envs > 1 else DummyVecEnv
@@ -229,6 +272,9 @@ def train(
                                                          eval_seeds, k=1, option="sim_seed"))])
     if prev is not None:
         model = PPO.load(prev[0], env=venv, device=device)
+        # PPO.load reseeds with the run's seed: without this a resumed segment would replay the
+        # exploration noise and minibatch order of the run's first steps
+        model.set_random_seed(int(np.random.SeedSequence([seed, start]).generate_state(1)[0]))
     else:
         model = PPO("MlpPolicy", venv, n_steps=h["n_steps"], batch_size=min(h["batch_size"], h["n_steps"] * n_envs),
                     n_epochs=h["n_epochs"], learning_rate=h["learning_rate"], gamma=h["gamma"],
@@ -241,29 +287,88 @@ def train(
     segment = f"steps_{model.num_timesteps:09d}"
     formats = ["csv"] + (["tensorboard"] if config["tensorboard"] else []) + (["stdout"] if verbose else [])
     model.set_logger(configure(str(out / "logs" / segment), formats))
-    callbacks = [_update_checkpoints(ckdir, checkpoint_every, model.num_timesteps)]
+    callbacks = [_update_checkpoints(ckdir, checkpoint_every, model.num_timesteps, wall_before)]
     if eval_freq:
-        callbacks.append(EvalCallback(eval_env, eval_freq=max(1, eval_freq // n_envs), n_eval_episodes=eval_episodes,
-                                      best_model_save_path=str(out / "best"), log_path=str(out / "eval"),
-                                      deterministic=True, verbose=0))
+        callbacks.append(_held_out_evaluation(EvalCallback, eval_env, eval_freq, eval_episodes, out, start))
     remaining = timesteps - model.num_timesteps
     t0 = time.perf_counter()
     if remaining > 0:
         model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), progress_bar=progress,
                     reset_num_timesteps=False)
-    wall = time.perf_counter() - t0
-    model.save(out / "model")
+    wall = wall_before + time.perf_counter() - t0
+    with atomic_path(out / "model.zip", suffix=".zip") as tmp:  # a kill leaves no half model next to a result
+        model.save(tmp)
     venv.close()
     eval_env.close()
 
     trained = evaluate_controller(env_kwargs, ("ppo", {"model": str(out / "model.zip")}), eval_seeds)
     base = evaluate_controller(env_kwargs, ("always-open", {}), eval_seeds)
+    # train_wall_s: every segment's training time (to the checkpoint each resumed from), held-out
+    # evaluations included, the final evaluation below not
     result = {"algo": "ppo", "timesteps": int(model.num_timesteps), "train_wall_s": wall,
               "heldout": {"seeds": eval_seeds, "ppo": summarize(trained), "always-open": summarize(base),
                           "episodes": trained},
               "model": "model.zip"}  # in the run folder (no machine path in a result)
     write_json(out / "result.json", result)
     return result
+
+
+def _clear_training(out: Path) -> None:
+    """``--fresh``: remove what a rerun would resume from or mistake for this run's results (the
+    checkpoints, ``model.zip`` and ``result.json``, the best model and the evaluation history)."""
+    import shutil
+
+    for name in ("model.zip", "result.json"):
+        (out / name).unlink(missing_ok=True)
+    for name in ("checkpoints", "best", "eval"):
+        if (out / name).is_dir():
+            shutil.rmtree(out / name)
+
+
+def _wall_before(out: Path, prev: tuple[Path, int] | None) -> float:
+    """The training wall time [s] up to the point this run resumes from: the checkpoint's sidecar
+    (:func:`_update_checkpoints`) or the finished run's ``result.json``; 0 for a fresh run (and for a
+    checkpoint killed before its sidecar was written)."""
+    if prev is None:
+        return 0.0
+    side = out / "result.json" if prev[0].name == "model.zip" else prev[0].with_suffix(".json")
+    try:
+        data = json.loads(side.read_text())
+        return float(data.get("train_wall_s", data.get("wall_s", 0.0)))
+    except (OSError, ValueError, TypeError, AttributeError):
+        return 0.0
+
+
+def _held_out_evaluation(eval_cls, eval_env, every: int, episodes: int, out: Path, start: int):
+    """SB3's ``EvalCallback`` on the held-out crowds, every ``every`` control steps of the whole
+    training (at multiples of ``every``, whichever segment reaches them), its history kept across
+    resumes: ``eval/evaluations.npz`` starts from the evaluations before ``start`` (later ones belong
+    to steps that are trained again), and the best model is replaced only by a better mean."""
+    import numpy as np
+
+    class HeldOutEvaluation(eval_cls):
+        def __init__(self) -> None:
+            super().__init__(eval_env, eval_freq=1, n_eval_episodes=episodes, best_model_save_path=str(out / "best"),
+                             log_path=str(out / "eval"), deterministic=True, verbose=0)
+            self._next = (start // every + 1) * every
+            npz = out / "eval" / "evaluations.npz"
+            if npz.is_file():
+                with np.load(npz) as old:
+                    keep = old["timesteps"] <= start
+                    self.evaluations_timesteps = old["timesteps"][keep].tolist()
+                    self.evaluations_results = old["results"][keep].tolist()
+                    self.evaluations_length = old["ep_lengths"][keep].tolist()
+                if self.evaluations_results:
+                    self.best_mean_reward = float(max(np.mean(r) for r in self.evaluations_results))
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps < self._next:
+                return True
+            while self._next <= self.num_timesteps:
+                self._next += every
+            return super()._on_step()  # eval_freq = 1: it evaluates now
+
+    return HeldOutEvaluation()
 
 
 # ------------------------------------------------------------------------------------- CLI
@@ -329,7 +434,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--eval-freq", type=int, default=512, help="control steps between held-out evaluations (0 = none)")
     t.add_argument("--eval-episodes", type=int, default=3, help="held-out episodes per evaluation (3)")
     t.add_argument("--checkpoint-every", type=int, default=512, help="control steps between checkpoints (512)")
-    t.add_argument("--fresh", action="store_true", help="ignore existing checkpoints in --out")
+    t.add_argument("--fresh", action="store_true",
+                   help="start again: remove the checkpoints, model, result, best model and evaluations in --out")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--device", default="cpu")
     add_torch_threads_argument(t)
