@@ -347,9 +347,14 @@ def run_episode(env_kwargs: Mapping[str, Any], controller: DoorController | tupl
             openings.append(float(np.mean(info["openings"])))
             if te or tr:
                 break
+        n_target = int(env.n_target)
     finally:
         env.close()
+    # An unfinished episode's J is below n_target / time (its 90 % mark lies past the time limit):
+    # flow_censored is J where it finished and that bound where it did not (None after an error).
+    censored = info.get("flow") if te else (None if error else n_target / float(info["time"]))
     return {"seed": int(sim_seed), "controller": controller.name, "finished": bool(te), "flow": info.get("flow") if te else None,
+            "flow_censored": censored, "n_target": n_target,
             "t_e": info.get("t_e") if te else None, "evacuated": int(info["evacuated"]), "time": float(info["time"]),
             "mean_overlap": float(np.mean(overlaps)), "mean_inner_density": float(np.mean(densities)),
             "mean_opening": float(np.mean(openings)) if openings else None, "return": float(ret),
@@ -420,10 +425,11 @@ def summarize(episodes: Sequence[Mapping[str, Any]]) -> dict:
 
 
 def paired_difference(a: Sequence[Mapping[str, Any]], b: Sequence[Mapping[str, Any]], key: str = "flow") -> dict:
-    """Mean and 95 % t interval of ``a − b`` over the seeds both finished (paired by seed)."""
+    """Mean and 95 % t interval of ``a − b`` over the seeds where both have ``key`` (paired by seed):
+    ``flow``, ``t_e``: where both finished; ``flow_censored``: every seed (no error)."""
     bs = {e["seed"]: e for e in b}
     diffs = [e[key] - bs[e["seed"]][key] for e in a
-             if e["seed"] in bs and e[key] is not None and bs[e["seed"]][key] is not None]
+             if e["seed"] in bs and e.get(key) is not None and bs[e["seed"]].get(key) is not None]
     s = mean_ci(diffs)
     return {"mean": s["mean"], "ci": s["ci"], "n": s["n"]}
 

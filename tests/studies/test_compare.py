@@ -157,6 +157,27 @@ def test_pooled_ppo_row_counts_training_seeds():
     assert row["n"] == 8 and row["n_unfinished"] == 0
 
 
+def test_pooled_row_keeps_each_column_one_crowd_when_a_model_misses_one():
+    """Two models equal but for crowd 0, which the second did not finish: the pooled ΔJ is over
+    crowds 1-3 for both (each column one crowd), not a shifted pairing of crowd j with crowd j + 1."""
+    base = [{"seed": s, "flow": 5.0, "flow_censored": 5.0, "t_e": 20.0, "mean_overlap": 0.01, "finished": True,
+             "return": -2.0, "mean_inner_density": 2.0, "mean_opening": 1.0} for s in range(4)]
+    a = [dict(e, flow=5.0 + e["seed"], flow_censored=5.0 + e["seed"]) for e in base]
+    b = [dict(e, flow=None, flow_censored=4.5, t_e=None, finished=False) if e["seed"] == 0 else dict(e) for e in a]
+    row = compare._pooled_row("ppo (2 seeds)", [a, b], base)
+    d = row["dJ_vs_best_static"]
+    assert d["mean"] == pytest.approx(2.0) and d["n"] == 6  # crowds 1, 2, 3: +1, +2, +3 in both models
+    assert d["ci"] == pytest.approx(compare.two_level_ci([[1.0, 2.0, 3.0], [1.0, 2.0, 3.0]])[1])
+    assert row["unfinished_where_best_static_finished"] == 1
+    c = row["dJ_censored_vs_best_static"]  # every crowd, the unfinished one at its bound (4.5 − 5)
+    assert c["n"] == 8 and c["mean"] == pytest.approx((0 + 1 + 2 + 3 + (-0.5) + 1 + 2 + 3) / 8)
+    from evacgym.studies.compare.report import _unfinished_text
+
+    text = _unfinished_text(row)
+    assert "left 1 crowd(s) unfinished that the best static opening evacuated" in text and "flatters it" in text
+    assert _unfinished_text(dict(row, unfinished_where_best_static_finished=0)) == ""
+
+
 def test_design_problem_resolution_rounds_to_the_lattice():
     p = DesignProblem(n_agents=20, resolution=1)
     assert p.clip(3.49, 7.51) == (3.0, 8.0) and p.clip(1.2, 14.9) == (2.0, 14.0)

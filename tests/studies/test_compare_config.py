@@ -185,7 +185,28 @@ def test_a_door_model_trained_under_another_reading_is_refused(tmp_path):
     model = tmp_path / "model.zip"
     model.write_bytes(b"")
     env = {"layout": "one-door", "d": 4.0, "w": 14.0, "n_agents": 20}
-    (tmp_path / "config.json").write_text(json.dumps({"env": {"id": "evacgym/DoorControl-v1", **env}}))
+    (tmp_path / "config.json").write_text(json.dumps({"env": {"id": "evacgym/DoorControl-v1", **env},
+                                                      "timesteps": 64}))
+    (tmp_path / "result.json").write_text(json.dumps({"timesteps": 64}))
     with pytest.raises(ValueError, match="--door-reading none"):
         check_ppo_config(str(model), {**env, "reading": "exit-slip"})
     check_ppo_config(str(model), {**env, "reading": None})  # the same configuration: accepted
+
+
+def test_a_door_model_of_an_unfinished_training_or_without_config_is_refused(tmp_path):
+    from evacgym.studies.compare.config import check_ppo_config
+
+    env = {"layout": "one-door", "d": 4.0, "w": 14.0, "n_agents": 20, "reading": None}
+    model = tmp_path / "model.zip"
+    model.write_bytes(b"")
+    with pytest.raises(ValueError, match="no config.json next to it"):
+        check_ppo_config(str(model), env)
+    (tmp_path / "config.json").write_text(json.dumps({"env": {"id": "evacgym/DoorControl-v2", **env},
+                                                      "timesteps": 64}))
+    with pytest.raises(ValueError, match="not finished \\(no result.json"):
+        check_ppo_config(str(model), env)
+    (tmp_path / "result.json").write_text(json.dumps({"timesteps": 32}))
+    with pytest.raises(ValueError, match="result.json at 32 steps, config.json asks for 64"):
+        check_ppo_config(str(model), env)
+    (tmp_path / "result.json").write_text(json.dumps({"timesteps": 64}))
+    check_ppo_config(str(model), env)

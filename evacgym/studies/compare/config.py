@@ -128,16 +128,26 @@ def parse_lattices(items: Sequence[str] | None, layouts: Sequence[str]) -> dict[
 
 
 def check_ppo_config(model: str, env_kwargs: Mapping[str, Any]) -> None:
-    """``ValueError`` if the model's ``config.json`` (next to it) names another env configuration."""
+    """``ValueError`` unless the model is a finished training's ``model.zip`` on this env: its
+    ``config.json`` (next to it) names this env configuration, and its ``result.json`` has the
+    config's ``timesteps`` (a model without them, such as ``best/best_model.zip`` or one of an
+    unfinished training, could have been chosen on any crowds and is refused)."""
     from ...training.config import env_kwargs_of
 
     cfg = Path(model).parent / "config.json"
-    if not cfg.exists():
-        return
+    res = Path(model).parent / "result.json"
+    if not cfg.is_file():
+        raise ValueError(f"--door-ppo {model}: no config.json next to it; give the model.zip of a training "
+                         "folder (evacgym train door-control --out ...)")
     try:
         saved = json.loads(cfg.read_text())
+        done = json.loads(res.read_text()) if res.is_file() else None
     except (OSError, json.JSONDecodeError) as exc:
-        raise ValueError(f"--door-ppo {model}: cannot read {cfg}: {exc}") from None
+        raise ValueError(f"--door-ppo {model}: cannot read its config.json or result.json: {exc}") from None
+    if done is None or done.get("timesteps") != saved.get("timesteps"):
+        got = "no result.json" if done is None else f"result.json at {done.get('timesteps')} steps"
+        raise ValueError(f"--door-ppo {model}: its training is not finished ({got}, config.json asks for "
+                         f"{saved.get('timesteps')}); rerun the training command to finish it")
     trained_env = env_kwargs_of(saved) if "env" in saved else saved.get("env_kwargs", {})
     diff = {k: (trained_env.get(k), v) for k, v in env_kwargs.items() if trained_env.get(k) != v}
     if diff:

@@ -295,6 +295,21 @@ def _openings_text(res: dict) -> str:
     return "–" if o is None else "(" + ", ".join(f"{v:g}" for v in o) + ")"
 
 
+def _unfinished_text(row: dict) -> str:
+    """What a controller's unfinished episodes do to its ΔJ (empty when it finished wherever the
+    best static opening did): pairs without a J are not a neutral omission, they are losses."""
+    lost = row.get("unfinished_where_best_static_finished")
+    dc = row.get("dJ_censored_vs_best_static")
+    if not lost:
+        return ""
+    text = (f" It left {lost} crowd(s) unfinished that the best static opening evacuated: there it is worse, "
+            "so the ΔJ above, over the finished pairs only, flatters it")
+    if dc and dc.get("mean") is not None:
+        text += (f"; with an unfinished episode's J at its upper bound n_target / time limit, ΔJ = "
+                 f"{_fmt(dc['mean'], dc['ci'], '+.3f')} p/s over {dc['n']} crowds, {_ci_verdict(dc)}")
+    return text + "."
+
+
 def _ci_verdict(d: dict | None) -> str:
     """Whether a paired difference's 95 % interval lies above 0, below it, or contains it."""
     if not d or d.get("mean") is None or d.get("ci") is None:
@@ -351,7 +366,7 @@ def _doors_markdown(res: dict) -> str:
             if r["controller"] != "best-static" and r.get("dJ_vs_best_static"):
                 d = r["dJ_vs_best_static"]
                 lines.append(f"- {r['controller']} − best static: ΔJ = {_fmt(d['mean'], d['ci'], '+.3f')} p/s "
-                             f"over {d['n']} paired episodes; {_ci_verdict(d)}.")
+                             f"over {d['n']} paired episodes (both finished); {_ci_verdict(d)}.{_unfinished_text(r)}")
         lines.append("")
     lines.append(f"{res['wall_s']:.0f} s.")
     return "\n".join(lines) + "\n"

@@ -519,14 +519,13 @@ def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, s
     # Fresh crowds: above the training seeds [0, DOOR_EVAL_SEED_BASE) and the trainer's held-out
     # evaluation seeds (DOOR_EVAL_SEED_BASE + i), so that no controller was tuned or selected on them.
     fresh = list(range(DOOR_COMPARE_SEED_BASE, DOOR_COMPARE_SEED_BASE + seeds))
-    assert DOOR_COMPARE_SEED_BASE >= 2 * DOOR_EVAL_SEED_BASE
+    _check_disjoint_seeds(list(range(select_seeds)), fresh)
     out: dict[str, Any] = {"env": env_kwargs, "seeds": fresh}
     # -- best static opening, chosen on selection seeds (never the evaluation seeds)
     needs_static = "best-static" in controllers or (
         "density-threshold" in controllers and (threshold or {}).get("initial", "best-static") == "best-static")
     if needs_static and best_static_w is None:
         sel = list(range(select_seeds))
-        assert not set(sel) & set(fresh), "selection seeds overlap the evaluation seeds"
         cands = sorted({float(w) for w in w_grid if 0 < w <= W + 1e-9} | {W})
         if progress:
             print(f"best static: {len(cands)} door widths on {len(sel)} selection seeds", file=sys.stderr, flush=True)
@@ -567,6 +566,17 @@ def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, s
     return _door_table(out, env_kwargs, specs, fresh, progress, t0, **where)
 
 
+def _check_disjoint_seeds(select: Sequence[int], fresh: Sequence[int]) -> None:
+    """``ValueError`` unless the selection crowds, the trainer's held-out evaluation crowds
+    (``DOOR_EVAL_SEED_BASE + i``) and the comparison's fresh crowds are three disjoint sets."""
+    from ...agents.door_controllers import DOOR_EVAL_SEED_BASE
+
+    if max(select, default=-1) >= DOOR_EVAL_SEED_BASE:
+        raise ValueError(f"selection seeds must lie below {DOOR_EVAL_SEED_BASE} (the held-out evaluation seeds)")
+    if min(fresh, default=DOOR_COMPARE_SEED_BASE) < 2 * DOOR_EVAL_SEED_BASE or set(select) & set(fresh):
+        raise ValueError("the comparison's fresh seeds overlap the selection or evaluation seeds")
+
+
 def _ppo_specs(ppo_model: str | Sequence[str] | None, env_kwargs: dict, fresh: Sequence[int]) -> dict:
     """``{row name: ("ppo", {"model": path})}`` of the trained models (``ppo``, or ``ppo-seed<S>`` each
     when several), checked against the env and the comparison seeds."""
@@ -575,14 +585,13 @@ def _ppo_specs(ppo_model: str | Sequence[str] | None, env_kwargs: dict, fresh: S
     specs: dict[str, tuple[str, dict]] = {}
     models = [ppo_model] if isinstance(ppo_model, str) else list(ppo_model or [])
     for i, model in enumerate(models):
-        cfg = Path(model).parent / "config.json"
+        check_ppo_config(model, env_kwargs)  # a finished training on this env (its config.json exists)
+        saved = json.loads((Path(model).parent / "config.json").read_text())
+        if set(saved.get("eval_seeds", [])) & set(fresh):
+            raise ValueError(f"--door-ppo {model} was evaluated on the comparison's fresh seeds")
         name = "ppo" if len(models) == 1 else f"ppo-{i}"
-        check_ppo_config(model, env_kwargs)  # the env it trained on must be this one
-        if cfg.exists():
-            saved = json.loads(cfg.read_text())
-            assert not set(saved.get("eval_seeds", [])) & set(fresh), "PPO was evaluated on the comparison seeds"
-            if len(models) > 1 and "seed" in saved:
-                name = f"ppo-seed{saved['seed']}"
+        if len(models) > 1 and "seed" in saved and f"ppo-seed{saved['seed']}" not in specs:
+            name = f"ppo-seed{saved['seed']}"
         specs[name] = ("ppo", {"model": str(model)})
     return specs
 
@@ -603,6 +612,8 @@ def _door_table(out: dict, env_kwargs: dict, specs: dict, fresh: Sequence[int], 
         row = {"controller": c, "spec": specs[c][1], **s}
         if base is not None and c != "best-static":
             row["dJ_vs_best_static"] = paired_difference(eps, base, "flow")
+            row["dJ_censored_vs_best_static"] = paired_difference(eps, base, "flow_censored")
+            row["unfinished_where_best_static_finished"] = _lost_crowds(eps, base)
             row["dt_e_vs_best_static"] = paired_difference(eps, base, "t_e")
             row["doverlap_vs_best_static"] = paired_difference(eps, base, "mean_overlap")
         rows.append(row)
@@ -650,7 +661,7 @@ def _compare_doors_per_door(env_kwargs: dict, n_doors: int, *, controllers: Sequ
     from .config import DEFAULT_STATIC_LEVELS
 
     fresh = list(range(DOOR_COMPARE_SEED_BASE, DOOR_COMPARE_SEED_BASE + seeds))
-    assert DOOR_COMPARE_SEED_BASE >= 2 * DOOR_EVAL_SEED_BASE
+    _check_disjoint_seeds(list(range(select_seeds)), fresh)
     out: dict[str, Any] = {"env": env_kwargs, "seeds": fresh, "n_doors": n_doors}
     th = dict(threshold or {})
     init = th.pop("initial", "best-static")
@@ -662,7 +673,6 @@ def _compare_doors_per_door(env_kwargs: dict, n_doors: int, *, controllers: Sequ
     elif needs_static:
         # selection seeds: training crowds' range [0, DOOR_EVAL_SEED_BASE), never an evaluation seed
         sel = list(range(select_seeds))
-        assert not set(sel) & set(fresh), "selection seeds overlap the evaluation seeds"
         chosen = select_static_openings(env_kwargs, n_doors, list(levels or DEFAULT_STATIC_LEVELS), sel,
                                         progress=progress, **where)
         openings = chosen["openings"]
@@ -690,17 +700,30 @@ def _compare_doors_per_door(env_kwargs: dict, n_doors: int, *, controllers: Sequ
     return _door_table(out, env_kwargs, specs, fresh, progress, t0, **where)
 
 
+def _lost_crowds(eps: Sequence[dict], base: Sequence[dict]) -> int:
+    """The crowds on which ``eps`` did not finish and the best static opening did."""
+    fin = {e["seed"] for e in base if e["finished"]}
+    return sum(1 for e in eps if e["seed"] in fin and not e["finished"])
+
+
 def _pooled_row(name: str, per_model: Sequence[Sequence[dict]], base: Sequence[dict] | None) -> dict:
     """One row for several trained models (training seeds) on the same fresh seeds: means with the
     two-level interval of :func:`two_level_ci` (which model training found, which crowds), and the
-    paired differences against ``base`` the same way. Unfinished episodes leave J and t_e out."""
+    paired differences against ``base`` the same way. A crowd on which any model left J (or t_e)
+    undefined (unfinished) is left out for every model, so each column is one crowd; ``n`` counts
+    the values used."""
+    seeds = [e["seed"] for e in per_model[0]]
+    if any([e["seed"] for e in eps] != seeds for eps in per_model):
+        raise ValueError("the pooled models must be played on the same crowds in the same order")
+
     def mat(key):
         return [[e[key] for e in eps] for eps in per_model]
 
     def two(values):
-        vals = [[v for v in row if v is not None] for row in values]
-        n = min(len(r) for r in vals)
-        return two_level_ci([r[:n] for r in vals]) if n else (None, None)
+        a = [[math.nan if v is None else float(v) for v in row] for row in values]
+        m, ci = two_level_ci(a)
+        used = sum(1 for j in range(len(seeds)) if all(math.isfinite(r[j]) for r in a)) * len(a)
+        return m, ci, used
 
     row: dict[str, Any] = {"controller": name, "spec": {"models": len(per_model)},
                            "n": sum(len(e) for e in per_model),
@@ -708,15 +731,16 @@ def _pooled_row(name: str, per_model: Sequence[Sequence[dict]], base: Sequence[d
                            "n_errors": sum(1 for eps in per_model for e in eps if e.get("error"))}
     for key, src in (("J", "flow"), ("t_e", "t_e"), ("overlap", "mean_overlap"), ("return", "return"),
                      ("rho", "mean_inner_density"), ("opening", "mean_opening")):
-        row[key], row[f"{key}_ci"] = two(mat(src))
+        row[key], row[f"{key}_ci"], _ = two(mat(src))
     if base is not None:
         bs = {e["seed"]: e for e in base}
-        for out_key, src in (("dJ_vs_best_static", "flow"), ("dt_e_vs_best_static", "t_e"),
-                             ("doverlap_vs_best_static", "mean_overlap")):
-            diffs = [[None if e[src] is None or bs[e["seed"]][src] is None else e[src] - bs[e["seed"]][src]
-                      for e in eps if e["seed"] in bs] for eps in per_model]
-            m, ci = two(diffs)
-            row[out_key] = {"mean": m, "ci": ci, "n": sum(1 for r in diffs for v in r if v is not None)}
+        for out_key, src in (("dJ_vs_best_static", "flow"), ("dJ_censored_vs_best_static", "flow_censored"),
+                             ("dt_e_vs_best_static", "t_e"), ("doverlap_vs_best_static", "mean_overlap")):
+            diffs = [[None if e.get(src) is None or e["seed"] not in bs or bs[e["seed"]].get(src) is None
+                      else e[src] - bs[e["seed"]][src] for e in eps] for eps in per_model]
+            m, ci, n = two(diffs)
+            row[out_key] = {"mean": m, "ci": ci, "n": n}
+        row["unfinished_where_best_static_finished"] = sum(_lost_crowds(eps, base) for eps in per_model)
     return row
 
 
