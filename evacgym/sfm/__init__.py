@@ -12,6 +12,10 @@ simulation and ``simulate()``), ``batch`` (many scenes per call).
 The engine knows nothing of Gymnasium.
 """
 
+from .._kernel_cache import sync as _sync_kernel_cache
+
+_sync_kernel_cache()  # before any kernel is loaded: a cache compiled from other sources is removed
+
 from .errors import SimulationError
 from .geometry import BlockingSite, Door, Layout, Region, Segment
 from .families import Param, SceneFamily, family_names, get_family, register_family
