@@ -39,6 +39,20 @@ def _reading_lines(plan: Plan) -> list[str]:
 LANDSCAPE = Path("docs") / "fidelity" / "landscape"
 
 
+def _stored_span(rows: Sequence[Mapping[str, Any]]) -> str:
+    """When the rows were stored (first and last ``created_at``): the wall time of the sweeps that
+    ran them, resumed pieces and pauses included, whatever this invocation ran."""
+    stamps = sorted(str(r["created_at"]) for r in rows if r.get("created_at"))
+    if len(stamps) < 2:
+        return ""
+    try:
+        a, b = (_dt.datetime.fromisoformat(t) for t in (stamps[0], stamps[-1]))
+    except ValueError:
+        return ""
+    hours = (b - a).total_seconds() / 3600
+    return f"; the runs were stored from {stamps[0][:16]} to {stamps[-1][:16]} ({hours:.1f} h)"
+
+
 def _landscape_line(out: Path) -> str:
     """A link from ``out/REPORT.md`` to the scoring of readings (:data:`LANDSCAPE`): relative when
     ``out`` is inside the repository that holds it, else its path in the repository."""
@@ -152,7 +166,8 @@ def _header(plan: Plan, rows: list[dict], *, command: str, wall_time_s: float, s
         f"w ∈ {{{', '.join(f'{x:g}' for x in plan.w_large)}}}, v_d = {plan.main_vd:g}"
         if plan.seeds_large else "- N = 600 part skipped",
         f"- {len(rows)} runs ({unfinished} hit the time limit, {errors} simulation errors); compute "
-        f"{compute / 60:.1f} min summed over runs; this invocation took {wall_time_s / 60:.1f} min wall time",
+        f"{compute / 60:.1f} min summed over runs; this invocation took {wall_time_s / 60:.1f} min wall time"
+        f"{_stored_span(rows)}",
         f"- Sweep: {sweep_line}",
         f"- Engine source revisions in these rows: {', '.join(sorted({str(r.get('engine_source')) for r in rows}))} "
         "(one expected; several mean the engine changed between resumed runs without a version bump)",
