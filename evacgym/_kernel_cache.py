@@ -21,6 +21,8 @@ import hashlib
 import os
 from pathlib import Path
 
+from ._fileio import atomic_write_text
+
 __all__ = ["sync", "source_hash", "STAMP"]
 
 _ROOT = Path(__file__).resolve().parent
@@ -63,9 +65,7 @@ def sync(root: Path = _ROOT) -> int:
                 except FileNotFoundError:  # another process removed it first
                     pass
         stamp.parent.mkdir(exist_ok=True)
-        tmp = stamp.with_name(f"{stamp.name}.{os.getpid()}.tmp")
-        tmp.write_text(digest + "\n")
-        os.replace(tmp, stamp)
+        atomic_write_text(stamp, digest + "\n")
         return removed
     except OSError:  # a read-only install: its sources and caches do not change under it
         return 0

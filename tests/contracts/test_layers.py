@@ -4,7 +4,8 @@ Every module of ``evacgym`` is parsed with ``ast`` and every import is checked, 
 inside functions, so a cycle cannot be hidden by a lazy import. A layer may import itself and the
 layers below it:
 
-* ``util`` (``evacgym/_fileio.py``, ``_cliargs.py``, ``_procs.py``, ``_checks.py``, ``_seeds.py``): no other evacgym module;
+* ``util`` (``evacgym/_fileio.py``, ``_cliargs.py``, ``_procs.py``, ``_checks.py``, ``_seeds.py``,
+  ``_kernel_cache.py``): no other evacgym module but these;
 * ``sfm``: the engine (it knows nothing of Gymnasium, sweeps or stores);
 * ``runs``: many evacuations (sweep tasks, executors, the store, statistics, grid search);
 * ``envs``: the Gymnasium / PettingZoo envs;
@@ -34,7 +35,7 @@ ORDER = ("util", "sfm", "runs", "envs", "agents", "training", "studies", "cli")
 ALLOWED: dict[str, set[str]] = {
     layer: set(ORDER[:i + 1]) | ({"root"} if i > ORDER.index("sfm") else set()) for i, layer in enumerate(ORDER)
 }
-UTIL = ("_fileio", "_cliargs", "_procs", "_checks", "_seeds")
+UTIL = ("_fileio", "_cliargs", "_procs", "_checks", "_seeds", "_kernel_cache")
 #: Top-level modules that belong to a layer above their folder's: the HTML viewer is a command (it
 #: simulates and writes a page), so it sits with the studies.
 PLACED = {"viewer": "studies"}
