@@ -72,7 +72,6 @@ def _train_seeds_wrapper(env, base_seed: int, index: int = 0, segment: int = 0):
     state, so a truncation is passed on as a termination (else PPO would add the value of a state
     after the end to a return that is already complete)."""
     import gymnasium as gym
-    import numpy as np
 
     key = [int(base_seed), int(index), 0x7D, *([int(segment)] if segment else [])]
 
@@ -344,8 +343,6 @@ def _held_out_evaluation(eval_cls, eval_env, every: int, episodes: int, out: Pat
     training (at multiples of ``every``, whichever segment reaches them), its history kept across
     resumes: ``eval/evaluations.npz`` starts from the evaluations before ``start`` (later ones belong
     to steps that are trained again), and the best model is replaced only by a better mean."""
-    import numpy as np
-
     class HeldOutEvaluation(eval_cls):
         def __init__(self) -> None:
             super().__init__(eval_env, eval_freq=1, n_eval_episodes=episodes, best_model_save_path=str(out / "best"),

@@ -502,7 +502,7 @@ def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, s
     ``static_levels ** n_doors`` (default :data:`~evacgym.studies.compare.config.DEFAULT_STATIC_LEVELS`),
     or takes ``best_static_openings``; the density threshold then runs per door
     (:class:`~evacgym.agents.door_controllers.PerDoorDensityThreshold`), starting at those openings."""
-    from ...agents.door_controllers import DOOR_EVAL_SEED_BASE, evaluate_episodes, summarize
+    from ...agents.door_controllers import evaluate_episodes, summarize
     from ...envs.door_control import DoorControlEnv
 
     t0 = time.perf_counter()
@@ -657,7 +657,6 @@ def _compare_doors_per_door(env_kwargs: dict, n_doors: int, *, controllers: Sequ
                             select_seeds: int, levels: Sequence[float] | None, openings: Sequence[float] | None,
                             threshold: dict | None, ppo_model, progress: bool, t0: float, **where: Any) -> dict:
     """:func:`compare_doors` for a scene without a single door width (see there)."""
-    from ...agents.door_controllers import DOOR_EVAL_SEED_BASE
     from .config import DEFAULT_STATIC_LEVELS
 
     fresh = list(range(DOOR_COMPARE_SEED_BASE, DOOR_COMPARE_SEED_BASE + seeds))
