@@ -249,13 +249,14 @@ def train(
     # paths relative to the run folder: a folder moved to another machine resumes, and no machine path is kept
     config["resumed_from"] = None if prev is None else {"checkpoint": prev[0].relative_to(out).as_posix(),
                                                         "steps": prev[1]}
+    if prev is not None and prev[0].name == "model.zip" and prev[1] >= timesteps:
+        # finished: nothing to train or evaluate again, and its config.json stays as it was
+        return json.loads((out / "result.json").read_text())
     start = 0 if prev is None else prev[1]
     config["segments"] = [*segments, {"start": start, "versions": config["versions"]}]
     write_json(out / "config.json", config)
     if not quiet:
         print("config:", json.dumps(config, indent=2, default=_json_default), flush=True)
-    if prev is not None and prev[0].name == "model.zip" and prev[1] >= timesteps:
-        return json.loads((out / "result.json").read_text())  # finished: nothing to train or evaluate again
     wall_before = _wall_before(out, prev)
 
     def make(i: int):

@@ -73,9 +73,10 @@ def test_cli_building_seeds_run_and_extend(tmp_path, capsys):
     # the same budget again: nothing left to train; the model and its result are left as they are
     model = (seed0 / "model.zip").read_bytes()
     result = (seed0 / "result.json").read_text()
+    config = (seed0 / "config.json").read_text()
     assert main([*args, "--timesteps", "32"]) == 0
-    assert json.loads((seed0 / "config.json").read_text())["resumed_from"]["steps"] == 32
     assert (seed0 / "model.zip").read_bytes() == model and (seed0 / "result.json").read_text() == result
+    assert (seed0 / "config.json").read_text() == config  # no segment added for a run that trained nothing
     # --fresh removes what a rerun would resume from: it trains from step 0 again
     assert main([*args, "--timesteps", "16", "--fresh"]) == 0
     cfg = json.loads((seed0 / "config.json").read_text())
