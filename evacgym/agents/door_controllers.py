@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import os
 
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -367,14 +367,58 @@ def _episode_job(job: tuple) -> dict:
 
 
 def evaluate_episodes(jobs: Sequence[tuple[Mapping[str, Any], tuple[str, dict], int]], *, workers: int | None = 0,
-                      scheduler: str | None = None, client: Any = None, pool: Any = None) -> list[dict]:
+                      scheduler: str | None = None, client: Any = None, pool: Any = None, store: Any = None,
+                      on_episode: Any = None) -> list[dict]:
     """Run ``(env_kwargs, (kind, kwargs), sim_seed)`` episodes: in this process (``workers=0``), on a
     given ``concurrent.futures`` ``pool``, on ``workers`` fresh local processes (spawn), or on Dask (a
     ``client``, or ``scheduler``: ``"local"`` or an address). Results are in job order and do not
-    depend on where they ran."""
+    depend on where they ran.
+
+    ``store``: an :class:`~evacgym.runs.episodes.EpisodeStore` or its path. Episodes already there
+    are read back, not played; each new one is written as soon as it finishes, so a killed evaluation
+    resumes where it stopped. ``on_episode``: called once per job as its episode is ready, those read
+    back from the store first (a progress bar)."""
     jobs = [(dict(e), (sp[0], dict(sp[1])), int(s)) for e, sp, s in jobs]
+    if store is None:
+        out: list[Any] = [None] * len(jobs)
+        for i, ep in _played(jobs, workers=workers, scheduler=scheduler, client=client, pool=pool):
+            out[i] = ep
+            if on_episode is not None:
+                on_episode(ep)
+        return out
+    from ..runs.episodes import EpisodeStore, episode_key
+
+    own = not isinstance(store, EpisodeStore)
+    st = EpisodeStore(store) if own else store
+    try:
+        keys = [episode_key(*j) for j in jobs]
+        found = st.get_many(keys)
+        todo = list(dict.fromkeys(k for k in keys if k not in found))  # each missing episode once
+        if on_episode is not None:
+            for k in keys:
+                if k in found:
+                    on_episode(found[k])
+        job_of = {k: j for k, j in zip(keys, jobs)}
+        for i, ep in _played([job_of[k] for k in todo], workers=workers, scheduler=scheduler, client=client,
+                             pool=pool):
+            st.put(todo[i], job_of[todo[i]], ep)
+            found[todo[i]] = ep
+            if on_episode is not None:
+                on_episode(ep)
+        return [found[k] for k in keys]
+    finally:
+        if own:
+            st.close()
+
+
+def _played(jobs: Sequence[tuple], *, workers: int | None, scheduler: str | None, client: Any,
+            pool: Any) -> Iterator[tuple[int, dict]]:
+    """``(index, episode)`` of each job as it finishes, wherever it runs (see :func:`evaluate_episodes`)."""
+    if not jobs:
+        return
     if client is not None:
-        return client.gather(client.map(_episode_job, jobs, pure=False))
+        yield from _played_dask(client, jobs)
+        return
     if scheduler:
         from dask.distributed import Client, LocalCluster
 
@@ -384,15 +428,19 @@ def evaluate_episodes(jobs: Sequence[tuple[Mapping[str, Any], tuple[str, dict], 
         else:
             cluster, client = None, Client(scheduler, timeout="30s")
         try:
-            return client.gather(client.map(_episode_job, jobs, pure=False))
+            yield from _played_dask(client, jobs)
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
+        return
     if pool is not None:
-        return list(pool.map(_episode_job, jobs))
+        yield from _played_pool(pool, jobs)
+        return
     if not workers or len(jobs) == 1:
-        return [_episode_job(j) for j in jobs]
+        for i, j in enumerate(jobs):
+            yield i, _episode_job(j)
+        return
     import concurrent.futures as cf
     import multiprocessing as mp
 
@@ -400,7 +448,31 @@ def evaluate_episodes(jobs: Sequence[tuple[Mapping[str, Any], tuple[str, dict], 
 
     with cf.ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=mp.get_context("spawn"),
                                 initializer=die_with_parent, initargs=(os.getpid(),)) as ex:
-        return list(ex.map(_episode_job, jobs))
+        yield from _played_pool(ex, jobs)
+
+
+def _played_pool(pool: Any, jobs: Sequence[tuple]) -> Iterator[tuple[int, dict]]:
+    import concurrent.futures as cf
+
+    futs = {pool.submit(_episode_job, j): i for i, j in enumerate(jobs)}
+    try:
+        for f in cf.as_completed(futs):
+            yield futs[f], f.result()
+    finally:
+        for f in futs:
+            f.cancel()
+
+
+def _played_dask(client: Any, jobs: Sequence[tuple]) -> Iterator[tuple[int, dict]]:
+    from dask.distributed import as_completed
+
+    futs = client.map(_episode_job, jobs, pure=False)
+    index = {f.key: i for i, f in enumerate(futs)}
+    try:
+        for f, ep in as_completed(futs, with_results=True):
+            yield index[f.key], ep
+    finally:
+        client.cancel(futs)
 
 
 def evaluate_controller(env_kwargs: Mapping[str, Any], spec: tuple[str, dict], seeds: Sequence[int],

@@ -81,10 +81,19 @@ def test_per_door_threshold_narrows_only_the_jammed_door():
     env.close()
 
 
-def test_compare_doors_on_building_end_to_end(tmp_path, model):
+def test_compare_doors_on_building_end_to_end(tmp_path, model, monkeypatch):
     out = tmp_path / "cmp"
-    assert main(["compare", "--out", str(out), *DOOR, "--door-ppo", ",".join(map(str, model))]) == 0
+    cmd = ["compare", "--out", str(out), *DOOR, "--door-ppo", ",".join(map(str, model))]
+    assert main(cmd) == 0
     res = json.loads((out / "compare.json").read_text())["doors"]["building"]
+    # every episode is kept beside the results store: a rerun (or a resume after a kill) plays none again
+    assert (out / "runs.episodes.sqlite").exists()
+    played = []
+    real = dc._episode_job
+    monkeypatch.setattr(dc, "_episode_job", lambda j: played.append(j) or real(j))
+    assert main(cmd) == 0 and played == []
+    again = json.loads((out / "compare.json").read_text())["doors"]["building"]
+    assert again["episodes"] == res["episodes"] and again["table"] == res["table"]
     names = [r["controller"] for r in res["table"]]
     assert names == ["always-open", "best-static", "density-threshold", "ppo-seed0", "ppo-seed1", "ppo (2 seeds)"]
     assert res["n_doors"] == 3 and len(res["best_static_openings"]) == 3

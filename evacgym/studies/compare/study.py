@@ -70,6 +70,7 @@ optimum's interval against the budget), and ``runs.sqlite`` (every simulation; a
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import sys
@@ -105,7 +106,9 @@ def run(config: Config, executor=None, *, store=None, progress: bool | None = No
 
     ``executor``: where the design simulations run (default: ``config.workers`` / ``config.scheduler``,
     closed at the end); door episodes run in the same pool or Dask client. ``store``: the results
-    store (a path; default ``config.store`` or ``OUT/runs.sqlite``), the only file this writes.
+    store (a path; default ``config.store`` or ``OUT/runs.sqlite``). Door episodes are kept beside it
+    (:func:`episode_store_of`: ``runs.episodes.sqlite``), so the door part resumes too. These two
+    stores are the only files this writes.
     ``progress``: bars and phase lines on stderr (default: not ``config.no_progress``).
     """
     from ...agents.design_problem import DesignEvaluator, DesignProblem
@@ -153,7 +156,7 @@ def run(config: Config, executor=None, *, store=None, progress: bool | None = No
                     select_seeds=config.door_select_seeds, w_grid=PAPER_W_GRID, best_static_w=config.best_static_w,
                     threshold=config.threshold, ppo_model=models or None, progress=progress,
                     static_levels=config.static_levels, best_static_openings=config.static_openings,
-                    **_where(executor))
+                    store=episode_store_of(store), **_where(executor))
     finally:
         if close_executor is not None:
             close_executor()
@@ -529,8 +532,9 @@ def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, s
         cands = sorted({float(w) for w in w_grid if 0 < w <= W + 1e-9} | {W})
         if progress:
             print(f"best static: {len(cands)} door widths on {len(sel)} selection seeds", file=sys.stderr, flush=True)
-        eps = evaluate_episodes([(env_kwargs, ("static", {"opening": min(1.0, w / W)}), s) for w in cands for s in sel],
-                                **where)
+        jobs = [(env_kwargs, ("static", {"opening": min(1.0, w / W)}), s) for w in cands for s in sel]
+        with _episode_bar(len(jobs), "best static", progress) as tick:
+            eps = evaluate_episodes(jobs, on_episode=tick, **where)
         table = []
         for i, w in enumerate(cands):
             s = summarize(eps[i * len(sel):(i + 1) * len(sel)])
@@ -603,7 +607,9 @@ def _door_table(out: dict, env_kwargs: dict, specs: dict, fresh: Sequence[int], 
 
     if progress:
         print(f"door control: {', '.join(specs)} on {len(fresh)} fresh seeds", file=sys.stderr, flush=True)
-    flat = evaluate_episodes([(env_kwargs, spec, s) for spec in specs.values() for s in fresh], **where)
+    jobs = [(env_kwargs, spec, s) for spec in specs.values() for s in fresh]
+    with _episode_bar(len(jobs), "door control", progress) as tick:
+        flat = evaluate_episodes(jobs, on_episode=tick, **where)
     episodes = {c: flat[i * len(fresh):(i + 1) * len(fresh)] for i, c in enumerate(specs)}
     rows = []
     base = episodes.get("best-static")
@@ -640,7 +646,9 @@ def select_static_openings(env_kwargs: dict, n_doors: int, levels: Sequence[floa
     if progress:
         print(f"best static: {len(grid)} designs ({len(set(levels))} openings per door, {n_doors} doors) on "
               f"{len(sel)} selection seeds", file=sys.stderr, flush=True)
-    eps = evaluate_episodes([(env_kwargs, ("static", {"opening": list(g)}), s) for g in grid for s in sel], **where)
+    jobs = [(env_kwargs, ("static", {"opening": list(g)}), s) for g in grid for s in sel]
+    with _episode_bar(len(jobs), "best static", progress) as tick:
+        eps = evaluate_episodes(jobs, on_episode=tick, **where)
     table = []
     for i, g in enumerate(grid):
         st = summarize(eps[i * len(sel):(i + 1) * len(sel)])
@@ -741,6 +749,28 @@ def _pooled_row(name: str, per_model: Sequence[Sequence[dict]], base: Sequence[d
             row[out_key] = {"mean": m, "ci": ci, "n": n}
         row["unfinished_where_best_static_finished"] = sum(_lost_crowds(eps, base) for eps in per_model)
     return row
+
+
+@contextlib.contextmanager
+def _episode_bar(total: int, desc: str, progress: bool):
+    """A tqdm bar over door episodes (stored ones count at once), or a no-op."""
+    if not progress:
+        yield None
+        return
+    from tqdm.auto import tqdm
+
+    with tqdm(total=total, desc=desc, unit="episode", file=sys.stderr, dynamic_ncols=True) as bar:
+        yield lambda _ep: bar.update()
+
+
+def episode_store_of(store) -> Path | None:
+    """The door episodes' store beside the results store ``store`` (a path or a
+    :class:`~evacgym.runs.store.ResultStore`): ``runs.sqlite`` -> ``runs.episodes.sqlite``."""
+    path = getattr(store, "path", store)
+    if path is None:
+        return None
+    path = Path(path)
+    return path.with_name(f"{path.stem}.episodes.sqlite")
 
 
 def _where(executor) -> dict:
