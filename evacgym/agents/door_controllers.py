@@ -22,6 +22,8 @@ A controller maps the env's observation to an action every ``control_interval`` 
   actions a door is opened when its target is ``≥ 0.5``.
 * :class:`PerDoorDensityThreshold` — the same rule at each door of a scene with several doors
   feeding one space (``building``), on the density just past each door.
+* :class:`OpeningSchedule` — open loop: each door held at one opening until its delay, then open (a
+  staggered release of the rooms).
 * :class:`PolicyController` — a trained SB3 policy (``evacgym train door-control``), deterministic.
 
 :func:`evaluate_controller` plays a controller on given simulation seeds (optionally on local
@@ -44,7 +46,7 @@ from ..runs.stats import mean_ci
 
 __all__ = [
     "DoorController", "AlwaysOpen", "StaticOpening", "DensityThreshold", "PerDoorDensityThreshold",
-    "PolicyController", "static_grid", "best_static",
+    "OpeningSchedule", "PolicyController", "static_grid", "best_static",
     "make_controller", "run_episode", "evaluate_controller", "evaluate_episodes", "summarize", "paired_difference", "CONTROLLERS", "DOOR_EVAL_SEED_BASE",
 ]
 
@@ -280,6 +282,62 @@ class PerDoorDensityThreshold(DensityThreshold):
         return {**super().config(), "per_door": True, "initial": self.initial_each or self.initial}
 
 
+class OpeningSchedule(DoorController):
+    """Open loop, no feedback: door ``i`` is held at ``initial[i]`` until ``delays[i]`` seconds of
+    simulated time, then at ``final`` (fully open by default). A delay of 0 with ``initial = final``
+    is :class:`StaticOpening`. The targets change on the decision grid: door ``i`` switches at the
+    first decision at or after ``delays[i]`` (every ``control_interval``, 0.5 s); the leaves then
+    slide at the env's panel speed.
+
+    It is the family of staggered releases: rooms emptying into one corridor one after another,
+    which is what door *timing* could gain over a static opening there.
+    """
+
+    name = "schedule"
+
+    def __init__(self, delays: Sequence[float], initial: float | Sequence[float] = 0.0, final: float = 1.0,
+                 name: str | None = None) -> None:
+        if isinstance(delays, (str, bytes)) or not hasattr(delays, "__len__") or len(delays) == 0:
+            raise ValueError(f"delays must be a non-empty list of seconds >= 0, got {delays!r}")
+        self.delays = []
+        for i, d in enumerate(delays):
+            if isinstance(d, bool) or not isinstance(d, (int, float, np.integer, np.floating)) \
+                    or not 0.0 <= float(d) < float("inf"):
+                raise ValueError(f"delays[{i}] must be a number of seconds >= 0, got {d!r}")
+            self.delays.append(float(d))
+        if isinstance(initial, (list, tuple, np.ndarray)):
+            if len(initial) != len(self.delays):
+                raise ValueError(f"initial has {len(initial)} openings, delays has {len(self.delays)}")
+            self.initial = [_unit(f"initial[{i}]", v) for i, v in enumerate(initial)]
+        else:
+            self.initial = [_unit("initial", initial)] * len(self.delays)
+        self.final = _unit("final", final)
+        self._time = 0.0
+        if name:
+            self.name = name
+
+    def reset(self, env, obs=None, info=None) -> None:
+        super().reset(env, obs, info)
+        if len(self.delays) != self.n_doors:
+            raise ValueError(f"delays has {len(self.delays)} values, the env has {self.n_doors} doors")
+        self._time = 0.0
+
+    def openings_at(self, t: float) -> list[float]:
+        """Each door's target opening at simulated time ``t`` [s]."""
+        return [self.final if t >= d else a for d, a in zip(self.delays, self.initial)]
+
+    def reset_options(self) -> dict:
+        return {"openings": self.openings_at(0.0)}
+
+    def act(self, obs):
+        a = self._action(self.openings_at(self._time))  # the targets of [t, t + interval)
+        self._time += float(self.env.control_interval)
+        return a
+
+    def config(self) -> dict:
+        return {"name": self.name, "delays": self.delays, "initial": self.initial, "final": self.final}
+
+
 class PolicyController(DoorController):
     """A trained Stable-Baselines3 policy (a ``model.zip`` path or a model), deterministic actions."""
 
@@ -312,7 +370,7 @@ class PolicyController(DoorController):
 #: controller kind -> class (``make_controller(kind, **kwargs)``)
 CONTROLLERS = {"always-open": AlwaysOpen, "static": StaticOpening, "best-static": StaticOpening,
                "density-threshold": DensityThreshold, "density-threshold-per-door": PerDoorDensityThreshold,
-               "ppo": PolicyController}
+               "schedule": OpeningSchedule, "ppo": PolicyController}
 
 
 def make_controller(kind: str, **kwargs: Any) -> DoorController:

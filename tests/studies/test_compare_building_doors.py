@@ -144,3 +144,90 @@ def test_given_openings_skip_the_selection(tmp_path):
     assert "best_static_selection" not in res and res["best_static_openings"] == [1.0, 0.8, 1.0]
     assert [r["controller"] for r in res["table"]] == ["always-open", "best-static"]
     assert res["table"][1]["opening"] == pytest.approx(np.mean([1.0, 0.8, 1.0]), abs=0.02)
+
+
+def _openings_over_time(ctrl, seed=5, steps=8):
+    from evacgym.envs.door_control import DoorControlEnv
+
+    env = DoorControlEnv(**ENV)
+    try:
+        ctrl.reset(env)
+        obs, info = env.reset(options={"sim_seed": seed, **ctrl.reset_options()})
+        ctrl.reset(env, obs, info)
+        out = [(0.0, list(info["openings"]))]
+        for _ in range(steps):
+            obs, _, te, tr, info = env.step(ctrl.act(obs))
+            out.append((float(info["time"]), list(info["openings"])))
+            if te or tr:
+                break
+        return out
+    finally:
+        env.close()
+
+
+def test_a_schedule_holds_each_door_until_its_delay_then_opens_it():
+    trace = _openings_over_time(dc.OpeningSchedule(delays=[0.0, 2.0, 0.0], initial=[1.0, 0.0, 0.5]))
+    before = [o for t, o in trace if t <= 2.0]
+    assert all(o[1] == pytest.approx(0.0, abs=1e-9) for o in before)  # door 1 shut until 2 s
+    assert all(o[2] == pytest.approx(1.0, abs=0.05) for t, o in trace if t >= 1.5)  # door 2 opened at once
+    assert trace[-1][1][1] > 0.2  # door 1 opening after its delay (the leaves slide)
+    # no delay and open from the start is always-open, episode for episode
+    a = dc.run_episode(ENV, ("schedule", {"delays": [0, 0, 0], "initial": 1.0}), 7)
+    b = dc.run_episode(ENV, ("always-open", {}), 7)
+    assert {k: v for k, v in a.items() if k != "controller"} == {k: v for k, v in b.items() if k != "controller"}
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(delays=[]), "delays must be a non-empty list"),
+    (dict(delays=[1.0, -1.0, 0.0]), r"delays\[1\] must be a number of seconds >= 0"),
+    (dict(delays=[1.0, 1.0, 1.0], initial=[0.0, 0.5]), "initial has 2 openings, delays has 3"),
+    (dict(delays=[1.0, 1.0, 1.0], initial=1.5), r"initial must be a number in \[0, 1\]"),
+])
+def test_schedule_errors_name_the_parameter(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        dc.OpeningSchedule(**kwargs)
+
+
+def test_a_schedule_of_the_wrong_length_for_the_env_is_an_error():
+    with pytest.raises(ValueError, match="delays has 2 values, the env has 3 doors"):
+        dc.run_episode(ENV, ("schedule", {"delays": [0.0, 1.0]}), 5)
+
+
+def test_schedule_search_starts_at_always_open_and_uses_only_selection_seeds(monkeypatch):
+    seen = []
+    real = dc.evaluate_episodes
+
+    def spy(jobs, **where):
+        seen.extend(int(s) for _, _, s in jobs)
+        return real(jobs, **where)
+
+    monkeypatch.setattr(dc, "evaluate_episodes", spy)
+    sel = study.select_schedule(dict(ENV), 3, trials=3, select_seeds=[0, 1], max_delay=4.0, seed=0)
+    assert set(seen) == {0, 1} and len(seen) == 6 and sel["episodes"] == 6
+    first = sel["table"][0]
+    assert first["delays"] == [0.0, 0.0, 0.0] and first["initial"] == [1.0, 1.0, 1.0]
+    assert all(0 <= d <= 4.0 for r in sel["table"] for d in r["delays"])
+    ok = [r for r in sel["table"] if r["J"] is not None and not r["n_unfinished"]]
+    best = max(ok, key=lambda r: r["J"])
+    assert (sel["delays"], sel["initial"]) == (best["delays"], best["initial"])
+
+
+def test_compare_with_the_schedule_controller(tmp_path):
+    cfg = Config(part="doors", out=str(tmp_path), door_layout="building", door_n_agents=N, door_time_limit=LIMIT,
+                 door_seeds=2, door_select_seeds=2, controllers="best-static,schedule", best_static_openings="1,1,1",
+                 door_schedule_trials=2, workers=0, no_progress=True)
+    res = study.run(cfg)["doors"]["building"]
+    by = {r["controller"]: r for r in res["table"]}
+    s = res["schedule_selection"]
+    assert by["schedule"]["spec"] == {"delays": s["delays"], "initial": s["initial"]}
+    assert "dJ_vs_best_static" in by["schedule"] and s["seeds"] == [0, 1]
+    from evacgym.studies.compare import report
+
+    assert "TPE trials (the first: always-open)" in report._doors_markdown(res)
+
+
+def test_the_schedule_controller_needs_a_scene_without_one_door_width():
+    with pytest.raises(ValueError, match="--controllers schedule applies to scenes without a single door width"):
+        Config(part="doors", door_layout="one-door", door_n_agents=N, controllers="best-static,schedule")
+    with pytest.raises(ValueError, match="--door-schedule-trials must be >= 1"):
+        Config(part="doors", door_layout="building", door_n_agents=N, door_schedule_trials=0)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from ..._cliargs import step_arg
 from . import report, study
-from .config import ALL_SEARCHERS, CONTROLLER_NAMES, LAYOUTS, SEARCHER_NAMES, Config
+from .config import ALL_CONTROLLERS, ALL_SEARCHERS, CONTROLLER_NAMES, LAYOUTS, SEARCHER_NAMES, Config
 
 __all__ = ["add_arguments", "run", "main", "command_line"]
 
@@ -70,7 +70,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="initial conditions of the reference full grid (10; 0 = no reference)")
     add_env_arguments(p, prefix="door-", layouts=True)
     dg = p.add_argument_group("door controllers")
-    dg.add_argument("--controllers", default=",".join(CONTROLLER_NAMES), help=f"subset of {','.join(CONTROLLER_NAMES)}")
+    dg.add_argument("--controllers", default=",".join(CONTROLLER_NAMES),
+                    help=f"subset of {','.join(ALL_CONTROLLERS)} (default {','.join(CONTROLLER_NAMES)}; "
+                         "schedule: the best open-loop release schedule, building only)")
     dg.add_argument("--door-seeds", type=int, default=10, help="fresh evaluation seeds (10)")
     dg.add_argument("--door-select-seeds", type=int, default=5, help="seeds that choose the best static opening (5)")
     dg.add_argument("--best-static-w", type=float, default=None, help="skip the selection: best static door width")
@@ -80,6 +82,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                          "0.4,0.6,0.8,1: 64 designs for building's 3 doors)")
     dg.add_argument("--best-static-openings", default=None, metavar="F,F,...",
                     help="such a scene: skip the selection, one opening in (0, 1] per door")
+    dg.add_argument("--door-schedule-trials", type=int, default=60,
+                    help="TPE trials of the schedule controller's search, each on every selection seed (60)")
+    dg.add_argument("--door-schedule-max-delay", type=float, default=10.0,
+                    help="largest release delay of the schedule search [s] (10)")
     dg.add_argument("--door-ppo", default=None,
                     help="comma-separated model.zip files from 'evacgym train door-control' (same env options), "
                          "one per training seed; '{layout}' in a path is replaced by each door layout")

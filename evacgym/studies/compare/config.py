@@ -21,7 +21,7 @@ from ..._checks import choice, integer, real
 from ..._cliargs import check_step
 from ...sfm.paper_families import ONE_DOOR, TWO_DOOR
 
-__all__ = ["Config", "SEARCHER_NAMES", "ALL_SEARCHERS", "parse_budgets", "CONTROLLER_NAMES", "LAYOUTS", "PARTS"]
+__all__ = ["Config", "SEARCHER_NAMES", "ALL_SEARCHERS", "parse_budgets", "CONTROLLER_NAMES", "ALL_CONTROLLERS", "LAYOUTS", "PARTS"]
 
 #: The searchers that run when ``--searchers`` is not given.
 SEARCHER_NAMES = ("grid", "random", "cma", "tpe", "ppo", "sac")
@@ -29,6 +29,9 @@ SEARCHER_NAMES = ("grid", "random", "cma", "tpe", "ppo", "sac")
 #: torch and scipy, and its bookkeeping grows with the cube of the trials).
 ALL_SEARCHERS = SEARCHER_NAMES + ("gp",)
 CONTROLLER_NAMES = ("always-open", "best-static", "density-threshold", "ppo")
+#: Every controller ``--controllers`` takes: the defaults and the opt-in ``schedule`` (the best open-loop
+#: release schedule, searched on the selection seeds; scenes without a single door width only).
+ALL_CONTROLLERS = CONTROLLER_NAMES + ("schedule",)
 #: The paper's vestibules (the default layouts of both parts).
 LAYOUTS = (ONE_DOOR.name, TWO_DOOR.name)
 PARTS = ("all", "design", "doors")
@@ -211,6 +214,8 @@ class Config:
     door_static_levels: str | None = None
     best_static_openings: str | None = None
     door_ppo: str | None = None
+    door_schedule_trials: int = 60
+    door_schedule_max_delay: float = 10.0
     rho_target: float = 2.5
     rho_band: float = 0.5
     threshold_step: float = 0.25
@@ -248,8 +253,10 @@ class Config:
         if self.part in ("all", "doors"):
             object.__setattr__(self, "_door_plan", self._make_door_plan())
         parse_list("--searchers", self.searchers, ALL_SEARCHERS)
-        parse_list("--controllers", self.controllers, CONTROLLER_NAMES)
-        for name in ("searcher_seeds", "reeval_seeds", "door_seeds", "door_select_seeds", "batch"):
+        parse_list("--controllers", self.controllers, ALL_CONTROLLERS)
+        real("--door-schedule-max-delay", self.door_schedule_max_delay, 0, 60, low_open=True)
+        for name in ("searcher_seeds", "reeval_seeds", "door_seeds", "door_select_seeds", "batch",
+                     "door_schedule_trials"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{_flag(name)} must be >= 1, got {value}")
@@ -299,7 +306,7 @@ class Config:
 
     @property
     def controller_list(self) -> list[str]:
-        return parse_list("--controllers", self.controllers, CONTROLLER_NAMES)
+        return parse_list("--controllers", self.controllers, ALL_CONTROLLERS)
 
     @property
     def threshold(self) -> dict[str, Any]:
@@ -392,6 +399,9 @@ class Config:
             if not per_door and given is not None:
                 raise ValueError(f"--best-static-openings applies to scenes without a single door width; "
                                  f"{layout} has one: give --best-static-w")
+            if not per_door and "schedule" in self.controller_list:
+                raise ValueError(f"--controllers schedule applies to scenes without a single door width "
+                                 f"(building); {layout} has one")
             if per_door and len(levels) ** n_doors > 4096:
                 raise ValueError(f"--door-static-levels: {len(levels)} levels ** {n_doors} doors = "
                                  f"{len(levels) ** n_doors} designs; at most 4096")

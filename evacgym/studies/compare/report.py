@@ -319,6 +319,17 @@ def _ci_verdict(d: dict | None) -> str:
     return f"its 95 % interval [{lo:+.3f}, {hi:+.3f}] {where}"
 
 
+def _schedule_text(res: dict) -> str:
+    """The schedule controller's search, in one sentence ('' when it was not asked for)."""
+    s = res.get("schedule_selection")
+    if not s:
+        return ""
+    doors = "; ".join(f"door {i}: {a:g} until {d:g} s" for i, (a, d) in enumerate(zip(s["initial"], s["delays"])))
+    return (f" The schedule holds each door at an opening until a delay, then opens it; the best of {s['trials']} "
+            f"TPE trials (the first: always-open) on the selection seeds {s['seeds'][0]}…{s['seeds'][-1]} "
+            f"({s['episodes']} episodes, delays up to {s['max_delay']:g} s) is {doors}.")
+
+
 def _doors_per_door_head(res: dict) -> list[str]:
     e = res["env"]
     sel = res.get("best_static_selection")
@@ -331,7 +342,7 @@ def _doors_per_door_head(res: dict) -> list[str]:
             f"{len(res['seeds'])} fresh seeds ({res['seeds'][0]}…{res['seeds'][-1]}); best static opening per door "
             f"{_openings_text(res)} ({how}). ± are 95 % t intervals (several PPO seeds: the two-level interval, "
             "training seeds and crowds); Δ are paired by crowd seed against the best static opening; the "
-            "density threshold runs per door.", "",
+            "density threshold runs per door." + _schedule_text(res), "",
             "| controller | J [p/s] | time to 90 % [s] | mean overlap [m] | mean opening | ΔJ vs best static | "
             "Δt₉₀ vs best static | unfinished |",
             "|---|---|---|---|---|---|---|---|"]

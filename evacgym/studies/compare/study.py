@@ -156,6 +156,8 @@ def run(config: Config, executor=None, *, store=None, progress: bool | None = No
                     select_seeds=config.door_select_seeds, w_grid=PAPER_W_GRID, best_static_w=config.best_static_w,
                     threshold=config.threshold, ppo_model=models or None, progress=progress,
                     static_levels=config.static_levels, best_static_openings=config.static_openings,
+                    schedule={"trials": config.door_schedule_trials, "max_delay": config.door_schedule_max_delay,
+                              "seed": config.seed},
                     store=episode_store_of(store), **_where(executor))
     finally:
         if close_executor is not None:
@@ -495,7 +497,8 @@ def _recommendation_at(run, budget: int):
 def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, select_seeds: int,
                   w_grid: Sequence[float], best_static_w: float | None = None, threshold: dict | None = None,
                   ppo_model: str | None = None, progress: bool = True, static_levels: Sequence[float] | None = None,
-                  best_static_openings: Sequence[float] | None = None, **where: Any) -> dict:
+                  best_static_openings: Sequence[float] | None = None, schedule: dict | None = None,
+                  **where: Any) -> dict:
     """Door controllers on the same fresh seeds (see the module doc); returns a JSON-ready dict.
     ``where``: where episodes run (see :func:`evacgym.agents.door_controllers.evaluate_episodes`).
 
@@ -504,7 +507,9 @@ def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, s
     room doors) selects a static opening *per door* (:func:`select_static_openings`) on the grid
     ``static_levels ** n_doors`` (default :data:`~evacgym.studies.compare.config.DEFAULT_STATIC_LEVELS`),
     or takes ``best_static_openings``; the density threshold then runs per door
-    (:class:`~evacgym.agents.door_controllers.PerDoorDensityThreshold`), starting at those openings."""
+    (:class:`~evacgym.agents.door_controllers.PerDoorDensityThreshold`), starting at those openings.
+    There, the ``schedule`` controller (opt-in) is the best open-loop release schedule found on the
+    selection seeds (:func:`select_schedule`; ``schedule``: its ``trials``, ``max_delay`` and ``seed``)."""
     from ...agents.door_controllers import evaluate_episodes, summarize
     from ...envs.door_control import DoorControlEnv
 
@@ -518,7 +523,9 @@ def compare_doors(env_kwargs: dict, *, controllers: Sequence[str], seeds: int, s
         return _compare_doors_per_door(env_kwargs, n_doors, controllers=controllers, seeds=seeds,
                                        select_seeds=select_seeds, levels=static_levels,
                                        openings=best_static_openings, threshold=threshold, ppo_model=ppo_model,
-                                       progress=progress, t0=t0, **where)
+                                       progress=progress, t0=t0, schedule=schedule, **where)
+    if "schedule" in controllers:
+        raise ValueError("the schedule controller applies to scenes without a single door width (building)")
     # Fresh crowds: above the training seeds [0, DOOR_EVAL_SEED_BASE) and the trainer's held-out
     # evaluation seeds (DOOR_EVAL_SEED_BASE + i), so that no controller was tuned or selected on them.
     fresh = list(range(DOOR_COMPARE_SEED_BASE, DOOR_COMPARE_SEED_BASE + seeds))
@@ -661,10 +668,56 @@ def select_static_openings(env_kwargs: dict, n_doors: int, levels: Sequence[floa
             "designs": len(grid), "episodes": len(grid) * len(sel), "table": table}
 
 
+def select_schedule(env_kwargs: dict, n_doors: int, trials: int, select_seeds: Sequence[int], max_delay: float,
+                    seed: int = 0, progress: bool = False, **where: Any) -> dict:
+    """The best open-loop release schedule (:class:`~evacgym.agents.door_controllers.OpeningSchedule`)
+    on the selection seeds, found by TPE (Optuna, seeded) over ``2 · n_doors`` numbers: each door's
+    opening before its release, in [0, 1], and its delay, in [0, ``max_delay``] s. Its first trial is
+    every door open from the start (always-open), so the search cannot end below it on the selection
+    seeds. A trial is played on every selection seed; the best is the trial of highest mean ``J``
+    among those that finished every seed (TPE is told the mean censored ``J`` of the others: their
+    bound ``n / time limit``, far below). Returns ``{"delays", "initial", "seeds", "trials",
+    "episodes", "max_delay", "table"}``."""
+    import optuna
+
+    from ...agents.door_controllers import evaluate_episodes, summarize
+
+    sel = [int(s) for s in select_seeds]
+    dists = {}
+    for i in range(n_doors):
+        dists[f"initial{i}"] = optuna.distributions.FloatDistribution(0.0, 1.0)
+        dists[f"delay{i}"] = optuna.distributions.FloatDistribution(0.0, float(max_delay))
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(direction="maximize", sampler=optuna.samplers.TPESampler(seed=int(seed)))
+    study.enqueue_trial({**{f"initial{i}": 1.0 for i in range(n_doors)}, **{f"delay{i}": 0.0 for i in range(n_doors)}})
+    table = []
+    with _episode_bar(trials * len(sel), "schedule search", progress) as tick:
+        for _ in range(trials):
+            tr = study.ask(dists)
+            # rounded, so that the JSON and the episode keys hold the numbers that ran
+            kw = {"delays": [round(tr.params[f"delay{i}"], 3) for i in range(n_doors)],
+                  "initial": [round(tr.params[f"initial{i}"], 3) for i in range(n_doors)]}
+            eps = evaluate_episodes([(env_kwargs, ("schedule", kw), s) for s in sel], on_episode=tick, **where)
+            st = summarize(eps)
+            finished = st["J"] is not None and not st["n_unfinished"]
+            censored = [e["flow_censored"] for e in eps if e.get("flow_censored") is not None]
+            study.tell(tr, st["J"] if finished else (sum(censored) / len(censored) if censored else 0.0))
+            table.append({**kw, "J": st["J"], "J_ci": st["J_ci"], "n_unfinished": st["n_unfinished"]})
+    ok = [r for r in table if r["J"] is not None and not r["n_unfinished"]]
+    if not ok:
+        raise ValueError("no schedule finished on every selection seed; raise --door-time-limit")
+    best = max(ok, key=lambda r: r["J"])  # the first of equal J
+    return {"delays": best["delays"], "initial": best["initial"], "seeds": sel, "trials": trials,
+            "episodes": trials * len(sel), "max_delay": float(max_delay), "table": table}
+
+
 def _compare_doors_per_door(env_kwargs: dict, n_doors: int, *, controllers: Sequence[str], seeds: int,
                             select_seeds: int, levels: Sequence[float] | None, openings: Sequence[float] | None,
-                            threshold: dict | None, ppo_model, progress: bool, t0: float, **where: Any) -> dict:
-    """:func:`compare_doors` for a scene without a single door width (see there)."""
+                            threshold: dict | None, ppo_model, progress: bool, t0: float,
+                            schedule: dict | None = None, **where: Any) -> dict:
+    """:func:`compare_doors` for a scene without a single door width (see there). ``schedule``:
+    ``{"trials", "max_delay", "seed"}`` of the ``schedule`` controller's search (:func:`select_schedule`)."""
+    schedule = {"trials": 60, "max_delay": 10.0, **(schedule or {})}
     from .config import DEFAULT_STATIC_LEVELS
 
     fresh = list(range(DOOR_COMPARE_SEED_BASE, DOOR_COMPARE_SEED_BASE + seeds))
@@ -702,6 +755,12 @@ def _compare_doors_per_door(env_kwargs: dict, n_doors: int, *, controllers: Sequ
             else:
                 start = float(init)
             specs[c] = ("density-threshold-per-door", {**th, "initial": start})
+        elif c == "schedule":
+            sel = list(range(select_seeds))
+            chosen = select_schedule(env_kwargs, n_doors, schedule["trials"], sel, schedule["max_delay"],
+                                     seed=schedule.get("seed", 0), progress=progress, **where)
+            out["schedule_selection"] = chosen
+            specs[c] = ("schedule", {"delays": chosen["delays"], "initial": chosen["initial"]})
         elif c == "ppo":
             specs.update(_ppo_specs(ppo_model, env_kwargs, fresh))
     return _door_table(out, env_kwargs, specs, fresh, progress, t0, **where)
