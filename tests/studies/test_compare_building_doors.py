@@ -231,3 +231,23 @@ def test_the_schedule_controller_needs_a_scene_without_one_door_width():
         Config(part="doors", door_layout="one-door", door_n_agents=N, controllers="best-static,schedule")
     with pytest.raises(ValueError, match="--door-schedule-trials must be >= 1"):
         Config(part="doors", door_layout="building", door_n_agents=N, door_schedule_trials=0)
+
+
+def test_training_curves_come_from_each_models_held_out_evaluations(tmp_path):
+    from evacgym.studies.compare import report
+
+    run = tmp_path / "seed_0"
+    (run / "eval").mkdir(parents=True)
+    np.savez(run / "eval" / "evaluations.npz", timesteps=np.array([8, 16]),
+             results=np.array([[-9.0, -11.0], [-3.0, -2.0]]), ep_lengths=np.array([[120, 120], [40, 38]]))
+    (run / "result.json").write_text(json.dumps({"heldout": {"seeds": [1000000, 1000001],
+                                                             "always-open": {"return": -2.4}}}))
+    curve = study._training_curve(str(run / "model.zip"))
+    assert curve["timesteps"] == [8, 16] and curve["mean_return"] == [-10.0, -2.5]
+    assert curve["mean_length"] == [120.0, 39.0] and curve["always_open_return"] == -2.4
+    assert study._training_curve(str(tmp_path / "elsewhere" / "model.zip")) is None
+    res = {"training_curves": {"ppo-seed0": curve}}
+    (line,) = [ln for ln in report._training_text(res) if ln]
+    assert "-10.00 at 8 decisions, -2.50 at 16" in line and "(always-open: -2.40)" in line
+    report._plot_training({"doors": {"building": res}}, tmp_path / "training.png")
+    assert (tmp_path / "training.png").stat().st_size > 0

@@ -23,7 +23,8 @@ __all__ = ["write", "markdown", "output_names"]
 
 def output_names(part: str) -> list[str]:
     """The files :func:`write` may write for ``--part part`` (checked before any simulation)."""
-    return ["compare.json", "compare.md", "compare.png"] + (["summary.png"] if part != "doors" else [])
+    return (["compare.json", "compare.md", "compare.png"] + (["summary.png"] if part != "doors" else [])
+            + (["training.png"] if part != "design" else []))
 
 
 def markdown(result: dict) -> str:
@@ -55,8 +56,57 @@ def write(result: dict, out_dir: str | Path) -> list[Path]:
     if "design_summary" in result:
         _plot_summary(result["design_summary"], out / "summary.png")
         written.append(out / "summary.png")
+    if any("training_curves" in res for res in result.get("doors", {}).values()):
+        _plot_training(result, out / "training.png")
+        written.append(out / "training.png")
     atomic_write_text(out / "compare.md", markdown(result))
     return written
+
+
+def _plot_training(result: dict, path: Path) -> None:
+    """Write ``training.png``: each PPO policy's held-out return during training, with always-open's
+    return on the same held-out crowds (dashed), one panel per door layout, atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..._fileio import atomic_savefig
+
+    layouts = [(k, r) for k, r in result["doors"].items() if "training_curves" in r]
+    fig, axes = plt.subplots(1, len(layouts), figsize=(6.5 * len(layouts), 4.2), squeeze=False)
+    for ax, (layout, res) in zip(axes[0], layouts):
+        ref = None
+        for name, c in res["training_curves"].items():
+            ax.plot(c["timesteps"], c["mean_return"], marker="o", ms=3, label=name)
+            ref = c.get("always_open_return", ref)
+        if ref is not None:
+            ax.axhline(ref, color="k", ls="--", lw=1, label="always-open")
+        ax.set_xlabel("decisions trained")
+        ax.set_ylabel("mean held-out return")
+        ax.set_title(f"PPO door control during training ({layout})")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    atomic_savefig(fig, path)
+
+
+def _training_text(res: dict) -> list[str]:
+    """One line per trained policy: its held-out return at its first and last evaluation."""
+    curves = res.get("training_curves") or {}
+    if not curves:
+        return []
+    lines = []
+    for name, c in curves.items():
+        if not c["timesteps"]:
+            continue
+        ref = c.get("always_open_return")
+        lines.append(f"- {name} during training (held-out crowds): mean return {c['mean_return'][0]:.2f} at "
+                     f"{c['timesteps'][0]} decisions, {c['mean_return'][-1]:.2f} at {c['timesteps'][-1]}, "
+                     f"best {max(c['mean_return']):.2f}"
+                     + (f" (always-open: {ref:.2f}); " if ref is not None else "; ")
+                     + f"episodes {c['mean_length'][0]:.0f} → {c['mean_length'][-1]:.0f} decisions.")
+    return lines + [""] if lines else []
 
 
 def _fmt(m, ci=None, spec=".2f") -> str:
@@ -379,6 +429,7 @@ def _doors_markdown(res: dict) -> str:
                 lines.append(f"- {r['controller']} − best static: ΔJ = {_fmt(d['mean'], d['ci'], '+.3f')} p/s "
                              f"over {d['n']} paired episodes (both finished); {_ci_verdict(d)}.{_unfinished_text(r)}")
         lines.append("")
+    lines += _training_text(res)
     lines.append(f"{res['wall_s']:.0f} s.")
     return "\n".join(lines) + "\n"
 

@@ -635,8 +635,34 @@ def _door_table(out: dict, env_kwargs: dict, specs: dict, fresh: Sequence[int], 
         rows.append(_pooled_row(f"ppo ({len(ppo_names)} seeds)", [episodes[c] for c in ppo_names], base))
     out["table"] = rows
     out["episodes"] = episodes
+    curves = {c: _training_curve(spec[1]["model"]) for c, spec in specs.items() if spec[0] == "ppo"}
+    if any(curves.values()):
+        out["training_curves"] = {c: v for c, v in curves.items() if v}
     out["wall_s"] = time.perf_counter() - t0
     return out
+
+
+def _training_curve(model: str) -> dict | None:
+    """A trained policy's held-out evaluations during training (``eval/evaluations.npz`` beside its
+    ``model.zip``: steps, mean return and mean episode length in decisions), with always-open's
+    return on the same held-out crowds (its ``result.json``); ``None`` without them."""
+    import numpy as np
+
+    folder = Path(model).parent
+    npz = folder / "eval" / "evaluations.npz"
+    if not npz.is_file():
+        return None
+    with np.load(npz) as d:
+        curve = {"timesteps": [int(v) for v in d["timesteps"]],
+                 "mean_return": [float(np.mean(r)) for r in d["results"]],
+                 "mean_length": [float(np.mean(r)) for r in d["ep_lengths"]]}
+    try:
+        held = json.loads((folder / "result.json").read_text())["heldout"]
+        curve["always_open_return"] = float(held["always-open"]["return"])
+        curve["heldout_seeds"] = [int(s) for s in held["seeds"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    return curve
 
 
 def select_static_openings(env_kwargs: dict, n_doors: int, levels: Sequence[float], select_seeds: Sequence[int],
