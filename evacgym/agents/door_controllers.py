@@ -34,6 +34,9 @@ return; :func:`summarize` gives means with 95 % intervals.
 
 from __future__ import annotations
 
+import collections
+import json
+import math
 import os
 
 from typing import Any, Iterator, Mapping, Sequence
@@ -312,7 +315,7 @@ class OpeningSchedule(DoorController):
         else:
             self.initial = [_unit("initial", initial)] * len(self.delays)
         self.final = _unit("final", final)
-        self._time = 0.0
+        self._k = 0
         if name:
             self.name = name
 
@@ -320,18 +323,23 @@ class OpeningSchedule(DoorController):
         super().reset(env, obs, info)
         if len(self.delays) != self.n_doors:
             raise ValueError(f"delays has {len(self.delays)} values, the env has {self.n_doors} doors")
-        self._time = 0.0
+        self._k = 0
 
     def openings_at(self, t: float) -> list[float]:
-        """Each door's target opening at simulated time ``t`` [s]."""
-        return [self.final if t >= d else a for d, a in zip(self.delays, self.initial)]
+        """Each door's target opening at simulated time ``t`` [s] (a delay within 1e-9 s counts as reached)."""
+        return [self.final if t >= d - 1e-9 else a for d, a in zip(self.delays, self.initial)]
+
+    def release_times(self, interval: float) -> list[float]:
+        """When each door is released, on the decision grid of ``interval`` seconds [s]."""
+        return [math.ceil(d / interval - 1e-9) * interval for d in self.delays]
 
     def reset_options(self) -> dict:
         return {"openings": self.openings_at(0.0)}
 
     def act(self, obs):
-        a = self._action(self.openings_at(self._time))  # the targets of [t, t + interval)
-        self._time += float(self.env.control_interval)
+        # the targets of [t, t + interval) at decision k; k * interval, not a running sum (no drift)
+        a = self._action(self.openings_at(self._k * float(self.env.control_interval)))
+        self._k += 1
         return a
 
     def config(self) -> dict:
@@ -452,6 +460,7 @@ def evaluate_episodes(jobs: Sequence[tuple[Mapping[str, Any], tuple[str, dict], 
         keys = [episode_key(*j) for j in jobs]
         found = st.get_many(keys)
         todo = list(dict.fromkeys(k for k in keys if k not in found))  # each missing episode once
+        count = collections.Counter(keys)
         if on_episode is not None:
             for k in keys:
                 if k in found:
@@ -460,9 +469,11 @@ def evaluate_episodes(jobs: Sequence[tuple[Mapping[str, Any], tuple[str, dict], 
         for i, ep in _played([job_of[k] for k in todo], workers=workers, scheduler=scheduler, client=client,
                              pool=pool):
             st.put(todo[i], job_of[todo[i]], ep)
-            found[todo[i]] = ep
+            # as the store gives it back, so that a resumed evaluation returns the same dicts (key order too)
+            found[todo[i]] = json.loads(json.dumps(ep, sort_keys=True))
             if on_episode is not None:
-                on_episode(ep)
+                for _ in range(count[todo[i]]):
+                    on_episode(found[todo[i]])
         return [found[k] for k in keys]
     finally:
         if own:

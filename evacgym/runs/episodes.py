@@ -11,6 +11,8 @@ The key hashes everything the episode depends on:
 * the env's keyword arguments and the controller's kind and keyword arguments (canonical JSON);
 * a trained policy by the **contents** of its file (``model``: a path is replaced by the SHA-256 of
   the file), so a retrained model is never read back as the old one, and a moved one still is;
+* the env's ``reading`` by its contents (a name or a reading JSON file is resolved to the reading's
+  fields), so an edited reading file is not read back as the old one;
 * the crowd seed;
 * the engine version and evacgym's version: an episode of another release is rerun, not reused.
 """
@@ -58,7 +60,12 @@ def episode_key(env_kwargs: Mapping[str, Any], spec: tuple[str, Mapping[str, Any
     kw = dict(kwargs)
     if kw.get("model") is not None:
         kw["model"] = {"sha256": _file_sha256(kw["model"])}
-    payload = {"env": dict(env_kwargs), "controller": [kind, kw], "seed": int(seed), **_versions()}
+    env = dict(env_kwargs)
+    if env.get("reading") is not None:
+        from ..sfm.readings import get_reading
+
+        env["reading"] = get_reading(env["reading"]).to_dict()
+    payload = {"env": env, "controller": [kind, kw], "seed": int(seed), **_versions()}
     text = json.dumps(payload, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
@@ -76,12 +83,13 @@ class EpisodeStore:
         if self.path.is_dir():
             raise ValueError(f"episode store {str(path)!r} is a folder, not a file")
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._con = sqlite3.connect(str(self.path), timeout=60.0, isolation_level=None)
         try:
-            self._con = sqlite3.connect(str(self.path), timeout=60.0, isolation_level=None)
             self._con.execute("PRAGMA journal_mode=WAL")
             self._con.execute("PRAGMA synchronous=FULL")
             self._con.execute(_TABLE)
         except sqlite3.DatabaseError as exc:
+            self._con.close()
             raise ValueError(f"episode store {str(path)!r} is not an SQLite file ({exc})") from None
 
     def close(self) -> None:

@@ -99,3 +99,25 @@ def test_episodes_are_in_job_order_and_the_same_on_any_executor(tmp_path, where)
     serial = dc.evaluate_episodes(JOBS)
     assert dc.evaluate_episodes(JOBS, store=tmp_path / "eps.sqlite", **where) == serial
     assert dc.evaluate_episodes(JOBS, **where) == serial
+
+
+def test_the_key_follows_the_readings_contents_not_its_name_or_path(tmp_path):
+    from evacgym.sfm.readings import get_reading
+
+    r = get_reading("exit-slip").to_dict()
+    f = tmp_path / "mine.json"
+    f.write_text(json.dumps(r))
+    by_name = episode_key({**TINY, "reading": "exit-slip"}, ("always-open", {}), 3)
+    assert by_name == episode_key({**TINY, "reading": str(f)}, ("always-open", {}), 3)
+    changed = dict(r)
+    number = next(k for k, v in r.items() if isinstance(v, float) and not isinstance(v, bool))
+    changed[number] = r[number] * 1.5 + 0.1
+    f.write_text(json.dumps(changed))
+    assert by_name != episode_key({**TINY, "reading": str(f)}, ("always-open", {}), 3)
+
+
+def test_a_duplicated_job_is_played_once_and_reported_per_job(tmp_path, monkeypatch):
+    played = _counting(monkeypatch)
+    seen = []
+    out = dc.evaluate_episodes([JOBS[0], JOBS[0]], store=tmp_path / "e.sqlite", on_episode=seen.append)
+    assert len(played) == 1 and len(seen) == 2 and out[0] == out[1]

@@ -59,6 +59,12 @@ def test_the_study_is_the_one_the_issue_asks_for_and_the_page_says():
         assert {k: trained.get(k) for k in doors["env"]} == doors["env"]
     walls = [json.loads((ROOT / Path(m).parent / "result.json").read_text())["train_wall_s"] for m in models]
     assert ", ".join(f"seed {i} {w:,.0f} s".replace(",", " ") for i, w in enumerate(walls)) in sec
+    flat = " ".join(sec.split())
+    assert f"In all {sum(walls) / 3600:.1f} h of wall time" in flat
+    assert f"Seed 2, the least disturbed, took {walls[2] / 20480:.3f} s a decision" in flat
+    # "seeds 1 and 2 were cut and resumed": their config.json records more than one segment, seed 0's one
+    segments = [len(json.loads((ROOT / Path(m).parent / "config.json").read_text())["segments"]) for m in models]
+    assert segments[0] == 1 and min(segments[1:]) > 1 and "seeds 1 and 2 were cut and resumed" in flat
     assert f"the rest {doors['wall_s']:.0f} s on 2 workers" in sec
 
 
@@ -79,12 +85,22 @@ def test_the_prose_numbers_come_from_the_json():
     assert f"(censored ΔJ {_ci(by['ppo-seed1'], 'dJ_censored_vs_best_static')} p/s)" in sec
     assert f"its ΔJ is {_ci(by['schedule'])} p/s" in sec and f"(ΔJ {_ci(by['density-threshold'])} p/s)" in sec
     delays = doors["schedule_selection"]["delays"]
-    assert f"(delays {', '.join(f'{v:g}' for v in delays)} s)" in sec and max(delays) < 0.5  # "within the first decision"
+    assert f"(delays {', '.join(f'{v:g}' for v in delays)} s)" in sec
+    assert max(delays) <= 0.5 and "releases every door at the first decision after the start, 0.5 s" in sec
+    settled = []
     for seed in (0, 2):
         c = doors["training_curves"][f"ppo-seed{seed}"]
-        reach = next(t for t, r in zip(c["timesteps"], c["mean_return"]) if abs(r - c["always_open_return"]) <= 0.05)
+        off = [abs(r - c["always_open_return"]) > 0.05 for r in c["mean_return"]]
+        reach = c["timesteps"][off.index(False)]
         assert f"{reach:,}".replace(",", " ") + f" (seed {seed})" in sec
-        assert reach <= 20480 / 2  # "converged within half the budget"
+        last_off = max(i for i, o in enumerate(off) if o)
+        settled.append(c["timesteps"][last_off + 1])
+    assert f"stayed within 0.05 at every evaluation from {max(settled):,} on".replace(",", " ") in sec
+    assert max(settled) <= 20480 / 2  # "converged within half the budget"
+    thr = doors["episodes"]["density-threshold"]
+    narrowed = sum(1 for e in thr if e["mean_opening"] < 1 - 1e-9)
+    assert f"narrowed a door on {narrowed} of the 20 fresh crowds" in sec and 0 < narrowed <= 2  # "briefly"
+    assert f"lowest mean opening over an episode: {min(e['mean_opening'] for e in thr):.3f}" in sec
     # the verdict: no controller's interval lies above 0
     assert "Goal 3 (door control beats the best static opening with an interval that excludes 0): missed" in sec
     for r in doors["table"]:

@@ -251,3 +251,39 @@ def test_training_curves_come_from_each_models_held_out_evaluations(tmp_path):
     assert "-10.00 at 8 decisions, -2.50 at 16" in line and "(always-open: -2.40)" in line
     report._plot_training({"doors": {"building": res}}, tmp_path / "training.png")
     assert (tmp_path / "training.png").stat().st_size > 0
+
+
+def test_a_release_falls_on_the_decision_at_or_after_its_delay_without_drift():
+    class Grid:  # the two things a controller asks of its env
+        control_interval = 0.1
+
+        @staticmethod
+        def action_from_openings(openings):
+            return list(openings)
+
+    ctrl = dc.OpeningSchedule(delays=[0.8, 0.25, 0.0], initial=0.0)
+    ctrl.env, ctrl.n_doors, ctrl._k = Grid(), 3, 0
+    acts = [ctrl.act(None) for _ in range(12)]
+    first_open = [next(k for k, a in enumerate(acts) if a[i] == 1.0) for i in range(3)]
+    assert first_open == [8, 3, 0]  # 0.8 s is decision 8 (a running sum of 0.1 would give 9)
+    assert ctrl.release_times(0.1) == pytest.approx([0.8, 0.3, 0.0])
+
+
+def test_schedule_options_are_checked_before_any_episode(monkeypatch, tmp_path):
+    with pytest.raises(ValueError, match="--door-schedule-max-delay must be below --door-time-limit"):
+        Config(part="doors", door_layout="building", door_n_agents=N, door_time_limit=LIMIT,
+               controllers="schedule", door_schedule_max_delay=LIMIT)
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "optuna" else real(name, *a))
+    with pytest.raises(ValueError, match="--controllers schedule needs optuna"):
+        Config(part="doors", door_layout="building", door_n_agents=N, door_time_limit=LIMIT, controllers="schedule")
+
+
+def test_a_bad_episode_store_path_is_an_error_before_any_episode(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "cmp"
+    (out / "runs.episodes.sqlite").mkdir(parents=True)
+    monkeypatch.setattr(dc, "_episode_job", lambda j: pytest.fail("an episode ran"))
+    assert main(["compare", "--out", str(out), *DOOR, "--controllers", "always-open"]) == 2
+    assert "runs.episodes.sqlite' is a folder" in capsys.readouterr().err

@@ -84,8 +84,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                     help="such a scene: skip the selection, one opening in (0, 1] per door")
     dg.add_argument("--door-schedule-trials", type=int, default=60,
                     help="TPE trials of the schedule controller's search, each on every selection seed (60)")
-    dg.add_argument("--door-schedule-max-delay", type=float, default=10.0,
-                    help="largest release delay of the schedule search [s] (10)")
+    dg.add_argument("--door-schedule-max-delay", type=float, default=None,
+                    help="largest release delay of the schedule search [s] (default: 10 or half the "
+                         "--door-time-limit, the smaller)")
     dg.add_argument("--door-ppo", default=None,
                     help="comma-separated model.zip files from 'evacgym train door-control' (same env options), "
                          "one per training seed; '{layout}' in a path is replaced by each door layout")
@@ -107,6 +108,8 @@ def run(args: argparse.Namespace) -> int:
         check_writable(out / name, "--out")
     if args.store:
         check_writable(args.store, "--store")
+    if args.part != "design":  # the door episodes' store beside the results store
+        check_writable(study.episode_store_of(Path(args.store) if args.store else out / "runs.sqlite"), "--store")
     config = Config.from_args(args, command_line=command_line())
     out.mkdir(parents=True, exist_ok=True)
     result = study.run(config)

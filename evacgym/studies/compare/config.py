@@ -215,7 +215,7 @@ class Config:
     best_static_openings: str | None = None
     door_ppo: str | None = None
     door_schedule_trials: int = 60
-    door_schedule_max_delay: float = 10.0
+    door_schedule_max_delay: float | None = None
     rho_target: float = 2.5
     rho_band: float = 0.5
     threshold_step: float = 0.25
@@ -254,7 +254,13 @@ class Config:
             object.__setattr__(self, "_door_plan", self._make_door_plan())
         parse_list("--searchers", self.searchers, ALL_SEARCHERS)
         parse_list("--controllers", self.controllers, ALL_CONTROLLERS)
-        real("--door-schedule-max-delay", self.door_schedule_max_delay, 0, 60, low_open=True)
+        if self.door_schedule_max_delay is not None:
+            real("--door-schedule-max-delay", self.door_schedule_max_delay, 0, 60, low_open=True)
+        if self.part in ("all", "doors") and "schedule" in self.controller_list:
+            import importlib.util
+
+            if importlib.util.find_spec("optuna") is None:
+                raise ValueError("--controllers schedule needs optuna (pip install 'evacgym[opt]')")
         for name in ("searcher_seeds", "reeval_seeds", "door_seeds", "door_select_seeds", "batch",
                      "door_schedule_trials"):
             value = getattr(self, name)
@@ -303,6 +309,12 @@ class Config:
     @property
     def searcher_list(self) -> list[str]:
         return parse_list("--searchers", self.searchers, ALL_SEARCHERS)
+
+    def schedule_max_delay(self, time_limit: float) -> float:
+        """``--door-schedule-max-delay`` [s]; unset: 10 s or half the time limit, the smaller."""
+        if self.door_schedule_max_delay is not None:
+            return float(self.door_schedule_max_delay)
+        return min(10.0, 0.5 * float(time_limit))
 
     @property
     def controller_list(self) -> list[str]:
@@ -402,6 +414,10 @@ class Config:
             if not per_door and "schedule" in self.controller_list:
                 raise ValueError(f"--controllers schedule applies to scenes without a single door width "
                                  f"(building); {layout} has one")
+            if "schedule" in self.controller_list and self.door_schedule_max_delay is not None \
+                    and self.door_schedule_max_delay >= full["time_limit"]:
+                raise ValueError(f"--door-schedule-max-delay must be below --door-time-limit "
+                                 f"({full['time_limit']:g} s), got {self.door_schedule_max_delay:g}")
             if per_door and len(levels) ** n_doors > 4096:
                 raise ValueError(f"--door-static-levels: {len(levels)} levels ** {n_doors} doors = "
                                  f"{len(levels) ** n_doors} designs; at most 4096")

@@ -59,6 +59,8 @@ def write(result: dict, out_dir: str | Path) -> list[Path]:
     if any("training_curves" in res for res in result.get("doors", {}).values()):
         _plot_training(result, out / "training.png")
         written.append(out / "training.png")
+    elif (out / "training.png").is_file():  # an older run's figure would read as this one's
+        (out / "training.png").unlink()
     atomic_write_text(out / "compare.md", markdown(result))
     return written
 
@@ -374,10 +376,15 @@ def _schedule_text(res: dict) -> str:
     s = res.get("schedule_selection")
     if not s:
         return ""
-    doors = "; ".join(f"door {i}: {a:g} until {d:g} s" for i, (a, d) in enumerate(zip(s["initial"], s["delays"])))
-    return (f" The schedule holds each door at an opening until a delay, then opens it; the best of {s['trials']} "
-            f"TPE trials (the first: always-open) on the selection seeds {s['seeds'][0]}…{s['seeds'][-1]} "
-            f"({s['episodes']} episodes, delays up to {s['max_delay']:g} s) is {doors}.")
+    import math
+
+    step = float(res["env"].get("control_interval", 0.5))
+    doors = "; ".join(f"door {i}: {a:g} until {d:g} s (released at {math.ceil(d / step - 1e-9) * step:g} s)"
+                      for i, (a, d) in enumerate(zip(s["initial"], s["delays"])))
+    return (f" The schedule holds each door at an opening until a delay, then opens it (at the first decision, "
+            f"every {step:g} s, at or after it); the best of {s['trials']} TPE trials (the first: always-open) on "
+            f"the selection seeds {s['seeds'][0]}…{s['seeds'][-1]} ({s['episodes']} episodes, delays up to "
+            f"{s['max_delay']:g} s) is {doors}.")
 
 
 def _doors_per_door_head(res: dict) -> list[str]:

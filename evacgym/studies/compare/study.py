@@ -156,7 +156,7 @@ def run(config: Config, executor=None, *, store=None, progress: bool | None = No
                     select_seeds=config.door_select_seeds, w_grid=PAPER_W_GRID, best_static_w=config.best_static_w,
                     threshold=config.threshold, ppo_model=models or None, progress=progress,
                     static_levels=config.static_levels, best_static_openings=config.static_openings,
-                    schedule={"trials": config.door_schedule_trials, "max_delay": config.door_schedule_max_delay,
+                    schedule={"trials": config.door_schedule_trials, "max_delay": config.schedule_max_delay(env_kwargs["time_limit"]),
                               "seed": config.seed},
                     store=episode_store_of(store), **_where(executor))
     finally:
@@ -652,10 +652,14 @@ def _training_curve(model: str) -> dict | None:
     npz = folder / "eval" / "evaluations.npz"
     if not npz.is_file():
         return None
-    with np.load(npz) as d:
-        curve = {"timesteps": [int(v) for v in d["timesteps"]],
-                 "mean_return": [float(np.mean(r)) for r in d["results"]],
-                 "mean_length": [float(np.mean(r)) for r in d["ep_lengths"]]}
+    try:
+        with np.load(npz) as d:
+            curve = {"timesteps": [int(v) for v in d["timesteps"]],
+                     "mean_return": [float(np.mean(r)) for r in d["results"]],
+                     "mean_length": [float(np.mean(r)) for r in d["ep_lengths"]]}
+    except (OSError, ValueError, KeyError) as exc:  # a partial file: the comparison stands without it
+        print(f"warning: {npz}: no training curve ({exc})", file=sys.stderr)
+        return None
     try:
         held = json.loads((folder / "result.json").read_text())["heldout"]
         curve["always_open_return"] = float(held["always-open"]["return"])
@@ -709,6 +713,19 @@ def select_schedule(env_kwargs: dict, n_doors: int, trials: int, select_seeds: S
     from ...agents.door_controllers import evaluate_episodes, summarize
 
     sel = [int(s) for s in select_seeds]
+    if where.get("workers") and where.get("pool") is None and where.get("client") is None \
+            and not where.get("scheduler"):
+        # one pool for every trial (evaluate_episodes would start one per call)
+        import concurrent.futures as cf
+        import multiprocessing as mp
+        import os
+
+        from ..._procs import die_with_parent
+
+        with cf.ProcessPoolExecutor(max_workers=int(where["workers"]), mp_context=mp.get_context("spawn"),
+                                    initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
+            return select_schedule(env_kwargs, n_doors, trials, sel, max_delay, seed, progress,
+                                   **{**where, "workers": 0, "pool": pool})
     dists = {}
     for i in range(n_doors):
         dists[f"initial{i}"] = optuna.distributions.FloatDistribution(0.0, 1.0)
