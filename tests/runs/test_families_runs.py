@@ -115,6 +115,10 @@ def test_a_store_from_main_migrates_in_place_and_is_reproduced_row_for_row(tmp_p
         assert (migrated[k]["validation"], r["validation"]) in {("ok", "extrapolated")} or not r["validated"]
 
 
+# compare options added since OLD_COMPARE was written, with their defaults (the door schedule search)
+ADDED_SINCE = {"door_schedule_trials": 60, "door_schedule_max_delay": None}
+
+
 def _strip(x):
     if isinstance(x, dict):
         return {k: _strip(v) for k, v in x.items() if k not in ("wall_s", "out", "command")}
@@ -132,4 +136,10 @@ def test_a_compare_json_from_main_is_reproduced(tmp_path):
     old = json.loads(OLD_COMPARE.read_text())
     assert (new["config"]["args"]["reading"], new["config"]["args"]["door_reading"]) == ("none", "none")
     assert "reading" not in new["design"]["one-door"]["problem"]
+    # options added after the fixture was written appear in the new config at their defaults, and only there
+    added = set(new["config"]["args"]) - set(old["config"]["args"])
+    assert added <= set(ADDED_SINCE), added - set(ADDED_SINCE)
+    assert {k: new["config"]["args"][k] for k in added} == {k: ADDED_SINCE[k] for k in added}
+    for k in added:
+        del new["config"]["args"][k]
     assert _strip(new) == _strip(old)
