@@ -47,3 +47,40 @@ def test_frontier_tables_are_generated_from_the_json():
     for r in res["families"].values():
         missing = _missing(frontier_report.family_markdown(r), sec)
         assert not missing, missing[:2]
+
+
+BUILDING = DOCS / "benchmark" / "building-compare"
+
+
+def _building_section() -> str:
+    sec = _section()
+    start = sec.index("### The building study (goal 1)")
+    nxt = sec.find("\n### ", start + 5)
+    return sec[start:] if nxt < 0 else sec[start:nxt]
+
+
+def test_the_building_study_is_the_one_the_page_says_and_its_tables_come_from_its_json():
+    res = json.loads((BUILDING / "compare.json").read_text())
+    r = res["design"]["building"]
+    args, sec = res["config"]["args"], _building_section()
+    p = r["problem"]
+    assert p["family"] == "building" and p["n_agents"] == 300 and p["k"] == 2 and r["budget_unit"] == "designs"
+    assert set(r["searchers"]) == {"grid", "random", "cma", "tpe", "gp", "ppo", "sac"}
+    assert r["searcher_seeds"] >= 3 and len(r["reeval"]["seeds"]) == 10  # the issue: >= 3 searcher seeds
+    designs = [int(b) for b in args["budgets"].split(",")]  # in designs; r["budgets"] are simulations
+    assert r["budgets"] == [p["k"] * b for b in designs] and min(designs) >= 100
+    assert f"--budgets {args['budgets']}" in sec
+    assert f"--searcher-seeds {args['searcher_seeds']}" in sec and f"--reeval-seeds {args['reeval_seeds']}" in sec
+    searched = {s for run in r["runs"] for s in run.get("seeds_seen", [])}
+    assert not searched & set(r["reeval"]["seeds"])
+    lines = compare_report._best_found_markdown(r) + compare_report._vs_grid_markdown(r)
+    assert not _missing("\n".join(lines), sec), _missing("\n".join(lines), sec)[:2]
+    assert not _missing(compare_report._summary_markdown(res["design_summary"]), sec)
+    assert not _missing(compare_report._design_markdown(r), (BUILDING / "compare.md").read_text())
+    assert (BUILDING / "compare.png").stat().st_size > 0 and (BUILDING / "summary.png").stat().st_size > 0
+    # the verdict the page states is the one the JSON gives
+    best = max(r["vs_grid"], key=lambda row: row["gain_ci"][0])
+    met = any(row["goal_met"] for row in r["vs_grid"])
+    assert ("**Goal 1 is met" if met else "**Goal 1 is missed") in sec
+    assert f"{100 * best['gain_ci'][0]:+.1f} %" in sec and best["searcher"] in sec
+    assert f"{r['simulations_executed']}" in sec.replace(" ", "") or f"{r['simulations_executed']:,}".replace(",", " ") in sec
