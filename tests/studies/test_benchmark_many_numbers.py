@@ -84,3 +84,27 @@ def test_the_building_study_is_the_one_the_page_says_and_its_tables_come_from_it
     assert ("**Goal 1 is met" if met else "**Goal 1 is missed") in sec
     assert f"{100 * best['gain_ci'][0]:+.1f} %" in sec and best["searcher"] in sec
     assert f"{r['simulations_executed']}" in sec.replace(" ", "") or f"{r['simulations_executed']:,}".replace(",", " ") in sec
+
+
+BUILDING_FRONT = DOCS / "benchmark" / "building-frontier"
+
+
+def _building_front_section() -> str:
+    sec = _section()
+    start = sec.index("### The building front")
+    nxt = sec.find("\n### ", start + 5)
+    return sec[start:] if nxt < 0 else sec[start:nxt]
+
+
+def test_the_building_front_is_the_one_the_page_says_and_its_tables_come_from_its_json():
+    res = json.loads((BUILDING_FRONT / "frontier.json").read_text())
+    r = res["families"]["building"]
+    sec = _building_front_section()
+    assert r["problem"]["n_agents"] == 300 and r["problem"]["k"] == 2 and r["sampler_seeds"] >= 3
+    assert len(r["reeval"]["seeds"]) == 10 and f"--budgets {res['config']['args']['budgets']}" in sec
+    missing = _missing(frontier_report.family_markdown(r), sec)
+    assert not missing, missing[:2]
+    assert (BUILDING_FRONT / "frontier.png").stat().st_size > 0
+    w = r["weighted"]["points"]
+    dominated = sum(q["dominated_by_front"] for q in w)
+    assert f"{dominated} of {len(w)}" in sec
