@@ -52,9 +52,10 @@ def test_frontier_tables_are_generated_from_the_json():
 BUILDING = DOCS / "benchmark" / "building-compare"
 
 
-def _building_section() -> str:
+def _subsection(heading: str) -> str:
+    """The part of section 6 from ``heading`` to the next ``###`` heading."""
     sec = _section()
-    start = sec.index("### The building study (goal 1)")
+    start = sec.index(heading)
     nxt = sec.find("\n### ", start + 5)
     return sec[start:] if nxt < 0 else sec[start:nxt]
 
@@ -62,7 +63,7 @@ def _building_section() -> str:
 def test_the_building_study_is_the_one_the_page_says_and_its_tables_come_from_its_json():
     res = json.loads((BUILDING / "compare.json").read_text())
     r = res["design"]["building"]
-    args, sec = res["config"]["args"], _building_section()
+    args, sec = res["config"]["args"], _subsection("### The building study (goal 1)")
     p = r["problem"]
     assert p["family"] == "building" and p["n_agents"] == 300 and p["k"] == 2 and r["budget_unit"] == "designs"
     assert set(r["searchers"]) == {"grid", "random", "cma", "tpe", "gp", "ppo", "sac"}
@@ -89,17 +90,10 @@ def test_the_building_study_is_the_one_the_page_says_and_its_tables_come_from_it
 BUILDING_FRONT = DOCS / "benchmark" / "building-frontier"
 
 
-def _building_front_section() -> str:
-    sec = _section()
-    start = sec.index("### The building front")
-    nxt = sec.find("\n### ", start + 5)
-    return sec[start:] if nxt < 0 else sec[start:nxt]
-
-
 def test_the_building_front_is_the_one_the_page_says_and_its_tables_come_from_its_json():
     res = json.loads((BUILDING_FRONT / "frontier.json").read_text())
     r = res["families"]["building"]
-    sec = _building_front_section()
+    sec = _subsection("### The building front")
     assert r["problem"]["n_agents"] == 300 and r["problem"]["k"] == 2 and r["sampler_seeds"] >= 3
     assert len(r["reeval"]["seeds"]) == 10 and f"--budgets {res['config']['args']['budgets']}" in sec
     missing = _missing(frontier_report.family_markdown(r), sec)

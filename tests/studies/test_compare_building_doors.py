@@ -40,8 +40,9 @@ def test_static_grid_and_per_door_static_opening():
         dc.run_episode(ENV, ("static", {"opening": [0.6, 1.0]}), 5)
 
 
-def test_selection_uses_only_selection_seeds_and_returns_one_opening_per_door(monkeypatch):
-    seen = []
+def _record_seeds(monkeypatch) -> list[int]:
+    """The crowd seeds of every episode played from here on (``evaluate_episodes`` spied on)."""
+    seen: list[int] = []
     real = dc.evaluate_episodes
 
     def spy(jobs, **where):
@@ -49,6 +50,11 @@ def test_selection_uses_only_selection_seeds_and_returns_one_opening_per_door(mo
         return real(jobs, **where)
 
     monkeypatch.setattr(dc, "evaluate_episodes", spy)
+    return seen
+
+
+def test_selection_uses_only_selection_seeds_and_returns_one_opening_per_door(monkeypatch):
+    seen = _record_seeds(monkeypatch)
     res = study.compare_doors(dict(ENV), controllers=["best-static"], seeds=2, select_seeds=2, w_grid=[],
                               static_levels=[0.6, 1.0], progress=False)
     sel = res["best_static_selection"]
@@ -194,14 +200,7 @@ def test_a_schedule_of_the_wrong_length_for_the_env_is_an_error():
 
 
 def test_schedule_search_starts_at_always_open_and_uses_only_selection_seeds(monkeypatch):
-    seen = []
-    real = dc.evaluate_episodes
-
-    def spy(jobs, **where):
-        seen.extend(int(s) for _, _, s in jobs)
-        return real(jobs, **where)
-
-    monkeypatch.setattr(dc, "evaluate_episodes", spy)
+    seen = _record_seeds(monkeypatch)
     sel = study.select_schedule(dict(ENV), 3, trials=3, select_seeds=[0, 1], max_delay=4.0, seed=0)
     assert set(seen) == {0, 1} and len(seen) == 6 and sel["episodes"] == 6
     first = sel["table"][0]
